@@ -1,0 +1,60 @@
+"""Soft constraints ``A q̈ ≈ b`` on the joint accelerations (Sec. IV).
+
+A task-space controller ``ẍ ~ N(μ_ẍ, Σ_ẍ)`` on a frame with Jacobian ``J``
+becomes ``SoftConstraint(A=J, b=μ_ẍ − J̇ q̇, cov=Σ_ẍ)`` (Eq. 5); a zero
+covariance makes it a hard constraint (the strict limit of Sec. IV-A).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from .errors import ShapeError
+from .validation import as_covariance, as_matrix, as_vector
+
+
+class SoftConstraint:
+    """``A q̈ ≈ b`` with ``b ~ N(b, cov)``; validated on construction.
+
+    Parameters
+    ----------
+    A : (m, n) array
+        Maps joint accelerations (rad/s²) to the task's acceleration space.
+    b : (m,) array
+        Desired task acceleration minus the drift, e.g. ``μ_ẍ − J̇ q̇``.
+    cov : (m, m) array, (m,) diagonal, or scalar
+        Covariance of ``b`` (the task's accuracy: smaller is higher priority).
+        All zeros means a hard constraint.
+    name : str
+        Used in diagnostics and error messages.
+    """
+
+    __slots__ = ("A", "b", "cov", "name", "hard")
+
+    def __init__(self, A: ArrayLike, b: ArrayLike, cov: ArrayLike, name: str = "task"):
+        self.name = str(name)
+        self.A = as_matrix(A, f"SoftConstraint {self.name!r}: A")
+        m = self.A.shape[0]
+        self.b = as_vector(b, f"SoftConstraint {self.name!r}: b")
+        if self.b.shape[0] != m:
+            raise ShapeError(f"SoftConstraint {self.name!r}: A has {m} rows but b has {self.b.shape[0]} entries")
+        self.cov = as_covariance(cov, f"SoftConstraint {self.name!r}: cov", m)
+        self.hard = not self.cov.any()
+
+    @property
+    def rows(self) -> int:
+        return self.A.shape[0]
+
+    @property
+    def dim(self) -> int:
+        """Number of joint accelerations ``n`` the constraint acts on."""
+        return self.A.shape[1]
+
+    def residual(self, qdd: np.ndarray) -> np.ndarray:
+        """``A q̈ − b``."""
+        return self.A @ qdd - self.b
+
+    def __repr__(self) -> str:
+        kind = "hard" if self.hard else "soft"
+        return f"SoftConstraint({self.name!r}, {self.rows}x{self.dim}, {kind})"

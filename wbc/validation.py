@@ -1,0 +1,87 @@
+"""Checks of user-supplied arrays, shared by every module that takes arrays.
+
+Each function returns a float64 *copy-free view when possible* of the input as
+a contiguous array (the caller's array is never modified) or raises an
+:mod:`wbc.errors` exception whose message names the argument.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from .errors import CovarianceError, NonFiniteError, ShapeError
+
+#: Relative tolerance of the symmetry test ``|C - C^T| <= SYM_RTOL * max|C|``.
+SYM_RTOL = 1e-9
+#: Relative tolerance of the PSD test ``lambda_min >= -PSD_RTOL * lambda_max``.
+PSD_RTOL = 1e-9
+
+
+def _finite(a: np.ndarray, name: str) -> None:
+    if not np.isfinite(a).all():
+        bad = np.argwhere(~np.isfinite(a))[0]
+        where = tuple(int(i) for i in bad)
+        raise NonFiniteError(f"{name} holds NaN or inf (first at index {where})")
+
+
+def as_vector(x: ArrayLike, name: str, size: int | None = None) -> np.ndarray:
+    """``x`` as a finite float64 1-D array of ``size`` entries (any size if None)."""
+    a = np.asarray(x, dtype=float)
+    if a.ndim != 1:
+        raise ShapeError(f"{name} must be a 1-D array, got shape {a.shape}")
+    if size is not None and a.shape[0] != size:
+        raise ShapeError(f"{name} must have {size} entries, got {a.shape[0]}")
+    _finite(a, name)
+    return a
+
+
+def as_matrix(x: ArrayLike, name: str, rows: int | None = None, cols: int | None = None) -> np.ndarray:
+    """``x`` as a finite float64 2-D array of the given shape (None: any)."""
+    a = np.asarray(x, dtype=float)
+    if a.ndim != 2:
+        raise ShapeError(f"{name} must be a 2-D array, got shape {a.shape}")
+    if rows is not None and a.shape[0] != rows:
+        raise ShapeError(f"{name} must have {rows} rows, got shape {a.shape}")
+    if cols is not None and a.shape[1] != cols:
+        raise ShapeError(f"{name} must have {cols} columns, got shape {a.shape}")
+    _finite(a, name)
+    return a
+
+
+def as_covariance(x: ArrayLike, name: str, size: int) -> np.ndarray:
+    """``x`` as a symmetric PSD ``(size, size)`` covariance.
+
+    A 1-D array of ``size`` entries is taken as the diagonal, a scalar as
+    ``x * I``.  Symmetry is tested to :data:`SYM_RTOL` relative to the largest
+    entry; positive semi-definiteness first by a Cholesky factorization (cheap,
+    succeeds for every positive-definite matrix) and, only if that fails, by the
+    eigenvalues to :data:`PSD_RTOL` relative to the largest one.  The returned
+    matrix is exactly symmetric, ``(C + C^T) / 2``.
+    """
+    a = np.asarray(x, dtype=float)
+    if a.ndim == 0:
+        a = float(a) * np.eye(size)
+    elif a.ndim == 1:
+        if a.shape[0] != size:
+            raise ShapeError(f"{name} as a diagonal must have {size} entries, got {a.shape[0]}")
+        a = np.diag(a)
+    elif a.shape != (size, size):
+        raise ShapeError(f"{name} must have shape ({size}, {size}), got {a.shape}")
+    _finite(a, name)
+    scale = float(np.abs(a).max()) if a.size else 0.0
+    asym = float(np.abs(a - a.T).max()) if a.size else 0.0
+    if asym > SYM_RTOL * scale:
+        raise CovarianceError(f"{name} is not symmetric: max |C - C^T| = {asym:.3g} (scale {scale:.3g})")
+    a = 0.5 * (a + a.T)
+    if scale == 0.0:
+        return a
+    try:
+        np.linalg.cholesky(a)
+    except np.linalg.LinAlgError:
+        eig = np.linalg.eigvalsh(a)
+        if eig[0] < -PSD_RTOL * max(eig[-1], scale):
+            raise CovarianceError(
+                f"{name} is not positive semi-definite: smallest eigenvalue {eig[0]:.3g}, largest {eig[-1]:.3g}"
+            ) from None
+    return a
