@@ -17,6 +17,8 @@ from scipy.linalg import lapack
 
 from .validation import as_covariance, as_vector
 
+_dpotrf, _dpotrs, _dtrtrs, _dpocon, _dlange = lapack.dpotrf, lapack.dpotrs, lapack.dtrtrs, lapack.dpocon, lapack.dlange
+
 CovarianceMode = Literal["marginal", "posterior"]
 COVARIANCE_MODES: tuple[str, ...] = ("marginal", "posterior")
 
@@ -72,33 +74,90 @@ class ConditioningStep:
     singular: bool
 
 
-def _inverse_times(S: np.ndarray, B: np.ndarray, rcond: float) -> tuple[np.ndarray, ConditioningStep]:
-    """``S⁻¹ B`` for symmetric PSD ``S``, and the condition of ``S``.
+def condition_augmented(
+    X: np.ndarray,
+    A: np.ndarray,
+    b: np.ndarray,
+    Sigma_x: np.ndarray,
+    marginal: bool = True,
+    rcond: float = 1e-12,
+) -> ConditioningStep:
+    """One step of the Bayesian task combination, Eq. 7–9, in place on ``X = [Σ_q | μ_q]``.
 
-    Cholesky when ``S`` is positive definite (the common case, cheap); otherwise
-    the pseudo-inverse through the eigenvalues, discarding those below
-    ``rcond * λ_max`` — a singular ``S`` (a hard task with a singular Jacobian,
-    or a hard task in conflict with a hard task above it) still gives a finite
-    answer, the least-squares one.
+    With the prior ``q̈ ~ N(μ_q, Σ_q)`` and the task ``A q̈ ≈ b`` whose ``b`` has
+    covariance ``Σ_x``:
+
+    * Eq. 9, the Bayesian generalized inverse: ``J† = Σ_q Aᵀ S⁻¹``, ``S = Σ_x + A Σ_q Aᵀ``
+    * Eq. 7, the mean: ``μ' = J† b + (I − J† A) μ_q = μ_q + J† (b − A μ_q)``
+    * Eq. 8 (``marginal=True``): ``Σ' = (I − J† A) Σ_q + J† Σ_x J†ᵀ``;
+      otherwise ``Σ' = (I − J† A) Σ_q`` (plain Gaussian conditioning, whose
+      recursion equals conditioning on all tasks at once).
+
+    ``b = ẍ − J̇ q̇`` for a task-space controller (Sec. IV).
+
+    Computed with the Cholesky factor ``S = L Lᵀ`` and ``r = b − A μ_q``.
+    Posterior: ``W = L⁻¹ A Σ_q``, ``u = L⁻¹ r``, ``μ' = μ_q + Wᵀ u``,
+    ``Σ' = Σ_q − Wᵀ W``.  Marginal: with ``K = S⁻¹ A Σ_q = J†ᵀ`` and
+    ``G = A Σ_q Aᵀ = S − Σ_x``, Eq. 8 is ``Σ_q − Kᵀ S K + Kᵀ Σ_x K = Σ_q − Kᵀ G K``.
+    Keeping mean and covariance side by side in ``X`` (n, n+1) makes either
+    update one product, ``X ← X − Wᵀ [W | −u]`` or ``X ← X − Kᵀ [G K | −r]``.  When ``S`` is singular
+    (a hard task with a singular Jacobian, or in conflict with a hard task
+    above) the pseudo-inverse of ``S`` is used and the answer stays finite.
+    Arrays are trusted (validated by :class:`SoftConstraint` / :class:`Gaussian`).
     """
-    m = S.shape[0]
+    n = X.shape[0]
+    m = A.shape[0]
     if m == 0:
-        return B.copy(), ConditioningStep(1.0, False)
-    c, info = lapack.dpotrf(S, lower=True, clean=False, overwrite_a=False)
+        return ConditioningStep(1.0, False)
+    T = A @ X  # [A Σ_q | A μ_q]
+    G = T[:, :n] @ A.T  # A Σ_q Aᵀ
+    S = G + Sigma_x
+    T[:, n] -= b  # A μ_q − b = −r
+    L, info = _dpotrf(S, lower=1, clean=1)
     if info == 0:
-        anorm = float(np.abs(S).sum(axis=0).max())
-        rc, info2 = lapack.dpocon(c, anorm, lower=True)
-        x, info3 = lapack.dpotrs(c, B, lower=True)
-        if info2 == 0 and info3 == 0 and rc > 0.0 and np.isfinite(x).all():
-            return x, ConditioningStep(1.0 / rc, False)
-    w, v = np.linalg.eigh(S)
-    wmax = float(w[-1]) if w.size else 0.0
+        rc, info_c = _dpocon(L, _dlange("1", S), uplo="L")
+        if info_c == 0 and rc > 0.0:
+            if marginal:
+                # K = S⁻¹ [A Σ_q | −r];  Σ' = Σ_q − Kᵀ G K,  μ' = μ_q + Kᵀ r
+                K, _ = _dpotrs(L, T, lower=1)
+                R = G @ K
+                R[:, n] = T[:, n]
+                X -= K[:, :n].T @ R
+            else:
+                # W = L⁻¹ [A Σ_q | −r];  Σ' = Σ_q − Wᵀ W,  μ' = μ_q + Wᵀ u
+                Wa, _ = _dtrtrs(L, T, lower=1)
+                X -= Wa[:, :n].T @ Wa
+            return ConditioningStep(1.0 / rc, False)
+    # Pseudo-inverse: eigenvalues of S below rcond·λ_max are discarded.
+    w, v = np.linalg.eigh(0.5 * (S + S.T))
+    wmax = float(w[-1])
     keep = w > rcond * max(wmax, np.finfo(float).tiny)
     inv = np.where(keep, 1.0 / np.where(keep, w, 1.0), 0.0)
-    x = (v * inv) @ (v.T @ B)
+    K = (v * inv) @ (v.T @ T)  # [S⁺ A Σ_q | −S⁺ r]
+    AS = T[:, :n]
+    upd = AS.T @ K  # [Σ Aᵀ S⁺ A Σ | −J† r]
+    if marginal:
+        upd[:, :n] -= K[:, :n].T @ Sigma_x @ K[:, :n]
+    X -= upd
     wmin = float(w[0])
     cond = np.inf if wmin <= 0.0 or wmax <= 0.0 else wmax / wmin
-    return x, ConditioningStep(cond, True)
+    return ConditioningStep(cond, True)
+
+
+def augment(mean: np.ndarray, cov: np.ndarray) -> np.ndarray:
+    """``X = [Σ | μ]``, the working array of :func:`condition_augmented`."""
+    n = mean.shape[0]
+    X = np.empty((n, n + 1))
+    X[:, :n] = cov
+    X[:, n] = mean
+    return X
+
+
+def split(X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(μ, Σ)`` from ``X = [Σ | μ]``, with ``Σ`` symmetrized."""
+    n = X.shape[0]
+    cov = X[:, :n]
+    return X[:, n].copy(), 0.5 * (cov + cov.T)
 
 
 def condition(
@@ -110,30 +169,11 @@ def condition(
     covariance: CovarianceMode = "marginal",
     rcond: float = 1e-12,
 ) -> tuple[np.ndarray, np.ndarray, ConditioningStep]:
-    """One step of the Bayesian task combination, Eq. 7–9.
+    """One step of Eq. 7–9 on ``(μ_q, Σ_q)``; see :func:`condition_augmented`.
 
-    With the prior ``q̈ ~ N(μ_q, Σ_q)`` and the task ``A q̈ ≈ b`` whose ``b`` has
-    covariance ``Σ_x``:
-
-    * Eq. 9, the Bayesian generalized inverse: ``J† = Σ_q Aᵀ (Σ_x + A Σ_q Aᵀ)⁻¹``
-    * Eq. 7, the mean: ``μ' = J† b + (I − J† A) μ_q = μ_q + J† (b − A μ_q)``
-    * Eq. 8, ``covariance="marginal"``: ``Σ' = (I − J† A) Σ_q + J† Σ_x J†ᵀ``;
-      ``covariance="posterior"``: ``Σ' = (I − J† A) Σ_q`` (plain Gaussian
-      conditioning, whose recursion equals conditioning on all tasks at once).
-
-    ``b = ẍ − J̇ q̇`` for a task-space controller (Sec. IV).  Arrays are
-    trusted (validated by :class:`SoftConstraint` / :class:`Gaussian`).
     Returns ``(μ', Σ', step)``.
     """
-    AS = A @ prior_cov  # (m, n) = A Σ_q
-    S = AS @ A.T
-    S += Sigma_x
-    S = 0.5 * (S + S.T)
-    # K = S⁻¹ A Σ_q, so that J† = Kᵀ (Σ_q symmetric, S symmetric).
-    K, step = _inverse_times(S, AS, rcond)
-    mean = prior_mean + K.T @ (b - A @ prior_mean)
-    cov = prior_cov - AS.T @ K
-    if covariance == "marginal":
-        cov += K.T @ Sigma_x @ K
-    cov = 0.5 * (cov + cov.T)
+    X = augment(prior_mean, prior_cov)
+    step = condition_augmented(X, A, b, Sigma_x, covariance == "marginal", rcond)
+    mean, cov = split(X)
     return mean, cov, step

@@ -1,0 +1,377 @@
+"""Probabilistic Movement Primitives: learning (Eq. 1), the state distribution
+(Eq. 2), sampling and conditioning on via-points.
+
+Notation (the paper's, Sec. III-A).  ``d`` dimensions, ``n`` basis functions
+per dimension.  The weights of one trajectory are stacked dimension-major,
+``w = [w_1; …; w_d]`` with ``w_j ∈ R^n`` (index ``j * n + i``).  The state is
+``y_t = [x_t; ẋ_t] ∈ R^{2d}`` (positions first, then velocities per second)
+and ``y_t = Ψ_t w`` with
+
+    Ψ_t = [ I_d ⊗ φ(t)ᵀ ]      φ   the normalized basis at phase t / T,
+          [ I_d ⊗ φ̇(t)ᵀ ]      φ̇ = dφ/dt (1/s).
+
+``p(w) = N(μ_w, Σ_w)`` (Eq. 1) gives ``p(y_t) = N(Ψ_t μ_w, Ψ_t Σ_w Ψ_tᵀ)``
+(Eq. 2).  Nothing here knows of robots: a ProMP over end-effector
+coordinates is conditioned in task space exactly like one over joints.
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from ..errors import ConfigError, InputError, ShapeError
+from ..validation import as_covariance, as_matrix, as_vector
+from .basis import GaussianBasis
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .controller import ProMPController
+
+#: Times may exceed ``[0, duration]`` by this fraction of the duration (round-off).
+TIME_TOL = 1e-9
+
+
+class PriorWarning(UserWarning):
+    """The weight covariance is dominated by the prior (few demonstrations)."""
+
+
+@dataclass(frozen=True)
+class ViaPoint:
+    """``A y_t ~ N(value, cov)``: an observation of a linear map of the state at ``t``.
+
+    ``A`` is ``(m, 2d)`` over ``y = [x, ẋ]``; a selection of rows of the
+    identity conditions on chosen positions or velocities.  ``cov`` may be
+    zero (a hard via-point) if the ProMP's own variance there is positive.
+    """
+
+    t: float
+    A: np.ndarray
+    value: np.ndarray
+    cov: np.ndarray
+
+
+def _check_time(t: ArrayLike, duration: float, what: str) -> np.ndarray:
+    tt = np.asarray(t, dtype=float)
+    if not np.isfinite(tt).all():
+        raise InputError(f"{what}: time holds NaN or inf")
+    lo, hi = -TIME_TOL * duration, duration * (1 + TIME_TOL)
+    if tt.size and (tt.min() < lo or tt.max() > hi):
+        raise InputError(
+            f"{what}: time {float(tt.min() if tt.min() < lo else tt.max()):.6g} s is outside the "
+            f"ProMP's range [0, {duration:.6g}] s"
+        )
+    return np.clip(tt, 0.0, duration)
+
+
+def _psd_sqrt(C: np.ndarray) -> np.ndarray:
+    """A matrix ``L`` with ``L Lᵀ = C`` for symmetric PSD ``C`` (works when singular)."""
+    w, v = np.linalg.eigh(C)
+    return v * np.sqrt(np.clip(w, 0.0, None))
+
+
+class ProMP:
+    """A Gaussian over basis-function weights (Eq. 1) and the state distribution it implies (Eq. 2).
+
+    Build one with :meth:`fit` (from demonstrations) or the constructor (from
+    a known weight distribution).  Instances are immutable: conditioning and
+    retiming return new ProMPs.
+
+    Parameters
+    ----------
+    basis : GaussianBasis
+        The ``n`` basis functions per dimension.
+    n_dims : int
+        ``d``, the number of positions.
+    duration : float
+        Nominal duration ``T`` in seconds; times run over ``[0, T]``.
+    mean_w : (d n,) array
+    cov_w : (d n, d n) symmetric PSD array
+    info : dict, optional
+        Provenance (number of demonstrations, prior used); saved with the ProMP.
+    """
+
+    def __init__(self, basis: GaussianBasis, n_dims: int, duration: float, mean_w: ArrayLike,
+                 cov_w: ArrayLike, info: dict | None = None):
+        if not isinstance(basis, GaussianBasis):
+            raise ConfigError(f"basis must be a GaussianBasis, got {type(basis).__name__}")
+        if int(n_dims) < 1:
+            raise ConfigError(f"n_dims must be >= 1, got {n_dims!r}")
+        duration = float(duration)
+        if not (np.isfinite(duration) and duration > 0):
+            raise ConfigError(f"duration must be a positive finite number of seconds, got {duration!r}")
+        self.basis = basis
+        self.n_dims = int(n_dims)
+        self.duration = duration
+        nw = self.n_dims * basis.n_basis
+        self.mean_w = as_vector(mean_w, "ProMP mean_w", nw).copy()
+        self.cov_w = as_covariance(cov_w, "ProMP cov_w", nw).copy()
+        self.mean_w.flags.writeable = False
+        self.cov_w.flags.writeable = False
+        self.info = dict(info or {})
+
+    # ------------------------------------------------------------------ learning
+    @classmethod
+    def fit(cls, times: Sequence[ArrayLike], demos: Sequence[ArrayLike], n_basis: int = 15, *,
+            width: float = 1.0, ridge: float = 1e-8, prior_scale: float = 0.01,
+            prior_strength: float = 1.0, duration: float | None = None) -> "ProMP":
+        """Learn a ProMP from demonstrations (Eq. 1).
+
+        Parameters
+        ----------
+        times : list of (T_i,) arrays, seconds, strictly increasing
+        demos : list of (T_i, d) arrays (a (T_i,) array is taken as d = 1)
+            Lengths and durations may differ: each demonstration is mapped to
+            the phase ``z = (t - t_0) / (t_end - t_0)``.
+        n_basis : int
+            Basis functions per dimension.
+        width : float
+            Basis width in units of the centre spacing.
+        ridge : float
+            Regularization of the per-demonstration least squares,
+            ``w_i = (ΦᵀΦ + ridge·T_i·I)⁻¹ Φᵀ Y_i`` (relative to the number of
+            samples ``T_i``).
+        prior_scale, prior_strength : float
+            The weight covariance is the posterior-mean-like estimate
+
+                Σ_w = (Σ_i (w_i - μ_w)(w_i - μ_w)ᵀ + κ Σ_0) / (N - 1 + κ),
+
+            with ``κ = prior_strength`` pseudo-demonstrations of an isotropic
+            prior ``Σ_0 = diag_j(s_j²) ⊗ I_n``, ``s_j = prior_scale × (std of
+            dimension j over all samples of all demonstrations)``.  The prior
+            makes Σ_w positive definite however few demonstrations there are
+            (a full cross-dimensional Σ_w from N demonstrations has rank ≤ N-1
+            otherwise); with ``N = 1`` Σ_w *is* the prior.  A
+            :class:`PriorWarning` says so when ``N < 5``.  ``prior_strength=0``
+            gives the plain sample covariance (needs N ≥ 2).
+        duration : float, optional
+            Nominal duration (s); default the mean of the demonstrations'.
+        """
+        if len(times) != len(demos):
+            raise ShapeError(f"got {len(times)} time arrays but {len(demos)} demonstrations")
+        if len(demos) == 0:
+            raise InputError("need at least one demonstration")
+        basis = GaussianBasis(int(n_basis), float(width))
+        if not (ridge >= 0 and np.isfinite(ridge)):
+            raise ConfigError(f"ridge must be >= 0, got {ridge!r}")
+        if not (prior_scale > 0 and np.isfinite(prior_scale)):
+            raise ConfigError(f"prior_scale must be > 0, got {prior_scale!r}")
+        if not (prior_strength >= 0 and np.isfinite(prior_strength)):
+            raise ConfigError(f"prior_strength must be >= 0, got {prior_strength!r}")
+        N = len(demos)
+        if N == 1 and prior_strength == 0:
+            raise InputError("one demonstration and prior_strength=0: the covariance is undefined; "
+                             "use prior_strength > 0")
+        d = None
+        weights, durations, all_values = [], [], []
+        n = basis.n_basis
+        for i, (t_i, y_i) in enumerate(zip(times, demos)):
+            t_i = as_vector(t_i, f"times[{i}]")
+            y_i = np.asarray(y_i, dtype=float)
+            if y_i.ndim == 1:
+                y_i = y_i[:, None]
+            y_i = as_matrix(y_i, f"demos[{i}]")
+            if d is None:
+                d = y_i.shape[1]
+            if y_i.shape[1] != d:
+                raise ShapeError(f"demos[{i}] has {y_i.shape[1]} dimensions, demos[0] has {d}")
+            if y_i.shape[0] != t_i.shape[0]:
+                raise ShapeError(f"demos[{i}] has {y_i.shape[0]} samples but times[{i}] has {t_i.shape[0]}")
+            if t_i.shape[0] < 2:
+                raise InputError(f"demos[{i}] has {t_i.shape[0]} time sample(s); need at least two")
+            if not (np.diff(t_i) > 0).all():
+                raise InputError(f"times[{i}] must be strictly increasing")
+            dur = float(t_i[-1] - t_i[0])
+            z = (t_i - t_i[0]) / dur  # a new array: the caller's times are untouched
+            Phi = basis(z, 0)[0]
+            G = Phi.T @ Phi + ridge * t_i.shape[0] * np.eye(n)
+            W = np.linalg.solve(G, Phi.T @ y_i)  # (n, d)
+            weights.append(W.T.reshape(-1))
+            durations.append(dur)
+            all_values.append(y_i)
+        W = np.asarray(weights)  # (N, d n)
+        mean_w = W.mean(axis=0)
+        scatter = (W - mean_w).T @ (W - mean_w)
+        stacked = np.concatenate(all_values)
+        s = stacked.std(axis=0)
+        s = np.where(s > 0, s, np.maximum(np.abs(stacked).max(axis=0), 1.0))
+        prior_std = prior_scale * s
+        Sigma0 = np.kron(np.diag(prior_std**2), np.eye(n))
+        cov_w = (scatter + prior_strength * Sigma0) / (N - 1 + prior_strength)
+        cov_w = 0.5 * (cov_w + cov_w.T)
+        if N < 5:
+            warnings.warn(
+                f"ProMP.fit: only {N} demonstration(s); the weight covariance is largely the prior "
+                f"Σ_0 = diag(({', '.join(f'{v:.3g}' for v in prior_std)})²) ⊗ I (prior_scale={prior_scale}, "
+                f"prior_strength={prior_strength}), not learned variability",
+                PriorWarning, stacklevel=2)
+        info = {"n_demos": N, "prior_std": prior_std.tolist(), "prior_strength": float(prior_strength),
+                "ridge": float(ridge), "demo_durations": durations}
+        T = float(np.mean(durations)) if duration is None else float(duration)
+        return cls(basis, d, T, mean_w, cov_w, info)
+
+    # ---------------------------------------------------------- state distribution
+    @property
+    def n_weights(self) -> int:
+        return self.n_dims * self.basis.n_basis
+
+    def psi(self, t: ArrayLike) -> np.ndarray:
+        """``Ψ_t``: ``(2d, d n)`` for a scalar ``t``, ``(len(t), 2d, d n)`` for an array."""
+        scalar = np.ndim(t) == 0
+        tt = _check_time(np.atleast_1d(t), self.duration, "ProMP")
+        B = self.basis.in_time(tt, self.duration, 1)  # (2, T, n)
+        d, n = self.n_dims, self.basis.n_basis
+        Psi = np.zeros((tt.shape[0], 2 * d, d * n))
+        for j in range(d):
+            Psi[:, j, j * n:(j + 1) * n] = B[0]
+            Psi[:, d + j, j * n:(j + 1) * n] = B[1]
+        return Psi[0] if scalar else Psi
+
+    def mean(self, t: ArrayLike) -> np.ndarray:
+        """``μ_y(t) = Ψ_t μ_w`` (Eq. 2): ``(2d,)`` = [positions, velocities per second]; batched over t."""
+        return self.psi(t) @ self.mean_w
+
+    def cov(self, t: ArrayLike) -> np.ndarray:
+        """``Σ_y(t) = Ψ_t Σ_w Ψ_tᵀ`` (Eq. 2): ``(2d, 2d)``; ``(len(t), 2d, 2d)`` for an array of t."""
+        Psi = self.psi(t)
+        S = Psi @ self.cov_w @ np.swapaxes(Psi, -1, -2)
+        return 0.5 * (S + np.swapaxes(S, -1, -2))
+
+    def cross_cov(self, t: ArrayLike, s: ArrayLike) -> np.ndarray:
+        """``Cov(y_t, y_s) = Ψ_t Σ_w Ψ_sᵀ`` (batched over equal-length t, s)."""
+        return self.psi(t) @ self.cov_w @ np.swapaxes(self.psi(s), -1, -2)
+
+    def sample(self, n_samples: int, t: ArrayLike, rng: np.random.Generator | int | None = None,
+               velocities: bool = False) -> np.ndarray:
+        """Trajectories ``Ψ_t w`` with ``w ~ N(μ_w, Σ_w)``: ``(n_samples, len(t), d)`` positions,
+        or ``(n_samples, len(t), 2d)`` states if ``velocities``."""
+        rng = np.random.default_rng(rng)
+        L = _psd_sqrt(np.asarray(self.cov_w))
+        w = self.mean_w + rng.standard_normal((int(n_samples), self.n_weights)) @ L.T
+        Y = np.einsum("tab,sb->sta", self.psi(np.atleast_1d(t)), w)
+        return Y if velocities else Y[..., : self.n_dims]
+
+    def retimed(self, duration: float) -> "ProMP":
+        """The same weight distribution replayed over ``duration`` seconds (velocities rescale)."""
+        return ProMP(self.basis, self.n_dims, duration, self.mean_w, self.cov_w, self.info)
+
+    # ------------------------------------------------------------- conditioning
+    def via_point(self, t: float, y: ArrayLike, cov: ArrayLike = 0.0, dims: Sequence[int] | None = None) -> ViaPoint:
+        """A :class:`ViaPoint` on entries ``dims`` of ``y_t = [x, ẋ]`` (default: all positions)."""
+        if dims is None:
+            dims = list(range(self.n_dims))
+        dims = [int(i) for i in np.atleast_1d(np.asarray(dims))]
+        for i in dims:
+            if not 0 <= i < 2 * self.n_dims:
+                raise InputError(f"dims entry {i} is out of range for a state of {2 * self.n_dims} entries "
+                                 f"(positions 0..{self.n_dims - 1}, velocities {self.n_dims}..{2 * self.n_dims - 1})")
+        if len(set(dims)) != len(dims):
+            raise InputError(f"dims has repeated entries: {dims}")
+        A = np.eye(2 * self.n_dims)[dims]
+        return self.linear_via_point(t, A, y, cov)
+
+    def linear_via_point(self, t: float, A: ArrayLike, y: ArrayLike, cov: ArrayLike = 0.0) -> ViaPoint:
+        """A :class:`ViaPoint` ``A y_t ~ N(y, cov)`` for a ``(m, 2d)`` map ``A`` of the state."""
+        if np.ndim(t) != 0:
+            raise ShapeError(f"via-point time must be a scalar, got shape {np.shape(t)}")
+        tt = float(_check_time(t, self.duration, "condition"))
+        A = as_matrix(A, "via-point map A", cols=2 * self.n_dims)
+        m = A.shape[0]
+        y = as_vector(np.atleast_1d(y), "via-point value", m)
+        C = as_covariance(cov, "via-point cov", m)
+        return ViaPoint(tt, A, y, C)
+
+    def condition(self, t: float, y: ArrayLike, cov: ArrayLike = 0.0, dims: Sequence[int] | None = None) -> "ProMP":
+        """The ProMP conditioned on ``y_t[dims] ~ N(y, cov)`` (Gaussian conditioning of Eq. 1).
+
+        ``dims`` indexes ``y = [x, ẋ]`` (default: all positions); ``y`` and
+        ``cov`` have ``len(dims)`` entries (``cov`` a matrix, a diagonal or a
+        scalar times I).  The result is a new ProMP whose mean passes through
+        the via-point within ``cov`` and keeps the learned shape elsewhere.
+        """
+        return self.condition_on([self.via_point(t, y, cov, dims)])
+
+    def condition_on(self, via_points: Sequence[ViaPoint]) -> "ProMP":
+        """Condition on several via-points at once (one joint Gaussian update).
+
+        With ``H`` the stacked ``A_k Ψ_{t_k}`` and ``R`` the block-diagonal
+        via-point covariances:  ``S = H Σ_w Hᵀ + R``,
+        ``μ_w' = μ_w + Σ_w Hᵀ S⁻¹ (y - H μ_w)``, ``Σ_w' = Σ_w - Σ_w Hᵀ S⁻¹ H Σ_w``.
+        ``S`` is factored (Cholesky, or an eigenvalue pseudo-inverse if it is
+        singular, e.g. a hard via-point where the ProMP has no variance).
+        """
+        if len(via_points) == 0:
+            return self
+        H = np.concatenate([vp.A @ self.psi(vp.t) for vp in via_points])
+        y = np.concatenate([vp.value for vp in via_points])
+        m = y.shape[0]
+        R = np.zeros((m, m))
+        o = 0
+        for vp in via_points:
+            k = vp.value.shape[0]
+            R[o:o + k, o:o + k] = vp.cov
+            o += k
+        Sw = np.asarray(self.cov_w)
+        SH = Sw @ H.T
+        S = H @ SH + R
+        S = 0.5 * (S + S.T)
+        try:
+            L = np.linalg.cholesky(S)
+            G = np.linalg.solve(L, SH.T)            # L⁻¹ H Σ_w
+            innov = np.linalg.solve(L, y - H @ self.mean_w)
+            mean_w = self.mean_w + G.T @ innov
+            cov_w = Sw - G.T @ G
+        except np.linalg.LinAlgError:
+            w, V = np.linalg.eigh(S)
+            keep = w > 1e-12 * max(w.max(), 1e-300)
+            Sinv = (V[:, keep] / w[keep]) @ V[:, keep].T
+            mean_w = self.mean_w + SH @ (Sinv @ (y - H @ self.mean_w))
+            cov_w = Sw - SH @ Sinv @ SH.T
+        cov_w = 0.5 * (cov_w + cov_w.T)
+        # Round-off can leave eigenvalues at -1e-16 · scale: clip to PSD.
+        ev, V = np.linalg.eigh(cov_w)
+        if ev.min() < 0:
+            cov_w = (V * np.clip(ev, 0, None)) @ V.T
+            cov_w = 0.5 * (cov_w + cov_w.T)
+        info = dict(self.info)
+        info["conditioned_on"] = list(info.get("conditioned_on", [])) + [
+            {"t": vp.t, "A": vp.A.tolist(), "value": vp.value.tolist(), "cov": vp.cov.tolist()} for vp in via_points]
+        return ProMP(self.basis, self.n_dims, self.duration, mean_w, cov_w, info)
+
+    # -------------------------------------------------------------- controller
+    def controller(self, dt: float, **options) -> "ProMPController":
+        """The closed-form discrete-time stochastic feedback controller (Eq. 3); see
+        :class:`wbc.promp.controller.ProMPController` for ``options``."""
+        from .controller import ProMPController
+
+        return ProMPController(self, dt, **options)
+
+    # ------------------------------------------------------------------- files
+    def save(self, path) -> None:
+        """Write to ``path`` in the versioned format of :mod:`wbc.promp.io` (atomic)."""
+        from .io import save_promp
+
+        save_promp(self, path)
+
+    @classmethod
+    def load(cls, path) -> "ProMP":
+        """Read a ProMP written by :meth:`save`; errors name the file and the problem."""
+        from .io import load_promp
+
+        return load_promp(path)
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, ProMP):
+            return NotImplemented
+        return (self.basis == other.basis and self.n_dims == other.n_dims and self.duration == other.duration
+                and np.array_equal(self.mean_w, other.mean_w) and np.array_equal(self.cov_w, other.cov_w))
+
+    __hash__ = None  # type: ignore[assignment]
+
+    def __repr__(self) -> str:
+        return (f"ProMP(n_dims={self.n_dims}, n_basis={self.basis.n_basis}, duration={self.duration:.4g} s, "
+                f"n_demos={self.info.get('n_demos', '?')})")

@@ -1,0 +1,248 @@
+"""What every solver backend shares: the result record, input checks, limits.
+
+A backend combines a joint-space prior ``N(μ_q, Σ_q)`` with soft constraints
+``A_i q̈ ≈ b_i`` (``b_i ~ N(b_i, Σ_x,i)``), highest priority first, into one
+Gaussian over ``q̈`` plus per-task diagnostics.  Backends that handle
+inequalities also take ``lb ≤ q̈ ≤ ub`` and ``G q̈ ≤ h`` as keywords of
+``solve``.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from ..constraints import SoftConstraint
+from ..errors import ConfigError, InfeasibleError, InputError, ShapeError
+from ..gaussian import Gaussian
+from ..validation import as_matrix, as_vector
+
+#: Default threshold on cond(Σx + J Σq Jᵀ) past which a task is flagged incompatible (Sec. III-C).
+DEFAULT_COND_THRESHOLD = 1e10
+
+
+@dataclass(frozen=True, slots=True)
+class TaskDiagnostics:
+    """What a solve learned about one task.
+
+    ``condition_number``: of the matrix the backend inverted for this task —
+    ``Σx + J Σq Jᵀ`` with the prior as updated by the tasks above (``bayes``,
+    ``damped``, ``qp``), or ``X Xᵀ`` with ``X`` the task projected into the
+    null space of the tasks above (``strict``, ``hqp``).  ``incompatible``:
+    the task cannot be met together with the ones above it (condition past the
+    threshold, or a hard task left with a residual).  ``residual``: the norm of
+    ``A q̈ − b`` at the returned mean.
+    """
+
+    name: str
+    condition_number: float
+    incompatible: bool
+    residual: float
+    hard: bool
+
+    def as_dict(self) -> dict[str, Any]:
+        return {
+            "name": self.name,
+            "condition_number": self.condition_number,
+            "incompatible": self.incompatible,
+            "residual": self.residual,
+            "hard": self.hard,
+        }
+
+
+class SolveResult:
+    """The combined Gaussian over ``q̈`` and per-task diagnostics (highest priority first).
+
+    ``diagnostics`` may be handed over as a callable; it is then evaluated on
+    first access, so that a control loop that never reads them does not pay for
+    the residuals.
+    """
+
+    __slots__ = ("mean", "cov", "solver", "info", "_diagnostics")
+
+    def __init__(
+        self,
+        mean: np.ndarray,
+        cov: np.ndarray,
+        diagnostics: "tuple[TaskDiagnostics, ...] | Callable[[], tuple[TaskDiagnostics, ...]]",
+        solver: str,
+        info: dict[str, Any] | None = None,
+    ):
+        self.mean = mean
+        self.cov = cov
+        self.solver = solver
+        self.info = {} if info is None else info
+        self._diagnostics = diagnostics
+
+    @property
+    def diagnostics(self) -> tuple[TaskDiagnostics, ...]:
+        d = self._diagnostics
+        if callable(d):
+            d = self._diagnostics = tuple(d())
+        return d
+
+    @property
+    def gaussian(self) -> Gaussian:
+        return Gaussian._trusted(self.mean, self.cov)
+
+    @property
+    def incompatible(self) -> tuple[str, ...]:
+        """Names of the tasks flagged incompatible."""
+        return tuple(d.name for d in self.diagnostics if d.incompatible)
+
+    def status(self) -> str:
+        """A table of every task's residual, condition number and flag (cf. placo's ``dump_status``)."""
+        lines = [f"solver {self.solver}: {len(self.diagnostics)} task(s)"]
+        lines.append(f"  {'task':<20} {'kind':<5} {'residual':>11} {'cond':>11}  flag")
+        for d in self.diagnostics:
+            flag = "INCOMPATIBLE" if d.incompatible else ""
+            kind = "hard" if d.hard else "soft"
+            lines.append(f"  {d.name:<20} {kind:<5} {d.residual:11.3e} {d.condition_number:11.3e}  {flag}")
+        return "\n".join(lines)
+
+    def __repr__(self) -> str:
+        return f"SolveResult(solver={self.solver!r}, n={self.mean.shape[0]})"
+
+
+@dataclass(frozen=True, slots=True)
+class Limits:
+    """Bounds ``lb ≤ q̈ ≤ ub`` and inequalities ``G q̈ ≤ h`` (either may be absent)."""
+
+    lb: np.ndarray | None = None
+    ub: np.ndarray | None = None
+    G: np.ndarray | None = None
+    h: np.ndarray | None = None
+
+    @property
+    def empty(self) -> bool:
+        return self.lb is None and self.ub is None and self.G is None
+
+    @classmethod
+    def checked(
+        cls,
+        n: int,
+        lb: ArrayLike | None = None,
+        ub: ArrayLike | None = None,
+        G: ArrayLike | None = None,
+        h: ArrayLike | None = None,
+    ) -> "Limits":
+        """Validate shapes and finiteness (``±inf`` allowed in bounds); ``lb > ub`` is infeasible."""
+        lbv = _bound(lb, "lb", n, -np.inf)
+        ubv = _bound(ub, "ub", n, np.inf)
+        if lbv is not None and ubv is not None and (lbv > ubv).any():
+            i = int(np.argmax(lbv > ubv))
+            raise InfeasibleError(
+                f"bounds are infeasible: lb[{i}] = {lbv[i]:.6g} > ub[{i}] = {ubv[i]:.6g}", "bounds"
+            )
+        if (G is None) != (h is None):
+            raise InputError("inequalities need both G and h (G q̈ ≤ h)")
+        Gm = hv = None
+        if G is not None:
+            Gm = as_matrix(G, "G", cols=n)
+            hv = as_vector(h, "h", Gm.shape[0])
+        return cls(lbv, ubv, Gm, hv)
+
+    def violation(self, x: np.ndarray) -> float:
+        """Largest violation of the limits at ``x`` (0 when satisfied)."""
+        v = 0.0
+        if self.lb is not None:
+            v = max(v, float(np.max(self.lb - x, initial=0.0)))
+        if self.ub is not None:
+            v = max(v, float(np.max(x - self.ub, initial=0.0)))
+        if self.G is not None:
+            v = max(v, float(np.max(self.G @ x - self.h, initial=0.0)))
+        return v
+
+
+def _bound(x: ArrayLike | None, name: str, n: int, fill: float) -> np.ndarray | None:
+    if x is None:
+        return None
+    a = np.asarray(x, dtype=float)
+    if a.ndim == 0:
+        a = np.full(n, float(a))
+    if a.shape != (n,):
+        raise ShapeError(f"{name} must have {n} entries, got shape {a.shape}")
+    if np.isnan(a).any():
+        raise InputError(f"{name} holds NaN")
+    if np.isinf(a).any() and (np.sign(a[np.isinf(a)]) != np.sign(fill)).any():
+        raise InputError(f"{name} holds {'+' if fill < 0 else '-'}inf, which no q̈ can meet")
+    return a
+
+
+def check_problem(prior: Gaussian, constraints: Sequence[SoftConstraint]) -> int:
+    """Check types and that every constraint acts on the prior's ``n``; returns ``n``."""
+    if not isinstance(prior, Gaussian):
+        raise InputError(f"prior must be a wbc.Gaussian, got {type(prior).__name__}")
+    n = prior.dim
+    for i, c in enumerate(constraints):
+        if not isinstance(c, SoftConstraint):
+            raise InputError(f"constraint {i} must be a wbc.SoftConstraint, got {type(c).__name__}")
+        if c.dim != n:
+            raise ShapeError(f"constraint {c.name!r} has A with {c.dim} columns but the prior is over {n} joints")
+    return n
+
+
+class Solver(ABC):
+    """A backend: ``solve(prior, constraints, **per_step) -> SolveResult``.
+
+    Subclasses declare ``name`` and ``options`` (option name → default); the
+    constructor rejects unknown options and lists the valid ones.
+    """
+
+    name: ClassVar[str]
+    options: ClassVar[dict[str, Any]]
+
+    def __init__(self, **options: Any):
+        unknown = sorted(set(options) - set(self.options))
+        if unknown:
+            raise ConfigError(
+                f"solver {self.name!r} has no option {', '.join(map(repr, unknown))}; "
+                f"valid options: {', '.join(sorted(self.options)) or '(none)'}"
+            )
+        self.config: dict[str, Any] = {**self.options, **options}
+        self._check_options()
+
+    def _check_options(self) -> None:
+        """Validate ``self.config``; subclasses extend."""
+        thr = self.config.get("cond_threshold")
+        if thr is not None and not (isinstance(thr, (int, float)) and not isinstance(thr, bool) and thr > 1):
+            raise ConfigError(f"solver {self.name!r}: cond_threshold must be a number > 1, got {thr!r}")
+
+    @abstractmethod
+    def solve(self, prior: Gaussian, constraints: Sequence[SoftConstraint], **per_step: Any) -> SolveResult:
+        """Combine ``prior`` and ``constraints`` (highest priority first)."""
+
+    def __repr__(self) -> str:
+        opts = ", ".join(f"{k}={v!r}" for k, v in self.config.items())
+        return f"{type(self).__name__}({opts})"
+
+
+def option_choice(solver: str, key: str, value: Any, valid: Sequence[str]) -> str:
+    """Check that a string option is one of ``valid``."""
+    if value not in valid:
+        raise ConfigError(f"solver {solver!r}: {key} must be one of {', '.join(map(repr, valid))}, got {value!r}")
+    return value
+
+
+def option_positive(solver: str, key: str, value: Any, allow_zero: bool = False) -> float:
+    """Check that a numeric option is positive (or non-negative)."""
+    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and np.isfinite(value)
+    ok = ok and (value >= 0 if allow_zero else value > 0)
+    if not ok:
+        raise ConfigError(f"solver {solver!r}: {key} must be a {'non-negative' if allow_zero else 'positive'} number, got {value!r}")
+    return float(value)
+
+
+def residual_norm(c: SoftConstraint, x: np.ndarray) -> float:
+    return float(np.linalg.norm(c.A @ x - c.b))
+
+
+def hard_residual_tol(c: SoftConstraint, x: np.ndarray, rtol: float = 1e-6) -> float:
+    """Tolerance under which a hard task counts as met: relative to ``|A| |x| + |b|``."""
+    scale = float(np.abs(c.A).max(initial=0.0)) * float(np.abs(x).max(initial=0.0)) + float(np.abs(c.b).max(initial=0.0))
+    return rtol * max(scale, 1.0)

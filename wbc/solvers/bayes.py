@@ -1,0 +1,101 @@
+"""``bayes``: the recursive Bayesian cascade of Sec. III-B/C (Eq. 7–9).
+
+Start from the joint-space prior ``N(μ_q, Σ_q)``; condition it on the highest
+priority task, use the result as the new prior for the next task, and so on
+(Sec. III-C).  Each step is :func:`wbc.gaussian.condition_augmented`.  At every step the
+condition number of ``Σx + J Σq Jᵀ`` is recorded; a task past
+``cond_threshold`` (or whose matrix is singular, e.g. a hard task in conflict
+with a hard task above it) is flagged incompatible with the tasks above it.
+
+Options
+-------
+covariance : "marginal" (default) or "posterior"
+    Eq. 8 (the marginal over the task's own uncertainty) or plain Gaussian
+    conditioning ``(I − J†J) Σq``.  With "posterior" the cascade equals
+    single-step conditioning on all tasks at once, in any order.
+cond_threshold : float, default 1e10
+    Condition number past which a task is flagged incompatible.
+rcond : float, default 1e-12
+    Relative eigenvalue cut-off of the pseudo-inverse used when
+    ``Σx + J Σq Jᵀ`` is singular.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from ..constraints import SoftConstraint
+from ..errors import ConfigError
+from ..gaussian import COVARIANCE_MODES, Gaussian, augment, condition_augmented, split
+from .base import (
+    DEFAULT_COND_THRESHOLD,
+    SolveResult,
+    Solver,
+    TaskDiagnostics,
+    check_problem,
+    option_choice,
+    option_positive,
+)
+
+
+def cascade(
+    mean: np.ndarray,
+    cov: np.ndarray,
+    constraints: Sequence[SoftConstraint],
+    covariance: str,
+    cond_threshold: float,
+    rcond: float,
+    solver_name: str,
+) -> SolveResult:
+    """Apply :func:`condition` task after task (highest priority first)."""
+    X = augment(mean, cov)
+    marginal = covariance == "marginal"
+    conds: list[float] = []
+    singular: list[bool] = []
+    for c in constraints:
+        step = condition_augmented(X, c.A, c.b, c.cov, marginal, rcond)
+        conds.append(step.condition_number)
+        singular.append(step.singular)
+    mean, cov = split(X)
+    def diagnostics() -> list[TaskDiagnostics]:
+        return [
+            TaskDiagnostics(
+                name=c.name,
+                condition_number=k,
+                incompatible=bool(s or not (k <= cond_threshold)),
+                residual=float(np.linalg.norm(c.A @ mean - c.b)),
+                hard=c.hard,
+            )
+            for c, k, s in zip(constraints, conds, singular)
+        ]
+
+    return SolveResult(mean, cov, diagnostics, solver_name)
+
+
+class BayesSolver(Solver):
+    """The paper's prioritization: recursive Bayesian conditioning, Eq. 7–9."""
+
+    name = "bayes"
+    options = {"covariance": "marginal", "cond_threshold": DEFAULT_COND_THRESHOLD, "rcond": 1e-12}
+
+    def _check_options(self) -> None:
+        super()._check_options()
+        option_choice(self.name, "covariance", self.config["covariance"], COVARIANCE_MODES)
+        option_positive(self.name, "rcond", self.config["rcond"])
+
+    def solve(self, prior: Gaussian, constraints: Sequence[SoftConstraint], **per_step: Any) -> SolveResult:
+        """Combine ``prior`` with ``constraints`` (highest priority first).
+
+        No per-step keywords: inequalities need the ``qp`` or ``hqp`` backend.
+        """
+        if per_step:
+            raise ConfigError(
+                f"solver 'bayes' takes no per-step keywords, got {', '.join(sorted(per_step))}; "
+                "limits (lb, ub, G, h) need the 'qp' or 'hqp' backend"
+            )
+        check_problem(prior, constraints)
+        cfg = self.config
+        return cascade(prior.mean, prior.cov, constraints, cfg["covariance"], cfg["cond_threshold"], cfg["rcond"], self.name)
