@@ -102,14 +102,16 @@ def null_space_hierarchy(
         else:
             cond = np.inf if rank_lost else float((sk[0] / sk[-1]) ** 2)
         conds.append((cond, rank_lost))
-    P = 0.5 * (P + P.T)
-    cov = L @ P @ L.T
+    # P is an orthogonal projector: its eigenvalues are 0 or 1 up to rounding.
+    w, v = np.linalg.eigh(0.5 * (P + P.T))
+    Vn = v[:, w > 0.5]
+    cov = (L @ Vn) @ (L @ Vn).T
     diags = []
     for c, (cond, _) in zip(constraints, conds):
         res = float(np.linalg.norm(c.A @ qdd - c.b))
         incompatible = (not cond <= cond_threshold) or res > hard_residual_tol(c, qdd, residual_rtol)
         diags.append(TaskDiagnostics(c.name, cond, bool(incompatible), res, c.hard))
-    return qdd, 0.5 * (cov + cov.T), diags
+    return qdd, cov, diags
 
 
 class StrictSolver(Solver):

@@ -1,0 +1,101 @@
+"""Property tests on random well- and ill-conditioned problems (hypothesis).
+
+n from 2 to 40, 1 to 6 tasks of 1 to 6 rows, covariance eigenvalues from 1e-8
+to 1e3, rank-deficient A, hard tasks.  Every backend must return finite
+results and a PSD covariance; the equivalences hold within tolerances scaled
+by the conditioning of the problem (stated in each test).
+"""
+
+import numpy as np
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from wbc import Gaussian, SoftConstraint
+from wbc.solvers import make_solver
+from tests.helpers import min_eig_rel
+
+
+@st.composite
+def problems(draw, allow_hard=True, max_n=40):
+    seed = draw(st.integers(0, 2**32 - 1))
+    rng = np.random.default_rng(seed)
+    n = draw(st.integers(2, max_n))
+    k = draw(st.integers(1, 6))
+    lo = draw(st.sampled_from([1e-8, 1e-4, 1e-2, 1.0]))
+    hi = draw(st.sampled_from([1.0, 10.0, 1e3]))
+
+    def spd(d):
+        Q, _ = np.linalg.qr(rng.standard_normal((d, d)))
+        w = np.exp(rng.uniform(np.log(lo), np.log(max(hi, lo)), d))
+        C = (Q * w) @ Q.T
+        return 0.5 * (C + C.T)
+
+    prior = Gaussian(rng.standard_normal(n), spd(n))
+    cs = []
+    for i in range(k):
+        m = int(rng.integers(1, 7))
+        A = rng.standard_normal((m, n))
+        if m > 1 and rng.random() < 0.3:
+            A[-1] = 2.0 * A[0]  # rank-deficient
+        hard = allow_hard and rng.random() < 0.25
+        cov = np.zeros((m, m)) if hard else spd(m)
+        cs.append(SoftConstraint(A, rng.standard_normal(m), cov, f"t{i}"))
+    return prior, cs
+
+
+SETTINGS = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+
+
+def psd_ok(C, scale, tol=1e-9):
+    """PSD up to rounding: the smallest eigenvalue ≥ −tol · the problem's covariance scale."""
+    w = np.linalg.eigvalsh(0.5 * (C + C.T))
+    return w[0] >= -tol * max(scale, np.abs(C).max())
+
+
+@SETTINGS
+@given(problems())
+def test_every_closed_form_backend_is_finite_and_psd(problem):
+    prior, cs = problem
+    for name, opts in [("bayes", {}), ("bayes", {"covariance": "posterior"}), ("damped", {"lam": 1e-3}),
+                       ("strict", {}), ("strict", {"weighting": "prior"})]:
+        res = make_solver(name, **opts).solve(prior, cs)
+        assert np.isfinite(res.mean).all(), (name, opts)
+        assert np.isfinite(res.cov).all(), (name, opts)
+        scale = max(np.abs(prior.cov).max(), 1.0)
+        assert psd_ok(res.cov, scale), (name, opts, min_eig_rel(res.cov))
+        assert len(res.diagnostics) == len(cs)
+        assert all(np.isfinite(d.residual) for d in res.diagnostics)
+
+
+@SETTINGS
+@given(problems(allow_hard=False, max_n=20))
+def test_posterior_cascade_is_order_invariant(problem):
+    """Posterior mode = single-step conditioning on all tasks, whatever the order.
+
+    Tolerance: ``1e3 · κ · ε`` relative to the size of the mean, with ``κ`` the
+    worst condition number met in either cascade and ``ε`` the machine epsilon
+    (measured over 400 examples: at most ``40 κ ε``, worst relative error 3e-7
+    at κ = 2e10).
+    """
+    prior, cs = problem
+    solver = make_solver("bayes", covariance="posterior")
+    a = solver.solve(prior, cs)
+    b = solver.solve(prior, cs[::-1])
+    cond = max(d.condition_number for d in a.diagnostics + b.diagnostics)
+    scale = max(1.0, np.abs(a.mean).max())
+    tol = (1e3 * cond * np.finfo(float).eps + 1e-12) * scale
+    assert np.abs(a.mean - b.mean).max() <= tol, (np.abs(a.mean - b.mean).max(), cond)
+
+
+@SETTINGS
+@given(problems(max_n=20))
+def test_strict_never_moves_a_higher_task(problem):
+    prior, cs = problem
+    solver = make_solver("strict")
+    full = solver.solve(prior, cs)
+    top = solver.solve(prior, cs[:1])
+    c = cs[0]
+    scale = max(1.0, np.abs(c.A).max() * np.abs(full.mean).max())
+    # Away from singular configurations (the top task well conditioned):
+    if top.diagnostics[0].condition_number < 1e8:
+        assert np.abs(c.A @ full.mean - c.A @ top.mean).max() <= 1e-9 * scale

@@ -1,0 +1,105 @@
+"""The strict hierarchy: null-space projection, Table I weightings, the Σx → 0 limit."""
+
+import numpy as np
+import pytest
+
+from wbc import Gaussian, SoftConstraint
+from wbc.errors import ConfigError
+from wbc.solvers import make_solver
+from tests.helpers import random_problem, random_spd
+
+
+def weighting_cov(weighting, prior, M):
+    return {"identity": np.eye(prior.dim), "mass": np.linalg.inv(M), "prior": prior.cov}[weighting]
+
+
+@pytest.mark.parametrize("weighting", ["identity", "mass", "prior"])
+def test_single_task_equals_table_I_pseudo_inverse(weighting):
+    rng = np.random.default_rng(10)
+    prior, cs = random_problem(rng, 7, [3], hard=[True])
+    M = random_spd(rng, 7)
+    kw = {"mass_matrix": M} if weighting == "mass" else {}
+    res = make_solver("strict", weighting=weighting).solve(prior, cs, **kw)
+    W = weighting_cov(weighting, prior, M)
+    A, b = cs[0].A, cs[0].b
+    Jd = W @ A.T @ np.linalg.inv(A @ W @ A.T)  # Table I rows 1–2 (and the prior-weighted one)
+    expect = Jd @ b + (np.eye(7) - Jd @ A) @ prior.mean
+    np.testing.assert_allclose(res.mean, expect, rtol=1e-10, atol=1e-10)
+
+
+@pytest.mark.parametrize("weighting", ["identity", "mass", "prior"])
+def test_lower_tasks_never_change_higher_tasks(weighting):
+    rng = np.random.default_rng(11)
+    n = 12
+    prior, cs = random_problem(rng, n, [3, 3, 2, 4])
+    M = random_spd(rng, n)
+    kw = {"mass_matrix": M} if weighting == "mass" else {}
+    solver = make_solver("strict", weighting=weighting)
+    for k in range(1, len(cs)):
+        upper = solver.solve(prior, cs[:k], **kw).mean
+        full = solver.solve(prior, cs, **kw).mean
+        for c in cs[:k]:
+            np.testing.assert_allclose(c.A @ full, c.A @ upper, atol=1e-9)
+
+
+@pytest.mark.parametrize("weighting", ["identity", "mass", "prior"])
+def test_bayes_converges_to_strict_as_alpha_goes_to_zero(weighting):
+    """Sec. IV-A: Σx = αI, α → 0 hardens the Bayesian cascade into the strict hierarchy."""
+    rng = np.random.default_rng(12)
+    n = 10
+    prior, cs = random_problem(rng, n, [3, 2, 3])
+    M = random_spd(rng, n)
+    kw = {"mass_matrix": M} if weighting == "mass" else {}
+    strict = make_solver("strict", weighting=weighting).solve(prior, cs, **kw)
+    Sq = weighting_cov(weighting, prior, M)
+    errors = []
+    alphas = [1e-1, 1e-2, 1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8]
+    for alpha in alphas:
+        soft = [SoftConstraint(c.A, c.b, alpha * np.eye(c.rows), c.name) for c in cs]
+        bayes = make_solver("bayes").solve(Gaussian(prior.mean, Sq), soft)
+        errors.append(np.abs(bayes.mean - strict.mean).max())
+        np.testing.assert_array_less(np.abs(bayes.cov - strict.cov).max(), 1e3 * alpha + 1e-9)
+    # Monotone, and linear in α: the error shrinks ~10× per decade.
+    assert all(e2 < e1 for e1, e2 in zip(errors, errors[1:]))
+    ratios = np.array(errors[:-1]) / np.array(errors[1:])
+    assert np.all(ratios[2:] > 5) and errors[-1] < 1e-6 * max(1.0, np.abs(strict.mean).max())
+
+
+def test_mass_weighting_needs_the_mass_matrix():
+    rng = np.random.default_rng(13)
+    prior, cs = random_problem(rng, 4, [2])
+    with pytest.raises(ConfigError, match="mass_matrix"):
+        make_solver("strict", weighting="mass").solve(prior, cs)
+    with pytest.raises(ConfigError, match="mass_matrix"):
+        make_solver("strict").solve(prior, cs, mass_matrix=np.eye(4))
+
+
+def test_overdetermined_lower_task_is_flagged_and_upper_kept():
+    rng = np.random.default_rng(14)
+    n = 5
+    prior, cs = random_problem(rng, n, [4, 3])  # 4 + 3 > 5: the second cannot be met
+    res = make_solver("strict").solve(prior, cs)
+    np.testing.assert_allclose(cs[0].A @ res.mean, cs[0].b, atol=1e-9)
+    assert res.incompatible == ("t1",)
+    assert np.isfinite(res.mean).all()
+
+
+def test_singular_task_is_finite_and_flagged():
+    n = 4
+    A = np.zeros((2, n))
+    A[0, 1] = 1.0
+    A[1, 1] = 1.0  # two identical rows: rank 1, inconsistent targets
+    c = SoftConstraint(A, [1.0, 3.0], 0.0, "sing")
+    res = make_solver("strict").solve(Gaussian(np.zeros(n), np.eye(n)), [c])
+    assert np.isfinite(res.mean).all()
+    assert res.mean[1] == pytest.approx(2.0)  # least squares between the two rows
+    assert res.diagnostics[0].incompatible
+
+
+def test_strict_covariance_is_the_null_space_of_all_tasks():
+    rng = np.random.default_rng(15)
+    prior, cs = random_problem(rng, 8, [2, 3])
+    res = make_solver("strict").solve(prior, cs)
+    for c in cs:
+        np.testing.assert_allclose(c.A @ res.cov, 0, atol=1e-10)
+    assert np.linalg.matrix_rank(res.cov, tol=1e-9) == 8 - 5

@@ -1,0 +1,115 @@
+"""Bad input gets a clear error that names what was wrong."""
+
+import numpy as np
+import pytest
+
+from wbc import Gaussian, SoftConstraint
+from wbc.config import load_config, solver_config
+from wbc.errors import (
+    ConfigError,
+    CovarianceError,
+    InputError,
+    NonFiniteError,
+    ShapeError,
+    UnknownNameError,
+    WbcError,
+)
+from wbc.solvers import make_solver
+
+
+def test_gaussian_rejects_bad_shapes_nan_and_non_psd():
+    with pytest.raises(ShapeError, match="mean"):
+        Gaussian(np.zeros((2, 2)), np.eye(2))
+    with pytest.raises(ShapeError, match=r"\(3, 3\)"):
+        Gaussian(np.zeros(3), np.eye(2))
+    with pytest.raises(NonFiniteError, match="NaN or inf"):
+        Gaussian([0.0, np.nan], np.eye(2))
+    with pytest.raises(NonFiniteError):
+        Gaussian([0.0, 0.0], [[1.0, np.inf], [np.inf, 1.0]])
+    with pytest.raises(CovarianceError, match="not symmetric"):
+        Gaussian([0.0, 0.0], [[1.0, 0.5], [0.0, 1.0]])
+    with pytest.raises(CovarianceError, match="not positive semi-definite"):
+        Gaussian([0.0, 0.0], [[1.0, 2.0], [2.0, 1.0]])
+    # PSD but singular is fine, and so are a diagonal and a scalar.
+    Gaussian([0.0, 0.0], [[1.0, 1.0], [1.0, 1.0]])
+    np.testing.assert_array_equal(Gaussian([0, 0], [1, 2]).cov, np.diag([1.0, 2.0]))
+    np.testing.assert_array_equal(Gaussian([0, 0], 3).cov, 3 * np.eye(2))
+
+
+def test_soft_constraint_checks_names_the_task():
+    with pytest.raises(ShapeError, match="'ee'.*3 rows but b has 2"):
+        SoftConstraint(np.ones((3, 4)), np.ones(2), np.eye(3), name="ee")
+    with pytest.raises(CovarianceError, match="'ee'"):
+        SoftConstraint(np.ones((2, 4)), np.ones(2), -np.eye(2), name="ee")
+    with pytest.raises(NonFiniteError, match="'ee': b"):
+        SoftConstraint(np.ones((2, 4)), [1.0, np.nan], np.eye(2), name="ee")
+    assert SoftConstraint(np.ones((2, 4)), np.ones(2), 0.0).hard
+
+
+def test_errors_are_builtin_subclasses_too():
+    assert issubclass(ShapeError, ValueError) and issubclass(ShapeError, WbcError)
+    assert issubclass(UnknownNameError, KeyError)
+
+
+def test_mismatched_constraint_and_prior():
+    prior = Gaussian(np.zeros(3), np.eye(3))
+    c = SoftConstraint(np.ones((1, 4)), [1.0], [[1.0]], "wide")
+    for name in ["bayes", "strict", "damped"]:
+        with pytest.raises(ShapeError, match="'wide' has A with 4 columns but the prior is over 3"):
+            make_solver(name).solve(prior, [c])
+    with pytest.raises(InputError, match="SoftConstraint"):
+        make_solver("bayes").solve(prior, [(np.ones((1, 3)), [1.0])])
+
+
+def test_unknown_solver_and_option_list_valid_ones():
+    with pytest.raises(UnknownNameError, match="valid: bayes, damped, hqp, qp, strict"):
+        make_solver("newton")
+    with pytest.raises(ConfigError, match="valid options: cond_threshold, covariance, rcond"):
+        make_solver("bayes", lamda=1.0)
+    with pytest.raises(ConfigError, match="covariance must be one of"):
+        make_solver("bayes", covariance="joint")
+    with pytest.raises(ConfigError, match="lam must be a positive number"):
+        make_solver("damped", lam=-1.0)
+    with pytest.raises(ConfigError, match="weighting must be one of"):
+        make_solver("strict", weighting="inertia")
+
+
+def test_bayes_rejects_limits_and_points_to_qp():
+    prior = Gaussian(np.zeros(2), np.eye(2))
+    with pytest.raises(ConfigError, match="'qp' or 'hqp'"):
+        make_solver("bayes").solve(prior, [], lb=-np.ones(2))
+
+
+def test_config_file_selects_the_backend(tmp_path):
+    p = tmp_path / "c.toml"
+    p.write_text('[solver]\nname = "damped"\nlam = 0.5\n')
+    cfg = load_config(p)["solver"]
+    assert cfg.name == "damped" and cfg.options == {"lam": 0.5}
+    assert cfg.make().config["lam"] == 0.5
+
+
+@pytest.mark.parametrize(
+    "text, match",
+    [
+        ('[solver]\nname = "bayes"\nlam = 0.5\n', "unknown key 'lam' for solver 'bayes'"),
+        ('[solver]\nname = "bayes"\ncovariance = 3\n', "covariance must be of type str"),
+        ('[solver]\nname = "newton"\n', "unknown solver 'newton'; valid: bayes"),
+        ('[solvers]\nname = "bayes"\n', "unknown section or key 'solvers'"),
+        ('[solver]\nname = "damped"\nlam = "big"\n', "lam must be of type float"),
+        ('[solver\nname = "x"', "not valid TOML"),
+    ],
+)
+def test_config_file_errors_name_the_key(tmp_path, text, match):
+    p = tmp_path / "c.toml"
+    p.write_text(text)
+    with pytest.raises(ConfigError, match=match):
+        load_config(p)
+
+
+def test_missing_config_file(tmp_path):
+    with pytest.raises(ConfigError, match="does not exist"):
+        load_config(tmp_path / "nope.toml")
+
+
+def test_solver_config_accepts_ints_for_floats():
+    assert solver_config({"name": "damped", "lam": 1}).options["lam"] == 1

@@ -1,0 +1,97 @@
+"""Configuration files (TOML) that select a solver backend and its options.
+
+::
+
+    [solver]
+    name = "qp"          # bayes | qp | strict | damped | hqp
+    backend = "daqp"     # every other key is an option of that solver
+
+Unknown sections, unknown keys and values of the wrong type are rejected with
+a :class:`wbc.errors.ConfigError` that names the key.  Other layers (the
+comparison suite) declare their own sections through ``sections``.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from .errors import ConfigError
+from .solvers import SOLVERS, Solver, solver_class
+
+
+@dataclass(frozen=True)
+class SolverConfig:
+    """A solver name and its options, checked against the backend's declared options."""
+
+    name: str = "bayes"
+    options: dict[str, Any] = field(default_factory=dict)
+
+    def make(self) -> Solver:
+        return solver_class(self.name)(**self.options)
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"name": self.name, **self.options}
+
+
+def _type_ok(value: Any, default: Any) -> bool:
+    if default is None:
+        return True
+    if isinstance(default, bool):
+        return isinstance(value, bool)
+    if isinstance(default, (int, float)):
+        return isinstance(value, (int, float)) and not isinstance(value, bool)
+    return isinstance(value, type(default))
+
+
+def solver_config(table: Mapping[str, Any], where: str = "[solver]") -> SolverConfig:
+    """Check a ``[solver]`` table: a known ``name`` and only that backend's options, of the right types."""
+    if not isinstance(table, Mapping):
+        raise ConfigError(f"{where} must be a table, got {type(table).__name__}")
+    name = table.get("name", "bayes")
+    if not isinstance(name, str):
+        raise ConfigError(f"{where} name must be a string, got {name!r}")
+    if name not in SOLVERS:
+        raise ConfigError(f"{where} name: unknown solver {name!r}; valid: {', '.join(sorted(SOLVERS))}")
+    cls = solver_class(name)
+    options = {k: v for k, v in table.items() if k != "name"}
+    for key, value in options.items():
+        if key not in cls.options:
+            raise ConfigError(
+                f"{where} unknown key {key!r} for solver {name!r}; valid keys: name, {', '.join(sorted(cls.options))}"
+            )
+        default = cls.options[key]
+        if not _type_ok(value, default):
+            raise ConfigError(
+                f"{where} {key} must be of type {type(default).__name__} (like the default {default!r}), got {value!r}"
+            )
+    cfg = SolverConfig(name, dict(options))
+    cfg.make()  # the backend's own checks (value ranges, choices)
+    return cfg
+
+
+def load_config(path: str | Path, sections: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """Read a TOML config; returns ``{"solver": SolverConfig, <section>: table, ...}``.
+
+    ``sections`` maps further allowed section names to a validator
+    ``callable(table) -> value`` (or None to accept the table as it is).
+    """
+    p = Path(path)
+    try:
+        raw = tomllib.loads(p.read_text())
+    except FileNotFoundError:
+        raise ConfigError(f"config file {p} does not exist") from None
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(f"config file {p} is not valid TOML: {e}") from None
+    allowed = {"solver"} | set(sections or {})
+    unknown = sorted(set(raw) - allowed)
+    if unknown:
+        raise ConfigError(f"config file {p}: unknown section or key {', '.join(map(repr, unknown))}; valid: {', '.join(sorted(allowed))}")
+    out: dict[str, Any] = {"solver": solver_config(raw.get("solver", {}))}
+    for name, check in (sections or {}).items():
+        if name in raw:
+            out[name] = check(raw[name]) if check else raw[name]
+    return out
