@@ -1,0 +1,228 @@
+"""A pybullet world holding one robot and obstacles: the plant's physics and geometry.
+
+:class:`BulletWorld` connects its own pybullet client (DIRECT by default,
+GUI optional), loads the robot's pybullet-ready URDF copy
+(:func:`robots.urdf.bullet_copy`) with its base fixed at the origin, maps
+pinocchio's joint order onto pybullet's joint indices by name, and zeroes
+every damping and friction pybullet adds (link damping 0.04 by default, the
+URDF joint damping, e.g. 0.5 on the iiwa) so that it matches the pinocchio
+model.  Obstacles are static spheres and boxes; by default they are *ghosts*
+(no contact with the robot, distance queries only) so that an avoidance
+metric never changes the dynamics it measures.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+import pybullet as pb
+
+from wbc.errors import FileFormatError, InputError, UnknownNameError, WbcError
+from wbc.validation import as_vector
+
+from . import urdf as _urdf
+from .model import PinocchioRobot
+
+
+class BulletWorld:
+    """A pybullet client with ``robot`` loaded; see the module docstring.
+
+    ``joint_indices[i]`` is the pybullet joint of pinocchio's DoF ``i``;
+    ``dof_order[i]`` its position in pybullet's own DoF order (the order of
+    ``calculateInverseDynamics`` / ``calculateMassMatrix``).
+    """
+
+    def __init__(self, robot: PinocchioRobot, *, gui: bool = False, dt: float = 1e-3):
+        if not robot.fixed_base:
+            raise InputError(
+                f"robot {robot.name!r} has a free base: the pybullet plant supports fixed bases only "
+                "(use KinematicPlant, or fixed_base=True)"
+            )
+        self.robot = robot
+        self.dt = float(dt)
+        self.client = pb.connect(pb.GUI if gui else pb.DIRECT)
+        if self.client < 0:
+            raise WbcError("pybullet could not connect" + (" a GUI (no display?)" if gui else ""))
+        self._closed = False
+        path = _urdf.bullet_copy(robot.urdf_path, package_dirs=robot.package_dirs, keep_visuals=gui)
+        try:
+            self.body = pb.loadURDF(
+                str(path), useFixedBase=True, flags=pb.URDF_USE_INERTIA_FROM_FILE, physicsClientId=self.client
+            )
+        except pb.error as e:
+            self.close()
+            raise FileFormatError(robot.urdf_path, f"pybullet cannot load it ({path}): {e}") from None
+        self.bullet_urdf = path
+        c = self.client
+        pb.setGravity(*robot.gravity, physicsClientId=c)
+        pb.setTimeStep(self.dt, physicsClientId=c)
+        by_name: dict[str, int] = {}
+        movable: list[int] = []
+        self.link_names: dict[int, str] = {-1: pb.getBodyInfo(self.body, physicsClientId=c)[0].decode()}
+        for j in range(pb.getNumJoints(self.body, physicsClientId=c)):
+            info = pb.getJointInfo(self.body, j, physicsClientId=c)
+            self.link_names[j] = info[12].decode()
+            if info[2] != pb.JOINT_FIXED:
+                by_name[info[1].decode()] = j
+                movable.append(j)
+        names = robot.actuated_joint_names
+        if sorted(names) != sorted(by_name):
+            self.close()
+            raise WbcError(
+                f"pinocchio and pybullet disagree on the joints of {robot.urdf_path}: "
+                f"only in pinocchio {sorted(set(names) - set(by_name))}, only in pybullet {sorted(set(by_name) - set(names))}"
+            )
+        self.joint_indices = [by_name[n] for n in names]
+        self.dof_order = np.array([movable.index(j) for j in self.joint_indices])
+        self._n = len(names)
+        for j in [-1, *range(pb.getNumJoints(self.body, physicsClientId=c))]:
+            pb.changeDynamics(
+                self.body, j, linearDamping=0.0, angularDamping=0.0, jointDamping=0.0,
+                lateralFriction=0.0, spinningFriction=0.0, rollingFriction=0.0, physicsClientId=c,
+            )
+        # the default velocity motors resist any motion: off, before torque control
+        pb.setJointMotorControlArray(
+            self.body, self.joint_indices, pb.VELOCITY_CONTROL, forces=[0.0] * self._n, physicsClientId=c
+        )
+        self.obstacles: dict[int, str] = {}
+        self._link_index = {name: j for j, name in self.link_names.items()}
+
+    # ------------------------------------------------------------------ state
+    def set_state(self, q: np.ndarray, qd: np.ndarray) -> None:
+        """Reset the joints to (q, qd), pinocchio order (no dynamics)."""
+        for j, qi, vi in zip(self.joint_indices, q, qd):
+            pb.resetJointState(self.body, j, float(qi), float(vi), physicsClientId=self.client)
+
+    def get_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """(q, qd) in pinocchio order."""
+        states = pb.getJointStates(self.body, self.joint_indices, physicsClientId=self.client)
+        return np.array([s[0] for s in states]), np.array([s[1] for s in states])
+
+    def _to_bullet(self, x: np.ndarray) -> list[float]:
+        out = np.empty(self._n)
+        out[self.dof_order] = x
+        return out.tolist()
+
+    def inverse_dynamics(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
+        """pybullet's ``calculateInverseDynamics``, pinocchio order in and out, N·m."""
+        tau = pb.calculateInverseDynamics(
+            self.body, self._to_bullet(q), self._to_bullet(qd), self._to_bullet(qdd), physicsClientId=self.client
+        )
+        return np.asarray(tau)[self.dof_order]
+
+    def mass_matrix(self, q: np.ndarray) -> np.ndarray:
+        """pybullet's ``calculateMassMatrix``, pinocchio order, kg·m²."""
+        M = np.asarray(pb.calculateMassMatrix(self.body, self._to_bullet(q), physicsClientId=self.client))
+        return M[np.ix_(self.dof_order, self.dof_order)]
+
+    def link_world_position(self, link: str) -> np.ndarray:
+        """World position of a URDF link frame (pybullet forward kinematics at the current state), m."""
+        j = self._link(link)
+        if j == -1:
+            pos, orn = pb.getBasePositionAndOrientation(self.body, physicsClientId=self.client)
+            info = pb.getDynamicsInfo(self.body, -1, physicsClientId=self.client)
+            inv = pb.invertTransform(info[3], info[4])
+            return np.array(pb.multiplyTransforms(pos, orn, *inv)[0])
+        s = pb.getLinkState(self.body, j, computeForwardKinematics=True, physicsClientId=self.client)
+        return np.array(s[4])
+
+    def _link(self, link: str) -> int:
+        try:
+            return self._link_index[link]
+        except (KeyError, TypeError):
+            raise UnknownNameError(f"pybullet link of robot {self.robot.name!r}", link, self._link_index) from None
+
+    # ------------------------------------------------------------------ obstacles
+    def _finish_obstacle(self, body: int, kind: str, solid: bool) -> int:
+        if not solid:
+            for j in [-1, *range(pb.getNumJoints(self.body, physicsClientId=self.client))]:
+                pb.setCollisionFilterPair(self.body, body, j, -1, 0, physicsClientId=self.client)
+        self.obstacles[body] = kind
+        return body
+
+    def add_sphere(self, center: Sequence[float], radius: float, *, solid: bool = False, rgba=(1, 0, 0, 0.6)) -> int:
+        """A static sphere (center (3,) m, radius m); returns its obstacle id.
+
+        ``solid=False`` (default): no contact with the robot, distance queries only.
+        """
+        center = as_vector(center, "center", 3)
+        if not (float(radius) > 0 and math.isfinite(radius)):
+            raise InputError(f"radius must be a positive finite number of metres, got {radius!r}")
+        c = self.client
+        col = pb.createCollisionShape(pb.GEOM_SPHERE, radius=float(radius), physicsClientId=c)
+        vis = pb.createVisualShape(pb.GEOM_SPHERE, radius=float(radius), rgbaColor=rgba, physicsClientId=c)
+        body = pb.createMultiBody(0.0, col, vis, basePosition=center.tolist(), physicsClientId=c)
+        return self._finish_obstacle(body, "sphere", solid)
+
+    def add_box(
+        self,
+        center: Sequence[float],
+        half_extents: Sequence[float],
+        *,
+        orientation: Sequence[float] = (0.0, 0.0, 0.0, 1.0),
+        solid: bool = False,
+        rgba=(1, 0, 0, 0.6),
+    ) -> int:
+        """A static box (center (3,) m, half extents (3,) m, quaternion x y z w); returns its id."""
+        center = as_vector(center, "center", 3)
+        half = as_vector(half_extents, "half_extents", 3)
+        if (half <= 0).any():
+            raise InputError(f"half_extents must be positive (m), got {half.tolist()}")
+        quat = as_vector(orientation, "orientation", 4)
+        c = self.client
+        col = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=half.tolist(), physicsClientId=c)
+        vis = pb.createVisualShape(pb.GEOM_BOX, halfExtents=half.tolist(), rgbaColor=rgba, physicsClientId=c)
+        body = pb.createMultiBody(
+            0.0, col, vis, basePosition=center.tolist(), baseOrientation=(quat / np.linalg.norm(quat)).tolist(),
+            physicsClientId=c,
+        )
+        return self._finish_obstacle(body, "box", solid)
+
+    def remove_obstacle(self, obstacle_id: int) -> None:
+        """Remove an obstacle added by :meth:`add_sphere` / :meth:`add_box`."""
+        self._obstacle(obstacle_id)
+        pb.removeBody(obstacle_id, physicsClientId=self.client)
+        del self.obstacles[obstacle_id]
+
+    def _obstacle(self, obstacle_id: int) -> None:
+        if obstacle_id not in self.obstacles:
+            raise UnknownNameError("obstacle id", obstacle_id, [str(i) for i in self.obstacles])
+
+    def link_distances(self, obstacle_id: int, max_distance: float = 1.0) -> dict[str, float]:
+        """Signed distance (m, negative = penetration) from each robot link with a
+        collision shape to the obstacle, for links closer than ``max_distance``;
+        the others are absent from the dict.  At the joints' current state."""
+        self._obstacle(obstacle_id)
+        pts = pb.getClosestPoints(self.body, obstacle_id, float(max_distance), physicsClientId=self.client)
+        out: dict[str, float] = {}
+        for p in pts:
+            name = self.link_names[p[3]]
+            d = float(p[8])
+            if d < out.get(name, math.inf):
+                out[name] = d
+        return out
+
+    def min_distance(self, obstacle_id: int, max_distance: float = 1.0, link: str | None = None) -> float:
+        """Smallest signed distance (m) between the robot (or one ``link``) and the
+        obstacle; ``inf`` when nothing is within ``max_distance``."""
+        self._obstacle(obstacle_id)
+        kw = {}
+        if link is not None:
+            kw["linkIndexA"] = self._link(link)
+        pts = pb.getClosestPoints(self.body, obstacle_id, float(max_distance), physicsClientId=self.client, **kw)
+        return min((float(p[8]) for p in pts), default=math.inf)
+
+    # ------------------------------------------------------------------ lifetime
+    def close(self) -> None:
+        """Disconnect the pybullet client (idempotent)."""
+        if not getattr(self, "_closed", True):
+            self._closed = True
+            try:
+                pb.disconnect(physicsClientId=self.client)
+            except pb.error:
+                pass
+
+    def __del__(self) -> None:
+        self.close()

@@ -1,0 +1,391 @@
+"""The robot model: :class:`wbc.robot.RobotModel` implemented with pinocchio.
+
+Caching.  The control loop asks several questions per step at the same state
+(a frame position, its Jacobian, its drift, M, h).  Every query takes the
+state explicitly, but the expensive pinocchio passes run once per state: the
+model keeps the bytes of the last ``q`` (and ``(q, qd)``) and recomputes only
+when they change.  Each pass has its own ``pinocchio.Data``, so that no pass
+overwrites another's results:
+
+* kinematics (``computeJointJacobians`` + ``updateFramePlacements``): key ``q``;
+* the velocity pass (``forwardKinematics(q, qd, 0)``, for ``J̇ q̇``): key ``(q, qd)``;
+* the centre of mass (``jacobianCenterOfMass``, ``centerOfMass(q, qd, 0)``);
+* ``crba`` (key ``q``) and ``nonLinearEffects`` (key ``(q, qd)``).
+
+:meth:`PinocchioRobot.update` runs the kinematic passes ahead of time; it is
+optional.  Returned arrays are fresh copies: modifying them never corrupts a
+cache.
+
+Free base (``fixed_base=False``): pinocchio's free-flyer convention, ``q =
+[p (3), quaternion (x, y, z, w), joints]`` (``nq = nv + 1``), ``qd = [v, ω,
+joint rates]`` with the base's linear and angular velocity expressed in the
+base frame (pinocchio's LOCAL convention).  Frame Jacobians are ``(6, nv)``.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Union
+
+import numpy as np
+import pinocchio as pin
+
+from wbc.errors import FileFormatError, InputError, ShapeError, UnknownNameError
+from wbc.validation import as_vector
+
+#: Extra frame spec: an alias of an existing frame, or (parent frame, xyz[, 3x3 rotation]).
+FrameSpec = Union[str, tuple]
+
+_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+#: Limits that a URDF leaves out come back from pinocchio as ~1.8e308 or 0; read them as unlimited.
+_HUGE = 1e30
+
+
+def _unlimited(x: np.ndarray, zero_is_unlimited: bool) -> np.ndarray:
+    x = np.array(x, dtype=float)
+    bad = ~np.isfinite(x) | (np.abs(x) >= _HUGE)
+    if zero_is_unlimited:
+        bad |= x <= 0
+    x[bad] = np.inf
+    return x
+
+
+class PinocchioRobot:
+    """A robot model (pinocchio) with the description pybullet loads.
+
+    Build with :func:`robots.load` or :func:`robots.from_urdf`.
+
+    Attributes: ``name``, ``nq``, ``nv``, ``model`` (``pinocchio.Model``),
+    ``urdf_path`` (the file pinocchio read), ``fixed_base``, ``gravity`` (3,)
+    m/s² in the world frame (pinocchio's and, through the plants, pybullet's).
+    """
+
+    def __init__(
+        self,
+        model: pin.Model,
+        name: str,
+        *,
+        urdf_path: str | os.PathLike,
+        fixed_base: bool = True,
+        frames: Mapping[str, FrameSpec] | None = None,
+        package_dirs: Sequence[str | os.PathLike] = (),
+        gravity: Sequence[float] = (0.0, 0.0, -9.81),
+        info: str = "",
+    ):
+        self.model = model
+        self.name = name
+        self.urdf_path = Path(urdf_path)
+        self.fixed_base = bool(fixed_base)
+        self.package_dirs = tuple(str(d) for d in package_dirs)
+        self.info = info
+        g = as_vector(gravity, "gravity", 3)
+        model.gravity = pin.Motion(g, np.zeros(3))
+        self.gravity = g.copy()
+        for alias, spec in (frames or {}).items():
+            self._add_frame(alias, spec)
+        self.nq = int(model.nq)
+        self.nv = int(model.nv)
+        keep = (pin.FrameType.BODY, pin.FrameType.OP_FRAME)
+        self._frame_ids: dict[str, int] = {}
+        for i, f in enumerate(model.frames):
+            if f.type in keep and f.name not in self._frame_ids:
+                self._frame_ids[f.name] = i
+        self._frames = tuple(self._frame_ids)
+        first = 2 if not fixed_base else 1  # skip the universe (and the free flyer)
+        names = []
+        if not fixed_base:
+            names += ["base_x", "base_y", "base_z", "base_wx", "base_wy", "base_wz"]
+        for j in range(first, model.njoints):
+            if model.joints[j].nv != 1:
+                raise InputError(
+                    f"joint {model.names[j]!r} of {self.urdf_path} has {model.joints[j].nv} DoF; only 1-DoF joints "
+                    "(revolute, prismatic; a free base with fixed_base=False) are supported"
+                )
+            names.append(model.names[j])
+        self._joint_names = tuple(names)
+        self._actuated = tuple(model.names[j] for j in range(first, model.njoints))
+        lo = _unlimited(model.lowerPositionLimit, False)
+        hi = _unlimited(model.upperPositionLimit, False)
+        lo[np.isinf(lo)] = -np.inf
+        # per velocity index (nv); for the free base the first 6 entries are unlimited
+        if fixed_base:
+            self._lower, self._upper = lo, hi
+        else:
+            self._lower = np.concatenate([np.full(6, -np.inf), lo[7:]])
+            self._upper = np.concatenate([np.full(6, np.inf), hi[7:]])
+        self._qlower = lo.copy()
+        self._qupper = hi.copy()
+        if not fixed_base:
+            self._qlower[:7] = -np.inf
+            self._qupper[:7] = np.inf
+        self._vel = _unlimited(model.velocityLimit, True)
+        self._eff = _unlimited(model.effortLimit, True)
+        if not fixed_base:
+            self._vel[:6] = np.inf
+            self._eff[:6] = np.inf
+        self._data_kin = model.createData()
+        self._data_vel = model.createData()
+        self._data_com = model.createData()
+        self._data_dyn = model.createData()
+        self._data_nle = model.createData()
+        self._k_kin: bytes | None = None
+        self._k_vel: bytes | None = None
+        self._k_com: bytes | None = None
+        self._k_comvel: bytes | None = None
+        self._k_M: bytes | None = None
+        self._k_h: bytes | None = None
+        self._M = np.zeros((self.nv, self.nv))
+        self._h = np.zeros(self.nv)
+        self._zero_v = np.zeros(self.nv)
+
+    # ------------------------------------------------------------------ frames
+    def _add_frame(self, alias: str, spec: FrameSpec) -> None:
+        model = self.model
+        if isinstance(spec, str):
+            parent, xyz, rot = spec, np.zeros(3), np.eye(3)
+        else:
+            parent = spec[0]
+            xyz = as_vector(spec[1], f"frame {alias!r} translation", 3)
+            rot = np.eye(3) if len(spec) < 3 else np.asarray(spec[2], dtype=float)
+            if rot.shape != (3, 3):
+                raise ShapeError(f"frame {alias!r} rotation must be (3, 3), got {rot.shape}")
+        if model.existFrame(alias):
+            raise InputError(f"frame {alias!r} already exists in {self.urdf_path}; choose another name")
+        if not model.existFrame(parent):
+            valid = [f.name for f in model.frames if f.type in (pin.FrameType.BODY, pin.FrameType.OP_FRAME)]
+            raise UnknownNameError("parent frame", parent, valid)
+        pf = model.frames[model.getFrameId(parent)]
+        placement = pf.placement * pin.SE3(rot, xyz)
+        model.addFrame(pin.Frame(alias, pf.parentJoint, model.getFrameId(parent), placement, pin.FrameType.OP_FRAME))
+
+    @property
+    def frames(self) -> tuple[str, ...]:
+        """Valid frame names: every link of the URDF and every extra frame."""
+        return self._frames
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        """Names of the ``nv`` degrees of freedom, in order (free base: ``base_*`` first)."""
+        return self._joint_names
+
+    @property
+    def actuated_joint_names(self) -> tuple[str, ...]:
+        """URDF names of the 1-DoF joints, in pinocchio's (and the plant's) order."""
+        return self._actuated
+
+    def frame_id(self, frame: str) -> int:
+        """Pinocchio frame index; :class:`UnknownNameError` lists the valid names."""
+        try:
+            return self._frame_ids[frame]
+        except (KeyError, TypeError):
+            raise UnknownNameError(f"frame of robot {self.name!r}", frame, self._frames) from None
+
+    # ------------------------------------------------------------------ inputs
+    def _q(self, q: np.ndarray) -> np.ndarray:
+        return as_vector(q, "q", self.nq)
+
+    def _qd(self, qd: np.ndarray) -> np.ndarray:
+        return as_vector(qd, "qd", self.nv)
+
+    def check_limits(self, q: np.ndarray, tol: float = 1e-9) -> None:
+        """Raise :class:`InputError` naming every joint of ``q`` outside its position limits."""
+        q = self._q(q)
+        bad = np.flatnonzero((q < self._qlower - tol) | (q > self._qupper + tol))
+        if bad.size:
+            off = self.nq - self.nv
+            parts = []
+            for i in bad:
+                name = self._joint_names[i - off] if i >= off + 6 or self.fixed_base else f"q[{i}]"
+                parts.append(f"{name} = {q[i]:.6g} not in [{self._qlower[i]:.6g}, {self._qupper[i]:.6g}]")
+            raise InputError(f"configuration outside the joint limits of {self.name!r}: " + "; ".join(parts))
+
+    # ------------------------------------------------------------------ passes
+    def update(self, q: np.ndarray, qd: np.ndarray | None = None) -> None:
+        """Run the kinematic passes for ``q`` (and the velocity pass for ``qd``) now (optional)."""
+        self._kin(self._q(q))
+        if qd is not None:
+            self._vel_pass(self._q(q), self._qd(qd))
+
+    def _kin(self, q: np.ndarray) -> pin.Data:
+        key = q.tobytes()
+        if key != self._k_kin:
+            pin.computeJointJacobians(self.model, self._data_kin, q)
+            pin.updateFramePlacements(self.model, self._data_kin)
+            self._k_kin = key
+        return self._data_kin
+
+    def _vel_pass(self, q: np.ndarray, qd: np.ndarray) -> pin.Data:
+        key = q.tobytes() + qd.tobytes()
+        if key != self._k_vel:
+            pin.forwardKinematics(self.model, self._data_vel, q, qd, self._zero_v)
+            self._k_vel = key
+        return self._data_vel
+
+    def frame_position(self, q: np.ndarray, frame: str) -> np.ndarray:
+        """World position of ``frame``'s origin, (3,) in m."""
+        fid = self.frame_id(frame)
+        return self._kin(self._q(q)).oMf[fid].translation.copy()
+
+    def frame_rotation(self, q: np.ndarray, frame: str) -> np.ndarray:
+        """World orientation of ``frame``, (3, 3) rotation matrix."""
+        fid = self.frame_id(frame)
+        return self._kin(self._q(q)).oMf[fid].rotation.copy()
+
+    def frame_jacobian(self, q: np.ndarray, frame: str) -> np.ndarray:
+        """(6, nv): rows [linear (m/s per unit qd); angular (rad/s)], world-aligned at the frame origin."""
+        fid = self.frame_id(frame)
+        data = self._kin(self._q(q))
+        return pin.getFrameJacobian(self.model, data, fid, _LWA)
+
+    def frame_jdot_qd(self, q: np.ndarray, qd: np.ndarray, frame: str) -> np.ndarray:
+        """(6,) classical acceleration of ``frame`` at q̈ = 0 (m/s², rad/s²), world-aligned.
+
+        ``p̈ = J[:3] q̈ + jdot_qd[:3]`` and ``ω̇ = J[3:] q̈ + jdot_qd[3:]``.
+        """
+        fid = self.frame_id(frame)
+        data = self._vel_pass(self._q(q), self._qd(qd))
+        a = pin.getFrameClassicalAcceleration(self.model, data, fid, _LWA)
+        return np.concatenate([a.linear, a.angular])
+
+    def frame_velocity(self, q: np.ndarray, qd: np.ndarray, frame: str) -> np.ndarray:
+        """(6,) [linear m/s; angular rad/s] velocity of ``frame``, world-aligned (= J qd)."""
+        fid = self.frame_id(frame)
+        data = self._vel_pass(self._q(q), self._qd(qd))
+        v = pin.getFrameVelocity(self.model, data, fid, _LWA)
+        return np.concatenate([v.linear, v.angular])
+
+    # ------------------------------------------------------------------ centre of mass
+    def _com(self, q: np.ndarray) -> pin.Data:
+        key = q.tobytes()
+        if key != self._k_com:
+            pin.jacobianCenterOfMass(self.model, self._data_com, q, True)
+            self._k_com = key
+            self._k_comvel = None
+        return self._data_com
+
+    def com_position(self, q: np.ndarray) -> np.ndarray:
+        """Centre of mass of the whole robot in the world frame, (3,) in m."""
+        return self._com(self._q(q)).com[0].copy()
+
+    def com_jacobian(self, q: np.ndarray) -> np.ndarray:
+        """(3, nv) Jacobian of the centre of mass."""
+        return self._com(self._q(q)).Jcom.copy()
+
+    def com_jdot_qd(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """(3,) centre-of-mass acceleration at q̈ = 0, m/s²."""
+        q, qd = self._q(q), self._qd(qd)
+        data = self._com(q)
+        key = q.tobytes() + qd.tobytes()
+        if key != self._k_comvel:
+            # overwrites data.com / acom at the same q: com and Jcom stay valid
+            pin.centerOfMass(self.model, data, q, qd, self._zero_v, False)
+            self._k_comvel = key
+        return data.acom[0].copy()
+
+    @property
+    def total_mass(self) -> float:
+        """Total mass, kg."""
+        return float(pin.computeTotalMass(self.model))
+
+    # ------------------------------------------------------------------ dynamics
+    def mass_matrix(self, q: np.ndarray) -> np.ndarray:
+        """M(q), (nv, nv) in kg·m² (joint units), exactly symmetric."""
+        q = self._q(q)
+        key = q.tobytes()
+        if key != self._k_M:
+            M = pin.crba(self.model, self._data_dyn, q)
+            M = np.triu(M) + np.triu(M, 1).T
+            self._M = M
+            self._k_M = key
+        return self._M.copy()
+
+    def nonlinear_effects(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """C(q, qd) qd + G(q), (nv,) in N·m (N for prismatic joints)."""
+        q, qd = self._q(q), self._qd(qd)
+        key = q.tobytes() + qd.tobytes()
+        if key != self._k_h:
+            self._h = np.array(pin.nonLinearEffects(self.model, self._data_nle, q, qd))
+            self._k_h = key
+        return self._h.copy()
+
+    def gravity_torques(self, q: np.ndarray) -> np.ndarray:
+        """G(q), (nv,) in N·m."""
+        return np.array(pin.computeGeneralizedGravity(self.model, self._data_nle, self._q(q))).copy()
+
+    def inverse_dynamics(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
+        """u = M(q) q̈ + C(q, qd) qd + G(q), (nv,) in N·m (pinocchio's rnea)."""
+        q, qd = self._q(q), self._qd(qd)
+        qdd = as_vector(qdd, "qdd", self.nv)
+        return np.array(pin.rnea(self.model, self._data_nle, q, qd, qdd))
+
+    def forward_dynamics(self, q: np.ndarray, qd: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """q̈ = M(q)⁻¹ (u − C qd − G), (nv,) in rad/s² (pinocchio's aba)."""
+        q, qd = self._q(q), self._qd(qd)
+        u = as_vector(u, "u", self.nv)
+        return np.array(pin.aba(self.model, self._data_nle, q, qd, u))
+
+    # ------------------------------------------------------------------ configuration space
+    def neutral(self) -> np.ndarray:
+        """The zero configuration (identity base orientation for a free base), (nq,)."""
+        return np.array(pin.neutral(self.model))
+
+    def integrate(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        """``q ⊕ dq`` (plain addition for a fixed base; the free-flyer group otherwise)."""
+        q = self._q(q)
+        dq = as_vector(dq, "dq", self.nv)
+        if self.fixed_base:
+            return q + dq
+        return np.array(pin.integrate(self.model, q, dq))
+
+    def random_configuration(self, rng: np.random.Generator, margin: float = 0.1) -> np.ndarray:
+        """A uniformly random configuration inside the joint limits shrunk by ``margin`` rad
+        at each end (at most a quarter of a joint's range).
+
+        Unlimited joints are drawn in [−π, π]; a free base at the origin with a random orientation.
+        """
+        finite = np.isfinite(self._qlower) & np.isfinite(self._qupper)
+        span = np.where(finite, self._qupper - self._qlower, 2 * np.pi)
+        m = np.minimum(margin, 0.25 * span)
+        lo = np.where(finite, self._qlower, -np.pi) + m
+        hi = np.where(finite, self._qupper, np.pi) - m
+        q = rng.uniform(lo, hi)
+        if not self.fixed_base:
+            quat = rng.normal(size=4)
+            q[:3] = 0.0
+            q[3:7] = quat / np.linalg.norm(quat)
+        return q
+
+    # ------------------------------------------------------------------ limits
+    @property
+    def position_limits(self) -> tuple[np.ndarray, np.ndarray]:
+        """(lower, upper), each (nv,), rad or m; ±inf where unlimited (the free base)."""
+        return self._lower.copy(), self._upper.copy()
+
+    @property
+    def velocity_limits(self) -> np.ndarray:
+        """(nv,) symmetric bound on |qd|, rad/s; inf where unlimited."""
+        return self._vel.copy()
+
+    @property
+    def torque_limits(self) -> np.ndarray:
+        """(nv,) symmetric bound on |u|, N·m; inf where unlimited (and for the free base)."""
+        return self._eff.copy()
+
+    def __repr__(self) -> str:
+        return f"PinocchioRobot({self.name!r}, nq={self.nq}, nv={self.nv}, {len(self._frames)} frames)"
+
+
+def build_model(path: str | os.PathLike, fixed_base: bool) -> pin.Model:
+    """``pinocchio.buildModelFromUrdf``; a failure names the path and the parser's message."""
+    from . import urdf as _urdf
+
+    p = Path(path)
+    _urdf.parse(p)  # missing file / XML errors with a clear message
+    try:
+        if fixed_base:
+            return pin.buildModelFromUrdf(str(p))
+        return pin.buildModelFromUrdf(str(p), pin.JointModelFreeFlyer())
+    except (ValueError, RuntimeError, OSError) as e:
+        raise FileFormatError(p, f"pinocchio cannot load it: {e}") from None

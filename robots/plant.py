@@ -1,0 +1,203 @@
+"""The simulated plant: pybullet under torque control, or exact kinematic integration.
+
+Both plants share one interface (:class:`Plant`)::
+
+    plant.reset(q, qd=None)          # checks the joint limits; time back to 0
+    q, qd = plant.step_torque(u)     # hold the torque u (N·m) for dt
+    q, qd = plant.step_acceleration(qdd)   # hold the acceleration qdd (rad/s²) for dt
+    plant.t, plant.q, plant.qd, plant.qdd, plant.u   # time (s) and the last step
+
+* :class:`BulletPlant` — pybullet (DIRECT, GUI optional) at ``dt`` = 1 ms,
+  gravity on, default velocity motors off, every damping zeroed.  Natively
+  torque controlled; ``step_acceleration`` applies the computed torque
+  ``u = M(q) q̈ + h(q, qd)`` from the pinocchio model.  pybullet integrates
+  with semi-implicit Euler (``qd += dt q̈; q += dt qd``), so against the exact
+  integration of :class:`KinematicPlant` its positions lead by ``dt/2 · qd``
+  (an end-effector offset of ``dt/2 · ẋ``: 0.5 mm at 1 m/s).
+* :class:`KinematicPlant` — integrates q̈ exactly over each step,
+  ``q += dt qd + dt²/2 q̈``, ``qd += dt q̈`` (``q ⊕ ...`` on a free base).
+  Natively acceleration controlled; ``step_torque`` uses the forward dynamics
+  ``q̈ = M⁻¹ (u − h)`` (pinocchio's aba).  No pybullet stepping: a pybullet
+  DIRECT world is created on the first geometry query only.
+
+Geometry (both): ``add_sphere``, ``add_box``, ``min_distance``,
+``link_distances`` at the plant's current configuration (see
+:class:`robots.geometry.BulletWorld`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import pybullet as pb
+
+from wbc.errors import InputError
+from wbc.validation import as_vector
+
+from .geometry import BulletWorld
+from .model import PinocchioRobot
+
+
+class Plant:
+    """Common state, time keeping and geometry of the two plants."""
+
+    def __init__(self, robot: PinocchioRobot, dt: float = 1e-3):
+        if not (float(dt) > 0):
+            raise InputError(f"dt must be positive (s), got {dt!r}")
+        self.robot = robot
+        self.dt = float(dt)
+        self.t = 0.0
+        self.steps = 0
+        self.q = robot.neutral()
+        self.qd = np.zeros(robot.nv)
+        self.qdd = np.zeros(robot.nv)
+        self.u = np.zeros(robot.nv)
+        self._world: BulletWorld | None = None
+        self._geometry_q: bytes | None = None
+
+    # ------------------------------------------------------------------ state
+    def reset(self, q: Sequence[float], qd: Sequence[float] | None = None, t: float = 0.0) -> None:
+        """Put the robot at rest at ``q`` (or moving at ``qd``); time ``t`` s.
+
+        :class:`InputError` if ``q`` is outside the joint limits (each offending joint named).
+        """
+        q = as_vector(q, "q", self.robot.nq).copy()
+        qd = np.zeros(self.robot.nv) if qd is None else as_vector(qd, "qd", self.robot.nv).copy()
+        self.robot.check_limits(q)
+        self.q, self.qd = q, qd
+        self.qdd = np.zeros(self.robot.nv)
+        self.u = np.zeros(self.robot.nv)
+        self.t = float(t)
+        self.steps = 0
+        self._reset_backend()
+
+    def _reset_backend(self) -> None:
+        pass
+
+    def _advance(self) -> tuple[np.ndarray, np.ndarray]:
+        self.steps += 1
+        self.t += self.dt
+        return self.q.copy(), self.qd.copy()
+
+    def step_torque(self, u: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
+        """Hold the joint torques ``u`` (nv,) N·m for one step; returns the new (q, qd)."""
+        raise NotImplementedError
+
+    def step_acceleration(self, qdd: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
+        """Hold the joint accelerations ``qdd`` (nv,) rad/s² for one step; returns (q, qd)."""
+        raise NotImplementedError
+
+    # ------------------------------------------------------------------ geometry
+    def _geometry(self) -> BulletWorld:
+        raise NotImplementedError
+
+    def add_sphere(self, center: Sequence[float], radius: float, **kw) -> int:
+        """A static sphere obstacle; see :meth:`BulletWorld.add_sphere`."""
+        return self._geometry().add_sphere(center, radius, **kw)
+
+    def add_box(self, center: Sequence[float], half_extents: Sequence[float], **kw) -> int:
+        """A static box obstacle; see :meth:`BulletWorld.add_box`."""
+        return self._geometry().add_box(center, half_extents, **kw)
+
+    def remove_obstacle(self, obstacle_id: int) -> None:
+        self._geometry().remove_obstacle(obstacle_id)
+
+    def min_distance(self, obstacle_id: int, max_distance: float = 1.0, link: str | None = None) -> float:
+        """Smallest signed robot-obstacle distance at the current q (m; inf beyond ``max_distance``)."""
+        return self._synced().min_distance(obstacle_id, max_distance, link)
+
+    def link_distances(self, obstacle_id: int, max_distance: float = 1.0) -> dict[str, float]:
+        """Per-link signed distances (m) at the current q, links within ``max_distance``."""
+        return self._synced().link_distances(obstacle_id, max_distance)
+
+    def _synced(self) -> BulletWorld:
+        return self._geometry()
+
+    # ------------------------------------------------------------------ lifetime
+    def close(self) -> None:
+        """Release the pybullet client, if any."""
+        if self._world is not None:
+            self._world.close()
+            self._world = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+class KinematicPlant(Plant):
+    """Exact integration of q̈ held over each step (see the module docstring)."""
+
+    def step_acceleration(self, qdd: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
+        qdd = as_vector(qdd, "qdd", self.robot.nv)
+        dt = self.dt
+        self.q = self.robot.integrate(self.q, dt * self.qd + 0.5 * dt * dt * qdd)
+        self.qd = self.qd + dt * qdd
+        self.qdd = qdd.copy()
+        self.u = np.full(self.robot.nv, np.nan)  # not computed in kinematic mode
+        return self._advance()
+
+    def step_torque(self, u: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
+        u = as_vector(u, "u", self.robot.nv)
+        qdd = self.robot.forward_dynamics(self.q, self.qd, u)
+        out = self.step_acceleration(qdd)
+        self.u = u.copy()
+        return out
+
+    def _geometry(self) -> BulletWorld:
+        if self._world is None:
+            self._world = BulletWorld(self.robot, dt=self.dt)
+        return self._world
+
+    def _synced(self) -> BulletWorld:
+        w = self._geometry()
+        key = self.q.tobytes()
+        if key != self._geometry_q:
+            w.set_state(self.q, np.zeros(self.robot.nv))
+            self._geometry_q = key
+        return w
+
+
+class BulletPlant(Plant):
+    """pybullet torque-controlled simulation (see the module docstring).
+
+    ``gui=True`` opens the pybullet GUI instead of DIRECT.  ``self.world``
+    is the :class:`BulletWorld` (obstacles, pybullet's own dynamics).
+    """
+
+    def __init__(self, robot: PinocchioRobot, dt: float = 1e-3, *, gui: bool = False):
+        super().__init__(robot, dt)
+        self._world = BulletWorld(robot, gui=gui, dt=self.dt)
+        self.world = self._world
+        self._joints = self._world.joint_indices
+        self._world.set_state(self.q, self.qd)
+
+    def _reset_backend(self) -> None:
+        self._world.set_state(self.q, self.qd)
+
+    def step_torque(self, u: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
+        u = as_vector(u, "u", self.robot.nv)
+        qd_before = self.qd
+        w = self._world
+        pb.setJointMotorControlArray(
+            w.body, self._joints, pb.TORQUE_CONTROL, forces=u.tolist(), physicsClientId=w.client
+        )
+        pb.stepSimulation(physicsClientId=w.client)
+        self.q, self.qd = w.get_state()
+        self.qdd = (self.qd - qd_before) / self.dt  # the acceleration pybullet realised
+        self.u = u.copy()
+        return self._advance()
+
+    def step_acceleration(self, qdd: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
+        qdd = as_vector(qdd, "qdd", self.robot.nv)
+        u = self.robot.mass_matrix(self.q) @ qdd + self.robot.nonlinear_effects(self.q, self.qd)
+        return self.step_torque(u)
+
+    def _geometry(self) -> BulletWorld:
+        return self._world
+
+    def close(self) -> None:
+        super().close()

@@ -1,0 +1,196 @@
+"""URDF files: parsing errors, unique file names, and a pybullet-ready copy.
+
+pybullet and pinocchio read the same URDF, but pybullet needs a few
+adjustments to give the *same* dynamics as pinocchio (field notes):
+
+* a link without ``<inertial>`` silently gets mass 1 in pybullet (pinocchio
+  gives it mass 0).  Massless leaf links hanging on fixed joints (sensor and
+  tool frames: the iCub has 170 of them) are removed from the pybullet copy;
+  any other link without an inertial gets an explicit zero one;
+* pybullet places a body's base at its *inertial* frame and, in
+  ``calculateInverseDynamics``, expresses gravity in that frame: a rotated
+  root inertial (the iCub's ``root_link``) tilts gravity.  The copy rewrites
+  the root inertial with the same tensor expressed in the link frame
+  (``I' = R I Rᵀ``, no rotation), which changes nothing physically;
+* joint damping and friction (``<dynamics>``, 0.5 on the iiwa) are zeroed:
+  the pinocchio model has neither;
+* ``package://`` and relative mesh paths are made absolute (the copy lives in
+  another directory), or visuals/collisions are dropped on request;
+* pybullet caches URDFs by file name, so every written file has a
+  content-addressed name of its own (:func:`write_unique`).
+
+Pinocchio always loads the user's original file; only pybullet loads the copy.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import tempfile
+import xml.etree.ElementTree as ET
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from wbc.errors import FileFormatError
+
+_CACHE_DIR: Path | None = None
+
+
+def cache_dir() -> Path:
+    """Directory where generated URDFs are written (one per user, in the temp dir)."""
+    global _CACHE_DIR
+    if _CACHE_DIR is None:
+        uid = os.getuid() if hasattr(os, "getuid") else 0
+        _CACHE_DIR = Path(tempfile.gettempdir()) / f"robots-urdf-{uid}"
+        _CACHE_DIR.mkdir(parents=True, exist_ok=True)
+    return _CACHE_DIR
+
+
+def write_unique(text: str, stem: str) -> Path:
+    """Write ``text`` to ``<cache>/<stem>-<sha1>.urdf`` (atomic) and return the path.
+
+    The name depends on the content, so two different descriptions never share
+    a file name (pybullet caches by name) and the same description is reused.
+    """
+    digest = hashlib.sha1(text.encode()).hexdigest()[:16]
+    path = cache_dir() / f"{stem}-{digest}.urdf"
+    if not path.exists():
+        fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
+        with os.fdopen(fd, "w") as f:
+            f.write(text)
+        os.replace(tmp, path)
+    return path
+
+
+def parse(path: str | os.PathLike) -> ET.Element:
+    """Parse a URDF file; :class:`FileFormatError` names the path and the parser's message."""
+    p = Path(path)
+    if not p.is_file():
+        raise FileFormatError(p, "no such URDF file")
+    try:
+        root = ET.parse(p).getroot()
+    except ET.ParseError as e:
+        raise FileFormatError(p, f"not a valid XML/URDF file: {e}") from None
+    if root.tag != "robot":
+        raise FileFormatError(p, f"the root element is <{root.tag}>, a URDF needs <robot>")
+    return root
+
+
+def _resolve_mesh(filename: str, urdf_dir: Path, package_dirs: Sequence[Path]) -> str | None:
+    if filename.startswith("package://"):
+        rest = filename[len("package://"):]
+        pkg, _, rel = rest.partition("/")
+        for d in package_dirs:
+            for cand in (d / pkg / rel, d / rel):
+                if cand.is_file():
+                    return str(cand)
+        return None
+    if filename.startswith("file://"):
+        filename = filename[len("file://"):]
+    cand = Path(filename)
+    if not cand.is_absolute():
+        cand = urdf_dir / cand
+    return str(cand) if cand.is_file() else None
+
+
+def _rpy_matrix(r: float, p: float, y: float) -> np.ndarray:
+    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
+    return np.array(
+        [
+            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+            [-sp, cp * sr, cp * cr],
+        ]
+    )
+
+
+_INERTIA_KEYS = {"ixx": (0, 0), "ixy": (0, 1), "ixz": (0, 2), "iyy": (1, 1), "iyz": (1, 2), "izz": (2, 2)}
+
+
+def _unrotate_inertial(inertial: ET.Element) -> None:
+    origin = inertial.find("origin")
+    if origin is None:
+        return
+    rpy = [float(v) for v in origin.get("rpy", "0 0 0").split()]
+    if not any(rpy):
+        return
+    R = _rpy_matrix(*rpy)
+    tensor = inertial.find("inertia")
+    vals = {k: float(tensor.get(k, "0")) for k in _INERTIA_KEYS} if tensor is not None else {}
+    I = np.zeros((3, 3))
+    for k, (i, j) in _INERTIA_KEYS.items():
+        I[i, j] = I[j, i] = vals.get(k, 0.0)
+    Iw = R @ I @ R.T
+    origin.set("rpy", "0 0 0")
+    if tensor is not None:
+        for k, (i, j) in _INERTIA_KEYS.items():
+            tensor.set(k, repr(float(Iw[i, j])))
+
+
+def bullet_copy(
+    path: str | os.PathLike,
+    *,
+    package_dirs: Sequence[str | os.PathLike] = (),
+    keep_visuals: bool = False,
+    keep_collisions: bool = True,
+) -> Path:
+    """A pybullet-ready copy of the URDF at ``path`` (see the module docstring).
+
+    Meshes that cannot be found are dropped with their ``<visual>`` or
+    ``<collision>`` element (pybullet would otherwise fail or warn).
+    Returns the path of the copy (content-addressed name).
+    """
+    src = Path(path)
+    root = parse(src)
+    dirs = [Path(d) for d in package_dirs] + [src.parent, src.parent.parent, src.parent.parent.parent]
+    links = {l.get("name"): l for l in root.findall("link")}
+    joints = root.findall("joint")
+    # prune massless leaves on fixed joints, repeatedly (a chain of frames)
+    changed = True
+    while changed:
+        changed = False
+        parents = {j.find("parent").get("link") for j in joints if j.find("parent") is not None}
+        for j in list(joints):
+            child_el = j.find("child")
+            if child_el is None:
+                continue
+            child = child_el.get("link")
+            link = links.get(child)
+            if j.get("type") == "fixed" and child not in parents and link is not None and link.find("inertial") is None:
+                root.remove(j)
+                root.remove(link)
+                joints.remove(j)
+                del links[child]
+                changed = True
+    children = {j.find("child").get("link") for j in joints if j.find("child") is not None}
+    for name, link in links.items():
+        inertial = link.find("inertial")
+        if inertial is None:
+            inertial = ET.SubElement(link, "inertial")
+            ET.SubElement(inertial, "origin", xyz="0 0 0", rpy="0 0 0")
+            ET.SubElement(inertial, "mass", value="0")
+            ET.SubElement(inertial, "inertia", ixx="0", ixy="0", ixz="0", iyy="0", iyz="0", izz="0")
+        if name not in children:  # the root link
+            _unrotate_inertial(inertial)
+        for tag, keep in (("visual", keep_visuals), ("collision", keep_collisions)):
+            for el in link.findall(tag):
+                if not keep:
+                    link.remove(el)
+                    continue
+                mesh = el.find("geometry/mesh")
+                if mesh is not None:
+                    resolved = _resolve_mesh(mesh.get("filename", ""), src.parent, dirs)
+                    if resolved is None:
+                        link.remove(el)
+                    else:
+                        mesh.set("filename", resolved)
+    # the simulated plant matches the damping-free pinocchio model
+    for j in joints:
+        dyn = j.find("dynamics")
+        if dyn is not None:
+            dyn.set("damping", "0")
+            dyn.set("friction", "0")
+    text = ET.tostring(root, encoding="unicode")
+    return write_unique(text, f"bullet-{src.stem}-{root.get('name', 'robot')}")

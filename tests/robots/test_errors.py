@@ -1,0 +1,84 @@
+"""Bad input: each error says what was wrong and what is valid."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import robots
+from wbc.errors import FileFormatError, InputError, ShapeError, UnknownNameError
+
+
+@pytest.fixture(scope="module")
+def arm():
+    return robots.load("planar7")
+
+
+def test_unknown_frame_lists_the_valid_ones(arm):
+    with pytest.raises(UnknownNameError) as e:
+        arm.frame_position(np.zeros(7), "hand")
+    msg = str(e.value)
+    assert "'hand'" in msg and "ee" in msg and "link_3" in msg
+    assert isinstance(e.value, KeyError)
+    for call in (
+        lambda: arm.frame_jacobian(np.zeros(7), "tool"),
+        lambda: arm.frame_jdot_qd(np.zeros(7), np.zeros(7), "tool"),
+        lambda: arm.frame_rotation(np.zeros(7), "tool"),
+    ):
+        with pytest.raises(UnknownNameError, match="valid: .*ee"):
+            call()
+
+
+def test_unknown_robot_lists_the_presets():
+    with pytest.raises(UnknownNameError, match="valid: icub, kuka_iiwa, planar7, planar_two_arm"):
+        robots.load("lwr")
+
+
+def test_wrong_shapes(arm):
+    with pytest.raises(ShapeError, match="q must have 7 entries, got 6"):
+        arm.frame_position(np.zeros(6), "ee")
+    with pytest.raises(ShapeError, match="qd must have 7"):
+        arm.frame_jdot_qd(np.zeros(7), np.zeros(8), "ee")
+    with pytest.raises(ShapeError, match="1-D"):
+        arm.mass_matrix(np.zeros((7, 1)))
+    with pytest.raises(ValueError, match="NaN"):
+        arm.nonlinear_effects(np.full(7, np.nan), np.zeros(7))
+
+
+def test_urdf_that_does_not_load_names_path_and_parser_message(tmp_path):
+    bad = tmp_path / "broken.urdf"
+    bad.write_text("<robot name='x'><link name='a'></robot>")
+    with pytest.raises(FileFormatError) as e:
+        robots.from_urdf(bad)
+    assert str(bad) in str(e.value) and "mismatched tag" in str(e.value)
+    missing = tmp_path / "nope.urdf"
+    with pytest.raises(FileFormatError, match="nope.urdf: no such URDF file"):
+        robots.from_urdf(missing)
+    # well-formed XML that pinocchio's URDF parser rejects: a joint to an undefined link
+    odd = tmp_path / "dangling.urdf"
+    odd.write_text(
+        "<robot name='x'><link name='a'/><joint name='j' type='revolute'><parent link='a'/>"
+        "<child link='ghost'/><axis xyz='0 0 1'/><limit lower='-1' upper='1' effort='1' velocity='1'/></joint></robot>"
+    )
+    with pytest.raises(FileFormatError) as e:
+        robots.from_urdf(odd)
+    assert str(odd) in str(e.value) and "pinocchio cannot load it" in str(e.value)
+
+
+def test_extra_frame_on_unknown_parent_lists_the_valid_ones():
+    import pybullet_data
+
+    path = pybullet_data.getDataPath() + "/kuka_iiwa/model.urdf"
+    with pytest.raises(UnknownNameError, match="lbr_iiwa_link_7"):
+        robots.from_urdf(path, frames={"tool": ("link_7", (0, 0, 0.1))})
+    with pytest.raises(InputError, match="already exists"):
+        robots.from_urdf(path, frames={"lbr_iiwa_link_7": "lbr_iiwa_link_6"})
+
+
+def test_limits_check_names_every_offending_joint(arm):
+    q = np.zeros(7)
+    q[2], q[5] = 4.0, -3.5
+    with pytest.raises(InputError) as e:
+        arm.check_limits(q)
+    assert "joint_3 = 4" in str(e.value) and "joint_6 = -3.5" in str(e.value)
+    arm.check_limits(np.zeros(7))

@@ -1,0 +1,95 @@
+"""Distance queries between the robot and obstacles, in both plants."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import robots
+from robots import BulletPlant, KinematicPlant
+from wbc.errors import InputError, UnknownNameError
+
+#: Bullet keeps a collision margin around convex shapes (measured 1 mm).
+TOL = 2e-3
+
+
+@pytest.fixture(scope="module")
+def arm():
+    return robots.load("planar7")
+
+
+@pytest.mark.parametrize("cls", [KinematicPlant, BulletPlant])
+def test_sphere_distance_to_the_straight_arm(arm, cls):
+    with cls(arm) as p:
+        p.reset(np.zeros(7))  # along +x, link cylinders of radius 5 cm
+        s = p.add_sphere([2.5, 1.0, 0.0], 0.2)
+        assert p.min_distance(s, 2.0) == pytest.approx(1.0 - 0.05 - 0.2, abs=TOL)
+        per_link = p.link_distances(s, 2.0)
+        assert min(per_link, key=per_link.get) == "link_3"
+        assert per_link["link_3"] == pytest.approx(0.75, abs=TOL)
+        assert per_link["link_2"] == pytest.approx(math.hypot(0.5, 0.95) - 0.2, abs=TOL)
+        assert p.min_distance(s, 2.0, link="link_1") == pytest.approx(per_link["link_1"], abs=1e-9)
+        assert p.min_distance(s, 0.5) == math.inf  # nothing within 0.5 m
+
+
+def test_kinematic_plant_queries_follow_its_configuration(arm):
+    with KinematicPlant(arm) as p:
+        p.reset(np.zeros(7))
+        box = p.add_box([3.0, 2.0, 0.0], [0.5, 0.5, 0.5])
+        far = p.min_distance(box, 5.0)
+        assert far == pytest.approx(2.0 - 0.5 - 0.05, abs=TOL)
+        # rotate the whole arm by 45°: its axis y = x grazes the box corner (2.5, 2.5)
+        p.reset(np.array([math.pi / 4, 0, 0, 0, 0, 0, 0]))
+        d = p.min_distance(box, 5.0)
+        assert d == pytest.approx(-0.05, abs=TOL)
+        # same query in the dynamic plant at the same configuration
+        with BulletPlant(arm) as b:
+            b.reset(p.q)
+            box_b = b.add_box([3.0, 2.0, 0.0], [0.5, 0.5, 0.5])
+            assert b.min_distance(box_b, 5.0) == pytest.approx(d, abs=1e-9)
+
+
+def test_penetration_is_negative(arm):
+    with KinematicPlant(arm) as p:
+        p.reset(np.zeros(7))
+        s = p.add_sphere([4.0, 0.1, 0.0], 0.2)
+        assert p.min_distance(s, 1.0) == pytest.approx(0.1 - 0.2 - 0.05, abs=TOL)
+
+
+def test_ghost_obstacles_do_not_touch_the_dynamics(arm):
+    """A ghost sphere in the arm's path changes nothing; a solid one stops it."""
+    finals = {}
+    for solid in (None, False, True):
+        with BulletPlant(robots.load("planar7", gravity=(0, 0, 0))) as p:
+            p.reset(np.zeros(7))
+            s = p.add_sphere([0.9, 0.5, 0.0], 0.2, solid=bool(solid)) if solid is not None else None
+            closest = math.inf
+            for _ in range(400):  # link_1 sweeps up through the sphere
+                p.step_torque(np.r_[50.0, np.zeros(6)])
+                if s is not None:
+                    closest = min(closest, p.min_distance(s, 1.0))
+            finals[solid] = p.q.copy()
+            if solid is False:
+                assert closest < -0.1  # went right through it
+            if solid is True:
+                assert closest > -0.01  # stopped at its surface
+    np.testing.assert_array_equal(finals[False], finals[None])
+    assert np.abs(finals[True] - finals[None]).max() > 1e-2
+
+
+def test_obstacle_errors(arm):
+    with KinematicPlant(arm) as p:
+        with pytest.raises(UnknownNameError, match="obstacle id"):
+            p.min_distance(12345)
+        with pytest.raises(InputError, match="radius"):
+            p.add_sphere([0, 0, 0], -1.0)
+        with pytest.raises(InputError, match="half_extents"):
+            p.add_box([0, 0, 0], [0.1, 0.0, 0.1])
+        s = p.add_sphere([0, 0, 1], 0.1)
+        with pytest.raises(UnknownNameError, match="pybullet link"):
+            p.min_distance(s, 1.0, link="hand")
+        p.remove_obstacle(s)
+        with pytest.raises(UnknownNameError):
+            p.min_distance(s)
