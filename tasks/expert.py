@@ -1,0 +1,142 @@
+"""Hand-written controllers as tasks (Sec. V-B: "an expert designed two feedback controllers").
+
+* :class:`ExpertPDTask`: a PD attractor on coordinates of a frame,
+  ``ẍ_des = ẍ* + K_d (ẋ* − ẋ) + K_p (x* − x)``, with its own covariance
+  (constant, or a function of time for a time-varying priority).
+* :class:`CoMPDTask`: the same on the centre of mass.
+* :class:`FunctionTask`: any user function ``(robot, q, qd, t) -> (A, b, Σ)``.
+
+A new hand-written controller takes a few lines::
+
+    def keep_wrist_level(robot, q, qd, t):
+        J = robot.frame_jacobian(q, "ee")[5:6]          # angular z row
+        w = J @ qd
+        return J, -10.0 * w - robot.frame_jdot_qd(q, qd, "ee")[5:6], [[1e-2]]
+
+    task = FunctionTask("wrist", keep_wrist_level)
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from wbc import SoftConstraint
+from wbc.errors import InputError, ShapeError
+from wbc.robot import RobotModel
+from wbc.validation import as_covariance, as_vector
+
+from .base import ConstraintTask, FrameCoordinates
+
+CovarianceSpec = ArrayLike | Callable[[float], ArrayLike]
+TargetSpec = ArrayLike | Callable[[float], ArrayLike]
+
+
+def _gain(value: ArrayLike, dim: int, name: str) -> np.ndarray:
+    """A gain as a (dim, dim) matrix from a scalar, a diagonal or a matrix."""
+    a = np.asarray(value, dtype=float)
+    if a.ndim == 0:
+        return float(a) * np.eye(dim)
+    if a.ndim == 1:
+        return np.diag(as_vector(a, name, dim))
+    if a.shape != (dim, dim):
+        raise ShapeError(f"{name} must be a scalar, ({dim},) or ({dim}, {dim}), got {a.shape}")
+    return a
+
+
+class _Timed:
+    """A value that is either constant or a function of time."""
+
+    def __init__(self, spec: Any, check: Callable[[Any], np.ndarray]):
+        self.fn = spec if callable(spec) else None
+        self.const = None if callable(spec) else check(spec)
+        self.check = check
+
+    def __call__(self, t: float) -> np.ndarray:
+        return self.const if self.fn is None else self.check(self.fn(t))
+
+
+class ExpertPDTask(ConstraintTask):
+    """A PD attractor on a frame's coordinates with its own covariance.
+
+    Parameters
+    ----------
+    target : (d,) or callable t -> (d,)
+        Desired position x* (m).  Velocity and acceleration targets default to 0.
+    kp, kd : scalar, (d,) or (d, d)
+        Gains in 1/s² and 1/s.
+    cov : (d, d), (d,), scalar, or callable t -> one of those
+        Covariance of the commanded acceleration ((m/s²)²): small is precise.
+    """
+
+    def __init__(self, robot: RobotModel, frame: str, target: TargetSpec, kp: ArrayLike = 100.0,
+                 kd: ArrayLike | None = None, cov: CovarianceSpec = 1e-3, coords: str | Sequence[int] = "xyz",
+                 name: str | None = None, target_velocity: TargetSpec | None = None):
+        self.coords = FrameCoordinates(robot, frame, coords)
+        d = self.coords.dim
+        self.name = name or f"{frame}_expert"
+        if not self.coords.linear:
+            raise InputError(f"task {self.name!r}: a PD attractor needs position coordinates (x, y, z)")
+        self.kp = _gain(kp, d, f"{self.name} kp")
+        self.kd = _gain(2.0 * np.sqrt(np.diag(self.kp)) if kd is None else kd, d, f"{self.name} kd")
+        self.target = _Timed(target, lambda v: as_vector(v, f"task {self.name!r} target", d))
+        self.target_velocity = _Timed(np.zeros(d) if target_velocity is None else target_velocity,
+                                      lambda v: as_vector(v, f"task {self.name!r} target velocity", d))
+        self._cov = _Timed(cov, lambda v: as_covariance(v, f"task {self.name!r} cov", d))
+
+    def desired_acceleration(self, robot: RobotModel, q: np.ndarray, qd: np.ndarray, t: float,
+                             J: np.ndarray) -> np.ndarray:
+        x = self.coords.position(robot, q)
+        return self.kp @ (self.target(t) - x) + self.kd @ (self.target_velocity(t) - J @ qd)
+
+    def constraint(self, robot: RobotModel, q: np.ndarray, qd: np.ndarray, t: float) -> SoftConstraint:
+        J = self.coords.jacobian(robot, q)
+        xdd = self.desired_acceleration(robot, q, qd, t, J)
+        return SoftConstraint(J, xdd - self.coords.drift(robot, q, qd), self._cov(t), self.name)
+
+    def error(self, robot: RobotModel, q: np.ndarray, qd: np.ndarray, t: float) -> np.ndarray:
+        return self.coords.position(robot, q) - self.target(t)
+
+    def covariance(self, t: float) -> np.ndarray:
+        return self._cov(t)
+
+
+class CoMPDTask(ConstraintTask):
+    """A PD attractor on the centre of mass (rows of x, y, z)."""
+
+    def __init__(self, target: TargetSpec, kp: ArrayLike = 100.0, kd: ArrayLike | None = None,
+                 cov: CovarianceSpec = 1e-3, coords: Sequence[int] = (0, 1, 2), name: str = "com"):
+        self.rows = np.asarray(coords, dtype=int)
+        d = len(self.rows)
+        self.name = name
+        self.kp = _gain(kp, d, f"{name} kp")
+        self.kd = _gain(2.0 * np.sqrt(np.diag(self.kp)) if kd is None else kd, d, f"{name} kd")
+        self.target = _Timed(target, lambda v: as_vector(v, f"task {name!r} target", d))
+        self._cov = _Timed(cov, lambda v: as_covariance(v, f"task {name!r} cov", d))
+
+    def constraint(self, robot: RobotModel, q: np.ndarray, qd: np.ndarray, t: float) -> SoftConstraint:
+        J = robot.com_jacobian(q)[self.rows]
+        x = robot.com_position(q)[self.rows]
+        xdd = self.kp @ (self.target(t) - x) - self.kd @ (J @ qd)
+        return SoftConstraint(J, xdd - robot.com_jdot_qd(q, qd)[self.rows], self._cov(t), self.name)
+
+    def error(self, robot: RobotModel, q: np.ndarray, qd: np.ndarray, t: float) -> np.ndarray:
+        return robot.com_position(q)[self.rows] - self.target(t)
+
+    def covariance(self, t: float) -> np.ndarray:
+        return self._cov(t)
+
+
+class FunctionTask(ConstraintTask):
+    """A task from a user function ``fn(robot, q, qd, t) -> (A, b, cov)``."""
+
+    def __init__(self, name: str, fn: Callable[[RobotModel, np.ndarray, np.ndarray, float], tuple[Any, Any, Any]]):
+        self.name = name
+        self.fn = fn
+
+    def constraint(self, robot: RobotModel, q: np.ndarray, qd: np.ndarray, t: float) -> SoftConstraint:
+        A, b, cov = self.fn(robot, q, qd, t)
+        return SoftConstraint(A, b, cov, self.name)

@@ -1,0 +1,85 @@
+"""Joint position, velocity, acceleration and torque limits as limits on q̈.
+
+For the QP backends (``qp``, ``hqp``).  Over one control period ``dt`` and a
+braking horizon ``h ≥ dt`` (s):
+
+* velocity:     ``−v ≤ q̇ + dt q̈ ≤ v``  →  ``(−v − q̇)/dt ≤ q̈ ≤ (v − q̇)/dt``
+* position:     ``lo ≤ q + h q̇ + h²/2 q̈ ≤ hi``  →  ``2(lo − q − h q̇)/h² ≤ q̈ ≤ 2(hi − q − h q̇)/h²``
+* acceleration: ``−a ≤ q̈ ≤ a``
+* torque:       ``−τ ≤ M q̈ + h(q, q̇) ≤ τ``  →  ``G = [M; −M]``, ``h = [τ − h; τ + h]``
+
+Bounds go in ``lb``/``ub`` (never as duplicated ``G`` rows).  Where the
+position bound cannot be met without breaking the velocity or acceleration
+bound (the state is moving fast towards a limit), the position bound gives
+way: ``lb``/``ub`` are clipped into the velocity/acceleration interval.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from wbc.errors import InputError
+from wbc.robot import RobotModel
+from wbc.solvers import Limits
+
+
+@dataclass
+class JointLimits:
+    """The robot's limits as bounds on q̈ (and torque rows when ``torque=True``).
+
+    ``horizon`` (s) defaults to ``10 dt``; ``acceleration`` (rad/s²) is an
+    optional symmetric bound, scalar or (nv,).
+    """
+
+    dt: float
+    horizon: float | None = None
+    position: bool = True
+    velocity: bool = True
+    torque: bool = False
+    acceleration: ArrayLike | None = None
+    name: str = "joint_limits"
+
+    def __post_init__(self) -> None:
+        if not self.dt > 0:
+            raise InputError(f"limits: dt must be > 0, got {self.dt}")
+        if self.horizon is None:
+            self.horizon = 10.0 * self.dt
+        if self.horizon < self.dt:
+            raise InputError(f"limits: horizon {self.horizon} must be ≥ dt {self.dt}")
+
+    def limits(self, robot: RobotModel, q: np.ndarray, qd: np.ndarray) -> Limits:
+        n = robot.nv
+        lb = np.full(n, -np.inf)
+        ub = np.full(n, np.inf)
+        if self.acceleration is not None:
+            a = np.broadcast_to(np.asarray(self.acceleration, dtype=float), (n,))
+            lb, ub = np.maximum(lb, -a), np.minimum(ub, a)
+        if self.velocity:
+            v = robot.velocity_limits
+            lb = np.maximum(lb, (-v - qd) / self.dt)
+            ub = np.minimum(ub, (v - qd) / self.dt)
+        hard_lb, hard_ub = lb.copy(), ub.copy()
+        if self.position:
+            lo, hi = robot.position_limits
+            h = self.horizon
+            plb = 2.0 * (lo - q - h * qd) / (h * h)
+            pub = 2.0 * (hi - q - h * qd) / (h * h)
+            lb = np.maximum(lb, np.where(np.isfinite(plb), plb, -np.inf))
+            ub = np.minimum(ub, np.where(np.isfinite(pub), pub, np.inf))
+            # The position bound gives way to the velocity/acceleration interval.
+            lb = np.clip(lb, hard_lb, hard_ub)
+            ub = np.clip(ub, hard_lb, hard_ub)
+            ub = np.maximum(ub, lb)
+        G = hvec = None
+        if self.torque:
+            tau = robot.torque_limits
+            finite = np.isfinite(tau)
+            if finite.any():
+                M = robot.mass_matrix(q)[finite]
+                nle = robot.nonlinear_effects(q, qd)[finite]
+                G = np.vstack([M, -M])
+                hvec = np.concatenate([tau[finite] - nle, tau[finite] + nle])
+        return Limits.checked(n, lb, ub, G, hvec)

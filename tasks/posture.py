@@ -1,0 +1,80 @@
+"""Joint-space posture: as the prior, or as a constraint.
+
+``q̈_des = K_p (q* − q) − K_d q̇`` over all joints (or a subset).
+:class:`PosturePrior` gives ``N(q̈_des, Σ)`` as the joint-space prior (the
+"same posture" placo is given in the benchmarks); :class:`PostureTask` gives
+``A = S`` (the selection of joints), ``b = q̈_des``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from wbc import Gaussian, SoftConstraint
+from wbc.errors import InputError
+from wbc.robot import RobotModel
+from wbc.validation import as_covariance, as_vector
+
+from .base import ConstraintTask, PriorTask
+
+
+class _PosturePD:
+    def __init__(self, target: ArrayLike, kp: float, kd: float | None, joints: Sequence[int] | None, nv: int | None):
+        self.target = as_vector(target, "posture target")
+        self.joints = None if joints is None else np.asarray(joints, dtype=int)
+        d = self.target.shape[0]
+        if self.joints is not None and len(self.joints) != d:
+            raise InputError(f"posture target has {d} entries but {len(self.joints)} joints are selected")
+        if kp < 0 or (kd is not None and kd < 0):
+            raise InputError("posture gains must be non-negative")
+        self.kp = float(kp)
+        self.kd = 2.0 * np.sqrt(self.kp) if kd is None else float(kd)
+
+    def accel(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        if self.joints is None:
+            if q.shape[0] != self.target.shape[0]:
+                raise InputError(f"posture target has {self.target.shape[0]} entries but q has {q.shape[0]}")
+            return self.kp * (self.target - q) - self.kd * qd
+        return self.kp * (self.target - q[self.joints]) - self.kd * qd[self.joints]
+
+
+class PosturePrior(PriorTask):
+    """``N(K_p (q* − q) − K_d q̇, Σ)`` as the joint-space prior (all joints)."""
+
+    def __init__(self, target: ArrayLike, kp: float = 10.0, kd: float | None = None, cov: ArrayLike = 1.0,
+                 name: str = "posture"):
+        self.pd = _PosturePD(target, kp, kd, None, None)
+        self.name = name
+        self._cov = as_covariance(cov, "posture cov", self.pd.target.shape[0])
+
+    def prior(self, robot: RobotModel, q: np.ndarray, qd: np.ndarray, t: float) -> Gaussian:
+        return Gaussian(self.pd.accel(q, qd), self._cov)
+
+    def covariance(self, t: float) -> np.ndarray:
+        return self._cov
+
+
+class PostureTask(ConstraintTask):
+    """Posture as a soft constraint on selected joints, ``A = S``."""
+
+    def __init__(self, target: ArrayLike, kp: float = 10.0, kd: float | None = None, cov: ArrayLike = 1.0,
+                 joints: Sequence[int] | None = None, name: str = "posture"):
+        self.pd = _PosturePD(target, kp, kd, joints, None)
+        self.name = name
+        self._cov = as_covariance(cov, "posture cov", self.pd.target.shape[0])
+
+    def constraint(self, robot: RobotModel, q: np.ndarray, qd: np.ndarray, t: float) -> SoftConstraint:
+        idx = np.arange(robot.nv) if self.pd.joints is None else self.pd.joints
+        A = np.zeros((len(idx), robot.nv))
+        A[np.arange(len(idx)), idx] = 1.0
+        return SoftConstraint(A, self.pd.accel(q, qd), self._cov, self.name)
+
+    def error(self, robot: RobotModel, q: np.ndarray, qd: np.ndarray, t: float) -> np.ndarray:
+        idx = slice(None) if self.pd.joints is None else self.pd.joints
+        return q[idx] - self.pd.target
+
+    def covariance(self, t: float) -> np.ndarray:
+        return self._cov

@@ -1,0 +1,136 @@
+"""Tasks turn robot state into (A, b, Σ): checked against finite differences."""
+
+import numpy as np
+import pytest
+
+import robots
+from tasks import CoMPDTask, ExpertPDTask, FrameProMPTask, FunctionTask, JointLimits, PosturePrior, PostureTask
+from wbc.errors import InputError, ShapeError, UnknownNameError
+
+
+@pytest.fixture(scope="module")
+def planar7():
+    return robots.load("planar7")
+
+
+@pytest.fixture(scope="module")
+def iiwa():
+    return robots.load("kuka_iiwa")
+
+
+class ConstantPolicy:
+    """ẍ ~ N(K y + k, Σ) with fixed gains: a stand-in for a ProMP controller."""
+
+    def __init__(self, d, rng):
+        self.n_dims = d
+        self.K = rng.standard_normal((d, 2 * d))
+        self.k = rng.standard_normal(d)
+        self.S = np.eye(d) * 0.1
+
+    def gains(self, t):
+        return self.K, self.k, self.S
+
+
+def second_derivative_of_position(robot, frame, q, qd, qdd, h=1e-4):
+    """p̈ by central differences along q(s) = q + s qd + s²/2 qdd."""
+    p = lambda s: robot.frame_position(q + s * qd + 0.5 * s * s * qdd, frame)
+    return (p(h) - 2 * p(0.0) + p(-h)) / (h * h)
+
+
+@pytest.mark.parametrize("robot_name", ["planar7", "kuka_iiwa"])
+def test_expert_task_constraint_realizes_the_desired_acceleration(robot_name, request):
+    robot = request.getfixturevalue("planar7" if robot_name == "planar7" else "iiwa")
+    rng = np.random.default_rng(0)
+    frame = "ee"
+    task = ExpertPDTask(robot, frame, target=[0.3, 0.2, 0.5], kp=50.0, cov=1e-3)
+    for _ in range(3):
+        q = robot.random_configuration(rng)
+        qd = rng.standard_normal(robot.nv)
+        c = task.constraint(robot, q, qd, 0.0)
+        J = robot.frame_jacobian(q, frame)[:3]
+        np.testing.assert_allclose(c.A, J)
+        # Any q̈ with A q̈ = b gives the commanded Cartesian acceleration (Eq. 5).
+        qdd = np.linalg.lstsq(c.A, c.b, rcond=None)[0]
+        xdd_des = task.desired_acceleration(robot, q, qd, 0.0, J)
+        if np.linalg.matrix_rank(J) == 3:
+            xdd = second_derivative_of_position(robot, frame, q, qd, qdd)
+            np.testing.assert_allclose(xdd, xdd_des, atol=1e-4 * max(1, np.abs(xdd_des).max()))
+
+
+def test_frame_promp_task_uses_task_space_state(planar7):
+    rng = np.random.default_rng(1)
+    pol = ConstantPolicy(2, rng)
+    task = FrameProMPTask(planar7, "ee", pol, coords="xy")
+    q = planar7.random_configuration(rng)
+    qd = rng.standard_normal(7)
+    c = task.constraint(planar7, q, qd, 0.3)
+    J = planar7.frame_jacobian(q, "ee")[:2]
+    y = np.concatenate([planar7.frame_position(q, "ee")[:2], J @ qd])
+    np.testing.assert_allclose(c.A, J)
+    np.testing.assert_allclose(c.b, pol.K @ y + pol.k - planar7.frame_jdot_qd(q, qd, "ee")[:2])
+    np.testing.assert_allclose(c.cov, pol.S)
+
+
+def test_task_errors_name_what_is_wrong(planar7):
+    rng = np.random.default_rng(2)
+    with pytest.raises(UnknownNameError, match="unknown frame 'hand'; valid: .*ee"):
+        ExpertPDTask(planar7, "hand", target=[0, 0, 0])
+    with pytest.raises(ShapeError, match="policy has 3 dimensions but the task has 2 coordinates"):
+        FrameProMPTask(planar7, "ee", ConstantPolicy(3, rng), coords="xy")
+    with pytest.raises(UnknownNameError, match="coordinate"):
+        ExpertPDTask(planar7, "ee", target=[0, 0], coords="xq")
+    with pytest.raises(ShapeError, match="target"):
+        ExpertPDTask(planar7, "ee", target=[0, 0, 0], coords="xy")
+
+
+def test_com_task_matches_finite_differences(iiwa):
+    rng = np.random.default_rng(3)
+    task = CoMPDTask(target=[0.0, 0.0, 0.5], kp=10.0)
+    q = iiwa.random_configuration(rng)
+    qd = rng.standard_normal(iiwa.nv)
+    c = task.constraint(iiwa, q, qd, 0.0)
+    qdd = rng.standard_normal(iiwa.nv)
+    h = 1e-4
+    com = lambda s: iiwa.com_position(q + s * qd + 0.5 * s * s * qdd)
+    fd = (com(h) - 2 * com(0.0) + com(-h)) / h**2
+    # c.A q̈ − c.b = p̈ − (commanded p̈): compare the drift part.
+    commanded = c.b + iiwa.com_jdot_qd(q, qd)
+    np.testing.assert_allclose(c.A @ qdd + (commanded - c.b), fd, atol=1e-4)
+
+
+def test_posture_prior_and_task(planar7):
+    target = np.linspace(-0.5, 0.5, 7)
+    q = np.zeros(7)
+    qd = np.ones(7) * 0.1
+    g = PosturePrior(target, kp=4.0, kd=1.0, cov=0.5).prior(planar7, q, qd, 0.0)
+    np.testing.assert_allclose(g.mean, 4.0 * target - 0.1)
+    c = PostureTask(target[:2], kp=4.0, kd=1.0, joints=[0, 1]).constraint(planar7, q, qd, 0.0)
+    assert c.A.shape == (2, 7) and c.A[0, 0] == 1 and c.A[1, 1] == 1 and c.A.sum() == 2
+
+
+def test_function_task_is_a_few_lines(planar7):
+    def keep_last_joint_still(robot, q, qd, t):
+        A = np.zeros((1, robot.nv))
+        A[0, -1] = 1.0
+        return A, [-5.0 * qd[-1]], [[1e-3]]
+
+    c = FunctionTask("still", keep_last_joint_still).constraint(planar7, np.zeros(7), np.ones(7), 0.0)
+    assert c.name == "still" and c.b[0] == -5.0
+
+
+def test_joint_limits_bounds(planar7):
+    lim = JointLimits(dt=1e-3, horizon=0.01, acceleration=100.0)
+    lo, hi = planar7.position_limits
+    q = np.clip(np.zeros(7), lo, hi)
+    qd = np.zeros(7)
+    L = lim.limits(planar7, q, qd)
+    assert (L.lb <= L.ub).all()
+    assert (L.ub <= 100.0).all() and (L.lb >= -100.0).all()
+    # At the upper position limit and moving towards it, q̈ must brake.
+    q2 = hi - 1e-4
+    qd2 = np.full(7, 0.5)
+    L2 = lim.limits(planar7, np.where(np.isfinite(q2), q2, 0.0), qd2)
+    finite = np.isfinite(hi)
+    assert (L2.ub[finite] < 0).all()
+    with pytest.raises(InputError):
+        JointLimits(dt=0.0)

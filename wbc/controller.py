@@ -1,0 +1,147 @@
+"""The whole-body controller: tasks → solver → Gaussian over q̈ → torques (Eq. 14).
+
+At each control step: read ``q``, ``q̇``; ask the prior task for
+``N(μ_q̈, Σ_q̈)`` and the constraint tasks for ``(A, b, Σ)`` (highest priority
+first); call the configured solver backend; return the Gaussian over ``q̈`` and
+the torque
+
+    u = M(q) q̈ + C(q, q̇) q̇ + G(q)                                   (Eq. 14)
+
+with ``q̈`` the mean of the combined Gaussian (or a sample of it), and the
+torque covariance ``M Σ_q̈ Mᵀ``.  With ``prior_covariance="mass"`` the prior's
+covariance is replaced by ``s M⁻¹`` — the mass-weighted variant of the
+appendix and Sec. IV-A (Gauss' principle of least constraint; with hard tasks
+it is the dynamically consistent operational-space controller).
+
+The controller knows the robot only through :class:`wbc.robot.RobotModel`,
+and tasks only through the small protocols below (``tasks`` implements them).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+import numpy as np
+
+from .constraints import SoftConstraint
+from .errors import ConfigError, InputError
+from .gaussian import Gaussian
+from .robot import RobotModel
+from .solvers import Limits, SolveResult, Solver, make_solver
+
+#: Backends whose ``solve`` takes ``lb, ub, G, h``.
+LIMIT_BACKENDS = ("qp", "hqp")
+
+
+class PriorSource(Protocol):
+    name: str
+
+    def prior(self, robot: RobotModel, q: np.ndarray, qd: np.ndarray, t: float) -> Gaussian: ...
+
+
+class ConstraintSource(Protocol):
+    name: str
+
+    def constraint(self, robot: RobotModel, q: np.ndarray, qd: np.ndarray, t: float) -> SoftConstraint: ...
+
+
+class LimitSource(Protocol):
+    def limits(self, robot: RobotModel, q: np.ndarray, qd: np.ndarray) -> Limits: ...
+
+
+@dataclass
+class ControlStep:
+    """What one control step produced."""
+
+    t: float
+    qdd: np.ndarray            # the commanded q̈ (mean, or a sample), rad/s²
+    u: np.ndarray              # torque, N·m (Eq. 14)
+    u_cov: np.ndarray          # M Σ_q̈ Mᵀ, (N·m)²
+    result: SolveResult        # the combined Gaussian and per-task diagnostics
+    prior: Gaussian
+    constraints: list[SoftConstraint]
+
+
+class WholeBodyController:
+    """Combine a prior task and constraint tasks with a solver backend.
+
+    Parameters
+    ----------
+    robot : RobotModel
+    prior : PriorSource
+        Gives the joint-space prior ``N(μ_q̈, Σ_q̈)``.
+    tasks : sequence of ConstraintSource
+        Highest priority first (the order matters for ``strict``/``hqp`` and
+        for the diagnostics of ``bayes``).
+    solver : Solver or backend name
+    limits : LimitSource, optional
+        Bounds on q̈ for the ``qp``/``hqp`` backends; refused by the others.
+    prior_covariance : "task" (default) or "mass"
+        "mass": use ``mass_scale · M⁻¹`` as the prior covariance (appendix).
+    sample : bool
+        Command a sample of the combined Gaussian instead of its mean.
+    """
+
+    def __init__(self, robot: RobotModel, prior: PriorSource, tasks: Sequence[ConstraintSource],
+                 solver: Solver | str = "bayes", limits: LimitSource | None = None,
+                 prior_covariance: str = "task", mass_scale: float = 1.0, sample: bool = False,
+                 rng: np.random.Generator | int | None = None):
+        self.robot = robot
+        self.prior_task = prior
+        self.tasks = list(tasks)
+        self.solver = make_solver(solver) if isinstance(solver, str) else solver
+        if not isinstance(self.solver, Solver):
+            raise ConfigError(f"solver must be a backend name or a wbc Solver, got {type(solver).__name__}")
+        if limits is not None and self.solver.name not in LIMIT_BACKENDS:
+            raise ConfigError(
+                f"limits need a backend that takes inequalities ({', '.join(LIMIT_BACKENDS)}); "
+                f"solver {self.solver.name!r} does not"
+            )
+        if prior_covariance not in ("task", "mass"):
+            raise ConfigError(f"prior_covariance must be 'task' or 'mass', got {prior_covariance!r}")
+        if not mass_scale > 0:
+            raise ConfigError(f"mass_scale must be > 0, got {mass_scale!r}")
+        names = [t.name for t in self.tasks]
+        dup = sorted({n for n in names if names.count(n) > 1})
+        if dup:
+            raise ConfigError(f"task names must be unique; repeated: {', '.join(dup)}")
+        self.limits = limits
+        self.prior_covariance = prior_covariance
+        self.mass_scale = float(mass_scale)
+        self.sample = bool(sample)
+        self.rng = np.random.default_rng(rng)
+        self._needs_mass = self.solver.config.get("weighting") == "mass"
+
+    def _check_state(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        from .validation import as_vector
+
+        q = as_vector(q, "q", self.robot.nq)
+        qd = as_vector(qd, "qd", self.robot.nv)
+        return q, qd
+
+    def step(self, q: np.ndarray, qd: np.ndarray, t: float) -> ControlStep:
+        """One control step at time ``t`` (s) from the measured state."""
+        q, qd = self._check_state(q, qd)
+        robot = self.robot
+        prior = self.prior_task.prior(robot, q, qd, t)
+        if prior.dim != robot.nv:
+            raise InputError(f"prior {self.prior_task.name!r} is over {prior.dim} joints, the robot has {robot.nv}")
+        M = robot.mass_matrix(q)
+        if self.prior_covariance == "mass":
+            prior = Gaussian._trusted(prior.mean, self.mass_scale * np.linalg.inv(M))
+        constraints = [task.constraint(robot, q, qd, t) for task in self.tasks]
+        kw: dict[str, Any] = {}
+        if self._needs_mass:
+            kw["mass_matrix"] = M
+        if self.limits is not None:
+            lim = self.limits.limits(robot, q, qd)
+            kw.update(lb=lim.lb, ub=lim.ub, G=lim.G, h=lim.h)
+        result = self.solver.solve(prior, constraints, **kw)
+        qdd = result.mean
+        if self.sample:
+            qdd = result.gaussian.sample(self.rng)
+        u = M @ qdd + robot.nonlinear_effects(q, qd)  # Eq. 14
+        u_cov = M @ result.cov @ M.T
+        return ControlStep(t, qdd, u, u_cov, result, prior, constraints)
