@@ -24,6 +24,7 @@ base frame (pinocchio's LOCAL convention).  Frame Jacobians are ``(6, nv)``.
 
 from __future__ import annotations
 
+import math
 import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -39,6 +40,7 @@ from wbc.validation import as_vector
 FrameSpec = Union[str, tuple]
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+_F64 = np.dtype(np.float64)
 #: Limits that a URDF leaves out come back from pinocchio as ~1.8e308 or 0; read them as unlimited.
 _HUGE = 1e30
 
@@ -130,6 +132,7 @@ class PinocchioRobot:
         self._data_com = model.createData()
         self._data_dyn = model.createData()
         self._data_nle = model.createData()
+        self._data_misc = model.createData()  # uncached: gravity, rnea, aba
         self._k_kin: bytes | None = None
         self._k_vel: bytes | None = None
         self._k_com: bytes | None = None
@@ -139,6 +142,12 @@ class PinocchioRobot:
         self._M = np.zeros((self.nv, self.nv))
         self._h = np.zeros(self.nv)
         self._zero_v = np.zeros(self.nv)
+        self._qshape = (self.nq,)
+        self._vshape = (self.nv,)
+        self._il = np.tril_indices(self.nv, -1)
+        self._pos: dict[int, np.ndarray] = {}
+        self._jac: dict[int, np.ndarray] = {}
+        self._drift: dict[int, np.ndarray] = {}
 
     # ------------------------------------------------------------------ frames
     def _add_frame(self, alias: str, spec: FrameSpec) -> None:
@@ -184,14 +193,26 @@ class PinocchioRobot:
 
     # ------------------------------------------------------------------ inputs
     def _q(self, q: np.ndarray) -> np.ndarray:
+        # fast path for the control loop: a float64 (nq,) array is taken as is and
+        # checked for NaN/inf only when it misses the cache (see _miss)
+        if q.__class__ is np.ndarray and q.dtype is _F64 and q.shape == self._qshape:
+            return q
         return as_vector(q, "q", self.nq)
 
     def _qd(self, qd: np.ndarray) -> np.ndarray:
+        if qd.__class__ is np.ndarray and qd.dtype is _F64 and qd.shape == self._vshape:
+            return qd
         return as_vector(qd, "qd", self.nv)
+
+    @staticmethod
+    def _finite(x: np.ndarray, name: str) -> None:
+        # x·x is NaN or inf whenever an entry is (0.3 µs, 3x cheaper than isfinite().all())
+        if not math.isfinite(x.dot(x)):
+            as_vector(x, name)  # raises NonFiniteError naming the first bad index
 
     def check_limits(self, q: np.ndarray, tol: float = 1e-9) -> None:
         """Raise :class:`InputError` naming every joint of ``q`` outside its position limits."""
-        q = self._q(q)
+        q = as_vector(q, "q", self.nq)
         bad = np.flatnonzero((q < self._qlower - tol) | (q > self._qupper + tol))
         if bad.size:
             off = self.nq - self.nv
@@ -211,22 +232,32 @@ class PinocchioRobot:
     def _kin(self, q: np.ndarray) -> pin.Data:
         key = q.tobytes()
         if key != self._k_kin:
+            self._finite(q, "q")
             pin.computeJointJacobians(self.model, self._data_kin, q)
             pin.updateFramePlacements(self.model, self._data_kin)
             self._k_kin = key
+            self._pos.clear()
+            self._jac.clear()
         return self._data_kin
 
     def _vel_pass(self, q: np.ndarray, qd: np.ndarray) -> pin.Data:
         key = q.tobytes() + qd.tobytes()
         if key != self._k_vel:
+            self._finite(q, "q")
+            self._finite(qd, "qd")
             pin.forwardKinematics(self.model, self._data_vel, q, qd, self._zero_v)
             self._k_vel = key
+            self._drift.clear()
         return self._data_vel
 
     def frame_position(self, q: np.ndarray, frame: str) -> np.ndarray:
         """World position of ``frame``'s origin, (3,) in m."""
         fid = self.frame_id(frame)
-        return self._kin(self._q(q)).oMf[fid].translation.copy()
+        data = self._kin(self._q(q))
+        p = self._pos.get(fid)
+        if p is None:
+            p = self._pos[fid] = data.oMf[fid].translation
+        return p.copy()
 
     def frame_rotation(self, q: np.ndarray, frame: str) -> np.ndarray:
         """World orientation of ``frame``, (3, 3) rotation matrix."""
@@ -237,7 +268,10 @@ class PinocchioRobot:
         """(6, nv): rows [linear (m/s per unit qd); angular (rad/s)], world-aligned at the frame origin."""
         fid = self.frame_id(frame)
         data = self._kin(self._q(q))
-        return pin.getFrameJacobian(self.model, data, fid, _LWA)
+        J = self._jac.get(fid)
+        if J is None:
+            J = self._jac[fid] = pin.getFrameJacobian(self.model, data, fid, _LWA)
+        return J.copy()
 
     def frame_jdot_qd(self, q: np.ndarray, qd: np.ndarray, frame: str) -> np.ndarray:
         """(6,) classical acceleration of ``frame`` at q̈ = 0 (m/s², rad/s²), world-aligned.
@@ -246,20 +280,22 @@ class PinocchioRobot:
         """
         fid = self.frame_id(frame)
         data = self._vel_pass(self._q(q), self._qd(qd))
-        a = pin.getFrameClassicalAcceleration(self.model, data, fid, _LWA)
-        return np.concatenate([a.linear, a.angular])
+        a = self._drift.get(fid)
+        if a is None:
+            a = self._drift[fid] = pin.getFrameClassicalAcceleration(self.model, data, fid, _LWA).vector
+        return a.copy()
 
     def frame_velocity(self, q: np.ndarray, qd: np.ndarray, frame: str) -> np.ndarray:
         """(6,) [linear m/s; angular rad/s] velocity of ``frame``, world-aligned (= J qd)."""
         fid = self.frame_id(frame)
         data = self._vel_pass(self._q(q), self._qd(qd))
-        v = pin.getFrameVelocity(self.model, data, fid, _LWA)
-        return np.concatenate([v.linear, v.angular])
+        return pin.getFrameVelocity(self.model, data, fid, _LWA).vector
 
     # ------------------------------------------------------------------ centre of mass
     def _com(self, q: np.ndarray) -> pin.Data:
         key = q.tobytes()
         if key != self._k_com:
+            self._finite(q, "q")
             pin.jacobianCenterOfMass(self.model, self._data_com, q, True)
             self._k_com = key
             self._k_comvel = None
@@ -279,6 +315,7 @@ class PinocchioRobot:
         data = self._com(q)
         key = q.tobytes() + qd.tobytes()
         if key != self._k_comvel:
+            self._finite(qd, "qd")
             # overwrites data.com / acom at the same q: com and Jcom stay valid
             pin.centerOfMass(self.model, data, q, qd, self._zero_v, False)
             self._k_comvel = key
@@ -295,8 +332,9 @@ class PinocchioRobot:
         q = self._q(q)
         key = q.tobytes()
         if key != self._k_M:
-            M = pin.crba(self.model, self._data_dyn, q)
-            M = np.triu(M) + np.triu(M, 1).T
+            self._finite(q, "q")
+            M = np.array(pin.crba(self.model, self._data_dyn, q))  # upper triangle filled
+            M[self._il] = M.T[self._il]
             self._M = M
             self._k_M = key
         return self._M.copy()
@@ -306,25 +344,28 @@ class PinocchioRobot:
         q, qd = self._q(q), self._qd(qd)
         key = q.tobytes() + qd.tobytes()
         if key != self._k_h:
+            self._finite(q, "q")
+            self._finite(qd, "qd")
             self._h = np.array(pin.nonLinearEffects(self.model, self._data_nle, q, qd))
             self._k_h = key
         return self._h.copy()
 
     def gravity_torques(self, q: np.ndarray) -> np.ndarray:
         """G(q), (nv,) in N·m."""
-        return np.array(pin.computeGeneralizedGravity(self.model, self._data_nle, self._q(q))).copy()
+        q = as_vector(q, "q", self.nq)
+        return np.array(pin.computeGeneralizedGravity(self.model, self._data_misc, q))
 
     def inverse_dynamics(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
         """u = M(q) q̈ + C(q, qd) qd + G(q), (nv,) in N·m (pinocchio's rnea)."""
-        q, qd = self._q(q), self._qd(qd)
+        q, qd = as_vector(q, "q", self.nq), as_vector(qd, "qd", self.nv)
         qdd = as_vector(qdd, "qdd", self.nv)
-        return np.array(pin.rnea(self.model, self._data_nle, q, qd, qdd))
+        return np.array(pin.rnea(self.model, self._data_misc, q, qd, qdd))
 
     def forward_dynamics(self, q: np.ndarray, qd: np.ndarray, u: np.ndarray) -> np.ndarray:
         """q̈ = M(q)⁻¹ (u − C qd − G), (nv,) in rad/s² (pinocchio's aba)."""
-        q, qd = self._q(q), self._qd(qd)
+        q, qd = as_vector(q, "q", self.nq), as_vector(qd, "qd", self.nv)
         u = as_vector(u, "u", self.nv)
-        return np.array(pin.aba(self.model, self._data_nle, q, qd, u))
+        return np.array(pin.aba(self.model, self._data_misc, q, qd, u))
 
     # ------------------------------------------------------------------ configuration space
     def neutral(self) -> np.ndarray:

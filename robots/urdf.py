@@ -12,6 +12,8 @@ adjustments to give the *same* dynamics as pinocchio (field notes):
   root inertial (the iCub's ``root_link``) tilts gravity.  The copy rewrites
   the root inertial with the same tensor expressed in the link frame
   (``I' = R I Rᵀ``, no rotation), which changes nothing physically;
+* joint axes are written normalised (the iCub's are given to 6 digits;
+  pinocchio normalises them, pybullet would warn and normalise in float);
 * joint damping and friction (``<dynamics>``, 0.5 on the iiwa) are zeroed:
   the pinocchio model has neither;
 * ``package://`` and relative mesh paths are made absolute (the copy lives in
@@ -129,6 +131,47 @@ def _unrotate_inertial(inertial: ET.Element) -> None:
             tensor.set(k, repr(float(Iw[i, j])))
 
 
+def _rpy_of(R: np.ndarray) -> tuple[float, float, float]:
+    """Roll, pitch, yaw with ``R = Rz(y) Ry(p) Rx(r)`` (the URDF convention)."""
+    p = float(np.arctan2(-R[2, 0], np.hypot(R[0, 0], R[1, 0])))
+    if abs(abs(p) - np.pi / 2) < 1e-9:  # gimbal lock: put everything in yaw
+        return 0.0, p, float(np.arctan2(-R[0, 1], R[1, 1]))
+    return float(np.arctan2(R[2, 1], R[2, 2])), p, float(np.arctan2(R[1, 0], R[0, 0]))
+
+
+def _principal_inertial(inertial: ET.Element) -> None:
+    """Rewrite an inertial in its principal axes (diagonal tensor, rotated origin).
+
+    btMultiBody keeps diagonal inertias only and diagonalises a full tensor
+    with an iterative method to float-like precision (a 1.5e-5 relative
+    acceleration error measured on the iCub); an exact eigen-decomposition
+    here leaves it nothing to approximate.
+    """
+    origin = inertial.find("origin")
+    tensor = inertial.find("inertia")
+    if tensor is None:
+        return
+    rpy = [float(v) for v in origin.get("rpy", "0 0 0").split()] if origin is not None else [0.0, 0.0, 0.0]
+    vals = {k: float(tensor.get(k, "0")) for k in _INERTIA_KEYS}
+    if vals["ixy"] == vals["ixz"] == vals["iyz"] == 0.0:
+        return
+    I = np.zeros((3, 3))
+    for k, (i, j) in _INERTIA_KEYS.items():
+        I[i, j] = I[j, i] = vals[k]
+    R0 = _rpy_matrix(*rpy)
+    lam, V = np.linalg.eigh(I)
+    if np.linalg.det(V) < 0:
+        V[:, 2] = -V[:, 2]
+    R = R0 @ V
+    if origin is None:
+        origin = ET.SubElement(inertial, "origin", xyz="0 0 0")
+    origin.set("rpy", " ".join(repr(v) for v in _rpy_of(R)))
+    for k, v in zip(("ixx", "iyy", "izz"), lam):
+        tensor.set(k, repr(float(v)))
+    for k in ("ixy", "ixz", "iyz"):
+        tensor.set(k, "0")
+
+
 def bullet_copy(
     path: str | os.PathLike,
     *,
@@ -174,6 +217,8 @@ def bullet_copy(
             ET.SubElement(inertial, "inertia", ixx="0", ixy="0", ixz="0", iyy="0", iyz="0", izz="0")
         if name not in children:  # the root link
             _unrotate_inertial(inertial)
+        else:
+            _principal_inertial(inertial)
         for tag, keep in (("visual", keep_visuals), ("collision", keep_collisions)):
             for el in link.findall(tag):
                 if not keep:
@@ -188,6 +233,12 @@ def bullet_copy(
                         mesh.set("filename", resolved)
     # the simulated plant matches the damping-free pinocchio model
     for j in joints:
+        axis = j.find("axis")
+        if axis is not None:  # pinocchio normalises joint axes: write them normalised
+            a = np.array([float(v) for v in axis.get("xyz", "1 0 0").split()])
+            n = float(np.linalg.norm(a))
+            if n > 0 and abs(n - 1.0) > 1e-15:
+                axis.set("xyz", " ".join(repr(float(v)) for v in a / n))
         dyn = j.find("dynamics")
         if dyn is not None:
             dyn.set("damping", "0")

@@ -7,10 +7,10 @@ import pytest
 
 from robots.geometry import BulletWorld
 
-#: Inverse-dynamics agreement required (N·m).  The iCub URDF gives four joint
-#: axes to 6 digits (not unit vectors); both simulators normalise them, which
-#: leaves ~2e-8 N·m (measured) between them.
-ID_TOL = {"planar7": 1e-8, "planar_two_arm": 1e-8, "kuka_iiwa": 1e-8, "icub": 1e-6}
+#: Inverse-dynamics agreement required (N·m).  For the iCub it holds only because
+#: the pybullet copy writes normalised joint axes and principal-axis inertias
+#: (robots.urdf.bullet_copy); from the raw file the gap was 2e-8.
+ID_TOL = {"planar7": 1e-8, "planar_two_arm": 1e-8, "kuka_iiwa": 1e-8, "icub": 1e-8}
 
 
 @pytest.fixture

@@ -82,3 +82,21 @@ def test_limits_check_names_every_offending_joint(arm):
         arm.check_limits(q)
     assert "joint_3 = 4" in str(e.value) and "joint_6 = -3.5" in str(e.value)
     arm.check_limits(np.zeros(7))
+
+
+def test_non_finite_states_are_rejected_on_every_cached_path(arm):
+    from wbc.errors import NonFiniteError
+
+    bad = np.zeros(7)
+    bad[3] = np.nan
+    for call in (
+        lambda: arm.frame_position(bad, "ee"),
+        lambda: arm.frame_jacobian(bad, "ee"),
+        lambda: arm.frame_jdot_qd(np.zeros(7), bad, "ee"),
+        lambda: arm.com_position(bad),
+        lambda: arm.com_jdot_qd(np.zeros(7), bad),
+        lambda: arm.mass_matrix(bad),
+        lambda: arm.nonlinear_effects(np.zeros(7), bad),
+    ):
+        with pytest.raises(NonFiniteError, match="index \\(3,\\)"):
+            call()

@@ -8,10 +8,10 @@ import pytest
 import robots
 from robots import BulletPlant, KinematicPlant, Plant
 
-#: Realised-acceleration agreement per step, relative to max |q̈|.  The iCub's
-#: btMultiBody stepping differs from pinocchio's aba by ~1.5e-5 (relative,
-#: measured); its calculateInverseDynamics agrees to 2e-8.
-FD_TOL = {"planar7": 1e-10, "planar_two_arm": 1e-10, "kuka_iiwa": 1e-10, "icub": 1e-4}
+#: Realised-acceleration agreement per step, relative to max |q̈|.  On the iCub
+#: it needs the principal-axis inertias of the pybullet copy: btMultiBody's own
+#: diagonalisation of a full tensor left 1.5e-5 (measured).
+FD_TOL = {"planar7": 1e-10, "planar_two_arm": 1e-10, "kuka_iiwa": 1e-10, "icub": 1e-10}
 
 
 def test_both_plants_are_plants(robot):

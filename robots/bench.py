@@ -1,0 +1,90 @@
+"""Micro-benchmarks of the robot models and the plants.
+
+:func:`run_bench` returns, per robot, the median µs per call of
+
+* ``kinematics``: frame position + frame Jacobian + J̇q̇ of one frame at a new
+  state (what one frame task costs per control step, through this package);
+* ``crba``: :meth:`mass_matrix` at a new q;
+* ``nle``: :meth:`nonlinear_effects` at a new (q, qd);
+* ``cached``: the same three kinematic queries again at the same state;
+
+and the speed of the 1 kHz pybullet loop in simulated seconds per wall-clock
+second: ``sim_speed_raw`` (gravity-compensation torques from pinocchio,
+``step_torque``) and ``sim_speed_computed_torque`` (``step_acceleration``:
+M q̈ + h from pinocchio, then pybullet).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+
+import numpy as np
+
+from . import load
+from .plant import BulletPlant, KinematicPlant
+
+#: The frame timed on each preset.
+BENCH_FRAME = {"planar7": "ee", "planar_two_arm": "left_ee", "kuka_iiwa": "ee", "icub": "right_hand"}
+
+
+def _median_us(fn, states, repeat: int = 5) -> float:
+    best = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        for s in states:
+            fn(*s)
+        best.append((time.perf_counter() - t0) / len(states) * 1e6)
+    return float(np.median(best))
+
+
+def bench_robot(name: str, n_states: int = 200, sim_seconds: float = 0.5, seed: int = 0) -> dict[str, float]:
+    """Timings of one preset (see the module docstring)."""
+    r = load(name)
+    rng = np.random.default_rng(seed)
+    f = BENCH_FRAME.get(name, r.frames[-1])
+    qs = [r.random_configuration(rng) for _ in range(n_states)]
+    qds = [rng.normal(size=r.nv) for _ in range(n_states)]
+
+    def kin(q, qd):
+        r.frame_position(q, f)
+        r.frame_jacobian(q, f)
+        r.frame_jdot_qd(q, qd, f)
+
+    out: dict[str, float] = {"nv": float(r.nv)}
+    out["kinematics_us"] = _median_us(kin, list(zip(qs, qds)))
+    q0, qd0 = qs[0], qds[0]
+    kin(q0, qd0)
+    out["cached_us"] = _median_us(kin, [(q0, qd0)] * n_states)
+    out["crba_us"] = _median_us(lambda q: r.mass_matrix(q), [(q,) for q in qs])
+    out["nle_us"] = _median_us(lambda q, qd: r.nonlinear_effects(q, qd), list(zip(qs, qds)))
+    n_steps = int(sim_seconds / 1e-3)
+    with BulletPlant(r) as p:
+        p.reset(r.random_configuration(rng, margin=0.5))
+        t0 = time.perf_counter()
+        for _ in range(n_steps):
+            p.step_torque(r.gravity_torques(p.q))
+        out["sim_speed_raw"] = sim_seconds / (time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        zero = np.zeros(r.nv)
+        for _ in range(n_steps):
+            p.step_acceleration(zero)
+        out["sim_speed_computed_torque"] = sim_seconds / (time.perf_counter() - t0)
+    with KinematicPlant(r) as k:
+        k.reset(r.random_configuration(rng, margin=0.5))
+        t0 = time.perf_counter()
+        zero = np.zeros(r.nv)
+        for _ in range(n_steps):
+            k.step_acceleration(zero)
+        out["sim_speed_kinematic"] = sim_seconds / (time.perf_counter() - t0)
+    return out
+
+
+def run_bench(robots: Sequence[str] = ("planar7", "planar_two_arm", "kuka_iiwa", "icub"), **kw) -> dict:
+    """``{robot name: {metric: value}}`` for the given presets (see the module docstring)."""
+    return {name: bench_robot(name, **kw) for name in robots}
+
+
+if __name__ == "__main__":  # python -m robots.bench
+    for name, res in run_bench().items():
+        print(name, "  ".join(f"{k}={v:.3g}" for k, v in res.items()))
