@@ -68,6 +68,58 @@ def _check_time(t: ArrayLike, duration: float, what: str) -> np.ndarray:
     return np.clip(tt, 0.0, duration)
 
 
+def demo_weights(times: Sequence[ArrayLike], demos: Sequence[ArrayLike], basis: GaussianBasis,
+                 ridge: float = 1e-8) -> tuple[np.ndarray, list[float], np.ndarray]:
+    """Per-demonstration weights by regularized least squares.
+
+    Each demonstration ``i`` is mapped to the phase ``z = (t - t_0)/(t_end - t_0)``
+    (a new array; the caller's are never modified) and fitted with
+    ``W_i = (ΦᵀΦ + ridge·T_i·I)⁻¹ Φᵀ Y_i``.  Returns ``W`` ``(N, d n)``
+    (dimension-major), the durations (s) and all samples stacked ``(Σ T_i, d)``.
+    Raises the :mod:`wbc.errors` exception that names the bad input.
+    """
+    if len(times) != len(demos):
+        raise ShapeError(f"got {len(times)} time arrays but {len(demos)} demonstrations")
+    if len(demos) == 0:
+        raise InputError("need at least one demonstration")
+    if not (ridge >= 0 and np.isfinite(ridge)):
+        raise ConfigError(f"ridge must be >= 0, got {ridge!r}")
+    n = basis.n_basis
+    d = None
+    weights, durations, values = [], [], []
+    for i, (t_i, y_i) in enumerate(zip(times, demos)):
+        t_i = as_vector(t_i, f"times[{i}]")
+        y_i = np.asarray(y_i, dtype=float)
+        if y_i.ndim == 1:
+            y_i = y_i[:, None]
+        y_i = as_matrix(y_i, f"demos[{i}]")
+        if d is None:
+            d = y_i.shape[1]
+        if y_i.shape[1] != d:
+            raise ShapeError(f"demos[{i}] has {y_i.shape[1]} dimensions, demos[0] has {d}")
+        if y_i.shape[0] != t_i.shape[0]:
+            raise ShapeError(f"demos[{i}] has {y_i.shape[0]} samples but times[{i}] has {t_i.shape[0]}")
+        if t_i.shape[0] < 2:
+            raise InputError(f"demos[{i}] has {t_i.shape[0]} time sample(s); need at least two")
+        if not (np.diff(t_i) > 0).all():
+            raise InputError(f"times[{i}] must be strictly increasing")
+        dur = float(t_i[-1] - t_i[0])
+        z = (t_i - t_i[0]) / dur
+        Phi = basis(z, 0)[0]
+        G = Phi.T @ Phi + ridge * t_i.shape[0] * np.eye(n)
+        W = np.linalg.solve(G, Phi.T @ y_i)  # (n, d)
+        weights.append(W.T.reshape(-1))
+        durations.append(dur)
+        values.append(y_i)
+    return np.asarray(weights), durations, np.concatenate(values)
+
+
+def data_scale(stacked: np.ndarray) -> np.ndarray:
+    """Per-dimension scale of the data for the prior: the std over all samples (or max |y|, or 1)."""
+    s = stacked.std(axis=0)
+    return np.where(s > 0, s, np.maximum(np.abs(stacked).max(axis=0), 1.0))
+
+
 def _psd_sqrt(C: np.ndarray) -> np.ndarray:
     """A matrix ``L`` with ``L Lᵀ = C`` for symmetric PSD ``C`` (works when singular)."""
     w, v = np.linalg.eigh(C)
@@ -151,55 +203,19 @@ class ProMP:
         duration : float, optional
             Nominal duration (s); default the mean of the demonstrations'.
         """
-        if len(times) != len(demos):
-            raise ShapeError(f"got {len(times)} time arrays but {len(demos)} demonstrations")
-        if len(demos) == 0:
-            raise InputError("need at least one demonstration")
         basis = GaussianBasis(int(n_basis), float(width))
-        if not (ridge >= 0 and np.isfinite(ridge)):
-            raise ConfigError(f"ridge must be >= 0, got {ridge!r}")
         if not (prior_scale > 0 and np.isfinite(prior_scale)):
             raise ConfigError(f"prior_scale must be > 0, got {prior_scale!r}")
         if not (prior_strength >= 0 and np.isfinite(prior_strength)):
             raise ConfigError(f"prior_strength must be >= 0, got {prior_strength!r}")
-        N = len(demos)
+        W, durations, stacked = demo_weights(times, demos, basis, ridge)
+        N, d, n = W.shape[0], stacked.shape[1], basis.n_basis
         if N == 1 and prior_strength == 0:
             raise InputError("one demonstration and prior_strength=0: the covariance is undefined; "
                              "use prior_strength > 0")
-        d = None
-        weights, durations, all_values = [], [], []
-        n = basis.n_basis
-        for i, (t_i, y_i) in enumerate(zip(times, demos)):
-            t_i = as_vector(t_i, f"times[{i}]")
-            y_i = np.asarray(y_i, dtype=float)
-            if y_i.ndim == 1:
-                y_i = y_i[:, None]
-            y_i = as_matrix(y_i, f"demos[{i}]")
-            if d is None:
-                d = y_i.shape[1]
-            if y_i.shape[1] != d:
-                raise ShapeError(f"demos[{i}] has {y_i.shape[1]} dimensions, demos[0] has {d}")
-            if y_i.shape[0] != t_i.shape[0]:
-                raise ShapeError(f"demos[{i}] has {y_i.shape[0]} samples but times[{i}] has {t_i.shape[0]}")
-            if t_i.shape[0] < 2:
-                raise InputError(f"demos[{i}] has {t_i.shape[0]} time sample(s); need at least two")
-            if not (np.diff(t_i) > 0).all():
-                raise InputError(f"times[{i}] must be strictly increasing")
-            dur = float(t_i[-1] - t_i[0])
-            z = (t_i - t_i[0]) / dur  # a new array: the caller's times are untouched
-            Phi = basis(z, 0)[0]
-            G = Phi.T @ Phi + ridge * t_i.shape[0] * np.eye(n)
-            W = np.linalg.solve(G, Phi.T @ y_i)  # (n, d)
-            weights.append(W.T.reshape(-1))
-            durations.append(dur)
-            all_values.append(y_i)
-        W = np.asarray(weights)  # (N, d n)
         mean_w = W.mean(axis=0)
         scatter = (W - mean_w).T @ (W - mean_w)
-        stacked = np.concatenate(all_values)
-        s = stacked.std(axis=0)
-        s = np.where(s > 0, s, np.maximum(np.abs(stacked).max(axis=0), 1.0))
-        prior_std = prior_scale * s
+        prior_std = prior_scale * data_scale(stacked)
         Sigma0 = np.kron(np.diag(prior_std**2), np.eye(n))
         cov_w = (scatter + prior_strength * Sigma0) / (N - 1 + prior_strength)
         cov_w = 0.5 * (cov_w + cov_w.T)
@@ -257,7 +273,10 @@ class ProMP:
 
     def retimed(self, duration: float) -> "ProMP":
         """The same weight distribution replayed over ``duration`` seconds (velocities rescale)."""
-        return ProMP(self.basis, self.n_dims, duration, self.mean_w, self.cov_w, self.info)
+        duration = float(duration)
+        if not (np.isfinite(duration) and duration > 0):
+            raise ConfigError(f"duration must be a positive finite number of seconds, got {duration!r}")
+        return ProMP._trusted(self.basis, self.n_dims, duration, self.mean_w, self.cov_w, dict(self.info))
 
     # ------------------------------------------------------------- conditioning
     def via_point(self, t: float, y: ArrayLike, cov: ArrayLike = 0.0, dims: Sequence[int] | None = None) -> ViaPoint:
@@ -331,16 +350,25 @@ class ProMP:
             Sinv = (V[:, keep] / w[keep]) @ V[:, keep].T
             mean_w = self.mean_w + SH @ (Sinv @ (y - H @ self.mean_w))
             cov_w = Sw - SH @ Sinv @ SH.T
+        # Σ_w - GᵀG is PSD up to round-off (eigenvalues of order -1e-16·scale
+        # where a hard via-point removes all variance); every consumer factors
+        # it by eigenvalues with a cut-off, so no clipping pass is needed here.
         cov_w = 0.5 * (cov_w + cov_w.T)
-        # Round-off can leave eigenvalues at -1e-16 · scale: clip to PSD.
-        ev, V = np.linalg.eigh(cov_w)
-        if ev.min() < 0:
-            cov_w = (V * np.clip(ev, 0, None)) @ V.T
-            cov_w = 0.5 * (cov_w + cov_w.T)
         info = dict(self.info)
         info["conditioned_on"] = list(info.get("conditioned_on", [])) + [
             {"t": vp.t, "A": vp.A.tolist(), "value": vp.value.tolist(), "cov": vp.cov.tolist()} for vp in via_points]
-        return ProMP(self.basis, self.n_dims, self.duration, mean_w, cov_w, info)
+        return ProMP._trusted(self.basis, self.n_dims, self.duration, mean_w, cov_w, info)
+
+    @classmethod
+    def _trusted(cls, basis: GaussianBasis, n_dims: int, duration: float, mean_w: np.ndarray,
+                 cov_w: np.ndarray, info: dict) -> "ProMP":
+        """Build without validation, for results this module computed itself."""
+        p = cls.__new__(cls)
+        p.basis, p.n_dims, p.duration, p.info = basis, n_dims, duration, info
+        p.mean_w, p.cov_w = mean_w, cov_w
+        p.mean_w.flags.writeable = False
+        p.cov_w.flags.writeable = False
+        return p
 
     # -------------------------------------------------------------- controller
     def controller(self, dt: float, **options) -> "ProMPController":
