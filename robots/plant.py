@@ -20,6 +20,15 @@ Both plants share one interface (:class:`Plant`)::
   ``q̈ = M⁻¹ (u − h)`` (pinocchio's aba).  No pybullet stepping: a pybullet
   DIRECT world is created on the first geometry query only.
 
+Both accept ``clip_torques=True``: ``step_torque`` then saturates ``u`` at
+``±robot.torque_limits`` (``plant.u`` holds the torque actually applied).
+In kinematic mode ``plant.u`` is NaN after ``step_acceleration`` (no torque
+is computed there; use ``robot.inverse_dynamics`` if needed).
+
+pybullet enforces the URDF joint position limits as constraints (a joint
+stops at its limit); the kinematic plant does not (the controller's limit
+tasks must).  Free-base robots run in the kinematic plant only.
+
 Geometry (both): ``add_sphere``, ``add_box``, ``min_distance``,
 ``link_distances`` at the plant's current configuration (see
 :class:`robots.geometry.BulletWorld`).
@@ -42,10 +51,12 @@ from .model import PinocchioRobot
 class Plant:
     """Common state, time keeping and geometry of the two plants."""
 
-    def __init__(self, robot: PinocchioRobot, dt: float = 1e-3):
+    def __init__(self, robot: PinocchioRobot, dt: float = 1e-3, *, clip_torques: bool = False):
         if not (float(dt) > 0):
             raise InputError(f"dt must be positive (s), got {dt!r}")
         self.robot = robot
+        self.clip_torques = bool(clip_torques)
+        self._umax = robot.torque_limits
         self.dt = float(dt)
         self.t = 0.0
         self.steps = 0
@@ -74,6 +85,12 @@ class Plant:
 
     def _reset_backend(self) -> None:
         pass
+
+    def _torque(self, u: Sequence[float]) -> np.ndarray:
+        u = as_vector(u, "u", self.robot.nv)
+        if self.clip_torques:
+            u = np.clip(u, -self._umax, self._umax)
+        return u
 
     def _advance(self) -> tuple[np.ndarray, np.ndarray]:
         self.steps += 1
@@ -141,7 +158,7 @@ class KinematicPlant(Plant):
         return self._advance()
 
     def step_torque(self, u: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
-        u = as_vector(u, "u", self.robot.nv)
+        u = self._torque(u)
         qdd = self.robot.forward_dynamics(self.q, self.qd, u)
         out = self.step_acceleration(qdd)
         self.u = u.copy()
@@ -168,8 +185,8 @@ class BulletPlant(Plant):
     is the :class:`BulletWorld` (obstacles, pybullet's own dynamics).
     """
 
-    def __init__(self, robot: PinocchioRobot, dt: float = 1e-3, *, gui: bool = False):
-        super().__init__(robot, dt)
+    def __init__(self, robot: PinocchioRobot, dt: float = 1e-3, *, gui: bool = False, clip_torques: bool = False):
+        super().__init__(robot, dt, clip_torques=clip_torques)
         self._world = BulletWorld(robot, gui=gui, dt=self.dt)
         self.world = self._world
         self._joints = self._world.joint_indices
@@ -179,7 +196,7 @@ class BulletPlant(Plant):
         self._world.set_state(self.q, self.qd)
 
     def step_torque(self, u: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
-        u = as_vector(u, "u", self.robot.nv)
+        u = self._torque(u)
         qd_before = self.qd
         w = self._world
         pb.setJointMotorControlArray(

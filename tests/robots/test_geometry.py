@@ -93,3 +93,20 @@ def test_obstacle_errors(arm):
         p.remove_obstacle(s)
         with pytest.raises(UnknownNameError):
             p.min_distance(s)
+
+
+REACH = {"planar7": "ee", "planar_two_arm": "left_ee", "kuka_iiwa": "ee", "icub": "r_hand"}
+
+
+def test_distance_queries_on_every_robot(robot, rng):
+    """A sphere 15 cm above the end-effector origin is seen by the links around it
+    (the iCub and the iiwa use their collision meshes)."""
+    with KinematicPlant(robot) as p:
+        q = robot.random_configuration(rng, margin=0.3)
+        p.reset(q)
+        c = robot.frame_position(q, REACH[robot.name])
+        s = p.add_sphere(c + np.array([0.0, 0.0, 0.15]), 0.05)
+        d = p.link_distances(s, 0.3)
+        assert d and min(d.values()) == pytest.approx(p.min_distance(s, 0.3))
+        assert -0.05 < p.min_distance(s, 0.3) < 0.1 + 1e-3
+        assert p.min_distance(s, 0.3) < p.min_distance(p.add_sphere(c + [0.0, 0.0, 0.25], 0.05), 0.3)

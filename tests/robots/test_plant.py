@@ -145,3 +145,17 @@ def test_gravity_off_keeps_the_planar_arm_still():
         for _ in range(100):
             p.step_torque(np.zeros(7))
         np.testing.assert_allclose(p.q, 0.3, atol=1e-12)
+
+
+@pytest.mark.parametrize("cls", [KinematicPlant, BulletPlant])
+def test_clip_torques_saturates_at_the_limits(cls):
+    r = robots.load("kuka_iiwa")  # 300 N·m on every joint
+    with cls(r, clip_torques=True) as p, cls(r) as free:
+        q0 = np.full(7, 0.2)
+        p.reset(q0)
+        free.reset(q0)
+        u = np.r_[1e4, -1e4, np.zeros(5)]
+        p.step_torque(u)
+        free.step_torque(np.r_[300.0, -300.0, np.zeros(5)])
+        np.testing.assert_array_equal(p.u, np.r_[300.0, -300.0, np.zeros(5)])
+        np.testing.assert_allclose(p.q, free.q, atol=1e-14)
