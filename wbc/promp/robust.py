@@ -91,6 +91,19 @@ class RobustController:
         self._mean = controller.ref_mean[:-1]
         self._acc = controller.mean_acc
 
+    @property
+    def promp(self):
+        """The ProMP whose controller this wraps."""
+        return self.controller.promp
+
+    @property
+    def n_dims(self) -> int:
+        return self.controller.n_dims
+
+    @property
+    def dt(self) -> float:
+        return self.controller.dt
+
     def log_likelihood(self, t: float, y: ArrayLike) -> np.ndarray:
         """``log p(y; θ)`` of Eq. 11 at the grid step of ``t`` (relative to its peak if normalised);
         ``y`` may be ``(2d,)`` or ``(n, 2d)``."""

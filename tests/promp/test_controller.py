@@ -1,0 +1,156 @@
+"""Acceptance of the discrete-time controller (issue 3): the closed loop,
+propagated exactly through the double integrator from the ProMP's
+distribution at t = 0, reproduces mean(t) and cov(t) at every step."""
+
+import numpy as np
+import pytest
+
+from wbc.errors import ConfigError
+from wbc.promp import ProMPController, discrete_plant
+
+from ._data import correlated_promp, fast_demos, quiet_fit, via_promp
+
+GOALS = {1e-3: 1e-3, 1e-2: 1e-2}  # dt -> allowed relative error (mean in σ, variance)
+
+
+@pytest.fixture(scope="module")
+def p():
+    return correlated_promp()
+
+
+@pytest.fixture(scope="module")
+def q(p):
+    return via_promp(p)
+
+
+def _independent_propagation(ctrl, promp):
+    """Propagate with nothing but gains(t) and the plant of the contract."""
+    d = promp.n_dims
+    dt = ctrl.dt
+    I = np.eye(d)
+    A = np.block([[I, dt * I], [0 * I, I]])
+    B = np.vstack([dt * dt / 2 * I, dt * I])
+    m, P = promp.mean(0.0), promp.cov(0.0)
+    ms, Ps = [m], [P]
+    for t in ctrl.times[:-1]:
+        K, k, Su = ctrl.gains(t)
+        F = A + B @ K
+        m = F @ m + B @ k
+        P = F @ P @ F.T + B @ Su @ B.T
+        ms.append(m)
+        Ps.append(P)
+    return np.array(ms), np.array(Ps)
+
+
+@pytest.mark.parametrize("dt", [1e-3, 1e-2])
+def test_reproduces_cross_correlated_promp(p, dt):
+    # the ProMP really has cross-correlations between dimensions
+    C = p.cov(0.75)[:3, :3]
+    assert abs(C[0, 1]) / np.sqrt(C[0, 0] * C[1, 1]) > 0.3
+    ctrl = p.controller(dt)
+    m, P = _independent_propagation(ctrl, p)
+    mu, S = p.mean(ctrl.times), p.cov(ctrl.times)
+    var = np.einsum("tii->ti", S)
+    mean_err = np.abs(m - mu) / np.sqrt(var)
+    var_err = np.abs(np.einsum("tii->ti", P) - var) / var
+    assert mean_err.max() < GOALS[dt], mean_err.max()
+    assert var_err.max() < GOALS[dt], var_err.max()
+    # the off-diagonal covariances too, relative to the geometric mean of the variances
+    off = np.abs(P - S) / np.sqrt(var[:, :, None] * var[:, None, :])
+    assert off.max() < 3 * GOALS[dt]
+
+
+@pytest.mark.parametrize("dt", [1e-3, 1e-2])
+def test_reproduces_via_point_promp(p, q, dt):
+    ctrl = q.controller(dt)
+    m, P = _independent_propagation(ctrl, q)
+    mu = q.mean(ctrl.times)
+    var_q = np.einsum("tii->ti", q.cov(ctrl.times))
+    var_p = np.einsum("tii->ti", p.cov(ctrl.times))
+    pv = np.einsum("tii->ti", P)
+    # mean error against the unconditioned σ (the conditioned one collapses at the via-point)
+    assert (np.abs(m - mu) / np.sqrt(var_p)).max() < GOALS[dt]
+    # variance: relative to the unconditioned variance, and relative to its own
+    assert (np.abs(pv - var_q) / var_p).max() < GOALS[dt]
+    assert (np.abs(pv - var_q) / var_q).max() < GOALS[dt]
+    err = ctrl.reproduction_error(reference=p)
+    assert err["mean"] < GOALS[dt] and err["var_ref"] < GOALS[dt]
+
+
+def test_position_weight_matters(p):
+    """The dead-beat weighting (c = 1) pushes the plant's defect into the
+    velocities: with it the variance goal at 1 ms is missed by far.  (This
+    guards the default choice, and shows the test can fail.)"""
+    good = p.controller(1e-3).reproduction_error()
+    bad = p.controller(1e-3, position_weight=1.0).reproduction_error()
+    assert good["var"] < 1e-3
+    assert bad["var"] > 5 * good["var"]
+
+
+def test_error_stays_near_the_plant_defect_on_a_fast_mean():
+    """A mean a full sine per second, σ ≈ 0.2: no controller of this plant can
+    follow the ProMP's mean better than its trapezoid defect ρ/dt (in units
+    of σ_ẋ).  Ours stays within 1.5× of it at 10 ms and meets the goal at 1 ms."""
+    p = quiet_fit(*fast_demos(), n_basis=15)
+    for dt, goal in ((1e-3, 1e-3), (1e-2, None)):
+        ctrl = p.controller(dt)
+        err = ctrl.reproduction_error()
+        defect = ctrl.plant_defect()[:, p.n_dims:].max()
+        assert err["mean"] < 1.5 * defect + 1e-4
+        if goal:
+            assert err["mean"] < goal and err["var"] < goal
+
+
+def test_monte_carlo_agrees_with_propagation(p):
+    """2,000 sampled closed-loop rollouts: sample mean and variance agree with
+    the exact propagation within their sampling error, at every step."""
+    ctrl = p.controller(5e-3)
+    n = 2000
+    Y = ctrl.rollout(n, rng=7)
+    m, P = ctrl.propagate()
+    sd = np.sqrt(np.einsum("tii->ti", P))
+    z_mean = (Y.mean(0) - m) / (sd / np.sqrt(n))
+    # 1,800 correlated z-scores per quantity: |z| < 4.5 everywhere
+    assert np.abs(z_mean).max() < 4.5
+    v = Y.var(0, ddof=1)
+    z_var = (v - sd**2) / (sd**2 * np.sqrt(2.0 / (n - 1)))
+    assert np.abs(z_var).max() < 4.5
+    # and the rollouts follow the ProMP itself
+    var = np.einsum("tii->ti", p.cov(ctrl.times))
+    assert np.abs(v / var - 1).max() < 6 * np.sqrt(2.0 / n)
+
+
+def test_gains_are_a_table_lookup(p):
+    ctrl = p.controller(1e-2)
+    K, k, Su = ctrl.gains(0.314)
+    i = ctrl.index(0.314)
+    assert i == 31
+    assert np.shares_memory(K, ctrl.K) and np.shares_memory(k, ctrl.k) and np.shares_memory(Su, ctrl.Sigma_u)
+    assert K.shape == (3, 6) and k.shape == (3,) and Su.shape == (3, 3)
+    assert np.linalg.eigvalsh(Su).min() >= -1e-12 * np.abs(Su).max()
+    assert not K.flags.writeable
+    # outside the grid: clipped to its ends
+    assert ctrl.index(-1.0) == 0 and ctrl.index(1e9) == ctrl.n_steps - 1
+    np.testing.assert_allclose(ctrl.acceleration(0.314, ctrl.ref_mean[31]), K @ ctrl.ref_mean[31] + k)
+
+
+def test_plant_matrices():
+    A, B = discrete_plant(0.1, 2)
+    x, v, a = np.array([1.0, 2.0]), np.array([0.5, -1.0]), np.array([3.0, 4.0])
+    y = A @ np.r_[x, v] + B @ a
+    np.testing.assert_allclose(y[:2], x + 0.1 * v + 0.005 * a)
+    np.testing.assert_allclose(y[2:], v + 0.1 * a)
+
+
+def test_gain_report(p):
+    rep = p.controller(5e-3).gain_report()
+    assert rep.max_abs_K > 0
+    assert 0.0 <= rep.frac_positive_velocity_feedback <= 1.0
+    # the exact gains do have positive velocity feedback where the variance grows
+    assert rep.frac_positive_velocity_feedback > 0.1
+
+
+@pytest.mark.parametrize("kw", [{"dt": 0.0}, {"dt": -1e-3}, {"dt": 100.0}, {"dt": 1e-2, "position_weight": 0.0}])
+def test_bad_controller_options(p, kw):
+    with pytest.raises(ConfigError):
+        ProMPController(p, **kw)
