@@ -2,7 +2,8 @@
 
 :class:`BulletWorld` connects its own pybullet client (DIRECT by default,
 GUI optional), loads the robot's pybullet-ready URDF copy
-(:func:`robots.urdf.bullet_copy`) with its base fixed at the origin, maps
+(:func:`robots.urdf.bullet_copy`) with its base fixed at the origin (or
+free, for a free-base robot), maps
 pinocchio's joint order onto pybullet's joint indices by name, and zeroes
 every damping and friction pybullet adds (link damping 0.04 by default, the
 URDF joint damping, e.g. 0.5 on the iiwa) so that it matches the pinocchio
@@ -26,6 +27,28 @@ from . import urdf as _urdf
 from .model import PinocchioRobot
 
 
+def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton product of quaternions (x, y, z, w)."""
+    ax, ay, az, aw = a
+    bx, by, bz, bw = b
+    return np.array([
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+        aw * bw - ax * bx - ay * by - az * bz,
+    ])
+
+
+def _quat_matrix(q: np.ndarray) -> np.ndarray:
+    """Rotation matrix of a unit quaternion (x, y, z, w)."""
+    x, y, z, w = q
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+    ])
+
+
 class BulletWorld:
     """A pybullet client with ``robot`` loaded; see the module docstring.
 
@@ -35,12 +58,8 @@ class BulletWorld:
     """
 
     def __init__(self, robot: PinocchioRobot, *, gui: bool = False, dt: float = 1e-3):
-        if not robot.fixed_base:
-            raise InputError(
-                f"robot {robot.name!r} has a free base: the pybullet plant supports fixed bases only "
-                "(use KinematicPlant, or fixed_base=True)"
-            )
         self.robot = robot
+        self.fixed_base = robot.fixed_base
         self.dt = float(dt)
         self.client = pb.connect(pb.GUI if gui else pb.DIRECT)
         if self.client < 0:
@@ -49,7 +68,8 @@ class BulletWorld:
         path = _urdf.bullet_copy(robot.urdf_path, package_dirs=robot.package_dirs, keep_visuals=gui)
         try:
             self.body = pb.loadURDF(
-                str(path), useFixedBase=True, flags=pb.URDF_USE_INERTIA_FROM_FILE, physicsClientId=self.client
+                str(path), useFixedBase=self.fixed_base, flags=pb.URDF_USE_INERTIA_FROM_FILE,
+                physicsClientId=self.client,
             )
         except pb.error as e:
             self.close()
@@ -86,19 +106,60 @@ class BulletWorld:
         pb.setJointMotorControlArray(
             self.body, self.joint_indices, pb.VELOCITY_CONTROL, forces=[0.0] * self._n, physicsClientId=c
         )
+        info = pb.getDynamicsInfo(self.body, -1, physicsClientId=c)
+        # pybullet's base pose is its inertial frame (principal axes): root link frame ∘ this
+        self._base_c = np.array(info[3], dtype=float)
+        self._base_qin = np.array(info[4], dtype=float)
+        self._base_qin_conj = self._base_qin * [-1.0, -1.0, -1.0, 1.0]
         self.obstacles: dict[int, str] = {}
         self._link_index = {name: j for j, name in self.link_names.items()}
 
     # ------------------------------------------------------------------ state
     def set_state(self, q: np.ndarray, qd: np.ndarray) -> None:
-        """Reset the joints to (q, qd), pinocchio order (no dynamics)."""
+        """Reset the robot to (q, qd), pinocchio's order and conventions (no dynamics).
+
+        Free base: pinocchio's ``q[:7]`` = root link frame position and
+        quaternion (x, y, z, w), ``qd[:6]`` = its linear and angular velocity
+        in the root frame; pybullet's base state is that of the root's centre
+        of mass in world coordinates, converted here.
+        """
+        c = self.client
+        if not self.fixed_base:
+            quat = np.asarray(q[3:7], float)
+            quat = quat / np.linalg.norm(quat)
+            R = _quat_matrix(quat)
+            cw = R @ self._base_c  # root origin -> centre of mass, world
+            w = R @ np.asarray(qd[3:6], float)
+            v = R @ np.asarray(qd[:3], float) + np.cross(w, cw)
+            pos_b = np.asarray(q[:3], float) + cw
+            quat_b = _quat_mul(quat, self._base_qin)
+            pb.resetBasePositionAndOrientation(self.body, pos_b.tolist(), quat_b.tolist(), physicsClientId=c)
+            pb.resetBaseVelocity(self.body, v.tolist(), w.tolist(), physicsClientId=c)
+            q, qd = q[7:], qd[6:]
         for j, qi, vi in zip(self.joint_indices, q, qd):
-            pb.resetJointState(self.body, j, float(qi), float(vi), physicsClientId=self.client)
+            pb.resetJointState(self.body, j, float(qi), float(vi), physicsClientId=c)
 
     def get_state(self) -> tuple[np.ndarray, np.ndarray]:
-        """(q, qd) in pinocchio order."""
-        states = pb.getJointStates(self.body, self.joint_indices, physicsClientId=self.client)
-        return np.array([s[0] for s in states]), np.array([s[1] for s in states])
+        """(q, qd) in pinocchio's order and conventions (see :meth:`set_state`)."""
+        c = self.client
+        states = pb.getJointStates(self.body, self.joint_indices, physicsClientId=c)
+        q = np.array([s[0] for s in states])
+        qd = np.array([s[1] for s in states])
+        if not self.fixed_base:
+            pos_b, quat_b = pb.getBasePositionAndOrientation(self.body, physicsClientId=c)
+            v, w = pb.getBaseVelocity(self.body, physicsClientId=c)
+            quat = _quat_mul(np.asarray(quat_b), self._base_qin_conj)
+            R = _quat_matrix(quat)
+            cw = R @ self._base_c
+            w = np.asarray(w)
+            v_origin = np.asarray(v) - np.cross(w, cw)
+            q = np.concatenate([np.asarray(pos_b) - cw, quat, q])
+            qd = np.concatenate([R.T @ v_origin, R.T @ w, qd])
+        return q, qd
+
+    def _fixed_only(self, what: str) -> None:
+        if not self.fixed_base:
+            raise InputError(f"{what} is compared on fixed-base robots only; {self.robot.name!r} has a free base")
 
     def _to_bullet(self, x: np.ndarray) -> list[float]:
         out = np.empty(self._n)
@@ -106,14 +167,16 @@ class BulletWorld:
         return out.tolist()
 
     def inverse_dynamics(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
-        """pybullet's ``calculateInverseDynamics``, pinocchio order in and out, N·m."""
+        """pybullet's ``calculateInverseDynamics``, pinocchio order in and out, N·m (fixed base)."""
+        self._fixed_only("calculateInverseDynamics")
         tau = pb.calculateInverseDynamics(
             self.body, self._to_bullet(q), self._to_bullet(qd), self._to_bullet(qdd), physicsClientId=self.client
         )
         return np.asarray(tau)[self.dof_order]
 
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
-        """pybullet's ``calculateMassMatrix``, pinocchio order, kg·m²."""
+        """pybullet's ``calculateMassMatrix``, pinocchio order, kg·m² (fixed base)."""
+        self._fixed_only("calculateMassMatrix")
         M = np.asarray(pb.calculateMassMatrix(self.body, self._to_bullet(q), physicsClientId=self.client))
         return M[np.ix_(self.dof_order, self.dof_order)]
 

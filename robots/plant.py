@@ -27,7 +27,14 @@ is computed there; use ``robot.inverse_dynamics`` if needed).
 
 pybullet enforces the URDF joint position limits as constraints (a joint
 stops at its limit); the kinematic plant does not (the controller's limit
-tasks must).  Free-base robots run in the kinematic plant only.
+tasks must).
+
+Free base: ``q``/``qd`` follow pinocchio's free-flyer convention (see
+:mod:`robots.model`); the base is not actuated, so ``step_torque`` ignores
+(zeroes) ``u[:6]``.  ``KinematicPlant.step_acceleration`` integrates any
+base acceleration (pure kinematics); ``BulletPlant.step_acceleration``
+applies the joint part of ``M q̈ + h`` only, so the base moves as physics
+dictates.
 
 Geometry (both): ``add_sphere``, ``add_box``, ``min_distance``,
 ``link_distances`` at the plant's current configuration (see
@@ -88,6 +95,9 @@ class Plant:
 
     def _torque(self, u: Sequence[float]) -> np.ndarray:
         u = as_vector(u, "u", self.robot.nv)
+        if not self.robot.fixed_base and u[:6].any():
+            u = u.copy()
+            u[:6] = 0.0  # the free base is not actuated
         if self.clip_torques:
             u = np.clip(u, -self._umax, self._umax)
         return u
@@ -190,6 +200,7 @@ class BulletPlant(Plant):
         self._world = BulletWorld(robot, gui=gui, dt=self.dt)
         self.world = self._world
         self._joints = self._world.joint_indices
+        self._nbase = 0 if robot.fixed_base else 6
         self._world.set_state(self.q, self.qd)
 
     def _reset_backend(self) -> None:
@@ -200,7 +211,7 @@ class BulletPlant(Plant):
         qd_before = self.qd
         w = self._world
         pb.setJointMotorControlArray(
-            w.body, self._joints, pb.TORQUE_CONTROL, forces=u.tolist(), physicsClientId=w.client
+            w.body, self._joints, pb.TORQUE_CONTROL, forces=u[self._nbase:].tolist(), physicsClientId=w.client
         )
         pb.stepSimulation(physicsClientId=w.client)
         self.q, self.qd = w.get_state()

@@ -103,6 +103,10 @@ def _user_urdf(tmp_path):
     )
     # make joint 2 spatial: rotate about y
     root = ET.fromstring(text)
+    base = root.find("link[@name='base']/inertial")  # a massive base (a free massless base is singular)
+    base.find("mass").set("value", "2.0")
+    base.find("origin").set("xyz", "0.02 0.01 -0.03")
+    base.find("inertia").attrib.update(ixx="0.01", iyy="0.02", izz="0.015", ixy="0.001")
     for j in root.findall("joint"):
         if j.get("name") == "j2":
             j.find("axis").set("xyz", "0 1 0")
@@ -151,5 +155,49 @@ def test_from_urdf_free_base(tmp_path):
         p.reset(q)
         p.step_acceleration(np.ones(9))
         assert p.q.shape == (10,) and np.linalg.norm(p.q[3:7]) == pytest.approx(1.0)
-    with pytest.raises(ValueError, match="free base"):
-        robots.BulletPlant(r)
+
+
+
+def _bullet_com(world):
+    """Centre of mass from pybullet's own link states (m)."""
+    import pybullet as pb
+
+    c = world.client
+    pos, _ = pb.getBasePositionAndOrientation(world.body, physicsClientId=c)
+    m = pb.getDynamicsInfo(world.body, -1, physicsClientId=c)[0]
+    total, mass = m * np.asarray(pos), m
+    for j in range(pb.getNumJoints(world.body, physicsClientId=c)):
+        mj = pb.getDynamicsInfo(world.body, j, physicsClientId=c)[0]
+        total = total + mj * np.asarray(pb.getLinkState(world.body, j, computeForwardKinematics=True, physicsClientId=c)[0])
+        mass += mj
+    return total / mass
+
+
+def test_free_base_in_pybullet_matches_pinocchio(tmp_path):
+    """A free-floating arm in zero gravity driven by joint torques: pybullet's base
+    state, converted to pinocchio's convention, gives pinocchio the same centre of
+    mass as pybullet's own links, and follows the kinematic plant (aba + exact
+    integration) closely."""
+    r = robots.from_urdf(_user_urdf(tmp_path), fixed_base=False, gravity=(0, 0, 0))
+    q0 = r.neutral()
+    q0[:3] = [0.2, -0.1, 0.5]
+    q0[3:7] = np.array([0.1, 0.2, 0.3, 0.9]) / np.linalg.norm([0.1, 0.2, 0.3, 0.9])
+    q0[7:] = [0.3, -0.4, 0.5]
+    qd0 = np.r_[0.1, -0.2, 0.05, 0.3, -0.1, 0.2, 0.0, 0.1, -0.1]
+    with robots.BulletPlant(r) as b, robots.KinematicPlant(r) as k:
+        b.reset(q0, qd0)
+        q_rt, qd_rt = b.world.get_state()  # round trip of the conversion
+        np.testing.assert_allclose(q_rt, q0, atol=1e-12)
+        np.testing.assert_allclose(qd_rt, qd0, atol=1e-12)
+        k.reset(q0, qd0)
+        dev = com_gap = 0.0
+        for i in range(300):
+            u = np.r_[np.full(6, 99.0), 0.3 * np.sin(i * 0.01), -0.1, 0.05]  # base part ignored
+            qb, _ = b.step_torque(u)
+            qk, _ = k.step_torque(u)
+            com_gap = max(com_gap, np.linalg.norm(r.com_position(qb) - _bullet_com(b.world)))
+            dev = max(dev, np.linalg.norm(r.frame_position(qb, "tool") - r.frame_position(qk, "tool")))
+        assert com_gap < 1e-6, com_gap  # pybullet reports link states in single precision
+        assert np.array_equal(b.u[:6], np.zeros(6))
+        assert dev < 1e-3, dev  # O(dt) apart: pybullet integrates the base in world coordinates
+        assert np.linalg.norm(r.frame_position(qb, "tool") - r.frame_position(q0, "tool")) > 0.05  # it moved
