@@ -154,3 +154,26 @@ def test_gain_report(p):
 def test_bad_controller_options(p, kw):
     with pytest.raises(ConfigError):
         ProMPController(p, **kw)
+
+
+def test_continuous_time_derivation_misses_the_goal(p):
+    """The plain continuous-time gains (field notes) run through the same
+    plant drift far outside the goals; the discrete-time ones meet them."""
+    from wbc.promp.controller import continuous_time_gains
+
+    dt = 1e-2
+    K, k, Su = continuous_time_gains(p, dt)
+    A, B = discrete_plant(dt, 3)
+    m, P = p.mean(0.0), p.cov(0.0)
+    times = dt * np.arange(K.shape[0] + 1)
+    worst_m = worst_v = 0.0
+    for i in range(K.shape[0]):
+        F = A + B @ K[i]
+        m = F @ m + B @ k[i]
+        P = F @ P @ F.T + B @ Su[i] @ B.T
+        var = np.diag(p.cov(times[i + 1]))
+        worst_m = max(worst_m, float((np.abs(m - p.mean(times[i + 1])) / np.sqrt(var)).max()))
+        worst_v = max(worst_v, float((np.abs(np.diag(P) - var) / var).max()))
+    ours = p.controller(dt).reproduction_error()
+    assert worst_m > 10 * max(ours["mean"], 1e-3) or worst_v > 10 * ours["var"]
+    assert max(worst_m, worst_v) > GOALS[dt]

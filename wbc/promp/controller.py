@@ -67,7 +67,7 @@ from numpy.typing import ArrayLike
 from ..errors import ConfigError
 from .promp import ProMP
 
-__all__ = ["Stabilisation", "ProMPController", "discrete_plant"]
+__all__ = ["Stabilisation", "ProMPController", "continuous_time_gains", "discrete_plant"]
 
 
 def discrete_plant(dt: float, d: int) -> tuple[np.ndarray, np.ndarray]:
@@ -458,3 +458,46 @@ class ProMPController:
     def __repr__(self) -> str:
         return (f"ProMPController(dt={self.dt:g} s, steps={self.n_steps}, c={self.position_weight:.3g}, "
                 f"stabilised={self.stabilisation.active})")
+
+
+def continuous_time_gains(promp: ProMP, dt: float, rcond: float = 1e-12) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The continuous-time controller of Paraschos et al. (2013/2018), for comparison only.
+
+    With ``A = [[0, I], [0, 0]]``, ``B = [0; I]``, ``B⁺ = [0, I]``:
+    ``Σ_s = (Σ_{t+dt} - C_tᵀ Σ_t⁻¹ C_t) / dt``,
+    ``K_t = B⁺ (Ψ̇_t Σ_w Ψ_tᵀ - A Σ_t - ½ Σ_s) Σ_t⁻¹``,
+    ``k_t = B⁺ (Ψ̇_t μ_w - (A + B K_t) Ψ_t μ_w)``, noise per step ``Σ_u / dt``
+    with ``Σ_u = B⁺ Σ_s B⁺ᵀ``.  Returns ``K (N, d, 2d)``, ``k (N, d)`` and the
+    per-step noise covariance ``(N, d, d)`` on the grid ``k dt``.  Run through
+    the discrete plant it drifts (field notes; ``test_controller.py``
+    measures by how much): use :class:`ProMPController`.
+    """
+    d, n = promp.n_dims, promp.basis.n_basis
+    N = int(np.floor(promp.duration / dt + 1e-9))
+    times = dt * np.arange(N + 1)
+    Psi = promp.psi(times)
+    B3 = promp.basis.in_time(times, promp.duration, 2)
+    dPsi = np.zeros_like(Psi)
+    for j in range(d):
+        dPsi[:, j, j * n:(j + 1) * n] = B3[1]
+        dPsi[:, d + j, j * n:(j + 1) * n] = B3[2]
+    Sw, mw = np.asarray(promp.cov_w), promp.mean_w
+    I, Z = np.eye(d), np.zeros((d, d))
+    A = np.block([[Z, I], [Z, Z]])
+    Bc = np.vstack([Z, I])
+    Bp = np.hstack([Z, I])
+    K = np.empty((N, d, 2 * d))
+    k = np.empty((N, d))
+    Su = np.empty((N, d, d))
+    for i in range(N):
+        S = Psi[i] @ Sw @ Psi[i].T
+        Sinv = _pinv_psd(0.5 * (S + S.T), rcond)
+        C = Psi[i] @ Sw @ Psi[i + 1].T
+        Sn = Psi[i + 1] @ Sw @ Psi[i + 1].T
+        Ss = (Sn - C.T @ Sinv @ C) / dt
+        K[i] = Bp @ (dPsi[i] @ Sw @ Psi[i].T - A @ S - 0.5 * Ss) @ Sinv
+        k[i] = Bp @ (dPsi[i] @ mw - (A + Bc @ K[i]) @ Psi[i] @ mw)
+        R = Bp @ Ss @ Bp.T / dt
+        w, V = np.linalg.eigh(0.5 * (R + R.T))
+        Su[i] = (V * np.clip(w, 0, None)) @ V.T
+    return K, k, Su
