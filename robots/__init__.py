@@ -14,6 +14,7 @@ A robot implements :class:`wbc.robot.RobotModel` (see :mod:`robots.model`).
 
 from __future__ import annotations
 
+import inspect
 import os
 from collections.abc import Mapping, Sequence
 
@@ -42,6 +43,10 @@ def load(name: str, **options) -> PinocchioRobot:
         factory = PRESETS[name]
     except (KeyError, TypeError):
         raise UnknownNameError("robot", name, PRESETS) from None
+    valid = [p for p in inspect.signature(factory).parameters]
+    for key in options:
+        if key not in valid:
+            raise UnknownNameError(f"option of robot {name!r}", key, valid)
     return factory(**options)
 
 

@@ -211,7 +211,11 @@ class BulletWorld:
         ``solid=False`` (default): no contact with the robot, distance queries only.
         """
         center = as_vector(center, "center", 3)
-        if not (float(radius) > 0 and math.isfinite(radius)):
+        try:
+            ok = float(radius) > 0 and math.isfinite(float(radius))
+        except (TypeError, ValueError):
+            ok = False
+        if not ok:
             raise InputError(f"radius must be a positive finite number of metres, got {radius!r}")
         c = self.client
         col = pb.createCollisionShape(pb.GEOM_SPHERE, radius=float(radius), physicsClientId=c)
@@ -288,4 +292,13 @@ class BulletWorld:
                 pass
 
     def __del__(self) -> None:
+        try:
+            self.close()
+        except Exception:  # interpreter shutdown: pybullet may already be gone
+            pass
+
+    def __enter__(self) -> "BulletWorld":
+        return self
+
+    def __exit__(self, *exc) -> None:
         self.close()

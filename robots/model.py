@@ -222,6 +222,14 @@ class PinocchioRobot:
                 parts.append(f"{name} = {q[i]:.6g} not in [{self._qlower[i]:.6g}, {self._qupper[i]:.6g}]")
             raise InputError(f"configuration outside the joint limits of {self.name!r}: " + "; ".join(parts))
 
+    def check_velocity_limits(self, qd: np.ndarray, tol: float = 1e-9) -> None:
+        """Raise :class:`InputError` naming every joint of ``qd`` beyond its velocity limit."""
+        qd = as_vector(qd, "qd", self.nv)
+        bad = np.flatnonzero(np.abs(qd) > self._vel + tol)
+        if bad.size:
+            parts = [f"{self._joint_names[i]}: |{qd[i]:.6g}| > {self._vel[i]:.6g} rad/s" for i in bad]
+            raise InputError(f"velocity outside the limits of {self.name!r}: " + "; ".join(parts))
+
     # ------------------------------------------------------------------ passes
     def update(self, q: np.ndarray, qd: np.ndarray | None = None) -> None:
         """Run the kinematic passes for ``q`` (and the velocity pass for ``qd``) now (optional)."""

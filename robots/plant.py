@@ -78,11 +78,13 @@ class Plant:
     def reset(self, q: Sequence[float], qd: Sequence[float] | None = None, t: float = 0.0) -> None:
         """Put the robot at rest at ``q`` (or moving at ``qd``); time ``t`` s.
 
-        :class:`InputError` if ``q`` is outside the joint limits (each offending joint named).
+        :class:`InputError` if ``q`` is outside the joint limits or ``qd`` beyond the
+        velocity limits (each offending joint named).
         """
         q = as_vector(q, "q", self.robot.nq).copy()
         qd = np.zeros(self.robot.nv) if qd is None else as_vector(qd, "qd", self.robot.nv).copy()
         self.robot.check_limits(q)
+        self.robot.check_velocity_limits(qd)
         self.q, self.qd = q, qd
         self.qdd = np.zeros(self.robot.nv)
         self.u = np.zeros(self.robot.nv)

@@ -100,3 +100,16 @@ def test_non_finite_states_are_rejected_on_every_cached_path(arm):
     ):
         with pytest.raises(NonFiniteError, match="index \\(3,\\)"):
             call()
+
+
+def test_unknown_preset_option_lists_the_valid_ones():
+    with pytest.raises(UnknownNameError, match="option of robot 'planar7' 'links'; valid: gravity"):
+        robots.load("planar7", links=5)
+
+
+def test_reset_rejects_velocities_beyond_the_limits(arm):
+    with robots.KinematicPlant(arm) as p:
+        qd = np.zeros(7)
+        qd[4] = -11.0  # 10 rad/s limit
+        with pytest.raises(InputError, match="joint_5: \\|-11\\| > 10 rad/s"):
+            p.reset(np.zeros(7), qd)
