@@ -24,8 +24,12 @@ base frame (pinocchio's LOCAL convention).  Frame Jacobians are ``(6, nv)``.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
+import sys
+import tempfile
+import xml.etree.ElementTree as ET
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Union
@@ -426,15 +430,57 @@ class PinocchioRobot:
         return f"PinocchioRobot({self.name!r}, nq={self.nq}, nv={self.nv}, {len(self._frames)} frames)"
 
 
+@contextlib.contextmanager
+def _captured_stderr():
+    """Capture what C++ code writes to file descriptor 2 (urdfdom's parser messages)."""
+    sys.stderr.flush()
+    saved = os.dup(2)
+    with tempfile.TemporaryFile(mode="w+b") as tmp:
+        os.dup2(tmp.fileno(), 2)
+        box = {"text": ""}
+        try:
+            yield box
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            tmp.seek(0)
+            box["text"] = tmp.read().decode(errors="replace")
+
+
+#: Position limit written for a URDF ``continuous`` joint (read back as unlimited).
+_CONTINUOUS_LIMIT = 1e300
+
+
 def build_model(path: str | os.PathLike, fixed_base: bool) -> pin.Model:
-    """``pinocchio.buildModelFromUrdf``; a failure names the path and the parser's message."""
+    """``pinocchio.buildModelFromUrdf``; a failure names the path and the parser's message.
+
+    ``continuous`` joints are read as unlimited revolute joints (one
+    coordinate, as pybullet has them) rather than pinocchio's (cos, sin) pair.
+    """
     from . import urdf as _urdf
 
     p = Path(path)
-    _urdf.parse(p)  # missing file / XML errors with a clear message
-    try:
-        if fixed_base:
-            return pin.buildModelFromUrdf(str(p))
-        return pin.buildModelFromUrdf(str(p), pin.JointModelFreeFlyer())
-    except (ValueError, RuntimeError, OSError) as e:
-        raise FileFormatError(p, f"pinocchio cannot load it: {e}") from None
+    root = _urdf.parse(p)  # missing file / XML errors with a clear message
+    continuous = [j for j in root.findall("joint") if j.get("type") == "continuous"]
+    args = () if fixed_base else (pin.JointModelFreeFlyer(),)
+    with _captured_stderr() as err:
+        try:
+            if continuous:
+                for j in continuous:
+                    j.set("type", "revolute")
+                    lim = j.find("limit")
+                    if lim is None:
+                        lim = ET.SubElement(j, "limit", effort="0", velocity="0")
+                    lim.set("lower", repr(-_CONTINUOUS_LIMIT))
+                    lim.set("upper", repr(_CONTINUOUS_LIMIT))
+                model = pin.buildModelFromXML(ET.tostring(root, encoding="unicode"), *args)
+            else:
+                model = pin.buildModelFromUrdf(str(p), *args)
+        except (ValueError, RuntimeError, OSError) as e:
+            failure = e
+        else:
+            failure = None
+    if failure is not None:
+        detail = " ".join(line.strip() for line in err["text"].splitlines() if line.strip())
+        raise FileFormatError(p, f"pinocchio cannot load it: {failure}" + (f" [parser: {detail}]" if detail else "")) from None
+    return model

@@ -113,3 +113,15 @@ def test_reset_rejects_velocities_beyond_the_limits(arm):
         qd[4] = -11.0  # 10 rad/s limit
         with pytest.raises(InputError, match="joint_5: \\|-11\\| > 10 rad/s"):
             p.reset(np.zeros(7), qd)
+
+
+def test_parser_message_is_in_the_error(tmp_path):
+    bad = tmp_path / "badlimit.urdf"
+    bad.write_text(
+        "<robot name='x'><link name='a'/><link name='b'/><joint name='j' type='revolute'><parent link='a'/>"
+        "<child link='b'/><axis xyz='0 0 1'/><limit lower='low' upper='1' effort='1' velocity='1'/></joint></robot>"
+    )
+    with pytest.raises(FileFormatError) as e:
+        robots.from_urdf(bad)
+    msg = str(e.value)
+    assert str(bad) in msg and "parser:" in msg and "lower value (low) is not a valid float" in msg

@@ -201,3 +201,26 @@ def test_free_base_in_pybullet_matches_pinocchio(tmp_path):
         assert np.array_equal(b.u[:6], np.zeros(6))
         assert dev < 1e-3, dev  # O(dt) apart: pybullet integrates the base in world coordinates
         assert np.linalg.norm(r.frame_position(qb, "tool") - r.frame_position(q0, "tool")) > 0.05  # it moved
+
+
+def test_continuous_joints_are_one_unlimited_coordinate(tmp_path):
+    from robots.geometry import BulletWorld
+
+    root = ET.parse(_user_urdf(tmp_path)).getroot()
+    j3 = [j for j in root.findall("joint") if j.get("name") == "j3"][0]
+    j3.set("type", "continuous")
+    j3.remove(j3.find("limit"))
+    path = tmp_path / "cont.urdf"
+    path.write_text(ET.tostring(root, encoding="unicode"))
+    r = robots.from_urdf(path)
+    assert r.nq == r.nv == 3
+    lo, hi = r.position_limits
+    assert lo[2] == -np.inf and hi[2] == np.inf and np.isfinite(lo[:2]).all()
+    assert r.velocity_limits[2] == np.inf and r.torque_limits[2] == np.inf
+    q, qd, qdd = np.array([0.2, 0.3, 12.0]), np.array([0.1, 0.2, 0.3]), np.array([1.0, -1.0, 2.0])
+    with BulletWorld(r) as w:
+        np.testing.assert_allclose(w.inverse_dynamics(q, qd, qdd), r.inverse_dynamics(q, qd, qdd), atol=1e-10)
+    with robots.BulletPlant(r) as p:
+        p.reset(q)  # 12 rad is fine on a continuous joint
+        p.step_torque(r.gravity_torques(q))
+        assert p.q[2] == pytest.approx(12.0, abs=1e-9)
