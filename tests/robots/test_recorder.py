@@ -91,3 +91,27 @@ def test_records_a_plant_rollout(tmp_path):
     np.testing.assert_allclose(data["t"], np.arange(1, 11) * 1e-3)
     np.testing.assert_allclose(data["qd"][-1], 10 * 1e-3)
     assert meta["robot"] == "planar7"
+
+
+from hypothesis import given, settings, strategies as st  # noqa: E402
+from hypothesis.extra import numpy as hnp  # noqa: E402
+
+_channel = st.one_of(
+    hnp.arrays(np.float64, hnp.array_shapes(min_dims=0, max_dims=3, max_side=4), elements=st.floats(allow_nan=True)),
+    hnp.arrays(np.int64, hnp.array_shapes(min_dims=0, max_dims=2, max_side=3)),
+    hnp.arrays(np.bool_, hnp.array_shapes(min_dims=0, max_dims=2, max_side=3)),
+)
+
+
+@settings(max_examples=30, deadline=None)
+@given(first=st.dictionaries(st.sampled_from(["a", "b", "c", "d"]), _channel, min_size=1), steps=st.integers(1, 4))
+def test_round_trip_property(tmp_path_factory, first, steps):
+    rec = Recorder(meta={"n": steps})
+    for k in range(steps):
+        rec.append(**{name: np.roll(v, k) if v.ndim else v for name, v in first.items()})
+    path = rec.save(tmp_path_factory.mktemp("rec") / "p.npz")
+    data, meta = Recorder.load(path)
+    assert meta == {"n": steps}
+    for name, arr in rec.arrays().items():
+        assert data[name].shape == (steps, *first[name].shape)
+        np.testing.assert_array_equal(data[name], arr)
