@@ -8,6 +8,9 @@
 * ``nle``: :meth:`nonlinear_effects` at a new (q, qd);
 * ``cached``: the same three kinematic queries again at the same state;
 
+``distance_us`` / ``link_distances_us``: one robot-sphere distance query
+(``min_distance`` / ``link_distances``, 0.5 m search radius) at a fixed q;
+
 and the speed of the 1 kHz pybullet loop in simulated seconds per wall-clock
 second: ``sim_speed_raw`` (gravity-compensation torques from pinocchio,
 ``step_torque``) and ``sim_speed_computed_torque`` (``step_acceleration``:
@@ -72,6 +75,11 @@ def bench_robot(name: str, n_states: int = 200, sim_seconds: float = 0.5, seed: 
         out["sim_speed_computed_torque"] = sim_seconds / (time.perf_counter() - t0)
     with KinematicPlant(r) as k:
         k.reset(r.random_configuration(rng, margin=0.5))
+        c = r.frame_position(k.q, f)
+        s = k.add_sphere(c + np.array([0.0, 0.0, 0.2]), 0.05)
+        k.min_distance(s, 0.5)  # first call builds the geometry world
+        out["distance_us"] = _median_us(lambda: k.min_distance(s, 0.5), [()] * 50)
+        out["link_distances_us"] = _median_us(lambda: k.link_distances(s, 0.5), [()] * 50)
         t0 = time.perf_counter()
         zero = np.zeros(r.nv)
         for _ in range(n_steps):

@@ -281,6 +281,10 @@ class BulletWorld:
         pts = pb.getClosestPoints(self.body, obstacle_id, float(max_distance), physicsClientId=self.client, **kw)
         return min((float(p[8]) for p in pts), default=math.inf)
 
+    def obstacle_distances(self, max_distance: float = 1.0) -> dict[int, float]:
+        """Smallest signed distance (m) from the robot to every obstacle (``inf`` beyond ``max_distance``)."""
+        return {i: self.min_distance(i, max_distance) for i in self.obstacles}
+
     # ------------------------------------------------------------------ lifetime
     def close(self) -> None:
         """Disconnect the pybullet client (idempotent)."""

@@ -140,6 +140,10 @@ class Plant:
         """Per-link signed distances (m) at the current q, links within ``max_distance``."""
         return self._synced().link_distances(obstacle_id, max_distance)
 
+    def obstacle_distances(self, max_distance: float = 1.0) -> dict[int, float]:
+        """{obstacle id: smallest signed distance (m)} at the current q."""
+        return self._synced().obstacle_distances(max_distance)
+
     def _synced(self) -> BulletWorld:
         return self._geometry()
 

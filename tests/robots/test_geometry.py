@@ -110,3 +110,13 @@ def test_distance_queries_on_every_robot(robot, rng):
         assert d and min(d.values()) == pytest.approx(p.min_distance(s, 0.3))
         assert -0.05 < p.min_distance(s, 0.3) < 0.1 + 1e-3
         assert p.min_distance(s, 0.3) < p.min_distance(p.add_sphere(c + [0.0, 0.0, 0.25], 0.05), 0.3)
+
+
+def test_obstacle_distances_cover_every_obstacle(arm):
+    with KinematicPlant(arm) as p:
+        p.reset(np.zeros(7))
+        a = p.add_sphere([2.5, 1.0, 0.0], 0.2)
+        b = p.add_box([0.0, 5.0, 0.0], [0.1, 0.1, 0.1])
+        d = p.obstacle_distances(2.0)
+        assert set(d) == {a, b}
+        assert d[a] == pytest.approx(0.75, abs=TOL) and d[b] == math.inf
