@@ -177,3 +177,26 @@ def test_continuous_time_derivation_misses_the_goal(p):
     ours = p.controller(dt).reproduction_error()
     assert worst_m > 10 * max(ours["mean"], 1e-3) or worst_v > 10 * ours["var"]
     assert max(worst_m, worst_v) > GOALS[dt]
+
+
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+from ._data import correlated_demos  # noqa: E402
+
+
+@settings(max_examples=8, deadline=None)
+@given(seed=st.integers(0, 10_000), d=st.integers(1, 4), n_basis=st.integers(6, 24), n=st.integers(5, 30),
+       T0=st.floats(0.8, 2.5), amp=st.floats(0.1, 1.0))
+def test_reproduction_on_random_promps_at_1ms(seed, d, n_basis, n, T0, amp):
+    """Any ProMP of this family (5+ demonstrations), plain and conditioned at
+    60 % of its duration 2σ off: within the goal at 1 ms (variance of the
+    conditioned one relative to the unconditioned variance)."""
+    from wbc.promp import ProMP
+
+    p = ProMP.fit(*correlated_demos(n=n, d=d, seed=seed, T0=T0, amp=amp), n_basis=n_basis)
+    e = p.controller(1e-3).reproduction_error()
+    assert e["mean"] < 1e-3 and e["var"] < 1e-3
+    q = via_promp(p, t=0.6 * p.duration)
+    eq = q.controller(1e-3).reproduction_error(reference=p)
+    assert eq["mean"] < 1e-3 and eq["var_ref"] < 1e-3
