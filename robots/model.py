@@ -104,7 +104,7 @@ class PinocchioRobot:
         if not fixed_base:
             names += ["base_x", "base_y", "base_z", "base_wx", "base_wy", "base_wz"]
         for j in range(first, model.njoints):
-            if model.joints[j].nv != 1:
+            if model.joints[j].nv != 1 or model.joints[j].nq != 1:
                 raise InputError(
                     f"joint {model.names[j]!r} of {self.urdf_path} has {model.joints[j].nv} DoF; only 1-DoF joints "
                     "(revolute, prismatic; a free base with fixed_base=False) are supported"
@@ -164,6 +164,8 @@ class PinocchioRobot:
             rot = np.eye(3) if len(spec) < 3 else np.asarray(spec[2], dtype=float)
             if rot.shape != (3, 3):
                 raise ShapeError(f"frame {alias!r} rotation must be (3, 3), got {rot.shape}")
+            if not (np.allclose(rot.T @ rot, np.eye(3), atol=1e-9) and np.linalg.det(rot) > 0):
+                raise InputError(f"frame {alias!r} rotation is not a rotation matrix (orthonormal, det +1)")
         if model.existFrame(alias):
             raise InputError(f"frame {alias!r} already exists in {self.urdf_path}; choose another name")
         if not model.existFrame(parent):

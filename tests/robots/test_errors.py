@@ -125,3 +125,15 @@ def test_parser_message_is_in_the_error(tmp_path):
         robots.from_urdf(bad)
     msg = str(e.value)
     assert str(bad) in msg and "parser:" in msg and "lower value (low) is not a valid float" in msg
+
+
+def test_extra_frame_rotation_must_be_a_rotation():
+    import pybullet_data
+
+    path = pybullet_data.getDataPath() + "/kuka_iiwa/model.urdf"
+    with pytest.raises(InputError, match="not a rotation matrix"):
+        robots.from_urdf(path, frames={"tool": ("lbr_iiwa_link_7", (0, 0, 0.1), 2 * np.eye(3))})
+    R = np.array([[0.0, -1, 0], [1, 0, 0], [0, 0, 1]])
+    r = robots.from_urdf(path, frames={"tool": ("lbr_iiwa_link_7", (0, 0, 0.1), R)})
+    q = np.full(7, 0.3)
+    np.testing.assert_allclose(r.frame_rotation(q, "tool"), r.frame_rotation(q, "lbr_iiwa_link_7") @ R, atol=1e-12)
