@@ -187,13 +187,15 @@ class QPBackend:
         self._prox: Any = None
         self._prox_key: tuple[int, int, int, bool] | None = None
 
-    def solve(self, d: QPData) -> tuple[np.ndarray | None, str]:
+    def solve(self, d: QPData, feasible: bool = False) -> tuple[np.ndarray | None, str]:
+        """Solve ``d``; ``feasible=True`` says the caller knows a feasible point (hqp below level 1),
+        so infeasibility certificates, which proxqp issues wrongly at degenerate vertices, are off."""
         if self.name == "daqp":
             return self._daqp(d)
         if self.name == "quadprog":
             return self._quadprog(d)
         if self.name == "proxqp":
-            return self._proxqp(d)
+            return self._proxqp(d, feasible)
         return self._qpsolvers(d)
 
     # daqp: min ½xᵀHx + fᵀx s.t. blower ≤ [x_box; A x] ≤ bupper, sense 5 = equality.
@@ -268,7 +270,7 @@ class QPBackend:
         return np.asarray(res[0], dtype=float), "optimal"
 
     # proxqp dense: min ½xᵀHx + gᵀx s.t. A x = b, l ≤ C x ≤ u, l_box ≤ x ≤ u_box; workspace reused.
-    def _proxqp(self, d: QPData) -> tuple[np.ndarray | None, str]:
+    def _proxqp(self, d: QPData, feasible: bool = False) -> tuple[np.ndarray | None, str]:
         from proxsuite import proxqp
 
         n = d.n
@@ -306,12 +308,20 @@ class QPBackend:
             else:
                 qp.init(*args)
             self._prox, self._prox_key = qp, key
+        qp.settings.eps_primal_inf = 1e-14 if feasible else 1e-4  # 1e-4: proxqp's default
         qp.solve()
         st = qp.results.info.status
+        name = str(st).rsplit(".", 1)[-1]
         ok = st == proxqp.QPSolverOutput.PROXQP_SOLVED
+        x = np.array(qp.results.x, dtype=float)
+        if not ok and feasible and st == proxqp.QPSolverOutput.PROXQP_PRIMAL_INFEASIBLE and np.isfinite(x).all() \
+                and d.violation(x) <= 1e-9:
+            # at a degenerate vertex proxqp 0.8 certifies infeasibility of a problem the caller
+            # knows to be feasible, while its x meets every constraint: keep x (the caller checks it)
+            return x, f"{name} at a feasible point (accepted: the problem is known to be feasible)"
         if not ok:
             self._prox = None  # start afresh next time
-        return (np.array(qp.results.x, dtype=float) if ok else None), str(st).rsplit(".", 1)[-1]
+        return (x if ok else None), name
 
     # any other qpsolvers backend: min ½xᵀPx + qᵀx s.t. Gx ≤ h, Ax = b, lb ≤ x ≤ ub.
     def _qpsolvers(self, d: QPData) -> tuple[np.ndarray | None, str]:

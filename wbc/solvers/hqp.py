@@ -1,0 +1,356 @@
+"""``hqp``: a lexicographic hierarchy of QPs with inequalities (the "strict" baseline with limits).
+
+Level ``k`` (tasks highest priority first) solves::
+
+    min_q̈ ||A_k q̈ − b_k||²   s.t.  lb ≤ q̈ ≤ ub,  G q̈ ≤ h,  A_j q̈ = A_j q̈*_j  (j < k)
+
+and a last level picks, among the solutions of all levels, the one closest to
+the prior mean in the weighting of Table I: ``min (q̈ − μ_q)ᵀ W (q̈ − μ_q)`` with
+``W = I`` (``weighting="identity"``), ``M`` (``"mass"``, pass
+``mass_matrix=M``) or ``Σq⁻¹`` (``"prior"``) — ``W = Σ_w⁻¹`` with the ``Σ_w``
+of ``strict``.  Σx is ignored: every task is a level, as in ``strict``.
+
+Null-space parametrization.  The equalities of the levels above are not
+passed to the QP solver: the levels are posed in ``y`` with
+``q̈ = q̈_prev + N y``, where the orthonormal columns of ``N`` span what the
+levels above left free.  Level ``k`` takes the SVD of its projected task matrix
+``X_k = A_k N``; the right singular vectors with singular values above
+``rcond · ||A_k N₀||`` (the truncation of ``strict``) are fixed from then on,
+the others become the next ``N``.  This is the SVD compression of the
+accumulated equality rows to an independent set, and it leaves no equality
+rows for solvers such as quadprog to choke on.  ``N₀ = I``, or for
+``weighting="prior"`` with a singular ``Σq`` a basis of ``range(Σq)`` (so that
+``q̈ − μ_q ∈ range(Σq)``, as in ``strict``).  At level 1 the bounds are passed
+to the solver as bounds; below, the bounds become rows of ``N`` (one
+two-sided row per bounded joint, never duplicated rows), widened to contain
+``q̈_prev`` by its rounding.
+
+Regularization.  ``X_kᵀ X_k`` is singular; the level Hessian is completed by
+``ε s_max² V₀ᵀ V₀`` on the null space ``V₀`` of ``X_k`` only (``ε =
+regularization``, default 1e-8, ``s_max = ||X_k||``), pulling those directions
+towards ``q̈_prev``, in joint-acceleration units.  When no inequality is active
+the level's optimum is therefore exact, ``q̈_prev + N X_k⁺ (b_k − A_k q̈_prev)``,
+and the last level is the ``W``-closest point to ``μ_q`` with the same task
+values as ``strict``: ``hqp`` equals ``strict`` with the same weighting
+(tested to 1e-6 relative; measured ~1e-13 with daqp/quadprog, ~1e-9 with
+proxqp/osqp on well-conditioned problems).  A level QP is least squares in
+normal-equation form, so its accuracy degrades like ``eps · (s_max/s_min)²``
+over the kept singular values (``info["level_conditions"]``), where ``strict``
+works with the SVD itself.  With active inequalities the regularization
+perturbs a level's optimum by O(ε · ||Δq̈||²) (relative).
+
+Degenerate vertices.  When a level sits at a vertex with more active limits
+than free directions, active-set solvers may report infeasibility although
+``q̈_prev`` is feasible: the level is retried with the limits relaxed by
+``RELAX_RTOL`` (1e-9, relative), and failing that ``q̈_prev`` is kept (the level
+is not improved; ``info["fallback_levels"]`` says so).  A solve never returns NaN.
+
+Shortcut.  With ``shortcut=True`` (default) each level first computes its
+equality-only optimum in closed form; when that point meets the limits it is
+the level's optimum (the QP's feasible set only shrinks) and the QP is
+skipped.  ``shortcut=False`` always calls the QP solver.
+
+Covariance: ``N (Nᵀ W N)⁻¹ Nᵀ`` with the final ``N``, which equals the
+``L P_N Lᵀ`` of ``strict`` (``Σ_w`` restricted to the null space of all
+tasks); active inequalities are not reflected.  Diagnostics per task: the
+condition number ``(s_max/s_min)²`` of ``X_k = A_k N`` (inf when a row was
+lost; for ``weighting="identity"`` the same number as ``strict``), the
+residual ``||A_k q̈ − b_k||`` at the returned q̈, and ``incompatible`` when the
+level's optimal residual is above ``residual_rtol`` (relative, see
+:func:`~.base.hard_residual_tol`) — it cannot be met together with the levels
+above and the limits — or the condition number is past ``cond_threshold``.
+
+Options: ``backend`` ("daqp"), ``weighting`` ("identity"), ``regularization``
+(1e-8), ``rcond`` (1e-10), ``cond_threshold`` (1e10), ``residual_rtol``
+(1e-6), ``shortcut`` (True), ``tolerance`` (None: per backend, proxqp 1e-12,
+osqp 1e-9), ``max_iter`` (20000); see :mod:`.qp` for the backend-related ones.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from ..constraints import SoftConstraint
+from ..errors import ConfigError, CovarianceError
+from ..gaussian import Gaussian
+from ..validation import as_covariance
+from .base import (
+    DEFAULT_COND_THRESHOLD,
+    Limits,
+    SolveResult,
+    Solver,
+    TaskDiagnostics,
+    check_problem,
+    hard_residual_tol,
+    option_choice,
+    option_positive,
+)
+from .qp import QPBackend, QPData, check_backend, diagnose_infeasible, eq_label_for, spd_inverse
+from .strict import WEIGHTINGS
+
+#: Stopping tolerances of the iterative backends when ``tolerance`` is None (others: as in :mod:`.qp`).
+HQP_TOLERANCE: dict[str, float] = {"proxqp": 1e-12, "osqp": 1e-9}
+#: Relative relaxation of the limits for the retry of a level QP that failed at a degenerate vertex.
+RELAX_RTOL = 1e-9
+#: Relative slack with which a closed-form level optimum counts as meeting the limits.
+SHORTCUT_RTOL = 1e-12
+#: Eigenvalues of a singular Σq below this fraction of the largest are outside its range ("prior").
+RANGE_RTOL = 1e-12
+
+
+class HQPSolver(Solver):
+    """Lexicographic hierarchy of QPs: each task optimal under the limits and the tasks above."""
+
+    name = "hqp"
+    options = {
+        "backend": "daqp",
+        "weighting": "identity",
+        "regularization": 1e-8,
+        "rcond": 1e-10,
+        "cond_threshold": DEFAULT_COND_THRESHOLD,
+        "residual_rtol": 1e-6,
+        "shortcut": True,
+        "tolerance": None,
+        "max_iter": 20000,
+    }
+
+    def _check_options(self) -> None:
+        super()._check_options()
+        cfg = self.config
+        check_backend(self.name, cfg["backend"])
+        option_choice(self.name, "weighting", cfg["weighting"], WEIGHTINGS)
+        option_positive(self.name, "regularization", cfg["regularization"])
+        option_positive(self.name, "rcond", cfg["rcond"])
+        option_positive(self.name, "residual_rtol", cfg["residual_rtol"])
+        if cfg["tolerance"] is not None:
+            option_positive(self.name, "tolerance", cfg["tolerance"])
+        if not isinstance(cfg["shortcut"], bool):
+            raise ConfigError(f"solver 'hqp': shortcut must be True or False, got {cfg['shortcut']!r}")
+        mi = cfg["max_iter"]
+        if not (isinstance(mi, int) and not isinstance(mi, bool) and mi > 0):
+            raise ConfigError(f"solver 'hqp': max_iter must be a positive integer, got {mi!r}")
+        tol = cfg["tolerance"] if cfg["tolerance"] is not None else HQP_TOLERANCE.get(cfg["backend"])
+        self._backend = QPBackend(cfg["backend"], tol, mi)
+
+    def weighting_metric(
+        self, prior: Gaussian, mass_matrix: ArrayLike | None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        """``(W, Σ_w, N₀)`` for the configured weighting: ``W = Σ_w⁻¹`` (on ``range(N₀)``).
+
+        ``N₀`` is None (all of ``R^n``) except for ``weighting="prior"`` with a
+        singular ``Σq``: then an orthonormal basis of ``range(Σq)`` and ``W`` its
+        pseudo-inverse.
+        """
+        w = self.config["weighting"]
+        n = prior.dim
+        if w == "mass":
+            if mass_matrix is None:
+                raise ConfigError("hqp weighting='mass' needs solve(..., mass_matrix=M)")
+            M = as_covariance(mass_matrix, "mass_matrix", n)
+            Minv = spd_inverse(M, "mass_matrix", "a mass matrix must be positive definite")
+            return M, Minv, None
+        if mass_matrix is not None:
+            raise ConfigError(f"hqp weighting={w!r} takes no mass_matrix (use weighting='mass')")
+        if w == "prior":
+            S = prior.cov
+            try:
+                return spd_inverse(S, "prior covariance", ""), S, None
+            except CovarianceError:
+                lam, V = np.linalg.eigh(S)
+                keep = lam > RANGE_RTOL * max(float(lam[-1]), np.finfo(float).tiny)
+                Vr, lr = V[:, keep], lam[keep]
+                return (Vr / lr) @ Vr.T, S, Vr
+        return np.eye(n), np.eye(n), None
+
+    def solve(
+        self,
+        prior: Gaussian,
+        constraints: Sequence[SoftConstraint],
+        lb: ArrayLike | None = None,
+        ub: ArrayLike | None = None,
+        G: ArrayLike | None = None,
+        h: ArrayLike | None = None,
+        mass_matrix: ArrayLike | None = None,
+        **per_step: Any,
+    ) -> SolveResult:
+        """The hierarchy over ``constraints`` (highest first) under ``lb ≤ q̈ ≤ ub`` and ``G q̈ ≤ h``.
+
+        Raises :class:`~wbc.errors.InfeasibleError` (naming "bounds",
+        "inequalities" or "bounds + inequalities") when no q̈ meets the limits.
+        """
+        if per_step:
+            raise ConfigError(
+                f"solver 'hqp' takes only lb, ub, G, h, mass_matrix per step, got {', '.join(sorted(per_step))}"
+            )
+        n = check_problem(prior, constraints)
+        limits = Limits.checked(n, lb, ub, G, h)
+        W, Sigma_w, N = self.weighting_metric(prior, mass_matrix)
+        cfg = self.config
+        mu = prior.mean
+        eps = float(cfg["regularization"])
+        rcond = float(cfg["rcond"])
+        shortcut = bool(cfg["shortcut"])
+        fallbacks: list[str] = []
+        qp_calls = 0
+
+        def feasible(x: np.ndarray) -> bool:
+            return limits.violation(x) <= SHORTCUT_RTOL * (1.0 + float(np.abs(x).max(initial=0.0)))
+
+        def solve_level(H: np.ndarray, f: np.ndarray, x0: np.ndarray, N: np.ndarray | None, known: bool, level: str) -> np.ndarray:
+            """``x0 + N y`` for ``min ½ yᵀHy + fᵀy`` s.t. the limits; ``known``: ``x0`` is feasible."""
+            nonlocal qp_calls
+            qp_calls += 1
+            data = _level_data(H, f, x0, N, limits, known, 0.0)
+            y, status = self._backend.solve(data, feasible=known)
+            ok = y is not None and np.isfinite(y).all() and data.violation(y) <= 1e-6
+            if ok and known and 0.5 * y @ H @ y + f @ y > 1e-12 * (1.0 + float(np.abs(f).max(initial=0.0))):
+                ok, status = False, f"{status}, but worse than the levels above"
+            if ok:
+                return x0 + (y if N is None else N @ y)
+            if y is not None and np.isfinite(y).all() and data.violation(y) > 1e-6:
+                status = f"{status}, but constraints violated by {data.violation(y):.3g}"
+            if not known:  # the first QP: the limits are at fault, or the backend
+                raise diagnose_infeasible(n, limits, None, None, eq_label_for([]), self.name, cfg["backend"], status)
+            # a degenerate vertex: retry with the limits relaxed, else keep x0 (see the module docstring)
+            data = _level_data(H, f, x0, N, limits, known, RELAX_RTOL)
+            y, status2 = self._backend.solve(data, feasible=True)
+            if y is not None and np.isfinite(y).all() and data.violation(y) <= 1e-6 \
+                    and 0.5 * y @ H @ y + f @ y <= 1e-12 * (1.0 + float(np.abs(f).max(initial=0.0))):
+                return x0 + (y if N is None else N @ y)
+            fallbacks.append(f"{level}: {status}; relaxed: {status2}")
+            return x0
+
+        # q̈ = x + N y: N (n × d, orthonormal columns; None = I) spans what the levels above left free
+        x = mu.copy()
+        N0 = N
+        known = False  # whether x is known to meet the limits (after the first QP or feasible shortcut)
+        conds: list[float] = []
+        level_conds: list[float] = []  # cond of each level's Hessian on its kept directions
+        for c in constraints:
+            X = c.A if N is None else c.A @ N  # the projected task matrix X_k = A_k N
+            d = X.shape[1]
+            U, s, Vt = np.linalg.svd(X, full_matrices=True) if d else (None, np.zeros(0), None)
+            A0 = c.A if N0 is None else c.A @ N0
+            scale = float(np.linalg.norm(A0, 2)) if A0.size else 0.0
+            keep = s > rcond * max(scale, np.finfo(float).tiny)
+            k = int(keep.sum())
+            conds.append(np.inf if (k == 0 or k < c.rows) else float((s[0] / s[k - 1]) ** 2))
+            if k == 0:  # no direction left: the level is constant on the feasible set
+                level_conds.append(1.0)
+                continue
+            level_conds.append(float((s[0] / s[k - 1]) ** 2))
+            Uk, sk, Vk = U[:, :k], s[:k], Vt[:k]
+            r_k = c.b - c.A @ x
+            # the equality-only optimum: x + N X⁺ (b − A x), the strict update
+            y = Vk.T @ ((Uk.T @ r_k) / sk)
+            x_new = x + (y if N is None else N @ y)
+            if shortcut and feasible(x_new):
+                known = True
+            else:
+                # min ||X y − r||² + ε s_max² ||V₀ y||², scaled by 1/s_max² (so that the backends'
+                # absolute tolerances act as relative ones); V₀ = null(X)
+                w2 = 1.0 / float(sk[0]) ** 2
+                V0 = Vt[k:]
+                H = w2 * (X.T @ X) + eps * (V0.T @ V0)
+                x_new = solve_level(0.5 * (H + H.T), -w2 * (X.T @ r_k), x, N, known, repr(c.name))
+                known = True
+            x = x_new
+            Vnull = Vt[k:].T
+            N = Vnull if N is None else N @ Vnull
+        # last level: min (q̈ − μ)ᵀ W (q̈ − μ) over q̈ = x + N y
+        d = n if N is None else N.shape[1]
+        cov = np.zeros((n, n))
+        if d:
+            Hw = W if N is None else N.T @ W @ N
+            Hw = 0.5 * (Hw + Hw.T)
+            Hinv = spd_inverse(Hw, "hqp: the weighting on the remaining null space", "check the mass matrix / prior")
+            fw = (W @ (x - mu)) if N is None else N.T @ (W @ (x - mu))
+            y = -(Hinv @ fw)
+            x_new = x + (y if N is None else N @ y)
+            if not (shortcut and feasible(x_new)):
+                w2 = 1.0 / float(np.max(np.diagonal(Hw)))
+                x_new = solve_level(w2 * Hw, w2 * fw, x, N, known, "'prior'")
+            x = x_new
+            cov = Hinv if N is None else N @ Hinv @ N.T
+            cov = 0.5 * (cov + cov.T)
+        qdd = x
+        thr = cfg["cond_threshold"]
+        rtol = cfg["residual_rtol"]
+        cons = tuple(constraints)
+
+        def diagnostics() -> list[TaskDiagnostics]:
+            out = []
+            for c, cond in zip(cons, conds):
+                res = float(np.linalg.norm(c.A @ qdd - c.b))
+                bad = (not cond <= thr) or res > hard_residual_tol(c, qdd, rtol)
+                out.append(TaskDiagnostics(c.name, cond, bool(bad), res, c.hard))
+            return out
+
+        info = {
+            "backend": cfg["backend"],
+            "qp_calls": qp_calls,
+            "level_conditions": tuple(level_conds),
+            "fallback_levels": tuple(fallbacks),
+        }
+        return SolveResult(qdd, cov, diagnostics, self.name, info)
+
+
+def _relax(v: np.ndarray, sign: int, rtol: float) -> np.ndarray:
+    """``v`` moved outwards by ``rtol · (1 + |v|)`` (``sign`` +1 for upper, −1 for lower limits)."""
+    return v + sign * rtol * (1.0 + np.abs(np.where(np.isfinite(v), v, 0.0)))
+
+
+def _level_data(
+    H: np.ndarray,
+    f: np.ndarray,
+    x0: np.ndarray,
+    N: np.ndarray | None,
+    limits: Limits,
+    known: bool,
+    relax: float,
+) -> QPData:
+    """The QP of one level in ``y`` (``q̈ = x0 + N y``, ``N`` None: the identity).
+
+    With ``N`` the identity the bounds stay bounds; otherwise each bounded
+    joint is one two-sided row of ``N``.  ``known``: ``x0`` is feasible, so each
+    limit is widened to contain it (it may sit outside by the backend's
+    rounding, ≤ 1e-6 relative).  ``relax`` > 0 widens every limit further by
+    that much (relative).
+    """
+    rows: list[np.ndarray] = []
+    los: list[np.ndarray] = []
+    his: list[np.ndarray] = []
+    lb = ub = None
+    if limits.lb is not None or limits.ub is not None:
+        lo = np.full(x0.shape, -np.inf) if limits.lb is None else limits.lb - x0
+        hi = np.full(x0.shape, np.inf) if limits.ub is None else limits.ub - x0
+        if N is None:
+            lb = None if limits.lb is None else lo
+            ub = None if limits.ub is None else hi
+        else:
+            bounded = np.isfinite(lo) | np.isfinite(hi)
+            rows.append(N[bounded])
+            los.append(lo[bounded])
+            his.append(hi[bounded])
+    if limits.G is not None:
+        rows.append(limits.G if N is None else limits.G @ N)
+        los.append(np.full(limits.G.shape[0], -np.inf))
+        his.append(limits.h - limits.G @ x0)
+    C = np.concatenate(rows) if rows else None
+    lo_c = np.concatenate(los) if rows else None
+    hi_c = np.concatenate(his) if rows else None
+    if known:
+        lb = None if lb is None else np.minimum(lb, 0.0)
+        ub = None if ub is None else np.maximum(ub, 0.0)
+        lo_c = None if lo_c is None else np.minimum(lo_c, 0.0)
+        hi_c = None if hi_c is None else np.maximum(hi_c, 0.0)
+    if relax > 0:
+        lb = None if lb is None else _relax(lb, -1, relax)
+        ub = None if ub is None else _relax(ub, 1, relax)
+        lo_c = None if lo_c is None else _relax(lo_c, -1, relax)
+        hi_c = None if hi_c is None else _relax(hi_c, 1, relax)
+    return QPData(H, f, None, None, C, lo_c, hi_c, lb, ub)
