@@ -15,14 +15,47 @@ medians of repeated runs in µs; compare the ratios, not the absolute numbers.
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
+import glob
 import json
+import os
 import time
 import warnings
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 
 import numpy as np
 
 __all__ = ["run_bench"]
+
+
+@contextlib.contextmanager
+def _blas_threads(n: int | None) -> Iterator[int | None]:
+    """Temporarily set the thread count of numpy's OpenBLAS (restored on exit).
+
+    On a loaded 2-core machine a multi-threaded OpenBLAS spin-waits: a
+    140×140 Cholesky measured 6.7 ms with 2 threads and 0.19 ms with 1.  The
+    benchmark therefore runs ours and the peer single-threaded (both on the
+    same BLAS).  Yields the count in force, or None if it could not be set.
+    """
+    lib = None
+    if n is not None:
+        import numpy
+
+        libs = glob.glob(os.path.join(os.path.dirname(numpy.__file__), os.pardir, "numpy.libs", "libscipy_openblas*.so"))
+        try:
+            lib = ctypes.CDLL(libs[0]) if libs else None
+            old = lib.scipy_openblas_get_num_threads64_() if lib else None
+        except (OSError, AttributeError):
+            lib = None
+    if lib is None:
+        yield None
+        return
+    lib.scipy_openblas_set_num_threads64_(int(n))
+    try:
+        yield int(n)
+    finally:
+        lib.scipy_openblas_set_num_threads64_(int(old))
 
 
 def _median_us(fn: Callable[[], object], min_time: float = 0.2, max_reps: int = 10000) -> float:
@@ -50,8 +83,42 @@ def _data(n_demos: int = 10, n_steps: int = 1000, d: int = 7, seed: int = 0):
     return ts, ys
 
 
-def run_bench(json_path: str | None = None) -> dict:
-    """Run the ProMP benchmark; return (and optionally write as JSON) the figures in µs."""
+def _report(out: dict) -> str:
+    w = out["workload"]
+    lines = [f"ProMP benchmark: {w['demos']} demos x {w['steps']} steps x {w['dims']} dims, {w['n_basis']} basis "
+             "functions (median µs)",
+             f"  fit                         ours {out['ours_fit_us']:10.1f}",
+             f"  condition (7 positions)     ours {out['ours_condition_us']:10.1f}",
+             f"  gains(t)                    ours {out['ours_gains_us']:10.2f}",
+             f"  robust term (Eq. 10-12)     ours {out['ours_robust_acceleration_us']:10.2f}",
+             f"  gains + robust              ours {out['ours_gains_plus_robust_us']:10.2f}",
+             f"  controller precompute (1 kHz, {w['steps']} steps): {out['ours_controller_precompute_s'] * 1e3:.0f} ms",
+             f"  numpy BLAS threads: {out.get('blas_threads') or 'unchanged'}"]
+    if "mp_fit_us" in out:
+        lines += [f"  movement-primitives fit {out['mp_fit_us']:10.1f}  ratio mp/ours {out['ratio_fit_mp_over_ours']:.2f}",
+                  f"  movement-primitives condition {out['mp_condition_us']:10.1f}  ratio mp/ours "
+                  f"{out['ratio_condition_mp_over_ours']:.2f}"]
+    else:
+        lines.append("  movement-primitives: not installed, no comparison")
+    return "\n".join(lines)
+
+
+def run_bench(json_path: str | None = None, verbose: bool = True, blas_threads: int | None = 1) -> dict:
+    """Run the ProMP benchmark; print a summary (``verbose``), return the figures
+    (µs) and optionally write them as JSON to ``json_path``.  ``blas_threads``:
+    numpy's OpenBLAS thread count during the run (None: leave it)."""
+    with _blas_threads(blas_threads) as threads:
+        out = _run()
+    out["blas_threads"] = threads
+    if verbose:
+        print(_report(out))
+    if json_path is not None:
+        with open(json_path, "w") as f:
+            json.dump(out, f, indent=2)
+    return out
+
+
+def _run() -> dict:
     from . import ProMP, RobustController
 
     ts, ys = _data()
@@ -88,11 +155,8 @@ def run_bench(json_path: str | None = None) -> dict:
         out["mp_condition_us"] = _median_us(lambda: m.condition_position(y_c, 1e-6 * np.eye(d), t=t_c, t_max=1.0))
         out["ratio_fit_mp_over_ours"] = out["mp_fit_us"] / out["ours_fit_us"]
         out["ratio_condition_mp_over_ours"] = out["mp_condition_us"] / out["ours_condition_us"]
-    if json_path is not None:
-        with open(json_path, "w") as f:
-            json.dump(out, f, indent=2)
     return out
 
 
 if __name__ == "__main__":  # pragma: no cover
-    print(json.dumps(run_bench(), indent=2))
+    run_bench()

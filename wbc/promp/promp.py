@@ -228,7 +228,10 @@ class ProMP:
         info = {"n_demos": N, "prior_std": prior_std.tolist(), "prior_strength": float(prior_strength),
                 "ridge": float(ridge), "demo_durations": durations}
         T = float(np.mean(durations)) if duration is None else float(duration)
-        return cls(basis, d, T, mean_w, cov_w, info)
+        if not (np.isfinite(T) and T > 0):
+            raise ConfigError(f"duration must be a positive finite number of seconds, got {duration!r}")
+        # Σ_w is symmetric PSD by construction (a scatter plus κ Σ_0): no re-validation.
+        return cls._trusted(basis, d, T, mean_w, cov_w, info)
 
     # ---------------------------------------------------------- state distribution
     @property
