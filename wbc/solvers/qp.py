@@ -90,6 +90,8 @@ from .base import (
 
 _dpotrf, _dtrtri, _dtrtrs, _dpocon, _dlange = lapack.dpotrf, lapack.dtrtri, lapack.dtrtrs, lapack.dpocon, lapack.dlange
 
+_C_INT = np.dtype(c_int)  # daqp's constraint-sense type
+
 #: The backends named in the design, with the Python module each needs.
 KNOWN_BACKENDS: dict[str, str] = {"daqp": "daqp", "proxqp": "proxsuite", "quadprog": "quadprog", "osqp": "osqp"}
 #: Backends called through their own API (the rest through qpsolvers).
@@ -217,7 +219,7 @@ class QPBackend:
         if mC:
             up[nb : nb + mC] = d.hi
             lo[nb : nb + mC] = -np.inf if d.lo is None else d.lo
-        sense = np.zeros(m, dtype=c_int)
+        sense = np.zeros(m, dtype=_C_INT)
         if mE:
             up[nb + mC :] = d.e
             lo[nb + mC :] = d.e
@@ -529,20 +531,26 @@ class QPSolver(Solver):
         eq_rows: list[np.ndarray] = []
         eq_rhs: list[np.ndarray] = []
         eq_names: list[str] = []
+        soft: list[np.ndarray] = []  # whitened [Ā | b̄] blocks
         for c in constraints:
             if c.hard:
                 eq_rows.append(c.A)
                 eq_rhs.append(c.b)
                 eq_names.append(c.name)
                 continue
-            Ab, bb, Ae, be = _whiten(c, eq_rtol)
-            if Ab is not None:
-                H += Ab.T @ Ab
-                f -= Ab.T @ bb
+            T, Ae, be = _whiten(c, eq_rtol)
+            if T is not None:
+                soft.append(T)
             if Ae is not None:
                 eq_rows.append(Ae)
                 eq_rhs.append(be)
                 eq_names.append(f"{c.name} (exact directions)")
+        if soft:
+            # Σ_i [Ā_i | b̄_i]ᵀ [Ā_i | b̄_i] in one product: Σ ĀᵀĀ and Σ Āᵀb̄
+            T = np.concatenate(soft) if len(soft) > 1 else soft[0]
+            TT = T.T @ T
+            H += TT[:n, :n]
+            f -= TT[:n, n]
         E = e = None
         eq_label = eq_label_for(eq_names)
         if eq_rows:
@@ -586,8 +594,8 @@ class QPSolver(Solver):
         return SolveResult(x, cov, diagnostics, self.name, info)
 
 
-def _whiten(c: SoftConstraint, eq_rtol: float) -> tuple[np.ndarray | None, np.ndarray | None, np.ndarray | None, np.ndarray | None]:
-    """``(Ā, b̄, Aₑ, bₑ)``: ``ĀᵀĀ = Aᵀ Σx⁺ A`` on the soft directions of ``Σx``, ``Aₑ q̈ = bₑ`` on its exact ones.
+def _whiten(c: SoftConstraint, eq_rtol: float) -> tuple[np.ndarray | None, np.ndarray | None, np.ndarray | None]:
+    """``([Ā | b̄], Aₑ, bₑ)``: ``ĀᵀĀ = Aᵀ Σx⁺ A`` on the soft directions of ``Σx``, ``Aₑ q̈ = bₑ`` on its exact ones.
 
     Cholesky ``Σx = L Lᵀ`` gives ``[Ā | b̄] = L⁻¹ [A | b]``; when ``Σx`` is
     singular, or the squared ratio of the smallest to the largest diagonal entry of
@@ -595,26 +603,29 @@ def _whiten(c: SoftConstraint, eq_rtol: float) -> tuple[np.ndarray | None, np.nd
     ``eq_rtol``, the eigen-decomposition splits it.
     """
     S = c.cov
+    m, n = c.A.shape
     L, info = _dpotrf(S, lower=1, clean=1)
     if info == 0:
-        dg = np.diagonal(L)
-        if dg.min() ** 2 > eq_rtol * dg.max() ** 2:
-            m, n = c.A.shape
+        dg = L.diagonal().tolist()
+        if min(dg) ** 2 > eq_rtol * max(dg) ** 2:
             Ab = np.empty((m, n + 1))
             Ab[:, :n] = c.A
             Ab[:, n] = c.b
             Ab, _ = _dtrtrs(L, Ab, lower=1)
-            return Ab[:, :n], Ab[:, n], None, None
+            return Ab, None, None
     w, V = np.linalg.eigh(S)
     wmax = float(w[-1])
     soft = w > eq_rtol * wmax
     Vs, Ve = V[:, soft], V[:, ~soft]
-    r = 1.0 / np.sqrt(w[soft])
-    Ab = (Vs.T @ c.A) * r[:, None] if Vs.shape[1] else None
-    bb = (Vs.T @ c.b) * r if Vs.shape[1] else None
+    Ab = None
+    if Vs.shape[1]:
+        Ab = np.empty((Vs.shape[1], n + 1))
+        r = 1.0 / np.sqrt(w[soft])
+        Ab[:, :n] = (Vs.T @ c.A) * r[:, None]
+        Ab[:, n] = (Vs.T @ c.b) * r
     Ae = Ve.T @ c.A if Ve.shape[1] else None
     be = Ve.T @ c.b if Ve.shape[1] else None
-    return Ab, bb, Ae, be
+    return Ab, Ae, be
 
 
 def _stacked_posterior_cov(prior: Gaussian, constraints: Sequence[SoftConstraint]) -> np.ndarray:
