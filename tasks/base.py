@@ -13,6 +13,7 @@ A subclass says only what is particular to it.  Tasks see the robot through
 
 from __future__ import annotations
 
+import inspect
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
 from typing import Any, Protocol
@@ -38,13 +39,31 @@ class AccelerationPolicy(Protocol):
     def gains(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]: ...
 
 
+_STATE_DEPENDENT: dict[type, bool] = {}
+
+
+def _state_dependent(policy: Any) -> bool:
+    """Whether ``policy.gains`` takes the state too (``gains(t, y)``, e.g. robust tracking)."""
+    cls = type(policy)
+    if cls not in _STATE_DEPENDENT:
+        params = [p for p in inspect.signature(policy.gains).parameters.values()
+                  if p.default is inspect.Parameter.empty and p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD)]
+        _STATE_DEPENDENT[cls] = len(params) >= 2
+    return _STATE_DEPENDENT[cls]
+
+
 def policy_distribution(policy: Any, t: float, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``(μ_ẍ, Σ_ẍ)`` of ``policy`` at time ``t`` (s) and state ``y`` (Eq. 3)."""
+    """``(μ_ẍ, Σ_ẍ)`` of ``policy`` at time ``t`` (s) and state ``y`` (Eq. 3).
+
+    ``policy.gains(t)`` (a linear controller) or ``policy.gains(t, y)`` (one
+    whose gains depend on the state, like robust tracking, Eq. 10–12), or
+    ``policy.distribution(t, y)``.
+    """
     dist = getattr(policy, "distribution", None)
     if dist is not None:
         mean, cov = dist(t, y)
         return np.asarray(mean, dtype=float), np.asarray(cov, dtype=float)
-    K, k, Sigma_u = policy.gains(t)
+    K, k, Sigma_u = policy.gains(t, y) if _state_dependent(policy) else policy.gains(t)
     return K @ y + k, Sigma_u
 
 

@@ -1,0 +1,77 @@
+"""Demonstrations by IK-based trajectory tracking (the paper's "optimal control" / teaching stand-in).
+
+A Cartesian reference ``x*(t)`` for a frame is turned into a joint trajectory
+by resolved-rate control with a null-space posture term, integrated at a fine
+step and recorded at the demonstration rate:
+
+    q̇ = J⁺ (ẋ*(t) + k_x (x*(t) − x)) + (I − J⁺ J) k_n (q_post − q)
+
+with ``J⁺`` a damped pseudo-inverse (λ² = 1e-6).  The joint trajectory and
+the frame's trajectory that it really produces (forward kinematics) are both
+returned, so that joint- and task-space ProMPs are trained on consistent data.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from wbc.robot import RobotModel
+
+
+def track(robot: RobotModel, frame: str, q0: np.ndarray, duration: float, x_ref: Callable[[float], np.ndarray],
+          rows: np.ndarray | slice = slice(0, 3), q_posture: np.ndarray | None = None, record_dt: float = 0.01,
+          sub_dt: float = 0.002, kx: float = 50.0, kn: float = 5.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Track ``x_ref(t)`` (rows of the frame position) from ``q0``; returns ``(t, q, x)`` at ``record_dt``."""
+    q = np.array(q0, dtype=float)
+    post = q.copy() if q_posture is None else np.asarray(q_posture, dtype=float)
+    lo, hi = robot.position_limits
+    n_rec = int(round(duration / record_dt))
+    sub = max(1, int(round(record_dt / sub_dt)))
+    h = record_dt / sub
+    ts, qs, xs = [], [], []
+    t = 0.0
+    for k in range(n_rec + 1):
+        ts.append(k * record_dt)
+        qs.append(q.copy())
+        xs.append(robot.frame_position(q, frame)[rows])
+        if k == n_rec:
+            break
+        for _ in range(sub):
+            J = robot.frame_jacobian(q, frame)[:3][rows]
+            x = robot.frame_position(q, frame)[rows]
+            xd_ref = (x_ref(t + 1e-4) - x_ref(t - 1e-4)) / 2e-4
+            Jp = J.T @ np.linalg.inv(J @ J.T + 1e-6 * np.eye(J.shape[0]))
+            qd = Jp @ (xd_ref + kx * (x_ref(t) - x)) + (np.eye(robot.nv) - Jp @ J) @ (kn * (post - q))
+            q = np.clip(q + h * qd, lo + 1e-3, hi - 1e-3)
+            t += h
+    return np.asarray(ts), np.asarray(qs), np.asarray(xs)
+
+
+def minimum_jerk(tau: np.ndarray | float) -> np.ndarray | float:
+    """``s(τ) = 10τ³ − 15τ⁴ + 6τ⁵``: 0 → 1 with zero velocity and acceleration at both ends."""
+    tau = np.clip(tau, 0.0, 1.0)
+    return tau**3 * (10 - 15 * tau + 6 * tau**2)
+
+
+def warp(tau: float, a: float) -> float:
+    """A monotone time warp of [0, 1] (|a| < 1): τ + a sin(2πτ)/(2π)."""
+    return tau + a * np.sin(2 * np.pi * tau) / (2 * np.pi)
+
+
+def via_path(x0: np.ndarray, via: np.ndarray, goal: np.ndarray, duration: float, warp_a: float = 0.0
+             ) -> Callable[[float], np.ndarray]:
+    """``x0 → via (at mid-phase) → goal``: a minimum-jerk line bent by a sin² bump through ``via``.
+
+    ``x(τ) = x0 + s(τ)(goal − x0) + sin²(πτ) (via − x0 − s(½)(goal − x0))``,
+    zero velocity at both ends, through ``via`` at τ = ½ (before warping).
+    """
+    x0, via, goal = (np.asarray(v, dtype=float) for v in (x0, via, goal))
+    bend = via - x0 - 0.5 * (goal - x0)
+
+    def x(t: float) -> np.ndarray:
+        tau = warp(min(max(t / duration, 0.0), 1.0), warp_a)
+        return x0 + minimum_jerk(tau) * (goal - x0) + np.sin(np.pi * tau) ** 2 * bend
+
+    return x

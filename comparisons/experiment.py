@@ -1,0 +1,64 @@
+"""The experiment framework: settings, seeded trials, results, reports.
+
+An :class:`Experiment` declares its default settings (full and ``--smoke``
+size), runs one *trial* from a seed (a pure function of its inputs, so that
+trials can run in parallel processes and give the same numbers as a serial
+run), and summarizes the trials into figures, a Markdown report and PNG
+plots.  The runner (:mod:`comparisons.runner`) does the rest.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any, ClassVar
+
+import numpy as np
+
+from wbc.config import SolverConfig
+
+
+class Experiment(ABC):
+    """One of the paper's experiments."""
+
+    name: ClassVar[str]
+    section: ClassVar[str]
+    summary: ClassVar[str]
+    #: The solver of the "ours" rows (``--solver`` / ``[solver]`` override it).
+    default_solver: ClassVar[SolverConfig] = SolverConfig("bayes")
+
+    @abstractmethod
+    def settings(self, smoke: bool) -> dict[str, Any]:
+        """Default settings (trials, sizes, durations …), JSON-serialisable."""
+
+    @abstractmethod
+    def trial(self, index: int, seed: int, settings: Mapping[str, Any], solver: SolverConfig) -> dict[str, Any]:
+        """One trial; returns JSON-serialisable figures.  Must depend only on its arguments."""
+
+    @abstractmethod
+    def summarize(self, trials: Sequence[dict[str, Any]], settings: Mapping[str, Any]) -> dict[str, Any]:
+        """The experiment's figures from all trials (JSON-serialisable)."""
+
+    @abstractmethod
+    def report(self, figures: Mapping[str, Any], settings: Mapping[str, Any]) -> str:
+        """A Markdown report of the figures, with the paper's values beside them."""
+
+    def plots(self, figures: Mapping[str, Any], trials: Sequence[dict[str, Any]], settings: Mapping[str, Any],
+              out: Path) -> list[str]:
+        """Write PNG figures into ``out``; returns the file names."""
+        return []
+
+    def n_trials(self, settings: Mapping[str, Any]) -> int:
+        return int(settings["trials"])
+
+
+def mean_std(values: Sequence[float]) -> dict[str, float]:
+    a = np.asarray(values, dtype=float)
+    if a.size == 0:
+        return {"mean": float("nan"), "std": float("nan"), "n": 0}
+    return {"mean": float(a.mean()), "std": float(a.std()), "n": int(a.size)}
+
+
+def fmt_ms(d: Mapping[str, float], scale: float = 1.0, digits: int = 2) -> str:
+    return f"{d['mean'] * scale:.{digits}f} ± {d['std'] * scale:.{digits}f}"

@@ -1,0 +1,1 @@
+"""The paper's experiments (Sec. V), one module each."""

@@ -1,0 +1,125 @@
+"""Pieces the experiments share: ProMP controllers from demonstrations, rollouts with metrics."""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+import robots
+from wbc.controller import WholeBodyController
+from wbc.errors import WbcError
+from wbc.promp import PriorWarning, ProMP
+from wbc.promp.robust import RobustController
+
+
+def fit_promp(times: Sequence[np.ndarray], values: Sequence[np.ndarray], n_basis: int,
+              shrinkage: float = 0.0) -> ProMP:
+    """``ProMP.fit``, then shrink ``Σ_w`` towards its diagonal: ``(1 − ρ) Σ_w + ρ diag(Σ_w)``.
+
+    Why: N demonstrations give a sample covariance of rank ≤ N − 1 over the
+    d·n weights (45 for a 3-D end-effector ProMP, 105 for 7 joints); under
+    it the next acceleration is nearly determined by the current state, and
+    Σ_u — what the prioritization compares — collapses onto the weight prior
+    instead of following the demonstrated variability.  Shrinkage keeps every
+    weight's own variance (so the time profile of the variance) and damps the
+    correlations the few demonstrations cannot estimate.  ``ρ = 0`` is the
+    plain fit.  The prior warning for few demonstrations is expected in sweeps
+    and kept quiet here.
+    """
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", PriorWarning)
+        p = ProMP.fit(times, values, n_basis=n_basis)
+    if shrinkage:
+        C = np.asarray(p.cov_w)
+        p = ProMP(p.basis, p.n_dims, p.duration, p.mean_w, (1 - shrinkage) * C + shrinkage * np.diag(np.diag(C)),
+                  info={**p.info, "shrinkage_to_diagonal": shrinkage})
+    return p
+
+
+def policy(promp: ProMP, dt: float, robust: bool) -> Any:
+    """The ProMP's discrete-time controller, wrapped in robust tracking (Eq. 10–12) if asked."""
+    ctrl = promp.controller(dt)
+    return RobustController(ctrl) if robust else ctrl
+
+
+@dataclass
+class Rollout:
+    """The outcome of one closed-loop run."""
+
+    ok: bool
+    reason: str
+    t: np.ndarray
+    q: np.ndarray
+    frames: dict[str, np.ndarray]          # frame → (T, 3) positions
+    min_distance: float = float("inf")     # to the obstacle, m (inf without one)
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+def rollout(controller: WholeBodyController, plant: robots.Plant, q0: np.ndarray, duration: float,
+            frames: Sequence[str], obstacle: int | None = None, mode: str = "torque", every: int = 10,
+            probe: Callable[[float, np.ndarray, np.ndarray, Any], None] | None = None) -> Rollout:
+    """Run ``controller`` on ``plant`` from rest at ``q0``; record frames every ``every`` steps.
+
+    The obstacle distance is queried at every step (collision is judged over
+    the whole trajectory).  A solver or model fault stops the run with its
+    reason; what was recorded is kept.
+    """
+    robot = controller.robot
+    plant.reset(q0, None)
+    q, qd = np.array(q0, dtype=float), np.zeros(robot.nv)
+    n = int(round(duration / plant.dt))
+    ts, qs = [], []
+    paths: dict[str, list[np.ndarray]] = {f: [] for f in frames}
+    dmin = float("inf")
+    ok, reason = True, "completed"
+    for i in range(n + 1):
+        t = i * plant.dt
+        if obstacle is not None:
+            dmin = min(dmin, plant.min_distance(obstacle, max_distance=0.5))
+        if i % every == 0 or i == n:
+            ts.append(t)
+            qs.append(q.copy())
+            for f in frames:
+                paths[f].append(robot.frame_position(q, f))
+        if i == n:
+            break
+        try:
+            step = controller.step(q, qd, t)
+        except WbcError as e:
+            ok, reason = False, f"stopped at t = {t:.3f} s: {type(e).__name__}: {e}"
+            break
+        if probe is not None:
+            probe(t, q, qd, step)
+        q, qd = plant.step_torque(step.u) if mode == "torque" else plant.step_acceleration(step.qdd)
+        if not (np.isfinite(q).all() and np.isfinite(qd).all()) or np.abs(qd).max() > 1e3:
+            ok, reason = False, f"diverged at t = {t:.3f} s (|qd| = {np.abs(qd).max():.3g} rad/s)"
+            break
+    return Rollout(ok, reason, np.asarray(ts), np.asarray(qs), {f: np.asarray(p) for f, p in paths.items()}, dmin)
+
+
+def make_plant(robot: Any, kind: str, dt: float) -> robots.Plant:
+    if kind == "bullet":
+        return robots.BulletPlant(robot, dt=dt)
+    if kind == "kinematic":
+        return robots.KinematicPlant(robot, dt=dt)
+    raise WbcError(f"unknown plant {kind!r}; valid: bullet, kinematic")
+
+
+def plant_mode(kind: str) -> str:
+    return "torque" if kind == "bullet" else "acceleration"
+
+
+def settings_key(settings: Mapping[str, Any], keys: Sequence[str]) -> tuple:
+    return tuple((k, _freeze(settings[k])) for k in keys)
+
+
+def _freeze(v: Any) -> Any:
+    if isinstance(v, list):
+        return tuple(_freeze(x) for x in v)
+    if isinstance(v, dict):
+        return tuple(sorted((k, _freeze(x)) for k, x in v.items()))
+    return v

@@ -1,0 +1,252 @@
+"""``library-adaptation`` (Sec. V-E, Table III): adapt a primitive library to an obstacle.
+
+The KUKA iiwa has three library primitives (bottle, peg, button), each an
+end-effector ProMP conditioned on its goal (drawn from a 25 cm square) and a
+joint-space ProMP; an obstacle the size of a cat's head sits where their
+reproductions pass.  An avoidance primitive, demonstrated without the
+objects, is combined with each library primitive.  Cases, ten reproductions
+each (a new goal per reproduction):
+
+* ``before``: the library primitive alone — its joint ProMP as the prior, its
+  end-effector ProMP as the task, combined by the configured solver;
+* ``after``: the avoidance ProMP as the prior, the end-effector ProMP as the
+  task (the paper's adaptation);
+* ``standard``: the same means with ``Σq = I``, ``Σx = λI`` (damped least
+  squares); λ from the sweep ``lambdas``, the one with the smallest mean
+  final Cartesian error reported (the paper's row), the whole sweep kept;
+* ``strict``: the end-effector task as a hard constraint over the avoidance
+  prior's mean (null-space projection, identity weighting).
+
+Collision: the signed distance from every link to the obstacle (pybullet),
+at every control step; a reproduction avoids the obstacle if it stays
+positive.  End-effector error: distance to the goal at the end, cm.  The
+scenario is fixed in :mod:`comparisons.demos.iiwa_library`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from functools import lru_cache
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+import robots
+from tasks import FrameProMPTask, JointProMPPrior
+from wbc.config import SolverConfig
+from wbc.controller import WholeBodyController
+from wbc.solvers import make_solver
+
+from ..demos import iiwa_library as scen
+from ..experiment import Experiment, fmt_ms, mean_std
+from .common import fit_promp, make_plant, plant_mode, policy, rollout, settings_key
+
+OBJECTS = ("bottle", "peg", "button")
+PAPER = {
+    "before": {"bottle": 0.0, "peg": 0.1, "button": 0.3},
+    "after": {"bottle": 0.9, "peg": 1.0, "button": 1.0},
+    "standard": {"bottle": 1.0, "peg": 1.0, "button": 1.0},
+    "after_err": {"bottle": (0.48, 0.23), "peg": (0.67, 0.23), "button": (0.45, 0.51)},
+    "standard_err": {"bottle": (12.83, 4.57), "peg": (3.21, 1.45), "button": (2.12, 1.53)},
+}
+MODEL_KEYS = ("demo_seed", "demos", "n_basis", "shrinkage")
+
+
+@lru_cache(maxsize=4)
+def _models(key: tuple) -> dict[str, Any]:
+    """Demonstrations and ProMPs, built once per process from the settings in ``key``."""
+    s = dict(key)
+    robot = robots.load("kuka_iiwa")
+    rng = np.random.default_rng(s["demo_seed"])
+    out: dict[str, Any] = {"robot": robot, "library": {}}
+    for obj in OBJECTS:
+        demos = scen.library_demos(robot, obj, s["demos"], rng)
+        out["library"][obj] = {
+            "joint": fit_promp(demos.times, demos.channels["q"], s["n_basis"], s["shrinkage"]),
+            "ee": fit_promp(demos.times, demos.channels["ee"], s["n_basis"], s["shrinkage"]),
+        }
+    av = scen.avoidance_demos(robot, s["demos"], rng)
+    out["avoid"] = fit_promp(av.times, av.channels["q"], s["n_basis"], s["shrinkage"])
+    return out
+
+
+class LibraryAdaptation(Experiment):
+    name = "library-adaptation"
+    section = "V-E, Table III"
+    summary = "iiwa: adapt a 3-primitive library to an obstacle by prioritizing an avoidance primitive"
+
+    def settings(self, smoke: bool) -> dict[str, Any]:
+        if smoke:
+            return {"trials": 1, "demos": 6, "n_basis": 10, "dt": 0.005, "plant": "kinematic", "robust": True,
+                    "lambdas": [1e-2, 1.0], "goal_std": 1e-3, "demo_seed": 7, "record_every": 10, "shrinkage": 0.5}
+        return {"trials": 10, "demos": 10, "n_basis": 15, "dt": 0.001, "plant": "bullet", "robust": True,
+                "lambdas": [1e-4, 1e-3, 1e-2, 1e-1, 1.0, 10.0, 100.0], "goal_std": 1e-3, "demo_seed": 7,
+                "record_every": 20, "shrinkage": 0.5}
+
+    def n_trials(self, settings: Mapping[str, Any]) -> int:
+        return len(OBJECTS) * int(settings["trials"])
+
+    # ------------------------------------------------------------------ trial
+    def trial(self, index: int, seed: int, settings: Mapping[str, Any], solver: SolverConfig) -> dict[str, Any]:
+        obj = OBJECTS[index // int(settings["trials"])]
+        m = _models(settings_key(settings, MODEL_KEYS))
+        robot = m["robot"]
+        rng = np.random.default_rng(seed)
+        goal = scen.sample_goal(obj, rng)
+        dt, robust = float(settings["dt"]), bool(settings["robust"])
+        ee_promp = m["library"][obj]["ee"]
+        T = ee_promp.duration
+        ee_cond = ee_promp.condition(T, goal, (settings["goal_std"] ** 2) * np.eye(3))
+        ee_policy = policy(ee_cond, dt, robust)
+        lib_prior = JointProMPPrior(policy(m["library"][obj]["joint"], dt, robust), name="library_joint")
+        avoid_prior = JointProMPPrior(policy(m["avoid"], dt, robust), name="avoid_joint")
+        ee_task = FrameProMPTask(robot, "ee", ee_policy, coords="xyz", name="ee")
+
+        def run(prior, solv, probe=None):
+            ctrl = WholeBodyController(robot, prior, [ee_task], solv)
+            plant = make_plant(robot, settings["plant"], dt)
+            try:
+                obs = plant.add_sphere(scen.OBSTACLE_CENTER, scen.OBSTACLE_RADIUS)
+                r = rollout(ctrl, plant, scen.HOME_Q, T, ["ee"], obstacle=obs, mode=plant_mode(settings["plant"]),
+                            every=int(settings["record_every"]), probe=probe)
+            finally:
+                plant.close()
+            err = float(np.linalg.norm(r.frames["ee"][-1] - goal))
+            return r, {"ok": r.ok, "reason": r.reason, "avoided": bool(r.ok and r.min_distance > 0.0),
+                       "min_distance_cm": 100 * r.min_distance, "ee_error_cm": 100 * err}
+
+        profile: dict[str, list[float]] = {"t": [], "task_var": [], "prior_var": []}
+
+        def probe(t, q, qd, step):
+            if int(round(t / dt)) % int(settings["record_every"]):
+                return
+            c = step.constraints[0]
+            profile["t"].append(t)
+            profile["task_var"].append(float(np.trace(c.cov)))
+            profile["prior_var"].append(float(np.trace(c.A @ step.prior.cov @ c.A.T)))
+
+        ours = solver.make()
+        cases: dict[str, Any] = {}
+        r_before, cases["before"] = run(lib_prior, ours)
+        r_after, cases["after"] = run(avoid_prior, ours, probe)
+        _, cases["strict"] = run(avoid_prior, make_solver("strict"))
+        cases["standard"] = {}
+        for lam in settings["lambdas"]:
+            _, cases["standard"][repr(float(lam))] = run(avoid_prior, make_solver("damped", lam=float(lam)))
+        out = {"object": obj, "goal": goal.tolist(), "cases": cases}
+        if index % int(settings["trials"]) == 0:  # paths and the priority profile of the first reproduction
+            out["paths"] = {"before": r_before.frames["ee"].tolist(), "after": r_after.frames["ee"].tolist()}
+            out["profile"] = profile
+        return out
+
+    # -------------------------------------------------------------- summaries
+    def summarize(self, trials: Sequence[dict[str, Any]], settings: Mapping[str, Any]) -> dict[str, Any]:
+        figs: dict[str, Any] = {}
+        for obj in OBJECTS:
+            ts = [t for t in trials if t["object"] == obj]
+            if not ts:
+                continue
+
+            def row(cases: list[dict[str, Any]], with_error: bool = True) -> dict[str, Any]:
+                r: dict[str, Any] = {"avoidance_rate": float(np.mean([c["avoided"] for c in cases])),
+                                     "failed": int(sum(not c["ok"] for c in cases)),
+                                     "min_distance_cm": mean_std([c["min_distance_cm"] for c in cases])}
+                if with_error:
+                    r["ee_error_cm"] = mean_std([c["ee_error_cm"] for c in cases])
+                return r
+
+            sweep = {lam: row([t["cases"]["standard"][lam] for t in ts]) for lam in ts[0]["cases"]["standard"]}
+            best = min(sweep, key=lambda lam: sweep[lam]["ee_error_cm"]["mean"])
+            figs[obj] = {
+                "before": row([t["cases"]["before"] for t in ts], with_error=False),
+                "after": row([t["cases"]["after"] for t in ts]),
+                "standard": {**sweep[best], "lam": float(best)},
+                "strict": row([t["cases"]["strict"] for t in ts]),
+                "standard_sweep": {lam: v for lam, v in sweep.items()},
+            }
+            figs[obj]["before"]["ee_error_cm"] = mean_std([t["cases"]["before"]["ee_error_cm"] for t in ts])
+        return figs
+
+    def report(self, figures: Mapping[str, Any], settings: Mapping[str, Any]) -> str:
+        objs = [o for o in OBJECTS if o in figures]
+        lines = ["# library-adaptation (Sec. V-E, Table III)", "",
+                 f"KUKA iiwa, {settings['trials']} reproductions per primitive, {settings['demos']} demonstrations "
+                 f"per primitive, plant `{settings['plant']}` at dt = {settings['dt']} s, robust tracking "
+                 f"{'on' if settings['robust'] else 'off'}.", "",
+                 "## Obstacle avoidance rate (ours | paper)", "",
+                 "| case | " + " | ".join(objs) + " |", "|---|" + "---|" * len(objs)]
+        for case, label in [("before", "Before adaptation"), ("after", "After adaptation"),
+                            ("standard", "Std. approaches (damped, best λ)"), ("strict", "Strict hierarchy")]:
+            cells = []
+            for o in objs:
+                paper = PAPER.get(case, {}).get(o)
+                cells.append(f"{figures[o][case]['avoidance_rate']:.1f}" + (f" | {paper:.1f}" if paper is not None else " | –"))
+            lines.append(f"| {label} | " + " | ".join(c.replace(" | ", " (") + (")" if "(" not in c else ")") for c in cells) + " |")
+        lines += ["", "## Final end-effector error, cm (mean ± std; paper in brackets)", "",
+                  "| case | " + " | ".join(objs) + " |", "|---|" + "---|" * len(objs)]
+        for case, label, pk in [("after", "After adaptation", "after_err"), ("standard", "Std. approaches", "standard_err"),
+                                ("strict", "Strict hierarchy", None), ("before", "Before adaptation", None)]:
+            cells = []
+            for o in objs:
+                s = fmt_ms(figures[o][case]["ee_error_cm"])
+                if pk:
+                    pm, ps = PAPER[pk][o]
+                    s += f" ({pm:.2f} ± {ps:.2f})"
+                cells.append(s)
+            lines.append(f"| {label} | " + " | ".join(cells) + " |")
+        lines += ["", "λ of the standard row (smallest mean final error in the sweep): " +
+                  ", ".join(f"{o}: {figures[o]['standard']['lam']:g}" for o in objs), "",
+                  "## The λ sweep (damped least squares): avoidance rate / error cm", "",
+                  "| λ | " + " | ".join(objs) + " |", "|---|" + "---|" * len(objs)]
+        for lam in figures[objs[0]]["standard_sweep"]:
+            cells = [f"{figures[o]['standard_sweep'][lam]['avoidance_rate']:.1f} / "
+                     f"{figures[o]['standard_sweep'][lam]['ee_error_cm']['mean']:.2f}" for o in objs]
+            lines.append(f"| {float(lam):g} | " + " | ".join(cells) + " |")
+        failed = {o: {c: figures[o][c]["failed"] for c in ("before", "after", "standard", "strict")} for o in objs}
+        if any(v for d in failed.values() for v in d.values()):
+            lines += ["", f"Rollouts stopped by a fault (counted as not avoided): {failed}"]
+        return "\n".join(lines)
+
+    def plots(self, figures, trials, settings, out: Path) -> list[str]:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        files = []
+        fig, axes = plt.subplots(1, 3, figsize=(13, 4))
+        for ax, obj in zip(axes, OBJECTS):
+            tr = next((t for t in trials if t["object"] == obj and "paths" in t), None)
+            if tr is None:
+                continue
+            for case, col in [("before", "tab:gray"), ("after", "tab:blue")]:
+                p = np.asarray(tr["paths"][case])
+                ax.plot(p[:, 0], p[:, 2], color=col, label=case)
+            circ = plt.Circle((scen.OBSTACLE_CENTER[0], scen.OBSTACLE_CENTER[2]), scen.OBSTACLE_RADIUS, color="tab:red", alpha=0.4)
+            ax.add_patch(circ)
+            ax.plot(tr["goal"][0], tr["goal"][2], "k*", ms=10)
+            ax.set_title(obj)
+            ax.set_xlabel("x [m]")
+            ax.set_ylabel("z [m]")
+            ax.set_aspect("equal")
+            ax.legend()
+        fig.tight_layout()
+        fig.savefig(out / "library-adaptation-paths.png", dpi=100)
+        plt.close(fig)
+        files.append("library-adaptation-paths.png")
+        tr = next((t for t in trials if "profile" in t), None)
+        if tr is not None and tr["profile"]["t"]:
+            fig, ax = plt.subplots(figsize=(6, 3.5))
+            p = tr["profile"]
+            ax.semilogy(p["t"], p["task_var"], label="end-effector task: tr Σx")
+            ax.semilogy(p["t"], p["prior_var"], label="avoidance prior in task space: tr J Σq Jᵀ")
+            ax.set_xlabel("t [s]")
+            ax.set_ylabel("variance [(m/s²)²]")
+            ax.set_title(f"priority profile ({tr['object']}): lower variance wins")
+            ax.legend()
+            fig.tight_layout()
+            fig.savefig(out / "library-adaptation-priority.png", dpi=100)
+            plt.close(fig)
+            files.append("library-adaptation-priority.png")
+        return files
