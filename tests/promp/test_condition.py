@@ -1,4 +1,3 @@
-import warnings
 
 import numpy as np
 import pytest
@@ -8,7 +7,7 @@ from hypothesis import strategies as st
 from wbc.errors import CovarianceError, InputError, ShapeError
 from wbc.promp import ProMP
 
-from ._data import correlated_demos, correlated_promp, quiet_fit
+from ._data import correlated_promp
 
 
 @pytest.fixture(scope="module")

@@ -32,7 +32,9 @@ ProMP's own regression ``G_reg = B_W⁺ C_kᵀ Σ_k⁻¹`` (``C_k = Ψ_k Σ_w Ψ
 the conditional ``y_{k+1} | y_k`` of Paraschos et al.) that leaves the
 cross-covariance alone, ``Δ = (G_reg - G_min)(I - P gᵀ (g P gᵀ)⁻¹ g)``, and
 ``λ ∈ [0, 1]`` the largest value with ``Σ_u = S - λ² Δ P Δᵀ ⪰ 0``,
-``S = T_uu - T_us (g P gᵀ)⁻¹ T_usᵀ``.  ``λ = 1`` (the full ProMP regression)
+``S = T_uu - T_us (g P gᵀ)⁻¹ T_usᵀ`` (should ``S`` itself not be PSD — the
+propagated ``g P gᵀ`` below the target — its negative part is clipped and
+counted in :meth:`ProMPController.gain_report`).  ``λ = 1`` (the full ProMP regression)
 whenever the ProMP is consistent with the plant; ``λ < 1`` only trims the
 part of the feedback that would need a negative noise covariance.
 ``K = G - B_W⁺ A_d``.
@@ -59,7 +61,7 @@ mean stays reproduced and only the covariance pays.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike

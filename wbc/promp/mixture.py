@@ -56,6 +56,8 @@ class ProMPMixture:
         """EM on the per-demonstration weights; initialised by k-means++ seeding (seeded ``rng``)."""
         if int(n_components) < 1:
             raise ConfigError(f"n_components must be >= 1, got {n_components!r}")
+        if not (prior_strength > 0 and np.isfinite(prior_strength)):
+            raise ConfigError("a mixture needs prior_strength > 0 (a component may hold a single demonstration)")
         basis = GaussianBasis(int(n_basis), float(width))
         W, durations, stacked = demo_weights(times, demos, basis, ridge)
         N, d, n = W.shape[0], stacked.shape[1], basis.n_basis
