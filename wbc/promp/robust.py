@@ -32,6 +32,8 @@ state distribution.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import ArrayLike
 from scipy.stats import chi2
@@ -87,6 +89,7 @@ class RobustController:
         top = w[:, -1:]
         w = np.maximum(w, rcond * np.maximum(top, 1e-300))
         self._white = V / np.sqrt(w)[:, None, :]               # (N, 2d, 2d)
+        self._whiteT = np.ascontiguousarray(np.swapaxes(self._white, 1, 2))
         self._logdet = np.log(2 * np.pi * w).sum(axis=1)        # (N,)
         self._mean = controller.ref_mean[:-1]
         self._acc = controller.mean_acc
@@ -133,11 +136,16 @@ class RobustController:
         c = self.controller
         i = c.index(t)
         y = np.asarray(y, dtype=float)
-        g = np.asarray(self.gamma(t, y))[..., None]
-        e = y - self._mean[i]                                   # y - μ^demo
-        mu_tilde = g * self._mean[i] + (1.0 - g) * y            # Eq. 10
-        mu_acc = (self._mean[i] - mu_tilde) @ self.K_sc.T + self._acc[i]   # Eq. 12, acceleration row
-        return (y - mu_tilde) @ c.K[i].T + mu_acc if e.ndim > 1 else c.K[i] @ (y - mu_tilde) + mu_acc
+        m = self._mean[i]
+        if y.ndim == 1:  # the per-control-step path: no batching overhead
+            z = self._whiteT[i] @ (y - m)
+            ll = -0.5 * float(z @ z) if self.normalised else -0.5 * float(z @ z) - 0.5 * self._logdet[i]
+            g = 0.5 * (1.0 + math.tanh(0.5 * (ll / self.beta + self.alpha)))   # Eq. 11
+        else:
+            g = np.asarray(self.gamma(t, y))[:, None]
+        mu_tilde = g * m + (1.0 - g) * y                                 # Eq. 10
+        mu_acc = (m - mu_tilde) @ self.K_sc.T + self._acc[i]             # Eq. 12, acceleration row
+        return (y - mu_tilde) @ c.K[i].T + mu_acc                        # Eq. 3 about the belief μ̃
 
     def rollout(self, n: int, rng: np.random.Generator | int | None = None, y0: ArrayLike | None = None,
                 disturbance: ArrayLike | None = None, noise: bool = True) -> np.ndarray:
