@@ -40,10 +40,23 @@ def fit_promp(times: Sequence[np.ndarray], values: Sequence[np.ndarray], n_basis
     return p
 
 
-def policy(promp: ProMP, dt: float, robust: bool) -> Any:
-    """The ProMP's discrete-time controller, wrapped in robust tracking (Eq. 10–12) if asked."""
+def robust_gains(duration: float, fraction: float = 0.1) -> tuple[float, float]:
+    """``K^SC`` of Eq. 12 from the movement's time scale: a critically damped return
+    to the demonstrated mean with time constant ``fraction × duration``
+    (``ω = 1 / (fraction T)``, ``K^SC = [ω² I, 2ω I]``); 5 rad/s for a 2 s movement."""
+    w = 1.0 / (fraction * duration)
+    return w * w, 2.0 * w
+
+
+def policy(promp: ProMP, dt: float, robust: bool, K_sc: tuple[float, float] | None = None) -> Any:
+    """The ProMP's discrete-time controller, wrapped in robust tracking (Eq. 10–12) if asked.
+
+    ``K_sc`` defaults to :func:`robust_gains` of the primitive's duration.
+    """
     ctrl = promp.controller(dt)
-    return RobustController(ctrl) if robust else ctrl
+    if not robust:
+        return ctrl
+    return RobustController(ctrl, K_sc=tuple(K_sc) if K_sc is not None else robust_gains(promp.duration))
 
 
 @dataclass

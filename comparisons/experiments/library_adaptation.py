@@ -15,7 +15,11 @@ each (a new goal per reproduction):
   squares); λ from the sweep ``lambdas``, the one with the smallest mean
   final Cartesian error reported (the paper's row), the whole sweep kept;
 * ``strict``: the end-effector task as a hard constraint over the avoidance
-  prior's mean (null-space projection, identity weighting).
+  prior's mean (null-space projection, identity weighting);
+* ``after_stiff_sc`` (an ablation): ``after`` with the robust-tracking gains
+  ``K^SC = (100, 20)`` instead of the ones derived from the movement's time
+  scale (:func:`~comparisons.experiments.common.robust_gains`: (25, 10) for
+  2 s), to show how much the result depends on that open parameter of Eq. 12.
 
 Collision: the signed distance from every link to the obstacle (pybullet),
 at every control step; a reproduction avoids the obstacle if it stays
@@ -103,8 +107,8 @@ class LibraryAdaptation(Experiment):
         avoid_prior = JointProMPPrior(policy(m["avoid"], dt, robust), name="avoid_joint")
         ee_task = FrameProMPTask(robot, "ee", ee_policy, coords="xyz", name="ee")
 
-        def run(prior, solv, probe=None):
-            ctrl = WholeBodyController(robot, prior, [ee_task], solv)
+        def run(prior, solv, probe=None, task=ee_task):
+            ctrl = WholeBodyController(robot, prior, [task], solv)
             plant = make_plant(robot, settings["plant"], dt)
             try:
                 obs = plant.add_sphere(scen.OBSTACLE_CENTER, scen.OBSTACLE_RADIUS)
@@ -131,6 +135,10 @@ class LibraryAdaptation(Experiment):
         r_before, cases["before"] = run(lib_prior, ours)
         r_after, cases["after"] = run(avoid_prior, ours, probe)
         _, cases["strict"] = run(avoid_prior, make_solver("strict"))
+        if settings.get("ablation_stiff_sc", True):
+            stiff = JointProMPPrior(policy(m["avoid"], dt, robust, (100.0, 20.0)), name="avoid_joint")
+            ee_stiff = FrameProMPTask(robot, "ee", policy(ee_cond, dt, robust, (100.0, 20.0)), coords="xyz", name="ee")
+            _, cases["after_stiff_sc"] = run(stiff, ours, task=ee_stiff)
         cases["standard"] = {}
         for lam in settings["lambdas"]:
             _, cases["standard"][repr(float(lam))] = run(avoid_prior, make_solver("damped", lam=float(lam)))
@@ -158,11 +166,17 @@ class LibraryAdaptation(Experiment):
 
             sweep = {lam: row([t["cases"]["standard"][lam] for t in ts]) for lam in ts[0]["cases"]["standard"]}
             best = min(sweep, key=lambda lam: sweep[lam]["ee_error_cm"]["mean"])
+            avoiding = [lam for lam in sweep if sweep[lam]["avoidance_rate"] >= 1.0]
+            best_avoiding = min(avoiding, key=lambda lam: sweep[lam]["ee_error_cm"]["mean"]) if avoiding else None
             figs[obj] = {
                 "before": row([t["cases"]["before"] for t in ts], with_error=False),
                 "after": row([t["cases"]["after"] for t in ts]),
                 "standard": {**sweep[best], "lam": float(best)},
+                "standard_avoiding": ({**sweep[best_avoiding], "lam": float(best_avoiding)} if best_avoiding is not None
+                                      else {"avoidance_rate": 0.0, "lam": None}),
                 "strict": row([t["cases"]["strict"] for t in ts]),
+                **({"after_stiff_sc": row([t["cases"]["after_stiff_sc"] for t in ts])}
+                   if "after_stiff_sc" in ts[0]["cases"] else {}),
                 "standard_sweep": {lam: v for lam, v in sweep.items()},
             }
             figs[obj]["before"]["ee_error_cm"] = mean_std([t["cases"]["before"]["ee_error_cm"] for t in ts])
@@ -176,8 +190,12 @@ class LibraryAdaptation(Experiment):
                  f"{'on' if settings['robust'] else 'off'}.", "",
                  "## Obstacle avoidance rate (ours | paper)", "",
                  "| case | " + " | ".join(objs) + " |", "|---|" + "---|" * len(objs)]
-        for case, label in [("before", "Before adaptation"), ("after", "After adaptation"),
-                            ("standard", "Std. approaches (damped, best λ)"), ("strict", "Strict hierarchy")]:
+        cases = [("before", "Before adaptation"), ("after", "After adaptation"),
+                 ("standard", "Std. approaches (damped, best λ)"), ("strict", "Strict hierarchy"),
+                 ("after_stiff_sc", "After, K^SC = (100, 20) (ablation)")]
+        for case, label in cases:
+            if case not in figures[objs[0]]:
+                continue
             cells = []
             for o in objs:
                 paper = PAPER.get(case, {}).get(o)
@@ -186,7 +204,10 @@ class LibraryAdaptation(Experiment):
         lines += ["", "## Final end-effector error, cm (mean ± std; paper in brackets)", "",
                   "| case | " + " | ".join(objs) + " |", "|---|" + "---|" * len(objs)]
         for case, label, pk in [("after", "After adaptation", "after_err"), ("standard", "Std. approaches", "standard_err"),
-                                ("strict", "Strict hierarchy", None), ("before", "Before adaptation", None)]:
+                                ("strict", "Strict hierarchy", None), ("before", "Before adaptation", None),
+                                ("after_stiff_sc", "After, K^SC = (100, 20)", None)]:
+            if case not in figures[objs[0]]:
+                continue
             cells = []
             for o in objs:
                 s = fmt_ms(figures[o][case]["ee_error_cm"])
@@ -197,6 +218,13 @@ class LibraryAdaptation(Experiment):
             lines.append(f"| {label} | " + " | ".join(cells) + " |")
         lines += ["", "λ of the standard row (smallest mean final error in the sweep): " +
                   ", ".join(f"{o}: {figures[o]['standard']['lam']:g}" for o in objs), "",
+                  "The paper's standard row avoids the obstacle in every case, so its λ was presumably the best "
+                  "among those that avoid; that row here (smallest mean final error among the λ with avoidance "
+                  "rate 1.0): " + ", ".join(
+                      f"{o}: λ = {figures[o]['standard_avoiding']['lam']:g}, "
+                      f"{fmt_ms(figures[o]['standard_avoiding']['ee_error_cm'])} cm"
+                      if figures[o]["standard_avoiding"]["lam"] is not None else f"{o}: no λ of the sweep avoids"
+                      for o in objs), "",
                   "## The λ sweep (damped least squares): avoidance rate / error cm", "",
                   "| λ | " + " | ".join(objs) + " |", "|---|" + "---|" * len(objs)]
         for lam in figures[objs[0]]["standard_sweep"]:
