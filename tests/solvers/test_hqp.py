@@ -222,7 +222,7 @@ def test_options_are_checked() -> None:
 # --------------------------------------------------------------------------- properties
 
 
-@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(
     problem=problems(),
     weighting=st.sampled_from(WEIGHTINGS),
@@ -242,7 +242,7 @@ def test_property_equals_strict(problem: tuple[Gaussian, list[SoftConstraint]], 
     assert rel(res.cov, ref.cov) < 1e-9
 
 
-@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(problem=problems(), weighting=st.sampled_from(WEIGHTINGS), width=st.floats(0.05, 2.0))
 def test_property_bounds_respected(problem: tuple[Gaussian, list[SoftConstraint]], weighting: str, width: float) -> None:
     prior, cons = problem
@@ -260,3 +260,38 @@ def test_property_bounds_respected(problem: tuple[Gaussian, list[SoftConstraint]
     best = lsq_linear(top.A, top.b, bounds=(lb, ub), method="bvls", tol=1e-14)
     r_best = float(np.linalg.norm(best.fun))
     assert np.linalg.norm(top.A @ x - top.b) <= r_best + 1e-5 * (1.0 + r_best)
+
+
+@settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    problem=problems(),
+    weighting=st.sampled_from(WEIGHTINGS),
+    backend=st.sampled_from(["daqp", "quadprog"]),
+    width=st.floats(0.05, 2.0),
+    n_ineq=st.integers(0, 4),
+)
+def test_property_lower_levels_never_move_higher_ones(
+    problem: tuple[Gaussian, list[SoftConstraint]], weighting: str, backend: str, width: float, n_ineq: int
+) -> None:
+    prior, cons = problem
+    n = prior.dim
+    rng = np.random.default_rng(n + n_ineq)
+    kw = per_step(weighting, n, rng)
+    lb, ub = -width * np.ones(n), width * np.ones(n)
+    G = h = None
+    if n_ineq:
+        G = rng.standard_normal((n_ineq, n))
+        h = rng.uniform(0.0, 1.0, n_ineq)  # q̈ = 0 is feasible
+    solver = make_solver("hqp", weighting=weighting, backend=backend)
+    full = solver.solve(prior, cons, lb=lb, ub=ub, G=G, h=h, **kw)
+    x = full.mean
+    assert np.isfinite(x).all() and np.isfinite(full.cov).all()
+    tol = 1e-7 * (1.0 + np.abs(x).max())
+    assert (x >= lb - tol).all() and (x <= ub + tol).all()
+    if G is not None:
+        assert (G @ x <= h + tol * (1.0 + np.abs(G).sum(axis=1))).all()
+    for k in range(1, len(cons)):
+        part = solver.solve(prior, cons[:k], lb=lb, ub=ub, G=G, h=h, **kw).mean
+        for c in cons[:k]:
+            ax, ap = c.A @ x, c.A @ part
+            assert np.abs(ax - ap).max() <= 1e-6 * (1.0 + np.abs(ap).max())

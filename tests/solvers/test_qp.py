@@ -427,7 +427,7 @@ def problems(draw: st.DrawFn) -> tuple[Gaussian, list[SoftConstraint]]:
     return random_problem(np.random.default_rng(seed), n, k, (1, 6), lo, hi, rank_def)
 
 
-@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(problem=problems(), backend=st.sampled_from(["daqp", "quadprog", "proxqp"]))
 def test_property_random_problems(problem: tuple[Gaussian, list[SoftConstraint]], backend: str) -> None:
     prior, cons = problem
@@ -442,7 +442,7 @@ def test_property_random_problems(problem: tuple[Gaussian, list[SoftConstraint]]
         assert np.isfinite(d.residual)
 
 
-@settings(max_examples=25, deadline=None)
+@settings(max_examples=100, deadline=None)
 @given(problem=problems(), width=st.floats(0.01, 1.0))
 def test_property_bounds_respected(problem: tuple[Gaussian, list[SoftConstraint]], width: float) -> None:
     prior, cons = problem
@@ -454,3 +454,69 @@ def test_property_bounds_respected(problem: tuple[Gaussian, list[SoftConstraint]
     scale = 1e-9 * (1.0 + np.abs(res.mean).max())
     assert (res.mean >= lb - scale).all() and (res.mean <= ub + scale).all()
     assert np.isfinite(res.cov).all()
+
+
+def conditioned_mean_ld(prior: Gaussian, cons: list[SoftConstraint]) -> tuple[np.ndarray, float]:
+    """Single-step conditioning ``μ + Σq Aᵀ S⁻¹ (b − A μ)``, ``S = Σx + A Σq Aᵀ``, in extended precision.
+
+    Independent of Eq. 13's form and exact for hard and singular ``Σx``; returns the mean and ``cond(S)``.
+    """
+    ld = np.longdouble
+    A = np.concatenate([c.A for c in cons]).astype(ld)
+    b = np.concatenate([c.b for c in cons]).astype(ld)
+    m = A.shape[0]
+    Sx = np.zeros((m, m), dtype=ld)
+    i = 0
+    for c in cons:
+        Sx[i : i + c.rows, i : i + c.rows] = c.cov
+        i += c.rows
+    Sq = prior.cov.astype(ld)
+    mu = prior.mean.astype(ld)
+    S = Sx + A @ Sq @ A.T
+    u = _solve_ld(S, b - A @ mu)[:, 0]
+    return (mu + Sq @ A.T @ u).astype(float), float(np.linalg.cond(S.astype(float)))
+
+
+@st.composite
+def problems_with_exact_tasks(draw: st.DrawFn) -> tuple[Gaussian, list[SoftConstraint]]:
+    """Random problems where some tasks are hard and some have a singular, nonzero Σx."""
+    seed = draw(st.integers(0, 2**32 - 1))
+    n = draw(st.integers(3, 30))
+    k = draw(st.integers(1, 5))
+    lo = draw(st.floats(-4.0, 2.0))
+    hi = draw(st.floats(lo, 2.0))
+    rng = np.random.default_rng(seed)
+    prior, cons = random_problem(rng, n, k, (1, 4), lo, hi)
+    budget = n - 1  # exact rows must stay independent and fewer than n
+    out = []
+    for c in cons:
+        kind = draw(st.sampled_from(["soft", "hard", "singular"]))
+        if kind == "hard" and c.rows <= budget:
+            budget -= c.rows
+            out.append(SoftConstraint(c.A, c.b, 0.0, name=c.name))
+        elif kind == "singular" and c.rows >= 2 and budget >= 1:
+            w, V = np.linalg.eigh(c.cov)
+            w[0] = 0.0  # one exact direction
+            budget -= 1
+            out.append(SoftConstraint(c.A, c.b, (V * w) @ V.T, name=c.name))
+        else:
+            out.append(c)
+    return prior, out
+
+
+@settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(problem=problems_with_exact_tasks(), backend=st.sampled_from(["daqp", "quadprog", "proxqp"]))
+def test_property_hard_and_singular_tasks(problem: tuple[Gaussian, list[SoftConstraint]], backend: str) -> None:
+    prior, cons = problem
+    res = make_solver("qp", backend=backend).solve(prior, cons)
+    assert np.isfinite(res.mean).all() and np.isfinite(res.cov).all()
+    w = np.linalg.eigvalsh(res.cov)
+    assert w[0] >= -1e-9 * max(w[-1], 1e-300)
+    expect, cond_s = conditioned_mean_ld(prior, cons)
+    H, _ = hessian(prior, [c for c in cons if np.linalg.matrix_rank(c.cov) == c.rows])
+    kappa = max(np.linalg.cond(H), cond_s)
+    assert rel(res.mean, expect) < 1e-8 + (1e-11 if backend == "proxqp" else 1e-14) * kappa
+    for c, d in zip(cons, res.diagnostics):
+        if c.hard:
+            assert d.residual <= 1e-7 * (1.0 + np.abs(c.b).max() + np.abs(c.A).max() * np.abs(res.mean).max())
+            assert not d.incompatible or d.condition_number > 1e10

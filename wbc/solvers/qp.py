@@ -570,9 +570,13 @@ class QPSolver(Solver):
 
         # The covariance of the unconstrained posterior: H⁻¹ (the Hessian of Eq. 13 is the
         # posterior precision); with equality rows, single-step conditioning on all tasks.
+        cov = None
         if E is None:
-            cov = spd_inverse(H, "qp: the Hessian of Eq. 13", "the problem is too ill-conditioned")
-        else:
+            try:
+                cov = spd_inverse(H, "qp: the Hessian of Eq. 13", "")
+            except CovarianceError:  # numerically singular: fall back to the conditioning formula
+                cov = None
+        if cov is None:
             cov = _stacked_posterior_cov(prior, constraints)
         thr = cfg["cond_threshold"]
         cons = tuple(constraints)
@@ -598,16 +602,16 @@ def _whiten(c: SoftConstraint, eq_rtol: float) -> tuple[np.ndarray | None, np.nd
     """``([Ā | b̄], Aₑ, bₑ)``: ``ĀᵀĀ = Aᵀ Σx⁺ A`` on the soft directions of ``Σx``, ``Aₑ q̈ = bₑ`` on its exact ones.
 
     Cholesky ``Σx = L Lᵀ`` gives ``[Ā | b̄] = L⁻¹ [A | b]``; when ``Σx`` is
-    singular, or the squared ratio of the smallest to the largest diagonal entry of
-    ``L`` (a cheap stand-in for the reciprocal condition number) is below
-    ``eq_rtol``, the eigen-decomposition splits it.
+    singular, or LAPACK's estimate of its reciprocal condition number is below
+    ``eq_rtol`` (the Cholesky factor of a nearly singular matrix need not show
+    it on its diagonal), the eigen-decomposition splits it.
     """
     S = c.cov
     m, n = c.A.shape
     L, info = _dpotrf(S, lower=1, clean=1)
     if info == 0:
-        dg = L.diagonal().tolist()
-        if min(dg) ** 2 > eq_rtol * max(dg) ** 2:
+        rc, info_c = _dpocon(L, _dlange("1", S), uplo="L")
+        if info_c == 0 and rc > eq_rtol:
             Ab = np.empty((m, n + 1))
             Ab[:, :n] = c.A
             Ab[:, n] = c.b
