@@ -16,9 +16,10 @@ The accumulated equality rows are compressed to an independent set by SVD
 
 Without active inequalities the minimizer is the single-step Gaussian
 conditioning on all tasks at once (``make_solver("bayes", covariance="posterior")``).
-The returned covariance is that conditioning's posterior (computed with
-:func:`wbc.gaussian.condition` on the stacked tasks): **active inequalities are
-not reflected in it**.  Diagnostics are those of the Bayesian cascade with
+The returned covariance is that conditioning's posterior — ``H⁻¹``, the
+inverse of the Hessian of Eq. 13 (the posterior precision), or, with equality
+rows, :func:`wbc.gaussian.condition` on the stacked tasks: **active
+inequalities are not reflected in it**.  Diagnostics are those of the Bayesian cascade with
 ``covariance="posterior"``, in priority order: the condition number of
 ``Σx + A Σq Aᵀ`` with ``Σq`` updated by the tasks above, the residual at the
 returned mean, and ``incompatible`` when that condition number is past
