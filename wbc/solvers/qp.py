@@ -534,6 +534,8 @@ class QPSolver(Solver):
         eq_names: list[str] = []
         soft: list[np.ndarray] = []  # whitened [Ā | b̄] blocks
         for c in constraints:
+            if c.rows == 0:
+                continue
             if c.hard:
                 eq_rows.append(c.A)
                 eq_rhs.append(c.b)
