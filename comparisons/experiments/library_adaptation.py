@@ -82,11 +82,12 @@ class LibraryAdaptation(Experiment):
 
     def settings(self, smoke: bool) -> dict[str, Any]:
         if smoke:
-            return {"trials": 1, "demos": 6, "n_basis": 10, "dt": 0.005, "plant": "kinematic", "robust": True,
-                    "lambdas": [1e-2, 1.0], "goal_std": 1e-3, "demo_seed": 7, "record_every": 10, "shrinkage": 0.5}
+            return {"trials": 1, "demos": 10, "n_basis": 15, "dt": 0.005, "plant": "kinematic", "robust": True,
+                    "lambdas": [1e-2, 1.0], "goal_std": 1e-3, "demo_seed": 7, "record_every": 10, "shrinkage": 0.5,
+                    "ablation_stiff_sc": False}
         return {"trials": 10, "demos": 10, "n_basis": 15, "dt": 0.001, "plant": "bullet", "robust": True,
-                "lambdas": [1e-4, 1e-3, 1e-2, 1e-1, 1.0, 10.0, 100.0], "goal_std": 1e-3, "demo_seed": 7,
-                "record_every": 20, "shrinkage": 0.5}
+                "lambdas": [1e-3, 3e-3, 1e-2, 3e-2, 0.1, 0.3, 1.0, 3.0, 10.0, 30.0, 100.0], "goal_std": 1e-3, "demo_seed": 7,
+                "record_every": 20, "shrinkage": 0.5, "ablation_stiff_sc": True}
 
     def n_trials(self, settings: Mapping[str, Any]) -> int:
         return len(OBJECTS) * int(settings["trials"])
