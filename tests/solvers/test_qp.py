@@ -6,9 +6,11 @@ Stated tolerances (relative to the largest entry of the reference):
   1e-8 for every backend (daqp, quadprog, proxqp, osqp);
 * on random problems with covariance eigenvalues 1e-8..1e3 (hypothesis), against
   the minimizer computed in extended precision (``bayes`` itself loses accuracy
-  there when ``Σx + A Σq Aᵀ`` is ill-conditioned): ``1e-8 + 1e-15 · cond(H)`` for
-  daqp and quadprog, ``1e-8 + 1e-11 · cond(H)`` for proxqp (``H`` the Hessian of
-  Eq. 13; measured worst 1.3e-7 at cond(H) = 5e10 for daqp);
+  there when ``Σx + A Σq Aᵀ`` is ill-conditioned): ``1e-8 + 1e-15 · cond(H) +
+  1e-16 · κ`` for daqp and quadprog, ``1e-8 + 1e-11 · cond(H) + 1e-16 · κ`` for
+  proxqp (``H`` the Hessian of Eq. 13, ``κ`` the largest condition number of
+  ``Σq`` and the ``Σx``, which Eq. 13 inverts; measured worst 1.3e-7 at
+  cond(H) = 5e10 for daqp, 4e-8 at cond(H) = 6 and κ = 1e11);
 * active bounds vs. a brute-force enumeration of active sets: 1e-8.
 """
 
@@ -436,7 +438,9 @@ def test_property_random_problems(problem: tuple[Gaussian, list[SoftConstraint]]
     w = np.linalg.eigvalsh(res.cov)
     assert w[0] >= -1e-9 * max(w[-1], 1e-300)
     H, _ = hessian(prior, cons)
-    tol = 1e-8 + (1e-11 if backend == "proxqp" else 1e-15) * np.linalg.cond(H)
+    # Eq. 13 inverts every Σx and Σq: their conditioning enters even when H is well conditioned
+    data_cond = max([np.linalg.cond(prior.cov)] + [np.linalg.cond(c.cov) for c in cons])
+    tol = 1e-8 + (1e-11 if backend == "proxqp" else 1e-15) * np.linalg.cond(H) + 1e-16 * data_cond
     assert rel(res.mean, exact_mean(prior, cons)) < tol
     for d in res.diagnostics:
         assert np.isfinite(d.residual)

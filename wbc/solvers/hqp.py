@@ -234,8 +234,11 @@ class HQPSolver(Solver):
             X = c.A if N is None else c.A @ N  # the projected task matrix X_k = A_k N
             d = X.shape[1]
             U, s, Vt = np.linalg.svd(X, full_matrices=True) if d else (None, np.zeros(0), None)
-            A0 = c.A if N0 is None else c.A @ N0
-            scale = float(np.linalg.norm(A0, 2)) if A0.size else 0.0
+            if N is N0:  # nothing fixed yet: X is A N₀ itself
+                scale = float(s[0]) if s.size else 0.0
+            else:
+                A0 = c.A if N0 is None else c.A @ N0
+                scale = float(np.linalg.norm(A0, 2)) if A0.size else 0.0
             keep = s > rcond * max(scale, np.finfo(float).tiny)
             k = int(keep.sum())
             conds.append(np.inf if (k == 0 or k < c.rows) else float((s[0] / s[k - 1]) ** 2))
@@ -267,7 +270,10 @@ class HQPSolver(Solver):
         if d:
             Hw = W if N is None else N.T @ W @ N
             Hw = 0.5 * (Hw + Hw.T)
-            Hinv = spd_inverse(Hw, "hqp: the weighting on the remaining null space", "check the mass matrix / prior")
+            if N is None:
+                Hinv = Sigma_w  # W⁻¹
+            else:
+                Hinv = spd_inverse(Hw, "hqp: the weighting on the remaining null space", "check the mass matrix / prior")
             fw = (W @ (x - mu)) if N is None else N.T @ (W @ (x - mu))
             y = -(Hinv @ fw)
             x_new = x + (y if N is None else N @ y)
