@@ -1,0 +1,350 @@
+"""``expert`` (Sec. V-B, Fig. 4–5): prioritize hand-written controllers together with a learned one.
+
+**Planar, 13 DoF** (Fig. 5).  The two-arm planar robot tracks a *learned*
+hip movement — a ProMP over the hip's (x, y) fitted to demonstrations in
+which the hip sways sideways at the constant height of 2.5 m
+(:mod:`comparisons.demos.planar_two_arm`) — while two *expert* PD
+attractors with high gains (``kp`` = 100 1/s², ``kd`` = 20 1/s) and low
+variance (``Σ = 1e-3 I`` (m/s²)², the paper's "Σu = 10^3" read as 10⁻³)
+pull the end-effectors to (−2, 6) m and (2, 6) m
+(:class:`tasks.ExpertPDTask`, with the feed-forward of its law:
+:class:`TrackingPDTask`).  The expert's set-point moves from the
+end-effector's start to its target on a minimum-jerk path in
+``approach_time`` = 1 s and then stays (the attractor itself is the
+paper's; the moving set-point only avoids a 500 m/s² step at t = 0 from
+5 m away).  The joint-space prior is a posture attractor towards the start
+posture (``PosturePrior``, kp = 10, Σ = I): it holds what no task asks for.
+Cases (one per trial, same demonstrations and start):
+
+* ``ours``: hip ProMP task (robust tracking, Eq. 10–12) + both experts,
+  combined by the configured solver;
+* ``strict``: the same tasks as a strict null-space hierarchy
+  (hip > left > right, identity weighting): the expert-knowledge
+  alternative that ignores the variances;
+* ``no_hip``: the experts alone over the posture prior — what the hip does
+  when its learned task is left out.
+
+Metrics: the hip's height error |y_hip − 2.5| (max over the movement and
+RMS), its sideways deviation from the ProMP's mean, and both end-effector
+errors at the end (t = 2 s).  Each trial draws new hip demonstrations (so a
+new hip ProMP) and a start posture perturbed by N(0, ``q0_std``²) per joint.
+
+**iCub** (Fig. 4; :mod:`comparisons.demos.icub_expert`).  Root fixed (the
+hip stays fixed), posture prior towards the start, two expert PD attractors
+on ``left_hand``/``right_hand`` (x, y, z) with a *time-varying* covariance:
+each set-point moves to its target on a minimum-jerk path over the
+``icub_approach`` = 0.8 s before the hand's own time t_i (1.0 s left, 2.0 s
+right), and ``Σ_i(t) = (σ²_precise + σ²_loose (1 − a(t))) I`` with
+``a = 1`` on that approach window and Gaussian shoulders of ``icub_width``
+= 0.3 s outside it — precise (1e-3) while the hand approaches and at t_i,
+loose (10) elsewhere, so the posture prior wins away from the hand's time
+and the two hands are never precise at once.  Reported: each hand's error at its own time, and (to show the
+priority really is time-varying) its distance from the target at the other
+hand's time.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+from functools import lru_cache
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+import robots
+from tasks import ExpertPDTask, FrameProMPTask, PosturePrior
+from wbc.config import SolverConfig
+from wbc.controller import WholeBodyController
+from wbc.solvers import make_solver
+
+from ..demos import icub_expert as icub_scene
+from ..demos import planar_two_arm as scen
+from ..demos.ik import minimum_jerk
+from ..experiment import Experiment, fmt_ms, mean_std
+from .common import fit_promp, make_plant, plant_mode, policy, rollout
+
+EES = ("left_ee", "right_ee")
+HANDS = ("left_hand", "right_hand")
+PLANAR_CASES = ("ours", "strict", "no_hip")
+#: Link frames of the stick figure (Fig. 5).
+CHAINS = (("torso_1", "torso_2", "torso_3", "hip"),
+          ("hip", "left_2", "left_3", "left_4", "left_5", "left_ee"),
+          ("hip", "right_2", "right_3", "right_4", "right_5", "right_ee"))
+
+
+@lru_cache(maxsize=2)
+def _robot(name: str) -> Any:
+    return robots.load(name)
+
+
+def setpoint(x0: np.ndarray, goal: np.ndarray, t_start: float, t_end: float
+             ) -> tuple[Callable[[float], np.ndarray], Callable[[float], np.ndarray], Callable[[float], np.ndarray]]:
+    """A minimum-jerk set-point ``x0 → goal`` over ``[t_start, t_end]``: position, velocity, acceleration."""
+    x0, goal = np.asarray(x0, float), np.asarray(goal, float)
+    T = t_end - t_start
+
+    def tau(t: float) -> float:
+        return min(max((t - t_start) / T, 0.0), 1.0)
+
+    def pos(t: float) -> np.ndarray:
+        return x0 + minimum_jerk((t - t_start) / T) * (goal - x0)
+
+    def vel(t: float) -> np.ndarray:
+        z = tau(t)
+        return (30 * z**2 - 60 * z**3 + 30 * z**4) / T * (goal - x0)
+
+    def acc(t: float) -> np.ndarray:
+        z = tau(t)
+        return (60 * z - 180 * z**2 + 120 * z**3) / T**2 * (goal - x0)
+
+    return pos, vel, acc
+
+
+class TrackingPDTask(ExpertPDTask):
+    """:class:`tasks.ExpertPDTask` with the feed-forward ``ẍ*(t)`` of its own docstring's law,
+    ``ẍ_des = ẍ* + K_d (ẋ* − ẋ) + K_p (x* − x)``, which the class takes no argument for
+    (without it a PD tracking a minimum-jerk set-point lags it by ~``ẍ*/K_p``: 0.7 cm on the iCub)."""
+
+    def __init__(self, *args: Any, target_acceleration: Callable[[float], np.ndarray], **kw: Any):
+        super().__init__(*args, **kw)
+        self.target_acceleration = target_acceleration
+
+    def desired_acceleration(self, robot, q, qd, t, J):  # type: ignore[override]
+        return super().desired_acceleration(robot, q, qd, t, J) + self.target_acceleration(t)
+
+
+def time_varying_cov(t_on: float, t_i: float, precise: float, loose: float, width: float, dim: int = 3
+                     ) -> Callable[[float], np.ndarray]:
+    """``(precise + loose (1 − a(t))) I``, ``a = 1`` on ``[t_on, t_i]`` with Gaussian shoulders of
+    ``width`` s outside: the task matters while its hand approaches, up to its own time ``t_i``."""
+    def cov(t: float) -> np.ndarray:
+        gap = max(t_on - t, 0.0, t - t_i)
+        return (precise + loose * (1.0 - np.exp(-0.5 * (gap / width) ** 2))) * np.eye(dim)
+
+    return cov
+
+
+class Expert(Experiment):
+    name = "expert"
+    section = "V-B, Fig. 4-5"
+    summary = "two-arm planar robot and iCub: learned hip movement + expert PD attractors on the end-effectors"
+
+    def settings(self, smoke: bool) -> dict[str, Any]:
+        common = {"kp": 100.0, "kd": 20.0, "expert_cov": 1e-3, "approach_time": 1.0, "posture_kp": 10.0,
+                  "posture_cov": 1.0, "robust": True, "shrinkage": 0.5, "q0_std": 0.01,
+                  "icub_precise": 1e-3, "icub_loose": 10.0, "icub_width": 0.3, "icub_approach": 0.8}
+        if smoke:
+            return {**common, "trials": 1, "hip_demos": 6, "n_basis": 10, "dt": 0.005, "plant": "kinematic",
+                    "record_every": 2, "icub": True, "icub_dt": 0.01, "icub_plant": "kinematic",
+                    "icub_record_every": 1}
+        return {**common, "trials": 10, "hip_demos": 10, "n_basis": 15, "dt": 0.001, "plant": "bullet",
+                "record_every": 10, "icub": True, "icub_dt": 0.002, "icub_plant": "kinematic",
+                "icub_record_every": 5}
+
+    # ------------------------------------------------------------------ trial
+    def trial(self, index: int, seed: int, settings: Mapping[str, Any], solver: SolverConfig) -> dict[str, Any]:
+        rng = np.random.default_rng(seed)
+        out: dict[str, Any] = {"planar": self._planar(index, rng, settings, solver)}
+        if settings.get("icub", True):
+            out["icub"] = self._icub(index, rng, settings, solver)
+        return out
+
+    def _planar(self, index: int, rng: np.random.Generator, s: Mapping[str, Any], solver: SolverConfig
+                ) -> dict[str, Any]:
+        robot = _robot("planar_two_arm")
+        dt = float(s["dt"])
+        demos = scen.hip_demos(robot, int(s["hip_demos"]), rng, sub_dt=0.005)
+        hip_promp = fit_promp(demos.times, demos.channels["hip"], int(s["n_basis"]), float(s["shrinkage"]))
+        T = hip_promp.duration
+        q0 = scen.HOME_Q + float(s["q0_std"]) * rng.standard_normal(robot.nv)
+        hip = FrameProMPTask(robot, "hip", policy(hip_promp, dt, bool(s["robust"])), coords="xy", name="hip")
+        experts = []
+        for f in EES:
+            pos, vel, acc = setpoint(robot.frame_position(q0, f)[:2], scen.EXPERT_TARGETS[f], 0.0,
+                                     float(s["approach_time"]))
+            experts.append(TrackingPDTask(robot, f, pos, kp=float(s["kp"]), kd=float(s["kd"]), cov=float(s["expert_cov"]),
+                                          coords="xy", name=f, target_velocity=vel, target_acceleration=acc))
+        prior = PosturePrior(scen.HOME_Q, kp=float(s["posture_kp"]), cov=float(s["posture_cov"]))
+        frames = ["hip", *EES] + (sorted({f for c in CHAINS for f in c} - {"hip", *EES}) if index == 0 else [])
+        hip_mean = lambda ts: np.asarray([hip_promp.mean(min(t, T))[:2] for t in ts])  # noqa: E731
+        cases: dict[str, Any] = {}
+        paths: dict[str, Any] = {}
+        for case, tasks, solv in (("ours", [hip, *experts], solver.make()),
+                                  ("strict", [hip, *experts], make_solver("strict")),
+                                  ("no_hip", experts, solver.make())):
+            ctrl = WholeBodyController(robot, prior, tasks, solv)
+            plant = make_plant(robot, s["plant"], dt)
+            try:
+                r = rollout(ctrl, plant, q0, T, frames, mode=plant_mode(s["plant"]), every=int(s["record_every"]))
+            finally:
+                plant.close()
+            H = r.frames["hip"][:, :2]
+            dev = np.abs(H[:, 1] - scen.HIP[1])
+            res = {"ok": r.ok, "reason": r.reason,
+                   "hip_height_max_cm": 100 * float(dev.max()), "hip_height_rms_cm": 100 * float(np.sqrt(np.mean(dev**2))),
+                   "hip_x_dev_max_cm": 100 * float(np.abs(H[:, 0] - hip_mean(r.t)[:, 0]).max())}
+            for f in EES:
+                res[f"{f}_err_cm"] = 100 * float(np.linalg.norm(r.frames[f][-1, :2] - scen.EXPERT_TARGETS[f]))
+            cases[case] = res
+            if index == 0:
+                paths[case] = {"t": r.t.tolist(), **{f: r.frames[f][:, :2].tolist() for f in frames}}
+        out: dict[str, Any] = {"cases": cases}
+        if index == 0:
+            out["paths"] = paths
+            out["hip_promp"] = {"t": list(np.linspace(0, T, 41)), "mean": hip_mean(np.linspace(0, T, 41)).tolist(),
+                                "std": [np.sqrt(np.diag(hip_promp.cov(t))[:2]).tolist() for t in np.linspace(0, T, 41)]}
+        return out
+
+    def _icub(self, index: int, rng: np.random.Generator, s: Mapping[str, Any], solver: SolverConfig
+              ) -> dict[str, Any]:
+        robot = _robot("icub")
+        dt = float(s["icub_dt"])
+        q0 = icub_scene.home_q(robot)
+        targets = icub_scene.sample_targets(robot, rng)
+        times = {"left_hand": icub_scene.LEFT_TIME, "right_hand": icub_scene.RIGHT_TIME}
+        tasks = []
+        for f in HANDS:
+            t_i = times[f]
+            pos, vel, acc = setpoint(robot.frame_position(q0, f), targets[f], t_i - float(s["icub_approach"]), t_i)
+            tasks.append(TrackingPDTask(robot, f, pos, kp=float(s["kp"]), kd=float(s["kd"]), target_acceleration=acc,
+                                      cov=time_varying_cov(t_i - float(s["icub_approach"]), t_i,
+                                                           float(s["icub_precise"]), float(s["icub_loose"]),
+                                                           float(s["icub_width"])),
+                                      coords="xyz", name=f, target_velocity=vel))
+        prior = PosturePrior(q0, kp=float(s["posture_kp"]), cov=float(s["posture_cov"]))
+        ctrl = WholeBodyController(robot, prior, tasks, solver.make())
+        plant = make_plant(robot, s["icub_plant"], dt)
+        try:
+            r = rollout(ctrl, plant, q0, icub_scene.DURATION, [*HANDS, "hip"], mode=plant_mode(s["icub_plant"]),
+                        every=int(s["icub_record_every"]))
+        finally:
+            plant.close()
+        res: dict[str, Any] = {"ok": r.ok, "reason": r.reason, "targets": {f: targets[f].tolist() for f in HANDS},
+                               "hip_motion_cm": 100 * float(np.abs(r.frames["hip"] - r.frames["hip"][0]).max())}
+        for f, other in (("left_hand", "right_hand"), ("right_hand", "left_hand")):
+            dist = np.linalg.norm(r.frames[f] - targets[f], axis=1)
+            res[f"{f}_err_cm"] = 100 * float(dist[int(np.argmin(np.abs(r.t - times[f])))])
+            res[f"{f}_at_other_time_cm"] = 100 * float(dist[int(np.argmin(np.abs(r.t - times[other])))])
+            res[f"{f}_start_cm"] = 100 * float(dist[0])
+        if index == 0:
+            res["paths"] = {"t": r.t.tolist(),
+                            **{f: np.linalg.norm(r.frames[f] - targets[f], axis=1).tolist() for f in HANDS}}
+        return res
+
+    # -------------------------------------------------------------- summaries
+    def summarize(self, trials: Sequence[dict[str, Any]], settings: Mapping[str, Any]) -> dict[str, Any]:
+        figs: dict[str, Any] = {"planar": {}}
+        keys = ("hip_height_max_cm", "hip_height_rms_cm", "hip_x_dev_max_cm", "left_ee_err_cm", "right_ee_err_cm")
+        for case in PLANAR_CASES:
+            cs = [t["planar"]["cases"][case] for t in trials]
+            figs["planar"][case] = {"failed": int(sum(not c["ok"] for c in cs)),
+                                    **{k: mean_std([c[k] for c in cs]) for k in keys}}
+        if all("icub" in t for t in trials) and trials:
+            ic = [t["icub"] for t in trials]
+            figs["icub"] = {"failed": int(sum(not c["ok"] for c in ic)),
+                            "hip_motion_cm": max(c["hip_motion_cm"] for c in ic),
+                            **{f"{f}_{k}": mean_std([c[f"{f}_{k}"] for c in ic])
+                               for f in HANDS for k in ("err_cm", "at_other_time_cm", "start_cm")}}
+        return figs
+
+    def report(self, figures: Mapping[str, Any], settings: Mapping[str, Any]) -> str:
+        s = settings
+        P = figures["planar"]
+        lines = ["# expert (Sec. V-B, Fig. 4-5)", "",
+                 f"{s['trials']} trials. Planar 13-DoF robot: hip ProMP from {s['hip_demos']} demonstrations "
+                 f"({s['n_basis']} basis functions, shrinkage {s['shrinkage']}), experts kp = {s['kp']:g}, "
+                 f"kd = {s['kd']:g}, Σ = {s['expert_cov']:g} I, plant `{s['plant']}` at dt = {s['dt']} s, "
+                 f"robust tracking {'on' if s['robust'] else 'off'}.", "",
+                 "The paper gives no numbers for this experiment, only that the robot \"reproduces accurately the hip "
+                 "movement staying at the desired height and places its end-effectors at the desired locations\" "
+                 "(Fig. 5) and, for the iCub, that it \"can successfully perform all tasks\" (Fig. 4).", "",
+                 "## Planar robot: hip at 2.5 m, end-effectors to (−2, 6) and (2, 6) (mean ± std over trials)", "",
+                 "| case | hip height error, max (cm) | hip height error, RMS (cm) | hip x off the ProMP mean, max (cm) "
+                 "| left EE error (cm) | right EE error (cm) | failed |",
+                 "|---|---|---|---|---|---|---|"]
+        labels = {"ours": "ours (configured solver)",
+                  "strict": "strict hierarchy (hip > left > right)", "no_hip": "experts only (no hip task)"}
+        for case in PLANAR_CASES:
+            c = P[case]
+            lines.append(f"| {labels[case]} | {fmt_ms(c['hip_height_max_cm'])} | {fmt_ms(c['hip_height_rms_cm'])} | "
+                         f"{fmt_ms(c['hip_x_dev_max_cm'])} | {fmt_ms(c['left_ee_err_cm'], digits=3)} | "
+                         f"{fmt_ms(c['right_ee_err_cm'], digits=3)} | {c['failed']} |")
+        lines += ["", "The hip ProMP is precise in height (the demonstrations hold y = 2.5 m up to a few mm) and loose "
+                  "sideways (the sway's via point varies by ±10 cm): under the combination the hip gives way sideways, "
+                  "where its variance is large, and keeps its height, where it is small."]
+        if "icub" in figures:
+            I = figures["icub"]
+            lines += ["", "## iCub: a target for each hand at its own time, root (hip) fixed", "",
+                      f"Time-varying covariance {s['icub_precise']:g} (over the {s['icub_approach']} s approach up to the "
+                      f"hand's own time) … {s['icub_precise'] + s['icub_loose']:g} (away from it), shoulders "
+                      f"{s['icub_width']} s; "
+                      f"plant `{s['icub_plant']}` at dt = {s['icub_dt']} s.", "",
+                      "| hand | its time | error at its time (cm) | distance at the other hand's time (cm) "
+                      "| distance at the start (cm) |", "|---|---|---|---|---|"]
+            for f, t_i in (("left_hand", icub_scene.LEFT_TIME), ("right_hand", icub_scene.RIGHT_TIME)):
+                lines.append(f"| {f} | {t_i:g} s | {fmt_ms(I[f'{f}_err_cm'], digits=3)} | "
+                             f"{fmt_ms(I[f'{f}_at_other_time_cm'])} | {fmt_ms(I[f'{f}_start_cm'])} |")
+            lines += ["", f"Hip (root_link) motion: {I['hip_motion_cm']:.3g} cm (fixed in the model). "
+                      f"Failed rollouts: {I['failed']}."]
+        return "\n".join(lines)
+
+    def plots(self, figures, trials, settings, out: Path) -> list[str]:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        files: list[str] = []
+        tr = next((t for t in trials if "paths" in t["planar"]), None)
+        if tr is not None:
+            p = tr["planar"]["paths"]
+            fig, axes = plt.subplots(1, 2, figsize=(12, 4.8))
+            ax = axes[0]
+            ours = p["ours"]
+            n = len(ours["t"])
+            for k, idx in enumerate(np.linspace(0, n - 1, 6).astype(int)):
+                shade = 0.8 - 0.7 * k / 5
+                for chain in CHAINS:
+                    xy = np.array([ours[f][idx] for f in chain])
+                    ax.plot(xy[:, 0], xy[:, 1], "-o", color=(shade, shade, 1.0 - 0.5 * shade), ms=2, lw=1.5)
+            for f in EES:
+                ax.plot(*np.asarray(ours[f]).T, ":", color="tab:green", lw=1)
+                ax.plot(*scen.EXPERT_TARGETS[f], "rs", ms=9, mfc="none")
+            ax.axhline(scen.HIP[1], color="tab:red", lw=0.8, ls="--")
+            ax.set_aspect("equal")
+            ax.set_xlabel("x-axis [m]")
+            ax.set_ylabel("y-axis [m]")
+            ax.set_title("ours: configurations over time (dark = late)")
+            ax = axes[1]
+            for case, col in (("ours", "tab:blue"), ("strict", "tab:orange"), ("no_hip", "tab:gray")):
+                ax.plot(p[case]["t"], np.asarray(p[case]["hip"])[:, 1], color=col, label=case)
+            hp = tr["planar"]["hip_promp"]
+            m, sd = np.asarray(hp["mean"]), np.asarray(hp["std"])
+            ax.fill_between(hp["t"], m[:, 1] - 2 * sd[:, 1], m[:, 1] + 2 * sd[:, 1], color="tab:blue", alpha=0.15,
+                            label="hip ProMP ±2σ")
+            ax.set_xlabel("t [s]")
+            ax.set_ylabel("hip height [m]")
+            ax.set_title("hip height (target 2.5 m)")
+            ax.legend()
+            fig.tight_layout()
+            fig.savefig(out / "expert-planar.png", dpi=100)
+            plt.close(fig)
+            files.append("expert-planar.png")
+        tr = next((t for t in trials if "icub" in t and "paths" in t["icub"]), None)
+        if tr is not None:
+            p = tr["icub"]["paths"]
+            fig, ax = plt.subplots(figsize=(6.5, 3.8))
+            for f, t_i, col in (("left_hand", icub_scene.LEFT_TIME, "tab:blue"),
+                                ("right_hand", icub_scene.RIGHT_TIME, "tab:orange")):
+                ax.semilogy(p["t"], 100 * np.maximum(np.asarray(p[f]), 1e-6), color=col, label=f)
+                ax.axvline(t_i, color=col, ls="--", lw=0.8)
+            ax.set_xlabel("t [s]")
+            ax.set_ylabel("distance to target [cm]")
+            ax.set_title("iCub: each hand precise at its own time (dashed)")
+            ax.legend()
+            fig.tight_layout()
+            fig.savefig(out / "expert-icub.png", dpi=100)
+            plt.close(fig)
+            files.append("expert-icub.png")
+        return files
