@@ -36,6 +36,11 @@ def _bench(args: argparse.Namespace) -> int:
 
         run_bench(args.json)
         return 0
+    if args.what == "control":
+        from .bench_control import main as bench_control
+
+        bench_control(args.json, quick=args.quick)
+        return 0
     print(f"unknown benchmark {args.what!r}", file=sys.stderr)
     return 2
 
@@ -100,7 +105,7 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--workers", type=int, help="trials in parallel processes (default: all cores)")
     sub.add_parser("demo", help="the solver backends side by side on a small problem")
     b = sub.add_parser("bench", help="benchmarks (median µs, ratios to a peer measured in the same run)")
-    b.add_argument("what", nargs="?", default="solvers", choices=["solvers", "promp"])
+    b.add_argument("what", nargs="?", default="solvers", choices=["solvers", "promp", "control"])
     b.add_argument("--json", metavar="FILE", help="write the figures as JSON")
     b.add_argument("--quick", action="store_true", help="fewer sizes, shorter timing")
     return p

@@ -67,6 +67,14 @@ def policy_distribution(policy: Any, t: float, y: np.ndarray) -> tuple[np.ndarra
     return K @ y + k, Sigma_u
 
 
+def policy_cov_validated(policy: Any) -> bool:
+    """Whether the policy's covariances were validated when it was built (wbc.promp controllers)."""
+    from wbc.promp import ProMPController
+    from wbc.promp.robust import RobustController
+
+    return isinstance(policy, (ProMPController, RobustController))
+
+
 def policy_dims(policy: Any) -> int | None:
     """Output dimension of a policy, if it says (``n_dims`` attribute)."""
     d = getattr(policy, "n_dims", None)

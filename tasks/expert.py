@@ -55,6 +55,11 @@ class _Timed:
         self.const = None if callable(spec) else check(spec)
         self.check = check
 
+    @property
+    def constant(self) -> bool:
+        """A constant value was checked once, at construction."""
+        return self.fn is None
+
     def __call__(self, t: float) -> np.ndarray:
         return self.const if self.fn is None else self.check(self.fn(t))
 
@@ -95,7 +100,8 @@ class ExpertPDTask(ConstraintTask):
     def constraint(self, robot: RobotModel, q: np.ndarray, qd: np.ndarray, t: float) -> SoftConstraint:
         J = self.coords.jacobian(robot, q)
         xdd = self.desired_acceleration(robot, q, qd, t, J)
-        return SoftConstraint(J, xdd - self.coords.drift(robot, q, qd), self._cov(t), self.name)
+        return SoftConstraint(J, xdd - self.coords.drift(robot, q, qd), self._cov(t), self.name,
+                              check_psd=not self._cov.constant)
 
     def error(self, robot: RobotModel, q: np.ndarray, qd: np.ndarray, t: float) -> np.ndarray:
         return self.coords.position(robot, q) - self.target(t)
@@ -121,7 +127,8 @@ class CoMPDTask(ConstraintTask):
         J = robot.com_jacobian(q)[self.rows]
         x = robot.com_position(q)[self.rows]
         xdd = self.kp @ (self.target(t) - x) - self.kd @ (J @ qd)
-        return SoftConstraint(J, xdd - robot.com_jdot_qd(q, qd)[self.rows], self._cov(t), self.name)
+        return SoftConstraint(J, xdd - robot.com_jdot_qd(q, qd)[self.rows], self._cov(t), self.name,
+                              check_psd=not self._cov.constant)
 
     def error(self, robot: RobotModel, q: np.ndarray, qd: np.ndarray, t: float) -> np.ndarray:
         return robot.com_position(q)[self.rows] - self.target(t)

@@ -51,7 +51,7 @@ class PosturePrior(PriorTask):
         self._cov = as_covariance(cov, "posture cov", self.pd.target.shape[0])
 
     def prior(self, robot: RobotModel, q: np.ndarray, qd: np.ndarray, t: float) -> Gaussian:
-        return Gaussian(self.pd.accel(q, qd), self._cov)
+        return Gaussian(self.pd.accel(q, qd), self._cov, check_psd=False)  # checked at construction
 
     def covariance(self, t: float) -> np.ndarray:
         return self._cov
@@ -70,7 +70,7 @@ class PostureTask(ConstraintTask):
         idx = np.arange(robot.nv) if self.pd.joints is None else self.pd.joints
         A = np.zeros((len(idx), robot.nv))
         A[np.arange(len(idx)), idx] = 1.0
-        return SoftConstraint(A, self.pd.accel(q, qd), self._cov, self.name)
+        return SoftConstraint(A, self.pd.accel(q, qd), self._cov, self.name, check_psd=False)
 
     def error(self, robot: RobotModel, q: np.ndarray, qd: np.ndarray, t: float) -> np.ndarray:
         idx = slice(None) if self.pd.joints is None else self.pd.joints

@@ -19,7 +19,8 @@ from wbc import Gaussian, SoftConstraint
 from wbc.errors import ShapeError
 from wbc.robot import RobotModel
 
-from .base import ConstraintTask, FrameCoordinates, PriorTask, check_policy_dim, policy_distribution, policy_dims
+from .base import (ConstraintTask, FrameCoordinates, PriorTask, check_policy_dim, policy_cov_validated,
+                   policy_dims, policy_distribution)
 
 
 def _policy_cov_at(policy: Any, t: float) -> np.ndarray | None:
@@ -33,13 +34,14 @@ class JointProMPPrior(PriorTask):
     def __init__(self, policy: Any, name: str = "joint_promp"):
         self.policy = policy
         self.name = name
+        self._trusted = policy_cov_validated(policy)
 
     def prior(self, robot: RobotModel, q: np.ndarray, qd: np.ndarray, t: float) -> Gaussian:
         d = policy_dims(self.policy)
         if d is not None and d != robot.nv:
             raise ShapeError(f"{self.name}: the joint ProMP has {d} dimensions but the robot has {robot.nv} joints")
         mean, cov = policy_distribution(self.policy, t, np.concatenate([q, qd]))
-        return Gaussian(mean, cov)
+        return Gaussian(mean, cov, check_psd=not self._trusted)
 
     def covariance(self, t: float) -> np.ndarray | None:
         return _policy_cov_at(self.policy, t)
@@ -54,11 +56,12 @@ class FrameProMPTask(ConstraintTask):
         self.policy = policy
         self.name = name or f"{frame}_promp"
         check_policy_dim(policy, self.coords.dim, f"task {self.name!r} on frame {frame!r}")
+        self._trusted = policy_cov_validated(policy)
 
     def constraint(self, robot: RobotModel, q: np.ndarray, qd: np.ndarray, t: float) -> SoftConstraint:
         y, J = self.coords.state(robot, q, qd)
         mean, cov = policy_distribution(self.policy, t, y)
-        return SoftConstraint(J, mean - self.coords.drift(robot, q, qd), cov, self.name)
+        return SoftConstraint(J, mean - self.coords.drift(robot, q, qd), cov, self.name, check_psd=not self._trusted)
 
     def error(self, robot: RobotModel, q: np.ndarray, qd: np.ndarray, t: float) -> np.ndarray | None:
         promp = getattr(self.policy, "promp", None)
@@ -78,12 +81,13 @@ class CoMProMPTask(ConstraintTask):
         self.policy = policy
         self.name = name
         check_policy_dim(policy, len(self.rows), f"task {name!r}")
+        self._trusted = policy_cov_validated(policy)
 
     def constraint(self, robot: RobotModel, q: np.ndarray, qd: np.ndarray, t: float) -> SoftConstraint:
         J = robot.com_jacobian(q)[self.rows]
         y = np.concatenate([robot.com_position(q)[self.rows], J @ qd])
         mean, cov = policy_distribution(self.policy, t, y)
-        return SoftConstraint(J, mean - robot.com_jdot_qd(q, qd)[self.rows], cov, self.name)
+        return SoftConstraint(J, mean - robot.com_jdot_qd(q, qd)[self.rows], cov, self.name, check_psd=not self._trusted)
 
     def covariance(self, t: float) -> np.ndarray | None:
         return _policy_cov_at(self.policy, t)

@@ -28,18 +28,21 @@ class SoftConstraint:
         All zeros means a hard constraint.
     name : str
         Used in diagnostics and error messages.
+    check_psd : bool
+        ``False`` skips the symmetry/PSD test of ``cov`` (shapes and
+        finiteness are always checked), for a covariance validated before.
     """
 
     __slots__ = ("A", "b", "cov", "name", "hard")
 
-    def __init__(self, A: ArrayLike, b: ArrayLike, cov: ArrayLike, name: str = "task"):
+    def __init__(self, A: ArrayLike, b: ArrayLike, cov: ArrayLike, name: str = "task", check_psd: bool = True):
         self.name = str(name)
         self.A = as_matrix(A, f"SoftConstraint {self.name!r}: A")
         m = self.A.shape[0]
         self.b = as_vector(b, f"SoftConstraint {self.name!r}: b")
         if self.b.shape[0] != m:
             raise ShapeError(f"SoftConstraint {self.name!r}: A has {m} rows but b has {self.b.shape[0]} entries")
-        self.cov = as_covariance(cov, f"SoftConstraint {self.name!r}: cov", m)
+        self.cov = as_covariance(cov, f"SoftConstraint {self.name!r}: cov", m, check_psd)
         self.hard = not self.cov.any()
 
     @property

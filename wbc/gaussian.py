@@ -29,13 +29,15 @@ class Gaussian:
     ``mean`` is ``(n,)``; ``cov`` is a symmetric positive semi-definite
     ``(n, n)`` matrix (a 1-D array is taken as its diagonal, a scalar as
     ``s * I``).  Units are those of the vector (rad/s² for ``q̈``).
+    ``check_psd=False`` skips the symmetry/PSD test (shapes and finiteness
+    are always checked) for a covariance validated before.
     """
 
     __slots__ = ("mean", "cov")
 
-    def __init__(self, mean: ArrayLike, cov: ArrayLike):
+    def __init__(self, mean: ArrayLike, cov: ArrayLike, check_psd: bool = True):
         self.mean = as_vector(mean, "Gaussian mean")
-        self.cov = as_covariance(cov, "Gaussian cov", self.mean.shape[0])
+        self.cov = as_covariance(cov, "Gaussian cov", self.mean.shape[0], check_psd)
 
     @classmethod
     def _trusted(cls, mean: np.ndarray, cov: np.ndarray) -> "Gaussian":

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 from numpy.typing import ArrayLike
+from scipy.linalg.lapack import dpotrf as _dpotrf
 
 from .errors import CovarianceError, NonFiniteError, ShapeError
 
@@ -49,8 +50,13 @@ def as_matrix(x: ArrayLike, name: str, rows: int | None = None, cols: int | None
     return a
 
 
-def as_covariance(x: ArrayLike, name: str, size: int) -> np.ndarray:
+def as_covariance(x: ArrayLike, name: str, size: int, check_psd: bool = True) -> np.ndarray:
     """``x`` as a symmetric PSD ``(size, size)`` covariance.
+
+    ``check_psd=False`` keeps the shape and finiteness checks but skips the
+    symmetry and PSD tests, for a covariance the caller has validated already
+    (a constant task covariance, the precomputed gains of a ProMP controller);
+    the control loop then does not pay for a factorization it has done before.
 
     A 1-D array of ``size`` entries is taken as the diagonal, a scalar as
     ``x * I``.  Symmetry is tested to :data:`SYM_RTOL` relative to the largest
@@ -69,6 +75,8 @@ def as_covariance(x: ArrayLike, name: str, size: int) -> np.ndarray:
     elif a.shape != (size, size):
         raise ShapeError(f"{name} must have shape ({size}, {size}), got {a.shape}")
     _finite(a, name)
+    if not check_psd:
+        return a
     scale = float(np.abs(a).max()) if a.size else 0.0
     asym = float(np.abs(a - a.T).max()) if a.size else 0.0
     if asym > SYM_RTOL * scale:
@@ -76,12 +84,10 @@ def as_covariance(x: ArrayLike, name: str, size: int) -> np.ndarray:
     a = 0.5 * (a + a.T)
     if scale == 0.0:
         return a
-    try:
-        np.linalg.cholesky(a)
-    except np.linalg.LinAlgError:
+    if _dpotrf(a, lower=1, clean=0)[1] != 0:
         eig = np.linalg.eigvalsh(a)
         if eig[0] < -PSD_RTOL * max(eig[-1], scale):
             raise CovarianceError(
                 f"{name} is not positive semi-definite: smallest eigenvalue {eig[0]:.3g}, largest {eig[-1]:.3g}"
-            ) from None
+            )
     return a

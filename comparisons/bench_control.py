@@ -1,0 +1,169 @@
+"""``wbc bench control``: one full control step per robot and backend, next to placo.
+
+A step is everything the controller does at 1 kHz: kinematics (frame
+positions, Jacobians, J̇q̇), the tasks, the solve, and the torques of Eq. 14
+(``M`` and ``C q̇ + G``).  The task set per robot:
+
+* planar7: the end effector (x, y) over a posture prior;
+* planar_two_arm: both end effectors and the hip (x, y) over a posture prior;
+* kuka_iiwa: the end effector (x, y, z) over a posture prior;
+* icub: both hands (x, y, z) over a posture prior.
+
+placo's ``KinematicsSolver`` (``update_kinematics`` + ``solve``) gets the
+same frames as soft position tasks (weight 1) and the same posture as a soft
+joints task, with its floating base masked; it computes no dynamics, so the
+ratio is conservative for us.  A frame that placo's URDF does not have
+(an offset frame of ours) is given to placo as its parent link.  Also the
+simulated seconds per wall second of the 1 kHz pybullet loop with the
+``bayes`` controller.  Medians over random states near a nominal posture.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+import robots
+from tasks import ExpertPDTask, PosturePrior
+from wbc.controller import WholeBodyController
+from wbc.solvers import make_solver
+
+ROBOT_FRAMES: dict[str, tuple[tuple[str, str], ...]] = {
+    "planar7": (("ee", "xy"),),
+    "planar_two_arm": (("left_ee", "xy"), ("right_ee", "xy"), ("hip", "xy")),
+    "kuka_iiwa": (("ee", "xyz"),),
+    "icub": (("left_hand", "xyz"), ("right_hand", "xyz")),
+}
+SOLVERS: tuple[tuple[str, str, dict[str, Any]], ...] = (
+    ("bayes", "bayes", {}),
+    ("qp-daqp", "qp", {"backend": "daqp"}),
+    ("strict", "strict", {}),
+    ("damped", "damped", {"lam": 1e-2}),
+    ("hqp", "hqp", {}),
+)
+
+
+def nominal(robot) -> np.ndarray:
+    """A posture away from singularities and limits."""
+    lo, hi = robot.position_limits
+    q = robot.neutral() if robot.name == "icub" else np.full(robot.nv, 0.3)
+    return np.clip(q, lo + 0.1, hi - 0.1)
+
+
+def controller(robot, solver) -> WholeBodyController:
+    q0 = nominal(robot)
+    tasks = []
+    for frame, coords in ROBOT_FRAMES[robot.name]:
+        x = robot.frame_position(q0, frame)
+        rows = ["xyz".index(c) for c in coords]
+        tasks.append(ExpertPDTask(robot, frame, target=x[rows] + 0.05, kp=100.0, cov=1e-3, coords=coords, name=frame))
+    return WholeBodyController(robot, PosturePrior(q0, kp=10.0, cov=1.0), tasks, solver)
+
+
+def median_us(fn, states, repeat: int = 3) -> float:
+    times = []
+    for _ in range(repeat):
+        for q, qd in states:
+            t0 = time.perf_counter_ns()
+            fn(q, qd)
+            times.append(time.perf_counter_ns() - t0)
+    return float(np.median(times)) / 1e3
+
+
+def placo_step(robot) -> Any:
+    """placo's KinematicsSolver on the same URDF, frames and posture; returns ``step(q, qd)``."""
+    import placo
+
+    text = Path(robot.urdf_path).read_text()
+    text = re.sub(r"<visual.*?</visual>", "", text, flags=re.S)
+    text = re.sub(r"<collision.*?</collision>", "", text, flags=re.S)
+    pr = placo.RobotWrapper("", placo.Flags.ignore_collisions, text)
+    solver = placo.KinematicsSolver(pr)
+    solver.mask_fbase(True)
+    solver.dt = 1e-3
+    q0 = nominal(robot)
+    names = list(robot.joint_names)
+    for frame, _ in ROBOT_FRAMES[robot.name]:
+        fr = robot.model.frames[robot.frame_id(frame)]
+        name = fr.name if pr.model.existFrame(fr.name) else robot.model.frames[fr.parentFrame].name
+        task = solver.add_position_task(name, robot.frame_position(q0, frame) + 0.05)
+        task.configure(frame, "soft", 1.0)
+    posture = solver.add_joints_task()
+    posture.set_joints({n: float(v) for n, v in zip(names, q0)})
+    posture.configure("posture", "soft", 1e-3)
+
+    def step(q: np.ndarray, qd: np.ndarray) -> None:
+        for n, v in zip(names, q):
+            pr.set_joint(n, float(v))
+        pr.update_kinematics()
+        solver.solve(True)
+
+    return step
+
+
+def sim_speed(robot, seconds: float = 0.5) -> float:
+    """Simulated seconds per wall second: pybullet at 1 kHz under the ``bayes`` controller."""
+    ctrl = controller(robot, make_solver("bayes"))
+    with robots.BulletPlant(robot, dt=1e-3) as plant:
+        q = nominal(robot)
+        plant.reset(q)
+        qd = np.zeros(robot.nv)
+        n = int(seconds / plant.dt)
+        t0 = time.perf_counter()
+        for i in range(n):
+            u = ctrl.step(q, qd, i * plant.dt).u
+            q, qd = plant.step_torque(u)
+        return seconds / (time.perf_counter() - t0)
+
+
+def run(robot_names=tuple(ROBOT_FRAMES), n_states: int = 200, seed: int = 0) -> dict[str, Any]:
+    rows = []
+    speed = {}
+    for name in robot_names:
+        robot = robots.load(name)
+        rng = np.random.default_rng(seed)
+        q0 = nominal(robot)
+        lo, hi = robot.position_limits
+        states = [(np.clip(q0 + 0.05 * rng.standard_normal(robot.nv), lo, hi), 0.1 * rng.standard_normal(robot.nv))
+                  for _ in range(n_states)]
+        try:
+            pstep = placo_step(robot)
+            placo_us = median_us(pstep, states)
+        except Exception as e:  # reported, not hidden
+            placo_us, placo_err = float("nan"), str(e)
+        else:
+            placo_err = None
+        for label, sname, opts in SOLVERS:
+            ctrl = controller(robot, make_solver(sname, **opts))
+            step_us = median_us(lambda q, qd: ctrl.step(q, qd, 0.0), states)
+            row = {"robot": name, "solver": label, "step_us": step_us, "placo_us": placo_us,
+                   "ratio_to_placo": step_us / placo_us}
+            if placo_err:
+                row["placo_error"] = placo_err
+            rows.append(row)
+        speed[name] = sim_speed(robot)
+    return {"benchmark": "control", "rows": rows, "sim_speed": speed,
+            "note": "step = kinematics + tasks + solve + torques (Eq. 14); placo = KinematicsSolver update + solve"}
+
+
+def table(result: dict[str, Any]) -> str:
+    out = ["| robot | solver | step µs | placo µs | ratio |", "|---|---|---|---|---|"]
+    for r in result["rows"]:
+        out.append(f"| {r['robot']} | {r['solver']} | {r['step_us']:.1f} | {r['placo_us']:.1f} | {r['ratio_to_placo']:.2f}× |")
+    out += ["", "| robot | simulated s per wall s (1 kHz pybullet + bayes) |", "|---|---|"]
+    out += [f"| {k} | {v:.1f} |" for k, v in result["sim_speed"].items()]
+    return "\n".join(out)
+
+
+def main(json_path: str | None = None, quick: bool = False) -> dict[str, Any]:
+    result = run(("planar7", "kuka_iiwa") if quick else tuple(ROBOT_FRAMES), n_states=50 if quick else 200)
+    print(table(result))
+    if json_path:
+        Path(json_path).write_text(json.dumps(result, indent=2))
+        print(f"wrote {json_path}")
+    return result
