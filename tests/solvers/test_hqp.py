@@ -6,7 +6,8 @@ Stated tolerances (relative to the largest entry of the reference):
   well-conditioned problems for every backend (measured ~1e-14 with daqp and
   quadprog, ~1e-9 with proxqp and osqp); on random problems with covariance
   eigenvalues 1e-8..1e3 (hypothesis) ``1e-6 + 1e-15 · κ`` with ``κ`` the largest
-  level-Hessian condition number ``info["level_conditions"]`` (normal equations);
+  level-Hessian condition number ``info["level_conditions"]`` (normal equations),
+  and the covariance to ``1e-9 + 1e-15 · cond(Σ_w)``;
 * top task under an active bound vs. bounded least squares (scipy ``lsq_linear``,
   BVLS): its optimal residual to 1e-7 relative.
 """
@@ -239,7 +240,9 @@ def test_property_equals_strict(problem: tuple[Gaussian, list[SoftConstraint]], 
     assert w[0] >= -1e-9 * max(w[-1], 1e-300)
     kappa = max(res.info["level_conditions"], default=1.0)
     assert rel(res.mean, ref.mean) < 1e-6 + 1e-15 * kappa
-    assert rel(res.cov, ref.cov) < 1e-9
+    # hqp forms W = Σ_w⁻¹ where strict works with the root of Σ_w: cond(Σ_w) enters the covariance
+    cond_w = {"identity": 1.0, "mass": np.linalg.cond(kw.get("mass_matrix", np.eye(1))), "prior": np.linalg.cond(prior.cov)}
+    assert rel(res.cov, ref.cov) < 1e-9 + 1e-15 * cond_w[weighting]
 
 
 @settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.too_slow])
