@@ -18,26 +18,13 @@ from wbc.promp.robust import RobustController
 
 def fit_promp(times: Sequence[np.ndarray], values: Sequence[np.ndarray], n_basis: int,
               shrinkage: float = 0.0) -> ProMP:
-    """``ProMP.fit``, then shrink ``Σ_w`` towards its diagonal: ``(1 − ρ) Σ_w + ρ diag(Σ_w)``.
+    """``ProMP.fit`` with ``shrinkage`` of Σ_w towards its diagonal (see ``ProMP.fit``).
 
-    Why: N demonstrations give a sample covariance of rank ≤ N − 1 over the
-    d·n weights (45 for a 3-D end-effector ProMP, 105 for 7 joints); under
-    it the next acceleration is nearly determined by the current state, and
-    Σ_u — what the prioritization compares — collapses onto the weight prior
-    instead of following the demonstrated variability.  Shrinkage keeps every
-    weight's own variance (so the time profile of the variance) and damps the
-    correlations the few demonstrations cannot estimate.  ``ρ = 0`` is the
-    plain fit.  The prior warning for few demonstrations is expected in sweeps
-    and kept quiet here.
+    The prior warning for few demonstrations is expected in sweeps and kept quiet here.
     """
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", PriorWarning)
-        p = ProMP.fit(times, values, n_basis=n_basis)
-    if shrinkage:
-        C = np.asarray(p.cov_w)
-        p = ProMP(p.basis, p.n_dims, p.duration, p.mean_w, (1 - shrinkage) * C + shrinkage * np.diag(np.diag(C)),
-                  info={**p.info, "shrinkage_to_diagonal": shrinkage})
-    return p
+        return ProMP.fit(times, values, n_basis=n_basis, shrinkage=shrinkage)
 
 
 def robust_gains(duration: float, fraction: float = 0.1) -> tuple[float, float]:

@@ -170,7 +170,7 @@ class ProMP:
     @classmethod
     def fit(cls, times: Sequence[ArrayLike], demos: Sequence[ArrayLike], n_basis: int = 15, *,
             width: float = 1.0, ridge: float = 1e-8, prior_scale: float = 0.01,
-            prior_strength: float = 1.0, duration: float | None = None) -> "ProMP":
+            prior_strength: float = 1.0, duration: float | None = None, shrinkage: float = 0.0) -> "ProMP":
         """Learn a ProMP from demonstrations (Eq. 1).
 
         Parameters
@@ -202,6 +202,17 @@ class ProMP:
             gives the plain sample covariance (needs N ≥ 2).
         duration : float, optional
             Nominal duration (s); default the mean of the demonstrations'.
+        shrinkage : float in [0, 1]
+            ``ρ`` of a shrinkage of Σ_w towards its own diagonal,
+            ``Σ_w ← (1 − ρ) Σ_w + ρ diag(Σ_w)`` (default 0: off).  N
+            demonstrations give a scatter of rank ≤ N − 1 over the d·n
+            weights; under it the next acceleration is nearly determined by
+            the current state, so the controller's Σ_u — what prioritization
+            compares — collapses onto the prior Σ_0 instead of following the
+            demonstrated variability.  Shrinkage keeps each weight's own
+            variance (so the time profile of the variance) and damps the
+            correlations that few demonstrations cannot estimate; it also
+            loosens what the correlations pinned (e.g. a common start point).
         """
         basis = GaussianBasis(int(n_basis), float(width))
         if not (prior_scale > 0 and np.isfinite(prior_scale)):
@@ -219,6 +230,10 @@ class ProMP:
         Sigma0 = np.kron(np.diag(prior_std**2), np.eye(n))
         cov_w = (scatter + prior_strength * Sigma0) / (N - 1 + prior_strength)
         cov_w = 0.5 * (cov_w + cov_w.T)
+        if not (0.0 <= shrinkage <= 1.0):
+            raise ConfigError(f"shrinkage must be in [0, 1], got {shrinkage!r}")
+        if shrinkage:
+            cov_w = (1.0 - shrinkage) * cov_w + shrinkage * np.diag(np.diag(cov_w))
         if N < 5:
             warnings.warn(
                 f"ProMP.fit: only {N} demonstration(s); the weight covariance is largely the prior "
@@ -226,11 +241,12 @@ class ProMP:
                 f"prior_strength={prior_strength}), not learned variability",
                 PriorWarning, stacklevel=2)
         info = {"n_demos": N, "prior_std": prior_std.tolist(), "prior_strength": float(prior_strength),
-                "ridge": float(ridge), "demo_durations": durations}
+                "ridge": float(ridge), "demo_durations": durations, "shrinkage": float(shrinkage)}
         T = float(np.mean(durations)) if duration is None else float(duration)
         if not (np.isfinite(T) and T > 0):
             raise ConfigError(f"duration must be a positive finite number of seconds, got {duration!r}")
-        # Σ_w is symmetric PSD by construction (a scatter plus κ Σ_0): no re-validation.
+        # Σ_w is symmetric PSD by construction (a scatter plus κ Σ_0, a convex combination
+        # with its diagonal): no re-validation.
         return cls._trusted(basis, d, T, mean_w, cov_w, info)
 
     # ---------------------------------------------------------- state distribution
