@@ -1,0 +1,393 @@
+"""``icub-contacts`` (Sec. V-D, Table II): a supporting contact with the left hand while the right hand reaches.
+
+The iCub (32 joints, hip fixed at the origin) makes a supporting contact with
+its left palm at one of three places on a table (blue, green, red) while its
+right hand reaches one of three objects (marker, ball, cake).  Every task is
+demonstrated **with one arm at a time**, 10 demonstrations per task
+(:mod:`comparisons.demos.icub_reaching` fixes and documents the scenario);
+no combination of the two arms is ever demonstrated.  From the demonstrations
+of each task a 3-D ProMP over that hand's position is learned; each of the
+nine combinations (left task i, right task j) is reproduced by prioritizing
+the two hand ProMPs (left contact first) over a joint-space prior, with the
+configured solver.
+
+Joint-space prior: a posture prior (:class:`tasks.PosturePrior`), PD towards
+the home posture (``prior_kp`` = 10, critically damped) with a diagonal
+covariance: legs and neck *held* (σ = ``prior_std["held"]`` = 0.1 rad/s²),
+torso and arms *free* (σ = ``prior_std["free"]`` = 100 rad/s², about ten
+times the largest joint accelerations the demonstrations use: RMS 1–7
+rad/s², 99th percentile 10–17 rad/s² on the torso and arm joints, measured
+on noise-free demonstrations).  It is set by hand, not learned: the
+single-arm demonstrations hold no information on how the two arms share the
+torso, and a joint ProMP fitted to them would pull the idle arm back to its
+rest posture.  What the paper learns — the time-varying relative accuracy
+of the two hand tasks — comes from the hand ProMPs (their Σ_u).  The
+ablation ``tight_prior`` (σ_free = ``ablation_prior_free`` = 10 rad/s²)
+shows what a prior that competes with the tasks does: its PD pull towards
+home leaks into the hand tasks (by Σx (Σx + JΣqJᵀ)⁻¹), and the exact ProMP
+gains do not pull a state back while it stays inside the (cm-wide)
+demonstrated distribution, so the leak accumulates into cm-level errors.
+Both ProMP controllers use robust tracking (Eq. 10–12, ``K^SC`` from the 2 s
+time scale).  Hand ProMPs: 20 basis functions over the 2 s (the
+demonstrations' wobble has 0.1 s features; with 12 basis functions the
+diagonal shrinkage of ``fit_promp`` (ρ = 0.5) inflated the mid-movement
+standard deviation from the demonstrated 3 cm to 10 cm, with 20 it stays at
+3 cm), retimed to the nominal 2 s so that both hands end together.
+
+A trial is one reproduction of all nine combinations with its own, freshly
+drawn demonstration set (so the ± over trials is the spread over what the
+teacher happened to show; the kinematic plant itself is deterministic).
+Cases per trial:
+
+* ``ours``: both hand tasks, the configured solver (default ``bayes``);
+* ``strict``: the same task means as hard constraints, left over right
+  (null-space projection, identity weighting) — the standard alternative;
+* ``alone``: each hand task alone over the prior (the other arm held by the
+  prior only), to show what combining costs;
+* ``tight_prior``: ``ours`` with σ_free = 10 rad/s² (an ablation, above).
+
+Errors: distance of each hand at the end of the reproduction to its target
+(the contact location, the object), cm — Table II; also to the end of its
+ProMP's mean (what the controller was asked to do).  Balance: the centre of
+mass projected on the ground against the support polygon of the two soles
+(signed distance, positive inside), over the whole movement and at the end,
+and at the end with the left hand's contact point added to the polygon.  The
+contact is **kinematic only**: the root is fixed, no contact force is
+simulated, so "would enlarge the support" is geometry, not a balance
+simulation.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from functools import lru_cache
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+import robots
+from tasks import FrameProMPTask, PosturePrior
+from wbc.config import SolverConfig
+from wbc.controller import WholeBodyController
+from wbc.solvers import make_solver
+
+from ..demos import icub_reaching as scen
+from ..experiment import Experiment, fmt_ms, mean_std
+from .common import fit_promp, make_plant, plant_mode, policy, rollout
+
+CONTACTS = tuple(scen.CONTACTS)   # blue, green, red
+OBJECTS = tuple(scen.OBJECTS)     # marker, ball, cake
+COMBOS = tuple((c, o) for c in CONTACTS for o in OBJECTS)
+#: Table II of the paper: (left mean, left std, right mean, right std), cm
+PAPER = {
+    ("blue", "marker"): (2.38, 0.91, 3.09, 1.22), ("blue", "ball"): (2.34, 0.96, 3.18, 1.10),
+    ("blue", "cake"): (2.05, 0.71, 3.56, 1.45), ("green", "marker"): (2.21, 0.64, 1.70, 0.81),
+    ("green", "ball"): (2.47, 0.89, 2.28, 1.26), ("green", "cake"): (2.97, 0.84, 3.85, 1.02),
+    ("red", "marker"): (3.67, 0.76, 2.89, 1.66), ("red", "ball"): (2.82, 0.75, 2.43, 1.13),
+    ("red", "cake"): (3.31, 1.26, 4.23, 1.62),
+}
+
+
+def combo_key(contact: str, obj: str) -> str:
+    return f"{contact}-{obj}"
+
+
+@lru_cache(maxsize=1)
+def _robot() -> Any:
+    return robots.load("icub")
+
+
+def _prior(robot: Any, settings: Mapping[str, Any], free: float | None = None) -> PosturePrior:
+    held = float(settings["prior_std"]["held"])
+    free = float(settings["prior_std"]["free"]) if free is None else float(free)
+    std = np.full(robot.nv, held)
+    std[scen.torso_joints(robot) + scen.arm_joints(robot, "left") + scen.arm_joints(robot, "right")] = free
+    return PosturePrior(scen.home_posture(robot), kp=float(settings["prior_kp"]), cov=np.diag(std**2), name="posture")
+
+
+class ICubContacts(Experiment):
+    name = "icub-contacts"
+    section = "V-D, Table II"
+    summary = "iCub: left-hand supporting contact + right-hand reach, nine combinations from single-arm demos"
+
+    def settings(self, smoke: bool) -> dict[str, Any]:
+        common = {"plant": "kinematic", "robust": True, "shrinkage": 0.5, "prior_kp": 10.0,
+                  "prior_std": {"held": 0.1, "free": 100.0}, "strict_case": True, "alone_case": True,
+                  "ablation_prior_free": 10.0}
+        if smoke:
+            return {**common, "trials": 1, "demos": 5, "n_basis": 20, "dt": 0.01, "record_dt": 0.02,
+                    "ik_dt": 0.005, "record_every": 5}
+        return {**common, "trials": 10, "demos": 10, "n_basis": 20, "dt": 0.005, "record_dt": 0.01,
+                "ik_dt": 0.002, "record_every": 10}
+
+    # ------------------------------------------------------------------ trial
+    def trial(self, index: int, seed: int, settings: Mapping[str, Any], solver: SolverConfig) -> dict[str, Any]:
+        robot = _robot()
+        rng = np.random.default_rng(seed)
+        dt, robust = float(settings["dt"]), bool(settings["robust"])
+        T = scen.DURATION
+        home = scen.home_posture(robot)
+        feet = scen.support_polygon(robot, home)  # the hip is fixed: the soles do not move
+
+        promps, demo_stats = {}, {}
+        for side, names in (("left", CONTACTS), ("right", OBJECTS)):
+            for name in names:
+                d = scen.task_demos(robot, side, name, int(settings["demos"]), rng, float(settings["record_dt"]),
+                                    float(settings["ik_dt"]))
+                p = fit_promp(d.times, d.channels["hand"], int(settings["n_basis"]), float(settings["shrinkage"]))
+                p = p.retimed(T)  # both hands on the nominal 2 s
+                promps[name] = p
+                target = scen.task_target(side, name)
+                demo_stats[name] = {
+                    "end_error_cm": float(100 * np.mean([np.linalg.norm(x[-1] - target) for x in d.channels["hand"]])),
+                    "promp_end_error_cm": float(100 * np.linalg.norm(p.mean(T)[:3] - target)),
+                    "com_margin_min_cm": float(100 * min(min(scen.polygon_margin(feet, c) for c in cs)
+                                                         for cs in d.channels["com"])),
+                }
+
+        prior = _prior(robot, settings)
+        tight = _prior(robot, settings, settings.get("ablation_prior_free") or None)
+        ours = solver.make()
+
+        def task(side: str, name: str) -> FrameProMPTask:
+            return FrameProMPTask(robot, scen.HAND[side], policy(promps[name], dt, robust), coords="xyz", name=side)
+
+        def run(names: Mapping[str, str], solv: Any, probe=None, prior=prior) -> tuple[Any, dict[str, Any]]:
+            """Reproduce the tasks ``names`` (side → task, left first) with ``solv``."""
+            tasks = [task(side, names[side]) for side in ("left", "right") if side in names]
+            ctrl = WholeBodyController(robot, prior, tasks, solv)
+            plant = make_plant(robot, settings["plant"], dt)
+            try:
+                r = rollout(ctrl, plant, home, T, ["left_hand", "right_hand"], mode=plant_mode(settings["plant"]),
+                            every=int(settings["record_every"]), probe=probe)
+            finally:
+                plant.close()
+            com = np.array([robot.com_position(q) for q in r.q])
+            margins = [scen.polygon_margin(feet, c) for c in com]
+            out: dict[str, Any] = {"ok": r.ok, "reason": r.reason,
+                                   "com_margin_min_cm": 100 * float(min(margins)),
+                                   "com_margin_end_cm": 100 * float(margins[-1]),
+                                   "com_outside": bool(min(margins) < 0.0),
+                                   "torso_end": r.q[-1][scen.torso_joints(robot)].tolist()}
+            for side, name in names.items():
+                x_end = r.frames[scen.HAND[side]][-1]
+                out[f"{side}_error_cm"] = 100 * float(np.linalg.norm(x_end - scen.task_target(side, name)))
+                out[f"{side}_deviation_cm"] = 100 * float(np.linalg.norm(x_end - promps[name].mean(T)[:3]))
+            if "left" in names:
+                supp = scen.support_polygon(robot, home, [r.frames["left_hand"][-1]])
+                out["com_margin_end_with_contact_cm"] = 100 * float(scen.polygon_margin(supp, com[-1]))
+            return r, out
+
+        every = int(settings["record_every"])
+        combos: dict[str, Any] = {}
+        paths: dict[str, Any] = {}
+        profile: dict[str, list[float]] = {"t": [], "left": [], "right": [], "prior_left": [], "prior_right": [],
+                                           "incompatible": []}
+
+        def probe(t, q, qd, step):
+            if int(round(t / dt)) % every:
+                return
+            profile["t"].append(t)
+            for c in step.constraints:
+                profile[c.name].append(float(np.trace(c.cov)))
+                profile[f"prior_{c.name}"].append(float(np.trace(c.A @ step.prior.cov @ c.A.T)))
+            profile["incompatible"].append(int(sum(d.incompatible for d in step.result.diagnostics)))
+
+        for k, (contact, obj) in enumerate(COMBOS):
+            names = {"left": contact, "right": obj}
+            key = combo_key(contact, obj)
+            first = index == 0 and k == len(COMBOS) - 1  # profile of red-cake in the first trial
+            r, res = run(names, ours, probe if first else None)
+            entry = {"ours": res}
+            if settings.get("strict_case", True):
+                entry["strict"] = run(names, make_solver("strict"))[1]
+            if settings.get("ablation_prior_free") is not None:
+                entry["tight_prior"] = run(names, ours, prior=tight)[1]
+            combos[key] = entry
+            if index == 0:
+                paths[key] = {"com": [robot.com_position(q)[:2].tolist() for q in r.q],
+                              "left": r.frames["left_hand"].tolist(), "right": r.frames["right_hand"].tolist()}
+        alone: dict[str, Any] = {}
+        if settings.get("alone_case", True):
+            for side, names in (("left", CONTACTS), ("right", OBJECTS)):
+                for name in names:
+                    alone[name] = run({side: name}, ours)[1]
+        out: dict[str, Any] = {"combos": combos, "alone": alone, "demos": demo_stats}
+        if index == 0:
+            out["paths"] = paths
+            out["profile"] = profile
+        return out
+
+    # -------------------------------------------------------------- summaries
+    def summarize(self, trials: Sequence[dict[str, Any]], settings: Mapping[str, Any]) -> dict[str, Any]:
+        figs: dict[str, Any] = {"combos": {}, "alone": {}, "demos": {}}
+        for contact, obj in COMBOS:
+            key = combo_key(contact, obj)
+            row: dict[str, Any] = {}
+            for case in ("ours", "strict", "tight_prior"):
+                rs = [t["combos"][key][case] for t in trials if case in t["combos"][key]]
+                if not rs:
+                    continue
+                row[case] = {
+                    "left_error_cm": mean_std([r["left_error_cm"] for r in rs]),
+                    "right_error_cm": mean_std([r["right_error_cm"] for r in rs]),
+                    "left_deviation_cm": mean_std([r["left_deviation_cm"] for r in rs]),
+                    "right_deviation_cm": mean_std([r["right_deviation_cm"] for r in rs]),
+                    "com_margin_min_cm": mean_std([r["com_margin_min_cm"] for r in rs]),
+                    "com_margin_end_cm": mean_std([r["com_margin_end_cm"] for r in rs]),
+                    "com_margin_end_with_contact_cm": mean_std([r["com_margin_end_with_contact_cm"] for r in rs]),
+                    "com_outside_rate": float(np.mean([r["com_outside"] for r in rs])),
+                    "failed": int(sum(not r["ok"] for r in rs)),
+                }
+            figs["combos"][key] = row
+        for name in CONTACTS + OBJECTS:
+            rs = [t["alone"][name] for t in trials if name in t["alone"]]
+            side = "left" if name in CONTACTS else "right"
+            if rs:
+                figs["alone"][name] = {"error_cm": mean_std([r[f"{side}_error_cm"] for r in rs]),
+                                       "deviation_cm": mean_std([r[f"{side}_deviation_cm"] for r in rs]),
+                                       "com_margin_min_cm": mean_std([r["com_margin_min_cm"] for r in rs]),
+                                       "failed": int(sum(not r["ok"] for r in rs))}
+            figs["demos"][name] = {k: mean_std([t["demos"][name][k] for t in trials])
+                                   for k in ("end_error_cm", "promp_end_error_cm", "com_margin_min_cm")}
+        ours = [figs["combos"][combo_key(*c)]["ours"] for c in COMBOS]
+        figs["overall"] = {
+            "left_error_cm": mean_std([t["combos"][combo_key(*c)]["ours"]["left_error_cm"] for t in trials for c in COMBOS]),
+            "right_error_cm": mean_std([t["combos"][combo_key(*c)]["ours"]["right_error_cm"] for t in trials for c in COMBOS]),
+            "failed": int(sum(r["failed"] for r in ours)),
+            "com_outside_rate": float(np.mean([r["com_outside_rate"] for r in ours])),
+        }
+        return figs
+
+    def report(self, figures: Mapping[str, Any], settings: Mapping[str, Any]) -> str:
+        c = figures["combos"]
+        lines = ["# icub-contacts (Sec. V-D, Table II)", "",
+                 f"iCub (32 joints, hip fixed), {settings['demos']} single-arm demonstrations per task, "
+                 f"{settings['trials']} reproductions per combination (each with a freshly drawn demonstration set), "
+                 f"plant `{settings['plant']}` at dt = {settings['dt']} s, robust tracking "
+                 f"{'on' if settings['robust'] else 'off'}, {settings['n_basis']} basis functions, posture prior "
+                 f"(legs/neck σ = {settings['prior_std']['held']}, torso/arms σ = {settings['prior_std']['free']} "
+                 "rad/s²).  None of the nine combinations was demonstrated: every demonstration moves one arm.", "",
+                 "## Final task errors, cm (mean ± std; the paper's Table II in brackets)", "",
+                 "Error = distance of the hand at the end to the contact location / the object.", "",
+                 "| combination | left task err. | right task err. |", "|---|---|---|"]
+        for contact, obj in COMBOS:
+            k = combo_key(contact, obj)
+            pl, pls, pr, prs = PAPER[(contact, obj)]
+            o = c[k]["ours"]
+            lines.append(f"| {contact.capitalize()} — {obj.capitalize()} | {fmt_ms(o['left_error_cm'])} "
+                         f"({pl:.2f} ± {pls:.2f}) | {fmt_ms(o['right_error_cm'])} ({pr:.2f} ± {prs:.2f}) |")
+        others = [(case, label) for case, label in
+                  (("strict", "strict hierarchy (left over right)"),
+                   ("tight_prior", f"ours, prior σ_free = {settings.get('ablation_prior_free')} rad/s² (ablation)"))
+                  if case in c[combo_key(*COMBOS[0])]]
+        if others:
+            lines += ["", "Other cases, final errors left / right, cm:", "",
+                      "| combination | " + " | ".join(label for _, label in others) + " |",
+                      "|---|" + "---|" * len(others)]
+            for contact, obj in COMBOS:
+                k = combo_key(contact, obj)
+                lines.append(f"| {contact} — {obj} | " + " | ".join(
+                    f"{fmt_ms(c[k][case]['left_error_cm'])} / {fmt_ms(c[k][case]['right_error_cm'])}"
+                    for case, _ in others) + " |")
+        ov = figures["overall"]
+        lines += ["", f"All nine: left {fmt_ms(ov['left_error_cm'])} cm, right {fmt_ms(ov['right_error_cm'])} cm "
+                  f"(paper: left 2.05–3.67, right 1.70–4.23 cm).  Rollouts stopped by a fault: {ov['failed']}.", "",
+                  "## Where the error comes from, cm", "",
+                  "| task | demos' end to target | ProMP mean end to target | alone: to target | alone: to ProMP end |",
+                  "|---|---|---|---|---|"]
+        for name in CONTACTS + OBJECTS:
+            d = figures["demos"][name]
+            a = figures["alone"].get(name)
+            lines.append(f"| {name} | {fmt_ms(d['end_error_cm'])} | {fmt_ms(d['promp_end_error_cm'])} | "
+                         + (f"{fmt_ms(a['error_cm'])} | {fmt_ms(a['deviation_cm'], digits=3)} |" if a else "– | – |"))
+        lines += ["", "Combined reproductions, distance to the ProMP's own mean end point (cm): " + ", ".join(
+            f"{k}: {c[k]['ours']['left_deviation_cm']['mean']:.3f} / {c[k]['ours']['right_deviation_cm']['mean']:.3f}"
+            for k in (combo_key(*x) for x in COMBOS)), "",
+                  "## Centre of mass against the support polygon of the feet, cm (positive = inside)", "",
+                  "Feet: the soles' collision boxes (0.16 × 0.072 m each), convex hull on the ground.  "
+                  "*With contact*: the left hand's final position added to the polygon — geometry only, "
+                  "the contact carries no force in this simulation (root fixed).", "",
+                  "| combination | min over the movement | at the end | at the end, with contact | CoM left the feet's polygon |",
+                  "|---|---|---|---|---|"]
+        for contact, obj in COMBOS:
+            o = c[combo_key(contact, obj)]["ours"]
+            lines.append(f"| {contact} — {obj} | {fmt_ms(o['com_margin_min_cm'])} | {fmt_ms(o['com_margin_end_cm'])} | "
+                         f"{fmt_ms(o['com_margin_end_with_contact_cm'])} | {o['com_outside_rate']:.1f} |")
+        lines += ["", "Single-arm demonstrations, smallest CoM margin (cm): " + ", ".join(
+            f"{n}: {fmt_ms(figures['demos'][n]['com_margin_min_cm'])}" for n in CONTACTS + OBJECTS)]
+        return "\n".join(lines)
+
+    def plots(self, figures, trials, settings, out: Path) -> list[str]:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        files = []
+        keys = [combo_key(*x) for x in COMBOS]
+        x = np.arange(len(keys))
+        fig, ax = plt.subplots(figsize=(11, 4))
+        for j, (side, col) in enumerate((("left", "tab:blue"), ("right", "tab:orange"))):
+            m = [figures["combos"][k]["ours"][f"{side}_error_cm"]["mean"] for k in keys]
+            s = [figures["combos"][k]["ours"][f"{side}_error_cm"]["std"] for k in keys]
+            ax.bar(x + (j - 0.5) * 0.38, m, 0.38, yerr=s, color=col, label=f"{side} task (ours)", capsize=2)
+            pm = [PAPER[c][2 * j] for c in COMBOS]
+            ax.plot(x + (j - 0.5) * 0.38, pm, "k_", ms=14, mew=2, label="paper" if j == 0 else None)
+        ax.set_xticks(x, [k.replace("-", "\n") for k in keys])
+        ax.set_ylabel("final task error [cm]")
+        ax.set_title("icub-contacts: all nine combinations from single-arm demonstrations")
+        ax.legend()
+        fig.tight_layout()
+        fig.savefig(out / "icub-contacts-errors.png", dpi=100)
+        plt.close(fig)
+        files.append("icub-contacts-errors.png")
+
+        tr = next((t for t in trials if "paths" in t), None)
+        if tr is not None:
+            robot = _robot()
+            home = scen.home_posture(robot)
+            feet = scen.support_polygon(robot, home)
+            fig, ax = plt.subplots(figsize=(6, 6))
+            poly = np.vstack([feet, feet[:1]])
+            ax.plot(-poly[:, 0], -poly[:, 1], "k-", label="feet support polygon")
+            cols = {"blue": "tab:blue", "green": "tab:green", "red": "tab:red"}
+            for contact in CONTACTS:
+                p = scen.CONTACTS[contact]
+                ax.plot(-p[0], -p[1], "s", color=cols[contact], ms=9)
+                supp = scen.support_polygon(robot, home, [p])
+                sp = np.vstack([supp, supp[:1]])
+                ax.plot(-sp[:, 0], -sp[:, 1], "--", color=cols[contact], lw=0.8)
+            for obj, mk in zip(OBJECTS, ("^", "o", "*")):
+                p = scen.OBJECTS[obj]
+                ax.plot(-p[0], -p[1], mk, color="k", ms=9, label=obj)
+            for contact, obj in COMBOS:
+                com = np.asarray(tr["paths"][combo_key(contact, obj)]["com"])
+                ax.plot(-com[:, 0], -com[:, 1], color=cols[contact], lw=1)
+                ax.plot(-com[-1, 0], -com[-1, 1], ".", color=cols[contact])
+            ax.set_xlabel("forward [m] (−x of root_link)")
+            ax.set_ylabel("left [m] (−y)")
+            ax.set_aspect("equal")
+            ax.set_title("CoM ground projection (9 combinations), feet polygon,\ncontacts (squares; dashed: polygon with the contact)")
+            ax.legend(fontsize=8, loc="lower right")
+            fig.tight_layout()
+            fig.savefig(out / "icub-contacts-com.png", dpi=100)
+            plt.close(fig)
+            files.append("icub-contacts-com.png")
+            p = tr["profile"]
+            if p["t"]:
+                fig, ax = plt.subplots(figsize=(6, 3.5))
+                ax.semilogy(p["t"], p["left"], color="tab:blue", label="left contact: tr Σx")
+                ax.semilogy(p["t"], p["right"], color="tab:orange", label="right reach: tr Σx")
+                ax.semilogy(p["t"], p["prior_left"], ":", color="tab:blue", label="prior at left hand: tr J Σq Jᵀ")
+                ax.semilogy(p["t"], p["prior_right"], ":", color="tab:orange", label="prior at right hand")
+                ax.set_xlabel("t [s]")
+                ax.set_ylabel("variance [(m/s²)²]")
+                ax.set_title(f"priority profile ({combo_key(*COMBOS[-1])}, first trial)")
+                ax.legend(fontsize=8)
+                fig.tight_layout()
+                fig.savefig(out / "icub-contacts-priority.png", dpi=100)
+                plt.close(fig)
+                files.append("icub-contacts-priority.png")
+        return files
