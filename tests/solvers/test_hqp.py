@@ -238,11 +238,17 @@ def test_property_equals_strict(problem: tuple[Gaussian, list[SoftConstraint]], 
     assert np.isfinite(res.mean).all() and np.isfinite(res.cov).all()
     w = np.linalg.eigvalsh(res.cov)
     assert w[0] >= -1e-9 * max(w[-1], 1e-300)
-    kappa = max(res.info["level_conditions"], default=1.0)
-    assert rel(res.mean, ref.mean) < 1e-6 + 1e-15 * kappa
+    # Near a rank loss the two may truncate differently: strict drops singular values of
+    # A L P relative to ||A L|| (weighted), hqp those of A N relative to ||A|| (joint space).
+    # Compare the means only where both keep the same ranks.
+    same_ranks = all(np.isinf(d.condition_number) == np.isinf(r.condition_number) for d, r in zip(res.diagnostics, ref.diagnostics))
+    kappa = max([*res.info["level_conditions"], *(r.condition_number for r in ref.diagnostics if np.isfinite(r.condition_number)), 1.0])
+    if same_ranks:
+        assert rel(res.mean, ref.mean) < 1e-6 + 1e-15 * kappa
     # hqp forms W = Σ_w⁻¹ where strict works with the root of Σ_w: cond(Σ_w) enters the covariance
     cond_w = {"identity": 1.0, "mass": np.linalg.cond(kw.get("mass_matrix", np.eye(1))), "prior": np.linalg.cond(prior.cov)}
-    assert rel(res.cov, ref.cov) < 1e-9 + 1e-15 * cond_w[weighting]
+    if same_ranks:
+        assert rel(res.cov, ref.cov) < 1e-9 + 1e-15 * cond_w[weighting]
 
 
 @settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.too_slow])
