@@ -101,6 +101,8 @@ NATIVE_BACKENDS = ("daqp", "proxqp", "quadprog")
 EQ_RANK_RTOL = 1e-10
 #: Stopping tolerances of the iterative backends when the option ``tolerance`` is None.
 DEFAULT_TOLERANCE: dict[str, float] = {"proxqp": 1e-12, "osqp": 1e-9}
+#: daqp's primal feasibility tolerance (its default 1e-6 leaves limits violated by up to that much).
+DAQP_PRIMAL_TOL = 1e-10
 #: Relative tolerance of the post-solve check of limits and equalities.
 FEAS_RTOL = 1e-6
 
@@ -227,7 +229,7 @@ class QPBackend:
             sense[nb + mC :] = 5
         x, _, flag, _ = daqp.solve(
             np.ascontiguousarray(d.H), np.ascontiguousarray(d.f), np.ascontiguousarray(A), up, lo, sense,
-            iter_limit=self.max_iter,
+            iter_limit=self.max_iter, primal_tol=DAQP_PRIMAL_TOL,
         )
         status = {1: "optimal", 2: "soft optimal", -1: "infeasible", -2: "cycling", -3: "unbounded",
                   -4: "iteration limit", -5: "nonconvex", -6: "overdetermined initial active set"}.get(flag, f"exitflag {flag}")
