@@ -4,7 +4,13 @@ For the QP backends (``qp``, ``hqp``).  Over one control period ``dt`` and a
 braking horizon ``h ≥ dt`` (s):
 
 * velocity:     ``−v ≤ q̇ + dt q̈ ≤ v``  →  ``(−v − q̇)/dt ≤ q̈ ≤ (v − q̇)/dt``
-* position:     ``lo ≤ q + h q̇ + h²/2 q̈ ≤ hi``  →  ``2(lo − q − h q̇)/h² ≤ q̈ ≤ 2(hi − q − h q̇)/h²``
+* position, as a velocity damper: the velocity after the step may not exceed
+  the distance left to the limit over the horizon,
+  ``(lo − q)/h ≤ q̇ + dt q̈ ≤ (hi − q)/h``  →
+  ``((lo − q)/h − q̇)/dt ≤ q̈ ≤ ((hi − q)/h − q̇)/dt``.  The distance then
+  shrinks at most by the factor ``1 − dt/h`` per step and never changes sign:
+  the limit is approached, not crossed (a bound on ``q + h q̇ + h²/2 q̈``
+  instead behaves like an under-damped spring and overshoots by a few %).
 * acceleration: ``−a ≤ q̈ ≤ a``
 * torque:       ``−τ ≤ M q̈ + h(q, q̇) ≤ τ``  →  ``G = [M; −M]``, ``h = [τ − h; τ + h]``
 
@@ -65,8 +71,8 @@ class JointLimits:
         if self.position:
             lo, hi = robot.position_limits
             h = self.horizon
-            plb = 2.0 * (lo - q - h * qd) / (h * h)
-            pub = 2.0 * (hi - q - h * qd) / (h * h)
+            plb = ((lo - q) / h - qd) / self.dt
+            pub = ((hi - q) / h - qd) / self.dt
             lb = np.maximum(lb, np.where(np.isfinite(plb), plb, -np.inf))
             ub = np.minimum(ub, np.where(np.isfinite(pub), pub, np.inf))
             # The position bound gives way to the velocity/acceleration interval.

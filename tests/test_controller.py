@@ -120,3 +120,69 @@ def test_controller_configuration_errors(planar7):
 
     with pytest.raises(ShapeError, match="q must have 7"):
         ctrl.step(np.zeros(6), np.zeros(7), 0.0)
+
+
+@pytest.fixture(scope="module")
+def iiwa():
+    return robots.load("kuka_iiwa")
+
+
+def iiwa_tasks(robot, cov):
+    q0 = np.array([0.0, 0.4, 0.0, -1.4, 0.0, 1.0, 0.0])
+    prior = PosturePrior(q0, kp=4.0, cov=np.diag(np.linspace(0.5, 2.0, 7)))
+    reach = ExpertPDTask(robot, "ee", target=[0.55, 0.25, 0.35], kp=40.0, cov=cov, name="reach")
+    elbow = ExpertPDTask(robot, "lbr_iiwa_link_4", target=[0.0, 0.1], kp=10.0, cov=cov, coords="xy", name="elbow")
+    return q0, prior, [reach, elbow]
+
+
+def test_backends_agree_where_the_theory_says_they_must(iiwa):
+    """On one robot state: qp = bayes(posterior) for soft tasks; hqp = strict for hard ones; bayes(αI) → strict."""
+    rng = np.random.default_rng(0)
+    q0, prior, soft = iiwa_tasks(iiwa, 1e-2)
+    q = q0 + 0.05 * rng.standard_normal(7)
+    qd = 0.1 * rng.standard_normal(7)
+    step = lambda solver, tasks, **kw: WholeBodyController(iiwa, prior, tasks, solver, **kw).step(q, qd, 0.0).qdd
+    post = step(make_solver("bayes", covariance="posterior"), soft)
+    np.testing.assert_allclose(step(make_solver("qp", backend="daqp"), soft), post, rtol=1e-7, atol=1e-7)
+    # One task: the marginal and the posterior cascade have the same mean.
+    np.testing.assert_allclose(step("bayes", soft[:1]), step(make_solver("bayes", covariance="posterior"), soft[:1]),
+                               atol=1e-10)
+    _, _, hard = iiwa_tasks(iiwa, 0.0)
+    strict = step("strict", hard)
+    np.testing.assert_allclose(step("hqp", hard), strict, rtol=1e-6, atol=1e-6)
+    _, _, tiny = iiwa_tasks(iiwa, 1e-9)
+    # Table I with Σq = prior cov: bayes with Σx → 0 is the prior-weighted strict hierarchy.
+    np.testing.assert_allclose(step("bayes", tiny), step(make_solver("strict", weighting="prior"), hard),
+                               rtol=1e-5, atol=1e-5)
+
+
+def test_qp_keeps_a_joint_inside_its_position_limit(planar7):
+    """A reach that would bend joint 0 past a (tightened) limit of 0.35 rad: qp with JointLimits stops at the limit."""
+    from tasks import JointLimits
+
+    lo, hi = planar7.position_limits
+    q0 = q_start(planar7)
+    prior = PosturePrior(q0, kp=1.0, kd=2.0, cov=10.0)
+    ee = ExpertPDTask(planar7, "ee", target=[-2.0, 3.0], kp=9.0, cov=1e-4, coords="xy")
+    limits = JointLimits(dt=1e-3, horizon=0.05)
+    tight_hi = hi.copy()  # the same robot with joint 0 limited to [−0.35, 0.35] rad
+    tight_hi[0] = 0.35
+    tight_lo = lo.copy()
+    tight_lo[0] = -0.35
+
+    class Limited:
+        def __getattr__(self, name):
+            return getattr(planar7, name)
+
+        @property
+        def position_limits(self):
+            return tight_lo, tight_hi
+
+    robot = Limited()
+    free = run(WholeBodyController(planar7, prior, [ee], "qp"), robots.KinematicPlant(planar7, dt=1e-3), q0, None, 2.0,
+               rec_free := robots.Recorder(), mode="acceleration")
+    lim = run(WholeBodyController(robot, prior, [ee], "qp", limits=limits), robots.KinematicPlant(planar7, dt=1e-3),
+              q0, None, 2.0, rec_lim := robots.Recorder(), mode="acceleration")
+    assert free.ok and lim.ok, (free.reason, lim.reason)
+    assert rec_free.arrays()["q"][:, 0].max() > 0.4  # unconstrained, the reach bends joint 0 past 0.35 rad
+    assert rec_lim.arrays()["q"][:, 0].max() <= 0.35 + 1e-6

@@ -1,0 +1,16 @@
+"""The documented examples run."""
+
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "examples"))
+
+import custom_task  # noqa: E402
+
+
+def test_custom_task_example_trades_the_two_tasks_by_accuracy():
+    loose = custom_task.main(["--duration", "1.5", "--elbow-sigma", "1"])
+    precise = custom_task.main(["--duration", "1.5", "--elbow-sigma", "1e-4"])
+    assert loose["reach_error_cm"] < 0.5
+    assert precise["elbow_drop_cm"] < loose["elbow_drop_cm"]
+    assert precise["reach_error_cm"] > loose["reach_error_cm"]
