@@ -24,6 +24,11 @@ Cases (one per trial, same demonstrations and start):
 * ``no_hip``: the experts alone over the posture prior — what the hip does
   when its learned task is left out.
 
+The hip ProMP is the plain fit (``Σ_w`` not shrunk towards its diagonal):
+shrinkage spoils the ProMP controller's reproduction of its own mean
+(measured in ``data-efficiency``; here, two trials: hip height error 1.5 and
+1.2 cm with ρ = 0.5, 0.8 and 0.9 cm without).
+
 Metrics: the hip's height error |y_hip − 2.5| (max over the movement and
 RMS), its sideways deviation from the ProMP's mean, and both end-effector
 errors at the end (t = 2 s).  Each trial draws new hip demonstrations (so a
@@ -132,7 +137,7 @@ class Expert(Experiment):
 
     def settings(self, smoke: bool) -> dict[str, Any]:
         common = {"kp": 100.0, "kd": 20.0, "expert_cov": 1e-3, "approach_time": 1.0, "posture_kp": 10.0,
-                  "posture_cov": 1.0, "robust": True, "shrinkage": 0.5, "q0_std": 0.01,
+                  "posture_cov": 1.0, "robust": True, "shrinkage": 0.0, "q0_std": 0.01,
                   "icub_precise": 1e-3, "icub_loose": 10.0, "icub_width": 0.3, "icub_approach": 0.8}
         if smoke:
             return {**common, "trials": 1, "hip_demos": 6, "n_basis": 10, "dt": 0.005, "plant": "kinematic",
