@@ -150,8 +150,11 @@ class ICubContacts(Experiment):
         tight = _prior(robot, settings, settings.get("ablation_prior_free") or None)
         ours = solver.make()
 
+        # the controllers are stateless tables (robust tracking too): built once per task, shared by the cases
+        policies = {name: policy(p, dt, robust) for name, p in promps.items()}
+
         def task(side: str, name: str) -> FrameProMPTask:
-            return FrameProMPTask(robot, scen.HAND[side], policy(promps[name], dt, robust), coords="xyz", name=side)
+            return FrameProMPTask(robot, scen.HAND[side], policies[name], coords="xyz", name=side)
 
         def run(names: Mapping[str, str], solv: Any, probe=None, prior=prior) -> tuple[Any, dict[str, Any]]:
             """Reproduce the tasks ``names`` (side → task, left first) with ``solv``."""
@@ -317,7 +320,65 @@ class ICubContacts(Experiment):
                          f"{fmt_ms(o['com_margin_end_with_contact_cm'])} | {o['com_outside_rate']:.1f} |")
         lines += ["", "Single-arm demonstrations, smallest CoM margin (cm): " + ", ".join(
             f"{n}: {fmt_ms(figures['demos'][n]['com_margin_min_cm'])}" for n in CONTACTS + OBJECTS)]
+        lines += ["", "## Reading", ""] + self._reading(figures, settings)
         return "\n".join(lines)
+
+    @staticmethod
+    def _reading(figures: Mapping[str, Any], settings: Mapping[str, Any]) -> list[str]:
+        """What the figures say, against the paper (numbers from this run)."""
+        c, d, a = figures["combos"], figures["demos"], figures["alone"]
+        ov = figures["overall"]
+        paper = float(np.mean([v[0] for v in PAPER.values()] + [v[2] for v in PAPER.values()]))
+        ours = 0.5 * (ov["left_error_cm"]["mean"] + ov["right_error_cm"]["mean"])
+        bias = float(np.mean([d[n]["promp_end_error_cm"]["mean"] for n in CONTACTS + OBJECTS]))
+        dev = float(np.mean([c[combo_key(*x)]["ours"][f"{s}_deviation_cm"]["mean"] for x in COMBOS
+                             for s in ("left", "right")]))
+        out = [f"- Errors: {ours:.2f} cm on average against the paper's {paper:.2f} cm "
+               f"({paper / max(ours, 1e-9):.1f}× smaller).  Their parts: the offset of each ProMP's mean end "
+               f"point from the target ({bias:.2f} cm on average: the mean of the teacher's {settings['demos']} end points, "
+               f"σ = 1 cm per axis), plus the tracking deviation from that mean end ({dev:.2f} cm).  The "
+               "kinematic plant tracks the commanded accelerations exactly and the target positions are known "
+               "exactly; the paper's robot adds joint-tracking, calibration and contact compliance errors and "
+               "kinesthetic demonstrations, which we do not model — we take that to be most of the gap."]
+        if a:
+            cost = max(abs(c[combo_key(*x)]["ours"][f"{s}_deviation_cm"]["mean"] - a[n]["deviation_cm"]["mean"])
+                       for x in COMBOS for s, n in zip(("left", "right"), x))
+            if cost < 0.1:
+                out.append(f"- Combining: every combination reproduces both single-arm primitives as well as each "
+                           f"alone (largest change of the deviation from the primitive's mean end: {cost:.3f} cm), "
+                           "although none was demonstrated: the two hand tasks share only the torso, and the 17 "
+                           "torso and arm joints leave room for both, so they never compete here and the task "
+                           "priorities hardly matter.")
+            else:
+                out.append(f"- Combining costs up to {cost:.2f} cm of deviation from a primitive's mean end against "
+                           "the same primitive reproduced alone: the two hand tasks compete for the torso.")
+        if "strict" in c[combo_key(*COMBOS[0])]:
+            diff = max(abs(c[combo_key(*x)]["strict"][f"{s}_error_cm"]["mean"] - c[combo_key(*x)]["ours"][f"{s}_error_cm"]["mean"])
+                       for x in COMBOS for s in ("left", "right"))
+            out.append(f"- The strict hierarchy (left over right): largest difference to ours {diff:.2f} cm"
+                       + (" — with compatible tasks it has nothing to arbitrate." if diff < 0.1 else "."))
+        if "tight_prior" in c[combo_key(*COMBOS[0])]:
+            tl = float(np.mean([c[combo_key(*x)]["tight_prior"][f"{s}_error_cm"]["mean"] for x in COMBOS
+                                for s in ("left", "right")]))
+            out.append(f"- With a prior that competes (σ_free = {settings.get('ablation_prior_free')} rad/s² "
+                       f"instead of {settings['prior_std']['free']}) the mean error is {tl:.2f} cm against {ours:.2f}: "
+                       "the prior's PD pull towards home leaks into the hand tasks, and the exact ProMP gains do not "
+                       "correct a state that stays inside the demonstrated distribution.")
+        margins = {combo_key(*x): c[combo_key(*x)]["ours"]["com_margin_min_cm"]["mean"] for x in COMBOS}
+        worst = min(margins, key=margins.get)
+        demo_min = min(d[n]["com_margin_min_cm"]["mean"] for n in CONTACTS + OBJECTS)
+        with_c = [c[k]["ours"]["com_margin_end_with_contact_cm"]["mean"] for k in margins]
+        out.append(f"- Balance: the CoM {'left' if ov['com_outside_rate'] > 0 else 'never left'} the feet's "
+                   f"polygon (rate {ov['com_outside_rate']:.2f}); its smallest margin was {margins[worst]:.2f} cm "
+                   f"({worst}); the single-arm demonstrations' smallest was {demo_min:.2f} cm"
+                   + (" — the unseen combinations bend the torso further than any demonstration.  "
+                      if margins[worst] < demo_min else ".  ")
+                   + "The paper says reaching can take the CoM out of the polygon; with these objects and the hip "
+                   + ("held in place it does not " if ov["com_outside_rate"] == 0 else "held in place it does ")
+                   + "(a standing robot would also shift its pelvis).  Adding the left hand's contact point to the "
+                   f"polygon raises the final margin to {min(with_c):.1f}–{max(with_c):.1f} cm — geometry only: "
+                   "no contact force is simulated, the root is fixed.")
+        return out
 
     def plots(self, figures, trials, settings, out: Path) -> list[str]:
         import matplotlib
@@ -370,7 +431,7 @@ class ICubContacts(Experiment):
             ax.set_ylabel("left [m] (−y)")
             ax.set_aspect("equal")
             ax.set_title("CoM ground projection (9 combinations), feet polygon,\ncontacts (squares; dashed: polygon with the contact)")
-            ax.legend(fontsize=8, loc="lower right")
+            ax.legend(fontsize=8, loc="lower left")
             fig.tight_layout()
             fig.savefig(out / "icub-contacts-com.png", dpi=100)
             plt.close(fig)
