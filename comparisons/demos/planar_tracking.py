@@ -1,0 +1,157 @@
+"""Demonstrations for the tracking experiment (Sec. V-A, Fig. 2–3) on the 7-link planar arm.
+
+The paper made its ten demonstrations by optimal control in joint space,
+with "different variability at different time-steps of the movement, e.g. at
+t = 0.33 s the end effector has low variability in both task-space
+dimensions".  Here, as for the iiwa library (:mod:`comparisons.demos.iiwa_library`),
+a teacher's Cartesian reference is tracked by IK with a null-space posture
+term (:func:`comparisons.demos.ik.track`, a resolved-rate trajectory
+optimisation); the joint trajectory and its forward kinematics are the two
+channels, so the joint-space and the task-space ProMP see consistent data.
+
+The scenario, fixed before anything was measured (x right, y up, metres;
+the arm's base at the origin, gravity along −y):
+
+* every demonstration starts at rest at ``HOME_Q`` (end effector at about
+  (3.57, 4.06) m) and lasts ``DURATION`` = 1 s;
+* the reference (:func:`reference`) is a spline in phase ``τ = t / T`` that
+  starts and stops at rest with zero acceleration, through four knots: the start, ``TIGHT`` at τ = 1/3 (drawn with σ = ``TIGHT_STD`` = 1 cm
+  per axis: the low-variability point), ``LOOSE`` at τ = 2/3 (σ =
+  ``LOOSE_STD`` = 25 cm per axis) and ``GOAL`` at τ = 1 (σ = ``GOAL_STD`` =
+  20 cm per axis);
+* a *wobble* is added to the reference (12 Gaussian bumps in phase per axis,
+  independent amplitudes of σ = ``WOBBLE_STD``), under the envelope
+  :func:`envelope`: zero at the start, nearly zero around τ = 1/3, full
+  elsewhere.  It is what makes the acceleration given the state uncertain
+  (Σ_u, field notes), not just the positions;
+* a null-space posture offset (σ = 0.1 rad per joint), reached along a
+  minimum-jerk glide of the posture target (:func:`track_posture`) so that
+  the joints too start at rest — the redundancy the joint-space ProMP learns
+  and the task-space one does not see;
+* white measurement noise (1 mm on the end effector, 1 mrad on the joints).
+
+Independent sources of variation per task dimension: three knots, twelve
+wobble bumps, the noise; plus seven posture offsets in joint space.
+
+The two via-points of the adaptation (Fig. 2 green and red, Fig. 3 rows 2–3)
+are ``VIA_POINTS``, at t = ``VIA_TIME`` = 0.66 s: the designed centre of the
+loose region displaced by about 1.2 ``LOOSE_STD`` up-left and down-right, that
+is inside the demonstrated spread but away from its mean.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.interpolate import make_interp_spline
+
+from wbc.robot import RobotModel
+
+from .format import DemoSet
+from .ik import minimum_jerk
+
+HOME_Q = np.array([1.9, -0.35, -0.35, -0.35, -0.35, -0.35, -0.35])
+DURATION = 1.0  # s
+TIGHT = np.array([4.6, 3.3])       # m, reached at τ = 1/3 with low variability
+TIGHT_STD = 0.01
+LOOSE = np.array([4.9, 1.8])       # m, the loose region at τ = 2/3
+LOOSE_STD = 0.25
+GOAL = np.array([4.0, 0.6])        # m, at τ = 1
+GOAL_STD = 0.20
+KNOTS = np.array([0.0, 1 / 3, 2 / 3, 1.0])
+WOBBLE_STD = 0.06   # m, amplitude of each bump
+WOBBLE_BUMPS = 12
+WOBBLE_WIDTH = 0.05  # phase units
+POSTURE_STD = 0.1   # rad
+VIA_TIME = 0.66     # s
+#: name → end-effector via-point (m) at VIA_TIME
+VIA_POINTS: dict[str, np.ndarray] = {
+    "via_a": LOOSE + np.array([-0.2, 0.2]),
+    "via_b": LOOSE + np.array([0.2, -0.2]),
+}
+
+
+def envelope(tau: float) -> float:
+    """How loose the teacher is over the phase: 0 at the start, ≈ 0 around τ = 1/3, 1 elsewhere."""
+    return float(np.sin(np.pi * min(tau, 0.5)) ** 2 * (1 - np.exp(-(((tau - 1 / 3) / 0.07) ** 2))))
+
+
+def wobble(rng: np.random.Generator, dim: int = 2):
+    """A smooth random deviation ``envelope(τ) Σ_k c_k exp(−(τ−τ_k)²/2w²)``, ``c_k ~ N(0, WOBBLE_STD² I)``."""
+    c = WOBBLE_STD * rng.standard_normal((WOBBLE_BUMPS, dim))
+    centers = np.linspace(0.0, 1.0, WOBBLE_BUMPS)
+
+    def f(tau: float) -> np.ndarray:
+        g = np.exp(-0.5 * ((tau - centers) / WOBBLE_WIDTH) ** 2)
+        return envelope(tau) * (g @ c)
+
+    return f
+
+
+def reference(x0: np.ndarray, tight: np.ndarray, loose: np.ndarray, goal: np.ndarray):
+    """The teacher's path in phase: a quintic interpolating spline through the knots (``x0`` at τ = 0,
+    ``tight`` at 1/3, ``loose`` at 2/3, ``goal`` at 1) with zero velocity and acceleration at both ends —
+    a smooth start and stop, as a minimum-effort optimal-control demonstration would have."""
+    zero = [(1, np.zeros(2)), (2, np.zeros(2))]
+    return make_interp_spline(KNOTS, np.vstack([x0, tight, loose, goal]), k=5, bc_type=(zero, zero), axis=0)
+
+
+def track_posture(robot: RobotModel, q0: np.ndarray, x_ref, posture, record_dt: float, sub_dt: float = 0.002,
+                  kx: float = 50.0, kn: float = 5.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`comparisons.demos.ik.track` on the end effector's x–y with a *moving* posture target.
+
+    ``q̇ = J⁺ (ẋ* + k_x (x* − x)) + (I − J⁺J) k_n (q_post(t) − q)``, ``J⁺`` damped (λ² = 1e-6).
+    ``ik.track`` holds the posture target fixed, so a posture offset would
+    start the joints moving at t = 0 (k_n × offset ≈ 0.5 rad/s) while the
+    demonstrations are meant to start at rest; here the target glides from
+    ``q0`` to its offset along a minimum-jerk profile.
+    """
+    q = np.array(q0, dtype=float)
+    lo, hi = robot.position_limits
+    n_rec = int(round(DURATION / record_dt))
+    sub = max(1, int(round(record_dt / sub_dt)))
+    h = record_dt / sub
+    ts, qs, xs = [], [], []
+    t = 0.0
+    for k in range(n_rec + 1):
+        ts.append(k * record_dt)
+        qs.append(q.copy())
+        xs.append(robot.frame_position(q, "ee")[:2])
+        if k == n_rec:
+            break
+        for _ in range(sub):
+            J = robot.frame_jacobian(q, "ee")[:2]
+            x = robot.frame_position(q, "ee")[:2]
+            xd_ref = (x_ref(t + 1e-4) - x_ref(t - 1e-4)) / 2e-4
+            Jp = J.T @ np.linalg.inv(J @ J.T + 1e-6 * np.eye(2))
+            qd = Jp @ (xd_ref + kx * (x_ref(t) - x)) + (np.eye(robot.nv) - Jp @ J) @ (kn * (posture(t) - q))
+            q = np.clip(q + h * qd, lo + 1e-3, hi - 1e-3)
+            t += h
+    return np.asarray(ts), np.asarray(qs), np.asarray(xs)
+
+
+def demos(robot: RobotModel, n: int, rng: np.random.Generator, record_dt: float = 0.01) -> DemoSet:
+    """``n`` demonstrations: channels ``q`` (rad, 7) and ``ee`` (m, x–y of frame ``ee``)."""
+    x0 = robot.frame_position(HOME_Q, "ee")[:2]
+    ts, qs, xs, knots = [], [], [], []
+    for _ in range(n):
+        tight = TIGHT + TIGHT_STD * rng.standard_normal(2)
+        loose = LOOSE + LOOSE_STD * rng.standard_normal(2)
+        goal = GOAL + GOAL_STD * rng.standard_normal(2)
+        path = reference(x0, tight, loose, goal)
+        wob = wobble(rng)
+        offset = POSTURE_STD * rng.standard_normal(robot.nv)
+
+        def x_ref(t: float, path=path, wob=wob) -> np.ndarray:
+            tau = min(max(t / DURATION, 0.0), 1.0)
+            return path(tau) + wob(tau)
+
+        def posture(t: float, offset=offset) -> np.ndarray:
+            return HOME_Q + minimum_jerk(t / DURATION) * offset
+
+        t, q, x = track_posture(robot, HOME_Q, x_ref, posture, record_dt)
+        q = q + 1e-3 * rng.standard_normal(q.shape)
+        x = x + 1e-3 * rng.standard_normal(x.shape)
+        q[0], x[0] = HOME_Q, x0  # every demonstration starts at rest at home
+        ts.append(t), qs.append(q), xs.append(x)
+        knots.append({"tight": tight.tolist(), "loose": loose.tolist(), "goal": goal.tolist()})
+    return DemoSet("planar_tracking", ts, {"q": qs, "ee": xs}, {"knots": knots, "generator": __name__})
