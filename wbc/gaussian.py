@@ -83,6 +83,7 @@ def condition_augmented(
     Sigma_x: np.ndarray,
     marginal: bool = True,
     rcond: float = 1e-12,
+    floor: float = 0.0,
 ) -> ConditioningStep:
     """One step of the Bayesian task combination, Eq. 7–9, in place on ``X = [Σ_q | μ_q]``.
 
@@ -105,6 +106,11 @@ def condition_augmented(
     update one product, ``X ← X − Wᵀ [W | −u]`` or ``X ← X − Kᵀ [G K | −r]``.  When ``S`` is singular
     (a hard task with a singular Jacobian, or in conflict with a hard task
     above) the pseudo-inverse of ``S`` is used and the answer stays finite.
+    ``floor`` is an absolute eigenvalue floor for ``S`` (the caller's scale of
+    the task before any conditioning, times ``rcond``): a pivot of the Cholesky
+    factor below it counts as singular, so that rounding (a ``1e-17`` left of
+    a direction a hard task above removed) is never inverted into a huge gain
+    — which a 1-row task, whose condition number is always 1, would not show.
     Arrays are trusted (validated by :class:`SoftConstraint` / :class:`Gaussian`).
     """
     n = X.shape[0]
@@ -116,7 +122,7 @@ def condition_augmented(
     S = G + Sigma_x
     T[:, n] -= b  # A μ_q − b = −r
     L, info = _dpotrf(S, lower=1, clean=1)
-    if info == 0:
+    if info == 0 and (floor <= 0.0 or L.diagonal().min() ** 2 > floor):
         rc, info_c = _dpocon(L, _dlange("1", S), uplo="L")
         if info_c == 0 and rc > 0.0:
             if marginal:
@@ -130,10 +136,10 @@ def condition_augmented(
                 Wa, _ = _dtrtrs(L, T, lower=1)
                 X -= Wa[:, :n].T @ Wa
             return ConditioningStep(1.0 / rc, False)
-    # Pseudo-inverse: eigenvalues of S below rcond·λ_max are discarded.
+    # Pseudo-inverse: eigenvalues of S below rcond·λ_max (or the floor) are discarded.
     w, v = np.linalg.eigh(0.5 * (S + S.T))
     wmax = float(w[-1])
-    keep = w > rcond * max(wmax, np.finfo(float).tiny)
+    keep = w > max(rcond * wmax, floor, np.finfo(float).tiny)
     inv = np.where(keep, 1.0 / np.where(keep, w, 1.0), 0.0)
     K = (v * inv) @ (v.T @ T)  # [S⁺ A Σ_q | −S⁺ r]
     AS = T[:, :n]
@@ -144,6 +150,11 @@ def condition_augmented(
     wmin = float(w[0])
     cond = np.inf if wmin <= 0.0 or wmax <= 0.0 else wmax / wmin
     return ConditioningStep(cond, True)
+
+
+def task_scale(A: np.ndarray, Sigma_x: np.ndarray, prior_cov: np.ndarray) -> float:
+    """A bound on the size of ``Σx + A Σq Aᵀ`` before conditioning: ``|A|_F² max diag Σq + max diag Σx``."""
+    return float(np.vdot(A, A)) * float(prior_cov.diagonal().max(initial=0.0)) + float(Sigma_x.diagonal().max(initial=0.0))
 
 
 def augment(mean: np.ndarray, cov: np.ndarray) -> np.ndarray:
@@ -176,6 +187,7 @@ def condition(
     Returns ``(μ', Σ', step)``.
     """
     X = augment(prior_mean, prior_cov)
-    step = condition_augmented(X, A, b, Sigma_x, covariance == "marginal", rcond)
+    floor = rcond * task_scale(A, Sigma_x, prior_cov)
+    step = condition_augmented(X, A, b, Sigma_x, covariance == "marginal", rcond, floor)
     mean, cov = split(X)
     return mean, cov, step

@@ -155,3 +155,20 @@ def test_inputs_are_not_modified():
     after = [prior.mean, prior.cov] + [x for c in cs for x in (c.A, c.b, c.cov)]
     for a, b in zip(snap, after):
         np.testing.assert_array_equal(a, b)
+
+
+@pytest.mark.parametrize("k", [0.3, 0.7, 1.7])
+def test_a_one_row_hard_task_in_conflict_is_flagged_not_inverted(k):
+    """A 1-row S has condition number 1: the conflict must be caught by its size, not its conditioning.
+
+    Without a floor, the rounding left of a direction the task above removed
+    (~1e-16) would be inverted into a gain of ~1e16.
+    """
+    prior = Gaussian(np.zeros(3), np.diag([1.0, 2.0, 3.0]))
+    a = np.array([[1.0, 1.3, 0.2]])
+    top = SoftConstraint(a, [1.0], 0.0, "top")
+    clash = SoftConstraint(k * a + np.array([[0.0, 1e-15, 0.0]]), [5.0], 0.0, "clash")
+    res = make_solver("bayes").solve(prior, [top, clash])
+    assert res.incompatible == ("clash",)
+    assert np.abs(res.mean).max() < 10
+    np.testing.assert_allclose(a @ res.mean, [1.0], atol=1e-9)

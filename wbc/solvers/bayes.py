@@ -29,7 +29,7 @@ import numpy as np
 
 from ..constraints import SoftConstraint
 from ..errors import ConfigError
-from ..gaussian import COVARIANCE_MODES, Gaussian, augment, condition_augmented, split
+from ..gaussian import COVARIANCE_MODES, Gaussian, augment, condition_augmented, split, task_scale
 from .base import (
     DEFAULT_COND_THRESHOLD,
     SolveResult,
@@ -56,7 +56,8 @@ def cascade(
     conds: list[float] = []
     singular: list[bool] = []
     for c in constraints:
-        step = condition_augmented(X, c.A, c.b, c.cov, marginal, rcond)
+        # Pivots below rcond × the task's own scale under the *original* prior count as singular.
+        step = condition_augmented(X, c.A, c.b, c.cov, marginal, rcond, rcond * task_scale(c.A, c.cov, cov))
         conds.append(step.condition_number)
         singular.append(step.singular)
     mean, cov = split(X)
