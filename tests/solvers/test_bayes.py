@@ -161,13 +161,14 @@ def test_inputs_are_not_modified():
 def test_a_one_row_hard_task_in_conflict_is_flagged_not_inverted(k):
     """A 1-row S has condition number 1: the conflict must be caught by its size, not its conditioning.
 
-    Without a floor, the rounding left of a direction the task above removed
-    (~1e-16) would be inverted into a gain of ~1e16.
+    The second row differs from a multiple of the first by 1e-7: what is left
+    of it after the first task is ~1e-14, and without a floor on the pivot it
+    was inverted into accelerations of ~5e7 (measured).
     """
     prior = Gaussian(np.zeros(3), np.diag([1.0, 2.0, 3.0]))
     a = np.array([[1.0, 1.3, 0.2]])
     top = SoftConstraint(a, [1.0], 0.0, "top")
-    clash = SoftConstraint(k * a + np.array([[0.0, 1e-15, 0.0]]), [5.0], 0.0, "clash")
+    clash = SoftConstraint(k * a + np.array([[0.0, 1e-7, 0.0]]), [5.0], 0.0, "clash")
     res = make_solver("bayes").solve(prior, [top, clash])
     assert res.incompatible == ("clash",)
     assert np.abs(res.mean).max() < 10
