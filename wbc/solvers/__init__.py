@@ -27,6 +27,11 @@ SOLVERS: dict[str, tuple[str, str]] = {
 }
 
 
+def register(name: str, module: str, cls: str) -> None:
+    """Add a backend from outside ``wbc`` (an absolute module path), e.g. an external peer."""
+    SOLVERS[name] = (module, cls)
+
+
 def solver_class(name: str) -> type[Solver]:
     """The backend class registered under ``name``."""
     if name not in SOLVERS:
@@ -44,4 +49,4 @@ def make_solver(name: str, **options: Any) -> Solver:
     return solver_class(name)(**options)
 
 
-__all__ = ["SOLVERS", "Limits", "SolveResult", "Solver", "TaskDiagnostics", "make_solver", "solver_class"]
+__all__ = ["SOLVERS", "Limits", "SolveResult", "Solver", "TaskDiagnostics", "make_solver", "register", "solver_class"]
