@@ -89,7 +89,7 @@ from .base import (
     option_choice,
     option_positive,
 )
-from .qp import QPBackend, QPData, check_backend, diagnose_infeasible, eq_label_for, spd_inverse
+from .qp import FEAS_RTOL, QPBackend, QPData, check_backend, diagnose_infeasible, eq_label_for, spd_inverse
 from .strict import WEIGHTINGS
 
 #: Stopping tolerances of the iterative backends when ``tolerance`` is None (others: as in :mod:`.qp`).
@@ -206,19 +206,19 @@ class HQPSolver(Solver):
             qp_calls += 1
             data = _level_data(H, f, x0, N, limits, known, 0.0)
             y, status = self._backend.solve(data, feasible=known)
-            ok = y is not None and np.isfinite(y).all() and data.violation(y) <= 1e-6
+            ok = y is not None and np.isfinite(y).all() and data.violation(y) <= FEAS_RTOL
             if ok and known and 0.5 * y @ H @ y + f @ y > 1e-12 * (1.0 + float(np.abs(f).max(initial=0.0))):
                 ok, status = False, f"{status}, but worse than the levels above"
             if ok:
                 return x0 + (y if N is None else N @ y)
-            if y is not None and np.isfinite(y).all() and data.violation(y) > 1e-6:
+            if y is not None and np.isfinite(y).all() and data.violation(y) > FEAS_RTOL:
                 status = f"{status}, but constraints violated by {data.violation(y):.3g}"
             if not known:  # the first QP: the limits are at fault, or the backend
                 raise diagnose_infeasible(n, limits, None, None, eq_label_for([]), self.name, cfg["backend"], status)
             # a degenerate vertex: retry with the limits relaxed, else keep x0 (see the module docstring)
             data = _level_data(H, f, x0, N, limits, known, RELAX_RTOL)
             y, status2 = self._backend.solve(data, feasible=True)
-            if y is not None and np.isfinite(y).all() and data.violation(y) <= 1e-6 \
+            if y is not None and np.isfinite(y).all() and data.violation(y) <= FEAS_RTOL \
                     and 0.5 * y @ H @ y + f @ y <= 1e-12 * (1.0 + float(np.abs(f).max(initial=0.0))):
                 return x0 + (y if N is None else N @ y)
             fallbacks.append(f"{level}: {status}; relaxed: {status2}")
@@ -324,7 +324,7 @@ def _level_data(
     With ``N`` the identity the bounds stay bounds; otherwise each bounded
     joint is one two-sided row of ``N``.  ``known``: ``x0`` is feasible, so each
     limit is widened to contain it (it may sit outside by the backend's
-    rounding, ≤ 1e-6 relative).  ``relax`` > 0 widens every limit further by
+    rounding, ≤ ``FEAS_RTOL`` = 1e-8 relative).  ``relax`` > 0 widens every limit further by
     that much (relative).
     """
     rows: list[np.ndarray] = []

@@ -104,7 +104,7 @@ DEFAULT_TOLERANCE: dict[str, float] = {"proxqp": 1e-12, "osqp": 1e-9}
 #: daqp's primal feasibility tolerance (its default 1e-6 leaves limits violated by up to that much).
 DAQP_PRIMAL_TOL = 1e-10
 #: Relative tolerance of the post-solve check of limits and equalities.
-FEAS_RTOL = 1e-6
+FEAS_RTOL = 1e-8
 
 
 def valid_backends() -> list[str]:
