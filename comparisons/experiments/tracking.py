@@ -351,6 +351,10 @@ class Tracking(Experiment):
                      f"{f['mean_error_cm']['max']:.2f} | {f['mean_z_max']:.2f} | "
                      f"{f['std_ratio_median'][0]:.2f}, {f['std_ratio_median'][1]:.2f} | "
                      f"{f['std_ratio_at_0.33'][0]:.2f}, {f['std_ratio_at_0.33'][1]:.2f} | {f['frac_in_2sigma']:.2f} |")
+        if "start_offset_cm" in c.get("drift_robust", {}):
+            L += ["", f"Drift cases: every joint of the start offset by N(0, ({settings['drift_std']} rad)²); the end "
+                  f"effector starts {fmt_ms(c['drift_robust']['start_offset_cm'])} cm from the demonstrated start "
+                  f"(the reproduce cases: {fmt_ms(c['reproduce']['start_offset_cm'], digits=3)} cm)."]
         L += ["", f"Paper: {PAPER['reproduce']}; {PAPER['drift']}.", "",
               "## Via-points at t = 0.66 s (Fig. 2, Fig. 3 rows 2–3)", "",
               "Via-points " + ", ".join(f"{v} = ({scen.VIA_POINTS[v][0]:.2f}, {scen.VIA_POINTS[v][1]:.2f}) m"
@@ -378,7 +382,11 @@ class Tracking(Experiment):
             for name in names:
                 cells = [_backend_cell(b["reproduce"][name], None)] + [_backend_cell(b[v][name], v) for v in VIAS]
                 L.append(f"| {name} | " + " | ".join(cells) + " |")
-        L += ["", f"Paper: {PAPER['via']}."]
+        L += ["", f"Paper: {PAPER['via']}.", "",
+              "Reading the via-point rows: robust tracking (Eq. 11) judges the state by the likelihood under the "
+              "*conditioned* task distribution, whose σ shrinks to the conditioning σ at 0.66 s; a sampled state "
+              "approaching the via-point is then 'outside' (γ → 0), and the soft K^SC law of Eq. 12 replaces the "
+              "exact gains just when they are needed. The plain rows show what the exact gains do there."]
         return "\n".join(L)
 
     def plots(self, figures, trials, settings, out: Path) -> list[str]:
@@ -447,7 +455,8 @@ class Tracking(Experiment):
             ax.set_aspect("equal")
             ax.set_xlabel("x [m]")
             ax.set_ylabel("y [m]")
-            ax.set_title("mean reproductions at t = 0, 0.33, 0.66, 1 s (Fig. 2)")
+            ax.set_title("mean reproductions at t = 0, 0.33, 0.66, 1 s (Fig. 2); boxes: 20 cm around the via-points",
+                         fontsize=9)
             ax.legend()
             fig.tight_layout()
             fig.savefig(out / "tracking-configurations.png", dpi=90)
@@ -498,6 +507,7 @@ def _distribution_metrics(grid: np.ndarray, E: np.ndarray, demo: Mapping[str, np
         "std_ratio_median": np.median(ratio[w], axis=0).tolist(),
         "std_ratio_at_0.33": ratio[i33].tolist(),
         "frac_in_2sigma": float(inside.mean()),
+        "start_offset_cm": mean_std(100 * np.linalg.norm(E[:, 0] - demo["mean"][0], axis=1)),
         "std_cm_at_0.33": (100 * sd[i33]).tolist(),
         "series": {"t": grid.tolist(), "mean": mu.tolist(), "std": sd.tolist()},
     }
