@@ -24,18 +24,22 @@ first ``n`` of them (nested subsets) are the training data of
 
 All ProMPs: ``n_basis`` = 10 basis functions, robust tracking (Eq. 10–12)
 with ``K^SC`` from the 1 s time scale.  ``Σ_w`` is shrunk half-way to its
-diagonal (:func:`~comparisons.experiments.common.fit_promp`) for the task
-ProMPs and the joint ProMPs used as priors under tasks — without it the
-9n-demonstration prior of ours pins the arms (measured, n = 1: −4.5 m² instead
-of −0.017) — and *not* for the baseline's joint primitive, which is
-reproduced alone: shrinking its 130 × 130 ``Σ_w`` spoils the reproduction of
-its own mean (measured, 3 demonstrations: 0.10 rad off the mean at t = 1 s
-against 2 mrad without), so the baseline gets its best setting.  With one
-demonstration ``ProMP.fit`` uses its prior for ``Σ_w`` (expected,
-silenced).  Reproduction: from rest at the start posture, the kinematic plant
-(exact integration of the commanded q̈) at ``dt`` = 10 ms (a speed choice for
+diagonal (:func:`~comparisons.experiments.common.fit_promp`) only for the
+joint ProMPs used as *priors* under tasks (ours, ``baseline_tasks``):
+without it the 9n-demonstration prior of ours pins the arms against the tasks
+(measured, n = 1: −0.89 m² instead of −0.010).  The primitives that are
+*tracked* — the baseline's joint ProMP, the end-effector and hip ProMPs —
+are the plain fit: shrinkage spoils a ProMP controller's reproduction of its
+own mean (measured: a 13-D joint ProMP from 3 demonstrations, started at its
+own mean, ends 0.11 rad off it with ρ = 0.5, 1 mrad with ρ = 0; end-effector
+tasks 15–20 cm off instead of 1–5 cm), so every tracked primitive, the
+baseline's included, gets its best setting.  With one demonstration
+``ProMP.fit`` uses its prior for ``Σ_w`` (expected, silenced).
+Reproduction: from rest at the start posture, the kinematic plant (exact
+integration of the commanded q̈) at ``dt`` = 10 ms (a speed choice for
 9 combinations × 3 methods × 5 sizes × 10 trials = 1350 rollouts; 5 ms gave
-the same end-points to ~1 mm in a check).
+the same end-points to a few mm in a check).  Smoke size: one trial, 1 and 2
+demonstrations, 20 ms, no ``baseline_tasks``.
 
 Metric (Fig. 7): the negative squared deviation of each end-effector from its
 true target at t = 1 s, averaged over both end-effectors and the nine
