@@ -112,7 +112,7 @@ def run_experiment(name: str, *, solver: SolverConfig | None = None, overrides: 
                      "versions": versions()},
         "timing": {"wall_s": wall, "trial_s": trial_time, "workers": workers},
     }
-    report = exp.report(figures, settings)
+    report = exp.report(figures, {**settings, "solver": solver.as_dict()})
     if out is not None:
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)

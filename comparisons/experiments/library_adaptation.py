@@ -188,7 +188,8 @@ class LibraryAdaptation(Experiment):
         lines = ["# library-adaptation (Sec. V-E, Table III)", "",
                  f"KUKA iiwa, {settings['trials']} reproductions per primitive, {settings['demos']} demonstrations "
                  f"per primitive, plant `{settings['plant']}` at dt = {settings['dt']} s, robust tracking "
-                 f"{'on' if settings['robust'] else 'off'}.", "",
+                 f"{'on' if settings['robust'] else 'off'}; before/after rows solved by "
+                 f"`{settings.get('solver', {'name': 'bayes'})}`.", "",
                  "## Obstacle avoidance rate (ours | paper)", "",
                  "| case | " + " | ".join(objs) + " |", "|---|" + "---|" * len(objs)]
         cases = [("before", "Before adaptation"), ("after", "After adaptation"),
