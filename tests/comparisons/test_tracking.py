@@ -78,3 +78,23 @@ def test_same_seed_same_numbers_serial_and_parallel():
     b = run_experiment("tracking", workers=2, **kw)
     assert json.dumps(a["figures"], sort_keys=True) == json.dumps(b["figures"], sort_keys=True)
     assert a["settings"]["trial_seeds"] == b["settings"]["trial_seeds"]
+
+
+def test_demonstrations_start_at_rest_and_round_trip(tmp_path):
+    import numpy as np
+
+    import robots
+    from comparisons.demos import planar_tracking as scen
+    from comparisons.demos.format import load_demos, save_demos
+
+    robot = robots.load("planar7")
+    demos = scen.demos(robot, 2, np.random.default_rng(0))
+    for q in demos.channels["q"]:
+        # the joints start at rest: after 50 ms they have moved by about the 1 mrad measurement noise only
+        # (a posture target set at once would start them at k_n × offset ≈ 0.5 rad/s, 25 mrad by then)
+        assert np.abs(q[5] - q[0]).max() < 0.006
+    save_demos(demos, tmp_path / "d.npz")
+    back = load_demos(tmp_path / "d.npz")
+    assert back.meta == demos.meta
+    for a, b in zip(back.channels["ee"], demos.channels["ee"]):
+        np.testing.assert_array_equal(a, b)
