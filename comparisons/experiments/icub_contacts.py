@@ -44,7 +44,16 @@ Cases per trial:
   (null-space projection, identity weighting) — the standard alternative;
 * ``alone``: each hand task alone over the prior (the other arm held by the
   prior only), to show what combining costs;
-* ``tight_prior``: ``ours`` with σ_free = 10 rad/s² (an ablation, above).
+* ``tight_prior``: ``ours`` with σ_free = 10 rad/s² (an ablation, above);
+* ``joint_prior``: ``ours`` with the paper's kind of joint-space prior instead
+  of the posture prior: one joint ProMP over all 32 joints fitted to every
+  single-arm demonstration (60; ``joint_n_basis`` basis functions, the same
+  shrinkage), robust tracking.  Its mean moves each arm half-way (half the
+  demonstrations move it, half hold it at rest) and its variance is only a
+  few times the hand tasks' — so in an unseen combination it competes;
+* ``joint_prior_right_first``: the same with the right task first in the
+  cascade, to show what the order does in the recursive update (Eq. 7–9 with
+  the marginal covariance of Eq. 8).
 
 Errors: distance of each hand at the end of the reproduction to its target
 (the contact location, the object), cm — Table II; also to the end of its
@@ -67,7 +76,7 @@ from typing import Any
 import numpy as np
 
 import robots
-from tasks import FrameProMPTask, PosturePrior
+from tasks import FrameProMPTask, JointProMPPrior, PosturePrior
 from wbc.config import SolverConfig
 from wbc.controller import WholeBodyController
 from wbc.solvers import make_solver
@@ -114,11 +123,11 @@ class ICubContacts(Experiment):
     def settings(self, smoke: bool) -> dict[str, Any]:
         common = {"plant": "kinematic", "robust": True, "shrinkage": 0.5, "prior_kp": 10.0,
                   "prior_std": {"held": 0.1, "free": 100.0}, "strict_case": True, "alone_case": True,
-                  "ablation_prior_free": 10.0}
+                  "ablation_prior_free": 10.0, "joint_prior_case": True, "order_case": True}
         if smoke:
-            return {**common, "trials": 1, "demos": 5, "n_basis": 20, "dt": 0.01, "record_dt": 0.02,
-                    "ik_dt": 0.005, "record_every": 5}
-        return {**common, "trials": 10, "demos": 10, "n_basis": 20, "dt": 0.005, "record_dt": 0.01,
+            return {**common, "trials": 1, "demos": 5, "n_basis": 20, "joint_n_basis": 8, "dt": 0.01, "record_dt": 0.02,
+                    "ik_dt": 0.005, "record_every": 5, "order_case": False}
+        return {**common, "trials": 10, "demos": 10, "n_basis": 20, "joint_n_basis": 20, "dt": 0.005, "record_dt": 0.01,
                 "ik_dt": 0.002, "record_every": 10}
 
     # ------------------------------------------------------------------ trial
@@ -130,7 +139,7 @@ class ICubContacts(Experiment):
         home = scen.home_posture(robot)
         feet = scen.support_polygon(robot, home)  # the hip is fixed: the soles do not move
 
-        promps, demo_stats = {}, {}
+        promps, demo_stats, joint_t, joint_q = {}, {}, [], []
         for side, names in (("left", CONTACTS), ("right", OBJECTS)):
             for name in names:
                 d = scen.task_demos(robot, side, name, int(settings["demos"]), rng, float(settings["record_dt"]),
@@ -138,6 +147,8 @@ class ICubContacts(Experiment):
                 p = fit_promp(d.times, d.channels["hand"], int(settings["n_basis"]), float(settings["shrinkage"]))
                 p = p.retimed(T)  # both hands on the nominal 2 s
                 promps[name] = p
+                joint_t += d.times
+                joint_q += d.channels["q"]
                 target = scen.task_target(side, name)
                 demo_stats[name] = {
                     "end_error_cm": float(100 * np.mean([np.linalg.norm(x[-1] - target) for x in d.channels["hand"]])),
@@ -153,12 +164,19 @@ class ICubContacts(Experiment):
         # the controllers are stateless tables (robust tracking too): built once per task, shared by the cases
         policies = {name: policy(p, dt, robust) for name, p in promps.items()}
 
+        joint_prior = None
+        if settings.get("joint_prior_case", True):
+            # the paper's joint-space prior: one joint ProMP over all 32 joints from every single-arm demonstration
+            jp = fit_promp(joint_t, joint_q, int(settings["joint_n_basis"]), float(settings["shrinkage"])).retimed(T)
+            joint_prior = JointProMPPrior(policy(jp, dt, robust), name="joint_promp")
+
         def task(side: str, name: str) -> FrameProMPTask:
             return FrameProMPTask(robot, scen.HAND[side], policies[name], coords="xyz", name=side)
 
-        def run(names: Mapping[str, str], solv: Any, probe=None, prior=prior) -> tuple[Any, dict[str, Any]]:
-            """Reproduce the tasks ``names`` (side → task, left first) with ``solv``."""
-            tasks = [task(side, names[side]) for side in ("left", "right") if side in names]
+        def run(names: Mapping[str, str], solv: Any, probe=None, prior=prior,
+                order: tuple[str, str] = ("left", "right")) -> tuple[Any, dict[str, Any]]:
+            """Reproduce the tasks ``names`` (side → task) with ``solv``, highest priority first by ``order``."""
+            tasks = [task(side, names[side]) for side in order if side in names]
             ctrl = WholeBodyController(robot, prior, tasks, solv)
             plant = make_plant(robot, settings["plant"], dt)
             try:
@@ -185,28 +203,39 @@ class ICubContacts(Experiment):
         every = int(settings["record_every"])
         combos: dict[str, Any] = {}
         paths: dict[str, Any] = {}
-        profile: dict[str, list[float]] = {"t": [], "left": [], "right": [], "prior_left": [], "prior_right": [],
-                                           "incompatible": []}
+        profiles: dict[str, dict[str, list[float]]] = {}
 
-        def probe(t, q, qd, step):
-            if int(round(t / dt)) % every:
-                return
-            profile["t"].append(t)
-            for c in step.constraints:
-                profile[c.name].append(float(np.trace(c.cov)))
-                profile[f"prior_{c.name}"].append(float(np.trace(c.A @ step.prior.cov @ c.A.T)))
-            profile["incompatible"].append(int(sum(d.incompatible for d in step.result.diagnostics)))
+        def probe_into(case: str):
+            """A probe recording the priority profile (task vs prior variance at each hand) under ``case``."""
+            profile = profiles[case] = {"t": [], "left": [], "right": [], "prior_left": [], "prior_right": [],
+                                        "incompatible": []}
+
+            def probe(t, q, qd, step):
+                if int(round(t / dt)) % every:
+                    return
+                profile["t"].append(t)
+                for c in step.constraints:
+                    profile[c.name].append(float(np.trace(c.cov)))
+                    profile[f"prior_{c.name}"].append(float(np.trace(c.A @ step.prior.cov @ c.A.T)))
+                profile["incompatible"].append(int(sum(d.incompatible for d in step.result.diagnostics)))
+
+            return probe
 
         for k, (contact, obj) in enumerate(COMBOS):
             names = {"left": contact, "right": obj}
             key = combo_key(contact, obj)
             first = index == 0 and k == len(COMBOS) - 1  # profile of red-cake in the first trial
-            r, res = run(names, ours, probe if first else None)
+            r, res = run(names, ours, probe_into("ours") if first else None)
             entry = {"ours": res}
             if settings.get("strict_case", True):
                 entry["strict"] = run(names, make_solver("strict"))[1]
             if settings.get("ablation_prior_free") is not None:
                 entry["tight_prior"] = run(names, ours, prior=tight)[1]
+            if joint_prior is not None:
+                entry["joint_prior"] = run(names, ours, probe_into("joint_prior") if first else None,
+                                           prior=joint_prior)[1]
+                if settings.get("order_case", True):
+                    entry["joint_prior_right_first"] = run(names, ours, prior=joint_prior, order=("right", "left"))[1]
             combos[key] = entry
             if index == 0:
                 paths[key] = {"com": [robot.com_position(q)[:2].tolist() for q in r.q],
@@ -219,7 +248,7 @@ class ICubContacts(Experiment):
         out: dict[str, Any] = {"combos": combos, "alone": alone, "demos": demo_stats}
         if index == 0:
             out["paths"] = paths
-            out["profile"] = profile
+            out["profiles"] = profiles
         return out
 
     # -------------------------------------------------------------- summaries
@@ -228,7 +257,7 @@ class ICubContacts(Experiment):
         for contact, obj in COMBOS:
             key = combo_key(contact, obj)
             row: dict[str, Any] = {}
-            for case in ("ours", "strict", "tight_prior"):
+            for case in ("ours", "joint_prior", "joint_prior_right_first", "strict", "tight_prior"):
                 rs = [t["combos"][key][case] for t in trials if case in t["combos"][key]]
                 if not rs:
                     continue
@@ -254,6 +283,12 @@ class ICubContacts(Experiment):
                                        "failed": int(sum(not r["ok"] for r in rs))}
             figs["demos"][name] = {k: mean_std([t["demos"][name][k] for t in trials])
                                    for k in ("end_error_cm", "promp_end_error_cm", "com_margin_min_cm")}
+        first = next((t for t in trials if "profiles" in t), None)
+        if first is not None:  # median over the movement of (prior variance at the hand) / (task variance)
+            figs["prior_to_task_variance"] = {
+                case: {side: float(np.median(np.asarray(p[f"prior_{side}"]) / np.asarray(p[side])))
+                       for side in ("left", "right")}
+                for case, p in first["profiles"].items() if p["t"]}
         ours = [figs["combos"][combo_key(*c)]["ours"] for c in COMBOS]
         figs["overall"] = {
             "left_error_cm": mean_std([t["combos"][combo_key(*c)]["ours"]["left_error_cm"] for t in trials for c in COMBOS]),
@@ -272,17 +307,26 @@ class ICubContacts(Experiment):
                  f"{'on' if settings['robust'] else 'off'}, {settings['n_basis']} basis functions, posture prior "
                  f"(legs/neck σ = {settings['prior_std']['held']}, torso/arms σ = {settings['prior_std']['free']} "
                  "rad/s²).  None of the nine combinations was demonstrated: every demonstration moves one arm.", "",
-                 "## Final task errors, cm (mean ± std; the paper's Table II in brackets)", "",
-                 "Error = distance of the hand at the end to the contact location / the object.", "",
-                 "| combination | left task err. | right task err. |", "|---|---|---|"]
+                 "## Final task errors, cm (mean ± std) — Table II", "",
+                 "Error = distance of the hand at the end to the contact location / the object.  *Posture prior* "
+                 "is the main row (chosen before measuring); *joint ProMP prior* is the paper's kind of joint-space "
+                 "prior, learned from all single-arm demonstrations.", ""]
+        jp = "joint_prior" in c[combo_key(*COMBOS[0])]
+        lines += ["| combination | paper: left | paper: right | posture prior: left | posture prior: right |"
+                  + (" joint ProMP prior: left | joint ProMP prior: right |" if jp else ""),
+                  "|---|---|---|---|---|" + ("---|---|" if jp else "")]
         for contact, obj in COMBOS:
             k = combo_key(contact, obj)
             pl, pls, pr, prs = PAPER[(contact, obj)]
             o = c[k]["ours"]
-            lines.append(f"| {contact.capitalize()} — {obj.capitalize()} | {fmt_ms(o['left_error_cm'])} "
-                         f"({pl:.2f} ± {pls:.2f}) | {fmt_ms(o['right_error_cm'])} ({pr:.2f} ± {prs:.2f}) |")
+            row = (f"| {contact.capitalize()} — {obj.capitalize()} | {pl:.2f} ± {pls:.2f} | {pr:.2f} ± {prs:.2f} | "
+                   f"{fmt_ms(o['left_error_cm'])} | {fmt_ms(o['right_error_cm'])} |")
+            if jp:
+                row += f" {fmt_ms(c[k]['joint_prior']['left_error_cm'])} | {fmt_ms(c[k]['joint_prior']['right_error_cm'])} |"
+            lines.append(row)
         others = [(case, label) for case, label in
-                  (("strict", "strict hierarchy (left over right)"),
+                  (("joint_prior_right_first", "joint ProMP prior, right task first in the cascade"),
+                   ("strict", "strict hierarchy (left over right)"),
                    ("tight_prior", f"ours, prior σ_free = {settings.get('ablation_prior_free')} rad/s² (ablation)"))
                   if case in c[combo_key(*COMBOS[0])]]
         if others:
@@ -364,6 +408,34 @@ class ICubContacts(Experiment):
                        f"instead of {settings['prior_std']['free']}) the mean error is {tl:.2f} cm against {ours:.2f}: "
                        "the prior's PD pull towards home leaks into the hand tasks, and the exact ProMP gains do not "
                        "correct a state that stays inside the demonstrated distribution.")
+        def ratio(case: str) -> str:
+            r = figures.get("prior_to_task_variance", {}).get(case)
+            return f"{r['left']:.3g}× / {r['right']:.3g}× (left / right)" if r else "(not recorded)"
+
+        def side_mean(case: str, side: str) -> float:
+            return float(np.mean([c[combo_key(*x)][case][f"{side}_error_cm"]["mean"] for x in COMBOS]))
+
+        if "joint_prior" in c[combo_key(*COMBOS[0])]:
+            jl, jr = side_mean("joint_prior", "left"), side_mean("joint_prior", "right")
+            worst_j = max((combo_key(*x) for x in COMBOS), key=lambda k: c[k]["joint_prior"]["left_error_cm"]["mean"])
+            out.append(f"- With the joint ProMP prior learned from the single-arm demonstrations (the paper's kind "
+                       f"of prior) the errors are left {jl:.2f}, right {jr:.2f} cm on average (worst left: "
+                       f"{worst_j}, {c[worst_j]['joint_prior']['left_error_cm']['mean']:.2f} cm), against "
+                       f"{side_mean('ours', 'left'):.2f} / {side_mean('ours', 'right'):.2f} with the posture prior.  "
+                       "That prior has never seen both arms move: its mean moves each arm half-way, and its "
+                       "variance mapped to the hands is " + ratio("joint_prior") + " the hand tasks' (" +
+                       ratio("ours") + " for the posture prior; median over the movement, "
+                       f"{combo_key(*COMBOS[-1])}, first trial), so it pulls an unseen combination back towards "
+                       f"the demonstrated joint motions.  That is {0.5 * (jl + jr) / paper:.1f}× the paper's average error; whether "
+                       "its robot's errors had this cause we cannot tell (the paper does not say which joint prior "
+                       "it used here).")
+            if "joint_prior_right_first" in c[combo_key(*COMBOS[0])]:
+                rl, rr = side_mean("joint_prior_right_first", "left"), side_mean("joint_prior_right_first", "right")
+                out.append(f"- Order of the cascade (joint ProMP prior): left first {jl:.2f} / {jr:.2f} cm, right "
+                           f"first {rl:.2f} / {rr:.2f} cm (left / right).  With the marginal covariance of Eq. 8 "
+                           "the updated prior keeps each task's own Σx along its directions, so a task added later "
+                           "can still move an earlier one through the shared torso"
+                           + (": here the task put first came out worse." if (jl > rl) == (jr < rr) else "."))
         margins = {combo_key(*x): c[combo_key(*x)]["ours"]["com_margin_min_cm"]["mean"] for x in COMBOS}
         worst = min(margins, key=margins.get)
         demo_min = min(d[n]["com_margin_min_cm"]["mean"] for n in CONTACTS + OBJECTS)
@@ -436,17 +508,20 @@ class ICubContacts(Experiment):
             fig.savefig(out / "icub-contacts-com.png", dpi=100)
             plt.close(fig)
             files.append("icub-contacts-com.png")
-            p = tr["profile"]
-            if p["t"]:
-                fig, ax = plt.subplots(figsize=(6, 3.5))
-                ax.semilogy(p["t"], p["left"], color="tab:blue", label="left contact: tr Σx")
-                ax.semilogy(p["t"], p["right"], color="tab:orange", label="right reach: tr Σx")
-                ax.semilogy(p["t"], p["prior_left"], ":", color="tab:blue", label="prior at left hand: tr J Σq Jᵀ")
-                ax.semilogy(p["t"], p["prior_right"], ":", color="tab:orange", label="prior at right hand")
-                ax.set_xlabel("t [s]")
-                ax.set_ylabel("variance [(m/s²)²]")
-                ax.set_title(f"priority profile ({combo_key(*COMBOS[-1])}, first trial)")
-                ax.legend(fontsize=8)
+            profs = [(case, label, tr["profiles"][case]) for case, label in
+                     (("ours", "posture prior"), ("joint_prior", "joint ProMP prior"))
+                     if case in tr.get("profiles", {}) and tr["profiles"][case]["t"]]
+            if profs:
+                fig, axes = plt.subplots(1, len(profs), figsize=(6 * len(profs), 3.5), sharey=True, squeeze=False)
+                for ax, (case, label, p) in zip(axes[0], profs):
+                    ax.semilogy(p["t"], p["left"], color="tab:blue", label="left contact: tr Σx")
+                    ax.semilogy(p["t"], p["right"], color="tab:orange", label="right reach: tr Σx")
+                    ax.semilogy(p["t"], p["prior_left"], ":", color="tab:blue", label="prior at left hand: tr J Σq Jᵀ")
+                    ax.semilogy(p["t"], p["prior_right"], ":", color="tab:orange", label="prior at right hand")
+                    ax.set_xlabel("t [s]")
+                    ax.set_title(f"{label}: priority profile ({combo_key(*COMBOS[-1])}, first trial)", fontsize=10)
+                    ax.legend(fontsize=8)
+                axes[0][0].set_ylabel("variance [(m/s²)²]")
                 fig.tight_layout()
                 fig.savefig(out / "icub-contacts-priority.png", dpi=100)
                 plt.close(fig)

@@ -61,11 +61,11 @@ def test_json_and_figures(smoke):
     assert set(data) >= {"figures", "settings", "timing", "trials"}
     for c in COMBOS:
         row = data["figures"]["combos"][combo_key(*c)]
-        for case in ("ours", "strict", "tight_prior"):
+        for case in ("ours", "joint_prior", "strict", "tight_prior"):
             for k in ("left_error_cm", "right_error_cm", "com_margin_min_cm", "com_margin_end_with_contact_cm"):
                 assert set(row[case][k]) >= {"mean", "std", "n"}
     md = (out / "icub-contacts.md").read_text()
-    assert md.startswith("# icub-contacts") and "Blue — Marker" in md and "(2.38 ± 0.91)" in md
+    assert md.startswith("# icub-contacts") and "Blue — Marker" in md and "| 2.38 ± 0.91 |" in md
     for f in ("icub-contacts-errors.png", "icub-contacts-com.png", "icub-contacts-priority.png"):
         assert (out / f).stat().st_size > 1000
 
@@ -93,7 +93,7 @@ def test_unseen_combinations_reach_both_targets(smoke):
 
 def test_same_seed_same_numbers_serial_and_parallel():
     kw = dict(smoke=True, seed=5, trials=2, overrides={"strict_case": False, "alone_case": False,
-                                                        "ablation_prior_free": None})
+                                                        "ablation_prior_free": None, "joint_prior_case": False})
     a = run_experiment("icub-contacts", workers=1, **kw)
     b = run_experiment("icub-contacts", workers=2, **kw)
     assert json.dumps(a["figures"], sort_keys=True) == json.dumps(b["figures"], sort_keys=True)
