@@ -65,7 +65,7 @@ from wbc.controller import WholeBodyController
 
 from ..demos import planar_two_arm as scen
 from ..demos.format import DemoSet
-from ..experiment import Experiment, mean_std
+from ..experiment import Experiment, fmt_ms, mean_std
 from .common import fit_promp, make_plant, plant_mode, policy, rollout
 
 METHODS = ("ours", "baseline", "baseline_tasks")
@@ -92,6 +92,13 @@ def _merge(sets: Sequence[DemoSet], name: str) -> DemoSet:
 def _neg_sq(final: Mapping[str, np.ndarray], combo: tuple[str, str]) -> float:
     tg = _targets(combo)
     return -float(np.mean([np.sum((np.asarray(final[f])[:2] - tg[f]) ** 2) for f in EES]))
+
+
+def _score_model(r: dict[str, Any], model_final: Mapping[str, np.ndarray], combo: tuple[str, str]) -> None:
+    """The learned mean's own score, and how far the reproduction ended from it (RMS over both EEs, cm)."""
+    r["model_neg_sq_dev"] = _neg_sq(model_final, combo)
+    r["tracking_cm"] = 100 * float(np.sqrt(np.mean(
+        [np.sum((np.asarray(r["final"][f]) - np.asarray(model_final[f])[:2]) ** 2) for f in EES])))
 
 
 class DataEfficiency(Experiment):
@@ -151,14 +158,14 @@ class DataEfficiency(Experiment):
                         for k, p in ee_promps.items()}
             for c in scen.COMBINATIONS:
                 r = run(prior_all, [hip_all, ee_tasks[("left_ee", c[0])], ee_tasks[("right_ee", c[1])]], c)
-                r["model_neg_sq_dev"] = _neg_sq({"left_ee": ee_promps[("left_ee", c[0])].mean(T),
-                                                 "right_ee": ee_promps[("right_ee", c[1])].mean(T)}, c)
+                _score_model(r, {"left_ee": ee_promps[("left_ee", c[0])].mean(T),
+                                 "right_ee": ee_promps[("right_ee", c[1])].mean(T)}, c)
                 res["ours"]["-".join(c)] = r
                 # the baselines: everything from this combination's n demonstrations
                 jp = fit(train[c], "q", "primitive")
                 r = run(JointProMPPrior(policy(jp, dt, robust), name="joint"), [], c)
                 qT = jp.mean(T)[: robot.nv]
-                r["model_neg_sq_dev"] = _neg_sq({f: robot.frame_position(qT, f) for f in EES}, c)
+                _score_model(r, {f: robot.frame_position(qT, f) for f in EES}, c)
                 res["baseline"]["-".join(c)] = r
                 if "baseline_tasks" in res:
                     pl, pr, ph = fit(train[c], "left_ee"), fit(train[c], "right_ee"), fit(train[c], "hip")
@@ -167,11 +174,12 @@ class DataEfficiency(Experiment):
                              FrameProMPTask(robot, "right_ee", policy(pr, dt, robust), coords="xy", name="right_ee")]
                     prior_c = JointProMPPrior(policy(fit(train[c], "q", "prior"), dt, robust), name="joint")
                     r = run(prior_c, tasks, c)
-                    r["model_neg_sq_dev"] = _neg_sq({"left_ee": pl.mean(T), "right_ee": pr.mean(T)}, c)
+                    _score_model(r, {"left_ee": pl.mean(T), "right_ee": pr.mean(T)}, c)
                     res["baseline_tasks"]["-".join(c)] = r
             out["sizes"][str(n)] = {
                 m: {"neg_sq_dev": float(np.mean([v["neg_sq_dev"] for v in res[m].values()])),
                     "model_neg_sq_dev": float(np.mean([v["model_neg_sq_dev"] for v in res[m].values()])),
+                    "tracking_cm": float(np.mean([v["tracking_cm"] for v in res[m].values()])),
                     "failed": int(sum(not v["ok"] for v in res[m].values())),
                     "per_combination": {k: v["neg_sq_dev"] for k, v in res[m].items()},
                     **({"final": {k: v["final"] for k, v in res[m].items()},
@@ -190,6 +198,7 @@ class DataEfficiency(Experiment):
                 vals = [t["sizes"][n][m]["neg_sq_dev"] for t in trials]
                 row[m] = {"neg_sq_dev": mean_std(vals),
                           "model_neg_sq_dev": mean_std([t["sizes"][n][m]["model_neg_sq_dev"] for t in trials]),
+                          "tracking_cm": mean_std([t["sizes"][n][m]["tracking_cm"] for t in trials]),
                           "failed": int(sum(t["sizes"][n][m]["failed"] for t in trials))}
             for m in methods:
                 if m != "ours":
@@ -229,13 +238,32 @@ class DataEfficiency(Experiment):
             row = figures["by_size"][n]
             lines.append(f"| {n} | " + " | ".join(
                 f"{row[m]['model_neg_sq_dev']['mean']:.4f} ± {row[m]['model_neg_sq_dev']['std']:.4f}" for m in methods) + " |")
+        lines += ["", "How far each reproduction ended from its own learned mean (RMS over both end-effectors, cm; "
+                  "the controller's share):", "",
+                  "| demos per combination | " + " | ".join(methods) + " |", "|---|" + "---|" * len(methods)]
+        for n in map(str, figures["sizes"]):
+            row = figures["by_size"][n]
+            lines.append(f"| {n} | " + " | ".join(fmt_ms(row[m]["tracking_cm"]) for m in methods) + " |")
         failed = {n: {m: figures["by_size"][n][m]["failed"] for m in methods} for n in map(str, figures["sizes"])}
         if any(v for d in failed.values() for v in d.values()):
             lines += ["", f"Rollouts stopped by a fault (their last state scored): {failed}"]
         if "gap_ours_minus_baseline" in figures:
+            gaps = figures["gap_ours_minus_baseline"]
             lines += ["", "Ours minus baseline (m², > 0: ours better): " + ", ".join(
-                f"{n}: {g:+.4f}" for n, g in figures["gap_ours_minus_baseline"].items()) +
+                f"{n}: {g:+.4f}" for n, g in gaps.items()) +
                 f". Ours ≥ baseline on average: {'yes' if figures['ours_ge_baseline_on_average'] else 'no'}."]
+            worse = [n for n, g in gaps.items() if g < 0]
+            if worse:
+                lines += ["", f"Where the baseline is better ({', '.join(worse)} demonstrations per combination) ours' "
+                          "learned means are still closer to the targets (second table); what it loses is the "
+                          "reproduction (third table): the prioritized combination ends a few cm from the learned "
+                          "end-effector means, while the baseline's single joint primitive reproduces its own mean "
+                          "almost exactly, and that floor does not shrink with the data. What we believe causes it: "
+                          "the pull of a joint prior learned from all nine combinations (the per-combination-tasks "
+                          "column, same controller with a matching prior, has a smaller floor), and the end-effector "
+                          "ProMPs' amplification of the small mismatch between the robot's start and their mean at "
+                          "t = 0 (measured on a bare double integrator: a 1 mm start offset ends 1.4 cm off). The "
+                          "paper reports ours outperforming the baseline (Fig. 7) and mentions no crossover."]
         return "\n".join(lines)
 
     def plots(self, figures, trials, settings, out: Path) -> list[str]:
