@@ -62,18 +62,32 @@ class Gaussian:
         return f"Gaussian(dim={self.dim})"
 
 
-@dataclass(frozen=True, slots=True)
 class ConditioningStep:
     """What one conditioning step saw: for diagnostics of Sec. III-C.
 
     ``condition_number`` is the 1-norm condition number of
     ``S = Σx + A Σq Aᵀ`` (LAPACK's estimate from the Cholesky factor, or the
-    exact eigenvalue ratio when ``S`` is singular); ``singular`` says that the
-    Cholesky factorization failed and a pseudo-inverse was used.
+    exact eigenvalue ratio when ``S`` is singular), computed when first read
+    (a control loop that never reads it does not pay for it); ``singular``
+    says that the factorization failed (or a pivot fell below the floor) and
+    a pseudo-inverse was used.
     """
 
-    condition_number: float
-    singular: bool
+    __slots__ = ("_cond", "_S", "_L", "singular")
+
+    def __init__(self, cond: float | None, singular: bool, S: np.ndarray | None = None, L: np.ndarray | None = None):
+        self._cond, self.singular, self._S, self._L = cond, singular, S, L
+
+    @property
+    def condition_number(self) -> float:
+        if self._cond is None:
+            rc, info = _dpocon(self._L, _dlange("1", self._S), uplo="L")
+            self._cond = 1.0 / rc if info == 0 and rc > 0.0 else np.inf
+            self._S = self._L = None
+        return self._cond
+
+    def __repr__(self) -> str:
+        return f"ConditioningStep(condition_number={self.condition_number:.3g}, singular={self.singular})"
 
 
 def condition_augmented(
@@ -123,19 +137,17 @@ def condition_augmented(
     T[:, n] -= b  # A μ_q − b = −r
     L, info = _dpotrf(S, lower=1, clean=1)
     if info == 0 and (floor <= 0.0 or L.diagonal().min() ** 2 > floor):
-        rc, info_c = _dpocon(L, _dlange("1", S), uplo="L")
-        if info_c == 0 and rc > 0.0:
-            if marginal:
-                # K = S⁻¹ [A Σ_q | −r];  Σ' = Σ_q − Kᵀ G K,  μ' = μ_q + Kᵀ r
-                K, _ = _dpotrs(L, T, lower=1)
-                R = G @ K
-                R[:, n] = T[:, n]
-                X -= K[:, :n].T @ R
-            else:
-                # W = L⁻¹ [A Σ_q | −r];  Σ' = Σ_q − Wᵀ W,  μ' = μ_q + Wᵀ u
-                Wa, _ = _dtrtrs(L, T, lower=1)
-                X -= Wa[:, :n].T @ Wa
-            return ConditioningStep(1.0 / rc, False)
+        if marginal:
+            # K = S⁻¹ [A Σ_q | −r];  Σ' = Σ_q − Kᵀ G K,  μ' = μ_q + Kᵀ r
+            K, _ = _dpotrs(L, T, lower=1)
+            R = G @ K
+            R[:, n] = T[:, n]
+            X -= K[:, :n].T @ R
+        else:
+            # W = L⁻¹ [A Σ_q | −r];  Σ' = Σ_q − Wᵀ W,  μ' = μ_q + Wᵀ u
+            Wa, _ = _dtrtrs(L, T, lower=1)
+            X -= Wa[:, :n].T @ Wa
+        return ConditioningStep(None, False, S, L)
     # Pseudo-inverse: eigenvalues of S below rcond·λ_max (or the floor) are discarded.
     w, v = np.linalg.eigh(0.5 * (S + S.T))
     wmax = float(w[-1])
@@ -152,9 +164,12 @@ def condition_augmented(
     return ConditioningStep(cond, True)
 
 
-def task_scale(A: np.ndarray, Sigma_x: np.ndarray, prior_cov: np.ndarray) -> float:
-    """A bound on the size of ``Σx + A Σq Aᵀ`` before conditioning: ``|A|_F² max diag Σq + max diag Σx``."""
-    return float(np.vdot(A, A)) * float(prior_cov.diagonal().max(initial=0.0)) + float(Sigma_x.diagonal().max(initial=0.0))
+def task_scale(A: np.ndarray, Sigma_x: np.ndarray, prior_scale: float) -> float:
+    """A bound on the size of ``Σx + A Σq Aᵀ`` before conditioning: ``|A|_F² max diag Σq + tr Σx``.
+
+    ``prior_scale`` is ``max diag Σq`` of the prior the cascade started from.
+    """
+    return float(np.vdot(A, A)) * prior_scale + float(np.trace(Sigma_x))
 
 
 def augment(mean: np.ndarray, cov: np.ndarray) -> np.ndarray:
@@ -187,7 +202,7 @@ def condition(
     Returns ``(μ', Σ', step)``.
     """
     X = augment(prior_mean, prior_cov)
-    floor = rcond * task_scale(A, Sigma_x, prior_cov)
+    floor = rcond * task_scale(A, Sigma_x, float(prior_cov.diagonal().max(initial=0.0)))
     step = condition_augmented(X, A, b, Sigma_x, covariance == "marginal", rcond, floor)
     mean, cov = split(X)
     return mean, cov, step

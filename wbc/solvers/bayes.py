@@ -53,24 +53,23 @@ def cascade(
     """Apply :func:`condition` task after task (highest priority first)."""
     X = augment(mean, cov)
     marginal = covariance == "marginal"
-    conds: list[float] = []
-    singular: list[bool] = []
+    steps = []
+    prior_scale = float(cov.diagonal().max(initial=0.0))
     for c in constraints:
         # Pivots below rcond × the task's own scale under the *original* prior count as singular.
-        step = condition_augmented(X, c.A, c.b, c.cov, marginal, rcond, rcond * task_scale(c.A, c.cov, cov))
-        conds.append(step.condition_number)
-        singular.append(step.singular)
+        floor = rcond * task_scale(c.A, c.cov, prior_scale)
+        steps.append(condition_augmented(X, c.A, c.b, c.cov, marginal, rcond, floor))
     mean, cov = split(X)
     def diagnostics() -> list[TaskDiagnostics]:
         return [
             TaskDiagnostics(
                 name=c.name,
-                condition_number=k,
-                incompatible=bool(s or not (k <= cond_threshold)),
+                condition_number=st.condition_number,
+                incompatible=bool(st.singular or not (st.condition_number <= cond_threshold)),
                 residual=float(np.linalg.norm(c.A @ mean - c.b)),
                 hard=c.hard,
             )
-            for c, k, s in zip(constraints, conds, singular)
+            for c, st in zip(constraints, steps)
         ]
 
     return SolveResult(mean, cov, diagnostics, solver_name)
