@@ -9,7 +9,8 @@ first ``n`` of them (nested subsets) are the training data of
 
 * ``baseline`` (the paper's): one joint-space ProMP per combination, from that
   combination's ``n`` demonstrations, reproduced by its own controller
-  (the ProMP as the prior, no task);
+  (the ProMP as the prior, no task, so no solver is involved: it runs through
+  ``bayes``, which returns the prior unchanged, whatever ``--solver`` says);
 * ``baseline_tasks`` (an extra control): per combination, the same machinery
   as ours — joint ProMP prior, hip and both end-effector ProMP tasks,
   combined by the configured solver — but every primitive learned from that
@@ -62,6 +63,7 @@ import robots
 from tasks import FrameProMPTask, JointProMPPrior
 from wbc.config import SolverConfig
 from wbc.controller import WholeBodyController
+from wbc.solvers import make_solver
 
 from ..demos import planar_two_arm as scen
 from ..demos.format import DemoSet
@@ -131,8 +133,8 @@ class DataEfficiency(Experiment):
         def fit(d: DemoSet, ch: str, kind: str = "task"):
             return fit_promp(d.times, d.channels[ch], nb, rho[kind])
 
-        def run(prior, tasks, combo) -> dict[str, Any]:
-            ctrl = WholeBodyController(robot, prior, tasks, solver.make())
+        def run(prior, tasks, combo, solv=None) -> dict[str, Any]:
+            ctrl = WholeBodyController(robot, prior, tasks, solver.make() if solv is None else solv)
             plant = make_plant(robot, s["plant"], dt)
             try:
                 r = rollout(ctrl, plant, scen.HOME_Q, T, list(EES), mode=plant_mode(s["plant"]),
@@ -163,7 +165,9 @@ class DataEfficiency(Experiment):
                 res["ours"]["-".join(c)] = r
                 # the baselines: everything from this combination's n demonstrations
                 jp = fit(train[c], "q", "primitive")
-                r = run(JointProMPPrior(policy(jp, dt, robust), name="joint"), [], c)
+                # no task: the command is the ProMP controller's own (the prior's mean), whatever the backend;
+                # "bayes" returns it as is (the qp backend needs Σq⁻¹, singular for a few-demonstration ProMP)
+                r = run(JointProMPPrior(policy(jp, dt, robust), name="joint"), [], c, make_solver("bayes"))
                 qT = jp.mean(T)[: robot.nv]
                 _score_model(r, {f: robot.frame_position(qT, f) for f in EES}, c)
                 res["baseline"]["-".join(c)] = r
