@@ -140,7 +140,7 @@ def initial_state(promp: ProMP, rng: np.random.Generator) -> np.ndarray:
 
 
 def run_from(controller: WholeBodyController, plant: robots.Plant, y0: np.ndarray, duration: float, mode: str,
-             every: int) -> Rollout:
+             every: int, probe: Any = None) -> Rollout:
     """:func:`~comparisons.experiments.common.rollout` from the state ``y0 = [q, q̇]`` (that one starts at rest).
 
     Records the joints and the end effector every ``every`` steps; a solver
@@ -166,6 +166,8 @@ def run_from(controller: WholeBodyController, plant: robots.Plant, y0: np.ndarra
         except WbcError as e:
             ok, reason = False, f"stopped at t = {t:.3f} s: {type(e).__name__}: {e}"
             break
+        if probe is not None and i % every == 0:
+            probe(t, step)
         q, qd = plant.step_torque(step.u) if mode == "torque" else plant.step_acceleration(step.qdd)
         if not (np.isfinite(q).all() and np.isfinite(qd).all()) or np.abs(qd).max() > 1e3:
             ok, reason = False, f"diverged at t = {t:.3f} s (|qd| = {np.abs(qd).max():.3g} rad/s)"
@@ -200,7 +202,7 @@ class Tracking(Experiment):
 
     # ------------------------------------------------------------------ trial
     def _run(self, settings, solver, *, robust: bool, via: str | None, y0: np.ndarray, sample: bool,
-             seed: int | None, dt: float | None = None, plant_kind: str | None = None) -> Rollout:
+             seed: int | None, dt: float | None = None, plant_kind: str | None = None, probe: Any = None) -> Rollout:
         m = _models(settings_key(settings, MODEL_KEYS))
         robot = m["robot"]
         dt = float(settings["dt"]) if dt is None else dt
@@ -212,7 +214,7 @@ class Tracking(Experiment):
         plant = make_plant(robot, kind, dt)
         try:
             return run_from(ctrl, plant, y0, m["ee"].duration, plant_mode(kind),
-                            every=max(1, int(round(float(settings["record_dt"]) / dt))))
+                            every=max(1, int(round(float(settings["record_dt"]) / dt))), probe=probe)
         finally:
             plant.close()
 
@@ -259,7 +261,16 @@ class Tracking(Experiment):
             case = via or "reproduce"
             out["runs"][case] = {}
             for bname, solv in backends.items():
-                r = self._run(settings, solv, robust=robust, via=via, y0=jp.mean(0.0), sample=False, seed=None)
+                profile: dict[str, list[float]] = {"t": [], "task_var": [], "prior_var": []}
+
+                def probe(t, step, profile=profile):
+                    c = step.constraints[0]
+                    profile["t"].append(t)
+                    profile["task_var"].append(float(np.trace(c.cov)))
+                    profile["prior_var"].append(float(np.trace(c.A @ step.prior.cov @ c.A.T)))
+
+                r = self._run(settings, solv, robust=robust, via=via, y0=jp.mean(0.0), sample=False, seed=None,
+                              probe=probe if bname == "ours" else None)
                 tt = np.clip(r.t, 0.0, jp.duration)
                 mu, sd = jp.mean(tt)[:, :7], np.sqrt(np.einsum("tii->ti", jp.cov(tt))[:, :7])
                 z = (r.q - mu) / sd
@@ -270,6 +281,7 @@ class Tracking(Experiment):
                     res["t"] = r.t.tolist()
                     res["ee"] = r.frames["ee"][:, :2].tolist()
                     res["q"] = r.q.tolist()
+                    res["profile"] = profile
                 out["runs"][case][bname] = res
         return out
 
@@ -301,7 +313,7 @@ class Tracking(Experiment):
                     "mean_error_cm": {"time_mean": float(err[w].mean()), "max": float(err[w].max())},
                     "std_ratio_median": np.median(E.std(0, ddof=1)[w] / sd_c[w], axis=0).tolist()}
         if mean_runs is not None:
-            figs["backends"] = {case: {b: {k: v for k, v in res.items() if k not in ("t", "ee", "q")}
+            figs["backends"] = {case: {b: {k: v for k, v in res.items() if k not in ("t", "ee", "q", "profile")}
                                        for b, res in runs.items()} for case, runs in mean_runs["runs"].items()}
         # the model itself, against the demonstrations (what no controller can fix)
         grid = np.arange(0.0, T + 1e-9, float(settings["record_dt"]))
@@ -322,7 +334,8 @@ class Tracking(Experiment):
         L = ["# tracking (Sec. V-A, Fig. 2–3)", "",
              f"7-link planar arm, {settings['demos']} demonstrations, {settings['trials']} sampled rollouts per case, "
              f"plant `{settings['plant']}` at dt = {settings['dt']} s, {settings['n_basis']} basis functions, "
-             f"Σ_w shrunk {settings['shrinkage']} towards its per-dimension blocks. Rollouts start from a sample of the "
+             f"Σ_w shrunk {settings['shrinkage']} towards its per-dimension blocks; solver of the prioritized rows "
+             f"(\"ours\"): `{_solver_name(settings)}`. Rollouts start from a sample of the "
              "joint ProMP's state distribution at t = 0 and command a sample of the combined Gaussian at every step.", "",
              "The paper gives no numbers for this experiment, only figures; its claims are quoted beside ours.", "",
              "## The demonstrated distribution and the model", "",
@@ -462,6 +475,21 @@ class Tracking(Experiment):
             fig.savefig(out / "tracking-configurations.png", dpi=90)
             plt.close(fig)
             files.append("tracking-configurations.png")
+            fig, ax = plt.subplots(figsize=(6.5, 3.5))
+            for case, ls in (("reproduce", "-"), ("via_a", "--")):
+                p = mean_runs["runs"][case]["ours"]["profile"]
+                ax.semilogy(p["t"], p["task_var"], ls, color="tab:orange", label=f"{case}: task, tr Σx")
+                ax.semilogy(p["t"], p["prior_var"], ls, color="tab:blue", label=f"{case}: joint prior, tr J Σq Jᵀ")
+            ax.axvline(0.33, color="k", lw=0.5, ls=":")
+            ax.axvline(scen.VIA_TIME, color="k", lw=0.5, ls=":")
+            ax.set_xlabel("t [s]")
+            ax.set_ylabel("variance [(m/s²)²]")
+            ax.set_title("priority profile (mean-command runs): the lower variance wins", fontsize=9)
+            ax.legend(fontsize=7)
+            fig.tight_layout()
+            fig.savefig(out / "tracking-priority.png", dpi=90)
+            plt.close(fig)
+            files.append("tracking-priority.png")
         return files
 
 
@@ -470,6 +498,12 @@ def _conditioned(m: Mapping[str, Any], via: str, via_std: float, grid: np.ndarra
     p = m["ee"].condition(scen.VIA_TIME, scen.VIA_POINTS[via], via_std ** 2 * np.eye(2))
     tt = np.clip(grid, 0.0, p.duration)
     return p.mean(tt)[:, :2], np.sqrt(np.einsum("tii->ti", p.cov(tt))[:, :2])
+
+
+def _solver_name(settings: Mapping[str, Any]) -> str:
+    sv = settings.get("solver") or {"name": Tracking.default_solver.name}
+    opts = ", ".join(f"{k}={v}" for k, v in sv.items() if k != "name")
+    return sv["name"] + (f" ({opts})" if opts else "")
 
 
 def _at(grid: np.ndarray, t: float) -> int:
