@@ -73,15 +73,16 @@ def test_posterior_cascade_is_order_invariant(problem):
     """Posterior mode = single-step conditioning on all tasks, whatever the order.
 
     Tolerance: ``1e3 · κ · ε`` relative to the size of the mean, with ``κ`` the
-    worst condition number met in either cascade and ``ε`` the machine epsilon
-    (measured over 400 examples: at most ``40 κ ε``, worst relative error 3e-7
-    at κ = 2e10).
+    worst of the condition numbers met in either cascade and that of the prior
+    covariance, and ``ε`` the machine epsilon (measured over 400 examples with
+    the cascade's κ alone: at most ``40 κ ε`` but for priors far worse
+    conditioned than their tasks, where hypothesis found 1300 κ ε).
     """
     prior, cs = problem
     solver = make_solver("bayes", covariance="posterior")
     a = solver.solve(prior, cs)
     b = solver.solve(prior, cs[::-1])
-    cond = max(d.condition_number for d in a.diagnostics + b.diagnostics)
+    cond = max([d.condition_number for d in a.diagnostics + b.diagnostics] + [np.linalg.cond(prior.cov)])
     scale = max(1.0, np.abs(a.mean).max())
     tol = (1e3 * cond * np.finfo(float).eps + 1e-12) * scale
     assert np.abs(a.mean - b.mean).max() <= tol, (np.abs(a.mean - b.mean).max(), cond)
