@@ -53,3 +53,25 @@ def test_same_seed_same_trials_in_parallel(smoke):
     """Trial 0 is the same whether run alone and serially or next to trial 1 in two processes."""
     two = run_experiment("data-efficiency", smoke=True, workers=2, trials=2, progress=False)
     assert json.dumps(two["trials"][0], sort_keys=True) == json.dumps(smoke[0]["trials"][0], sort_keys=True)
+
+
+def test_demos_round_trip_and_reach(tmp_path):
+    """The generator's demonstrations are a DemoSet that saves and loads exactly, start at home and end
+    near their targets (the teacher's end-point error is σ = GOAL_STD per axis)."""
+    import robots
+    from comparisons.demos import planar_two_arm as scen
+    from comparisons.demos.format import load_demos, save_demos
+
+    robot = robots.load("planar_two_arm")
+    d = scen.reaching_demos(robot, "high", "low", 2, np.random.default_rng(0), record_dt=0.02, sub_dt=0.02)
+    save_demos(d, tmp_path / "d.npz")
+    e = load_demos(tmp_path / "d.npz")
+    assert e.meta == d.meta and set(e.channels) == {"q", "hip", "left_ee", "right_ee"}
+    for ch in d.channels:
+        for a, b in zip(d.channels[ch], e.channels[ch]):
+            np.testing.assert_array_equal(a, b)
+    for i in range(2):
+        np.testing.assert_array_equal(d.channels["q"][i][0], scen.HOME_Q)
+        assert np.linalg.norm(d.channels["left_ee"][i][-1] - scen.LEFT_TARGETS["high"]) < 6 * scen.GOAL_STD
+        assert np.linalg.norm(d.channels["right_ee"][i][-1] - scen.RIGHT_TARGETS["low"]) < 6 * scen.GOAL_STD
+        assert np.abs(d.channels["hip"][i] - scen.HIP).max() < 0.1
