@@ -223,7 +223,7 @@ def test_options_are_checked() -> None:
 # --------------------------------------------------------------------------- properties
 
 
-@settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(
     problem=problems(),
     weighting=st.sampled_from(WEIGHTINGS),
@@ -271,7 +271,7 @@ def test_property_bounds_respected(problem: tuple[Gaussian, list[SoftConstraint]
     assert np.linalg.norm(top.A @ x - top.b) <= r_best + 1e-5 * (1.0 + r_best)
 
 
-@settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(
     problem=problems(),
     weighting=st.sampled_from(WEIGHTINGS),

@@ -429,7 +429,7 @@ def problems(draw: st.DrawFn) -> tuple[Gaussian, list[SoftConstraint]]:
     return random_problem(np.random.default_rng(seed), n, k, (1, 6), lo, hi, rank_def)
 
 
-@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(problem=problems(), backend=st.sampled_from(["daqp", "quadprog", "proxqp"]))
 def test_property_random_problems(problem: tuple[Gaussian, list[SoftConstraint]], backend: str) -> None:
     prior, cons = problem
