@@ -304,3 +304,24 @@ def test_property_lower_levels_never_move_higher_ones(
         for c in cons[:k]:
             ax, ap = c.A @ x, c.A @ part
             assert np.abs(ax - ap).max() <= 1e-6 * (1.0 + np.abs(ap).max())
+
+
+def test_failed_lower_level_keeps_the_levels_above() -> None:
+    """A backend failing below level 1 leaves q̈ of the levels above (reported, never NaN)."""
+    prior, cons, lb, ub = _bounded_problem(5)
+    solver = make_solver("hqp", shortcut=False)
+    ref = solver.solve(prior, cons[:1], lb=lb, ub=ub)
+    real = solver._backend.solve
+
+    def flaky(d, feasible=False):  # type: ignore[no-untyped-def]
+        return (None, "forced failure") if feasible else real(d, feasible)
+
+    solver._backend.solve = flaky  # type: ignore[method-assign]
+    res = solver.solve(prior, cons, lb=lb, ub=ub)
+    assert np.isfinite(res.mean).all()
+    assert (res.mean >= lb - 1e-9).all() and (res.mean <= ub + 1e-9).all()
+    assert len(res.info["fallback_levels"]) == 2  # tasks 2 and 3; 9 rows on 8 joints leave no prior level
+    assert "forced failure" in res.info["fallback_levels"][0]
+    top = cons[0]
+    assert rel(top.A @ res.mean, top.A @ ref.mean) < 1e-9
+    assert "task0" in res.status()
