@@ -43,7 +43,9 @@ right), and ``Σ_i(t) = (σ²_precise + σ²_loose (1 − a(t))) I`` with
 ``a = 1`` on that approach window and Gaussian shoulders of ``icub_width``
 = 0.3 s outside it — precise (1e-3) while the hand approaches and at t_i,
 loose (10) elsewhere, so the posture prior wins away from the hand's time
-and the two hands are never precise at once.  Reported: each hand's error at its own time, and (to show the
+and the two hands are never precise at once.  Cases: ``ours`` (the configured solver) and ``strict`` (the
+same tasks as a hard hierarchy, left > right, which cannot use the
+covariances).  Reported: each hand's error at its own time, and (to show the
 priority really is time-varying) its distance from the target at the other
 hand's time.
 """
@@ -72,6 +74,7 @@ from .common import fit_promp, make_plant, plant_mode, policy, rollout
 EES = ("left_ee", "right_ee")
 HANDS = ("left_hand", "right_hand")
 PLANAR_CASES = ("ours", "strict", "no_hip")
+ICUB_CASES = ("ours", "strict")
 #: Link frames of the stick figure (Fig. 5).
 CHAINS = (("torso_1", "torso_2", "torso_3", "hip"),
           ("hip", "left_2", "left_3", "left_4", "left_5", "left_ee"),
@@ -218,24 +221,27 @@ class Expert(Experiment):
                                                            float(s["icub_width"])),
                                       coords="xyz", name=f, target_velocity=vel))
         prior = PosturePrior(q0, kp=float(s["posture_kp"]), cov=float(s["posture_cov"]))
-        ctrl = WholeBodyController(robot, prior, tasks, solver.make())
-        plant = make_plant(robot, s["icub_plant"], dt)
-        try:
-            r = rollout(ctrl, plant, q0, icub_scene.DURATION, [*HANDS, "hip"], mode=plant_mode(s["icub_plant"]),
-                        every=int(s["icub_record_every"]))
-        finally:
-            plant.close()
-        res: dict[str, Any] = {"ok": r.ok, "reason": r.reason, "targets": {f: targets[f].tolist() for f in HANDS},
-                               "hip_motion_cm": 100 * float(np.abs(r.frames["hip"] - r.frames["hip"][0]).max())}
-        for f, other in (("left_hand", "right_hand"), ("right_hand", "left_hand")):
-            dist = np.linalg.norm(r.frames[f] - targets[f], axis=1)
-            res[f"{f}_err_cm"] = 100 * float(dist[int(np.argmin(np.abs(r.t - times[f])))])
-            res[f"{f}_at_other_time_cm"] = 100 * float(dist[int(np.argmin(np.abs(r.t - times[other])))])
-            res[f"{f}_start_cm"] = 100 * float(dist[0])
-        if index == 0:
-            res["paths"] = {"t": r.t.tolist(),
-                            **{f: np.linalg.norm(r.frames[f] - targets[f], axis=1).tolist() for f in HANDS}}
-        return res
+        out: dict[str, Any] = {"targets": {f: targets[f].tolist() for f in HANDS}, "cases": {}}
+        for case, solv in (("ours", solver.make()), ("strict", make_solver("strict"))):
+            ctrl = WholeBodyController(robot, prior, tasks, solv)
+            plant = make_plant(robot, s["icub_plant"], dt)
+            try:
+                r = rollout(ctrl, plant, q0, icub_scene.DURATION, [*HANDS, "hip"], mode=plant_mode(s["icub_plant"]),
+                            every=int(s["icub_record_every"]))
+            finally:
+                plant.close()
+            res: dict[str, Any] = {"ok": r.ok, "reason": r.reason,
+                                   "hip_motion_cm": 100 * float(np.abs(r.frames["hip"] - r.frames["hip"][0]).max())}
+            for f, other in (("left_hand", "right_hand"), ("right_hand", "left_hand")):
+                dist = np.linalg.norm(r.frames[f] - targets[f], axis=1)
+                res[f"{f}_err_cm"] = 100 * float(dist[int(np.argmin(np.abs(r.t - times[f])))])
+                res[f"{f}_at_other_time_cm"] = 100 * float(dist[int(np.argmin(np.abs(r.t - times[other])))])
+                res[f"{f}_start_cm"] = 100 * float(dist[0])
+            out["cases"][case] = res
+            if index == 0:
+                out.setdefault("paths", {})[case] = {
+                    "t": r.t.tolist(), **{f: np.linalg.norm(r.frames[f] - targets[f], axis=1).tolist() for f in HANDS}}
+        return out
 
     # -------------------------------------------------------------- summaries
     def summarize(self, trials: Sequence[dict[str, Any]], settings: Mapping[str, Any]) -> dict[str, Any]:
@@ -246,11 +252,13 @@ class Expert(Experiment):
             figs["planar"][case] = {"failed": int(sum(not c["ok"] for c in cs)),
                                     **{k: mean_std([c[k] for c in cs]) for k in keys}}
         if all("icub" in t for t in trials) and trials:
-            ic = [t["icub"] for t in trials]
-            figs["icub"] = {"failed": int(sum(not c["ok"] for c in ic)),
-                            "hip_motion_cm": max(c["hip_motion_cm"] for c in ic),
-                            **{f"{f}_{k}": mean_std([c[f"{f}_{k}"] for c in ic])
-                               for f in HANDS for k in ("err_cm", "at_other_time_cm", "start_cm")}}
+            figs["icub"] = {}
+            for case in ICUB_CASES:
+                ic = [t["icub"]["cases"][case] for t in trials]
+                figs["icub"][case] = {"failed": int(sum(not c["ok"] for c in ic)),
+                                      "hip_motion_cm": max(c["hip_motion_cm"] for c in ic),
+                                      **{f"{f}_{k}": mean_std([c[f"{f}_{k}"] for c in ic])
+                                         for f in HANDS for k in ("err_cm", "at_other_time_cm", "start_cm")}}
         return figs
 
     def report(self, figures: Mapping[str, Any], settings: Mapping[str, Any]) -> str:
@@ -285,13 +293,18 @@ class Expert(Experiment):
                       f"hand's own time) … {s['icub_precise'] + s['icub_loose']:g} (away from it), shoulders "
                       f"{s['icub_width']} s; "
                       f"plant `{s['icub_plant']}` at dt = {s['icub_dt']} s.", "",
-                      "| hand | its time | error at its time (cm) | distance at the other hand's time (cm) "
-                      "| distance at the start (cm) |", "|---|---|---|---|---|"]
-            for f, t_i in (("left_hand", icub_scene.LEFT_TIME), ("right_hand", icub_scene.RIGHT_TIME)):
-                lines.append(f"| {f} | {t_i:g} s | {fmt_ms(I[f'{f}_err_cm'], digits=3)} | "
-                             f"{fmt_ms(I[f'{f}_at_other_time_cm'])} | {fmt_ms(I[f'{f}_start_cm'])} |")
-            lines += ["", f"Hip (root_link) motion: {I['hip_motion_cm']:.3g} cm (fixed in the model). "
-                      f"Failed rollouts: {I['failed']}."]
+                      "| case | hand | its time | error at its time (cm) | distance at the other hand's time (cm) "
+                      "| distance at the start (cm) |", "|---|---|---|---|---|---|"]
+            for case, label in (("ours", "ours (configured solver)"), ("strict", "strict hierarchy (left > right)")):
+                for f, t_i in (("left_hand", icub_scene.LEFT_TIME), ("right_hand", icub_scene.RIGHT_TIME)):
+                    c = I[case]
+                    lines.append(f"| {label} | {f} | {t_i:g} s | {fmt_ms(c[f'{f}_err_cm'], digits=3)} | "
+                                 f"{fmt_ms(c[f'{f}_at_other_time_cm'])} | {fmt_ms(c[f'{f}_start_cm'])} |")
+            hip = max(I[c]["hip_motion_cm"] for c in ICUB_CASES)
+            failed = ", ".join(f"{c} {I[c]['failed']}" for c in ICUB_CASES)
+            lines += ["", f"Hip (root_link) motion: {hip:.3g} cm (fixed in the model). Failed rollouts: {failed}.",
+                      "", "The strict hierarchy treats both tasks as hard at all times (it has no use for their "
+                      "covariance): the left hand is not released after its time."]
         return "\n".join(lines)
 
     def plots(self, figures, trials, settings, out: Path) -> list[str]:
@@ -338,7 +351,7 @@ class Expert(Experiment):
             files.append("expert-planar.png")
         tr = next((t for t in trials if "icub" in t and "paths" in t["icub"]), None)
         if tr is not None:
-            p = tr["icub"]["paths"]
+            p = tr["icub"]["paths"]["ours"]
             fig, ax = plt.subplots(figsize=(6.5, 3.8))
             for f, t_i, col in (("left_hand", icub_scene.LEFT_TIME, "tab:blue"),
                                 ("right_hand", icub_scene.RIGHT_TIME, "tab:orange")):

@@ -43,10 +43,13 @@ def test_claim_planar(smoke):
 def test_claim_icub(smoke):
     """Each hand precise at its own time; released (far from its target) at the other hand's time."""
     I = smoke[0]["figures"]["icub"]
-    assert I["failed"] == 0 and I["hip_motion_cm"] == 0.0
+    ours = I["ours"]
+    assert ours["failed"] == 0 and ours["hip_motion_cm"] == 0.0
     for f in ("left_hand", "right_hand"):
-        assert I[f"{f}_err_cm"]["mean"] < 1.0
-        assert I[f"{f}_at_other_time_cm"]["mean"] > 3 * I[f"{f}_err_cm"]["mean"]
+        assert ours[f"{f}_err_cm"]["mean"] < 1.0
+        assert ours[f"{f}_at_other_time_cm"]["mean"] > 3 * ours[f"{f}_err_cm"]["mean"]
+    # the strict hierarchy ignores the time-varying covariance: the left hand is held after its time
+    assert I["strict"]["left_hand_at_other_time_cm"]["mean"] < 0.5 * ours["left_hand_at_other_time_cm"]["mean"]
 
 
 def test_same_seed_same_figures(smoke, tmp_path):
