@@ -5,18 +5,27 @@ with "different variability at different time-steps of the movement, e.g. at
 t = 0.33 s the end effector has low variability in both task-space
 dimensions".  Here, as for the iiwa library (:mod:`comparisons.demos.iiwa_library`),
 a teacher's Cartesian reference is tracked by IK with a null-space posture
-term (:func:`comparisons.demos.ik.track`, a resolved-rate trajectory
-optimisation); the joint trajectory and its forward kinematics are the two
-channels, so the joint-space and the task-space ProMP see consistent data.
+term (:func:`track_posture`, the resolved-rate law of
+:func:`comparisons.demos.ik.track` with a moving posture target); the joint
+trajectory and its forward kinematics are the two channels, so the
+joint-space and the task-space ProMP see consistent data.
 
-The scenario, fixed before anything was measured (x right, y up, metres;
-the arm's base at the origin, gravity along −y):
+The scenario (x right, y up, metres; the arm's base at the origin, gravity
+along −y).  It was fixed before the experiment's figures were measured, with
+two corrections made while checking the demonstrations themselves, both
+about their realism, not about any result: the geometry was moved in once
+(a first version passed 6.5 m from the base, near full stretch, with joint
+rates up to 35 rad/s), and the reference and the posture target were made to
+start at rest (a clamped cubic spline and a posture target set at once gave
+the fitted ProMPs a spurious spread of 0.2–0.4 rad/s in the joint velocities
+at t = 0, although every demonstration starts at rest):
 
 * every demonstration starts at rest at ``HOME_Q`` (end effector at about
   (3.57, 4.06) m) and lasts ``DURATION`` = 1 s;
 * the reference (:func:`reference`) is a spline in phase ``τ = t / T`` that
-  starts and stops at rest with zero acceleration, through four knots: the start, ``TIGHT`` at τ = 1/3 (drawn with σ = ``TIGHT_STD`` = 1 cm
-  per axis: the low-variability point), ``LOOSE`` at τ = 2/3 (σ =
+  starts and stops at rest with zero acceleration, through four knots: the
+  start, ``TIGHT`` at τ = 1/3 (drawn with σ = ``TIGHT_STD`` = 1 cm per axis:
+  the low-variability point), ``LOOSE`` at τ = 2/3 (σ =
   ``LOOSE_STD`` = 25 cm per axis) and ``GOAL`` at τ = 1 (σ = ``GOAL_STD`` =
   20 cm per axis);
 * a *wobble* is added to the reference (12 Gaussian bumps in phase per axis,
@@ -35,8 +44,9 @@ wobble bumps, the noise; plus seven posture offsets in joint space.
 
 The two via-points of the adaptation (Fig. 2 green and red, Fig. 3 rows 2–3)
 are ``VIA_POINTS``, at t = ``VIA_TIME`` = 0.66 s: the designed centre of the
-loose region displaced by about 1.2 ``LOOSE_STD`` up-left and down-right, that
-is inside the demonstrated spread but away from its mean.
+loose region displaced by (−20, +20) cm and (+20, −20) cm, i.e. inside the
+demonstrated spread there (within 2σ on each axis: σ ≈ (11, 31) cm) but
+away from its mean.
 """
 
 from __future__ import annotations

@@ -44,12 +44,18 @@ Cases (sampled rollouts, one of each per trial, same seed across cases):
   period.
 
 One more trial (the last index) runs each case once with the *mean* command
-(no sampling) from the joint ProMP's mean state at t = 0 for the figures of Fig. 2 and for the backends side by side:
-the configured solver, ``strict`` (the task as a hard constraint, identity
-weighting) and ``damped`` (Σq = I, Σx = λI) for each λ of ``lambdas`` —
-distance to the via-point at 0.66 s and how far the joints stray from the
-demonstrated joint distribution (RMS over time of the per-joint z-score under
-the joint ProMP).
+(no sampling) from the joint ProMP's mean state at t = 0, for the figure like
+Fig. 2 and for the backends side by side: the configured solver, ``strict``
+(the task as a hard constraint, identity weighting) and ``damped`` (Σq = I,
+Σx = λI) for each λ of ``lambdas`` — distance to the via-point at 0.66 s and
+how far the joints stray from the demonstrated joint distribution (RMS over
+time of the per-joint z-score under the joint ProMP).
+
+Figures: ``tracking-distribution.png`` (like Fig. 3: x and y over time,
+demonstrated ±2σ against reproduced ±2σ; rows reproduce, via a, via b,
+drift robust vs plain), ``tracking-configurations.png`` (like Fig. 2),
+``tracking-priority.png`` (tr Σx of the task against tr J Σq Jᵀ of the prior
+over time, mean-command runs).
 """
 
 from __future__ import annotations
