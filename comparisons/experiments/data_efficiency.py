@@ -30,11 +30,15 @@ joint ProMPs used as *priors* under tasks (ours, ``baseline_tasks``):
 without it the 9n-demonstration prior of ours pins the arms against the tasks
 (measured, n = 1: −0.89 m² instead of −0.010).  The primitives that are
 *tracked* — the baseline's joint ProMP, the end-effector and hip ProMPs —
-are the plain fit: shrinkage spoils a ProMP controller's reproduction of its
-own mean (measured: a 13-D joint ProMP from 3 demonstrations, started at its
-own mean, ends 0.11 rad off it with ρ = 0.5, 1 mrad with ρ = 0; end-effector
-tasks 15–20 cm off instead of 1–5 cm), so every tracked primitive, the
-baseline's included, gets its best setting.  With one demonstration
+are the plain fit: with shrinkage the exact gains amplify the robot's small
+start offset from the ProMP's mean state at t = 0 (the basis fit of
+demonstrations that all start at rest at home: a few mrad, and a nonzero
+mean velocity).  Measured, a 13-D joint ProMP from 3 demonstrations started
+at rest: 0.11 rad off its mean at t = 1 s with ρ = 0.5 (positive velocity
+feedback in 57 % of the steps), 2 mrad with ρ = 0 (24 %); from its exact
+mean state both reproduce the mean to 1e-5 rad on a double integrator.
+End-effector tasks: 15–20 cm off their mean instead of 1–5 cm.  So every
+tracked primitive, the baseline's included, gets its best setting.  With one demonstration
 ``ProMP.fit`` uses its prior for ``Σ_w`` (expected, silenced).
 Reproduction: from rest at the start posture, the kinematic plant (exact
 integration of the commanded q̈) at ``dt`` = 10 ms (a speed choice for
@@ -258,16 +262,20 @@ class DataEfficiency(Experiment):
                 f". Ours ≥ baseline on average: {'yes' if figures['ours_ge_baseline_on_average'] else 'no'}."]
             worse = [n for n, g in gaps.items() if g < 0]
             if worse:
+                last = figures["by_size"][str(figures["sizes"][-1])]
+                bt = (f" (the per-combination-tasks control, the same controller with per-combination data and "
+                      f"prior: {last['baseline_tasks']['tracking_cm']['mean']:.1f} cm)" if "baseline_tasks" in last else "")
                 lines += ["", f"Where the baseline is better ({', '.join(worse)} demonstrations per combination) ours' "
                           "learned means are still closer to the targets (second table); what it loses is the "
-                          "reproduction (third table): the prioritized combination ends a few cm from the learned "
-                          "end-effector means, while the baseline's single joint primitive reproduces its own mean "
-                          "almost exactly, and that floor does not shrink with the data. What we believe causes it: "
-                          "the pull of a joint prior learned from all nine combinations (the per-combination-tasks "
-                          "column, same controller with a matching prior, has a smaller floor), and the end-effector "
-                          "ProMPs' amplification of the small mismatch between the robot's start and their mean at "
-                          "t = 0 (measured on a bare double integrator: a 1 mm start offset ends 1.4 cm off). The "
-                          "paper reports ours outperforming the baseline (Fig. 7) and mentions no crossover."]
+                          f"reproduction (third table): with {figures['sizes'][-1]} demonstrations the prioritized "
+                          f"combination ends {last['ours']['tracking_cm']['mean']:.1f} cm from the learned end-effector "
+                          f"means{bt}, the baseline's single joint primitive "
+                          f"{last['baseline']['tracking_cm']['mean']:.2f} cm from its own, and that floor does not "
+                          "shrink with the data. What we believe causes it: the end-effector ProMP controllers amplify "
+                          "the small mismatch between the robot's start and their mean state at t = 0 (measured on a "
+                          "bare double integrator: a 1 mm start offset ends 1.4 cm off), and the joint prior pulls "
+                          "against the tasks. The paper reports ours outperforming the baseline (Fig. 7) and mentions "
+                          "no crossover."]
         return "\n".join(lines)
 
     def plots(self, figures, trials, settings, out: Path) -> list[str]:

@@ -14,7 +14,7 @@ end-effector's start to its target on a minimum-jerk path in
 paper's; the moving set-point only avoids a 500 m/s² step at t = 0 from
 5 m away).  The joint-space prior is a posture attractor towards the start
 posture (``PosturePrior``, kp = 10, Σ = I): it holds what no task asks for.
-Cases (one per trial, same demonstrations and start):
+Cases (each trial runs all three from the same demonstrations and start):
 
 * ``ours``: hip ProMP task (robust tracking, Eq. 10–12) + both experts,
   combined by the configured solver;
@@ -25,9 +25,9 @@ Cases (one per trial, same demonstrations and start):
   when its learned task is left out.
 
 The hip ProMP is the plain fit (``Σ_w`` not shrunk towards its diagonal):
-shrinkage spoils the ProMP controller's reproduction of its own mean
-(measured in ``data-efficiency``; here, two trials: hip height error 1.5 and
-1.2 cm with ρ = 0.5, 0.8 and 0.9 cm without).
+with shrinkage the exact gains amplify the start's small offset from the
+ProMP's mean state (measured in ``data-efficiency``; here, two trials: hip
+height error 1.5 and 1.2 cm with ρ = 0.5, 0.8 and 0.9 cm without).
 
 Metrics: the hip's height error |y_hip − 2.5| (max over the movement and
 RMS), its sideways deviation from the ProMP's mean, and both end-effector
@@ -43,9 +43,9 @@ right), and ``Σ_i(t) = (σ²_precise + σ²_loose (1 − a(t))) I`` with
 ``a = 1`` on that approach window and Gaussian shoulders of ``icub_width``
 = 0.3 s outside it — precise (1e-3) while the hand approaches and at t_i,
 loose (10) elsewhere, so the posture prior wins away from the hand's time
-and the two hands are never precise at once.  Cases: ``ours`` (the configured solver) and ``strict`` (the
-same tasks as a hard hierarchy, left > right, which cannot use the
-covariances).  Reported: each hand's error at its own time, and (to show the
+and the two hands are never precise at once.  Cases: ``ours`` (the
+configured solver) and ``strict`` (the same tasks as a hard hierarchy,
+left > right, which cannot use the covariances).  Reported: each hand's error at its own time, and (to show the
 priority really is time-varying) its distance from the target at the other
 hand's time.
 """
