@@ -113,7 +113,8 @@ class DataEfficiency(Experiment):
     summary = "two-arm planar robot: per-end-effector primitives (prioritized) vs one primitive per task combination"
 
     def settings(self, smoke: bool) -> dict[str, Any]:
-        common = {"n_basis": 10, "shrinkage_prior": 0.5, "shrinkage_primitive": 0.0, "shrinkage_task": 0.0, "robust": True, "plant": "kinematic", "record_dt": 0.01,
+        common = {"n_basis": 10, "shrinkage_prior": 0.5, "shrinkage_primitive": 0.0, "shrinkage_task": 0.0,
+                  "robust": True, "plant": "kinematic", "record_dt": 0.01,
                   "ik_dt": 0.01, "task_baseline": True}
         if smoke:
             return {**common, "trials": 1, "demos": [1, 2], "dt": 0.02, "record_dt": 0.02, "ik_dt": 0.02,
@@ -276,7 +277,8 @@ class DataEfficiency(Experiment):
                           "bare double integrator: a 1 mm start offset ends 1.4 cm off; in a check on one draw, "
                           "conditioning ours' ProMPs on the start state halved ours' squared deviation at 10 "
                           "demonstrations, 0.0036 → 0.0019 m², but made the baseline's 13-D joint primitive 10× worse, "
-                          "so neither uses it), and the joint prior pulls against the tasks. The paper reports ours outperforming the baseline (Fig. 7) and mentions "
+                          "so neither uses it), and the joint prior pulls against the tasks. The paper reports "
+                          "ours outperforming the baseline (Fig. 7) and mentions "
                           "no crossover."]
         return "\n".join(lines)
 
