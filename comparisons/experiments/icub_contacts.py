@@ -19,20 +19,23 @@ times the largest joint accelerations the demonstrations use: RMS 1–7
 rad/s², 99th percentile 10–17 rad/s² on the torso and arm joints, measured
 on noise-free demonstrations).  It is set by hand, not learned: the
 single-arm demonstrations hold no information on how the two arms share the
-torso, and a joint ProMP fitted to them would pull the idle arm back to its
-rest posture.  What the paper learns — the time-varying relative accuracy
-of the two hand tasks — comes from the hand ProMPs (their Σ_u).  The
-ablation ``tight_prior`` (σ_free = ``ablation_prior_free`` = 10 rad/s²)
-shows what a prior that competes with the tasks does: its PD pull towards
-home leaks into the hand tasks (by Σx (Σx + JΣqJᵀ)⁻¹), and the exact ProMP
-gains do not pull a state back while it stays inside the (cm-wide)
-demonstrated distribution, so the leak accumulates into cm-level errors.
-Both ProMP controllers use robust tracking (Eq. 10–12, ``K^SC`` from the 2 s
-time scale).  Hand ProMPs: 20 basis functions over the 2 s (the
-demonstrations' wobble has 0.1 s features; with 12 basis functions the
-diagonal shrinkage of ``fit_promp`` (ρ = 0.5) inflated the mid-movement
-standard deviation from the demonstrated 3 cm to 10 cm, with 20 it stays at
-3 cm), retimed to the nominal 2 s so that both hands end together.
+torso.  What the paper learns — the time-varying relative accuracy of the
+two hand tasks — comes from the hand ProMPs (their Σ_u).  History, for
+honesty: the first setting was σ_free = 10 rad/s²; a first run left the
+hands 1.5–5 cm off their own primitives, which we traced to the prior's PD
+pull towards home leaking into the tasks (by Σx (Σx + JΣqJᵀ)⁻¹; the exact
+ProMP gains do not pull a state back while it stays inside the cm-wide
+demonstrated distribution, so the leak accumulates).  σ_free was then set
+from the demonstrated accelerations as above, and σ_free = 10 is kept as
+the ablation ``tight_prior`` (``ablation_prior_free``).  The paper's kind
+of prior, a joint ProMP learned from the demonstrations, is the case
+``joint_prior`` below.  Both hand controllers use robust tracking (Eq.
+10–12, ``K^SC`` from the 2 s time scale).  Hand ProMPs: 20 basis functions
+over the 2 s (the demonstrations' wobble has 0.1 s features; with 12 basis
+functions the diagonal shrinkage of ``fit_promp`` (ρ = 0.5) inflated the
+mid-movement standard deviation of the ProMP from the demonstrated 3 cm to
+10 cm, with 20 it stays at 3 cm), retimed to the nominal 2 s so that both
+hands end together.
 
 A trial is one reproduction of all nine combinations with its own, freshly
 drawn demonstration set (so the ± over trials is the spread over what the
@@ -49,8 +52,8 @@ Cases per trial:
   of the posture prior: one joint ProMP over all 32 joints fitted to every
   single-arm demonstration (60; ``joint_n_basis`` basis functions, the same
   shrinkage), robust tracking.  Its mean moves each arm half-way (half the
-  demonstrations move it, half hold it at rest) and its variance is only a
-  few times the hand tasks' — so in an unseen combination it competes;
+  demonstrations move it, half hold it at rest); the report gives its
+  variance at the hands against the hand tasks' (measured);
 * ``joint_prior_right_first``: the same with the right task first in the
   cascade, to show what the order does in the recursive update (Eq. 7–9 with
   the marginal covariance of Eq. 8).
@@ -79,6 +82,7 @@ import robots
 from tasks import FrameProMPTask, JointProMPPrior, PosturePrior
 from wbc.config import SolverConfig
 from wbc.controller import WholeBodyController
+from wbc.promp.bench import _blas_threads
 from wbc.solvers import make_solver
 
 from ..demos import icub_reaching as scen
@@ -132,6 +136,12 @@ class ICubContacts(Experiment):
 
     # ------------------------------------------------------------------ trial
     def trial(self, index: int, seed: int, settings: Mapping[str, Any], solver: SolverConfig) -> dict[str, Any]:
+        # Single-threaded BLAS whatever the process inherited: the 64×64 and 640×640 products of the joint
+        # ProMP are several times slower with OpenBLAS's second thread spin-waiting on a loaded 2-core machine.
+        with _blas_threads(1):
+            return self._trial(index, seed, settings, solver)
+
+    def _trial(self, index: int, seed: int, settings: Mapping[str, Any], solver: SolverConfig) -> dict[str, Any]:
         robot = _robot()
         rng = np.random.default_rng(seed)
         dt, robust = float(settings["dt"]), bool(settings["robust"])
