@@ -471,17 +471,24 @@ class ICubContacts(Experiment):
         files = []
         keys = [combo_key(*x) for x in COMBOS]
         x = np.arange(len(keys))
-        fig, ax = plt.subplots(figsize=(11, 4))
-        for j, (side, col) in enumerate((("left", "tab:blue"), ("right", "tab:orange"))):
-            m = [figures["combos"][k]["ours"][f"{side}_error_cm"]["mean"] for k in keys]
-            s = [figures["combos"][k]["ours"][f"{side}_error_cm"]["std"] for k in keys]
-            ax.bar(x + (j - 0.5) * 0.38, m, 0.38, yerr=s, color=col, label=f"{side} task (ours)", capsize=2)
+        cases = [(case, label, col) for case, label, col in
+                 (("ours", "posture prior", "tab:blue"), ("joint_prior", "joint ProMP prior", "tab:purple"))
+                 if case in figures["combos"][keys[0]]]
+        w = 0.8 / len(cases)
+        fig, axes = plt.subplots(1, 2, figsize=(14, 4), sharey=True)
+        for j, (ax, side) in enumerate(zip(axes, ("left", "right"))):
+            for i, (case, label, col) in enumerate(cases):
+                m = [figures["combos"][k][case][f"{side}_error_cm"]["mean"] for k in keys]
+                s = [figures["combos"][k][case][f"{side}_error_cm"]["std"] for k in keys]
+                ax.bar(x + (i - (len(cases) - 1) / 2) * w, m, w, yerr=s, color=col, label=label, capsize=2)
             pm = [PAPER[c][2 * j] for c in COMBOS]
-            ax.plot(x + (j - 0.5) * 0.38, pm, "k_", ms=14, mew=2, label="paper" if j == 0 else None)
-        ax.set_xticks(x, [k.replace("-", "\n") for k in keys])
-        ax.set_ylabel("final task error [cm]")
-        ax.set_title("icub-contacts: all nine combinations from single-arm demonstrations")
-        ax.legend()
+            ps = [PAPER[c][2 * j + 1] for c in COMBOS]
+            ax.errorbar(x, pm, yerr=ps, fmt="k_", ms=16, mew=2, capsize=3, label="paper (Table II)")
+            ax.set_xticks(x, [k.replace("-", "\n") for k in keys])
+            ax.set_title(f"{side} task ({'supporting contact' if side == 'left' else 'reaching'})")
+            ax.legend(fontsize=8)
+        axes[0].set_ylabel("final task error [cm]")
+        fig.suptitle("icub-contacts: all nine combinations from single-arm demonstrations (mean ± std)")
         fig.tight_layout()
         fig.savefig(out / "icub-contacts-errors.png", dpi=100)
         plt.close(fig)
