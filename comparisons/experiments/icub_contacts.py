@@ -56,7 +56,9 @@ Cases per trial:
   variance at the hands against the hand tasks' (measured);
 * ``joint_prior_right_first``: the same with the right task first in the
   cascade, to show what the order does in the recursive update (Eq. 7–9 with
-  the marginal covariance of Eq. 8).
+  the marginal covariance of Eq. 8);
+* ``joint_prior_posterior``: the joint ProMP prior with ``bayes`` and the
+  posterior covariance (single-step conditioning, order-invariant).
 
 Errors: distance of each hand at the end of the reproduction to its target
 (the contact location, the object), cm — Table II; also to the end of its
@@ -170,6 +172,7 @@ class ICubContacts(Experiment):
         prior = _prior(robot, settings)
         tight = _prior(robot, settings, settings.get("ablation_prior_free") or None)
         ours = solver.make()
+        posterior = make_solver("bayes", covariance="posterior")
 
         # the controllers are stateless tables (robust tracking too): built once per task, shared by the cases
         policies = {name: policy(p, dt, robust) for name, p in promps.items()}
@@ -246,6 +249,8 @@ class ICubContacts(Experiment):
                                            prior=joint_prior)[1]
                 if settings.get("order_case", True):
                     entry["joint_prior_right_first"] = run(names, ours, prior=joint_prior, order=("right", "left"))[1]
+                    # the single-step posterior (Sec. III-C): order-invariant by construction
+                    entry["joint_prior_posterior"] = run(names, posterior, prior=joint_prior)[1]
             combos[key] = entry
             if index == 0:
                 paths[key] = {"com": [robot.com_position(q)[:2].tolist() for q in r.q],
@@ -267,7 +272,8 @@ class ICubContacts(Experiment):
         for contact, obj in COMBOS:
             key = combo_key(contact, obj)
             row: dict[str, Any] = {}
-            for case in ("ours", "joint_prior", "joint_prior_right_first", "strict", "tight_prior"):
+            for case in ("ours", "joint_prior", "joint_prior_right_first", "joint_prior_posterior", "strict",
+                         "tight_prior"):
                 rs = [t["combos"][key][case] for t in trials if case in t["combos"][key]]
                 if not rs:
                     continue
@@ -336,6 +342,7 @@ class ICubContacts(Experiment):
             lines.append(row)
         others = [(case, label) for case, label in
                   (("joint_prior_right_first", "joint ProMP prior, right task first in the cascade"),
+                   ("joint_prior_posterior", "joint ProMP prior, bayes with the posterior covariance"),
                    ("strict", "strict hierarchy (left over right)"),
                    ("tight_prior", f"ours, prior σ_free = {settings.get('ablation_prior_free')} rad/s² (ablation)"))
                   if case in c[combo_key(*COMBOS[0])]]
@@ -445,7 +452,15 @@ class ICubContacts(Experiment):
                            f"first {rl:.2f} / {rr:.2f} cm (left / right).  With the marginal covariance of Eq. 8 "
                            "the updated prior keeps each task's own Σx along its directions, so a task added later "
                            "can still move an earlier one through the shared torso"
-                           + (": here the task put first came out worse." if (jl > rl) == (jr < rr) else "."))
+                           + (": here the task put first came out worse." if (jl > rl) == (jr < rr) else ".")
+                           + "  The paper says the order does not change the controller (except for the "
+                           "incompatibility check); with Eq. 8 "
+                           + ("it does here." if max(abs(jl - rl), abs(jr - rr)) > 0.1 else
+                              "the change here is below 0.1 cm."))
+                if "joint_prior_posterior" in c[combo_key(*COMBOS[0])]:
+                    pl_, pr_ = side_mean("joint_prior_posterior", "left"), side_mean("joint_prior_posterior", "right")
+                    out.append(f"- The single-step posterior (bayes, covariance = posterior; order-invariant) with "
+                               f"the joint ProMP prior: {pl_:.2f} / {pr_:.2f} cm (left / right).")
         margins = {combo_key(*x): c[combo_key(*x)]["ours"]["com_margin_min_cm"]["mean"] for x in COMBOS}
         worst = min(margins, key=margins.get)
         demo_min = min(d[n]["com_margin_min_cm"]["mean"] for n in CONTACTS + OBJECTS)
