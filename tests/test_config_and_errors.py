@@ -62,7 +62,7 @@ def test_mismatched_constraint_and_prior():
 
 
 def test_unknown_solver_and_option_list_valid_ones():
-    with pytest.raises(UnknownNameError, match="valid: bayes, damped, hqp, qp, strict"):
+    with pytest.raises(UnknownNameError, match=r"valid: bayes, damped, hqp, (placo, )?qp, strict"):
         make_solver("newton")
     with pytest.raises(ConfigError, match="valid options: cond_threshold, covariance, rcond"):
         make_solver("bayes", lamda=1.0)

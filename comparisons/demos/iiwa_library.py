@@ -95,14 +95,15 @@ def wobble(rng: np.random.Generator, envelope, dim: int = 3):
 
 
 def _demo(robot: RobotModel, rng: np.random.Generator, via: np.ndarray, goal: np.ndarray, posture_std: float,
-          warp_max: float, record_dt: float, envelope) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+          warp_max: float, record_dt: float, envelope, posture_ramp: bool = True
+          ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     duration = DURATION * (1 + rng.uniform(-0.05, 0.05))
     x0 = robot.frame_position(HOME_Q, "ee")
     post = HOME_Q + posture_std * rng.standard_normal(robot.nv)
     base = via_path(x0, via, goal, duration, rng.uniform(-warp_max, warp_max))
     wob = wobble(rng, envelope)
     t, q, x = track(robot, "ee", HOME_Q, duration, lambda s: base(s) + wob(min(max(s / duration, 0.0), 1.0)),
-                    q_posture=post, record_dt=record_dt)
+                    q_posture=post, record_dt=record_dt, posture_ramp=0.5 * duration if posture_ramp else 0.0)
     lo, hi = robot.position_limits
     q = np.clip(q + 1e-3 * rng.standard_normal(q.shape), lo, hi)
     x = x + 5e-4 * rng.standard_normal(x.shape)
@@ -110,13 +111,14 @@ def _demo(robot: RobotModel, rng: np.random.Generator, via: np.ndarray, goal: np
     return t, q, x
 
 
-def library_demos(robot: RobotModel, obj: str, n: int, rng: np.random.Generator, record_dt: float = 0.01) -> DemoSet:
+def library_demos(robot: RobotModel, obj: str, n: int, rng: np.random.Generator, record_dt: float = 0.01,
+                  posture_ramp: bool = True) -> DemoSet:
     """``n`` demonstrations of the library primitive ``obj`` (channels ``q`` (rad) and ``ee`` (m))."""
     ts, qs, xs, goals = [], [], [], []
     for _ in range(n):
         goal = sample_goal(obj, rng)
         via = VIA_MEAN + VIA_STD * rng.standard_normal(3)
-        t, q, x = _demo(robot, rng, via, goal, 0.1, 0.2, record_dt, library_envelope)
+        t, q, x = _demo(robot, rng, via, goal, 0.1, 0.2, record_dt, library_envelope, posture_ramp)
         ts.append(t), qs.append(q), xs.append(x), goals.append(goal.tolist())
     return DemoSet(obj, ts, {"q": qs, "ee": xs}, {"goals": goals, "generator": __name__})
 
@@ -138,7 +140,7 @@ def clearance(robot: RobotModel, q: np.ndarray) -> float:
 
 
 def avoidance_demos(robot: RobotModel, n: int, rng: np.random.Generator, record_dt: float = 0.01,
-                    max_tries: int = 20) -> DemoSet:
+                    max_tries: int = 20, posture_ramp: bool = True) -> DemoSet:
     """``n`` demonstrations of the obstacle-avoidance primitive (no objects present)."""
     ts, qs, xs, tries = [], [], [], 0
     while len(ts) < n:
@@ -147,7 +149,7 @@ def avoidance_demos(robot: RobotModel, n: int, rng: np.random.Generator, record_
             raise RuntimeError("avoidance demonstrations keep hitting the obstacle: the scenario is inconsistent")
         goal = rng.uniform(AVOID_END_LO, AVOID_END_HI)
         via = AVOID_VIA + AVOID_VIA_STD * rng.standard_normal(3)
-        t, q, x = _demo(robot, rng, via, goal, 0.05, 0.1, record_dt, avoidance_envelope)
+        t, q, x = _demo(robot, rng, via, goal, 0.05, 0.1, record_dt, avoidance_envelope, posture_ramp)
         if clearance(robot, q[::2]) < AVOID_MARGIN:
             continue
         ts.append(t), qs.append(q), xs.append(x)

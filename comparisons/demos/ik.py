@@ -4,9 +4,13 @@ A Cartesian reference ``x*(t)`` for a frame is turned into a joint trajectory
 by resolved-rate control with a null-space posture term, integrated at a fine
 step and recorded at the demonstration rate:
 
-    q̇ = J⁺ (ẋ*(t) + k_x (x*(t) − x)) + (I − J⁺ J) k_n (q_post − q)
+    q̇ = J⁺ (ẋ*(t) + k_x (x*(t) − x)) + (I − J⁺ J) k_n (q_post(t) − q)
 
-with ``J⁺`` a damped pseudo-inverse (λ² = 1e-6).  The joint trajectory and
+with ``J⁺`` a damped pseudo-inverse (λ² = 1e-6).  The posture target glides
+from ``q0`` to ``q_posture`` along a minimum-jerk profile over
+``posture_ramp`` seconds, so that a demonstration whose reference starts at
+rest starts at rest in the joints too (a target held fixed from t = 0 starts
+them at ``k_n × offset``, 0.5 rad/s for a 0.1 rad offset).  The joint trajectory and
 the frame's trajectory that it really produces (forward kinematics) are both
 returned, so that joint- and task-space ProMPs are trained on consistent data.
 """
@@ -22,10 +26,18 @@ from wbc.robot import RobotModel
 
 def track(robot: RobotModel, frame: str, q0: np.ndarray, duration: float, x_ref: Callable[[float], np.ndarray],
           rows: np.ndarray | slice = slice(0, 3), q_posture: np.ndarray | None = None, record_dt: float = 0.01,
-          sub_dt: float = 0.002, kx: float = 50.0, kn: float = 5.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+          sub_dt: float = 0.002, kx: float = 50.0, kn: float = 5.0, posture_ramp: float = 0.0
+          ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Track ``x_ref(t)`` (rows of the frame position) from ``q0``; returns ``(t, q, x)`` at ``record_dt``."""
     q = np.array(q0, dtype=float)
-    post = q.copy() if q_posture is None else np.asarray(q_posture, dtype=float)
+    q_start = q.copy()
+    post_end = q.copy() if q_posture is None else np.asarray(q_posture, dtype=float)
+
+    def post_at(t: float) -> np.ndarray:
+        if posture_ramp <= 0.0:
+            return post_end
+        return q_start + minimum_jerk(t / posture_ramp) * (post_end - q_start)
+
     lo, hi = robot.position_limits
     n_rec = int(round(duration / record_dt))
     sub = max(1, int(round(record_dt / sub_dt)))
@@ -43,7 +55,7 @@ def track(robot: RobotModel, frame: str, q0: np.ndarray, duration: float, x_ref:
             x = robot.frame_position(q, frame)[rows]
             xd_ref = (x_ref(t + 1e-4) - x_ref(t - 1e-4)) / 2e-4
             Jp = J.T @ np.linalg.inv(J @ J.T + 1e-6 * np.eye(J.shape[0]))
-            qd = Jp @ (xd_ref + kx * (x_ref(t) - x)) + (np.eye(robot.nv) - Jp @ J) @ (kn * (post - q))
+            qd = Jp @ (xd_ref + kx * (x_ref(t) - x)) + (np.eye(robot.nv) - Jp @ J) @ (kn * (post_at(t) - q))
             q = np.clip(q + h * qd, lo + 1e-3, hi - 1e-3)
             t += h
     return np.asarray(ts), np.asarray(qs), np.asarray(xs)

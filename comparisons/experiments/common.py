@@ -17,14 +17,14 @@ from wbc.promp.robust import RobustController
 
 
 def fit_promp(times: Sequence[np.ndarray], values: Sequence[np.ndarray], n_basis: int,
-              shrinkage: float = 0.0) -> ProMP:
-    """``ProMP.fit`` with ``shrinkage`` of Σ_w towards its diagonal (see ``ProMP.fit``).
+              shrinkage: float = 0.0, target: str = "blocks") -> ProMP:
+    """``ProMP.fit`` with ``shrinkage`` of Σ_w towards its per-dimension blocks (see ``ProMP.fit``).
 
     The prior warning for few demonstrations is expected in sweeps and kept quiet here.
     """
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", PriorWarning)
-        return ProMP.fit(times, values, n_basis=n_basis, shrinkage=shrinkage)
+        return ProMP.fit(times, values, n_basis=n_basis, shrinkage=shrinkage, shrinkage_target=target)
 
 
 def robust_gains(duration: float, fraction: float = 0.1) -> tuple[float, float]:

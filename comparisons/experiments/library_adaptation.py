@@ -19,7 +19,13 @@ each (a new goal per reproduction):
 * ``after_stiff_sc`` (an ablation): ``after`` with the robust-tracking gains
   ``K^SC = (100, 20)`` instead of the ones derived from the movement's time
   scale (:func:`~comparisons.experiments.common.robust_gains`: (25, 10) for
-  2 s), to show how much the result depends on that open parameter of Eq. 12.
+  2 s), to show how much the result depends on that open parameter of Eq. 12;
+* ``after_other_shrinkage`` (an ablation): ``after`` with the weight
+  covariances shrunk towards their per-dimension blocks instead of their
+  diagonal (``ProMP.fit(shrinkage_target=...)``).  Ten demonstrations cannot
+  estimate the 45–105-dimensional Σ_w, and how it is regularized decides
+  when each task's Σ_u takes over; the experiment was designed with the
+  diagonal target and reports the other.
 
 Collision: the signed distance from every link to the obstacle (pybullet),
 at every control step; a reproduction avoids the obstacle if it stays
@@ -54,7 +60,7 @@ PAPER = {
     "after_err": {"bottle": (0.48, 0.23), "peg": (0.67, 0.23), "button": (0.45, 0.51)},
     "standard_err": {"bottle": (12.83, 4.57), "peg": (3.21, 1.45), "button": (2.12, 1.53)},
 }
-MODEL_KEYS = ("demo_seed", "demos", "n_basis", "shrinkage")
+MODEL_KEYS = ("demo_seed", "demos", "n_basis", "shrinkage", "shrinkage_target", "posture_ramp")
 
 
 @lru_cache(maxsize=4)
@@ -65,13 +71,13 @@ def _models(key: tuple) -> dict[str, Any]:
     rng = np.random.default_rng(s["demo_seed"])
     out: dict[str, Any] = {"robot": robot, "library": {}}
     for obj in OBJECTS:
-        demos = scen.library_demos(robot, obj, s["demos"], rng)
+        demos = scen.library_demos(robot, obj, s["demos"], rng, posture_ramp=s["posture_ramp"])
         out["library"][obj] = {
-            "joint": fit_promp(demos.times, demos.channels["q"], s["n_basis"], s["shrinkage"]),
-            "ee": fit_promp(demos.times, demos.channels["ee"], s["n_basis"], s["shrinkage"]),
+            "joint": fit_promp(demos.times, demos.channels["q"], s["n_basis"], s["shrinkage"], s["shrinkage_target"]),
+            "ee": fit_promp(demos.times, demos.channels["ee"], s["n_basis"], s["shrinkage"], s["shrinkage_target"]),
         }
-    av = scen.avoidance_demos(robot, s["demos"], rng)
-    out["avoid"] = fit_promp(av.times, av.channels["q"], s["n_basis"], s["shrinkage"])
+    av = scen.avoidance_demos(robot, s["demos"], rng, posture_ramp=s["posture_ramp"])
+    out["avoid"] = fit_promp(av.times, av.channels["q"], s["n_basis"], s["shrinkage"], s["shrinkage_target"])
     return out
 
 
@@ -84,10 +90,12 @@ class LibraryAdaptation(Experiment):
         if smoke:
             return {"trials": 1, "demos": 10, "n_basis": 15, "dt": 0.005, "plant": "kinematic", "robust": True,
                     "lambdas": [1e-2, 1.0], "goal_std": 1e-3, "demo_seed": 7, "record_every": 10, "shrinkage": 0.5,
+                    "shrinkage_target": "diagonal", "posture_ramp": True, "ablation_blocks": False,
                     "ablation_stiff_sc": False}
         return {"trials": 10, "demos": 10, "n_basis": 15, "dt": 0.001, "plant": "bullet", "robust": True,
                 "lambdas": [1e-3, 3e-3, 1e-2, 3e-2, 0.1, 0.3, 1.0, 3.0, 10.0, 30.0, 100.0], "goal_std": 1e-3, "demo_seed": 7,
-                "record_every": 20, "shrinkage": 0.5, "ablation_stiff_sc": True}
+                "record_every": 20, "shrinkage": 0.5, "shrinkage_target": "diagonal", "posture_ramp": True,
+                "ablation_stiff_sc": True, "ablation_blocks": True}
 
     def n_trials(self, settings: Mapping[str, Any]) -> int:
         return len(OBJECTS) * int(settings["trials"])
@@ -140,6 +148,14 @@ class LibraryAdaptation(Experiment):
             stiff = JointProMPPrior(policy(m["avoid"], dt, robust, (100.0, 20.0)), name="avoid_joint")
             ee_stiff = FrameProMPTask(robot, "ee", policy(ee_cond, dt, robust, (100.0, 20.0)), coords="xyz", name="ee")
             _, cases["after_stiff_sc"] = run(stiff, ours, task=ee_stiff)
+        if settings.get("ablation_blocks", False):
+            other = "blocks" if settings["shrinkage_target"] == "diagonal" else "diagonal"
+            mb = _models(settings_key({**settings, "shrinkage_target": other}, MODEL_KEYS))
+            eb = mb["library"][obj]["ee"]
+            eb_task = FrameProMPTask(robot, "ee", policy(eb.condition(eb.duration, goal, (settings["goal_std"] ** 2) * np.eye(3)),
+                                                         dt, robust), coords="xyz", name="ee")
+            _, cases["after_other_shrinkage"] = run(JointProMPPrior(policy(mb["avoid"], dt, robust), name="avoid_joint"),
+                                                    ours, task=eb_task)
         cases["standard"] = {}
         for lam in settings["lambdas"]:
             _, cases["standard"][repr(float(lam))] = run(avoid_prior, make_solver("damped", lam=float(lam)))
@@ -176,8 +192,8 @@ class LibraryAdaptation(Experiment):
                 "standard_avoiding": ({**sweep[best_avoiding], "lam": float(best_avoiding)} if best_avoiding is not None
                                       else {"avoidance_rate": 0.0, "lam": None}),
                 "strict": row([t["cases"]["strict"] for t in ts]),
-                **({"after_stiff_sc": row([t["cases"]["after_stiff_sc"] for t in ts])}
-                   if "after_stiff_sc" in ts[0]["cases"] else {}),
+                **{k: row([t["cases"][k] for t in ts]) for k in ("after_stiff_sc", "after_other_shrinkage")
+                   if k in ts[0]["cases"]},
                 "standard_sweep": {lam: v for lam, v in sweep.items()},
             }
             figs[obj]["before"]["ee_error_cm"] = mean_std([t["cases"]["before"]["ee_error_cm"] for t in ts])
@@ -194,7 +210,8 @@ class LibraryAdaptation(Experiment):
                  "| case | " + " | ".join(objs) + " |", "|---|" + "---|" * len(objs)]
         cases = [("before", "Before adaptation"), ("after", "After adaptation"),
                  ("standard", "Std. approaches (damped, best λ)"), ("strict", "Strict hierarchy"),
-                 ("after_stiff_sc", "After, K^SC = (100, 20) (ablation)")]
+                 ("after_stiff_sc", "After, K^SC = (100, 20) (ablation)"),
+                 ("after_other_shrinkage", "After, Σ_w shrunk to per-joint blocks (ablation)")]
         for case, label in cases:
             if case not in figures[objs[0]]:
                 continue
@@ -207,7 +224,8 @@ class LibraryAdaptation(Experiment):
                   "| case | " + " | ".join(objs) + " |", "|---|" + "---|" * len(objs)]
         for case, label, pk in [("after", "After adaptation", "after_err"), ("standard", "Std. approaches", "standard_err"),
                                 ("strict", "Strict hierarchy", None), ("before", "Before adaptation", None),
-                                ("after_stiff_sc", "After, K^SC = (100, 20)", None)]:
+                                ("after_stiff_sc", "After, K^SC = (100, 20)", None),
+                                ("after_other_shrinkage", "After, Σ_w shrunk to blocks", None)]:
             if case not in figures[objs[0]]:
                 continue
             cells = []

@@ -170,7 +170,8 @@ class ProMP:
     @classmethod
     def fit(cls, times: Sequence[ArrayLike], demos: Sequence[ArrayLike], n_basis: int = 15, *,
             width: float = 1.0, ridge: float = 1e-8, prior_scale: float = 0.01,
-            prior_strength: float = 1.0, duration: float | None = None, shrinkage: float = 0.0) -> "ProMP":
+            prior_strength: float = 1.0, duration: float | None = None, shrinkage: float = 0.0,
+            shrinkage_target: str = "blocks") -> "ProMP":
         """Learn a ProMP from demonstrations (Eq. 1).
 
         Parameters
@@ -203,16 +204,20 @@ class ProMP:
         duration : float, optional
             Nominal duration (s); default the mean of the demonstrations'.
         shrinkage : float in [0, 1]
-            ``ρ`` of a shrinkage of Σ_w towards its own diagonal,
-            ``Σ_w ← (1 − ρ) Σ_w + ρ diag(Σ_w)`` (default 0: off).  N
+            ``ρ`` of a shrinkage of Σ_w towards a structured target,
+            ``Σ_w ← (1 − ρ) Σ_w + ρ T(Σ_w)`` (default 0: off).  N
             demonstrations give a scatter of rank ≤ N − 1 over the d·n
-            weights; under it the next acceleration is nearly determined by
-            the current state, so the controller's Σ_u — what prioritization
-            compares — collapses onto the prior Σ_0 instead of following the
-            demonstrated variability.  Shrinkage keeps each weight's own
-            variance (so the time profile of the variance) and damps the
-            correlations that few demonstrations cannot estimate; it also
-            loosens what the correlations pinned (e.g. a common start point).
+            weights; under it one dimension's next acceleration is nearly
+            determined by the state of all, so the controller's Σ_u — what
+            prioritization compares — collapses onto the prior Σ_0 instead of
+            following the demonstrated variability.
+        shrinkage_target : "blocks" (default) or "diagonal"
+            ``T``: the per-dimension blocks of Σ_w (the cross-dimension
+            correlations are damped, each dimension's own covariance — and so
+            its variance profile over time — is kept exactly), or its diagonal
+            (also damps the correlations between neighbouring weights of one
+            dimension, which carry the dips of the variance: a 1 cm σ at a
+            tight point of a demonstration set rose to 9 cm).
         """
         basis = GaussianBasis(int(n_basis), float(width))
         if not (prior_scale > 0 and np.isfinite(prior_scale)):
@@ -232,8 +237,14 @@ class ProMP:
         cov_w = 0.5 * (cov_w + cov_w.T)
         if not (0.0 <= shrinkage <= 1.0):
             raise ConfigError(f"shrinkage must be in [0, 1], got {shrinkage!r}")
+        if shrinkage_target not in ("blocks", "diagonal"):
+            raise ConfigError(f"shrinkage_target must be 'blocks' or 'diagonal', got {shrinkage_target!r}")
         if shrinkage:
-            cov_w = (1.0 - shrinkage) * cov_w + shrinkage * np.diag(np.diag(cov_w))
+            if shrinkage_target == "diagonal":
+                target = np.diag(np.diag(cov_w))
+            else:
+                target = cov_w * np.kron(np.eye(d), np.ones((n, n)))
+            cov_w = (1.0 - shrinkage) * cov_w + shrinkage * target
         if N < 5:
             warnings.warn(
                 f"ProMP.fit: only {N} demonstration(s); the weight covariance is largely the prior "
@@ -241,7 +252,8 @@ class ProMP:
                 f"prior_strength={prior_strength}), not learned variability",
                 PriorWarning, stacklevel=2)
         info = {"n_demos": N, "prior_std": prior_std.tolist(), "prior_strength": float(prior_strength),
-                "ridge": float(ridge), "demo_durations": durations, "shrinkage": float(shrinkage)}
+                "ridge": float(ridge), "demo_durations": durations, "shrinkage": float(shrinkage),
+                "shrinkage_target": shrinkage_target}
         T = float(np.mean(durations)) if duration is None else float(duration)
         if not (np.isfinite(T) and T > 0):
             raise ConfigError(f"duration must be a positive finite number of seconds, got {duration!r}")
