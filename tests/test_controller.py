@@ -5,7 +5,7 @@ import pytest
 
 import robots
 from tasks import ExpertPDTask, FunctionTask, PosturePrior
-from wbc import Gaussian, make_solver
+from wbc import make_solver
 from wbc.controller import WholeBodyController
 from wbc.errors import ConfigError
 from wbc.loop import run

@@ -8,7 +8,6 @@ backend applies it with substituted covariances.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np

@@ -17,8 +17,12 @@ from wbc.promp.robust import RobustController
 
 
 def fit_promp(times: Sequence[np.ndarray], values: Sequence[np.ndarray], n_basis: int,
-              shrinkage: float = 0.0, target: str = "blocks") -> ProMP:
-    """``ProMP.fit`` with ``shrinkage`` of Σ_w towards its per-dimension blocks (see ``ProMP.fit``).
+              shrinkage: float = 0.0, target: str = "diagonal") -> ProMP:
+    """``ProMP.fit`` with ``shrinkage`` of Σ_w towards ``target`` (see ``ProMP.fit``).
+
+    The experiments were designed with the diagonal target (the default
+    here); ``tracking`` uses the per-dimension blocks, and
+    ``library-adaptation`` reports the other target as an ablation.
 
     The prior warning for few demonstrations is expected in sweeps and kept quiet here.
     """

@@ -60,7 +60,6 @@ over time, mean-command runs).
 
 from __future__ import annotations
 
-import warnings
 from collections.abc import Mapping, Sequence
 from functools import lru_cache
 from pathlib import Path
@@ -73,12 +72,12 @@ from wbc.errors import WbcError
 from tasks import FrameProMPTask, JointProMPPrior
 from wbc.config import SolverConfig
 from wbc.controller import WholeBodyController
-from wbc.promp import PriorWarning, ProMP
+from wbc.promp import ProMP
 from wbc.solvers import make_solver
 
 from ..demos import planar_tracking as scen
 from ..experiment import Experiment, fmt_ms, mean_std
-from .common import Rollout, make_plant, plant_mode, policy, settings_key
+from .common import Rollout, fit_promp, make_plant, plant_mode, policy, settings_key
 
 MODEL_KEYS = ("demo_seed", "demos", "n_basis", "shrinkage")
 SAMPLED = ("reproduce", "reproduce_rest", "reproduce_plain", "via_a", "via_b", "via_a_plain", "via_b_plain",
@@ -94,31 +93,6 @@ PAPER = {
 }
 
 
-def fit_promp_blocks(times: Sequence[np.ndarray], values: Sequence[np.ndarray], n_basis: int,
-                     shrinkage: float) -> ProMP:
-    """``ProMP.fit``, then shrink ``Σ_w`` towards its per-dimension blocks: ``(1 − ρ) Σ_w + ρ blockdiag(Σ_w)``.
-
-    Why not :func:`~comparisons.experiments.common.fit_promp`'s shrinkage to
-    the diagonal: the low end-effector variability at t = 0.33 s is carried by
-    the (negative) correlations between neighbouring weights of one dimension;
-    shrinking them to the diagonal raised the ProMP's σ there from 1 cm (the
-    demonstrations') to 9 cm.  Shrinking only the cross-dimension blocks keeps
-    each dimension's marginal variance profile exactly, and still damps the
-    cross-dimension correlations that ten demonstrations cannot estimate (and
-    under which one joint's acceleration is nearly determined by the others'
-    state, so Σ_u collapses — field notes).
-    """
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", PriorWarning)
-        p = ProMP.fit(times, values, n_basis=n_basis)
-    if not shrinkage:
-        return p
-    C = np.asarray(p.cov_w)
-    mask = np.kron(np.eye(p.n_dims), np.ones((n_basis, n_basis)))
-    return ProMP(p.basis, p.n_dims, p.duration, p.mean_w, (1 - shrinkage) * C + shrinkage * C * mask,
-                 info={**p.info, "shrinkage_to_blocks": shrinkage})
-
-
 @lru_cache(maxsize=4)
 def _models(key: tuple) -> dict[str, Any]:
     """Demonstrations and both ProMPs, built once per process from the settings in ``key``."""
@@ -126,8 +100,8 @@ def _models(key: tuple) -> dict[str, Any]:
     robot = robots.load("planar7")
     demos = scen.demos(robot, s["demos"], np.random.default_rng(s["demo_seed"]))
     return {"robot": robot, "demos": demos,
-            "joint": fit_promp_blocks(demos.times, demos.channels["q"], s["n_basis"], s["shrinkage"]),
-            "ee": fit_promp_blocks(demos.times, demos.channels["ee"], s["n_basis"], s["shrinkage"])}
+            "joint": fit_promp(demos.times, demos.channels["q"], s["n_basis"], s["shrinkage"], "blocks"),
+            "ee": fit_promp(demos.times, demos.channels["ee"], s["n_basis"], s["shrinkage"], "blocks")}
 
 
 @lru_cache(maxsize=8)
