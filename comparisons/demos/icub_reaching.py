@@ -22,7 +22,8 @@ z up; the soles are 0.62 m below the hip, the floor 0.63 m.
   torso and that arm's 7 joints; legs, neck and the other arm are out of the
   IK and only follow their posture target: the legs and neck stay at home,
   the other arm settles on a slightly different rest posture per
-  demonstration).
+  demonstration).  Posture targets glide in from home over the first half of
+  the movement (``POSTURE_RAMP``), so that every joint starts at rest.
 
 Independent sources of variation per demonstration (field notes: one source
 leaves Σ_u ≈ 0): the teacher's end point (contact: σ = 1 cm on the table
@@ -80,6 +81,7 @@ WOBBLE_STD = 0.02  # m per bump
 WOBBLE_BUMPS = 12
 WOBBLE_WIDTH = 0.05  # phase units
 NOISE_Q, NOISE_X = 1e-3, 5e-4  # rad, m
+POSTURE_RAMP = 0.5  # the posture target glides in over this fraction of the duration (joints start at rest)
 #: sole collision box in each sole frame: (centre x, centre y, half length, half width), m
 SOLE_BOX = {"left_foot": (0.0265, 0.005, 0.08, 0.036), "right_foot": (0.0265, -0.005, 0.08, 0.036)}
 
@@ -171,7 +173,7 @@ def demonstrate(robot: RobotModel, side: str, name: str, rng: np.random.Generato
     wob = wobble(rng)
     t, q, x = track(_ChainView(robot, active), frame, home, duration,
                     lambda s: base(s) + wob(min(max(s / duration, 0.0), 1.0)),
-                    q_posture=post, record_dt=record_dt, sub_dt=sub_dt)
+                    q_posture=post, record_dt=record_dt, sub_dt=sub_dt, posture_ramp=POSTURE_RAMP * duration)
     q = np.clip(q + NOISE_Q * rng.standard_normal(q.shape), lo, hi)
     x = x + NOISE_X * rng.standard_normal(x.shape)
     q[0], x[0] = home, x0  # every demonstration starts at rest at home

@@ -34,8 +34,9 @@ of prior, a joint ProMP learned from the demonstrations, is the case
 over the 2 s (the demonstrations' wobble has 0.1 s features; with 12 basis
 functions the diagonal shrinkage of ``fit_promp`` (ρ = 0.5) inflated the
 mid-movement standard deviation of the ProMP from the demonstrated 3 cm to
-10 cm, with 20 it stays at 3 cm), retimed to the nominal 2 s so that both
-hands end together.
+10 cm, with 20 it stays at 3 cm; shrinkage towards the per-dimension blocks,
+``shrinkage_target = "blocks"``, keeps it exactly and is the alternative),
+retimed to the nominal 2 s so that both hands end together.
 
 A trial is one reproduction of all nine combinations with its own, freshly
 drawn demonstration set (so the ± over trials is the spread over what the
@@ -127,7 +128,7 @@ class ICubContacts(Experiment):
     summary = "iCub: left-hand supporting contact + right-hand reach, nine combinations from single-arm demos"
 
     def settings(self, smoke: bool) -> dict[str, Any]:
-        common = {"plant": "kinematic", "robust": True, "shrinkage": 0.5, "prior_kp": 10.0,
+        common = {"plant": "kinematic", "robust": True, "shrinkage": 0.5, "shrinkage_target": "diagonal", "prior_kp": 10.0,
                   "prior_std": {"held": 0.1, "free": 100.0}, "strict_case": True, "alone_case": True,
                   "ablation_prior_free": 10.0, "joint_prior_case": True, "order_case": True}
         if smoke:
@@ -156,7 +157,8 @@ class ICubContacts(Experiment):
             for name in names:
                 d = scen.task_demos(robot, side, name, int(settings["demos"]), rng, float(settings["record_dt"]),
                                     float(settings["ik_dt"]))
-                p = fit_promp(d.times, d.channels["hand"], int(settings["n_basis"]), float(settings["shrinkage"]))
+                p = fit_promp(d.times, d.channels["hand"], int(settings["n_basis"]), float(settings["shrinkage"]),
+                              settings["shrinkage_target"])
                 p = p.retimed(T)  # both hands on the nominal 2 s
                 promps[name] = p
                 joint_t += d.times
@@ -180,7 +182,8 @@ class ICubContacts(Experiment):
         joint_prior = None
         if settings.get("joint_prior_case", True):
             # the paper's joint-space prior: one joint ProMP over all 32 joints from every single-arm demonstration
-            jp = fit_promp(joint_t, joint_q, int(settings["joint_n_basis"]), float(settings["shrinkage"])).retimed(T)
+            jp = fit_promp(joint_t, joint_q, int(settings["joint_n_basis"]), float(settings["shrinkage"]),
+                           settings["shrinkage_target"]).retimed(T)
             joint_prior = JointProMPPrior(policy(jp, dt, robust), name="joint_promp")
 
         def task(side: str, name: str) -> FrameProMPTask:
@@ -320,7 +323,8 @@ class ICubContacts(Experiment):
                  f"iCub (32 joints, hip fixed), {settings['demos']} single-arm demonstrations per task, "
                  f"{settings['trials']} reproductions per combination (each with a freshly drawn demonstration set), "
                  f"plant `{settings['plant']}` at dt = {settings['dt']} s, robust tracking "
-                 f"{'on' if settings['robust'] else 'off'}, {settings['n_basis']} basis functions, posture prior "
+                 f"{'on' if settings['robust'] else 'off'}, {settings['n_basis']} basis functions (shrinkage "
+                 f"{settings['shrinkage']} towards the {settings['shrinkage_target']}), posture prior "
                  f"(legs/neck σ = {settings['prior_std']['held']}, torso/arms σ = {settings['prior_std']['free']} "
                  "rad/s²).  None of the nine combinations was demonstrated: every demonstration moves one arm.", "",
                  "## Final task errors, cm (mean ± std) — Table II", "",
