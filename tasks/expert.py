@@ -27,23 +27,28 @@ from numpy.typing import ArrayLike
 from wbc import SoftConstraint
 from wbc.errors import InputError, ShapeError
 from wbc.robot import RobotModel
-from wbc.validation import as_covariance, as_vector
+from wbc.validation import as_covariance, as_float_array, as_vector
 
-from .base import ConstraintTask, FrameCoordinates
+from .base import ConstraintTask, FrameCoordinates, select_rows
 
 CovarianceSpec = ArrayLike | Callable[[float], ArrayLike]
 TargetSpec = ArrayLike | Callable[[float], ArrayLike]
 
 
 def _gain(value: ArrayLike, dim: int, name: str) -> np.ndarray:
-    """A gain as a (dim, dim) matrix from a scalar, a diagonal or a matrix."""
-    a = np.asarray(value, dtype=float)
+    """A gain as a (dim, dim) matrix from a scalar, a diagonal or a matrix; finite and not negative."""
+    a = as_float_array(value, name)
     if a.ndim == 0:
-        return float(a) * np.eye(dim)
-    if a.ndim == 1:
-        return np.diag(as_vector(a, name, dim))
-    if a.shape != (dim, dim):
+        a = float(a) * np.eye(dim)
+    elif a.ndim == 1:
+        a = np.diag(as_vector(a, name, dim))
+    elif a.shape != (dim, dim):
         raise ShapeError(f"{name} must be a scalar, ({dim},) or ({dim}, {dim}), got {a.shape}")
+    if not np.isfinite(a).all():
+        raise InputError(f"{name} holds NaN or inf")
+    if (np.diag(a) < 0).any():
+        raise InputError(f"{name} must not be negative (a negative gain pushes away from the target), got diagonal "
+                         f"{np.diag(a).tolist()}")
     return a
 
 
@@ -70,7 +75,9 @@ class ExpertPDTask(ConstraintTask):
     Parameters
     ----------
     target : (d,) or callable t -> (d,)
-        Desired position x* (m).  Velocity and acceleration targets default to 0.
+        Desired position x* (m).
+    target_velocity, target_acceleration : (d,) or callable t -> (d,), optional
+        ẋ* (m/s) and the feed-forward ẍ* (m/s²); default 0 (a set-point).
     kp, kd : scalar, (d,) or (d, d)
         Gains in 1/s² and 1/s.
     cov : (d, d), (d,), scalar, or callable t -> one of those
@@ -79,7 +86,8 @@ class ExpertPDTask(ConstraintTask):
 
     def __init__(self, robot: RobotModel, frame: str, target: TargetSpec, kp: ArrayLike = 100.0,
                  kd: ArrayLike | None = None, cov: CovarianceSpec = 1e-3, coords: str | Sequence[int] = "xyz",
-                 name: str | None = None, target_velocity: TargetSpec | None = None):
+                 name: str | None = None, target_velocity: TargetSpec | None = None,
+                 target_acceleration: TargetSpec | None = None):
         self.coords = FrameCoordinates(robot, frame, coords)
         d = self.coords.dim
         self.name = name or f"{frame}_expert"
@@ -90,18 +98,21 @@ class ExpertPDTask(ConstraintTask):
         self.target = _Timed(target, lambda v: as_vector(v, f"task {self.name!r} target", d))
         self.target_velocity = _Timed(np.zeros(d) if target_velocity is None else target_velocity,
                                       lambda v: as_vector(v, f"task {self.name!r} target velocity", d))
+        self.target_acceleration = _Timed(np.zeros(d) if target_acceleration is None else target_acceleration,
+                                          lambda v: as_vector(v, f"task {self.name!r} target acceleration", d))
         self._cov = _Timed(cov, lambda v: as_covariance(v, f"task {self.name!r} cov", d))
 
     def desired_acceleration(self, robot: RobotModel, q: np.ndarray, qd: np.ndarray, t: float,
                              J: np.ndarray) -> np.ndarray:
         x = self.coords.position(robot, q)
-        return self.kp @ (self.target(t) - x) + self.kd @ (self.target_velocity(t) - J @ qd)
+        return (self.target_acceleration(t) + self.kp @ (self.target(t) - x)
+                + self.kd @ (self.target_velocity(t) - J @ qd))
 
     def constraint(self, robot: RobotModel, q: np.ndarray, qd: np.ndarray, t: float) -> SoftConstraint:
         J = self.coords.jacobian(robot, q)
         xdd = self.desired_acceleration(robot, q, qd, t, J)
         return SoftConstraint(J, xdd - self.coords.drift(robot, q, qd), self._cov(t), self.name,
-                              check_psd=not self._cov.constant)
+                              check_psd=False)  # validated by _Timed (once, or at every call if time-varying)
 
     def error(self, robot: RobotModel, q: np.ndarray, qd: np.ndarray, t: float) -> np.ndarray:
         return self.coords.position(robot, q) - self.target(t)
@@ -115,7 +126,9 @@ class CoMPDTask(ConstraintTask):
 
     def __init__(self, target: TargetSpec, kp: ArrayLike = 100.0, kd: ArrayLike | None = None,
                  cov: CovarianceSpec = 1e-3, coords: Sequence[int] = (0, 1, 2), name: str = "com"):
-        self.rows = np.asarray(coords, dtype=int)
+        self.rows = select_rows(coords)
+        if not (self.rows < 3).all():
+            raise InputError(f"task {name!r}: the centre of mass has coordinates x, y, z (0, 1, 2), got {coords!r}")
         d = len(self.rows)
         self.name = name
         self.kp = _gain(kp, d, f"{name} kp")
@@ -128,7 +141,7 @@ class CoMPDTask(ConstraintTask):
         x = robot.com_position(q)[self.rows]
         xdd = self.kp @ (self.target(t) - x) - self.kd @ (J @ qd)
         return SoftConstraint(J, xdd - robot.com_jdot_qd(q, qd)[self.rows], self._cov(t), self.name,
-                              check_psd=not self._cov.constant)
+                              check_psd=False)  # validated by _Timed
 
     def error(self, robot: RobotModel, q: np.ndarray, qd: np.ndarray, t: float) -> np.ndarray:
         return robot.com_position(q)[self.rows] - self.target(t)
@@ -145,5 +158,9 @@ class FunctionTask(ConstraintTask):
         self.fn = fn
 
     def constraint(self, robot: RobotModel, q: np.ndarray, qd: np.ndarray, t: float) -> SoftConstraint:
-        A, b, cov = self.fn(robot, q, qd, t)
+        out = self.fn(robot, q, qd, t)
+        if not (isinstance(out, tuple | list) and len(out) == 3):
+            raise InputError(f"task {self.name!r}: the function must return (A, b, cov), got {type(out).__name__}"
+                             + (f" of length {len(out)}" if isinstance(out, tuple | list) else ""))
+        A, b, cov = out
         return SoftConstraint(A, b, cov, self.name)

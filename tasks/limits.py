@@ -14,10 +14,12 @@ braking horizon ``h ≥ dt`` (s):
 * acceleration: ``−a ≤ q̈ ≤ a``
 * torque:       ``−τ ≤ M q̈ + h(q, q̇) ≤ τ``  →  ``G = [M; −M]``, ``h = [τ − h; τ + h]``
 
-Bounds go in ``lb``/``ub`` (never as duplicated ``G`` rows).  Where the
-position bound cannot be met without breaking the velocity or acceleration
-bound (the state is moving fast towards a limit), the position bound gives
-way: ``lb``/``ub`` are clipped into the velocity/acceleration interval.
+Bounds go in ``lb``/``ub`` (never as duplicated ``G`` rows).  The
+acceleration bound is never exceeded: where the velocity interval lies
+outside it (the joint is faster than its velocity limit) the joint brakes at
+the acceleration limit.  Where the position bound cannot be met without
+breaking the velocity or acceleration bound (the state is moving fast towards
+a limit), the position bound gives way in the same manner.
 """
 
 from __future__ import annotations
@@ -49,24 +51,39 @@ class JointLimits:
     name: str = "joint_limits"
 
     def __post_init__(self) -> None:
+        for key in ("dt", "horizon"):
+            v = getattr(self, key)
+            if v is not None and not (isinstance(v, (int, float, np.integer, np.floating)) and np.isfinite(v)):
+                raise InputError(f"limits: {key} must be a finite number of seconds, got {v!r}")
         if not self.dt > 0:
             raise InputError(f"limits: dt must be > 0, got {self.dt}")
         if self.horizon is None:
             self.horizon = 10.0 * self.dt
         if self.horizon < self.dt:
             raise InputError(f"limits: horizon {self.horizon} must be ≥ dt {self.dt}")
+        if self.acceleration is not None:
+            a = np.asarray(self.acceleration, dtype=float)
+            if a.ndim > 1 or not np.isfinite(a).all() or (a <= 0).any():
+                raise InputError(f"limits: acceleration must be a positive scalar or (nv,) vector (rad/s²), "
+                                 f"got {self.acceleration!r}")
 
     def limits(self, robot: RobotModel, q: np.ndarray, qd: np.ndarray) -> Limits:
         n = robot.nv
         lb = np.full(n, -np.inf)
         ub = np.full(n, np.inf)
+        acc_lb, acc_ub = lb.copy(), ub.copy()
         if self.acceleration is not None:
-            a = np.broadcast_to(np.asarray(self.acceleration, dtype=float), (n,))
-            lb, ub = np.maximum(lb, -a), np.minimum(ub, a)
+            a = np.asarray(self.acceleration, dtype=float)
+            if a.ndim == 1 and a.shape[0] != n:
+                raise InputError(f"limits: acceleration has {a.shape[0]} entries, the robot has {n} joints")
+            acc_lb, acc_ub = -np.broadcast_to(a, (n,)), np.broadcast_to(a, (n,)).copy()
+            lb, ub = acc_lb.copy(), acc_ub.copy()
         if self.velocity:
             v = robot.velocity_limits
-            lb = np.maximum(lb, (-v - qd) / self.dt)
-            ub = np.minimum(ub, (v - qd) / self.dt)
+            vlb, vub = (-v - qd) / self.dt, (v - qd) / self.dt
+            # Inside the acceleration interval: an over-speed joint brakes at the limit.
+            lb = np.clip(vlb, acc_lb, acc_ub)
+            ub = np.clip(vub, acc_lb, acc_ub)
         hard_lb, hard_ub = lb.copy(), ub.copy()
         if self.position:
             lo, hi = robot.position_limits

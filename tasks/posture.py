@@ -25,11 +25,15 @@ class _PosturePD:
     def __init__(self, target: ArrayLike, kp: float, kd: float | None, joints: Sequence[int] | None, nv: int | None):
         self.target = as_vector(target, "posture target")
         self.joints = None if joints is None else np.asarray(joints, dtype=int)
+        if self.joints is not None and (self.joints.ndim != 1 or (self.joints < 0).any()
+                                        or len(set(self.joints.tolist())) != len(self.joints)):
+            raise InputError(f"posture joints must be distinct non-negative indices, got {joints!r}")
         d = self.target.shape[0]
         if self.joints is not None and len(self.joints) != d:
             raise InputError(f"posture target has {d} entries but {len(self.joints)} joints are selected")
-        if kp < 0 or (kd is not None and kd < 0):
-            raise InputError("posture gains must be non-negative")
+        for key, v in (("kp", kp), ("kd", kd)):
+            if v is not None and not (isinstance(v, (int, float, np.integer, np.floating)) and np.isfinite(v) and v >= 0):
+                raise InputError(f"posture {key} must be a non-negative number, got {v!r}")
         self.kp = float(kp)
         self.kd = 2.0 * np.sqrt(self.kp) if kd is None else float(kd)
 
@@ -68,6 +72,8 @@ class PostureTask(ConstraintTask):
 
     def constraint(self, robot: RobotModel, q: np.ndarray, qd: np.ndarray, t: float) -> SoftConstraint:
         idx = np.arange(robot.nv) if self.pd.joints is None else self.pd.joints
+        if idx.size and idx.max() >= robot.nv:
+            raise InputError(f"posture task {self.name!r}: joint index {int(idx.max())} but the robot has {robot.nv} joints")
         A = np.zeros((len(idx), robot.nv))
         A[np.arange(len(idx)), idx] = 1.0
         return SoftConstraint(A, self.pd.accel(q, qd), self._cov, self.name, check_psd=False)

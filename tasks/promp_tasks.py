@@ -16,11 +16,11 @@ from typing import Any
 import numpy as np
 
 from wbc import Gaussian, SoftConstraint
-from wbc.errors import ShapeError
+from wbc.errors import InputError, ShapeError
 from wbc.robot import RobotModel
 
 from .base import (ConstraintTask, FrameCoordinates, PriorTask, check_policy_dim, policy_cov_validated,
-                   policy_dims, policy_distribution)
+                   policy_dims, policy_distribution, select_rows)
 
 
 def _policy_cov_at(policy: Any, t: float) -> np.ndarray | None:
@@ -55,6 +55,8 @@ class FrameProMPTask(ConstraintTask):
         self.coords = FrameCoordinates(robot, frame, coords)
         self.policy = policy
         self.name = name or f"{frame}_promp"
+        if not self.coords.linear:
+            raise InputError(f"task {self.name!r}: a ProMP task needs position coordinates (x, y, z), got {coords!r}")
         check_policy_dim(policy, self.coords.dim, f"task {self.name!r} on frame {frame!r}")
         self._trusted = policy_cov_validated(policy)
 
@@ -77,7 +79,9 @@ class CoMProMPTask(ConstraintTask):
     """A ProMP controller on the centre of mass (coordinates among x, y, z)."""
 
     def __init__(self, policy: Any, coords: Sequence[int] = (0, 1, 2), name: str = "com_promp"):
-        self.rows = np.asarray(coords, dtype=int)
+        self.rows = select_rows(coords)
+        if not (self.rows < 3).all():
+            raise InputError(f"task {name!r}: the centre of mass has coordinates x, y, z (0, 1, 2), got {coords!r}")
         self.policy = policy
         self.name = name
         check_policy_dim(policy, len(self.rows), f"task {name!r}")

@@ -113,3 +113,43 @@ def test_missing_config_file(tmp_path):
 
 def test_solver_config_accepts_ints_for_floats():
     assert solver_config({"name": "damped", "lam": 1}).options["lam"] == 1
+
+
+def test_non_numeric_and_complex_arrays_are_refused_by_name():
+    with pytest.raises(InputError, match="'ee': A must be an array of numbers"):
+        SoftConstraint([["a", 1.0]], [1.0], [[1.0]], name="ee")
+    with pytest.raises(InputError, match="must be real"):
+        Gaussian(np.zeros(2) + 1j, np.eye(2))
+    with pytest.raises(InputError, match="array of numbers"):
+        SoftConstraint([[1.0, 2.0], [1.0]], [1.0, 2.0], np.eye(2))
+
+
+def test_constraints_must_be_a_list_not_a_generator_or_a_single_task():
+    prior = Gaussian(np.zeros(3), np.eye(3))
+    c = SoftConstraint(np.eye(3)[:1], [1.0], 0.0, "x")
+    for bad in [(x for x in [c]), c, None]:
+        with pytest.raises(InputError, match="list or tuple"):
+            make_solver("bayes").solve(prior, bad)
+
+
+def test_a_constraint_does_not_alias_the_callers_arrays():
+    A, b, cov = np.eye(2), np.ones(2), np.zeros((2, 2))
+    c = SoftConstraint(A, b, cov, "alias")
+    g = Gaussian(b, np.eye(2))
+    b[:] = np.nan
+    cov[:] = 1.0
+    assert np.isfinite(c.b).all() and c.hard and not c.cov.any() and np.isfinite(g.mean).all()
+
+
+def test_numpy_scalars_are_accepted_as_options():
+    assert make_solver("damped", lam=np.float32(0.1)).config["lam"] == pytest.approx(0.1)
+    assert make_solver("bayes", cond_threshold=np.int64(1000)).config["cond_threshold"] == 1000
+
+
+def test_config_file_that_cannot_be_read(tmp_path):
+    with pytest.raises(ConfigError, match="cannot be read"):
+        load_config(tmp_path)
+    p = tmp_path / "bin.toml"
+    p.write_bytes(b"\xff\xfe[solver]")
+    with pytest.raises(ConfigError, match="cannot be read"):
+        load_config(p)

@@ -186,3 +186,25 @@ def test_qp_keeps_a_joint_inside_its_position_limit(planar7):
     assert free.ok and lim.ok, (free.reason, lim.reason)
     assert rec_free.arrays()["q"][:, 0].max() > 0.4  # unconstrained, the reach bends joint 0 past 0.35 rad
     assert rec_lim.arrays()["q"][:, 0].max() <= 0.35 + 1e-6
+
+
+def test_sampling_with_limits_is_refused_and_any_task_fault_stops_the_loop(planar7):
+    from tasks import JointLimits
+
+    prior = PosturePrior(q_start(planar7))
+    ee = ExpertPDTask(planar7, "ee", target=[2.0, 3.0], coords="xy")
+    with pytest.raises(ConfigError, match="sample=True with limits"):
+        WholeBodyController(planar7, prior, [ee], "qp", limits=JointLimits(dt=1e-3), sample=True)
+    with pytest.raises(ConfigError, match="task 0 must have a name and a constraint"):
+        WholeBodyController(planar7, prior, [object()], "bayes")
+
+    def raises_key_error(robot, q, qd, t):
+        if t > 0.01:
+            raise KeyError("sensor dropped out")
+        return np.zeros((1, robot.nv)), [0.0], [[1.0]]
+
+    ctrl = WholeBodyController(planar7, prior, [ee, FunctionTask("sensor", raises_key_error)], "bayes")
+    rec = robots.Recorder()
+    out = run(ctrl, robots.KinematicPlant(planar7, dt=1e-3), q_start(planar7), None, 0.1, rec, mode="acceleration")
+    assert not out.ok and "KeyError" in out.reason and "sensor dropped out" in out.reason
+    assert len(rec) == out.steps == 11

@@ -81,16 +81,21 @@ def load_config(path: str | Path, sections: Mapping[str, Any] | None = None) -> 
     """
     p = Path(path)
     try:
-        raw = tomllib.loads(p.read_text())
+        raw = tomllib.loads(p.read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise ConfigError(f"config file {p} does not exist") from None
+    except (IsADirectoryError, PermissionError, UnicodeDecodeError) as e:
+        raise ConfigError(f"config file {p} cannot be read: {e}") from None
     except tomllib.TOMLDecodeError as e:
         raise ConfigError(f"config file {p} is not valid TOML: {e}") from None
     allowed = {"solver"} | set(sections or {})
     unknown = sorted(set(raw) - allowed)
     if unknown:
         raise ConfigError(f"config file {p}: unknown section or key {', '.join(map(repr, unknown))}; valid: {', '.join(sorted(allowed))}")
-    out: dict[str, Any] = {"solver": solver_config(raw.get("solver", {}))}
+    try:
+        out: dict[str, Any] = {"solver": solver_config(raw.get("solver", {}))}
+    except ConfigError as e:
+        raise ConfigError(f"config file {p}: {e}") from None
     for name, check in (sections or {}).items():
         if name in raw:
             out[name] = check(raw[name]) if check else raw[name]

@@ -14,6 +14,11 @@ from .errors import ShapeError
 from .validation import as_covariance, as_matrix, as_vector
 
 
+def _own(a: np.ndarray, src: object) -> np.ndarray:
+    """``a``, copied if it is the caller's (writeable) array itself."""
+    return a.copy() if a is src and a.flags.writeable else a
+
+
 class SoftConstraint:
     """``A q̈ ≈ b`` with ``b ~ N(b, cov)``; validated on construction.
 
@@ -37,12 +42,14 @@ class SoftConstraint:
 
     def __init__(self, A: ArrayLike, b: ArrayLike, cov: ArrayLike, name: str = "task", check_psd: bool = True):
         self.name = str(name)
-        self.A = as_matrix(A, f"SoftConstraint {self.name!r}: A")
+        # Copies where the input is the caller's float array: the constraint must not
+        # change (or turn NaN, or stop being hard) when the caller reuses its buffers.
+        self.A = _own(as_matrix(A, f"SoftConstraint {self.name!r}: A"), A)
         m = self.A.shape[0]
-        self.b = as_vector(b, f"SoftConstraint {self.name!r}: b")
+        self.b = _own(as_vector(b, f"SoftConstraint {self.name!r}: b"), b)
         if self.b.shape[0] != m:
             raise ShapeError(f"SoftConstraint {self.name!r}: A has {m} rows but b has {self.b.shape[0]} entries")
-        self.cov = as_covariance(cov, f"SoftConstraint {self.name!r}: cov", m, check_psd)
+        self.cov = _own(as_covariance(cov, f"SoftConstraint {self.name!r}: cov", m, check_psd), cov)
         self.hard = not self.cov.any()
 
     @property

@@ -24,6 +24,7 @@ from dataclasses import dataclass
 from typing import Any, Protocol
 
 import numpy as np
+from scipy.linalg import cho_factor, cho_solve
 
 from .constraints import SoftConstraint
 from .errors import ConfigError, InputError
@@ -58,10 +59,15 @@ class ControlStep:
     t: float
     qdd: np.ndarray            # the commanded q̈ (mean, or a sample), rad/s²
     u: np.ndarray              # torque, N·m (Eq. 14)
-    u_cov: np.ndarray          # M Σ_q̈ Mᵀ, (N·m)²
+    M: np.ndarray              # the mass matrix at this step, kg·m²
     result: SolveResult        # the combined Gaussian and per-task diagnostics
     prior: Gaussian
     constraints: list[SoftConstraint]
+
+    @property
+    def u_cov(self) -> np.ndarray:
+        """The torque covariance ``M Σ_q̈ Mᵀ``, (N·m)² (computed when read)."""
+        return self.M @ self.result.cov @ self.M.T
 
 
 class WholeBodyController:
@@ -94,6 +100,12 @@ class WholeBodyController:
         self.solver = make_solver(solver) if isinstance(solver, str) else solver
         if not isinstance(self.solver, Solver):
             raise ConfigError(f"solver must be a backend name or a wbc Solver, got {type(solver).__name__}")
+        if not callable(getattr(prior, "prior", None)):
+            raise ConfigError(f"prior must have a prior(robot, q, qd, t) method (a tasks.PriorTask), got {type(prior).__name__}")
+        for i, task in enumerate(self.tasks):
+            if not callable(getattr(task, "constraint", None)) or not hasattr(task, "name"):
+                raise ConfigError(f"task {i} must have a name and a constraint(robot, q, qd, t) method "
+                                  f"(a tasks.ConstraintTask), got {type(task).__name__}")
         if limits is not None and self.solver.name not in LIMIT_BACKENDS:
             raise ConfigError(
                 f"limits need a backend that takes inequalities ({', '.join(LIMIT_BACKENDS)}); "
@@ -101,8 +113,12 @@ class WholeBodyController:
             )
         if prior_covariance not in ("task", "mass"):
             raise ConfigError(f"prior_covariance must be 'task' or 'mass', got {prior_covariance!r}")
-        if not mass_scale > 0:
-            raise ConfigError(f"mass_scale must be > 0, got {mass_scale!r}")
+        if not (isinstance(mass_scale, (int, float, np.integer, np.floating)) and np.isfinite(mass_scale)
+                and mass_scale > 0):
+            raise ConfigError(f"mass_scale must be a positive number, got {mass_scale!r}")
+        if sample and limits is not None:
+            raise ConfigError("sample=True with limits: the combined covariance ignores the active inequalities, "
+                              "so samples would break the limits; command the mean (sample=False)")
         names = [t.name for t in self.tasks]
         dup = sorted({n for n in names if names.count(n) > 1})
         if dup:
@@ -124,13 +140,16 @@ class WholeBodyController:
     def step(self, q: np.ndarray, qd: np.ndarray, t: float) -> ControlStep:
         """One control step at time ``t`` (s) from the measured state."""
         q, qd = self._check_state(q, qd)
+        if not (isinstance(t, (int, float, np.integer, np.floating)) and np.isfinite(t)):
+            raise InputError(f"t must be a finite time in seconds, got {t!r}")
         robot = self.robot
         prior = self.prior_task.prior(robot, q, qd, t)
         if prior.dim != robot.nv:
             raise InputError(f"prior {self.prior_task.name!r} is over {prior.dim} joints, the robot has {robot.nv}")
         M = robot.mass_matrix(q)
         if self.prior_covariance == "mass":
-            prior = Gaussian._trusted(prior.mean, self.mass_scale * np.linalg.inv(M))
+            c, low = cho_factor(M, lower=True)
+            prior = Gaussian._trusted(prior.mean, self.mass_scale * cho_solve((c, low), np.eye(M.shape[0])))
         constraints = [task.constraint(robot, q, qd, t) for task in self.tasks]
         kw: dict[str, Any] = {}
         if self._needs_mass:
@@ -143,5 +162,4 @@ class WholeBodyController:
         if self.sample:
             qdd = result.gaussian.sample(self.rng)
         u = M @ qdd + robot.nonlinear_effects(q, qd)  # Eq. 14
-        u_cov = M @ result.cov @ M.T
-        return ControlStep(t, qdd, u, u_cov, result, prior, constraints)
+        return ControlStep(t, qdd, u, M, result, prior, constraints)

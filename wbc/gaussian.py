@@ -35,8 +35,11 @@ class Gaussian:
     __slots__ = ("mean", "cov")
 
     def __init__(self, mean: ArrayLike, cov: ArrayLike, check_psd: bool = True):
-        self.mean = as_vector(mean, "Gaussian mean")
-        self.cov = as_covariance(cov, "Gaussian cov", self.mean.shape[0], check_psd)
+        m = as_vector(mean, "Gaussian mean")
+        c = as_covariance(cov, "Gaussian cov", m.shape[0], check_psd)
+        # Copies of the caller's own writeable arrays: the Gaussian must not change under it.
+        self.mean = m.copy() if m is mean and m.flags.writeable else m
+        self.cov = c.copy() if c is cov and c.flags.writeable else c
 
     @classmethod
     def _trusted(cls, mean: np.ndarray, cov: np.ndarray) -> "Gaussian":

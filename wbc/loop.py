@@ -13,7 +13,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from .controller import ControlStep, WholeBodyController
-from .errors import WbcError
+from .errors import ConfigError, WbcError
 
 
 class Plant(Protocol):
@@ -74,7 +74,7 @@ def run(controller: WholeBodyController, plant: Plant, q0: Any, qd0: Any | None,
     sends ``q̈`` (the kinematic plant of fast sweeps).
     """
     if mode not in ("torque", "acceleration"):
-        raise WbcError(f"mode must be 'torque' or 'acceleration', got {mode!r}")
+        raise ConfigError(f"mode must be 'torque' or 'acceleration', got {mode!r}")
     plant.reset(q0, qd0, t0)
     q = np.array(q0, dtype=float)
     qd = np.zeros(controller.robot.nv) if qd0 is None else np.array(qd0, dtype=float)
@@ -86,11 +86,14 @@ def run(controller: WholeBodyController, plant: Plant, q0: Any, qd0: Any | None,
             step = controller.step(q, qd, t)
             if not (np.isfinite(step.u).all() and np.isfinite(step.qdd).all()):
                 raise WbcError("the controller produced a non-finite command")
-        except WbcError as e:
+        except Exception as e:  # a task, the robot model or the solver failed: stop cleanly, keep the recording
             return RolloutResult(i, t, False, f"stopped at t = {t:.4f} s: {type(e).__name__}: {e}", q, qd)
         if sink is not None:
             record_step(sink, step, q, qd, controller)
-        q, qd = plant.step_torque(step.u) if mode == "torque" else plant.step_acceleration(step.qdd)
+        try:
+            q, qd = plant.step_torque(step.u) if mode == "torque" else plant.step_acceleration(step.qdd)
+        except Exception as e:
+            return RolloutResult(i + 1, t, False, f"the plant failed at t = {t:.4f} s: {type(e).__name__}: {e}", q, qd)
         if not (np.isfinite(q).all() and np.isfinite(qd).all()):
             return RolloutResult(i + 1, t + plant.dt, False, f"the plant state became non-finite at t = {t + plant.dt:.4f} s", q, qd)
     return RolloutResult(n, t0 + n * plant.dt, True, "completed", q, qd)

@@ -1,8 +1,9 @@
 """Checks of user-supplied arrays, shared by every module that takes arrays.
 
-Each function returns a float64 *copy-free view when possible* of the input as
-a contiguous array (the caller's array is never modified) or raises an
-:mod:`wbc.errors` exception whose message names the argument.
+Each function returns the input as a float64 array (a view of the caller's
+array when it already is one: it is never modified, and objects that must not
+alias it copy) or raises an :mod:`wbc.errors` exception whose message names
+the argument.
 """
 
 from __future__ import annotations
@@ -11,7 +12,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.linalg.lapack import dpotrf as _dpotrf
 
-from .errors import CovarianceError, NonFiniteError, ShapeError
+from .errors import CovarianceError, InputError, NonFiniteError, ShapeError
 
 #: Relative tolerance of the symmetry test ``|C - C^T| <= SYM_RTOL * max|C|``.
 SYM_RTOL = 1e-9
@@ -26,9 +27,25 @@ def _finite(a: np.ndarray, name: str) -> None:
         raise NonFiniteError(f"{name} holds NaN or inf (first at index {where})")
 
 
+def as_float_array(x: ArrayLike, name: str) -> np.ndarray:
+    """``x`` as a float64 array; strings, ragged lists and complex numbers are refused by name."""
+    if isinstance(x, np.ndarray) and x.dtype == np.float64:
+        return x
+    try:
+        raw = np.asarray(x)
+    except (TypeError, ValueError) as e:
+        raise InputError(f"{name} must be an array of numbers: {e}") from None
+    if np.iscomplexobj(raw):
+        raise InputError(f"{name} must be real, got a complex array")
+    try:
+        return raw.astype(float, copy=False)
+    except (TypeError, ValueError) as e:
+        raise InputError(f"{name} must be an array of numbers: {e}") from None
+
+
 def as_vector(x: ArrayLike, name: str, size: int | None = None) -> np.ndarray:
     """``x`` as a finite float64 1-D array of ``size`` entries (any size if None)."""
-    a = np.asarray(x, dtype=float)
+    a = as_float_array(x, name)
     if a.ndim != 1:
         raise ShapeError(f"{name} must be a 1-D array, got shape {a.shape}")
     if size is not None and a.shape[0] != size:
@@ -39,7 +56,7 @@ def as_vector(x: ArrayLike, name: str, size: int | None = None) -> np.ndarray:
 
 def as_matrix(x: ArrayLike, name: str, rows: int | None = None, cols: int | None = None) -> np.ndarray:
     """``x`` as a finite float64 2-D array of the given shape (None: any)."""
-    a = np.asarray(x, dtype=float)
+    a = as_float_array(x, name)
     if a.ndim != 2:
         raise ShapeError(f"{name} must be a 2-D array, got shape {a.shape}")
     if rows is not None and a.shape[0] != rows:
@@ -65,7 +82,7 @@ def as_covariance(x: ArrayLike, name: str, size: int, check_psd: bool = True) ->
     eigenvalues to :data:`PSD_RTOL` relative to the largest one.  The returned
     matrix is exactly symmetric, ``(C + C^T) / 2``.
     """
-    a = np.asarray(x, dtype=float)
+    a = as_float_array(x, name)
     if a.ndim == 0:
         a = float(a) * np.eye(size)
     elif a.ndim == 1:

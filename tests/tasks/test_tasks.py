@@ -42,19 +42,24 @@ def test_expert_task_constraint_realizes_the_desired_acceleration(robot_name, re
     robot = request.getfixturevalue("planar7" if robot_name == "planar7" else "iiwa")
     rng = np.random.default_rng(0)
     frame = "ee"
-    task = ExpertPDTask(robot, frame, target=[0.3, 0.2, 0.5], kp=50.0, cov=1e-3)
+    planar = robot_name == "planar7"
+    rows = [0, 1] if planar else [0, 1, 2]
+    target = np.array([0.3, 0.2, 0.5])[rows]
+    kp, kd = 50.0, 9.0
+    task = ExpertPDTask(robot, frame, target=target, kp=kp, kd=kd, cov=1e-3, coords="xy" if planar else "xyz")
     for _ in range(3):
         q = robot.random_configuration(rng)
         qd = rng.standard_normal(robot.nv)
         c = task.constraint(robot, q, qd, 0.0)
-        J = robot.frame_jacobian(q, frame)[:3]
+        J = robot.frame_jacobian(q, frame)[rows]
         np.testing.assert_allclose(c.A, J)
-        # Any q̈ with A q̈ = b gives the commanded Cartesian acceleration (Eq. 5).
+        # Any q̈ with A q̈ = b gives the commanded Cartesian acceleration (Eq. 5), written out here
+        # independently of the task: ẍ = kp (x* − x) − kd ẋ.
         qdd = np.linalg.lstsq(c.A, c.b, rcond=None)[0]
-        xdd_des = task.desired_acceleration(robot, q, qd, 0.0, J)
-        if np.linalg.matrix_rank(J) == 3:
-            xdd = second_derivative_of_position(robot, frame, q, qd, qdd)
-            np.testing.assert_allclose(xdd, xdd_des, atol=1e-4 * max(1, np.abs(xdd_des).max()))
+        x = robot.frame_position(q, frame)[rows]
+        xdd_des = kp * (target - x) - kd * (J @ qd)
+        xdd = second_derivative_of_position(robot, frame, q, qd, qdd)[rows]
+        np.testing.assert_allclose(xdd, xdd_des, atol=1e-4 * max(1, np.abs(xdd_des).max()))
 
 
 def test_frame_promp_task_uses_task_space_state(planar7):
@@ -81,21 +86,30 @@ def test_task_errors_name_what_is_wrong(planar7):
         ExpertPDTask(planar7, "ee", target=[0, 0], coords="xq")
     with pytest.raises(ShapeError, match="target"):
         ExpertPDTask(planar7, "ee", target=[0, 0, 0], coords="xy")
+    with pytest.raises(InputError, match="must not be negative"):
+        ExpertPDTask(planar7, "ee", target=[0, 0], kp=-1.0, coords="xy")
+    with pytest.raises(InputError, match="position coordinates"):
+        FrameProMPTask(planar7, "ee", ConstantPolicy(1, rng), coords="wz")
+    with pytest.raises(InputError, match="x, y, z"):
+        CoMPDTask(target=[0.0], coords=(5,))
+    with pytest.raises(InputError, match="distinct non-negative"):
+        PostureTask([0.0, 0.0], joints=[1, 1])
 
 
 def test_com_task_matches_finite_differences(iiwa):
+    """A q̈ meeting the CoM constraint gives the CoM the PD acceleration, by finite differences."""
     rng = np.random.default_rng(3)
-    task = CoMPDTask(target=[0.0, 0.0, 0.5], kp=10.0)
+    target = np.array([0.0, 0.0, 0.5])
+    task = CoMPDTask(target=target, kp=10.0, kd=4.0)
     q = iiwa.random_configuration(rng)
     qd = rng.standard_normal(iiwa.nv)
     c = task.constraint(iiwa, q, qd, 0.0)
-    qdd = rng.standard_normal(iiwa.nv)
+    qdd = np.linalg.lstsq(c.A, c.b, rcond=None)[0]
     h = 1e-4
     com = lambda s: iiwa.com_position(q + s * qd + 0.5 * s * s * qdd)
     fd = (com(h) - 2 * com(0.0) + com(-h)) / h**2
-    # c.A q̈ − c.b = p̈ − (commanded p̈): compare the drift part.
-    commanded = c.b + iiwa.com_jdot_qd(q, qd)
-    np.testing.assert_allclose(c.A @ qdd + (commanded - c.b), fd, atol=1e-4)
+    commanded = 10.0 * (target - iiwa.com_position(q)) - 4.0 * (iiwa.com_jacobian(q) @ qd)
+    np.testing.assert_allclose(fd, commanded, atol=1e-4 * max(1.0, np.abs(commanded).max()))
 
 
 def test_posture_prior_and_task(planar7):
@@ -116,6 +130,8 @@ def test_function_task_is_a_few_lines(planar7):
 
     c = FunctionTask("still", keep_last_joint_still).constraint(planar7, np.zeros(7), np.ones(7), 0.0)
     assert c.name == "still" and c.b[0] == -5.0
+    with pytest.raises(InputError, match="'broken'.*must return \\(A, b, cov\\)"):
+        FunctionTask("broken", lambda r, q, qd, t: (np.eye(7), np.zeros(7))).constraint(planar7, np.zeros(7), np.zeros(7), 0.0)
 
 
 def test_joint_limits_bounds(planar7):
@@ -134,3 +150,18 @@ def test_joint_limits_bounds(planar7):
     assert (L2.ub[finite] < 0).all()
     with pytest.raises(InputError):
         JointLimits(dt=0.0)
+
+
+def test_joint_limits_never_exceed_the_acceleration_limit(planar7):
+    """An over-speed joint brakes at the acceleration limit (the review found 500 rad/s² against 100)."""
+    v = planar7.velocity_limits
+    q = np.zeros(7)
+    qd = v + 0.5
+    for position in (True, False):
+        L = JointLimits(dt=1e-3, acceleration=100.0, position=position).limits(planar7, q, qd)
+        assert (L.lb >= -100.0 - 1e-12).all() and (L.ub <= 100.0 + 1e-12).all()
+        assert (L.ub <= -100.0 + 1e-9).all()  # braking as hard as allowed
+    with pytest.raises(InputError, match="acceleration must be a positive"):
+        JointLimits(dt=1e-3, acceleration=-1.0)
+    with pytest.raises(InputError, match="acceleration has 3 entries"):
+        JointLimits(dt=1e-3, acceleration=np.ones(3)).limits(planar7, q, np.zeros(7))

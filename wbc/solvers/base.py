@@ -178,6 +178,11 @@ def check_problem(prior: Gaussian, constraints: Sequence[SoftConstraint]) -> int
     """Check types and that every constraint acts on the prior's ``n``; returns ``n``."""
     if not isinstance(prior, Gaussian):
         raise InputError(f"prior must be a wbc.Gaussian, got {type(prior).__name__}")
+    if isinstance(constraints, SoftConstraint) or not isinstance(constraints, Sequence):
+        raise InputError(
+            "constraints must be a list or tuple of wbc.SoftConstraint (highest priority first), "
+            f"got {type(constraints).__name__}"
+        )
     n = prior.dim
     for i, c in enumerate(constraints):
         if not isinstance(c, SoftConstraint):
@@ -210,7 +215,8 @@ class Solver(ABC):
     def _check_options(self) -> None:
         """Validate ``self.config``; subclasses extend."""
         thr = self.config.get("cond_threshold")
-        if thr is not None and not (isinstance(thr, (int, float)) and not isinstance(thr, bool) and thr > 1):
+        if thr is not None and not (isinstance(thr, (int, float, np.integer, np.floating))
+                                    and not isinstance(thr, (bool, np.bool_)) and thr > 1):
             raise ConfigError(f"solver {self.name!r}: cond_threshold must be a number > 1, got {thr!r}")
 
     @abstractmethod
@@ -231,7 +237,8 @@ def option_choice(solver: str, key: str, value: Any, valid: Sequence[str]) -> st
 
 def option_positive(solver: str, key: str, value: Any, allow_zero: bool = False) -> float:
     """Check that a numeric option is positive (or non-negative)."""
-    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and np.isfinite(value)
+    ok = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
+    ok = ok and bool(np.isfinite(value))
     ok = ok and (value >= 0 if allow_zero else value > 0)
     if not ok:
         raise ConfigError(f"solver {solver!r}: {key} must be a {'non-negative' if allow_zero else 'positive'} number, got {value!r}")
