@@ -173,3 +173,21 @@ def test_a_one_row_hard_task_in_conflict_is_flagged_not_inverted(k):
     assert res.incompatible == ("clash",)
     assert np.abs(res.mean).max() < 10
     np.testing.assert_allclose(a @ res.mean, [1.0], atol=1e-9)
+
+
+def test_hardening_conflicting_tasks_needs_graded_variances():
+    """Sec. IV-A, precisely: Σx → 0 recovers the strict hierarchy for conflicting tasks only if
+    the higher task hardens faster (α² above α); a uniform αI keeps a weighted compromise.
+
+    n = 2: the top task wants q̈₀ = 1; the lower 2-row task wants q̈₀ ± q̈₁ = 0, which
+    conflicts with it.  strict keeps the top task exact.
+    """
+    prior = Gaussian(np.zeros(2), np.eye(2))
+    top_A, low_A = np.array([[1.0, 0.0]]), np.array([[1.0, 1.0], [1.0, -1.0]])
+    strict = make_solver("strict").solve(prior, [SoftConstraint(top_A, [1.0], 0.0), SoftConstraint(low_A, [0.0, 0.0], 0.0)])
+    assert (top_A @ strict.mean)[0] == pytest.approx(1.0)
+    for alpha in (1e-4, 1e-6, 1e-8):
+        graded = make_solver("bayes").solve(prior, [SoftConstraint(top_A, [1.0], alpha**2), SoftConstraint(low_A, [0.0, 0.0], alpha * np.eye(2))])
+        uniform = make_solver("bayes").solve(prior, [SoftConstraint(top_A, [1.0], alpha), SoftConstraint(low_A, [0.0, 0.0], alpha * np.eye(2))])
+        assert abs((top_A @ graded.mean)[0] - 1.0) < 10 * alpha
+        assert abs((top_A @ uniform.mean)[0] - 1.0) > 0.5  # the compromise does not vanish
