@@ -325,3 +325,49 @@ def test_failed_lower_level_keeps_the_levels_above() -> None:
     top = cons[0]
     assert rel(top.A @ res.mean, top.A @ ref.mean) < 1e-9
     assert "task0" in res.status()
+
+
+# --------------------------------------------------------------------------- review cases
+
+
+def test_prior_weighting_with_one_zero_eigenvalue_equals_strict() -> None:
+    """The review's t12/t14: Σq with one zero eigenvalue (rounding to +2e-16, so Cholesky succeeds)."""
+    from tests.solvers.test_strict import _one_zero_eigenvalue_problem
+
+    for seed in range(40):
+        prior, c, v0 = _one_zero_eigenvalue_problem(seed)
+        ref = make_solver("strict", weighting="prior").solve(prior, [c])
+        for shortcut in (True, False):
+            res = make_solver("hqp", weighting="prior", shortcut=shortcut).solve(prior, [c])
+            assert rel(res.mean, ref.mean) < 1e-8
+            assert abs(v0 @ (res.mean - prior.mean)) < 1e-8
+            assert rel(res.cov, ref.cov) < 1e-9
+
+
+@pytest.mark.parametrize("weighting", ["identity", "prior"])
+def test_nearly_dependent_hard_task_is_dropped_and_flagged(weighting: str) -> None:
+    """The review's t20: as strict (and bayes), not a 5.4e7 acceleration."""
+    from tests.solvers.test_strict import _nearly_dependent
+
+    prior, cons = _nearly_dependent(1e-7)
+    ref = make_solver("strict", weighting=weighting).solve(prior, cons)
+    res = make_solver("hqp", weighting=weighting).solve(prior, cons)
+    assert res.incompatible == ref.incompatible == ("clash",)
+    assert rel(res.mean, ref.mean) < 1e-10
+    if weighting == "prior":
+        assert rel(res.mean, make_solver("bayes").solve(prior, cons).mean) < 1e-10
+
+
+def test_task_without_rows_is_not_incompatible() -> None:
+    rng = np.random.default_rng(33)
+    prior, cons = random_problem(rng, n=4, k=1)
+    empty = SoftConstraint(np.zeros((0, 4)), np.zeros(0), np.zeros((0, 0)), "empty")
+    res = make_solver("hqp").solve(prior, [empty] + cons)
+    assert not res.diagnostics[0].incompatible and res.diagnostics[0].condition_number == 1.0
+
+
+def test_tolerances_are_defined_once() -> None:
+    from wbc.solvers import hqp as hqpmod
+    from wbc.solvers import qp as qpm
+
+    assert hqpmod.HQP_TOLERANCE is qpm.DEFAULT_TOLERANCE

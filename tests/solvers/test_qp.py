@@ -6,11 +6,13 @@ Stated tolerances (relative to the largest entry of the reference):
   1e-8 for every backend (daqp, quadprog, proxqp, osqp);
 * on random problems with covariance eigenvalues 1e-8..1e3 (hypothesis), against
   the minimizer computed in extended precision (``bayes`` itself loses accuracy
-  there when ``Σx + A Σq Aᵀ`` is ill-conditioned): ``1e-8 + 1e-15 · cond(H) +
-  1e-16 · κ`` for daqp and quadprog, ``1e-8 + 1e-11 · cond(H) + 1e-16 · κ`` for
-  proxqp (``H`` the Hessian of Eq. 13, ``κ`` the largest condition number of
-  ``Σq`` and the ``Σx``, which Eq. 13 inverts; measured worst 1.3e-7 at
-  cond(H) = 5e10 for daqp, 4e-8 at cond(H) = 6 and κ = 1e11);
+  there when ``Σx + A Σq Aᵀ`` is ill-conditioned): ``2e-8 (1 + 1/|x|∞) + 1e-15 ·
+  cond(H) + 1e-16 · κ`` for every backend (``H`` the Hessian of Eq. 13, ``κ`` the
+  largest condition number of ``Σq`` and the ``Σx``, which Eq. 13 inverts).
+  proxqp used to get ``1e-11 · cond(H)``, which accepted its 0.158 error at
+  cond(H) = 6.5e11; ``qp`` now checks optimality after every solve and falls back
+  to the closed form, so one bound serves all (the review's case is
+  ``test_ill_conditioned_near_hard_task_is_not_silently_wrong``);
 * active bounds vs. a brute-force enumeration of active sets: 1e-8.
 """
 
@@ -28,6 +30,7 @@ from wbc.errors import (
     ConfigError,
     CovarianceError,
     InfeasibleError,
+    SolverFailedError,
     SolverNotInstalledError,
     UnknownNameError,
 )
@@ -156,6 +159,84 @@ def test_unconstrained_equals_bayes_posterior(backend: str, seed: int) -> None:
     assert rel(res.mean, ref.mean) < 1e-8
     assert rel(res.cov, ref.cov) < 1e-8
     assert res.solver == "qp" and res.info["backend"] == backend
+    # the backend's own solution, not the closed-form fallback: the comparison is not vacuous
+    assert "fallback" not in res.info
+
+
+def reviewer_case_118() -> tuple[Gaussian, list[SoftConstraint]]:
+    """The review's seed-1 trial 118: a near-hard soft task (Σx ≈ 1e-9) gives cond(H) = 6.5e11.
+
+    daqp dropped a direction of H (scaled below its zero_tol) and reported optimal with an
+    error of 1.29, proxqp stopped 0.158 off, quadprog 5.7e-6 off, osqp found nothing.
+    """
+    rng = np.random.default_rng(1)
+    for _ in range(119):
+        n = int(rng.integers(2, 13))
+        d = np.exp(rng.uniform(np.log(1e-3), np.log(1e2), n))
+        mu = rng.standard_normal(n)
+        A1, b1 = rng.standard_normal((1, n)), rng.standard_normal(1)
+        A2, b2 = rng.standard_normal((2, n)), rng.standard_normal(2)
+    prior = Gaussian(mu, np.diag(d))
+    return prior, [SoftConstraint(A1, b1, [[1.0]], "soft"), SoftConstraint(A2, b2, np.diag([1e-9, 4e-10]), "near_hard")]
+
+
+@backends
+def test_ill_conditioned_near_hard_task_is_not_silently_wrong(backend: str) -> None:
+    prior, cons = reviewer_case_118()
+    H, _ = hessian(prior, cons)
+    assert np.linalg.cond(H) > 1e11
+    ref = make_solver("bayes", covariance="posterior").solve(prior, cons)
+    assert rel(ref.mean, exact_mean(prior, cons)) < 1e-9
+    res = make_solver("qp", backend=backend).solve(prior, cons)
+    assert rel(res.mean, ref.mean) < 1e-8
+    # with limits that stay inactive the answer is the same (or the solve fails loudly)
+    res = make_solver("qp", backend=backend).solve(prior, cons, lb=-1e3, ub=1e3)
+    assert rel(res.mean, ref.mean) < 1e-8
+
+
+@backends
+def test_wrong_point_with_active_limits_raises(backend: str) -> None:
+    """With an active limit there is no closed form: a non-optimal point must raise, not be returned."""
+    rng = np.random.default_rng(3)
+    prior, cons = random_problem(rng, n=4, k=2, rows=(2, 2))
+    solver = make_solver("qp", backend=backend)
+    good = solver.solve(prior, cons, ub=prior.mean.min() - 0.5)
+    assert good.info["active_limits"] > 0 and "fallback" not in good.info
+    real = solver._backend.solve
+
+    def perturbed(d: qpmod.QPData, feasible: bool = False) -> tuple[np.ndarray | None, str]:
+        x, status = real(d, feasible)
+        free = x < d.ub - 1e-3  # move along a free direction: still feasible, no longer optimal
+        x = x.copy()
+        x[np.argmax(free)] -= 0.1
+        return x, status
+
+    solver._backend.solve = perturbed  # type: ignore[method-assign]
+    with pytest.raises(SolverFailedError, match="not optimal"):
+        solver.solve(prior, cons, ub=prior.mean.min() - 0.5)
+
+
+@backends
+def test_nearly_dependent_hard_tasks_flag_the_lower_one(backend: str) -> None:
+    """The review's t20: a hard task 0.7·a + 1e-7·e₂ under a hard a: dropped and flagged, as bayes does."""
+    prior = Gaussian(np.zeros(3), np.diag([1.0, 2.0, 3.0]))
+    a = np.array([[1.0, 1.3, 0.2]])
+    cons = [SoftConstraint(a, [1.0], 0.0, "top"), SoftConstraint(0.7 * a + np.array([[0.0, 1e-7, 0.0]]), [5.0], 0.0, "clash")]
+    ref = make_solver("bayes").solve(prior, cons)
+    assert ref.incompatible == ("clash",) and np.abs(ref.mean).max() < 1.0
+    res = make_solver("qp", backend=backend).solve(prior, cons)
+    assert rel(res.mean, ref.mean) < 1e-7
+    assert res.incompatible == ("clash",)
+    assert res.diagnostics[0].residual < 1e-7 and res.diagnostics[1].residual > 1.0
+
+
+def test_task_without_rows_is_not_incompatible() -> None:
+    rng = np.random.default_rng(8)
+    prior, cons = random_problem(rng, n=4, k=1)
+    empty = SoftConstraint(np.zeros((0, 4)), np.zeros(0), np.zeros((0, 0)), "empty")
+    for name in ("qp", "bayes"):
+        res = make_solver(name).solve(prior, [empty] + cons)
+        assert not res.diagnostics[0].incompatible and res.diagnostics[0].condition_number == 1.0
 
 
 def test_no_tasks_returns_prior() -> None:
@@ -230,17 +311,19 @@ def test_singular_task_covariance_is_split() -> None:
     assert np.abs(exact @ (c.A @ res.mean - c.b)).max() < 1e-8
 
 
-def test_conflicting_hard_tasks_are_infeasible_equalities() -> None:
+@backends
+def test_conflicting_hard_tasks_flag_the_lower_one(backend: str) -> None:
+    """Contradicting hard tasks: the higher one is met, the lower one flagged with its residual (as bayes)."""
     rng = np.random.default_rng(7)
     prior, _ = random_problem(rng, n=5, k=0)
     a = rng.standard_normal((1, 5))
     h1 = SoftConstraint(a, [1.0], 0.0, name="left")
     h2 = SoftConstraint(2 * a, [5.0], 0.0, name="right")
-    with pytest.raises(InfeasibleError) as err:
-        make_solver("qp").solve(prior, [h1, h2])
-    assert err.value.constraint_set.startswith("equalities")
-    assert "left" in err.value.constraint_set and "right" in err.value.constraint_set
-    assert "left" in str(err.value)
+    res = make_solver("qp", backend=backend).solve(prior, [h1, h2])
+    ref = make_solver("bayes", covariance="posterior").solve(prior, [h1, h2])
+    assert rel(res.mean, ref.mean) < 1e-8
+    assert res.incompatible == ref.incompatible == ("right",)
+    assert res.diagnostics[0].residual < 1e-7 and res.diagnostics[1].residual > 1.0
 
 
 def test_singular_prior_is_rejected() -> None:
@@ -410,9 +493,13 @@ def test_result_is_never_nan_on_failure() -> None:
     prior, cons = random_problem(rng, n=3, k=1)
     solver = make_solver("qp")
     solver._backend.solve = lambda d: (None, "forced failure")  # type: ignore[method-assign]
-    with pytest.raises(Exception) as err:
-        solver.solve(prior, cons)
+    with pytest.raises(SolverFailedError) as err:
+        solver.solve(prior, cons, lb=-1e3, ub=1e3)
     assert "forced failure" in str(err.value)
+    # without limits the closed form is the optimum: returned, and said so
+    res = solver.solve(prior, cons)
+    assert res.info["fallback"] == "closed_form" and "forced failure" in res.info["status"]
+    assert rel(res.mean, make_solver("bayes", covariance="posterior").solve(prior, cons).mean) < 1e-10
 
 
 # --------------------------------------------------------------------------- properties
@@ -440,8 +527,11 @@ def test_property_random_problems(problem: tuple[Gaussian, list[SoftConstraint]]
     H, _ = hessian(prior, cons)
     # Eq. 13 inverts every Σx and Σq: their conditioning enters even when H is well conditioned
     data_cond = max([np.linalg.cond(prior.cov)] + [np.linalg.cond(c.cov) for c in cons])
-    tol = 1e-8 + (1e-11 if backend == "proxqp" else 1e-15) * np.linalg.cond(H) + 1e-16 * data_cond
-    assert rel(res.mean, exact_mean(prior, cons)) < tol
+    # every backend to the same bound: a QP point that is not optimal is replaced by the closed form
+    # (1e-11 · cond(H) for proxqp, as before, accepted its 0.158 error at cond(H) = 6.5e11)
+    ref = exact_mean(prior, cons)
+    tol = 2e-8 * (1.0 + 1.0 / np.abs(ref).max()) + 1e-15 * np.linalg.cond(H) + 1e-16 * data_cond
+    assert rel(res.mean, ref) < tol
     for d in res.diagnostics:
         assert np.isfinite(d.residual)
 
@@ -519,7 +609,7 @@ def test_property_hard_and_singular_tasks(problem: tuple[Gaussian, list[SoftCons
     expect, cond_s = conditioned_mean_ld(prior, cons)
     H, _ = hessian(prior, [c for c in cons if np.linalg.matrix_rank(c.cov) == c.rows])
     kappa = max(np.linalg.cond(H), cond_s)
-    assert rel(res.mean, expect) < 1e-8 + (1e-11 if backend == "proxqp" else 1e-14) * kappa
+    assert rel(res.mean, expect) < 2e-8 * (1.0 + 1.0 / np.abs(expect).max()) + 1e-14 * kappa
     for c, d in zip(cons, res.diagnostics):
         if c.hard:
             assert d.residual <= 1e-7 * (1.0 + np.abs(c.b).max() + np.abs(c.A).max() * np.abs(res.mean).max())

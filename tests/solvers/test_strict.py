@@ -103,3 +103,85 @@ def test_strict_covariance_is_the_null_space_of_all_tasks():
     for c in cs:
         np.testing.assert_allclose(c.A @ res.cov, 0, atol=1e-10)
     assert np.linalg.matrix_rank(res.cov, tol=1e-9) == 8 - 5
+
+
+def _one_zero_eigenvalue_problem(seed: int) -> tuple[Gaussian, SoftConstraint, np.ndarray]:
+    """The review's t12: Σq = V diag(0, 1, …, 5) Vᵀ (the zero eigenvalue rounds to ±2e-16), one hard 2-row task."""
+    rng = np.random.default_rng(seed)
+    n = 6
+    V, _ = np.linalg.qr(rng.standard_normal((n, n)))
+    C = (V * np.arange(6.0)) @ V.T
+    prior = Gaussian(rng.standard_normal(n), 0.5 * (C + C.T))
+    c = SoftConstraint(rng.standard_normal((2, n)), rng.standard_normal(2), 0.0, "hand")
+    return prior, c, V[:, 0]
+
+
+def test_prior_weighting_with_one_zero_eigenvalue_stays_in_the_range():
+    for seed in range(40):
+        prior, c, v0 = _one_zero_eigenvalue_problem(seed)
+        res = make_solver("strict", weighting="prior").solve(prior, [c])
+        ref = make_solver("bayes").solve(prior, [c])  # hard task: bayes is the prior-weighted inverse
+        assert abs(v0 @ (res.mean - prior.mean)) < 1e-9
+        np.testing.assert_allclose(res.mean, ref.mean, atol=1e-8 * (1 + np.abs(ref.mean).max()))
+        np.testing.assert_allclose(c.A @ res.mean, c.b, atol=1e-9)
+        assert abs(v0 @ res.cov @ v0) < 1e-9
+
+
+def test_covariance_range_root_drops_the_near_zero_eigenvalue():
+    from wbc.solvers.strict import covariance_range_root
+
+    prior, _, v0 = _one_zero_eigenvalue_problem(1)
+    L, V, w = covariance_range_root(prior.cov)
+    assert L.shape == (6, 5) and V.shape == (6, 5) and w.shape == (5,)
+    np.testing.assert_allclose(L @ L.T, prior.cov, atol=1e-12)
+    assert np.abs(v0 @ V).max() < 1e-12
+
+
+def _nearly_dependent(eps: float) -> tuple[Gaussian, list[SoftConstraint]]:
+    prior = Gaussian(np.zeros(3), np.diag([1.0, 2.0, 3.0]))
+    a = np.array([[1.0, 1.3, 0.2]])
+    clash = SoftConstraint(0.7 * a + np.array([[0.0, eps, 0.0]]), [5.0], 0.0, "clash")
+    return prior, [SoftConstraint(a, [1.0], 0.0, "top"), clash]
+
+
+@pytest.mark.parametrize("weighting", ["identity", "prior"])
+def test_nearly_dependent_hard_task_is_dropped_and_flagged(weighting):
+    """The review's t20: only 1e-7 of the lower task survives the projection: dropped, flagged (as bayes)."""
+    prior, cs = _nearly_dependent(1e-7)
+    res = make_solver("strict", weighting=weighting).solve(prior, cs)
+    assert res.incompatible == ("clash",)
+    assert np.abs(res.mean).max() < 1.0  # was 5.4e7, unflagged
+    np.testing.assert_allclose(cs[0].A @ res.mean, cs[0].b, atol=1e-12)
+    if weighting == "prior":
+        ref = make_solver("bayes").solve(prior, cs)
+        assert ref.incompatible == ("clash",)
+        np.testing.assert_allclose(res.mean, ref.mean, atol=1e-10)
+
+
+def test_near_singularity_above_the_tolerance_keeps_the_classic_large_acceleration():
+    """1e-4 of the lower task survives: met exactly, with the large q̈ of the undamped inverse."""
+    prior, cs = _nearly_dependent(1e-4)
+    res = make_solver("strict").solve(prior, cs)
+    assert res.incompatible == ()
+    assert np.abs(res.mean).max() > 1e4
+    for c in cs:
+        np.testing.assert_allclose(c.A @ res.mean, c.b, atol=1e-9)
+
+
+def test_task_without_rows_is_not_incompatible():
+    rng = np.random.default_rng(16)
+    prior, cs = random_problem(rng, 4, [2])
+    empty = SoftConstraint(np.zeros((0, 4)), np.zeros(0), np.zeros((0, 0)), "empty")
+    for weighting in ("identity", "prior"):
+        res = make_solver("strict", weighting=weighting).solve(prior, [empty] + cs)
+        d = res.diagnostics[0]
+        assert not d.incompatible and d.condition_number == 1.0
+    assert not make_solver("bayes").solve(prior, [empty] + cs).diagnostics[0].incompatible
+
+
+def test_diagnostics_are_lazy():
+    rng = np.random.default_rng(17)
+    prior, cs = random_problem(rng, 7, [3, 3], hard=[True, True])
+    res = make_solver("strict").solve(prior, cs)
+    assert callable(res._diagnostics)
+    assert len(res.diagnostics) == 2 and not callable(res._diagnostics)

@@ -19,7 +19,9 @@ levels above left free.  Level ``k`` takes the SVD of its projected task matrix
 the others become the next ``N``.  This is the SVD compression of the
 accumulated equality rows to an independent set, and it leaves no equality
 rows for solvers such as quadprog to choke on.  ``N₀ = I``, or for
-``weighting="prior"`` with a singular ``Σq`` a basis of ``range(Σq)`` (so that
+``weighting="prior"`` with a singular ``Σq`` a basis of ``range(Σq)`` (by
+eigen-decomposition, eigenvalues below ``RANGE_RTOL · λ_max`` dropped — the
+helper :func:`~.strict.covariance_range_root` that ``strict`` uses) (so that
 ``q̈ − μ_q ∈ range(Σq)``, as in ``strict``).  At level 1 the bounds are passed
 to the solver as bounds; below, the bounds become rows of ``N`` (one
 two-sided row per bounded joint, never duplicated rows), widened to contain
@@ -54,14 +56,16 @@ Covariance: ``N (Nᵀ W N)⁻¹ Nᵀ`` with the final ``N``, which equals the
 ``L P_N Lᵀ`` of ``strict`` (``Σ_w`` restricted to the null space of all
 tasks); active inequalities are not reflected.  Diagnostics per task: the
 condition number ``(s_max/s_min)²`` of ``X_k = A_k N`` (inf when a row was
-lost; for ``weighting="identity"`` the same number as ``strict``), the
+lost — a singular value at or below ``rcond · σ_max(A_k N₀)``, or below
+``projection_rtol`` times the task's own singular value, e.g. a hard task nearly
+a multiple of a higher one, as in ``strict``; 1 for a task with no rows; for ``weighting="identity"`` the same number as ``strict``), the
 residual ``||A_k q̈ − b_k||`` at the returned q̈, and ``incompatible`` when the
 level's optimal residual is above ``residual_rtol`` (relative, see
 :func:`~.base.hard_residual_tol`) — it cannot be met together with the levels
 above and the limits — or the condition number is past ``cond_threshold``.
 
 Options: ``backend`` ("daqp"), ``weighting`` ("identity"), ``regularization``
-(1e-8), ``rcond`` (1e-10), ``cond_threshold`` (1e10), ``residual_rtol``
+(1e-8), ``rcond`` (1e-10), ``projection_rtol`` (1e-6), ``cond_threshold`` (1e10), ``residual_rtol``
 (1e-6), ``shortcut`` (True), ``tolerance`` (None: per backend, proxqp 1e-12,
 osqp 1e-9), ``max_iter`` (20000); see :mod:`.qp` for the backend-related ones.
 """
@@ -89,17 +93,24 @@ from .base import (
     option_choice,
     option_positive,
 )
-from .qp import FEAS_RTOL, QPBackend, QPData, check_backend, diagnose_infeasible, eq_label_for, spd_inverse
-from .strict import WEIGHTINGS
+from .qp import (
+    DEFAULT_TOLERANCE,
+    FEAS_RTOL,
+    QPBackend,
+    QPData,
+    check_backend,
+    diagnose_infeasible,
+    eq_label_for,
+    spd_inverse,
+)
+from .strict import PROJECTION_RTOL, RANGE_RTOL, WEIGHTINGS, covariance_range_root, kept_directions, singular_values
 
-#: Stopping tolerances of the iterative backends when ``tolerance`` is None (others: as in :mod:`.qp`).
-HQP_TOLERANCE: dict[str, float] = {"proxqp": 1e-12, "osqp": 1e-9}
+#: Stopping tolerances of the iterative backends when ``tolerance`` is None: the ones of :mod:`.qp`.
+HQP_TOLERANCE = DEFAULT_TOLERANCE
 #: Relative relaxation of the limits for the retry of a level QP that failed at a degenerate vertex.
 RELAX_RTOL = 1e-9
 #: Relative slack with which a closed-form level optimum counts as meeting the limits.
 SHORTCUT_RTOL = 1e-12
-#: Eigenvalues of a singular Σq below this fraction of the largest are outside its range ("prior").
-RANGE_RTOL = 1e-12
 
 
 class HQPSolver(Solver):
@@ -111,6 +122,7 @@ class HQPSolver(Solver):
         "weighting": "identity",
         "regularization": 1e-8,
         "rcond": 1e-10,
+        "projection_rtol": PROJECTION_RTOL,
         "cond_threshold": DEFAULT_COND_THRESHOLD,
         "residual_rtol": 1e-6,
         "shortcut": True,
@@ -126,6 +138,7 @@ class HQPSolver(Solver):
         option_positive(self.name, "regularization", cfg["regularization"])
         option_positive(self.name, "rcond", cfg["rcond"])
         option_positive(self.name, "residual_rtol", cfg["residual_rtol"])
+        option_positive(self.name, "projection_rtol", cfg["projection_rtol"])
         if cfg["tolerance"] is not None:
             option_positive(self.name, "tolerance", cfg["tolerance"])
         if not isinstance(cfg["shortcut"], bool):
@@ -133,7 +146,7 @@ class HQPSolver(Solver):
         mi = cfg["max_iter"]
         if not (isinstance(mi, int) and not isinstance(mi, bool) and mi > 0):
             raise ConfigError(f"solver 'hqp': max_iter must be a positive integer, got {mi!r}")
-        tol = cfg["tolerance"] if cfg["tolerance"] is not None else HQP_TOLERANCE.get(cfg["backend"])
+        tol = cfg["tolerance"] if cfg["tolerance"] is not None else DEFAULT_TOLERANCE.get(cfg["backend"])
         self._backend = QPBackend(cfg["backend"], tol, mi)
 
     def weighting_metric(
@@ -156,14 +169,14 @@ class HQPSolver(Solver):
         if mass_matrix is not None:
             raise ConfigError(f"hqp weighting={w!r} takes no mass_matrix (use weighting='mass')")
         if w == "prior":
+            # always by eigen-decomposition with a relative cut-off, the range strict uses
+            # (a Cholesky factor of a PSD Σq with a zero eigenvalue at +2e-16 would succeed)
             S = prior.cov
-            try:
-                return spd_inverse(S, "prior covariance", ""), S, None
-            except CovarianceError:
-                lam, V = np.linalg.eigh(S)
-                keep = lam > RANGE_RTOL * max(float(lam[-1]), np.finfo(float).tiny)
-                Vr, lr = V[:, keep], lam[keep]
-                return (Vr / lr) @ Vr.T, S, Vr
+            _, Vr, lr = covariance_range_root(S, RANGE_RTOL)
+            W = (Vr / lr) @ Vr.T
+            if Vr.shape[1] == n:
+                return 0.5 * (W + W.T), S, None
+            return 0.5 * (W + W.T), (Vr * lr) @ Vr.T, Vr
         return np.eye(n), np.eye(n), None
 
     def solve(
@@ -193,6 +206,7 @@ class HQPSolver(Solver):
         mu = prior.mean
         eps = float(cfg["regularization"])
         rcond = float(cfg["rcond"])
+        prtol = float(cfg["projection_rtol"])
         shortcut = bool(cfg["shortcut"])
         fallbacks: list[str] = []
         qp_calls = 0
@@ -231,17 +245,17 @@ class HQPSolver(Solver):
         conds: list[float] = []
         level_conds: list[float] = []  # cond of each level's Hessian on its kept directions
         for c in constraints:
+            if c.rows == 0:  # nothing asked: as bayes, condition 1, not incompatible
+                conds.append(1.0)
+                level_conds.append(1.0)
+                continue
             X = c.A if N is None else c.A @ N  # the projected task matrix X_k = A_k N
             d = X.shape[1]
             U, s, Vt = np.linalg.svd(X, full_matrices=True) if d else (None, np.zeros(0), None)
-            if N is N0:  # nothing fixed yet: X is A N₀ itself
-                scale = float(s[0]) if s.size else 0.0
-            else:
-                A0 = c.A if N0 is None else c.A @ N0
-                scale = float(np.linalg.norm(A0, 2)) if A0.size else 0.0
-            keep = s > rcond * max(scale, np.finfo(float).tiny)
-            k = int(keep.sum())
-            conds.append(np.inf if (k == 0 or k < c.rows) else float((s[0] / s[k - 1]) ** 2))
+            # the task's own singular values (of A_k N₀): for the first level X is A_k N₀ itself
+            s_task = s if N is N0 else singular_values(c.A if N0 is None else c.A @ N0)
+            k = int(kept_directions(s, s_task, rcond, prtol).sum())  # s descending: a prefix
+            conds.append(np.inf if k < c.rows else float((s[0] / s[k - 1]) ** 2))
             if k == 0:  # no direction left: the level is constant on the feasible set
                 level_conds.append(1.0)
                 continue

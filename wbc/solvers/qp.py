@@ -10,9 +10,25 @@ In QP form ``min ½ q̈ᵀ H q̈ + fᵀ q̈`` with ``H = Σq⁻¹ + Σ_i A_iᵀ 
 ``Σx`` is singular but nonzero is split by the eigen-decomposition
 ``Σx = V diag(w) Vᵀ``: the directions with ``w ≤ eq_rtol · max w`` become
 equality rows ``Vₑᵀ A q̈ = Vₑᵀ b``, the others stay soft with weight ``1/w``.
-The accumulated equality rows are compressed to an independent set by SVD
-(quadprog fails on dependent rows); rows that contradict each other raise
-:class:`~wbc.errors.InfeasibleError` naming the hard tasks.
+Directions with ``w ≤ SPREAD_RTOL · |A|_F² max diag Σq`` (1e-15, below what
+whitening can resolve) are equalities too.  The accumulated equality rows are
+compressed to an independent set in priority order (quadprog fails on
+dependent rows; :func:`compress_equalities`): a direction of a task that keeps
+less than ``EQ_PROJECTION_RTOL`` (1e-6) of its singular value once the rows of
+the tasks above are projected out is dropped — the task is flagged
+incompatible and keeps its residual, as in ``bayes``, ``strict`` and ``hqp`` —
+so contradicting or nearly dependent hard tasks no longer fail the solve.
+
+Optimality check.  A backend can report "optimal" for a point that is not:
+daqp drops directions of an ill-conditioned ``H`` below its ``zero_tol``,
+proxqp stops early.  After every solve the Newton step ``Σ (H q̈ + f)`` is
+measured; without active inequalities a step above ``OPTIMALITY_RTOL`` (1e-8,
+relative to ``1 + |q̈|∞``) makes ``qp`` return the closed form (``bayes``
+single-step conditioning) with ``info["fallback"] = "closed_form"`` — also when
+the backend finds no solution and there are no limits; with active inequalities
+the KKT conditions on the active set are checked and
+:class:`~wbc.errors.SolverFailedError` raised when they fail.
+``info["optimality_step"]`` holds the measured step.
 
 Without active inequalities the minimizer is the single-step Gaussian
 conditioning on all tasks at once (``make_solver("bayes", covariance="posterior")``).
@@ -77,7 +93,7 @@ from ..errors import (
     SolverNotInstalledError,
     UnknownNameError,
 )
-from ..gaussian import Gaussian, augment, condition, condition_augmented
+from ..gaussian import Gaussian, augment, condition, condition_augmented, task_scale
 from .base import (
     DEFAULT_COND_THRESHOLD,
     Limits,
@@ -97,10 +113,19 @@ _C_INT = np.dtype(c_int)  # daqp's constraint-sense type
 KNOWN_BACKENDS: dict[str, str] = {"daqp": "daqp", "proxqp": "proxsuite", "quadprog": "quadprog", "osqp": "osqp"}
 #: Backends called through their own API (the rest through qpsolvers).
 NATIVE_BACKENDS = ("daqp", "proxqp", "quadprog")
-#: Relative singular-value cut-off when compressing equality rows.
+#: Relative singular-value cut-off when compressing equality rows (of one task's own ``σ_max``).
 EQ_RANK_RTOL = 1e-10
-#: Stopping tolerances of the iterative backends when the option ``tolerance`` is None.
+#: A direction of a task's equality rows that keeps less than this fraction of its singular value
+#: once the rows of the tasks above are projected out is dropped (as ``strict``/``hqp`` drop it).
+EQ_PROJECTION_RTOL = 1e-6
+#: Stopping tolerances of the iterative backends when the option ``tolerance`` is None (``qp`` and ``hqp``).
 DEFAULT_TOLERANCE: dict[str, float] = {"proxqp": 1e-12, "osqp": 1e-9}
+#: Relative size (to ``1 + |q̈|∞``) of the Newton step ``Σ (H q̈ + f)`` above which a QP solution
+#: without active inequalities is not trusted and replaced by the closed form.
+OPTIMALITY_RTOL = 1e-8
+#: Eigenvalues of a task's ``Σx`` below this fraction of its predicted spread under the prior,
+#: ``|A|_F² max diag Σq``, are exact (equality) directions: below rounding, whitening cannot resolve them.
+SPREAD_RTOL = 1e-15
 #: daqp's primal feasibility tolerance (its default 1e-6 leaves limits violated by up to that much).
 DAQP_PRIMAL_TOL = 1e-10
 #: Relative tolerance of the post-solve check of limits and equalities.
@@ -380,35 +405,48 @@ def spd_inverse(S: np.ndarray, what: str, hint: str) -> np.ndarray:
 
 
 def compress_equalities(
-    E: np.ndarray, e: np.ndarray, label: str, scale: float = 1.0
-) -> tuple[np.ndarray, np.ndarray]:
-    """An independent set of rows with the same solutions as ``E x = e``.
+    blocks: Sequence[tuple[np.ndarray, np.ndarray]],
+) -> tuple[np.ndarray, np.ndarray, list[int]]:
+    """An independent, well-conditioned set of rows for the equality blocks ``E_k x = e_k`` (priority order).
 
-    When ``E Eᵀ`` is well conditioned the rows are kept; otherwise the SVD
-    ``E = U S Vᵀ`` gives the orthonormal rows ``V_kᵀ x = S_k⁻¹ U_kᵀ e`` for the
-    singular values above ``EQ_RANK_RTOL · s_max``.  Rows that contradict each
-    other (``e`` off the range of ``E`` beyond a relative 1e-8) raise
-    :class:`InfeasibleError` with ``label`` as the constraint set.
+    Returns ``(E, e, dropped)``.  When the stacked rows are well conditioned
+    (``σ_min/σ_max`` of the stack above ``EQ_PROJECTION_RTOL``, by LAPACK's
+    estimate on the Gram matrix) they are kept as they are.  Otherwise the blocks
+    are taken highest priority first, as ``strict`` takes its tasks: block ``k``
+    is projected onto the null space of the rows kept so far, ``X_k = E_k (I − Q Qᵀ)``;
+    the singular directions of ``X_k`` at or below ``EQ_RANK_RTOL · σ_max(E_k)``, or
+    keeping less than ``EQ_PROJECTION_RTOL`` of the block's own singular value
+    (nearly a combination of the rows above), are dropped, the others become
+    orthonormal rows ``Q``.  ``dropped`` lists the blocks that lost a direction:
+    their rows are met only as far as the blocks above allow (a contradiction is
+    left as a residual, reported by the diagnostics, not an error).
     """
+    from .strict import kept_directions, singular_values
+
+    E = np.concatenate([B for B, _ in blocks]) if len(blocks) > 1 else blocks[0][0]
+    e = np.concatenate([v for _, v in blocks]) if len(blocks) > 1 else blocks[0][1]
     Gram = E @ E.T
     Lg, info = _dpotrf(Gram, lower=1, clean=1)
     if info == 0:
         rc, info_c = _dpocon(Lg, _dlange("1", Gram), uplo="L")
-        if info_c == 0 and rc > EQ_RANK_RTOL**2:
-            return E, e
-    U, s, Vt = np.linalg.svd(E, full_matrices=False)
-    smax = float(s[0]) if s.size else 0.0
-    keep = s > EQ_RANK_RTOL * max(smax, np.finfo(float).tiny)
-    Uk = U[:, keep]
-    proj = Uk.T @ e
-    off = float(np.linalg.norm(e - Uk @ proj))
-    if off > 1e-8 * max(1.0, float(np.linalg.norm(e)), scale):
-        raise InfeasibleError(
-            f"the {label} contradict each other: the right-hand side is {off:.3g} off the range of the stacked "
-            f"rows (rank {int(keep.sum())} of {E.shape[0]}); no q̈ meets them all",
-            label,
-        )
-    return np.ascontiguousarray(Vt[keep]), proj / s[keep]
+        if info_c == 0 and rc > EQ_PROJECTION_RTOL**2:
+            return E, e, []
+    n = E.shape[1]
+    Q = np.zeros((0, n))  # orthonormal rows kept so far
+    xp = np.zeros(n)  # the minimum-norm point meeting them
+    dropped: list[int] = []
+    for i, (B, v) in enumerate(blocks):
+        X = B - (B @ Q.T) @ Q if Q.shape[0] else B
+        U, sv, Vt = np.linalg.svd(X, full_matrices=False)
+        s_task = sv if not Q.shape[0] else singular_values(B)
+        keep = kept_directions(sv, s_task, EQ_RANK_RTOL, EQ_PROJECTION_RTOL)
+        k = int(keep.sum())
+        if k < B.shape[0]:
+            dropped.append(i)
+        if k:
+            xp = xp + Vt[:k].T @ ((U[:, :k].T @ (v - B @ xp)) / sv[:k])
+            Q = np.concatenate([Q, Vt[:k]])
+    return np.ascontiguousarray(Q), Q @ xp, dropped
 
 
 def _lp_feasible(n: int, lb: np.ndarray | None, ub: np.ndarray | None, E: np.ndarray | None, e: np.ndarray | None,
@@ -531,25 +569,26 @@ class QPSolver(Solver):
             "Eq. 13 needs Σq⁻¹ — use the 'bayes' or 'strict' backend for a singular prior",
         )
         f = -(H @ prior.mean)
-        eq_rows: list[np.ndarray] = []
-        eq_rhs: list[np.ndarray] = []
+        eq_blocks: list[tuple[np.ndarray, np.ndarray]] = []
         eq_names: list[str] = []
+        eq_task: list[int] = []  # index of the constraint each equality block comes from
         soft: list[np.ndarray] = []  # whitened [Ā | b̄] blocks
-        for c in constraints:
+        prior_scale = float(prior.cov.diagonal().max(initial=0.0))
+        for i, c in enumerate(constraints):
             if c.rows == 0:
                 continue
             if c.hard:
-                eq_rows.append(c.A)
-                eq_rhs.append(c.b)
+                eq_blocks.append((c.A, c.b))
                 eq_names.append(c.name)
+                eq_task.append(i)
                 continue
-            T, Ae, be = _whiten(c, eq_rtol)
+            T, Ae, be = _whiten(c, eq_rtol, prior_scale)
             if T is not None:
                 soft.append(T)
             if Ae is not None:
-                eq_rows.append(Ae)
-                eq_rhs.append(be)
+                eq_blocks.append((Ae, be))
                 eq_names.append(f"{c.name} (exact directions)")
+                eq_task.append(i)
         if soft:
             # Σ_i [Ā_i | b̄_i]ᵀ [Ā_i | b̄_i] in one product: Σ ĀᵀĀ and Σ Āᵀb̄
             T = np.concatenate(soft) if len(soft) > 1 else soft[0]
@@ -558,20 +597,26 @@ class QPSolver(Solver):
             f -= TT[:n, n]
         E = e = None
         eq_label = eq_label_for(eq_names)
-        if eq_rows:
-            E = np.concatenate(eq_rows) if len(eq_rows) > 1 else eq_rows[0]
-            e = np.concatenate(eq_rhs) if len(eq_rhs) > 1 else eq_rhs[0]
-            E, e = compress_equalities(E, e, eq_label)
+        reduced: set[int] = set()  # constraints whose equality rows were (partly) dropped
+        if eq_blocks:
+            E, e, dropped = compress_equalities(eq_blocks)
+            reduced = {eq_task[j] for j in dropped}
         H = 0.5 * (H + H.T)
         # scale the objective to a unit largest Hessian diagonal: the iterative backends'
         # absolute tolerances then act as relative ones (the minimizer is unchanged)
         w = 1.0 / float(np.max(np.diagonal(H)))
         data = QPData(H * w, f * w, E, e, limits.G, None, limits.h, limits.lb, limits.ub)
         x, status = self._backend.solve(data)
-        if x is None or not np.isfinite(x).all() or data.violation(x) > FEAS_RTOL:
+        failed = x is None or not np.isfinite(x).all() or data.violation(x) > FEAS_RTOL
+        if failed:
             if x is not None and np.isfinite(x).all():
                 status = f"{status}, but constraints violated by {data.violation(x):.3g}"
-            raise diagnose_infeasible(n, limits, E, e, eq_label, self.name, cfg["backend"], status)
+            if not limits.empty:
+                raise diagnose_infeasible(n, limits, E, e, eq_label, self.name, cfg["backend"], status)
+            # no limits: the equalities are consistent by construction, so the closed form is the optimum
+            from .bayes import cascade
+
+            x = cascade(prior.mean, prior.cov, constraints, "posterior", np.inf, 1e-12, self.name).mean
 
         # The covariance of the unconstrained posterior: H⁻¹ (the Hessian of Eq. 13 is the
         # posterior precision); with equality rows, single-step conditioning on all tasks.
@@ -583,6 +628,12 @@ class QPSolver(Solver):
                 cov = None
         if cov is None:
             cov = _stacked_posterior_cov(prior, constraints)
+        info: dict[str, Any] = {"backend": cfg["backend"], "status": status}
+        if failed:
+            info["fallback"] = "closed_form"
+            info["status"] = f"{status}: no solution from the backend, closed form used (no limits)"
+        else:
+            x = self._verified(x, H, f, E, cov, limits, info, prior, constraints)
         thr = cfg["cond_threshold"]
         cons = tuple(constraints)
         mean_prior, cov_prior = prior.mean, prior.cov
@@ -590,33 +641,131 @@ class QPSolver(Solver):
         def diagnostics() -> list[TaskDiagnostics]:
             X = augment(mean_prior, cov_prior)
             out = []
-            for c in cons:
-                step = condition_augmented(X, c.A, c.b, c.cov, False)
+            for i, c in enumerate(cons):
+                # the floor of the bayes cascade: a pivot below 1e-12 × the task's prior scale is singular
+                floor = 1e-12 * task_scale(c.A, c.cov, prior_scale)
+                step = condition_augmented(X, c.A, c.b, c.cov, False, 1e-12, floor)
                 res = float(np.linalg.norm(c.A @ x - c.b))
-                bad = step.singular or not (step.condition_number <= thr)
+                bad = step.singular or not (step.condition_number <= thr) or i in reduced
                 if c.hard and res > hard_residual_tol(c, x):
                     bad = True
                 out.append(TaskDiagnostics(c.name, step.condition_number, bool(bad), res, c.hard))
             return out
 
-        info = {"backend": cfg["backend"], "status": status, "active_limits": _active_count(limits, x)}
+        info["active_limits"] = _active_count(limits, x)
         return SolveResult(x, cov, diagnostics, self.name, info)
 
+    def _verified(
+        self,
+        x: np.ndarray,
+        H: np.ndarray,
+        f: np.ndarray,
+        E: np.ndarray | None,
+        cov: np.ndarray,
+        limits: Limits,
+        info: dict[str, Any],
+        prior: Gaussian,
+        constraints: Sequence[SoftConstraint],
+    ) -> np.ndarray:
+        """Check that the backend's ``x`` is optimal, not only feasible; return the point to use.
 
-def _whiten(c: SoftConstraint, eq_rtol: float) -> tuple[np.ndarray | None, np.ndarray | None, np.ndarray | None]:
+        A backend may drop a direction of an ill-conditioned ``H`` (daqp below its
+        ``zero_tol``) or stop early (proxqp) and still report "optimal".  The
+        gradient ``g = H x + f`` is tiny along such a direction, so it is
+        measured by the Newton step it implies.  Without active inequalities:
+        ``δ = Σ g`` with ``Σ`` the posterior covariance (``H⁻¹`` restricted to the
+        null space of the equalities), ``x − δ`` the optimum to ``eps · cond(H)``;
+        when ``|δ|∞ > OPTIMALITY_RTOL (1 + |x|∞)`` the closed form — the single-step
+        conditioning of ``bayes`` with ``covariance="posterior"``, which works
+        with ``Σx + A Σq Aᵀ`` instead of the ill-conditioned ``H`` — is returned
+        with ``info["fallback"] = "closed_form"``, or
+        :class:`SolverFailedError` raised if it breaks a limit.  With active
+        inequalities: the Newton step on the null space of the equalities and
+        active limits, and the signs of their multipliers (when unique), or
+        :class:`SolverFailedError`.
+        """
+        xmax = 1.0 + float(np.abs(x).max(initial=0.0))
+        active = _active_rows(limits, x)
+        backend = self.config["backend"]
+        if active is None:
+            delta = cov @ (H @ x + f)
+            err = float(np.abs(delta).max(initial=0.0))
+            info["optimality_step"] = err
+            if err <= OPTIMALITY_RTOL * xmax:
+                return x
+            from .bayes import cascade
+
+            xc = cascade(prior.mean, prior.cov, constraints, "posterior", np.inf, 1e-12, "qp").mean
+            if limits.violation(xc) > FEAS_RTOL * (1.0 + float(np.abs(xc).max(initial=0.0))):
+                raise SolverFailedError(
+                    f"solver 'qp': backend {backend!r} reported {info['status']!r} but its point is not optimal "
+                    f"(Newton step {err:.3g}), and the closed-form optimum breaks a limit; try another backend"
+                )
+            info["fallback"] = "closed_form"
+            info["status"] = f"{info['status']}, not optimal (Newton step {err:.3g}): closed form used"
+            return xc
+        # active inequalities: KKT on the active set
+        A_all = active if E is None else np.concatenate([E, active])
+        g = H @ x + f
+        U, sv, Vt = np.linalg.svd(A_all, full_matrices=True)
+        rank = int((sv > 1e-10 * max(float(sv[0]) if sv.size else 0.0, np.finfo(float).tiny)).sum())
+        Z = Vt[rank:].T
+        err = 0.0
+        kappa = 1.0
+        if Z.shape[1]:
+            Hr = Z.T @ H @ Z
+            w, V = np.linalg.eigh(0.5 * (Hr + Hr.T))
+            if w[0] > 0:
+                kappa = float(w[-1] / w[0])
+                delta = Z @ (V @ ((V.T @ (Z.T @ g)) / w))
+                err = float(np.abs(delta).max(initial=0.0))
+        info["optimality_step"] = err
+        noise = 100.0 * np.finfo(float).eps * kappa
+        if err > (OPTIMALITY_RTOL + noise) * xmax:
+            raise SolverFailedError(
+                f"solver 'qp': backend {backend!r} reported {info['status']!r} but its point is not optimal on its "
+                f"active set: the KKT stationarity (Newton) step is {err:.3g} (reduced Hessian condition "
+                f"{kappa:.3g}); try another backend"
+            )
+        if rank == A_all.shape[0]:  # unique multipliers: the active limits must push, not pull
+            # KKT: g + A_allᵀ μ = 0  ⇒  μ = −(A_allᵀ)⁺ g, with (A_allᵀ)⁺ = U S⁻¹ Vᵀ
+            mu = -(U[:, :rank] @ ((Vt[:rank] @ g) / sv[:rank]))
+            lam = mu[0 if E is None else E.shape[0]:]
+            scale = float(np.abs(g).max(initial=0.0)) + float(np.abs(f).max(initial=0.0)) + 1.0
+            if lam.size and float(lam.min()) < -1e-6 * scale:
+                raise SolverFailedError(
+                    f"solver 'qp': backend {backend!r} reported {info['status']!r} but its point is not optimal: "
+                    f"an active limit has multiplier {float(lam.min()):.3g} < 0 (releasing it lowers the cost); "
+                    "try another backend"
+                )
+        return x
+
+
+def _whiten(
+    c: SoftConstraint, eq_rtol: float, prior_scale: float = 0.0
+) -> tuple[np.ndarray | None, np.ndarray | None, np.ndarray | None]:
     """``([Ā | b̄], Aₑ, bₑ)``: ``ĀᵀĀ = Aᵀ Σx⁺ A`` on the soft directions of ``Σx``, ``Aₑ q̈ = bₑ`` on its exact ones.
 
     Cholesky ``Σx = L Lᵀ`` gives ``[Ā | b̄] = L⁻¹ [A | b]``; when ``Σx`` is
     singular, or LAPACK's estimate of its reciprocal condition number is below
     ``eq_rtol`` (the Cholesky factor of a nearly singular matrix need not show
-    it on its diagonal), the eigen-decomposition splits it.
+    it on its diagonal), the eigen-decomposition splits it.  Exact directions
+    are those with ``w ≤ eq_rtol · max w`` or ``w ≤ SPREAD_RTOL · s``, ``s = |A|_F² max diag Σq``
+    the task's predicted spread under the prior (``prior_scale = max diag Σq``):
+    a 1-row task with ``Σx = 1e-20`` is an equality, not a 1e20 weight.  (Larger
+    ``Σx``, e.g. 1e-9 against a spread of 1e3, stays soft: making it exact would
+    move the optimum by ~1e-6 relative.  The ill-conditioned ``H`` such a task
+    gives is caught by the optimality check of :meth:`QPSolver._verified`.)
     """
     S = c.cov
     m, n = c.A.shape
+    spread = float(np.vdot(c.A, c.A)) * prior_scale
     L, info = _dpotrf(S, lower=1, clean=1)
     if info == 0:
-        rc, info_c = _dpocon(L, _dlange("1", S), uplo="L")
-        if info_c == 0 and rc > eq_rtol:
+        norm1 = _dlange("1", S)
+        rc, info_c = _dpocon(L, norm1, uplo="L")
+        # rc · |S|₁ estimates λ_min(S) (within a factor m)
+        if info_c == 0 and rc > eq_rtol and rc * norm1 > SPREAD_RTOL * spread:
             Ab = np.empty((m, n + 1))
             Ab[:, :n] = c.A
             Ab[:, n] = c.b
@@ -624,7 +773,7 @@ def _whiten(c: SoftConstraint, eq_rtol: float) -> tuple[np.ndarray | None, np.nd
             return Ab, None, None
     w, V = np.linalg.eigh(S)
     wmax = float(w[-1])
-    soft = w > eq_rtol * wmax
+    soft = (w > eq_rtol * wmax) & (w > SPREAD_RTOL * spread)
     Vs, Ve = V[:, soft], V[:, ~soft]
     Ab = None
     if Vs.shape[1]:
@@ -653,6 +802,25 @@ def _stacked_posterior_cov(prior: Gaussian, constraints: Sequence[SoftConstraint
         Sx[i : i + c.rows, i : i + c.rows] = c.cov
         i += c.rows
     return condition(prior.mean, prior.cov, A, b, Sx, "posterior")[1]
+
+
+def _active_rows(limits: Limits, x: np.ndarray, rtol: float = 1e-7) -> np.ndarray | None:
+    """The outward normals ``a`` (``aᵀ q̈ ≤ d``) of the limits active at ``x`` (as :func:`_active_count`), or None."""
+    rows: list[np.ndarray] = []
+    n = x.shape[0]
+    tol = rtol * (1.0 + float(np.abs(x).max(initial=0.0)))
+    eye = None
+    if limits.lb is not None and (x - limits.lb <= tol).any():
+        eye = np.eye(n)
+        rows.append(-eye[x - limits.lb <= tol])
+    if limits.ub is not None and (limits.ub - x <= tol).any():
+        eye = np.eye(n) if eye is None else eye
+        rows.append(eye[limits.ub - x <= tol])
+    if limits.G is not None:
+        act = limits.h - limits.G @ x <= tol * (1.0 + float(np.abs(limits.h).max(initial=0.0)))
+        if act.any():
+            rows.append(limits.G[act])
+    return np.concatenate(rows) if rows else None
 
 
 def _active_count(limits: Limits, x: np.ndarray, rtol: float = 1e-7) -> int:
