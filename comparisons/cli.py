@@ -26,6 +26,11 @@ from wbc.errors import WbcError  # noqa: E402
 
 
 def _bench(args: argparse.Namespace) -> int:
+    if args.json is None:  # figures are always saved; --json picks where
+        from pathlib import Path
+
+        Path("results").mkdir(exist_ok=True)
+        args.json = f"results/bench-{args.what}.json"
     if args.what == "solvers":
         from wbc.bench import main as bench_solvers
 
@@ -106,7 +111,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub.add_parser("demo", help="the solver backends side by side on a small problem")
     b = sub.add_parser("bench", help="benchmarks (median µs, ratios to a peer measured in the same run)")
     b.add_argument("what", nargs="?", default="solvers", choices=["solvers", "promp", "control"])
-    b.add_argument("--json", metavar="FILE", help="write the figures as JSON")
+    b.add_argument("--json", metavar="FILE", help="where to write the figures as JSON (default results/bench-WHAT.json)")
     b.add_argument("--quick", action="store_true", help="fewer sizes, shorter timing")
     return p
 
