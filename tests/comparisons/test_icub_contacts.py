@@ -7,6 +7,7 @@ import pytest
 
 import robots
 from comparisons.demos import icub_reaching as scen
+from comparisons.demos.format import load_demos, save_demos
 from comparisons.experiments.icub_contacts import COMBOS, combo_key
 from comparisons.runner import run_experiment
 
@@ -46,8 +47,11 @@ def test_support_polygon_and_margin(icub):
     assert scen.polygon_margin(poly, p) < 0 < scen.polygon_margin(supp, p)
 
 
-def test_single_arm_demonstrations_move_one_arm(icub):
+def test_single_arm_demonstrations_move_one_arm(icub, tmp_path):
     d = scen.task_demos(icub, "left", "blue", 2, np.random.default_rng(0), record_dt=0.02, sub_dt=0.005)
+    save_demos(d, tmp_path / "blue.npz")
+    back = load_demos(tmp_path / "blue.npz")
+    assert back.meta == d.meta and all(np.array_equal(a, b) for a, b in zip(back.channels["q"], d.channels["q"]))
     legs, right = scen.leg_joints(icub), scen.arm_joints(icub, "right")
     for q, x in zip(d.channels["q"], d.channels["hand"]):
         assert np.abs(q[:, legs] - q[0, legs]).max() < 0.01          # legs held (measurement noise only)
