@@ -436,7 +436,8 @@ class ICubContacts(Experiment):
         out = [f"- Errors: {ours:.2f} cm on average against the paper's {paper:.2f} cm "
                f"({paper / max(ours, 1e-9):.1f}× smaller).  Their parts: the offset of each ProMP's mean end "
                f"point from the target ({bias:.2f} cm on average: the mean of the teacher's {settings['demos']} end points, "
-               f"σ = 1 cm per axis), plus the tracking deviation from that mean end ({dev:.2f} cm).  The "
+               "σ = 1 cm per axis, 2 mm in height at the contacts), plus the tracking deviation from that mean "
+               f"end ({dev:.2f} cm).  The "
                "kinematic plant tracks the commanded accelerations exactly and the target positions are known "
                "exactly; the paper's robot adds joint-tracking, calibration and contact compliance errors and "
                "kinesthetic demonstrations, which we do not model — we take that to be most of the gap."]
