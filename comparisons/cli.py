@@ -12,17 +12,11 @@
 
 from __future__ import annotations
 
-import os
+import argparse
+import sys
 
-# Small dense linear algebra: OpenBLAS's second thread only spin-waits on a
-# 2-core machine (a 140×140 Cholesky: 6.7 ms with 2 threads, 0.19 ms with 1),
-# and experiment workers are processes.  Must be set before numpy loads.
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-
-import argparse  # noqa: E402
-import sys  # noqa: E402
-
-from wbc.errors import WbcError  # noqa: E402
+from wbc.blas import blas_threads
+from wbc.errors import WbcError
 
 
 def _bench(args: argparse.Namespace) -> int:
@@ -118,6 +112,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    with blas_threads(1):  # small matrices everywhere: see wbc.blas
+        return _main(args)
+
+
+def _main(args: argparse.Namespace) -> int:
     try:
         if args.command == "demo":
             from .demo import main as demo

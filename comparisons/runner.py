@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from wbc.blas import blas_threads
 from wbc.config import SolverConfig
 
 from . import registry
@@ -36,7 +37,8 @@ def _run_trial(args: tuple[str, int, int, dict[str, Any], dict[str, Any]]) -> tu
     name, index, seed, settings, solver = args
     exp = registry.get(name)
     t0 = time.perf_counter()
-    out = exp.trial(index, seed, settings, SolverConfig(solver["name"], {k: v for k, v in solver.items() if k != "name"}))
+    with blas_threads(1):  # small matrices: a second BLAS thread only spin-waits (wbc.blas)
+        out = exp.trial(index, seed, settings, SolverConfig(solver["name"], {k: v for k, v in solver.items() if k != "name"}))
     return index, out, time.perf_counter() - t0
 
 

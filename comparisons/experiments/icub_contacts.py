@@ -74,11 +74,7 @@ simulation.
 
 from __future__ import annotations
 
-import contextlib
-import ctypes
-import glob
-import os
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
@@ -87,6 +83,7 @@ import numpy as np
 
 import robots
 from tasks import FrameProMPTask, JointProMPPrior, PosturePrior
+from wbc.blas import blas_threads
 from wbc.config import SolverConfig
 from wbc.controller import WholeBodyController
 from wbc.solvers import make_solver
@@ -110,38 +107,6 @@ PAPER = {
 
 def combo_key(contact: str, obj: str) -> str:
     return f"{contact}-{obj}"
-
-
-@contextlib.contextmanager
-def single_threaded_blas() -> Iterator[None]:
-    """Run with one OpenBLAS thread in numpy's *and* scipy's bundled OpenBLAS (restored on exit).
-
-    Both wheels bring their own OpenBLAS; ``OPENBLAS_NUM_THREADS`` only acts if
-    set before they load.  On this loaded 2-core machine a second thread
-    spin-waits: the Bayesian cascade's triangular solve (scipy ``dtrtrs``,
-    posterior covariance) measured 7.6 ms per call instead of 15 µs, the joint
-    ProMP's precomputation (numpy) 3–10× slower.
-    """
-    import numpy
-    import scipy
-
-    libs = []
-    for pkg, suffix in ((numpy, "64_"), (scipy, "")):
-        for path in glob.glob(os.path.join(os.path.dirname(pkg.__file__), os.pardir, f"{pkg.__name__}.libs",
-                                           "libscipy_openblas*.so")):
-            try:
-                lib = ctypes.CDLL(path)
-                get = getattr(lib, f"scipy_openblas_get_num_threads{suffix}")
-                put = getattr(lib, f"scipy_openblas_set_num_threads{suffix}")
-            except (OSError, AttributeError):
-                continue
-            libs.append((put, int(get())))
-            put(1)
-    try:
-        yield
-    finally:
-        for put, old in libs:
-            put(old)
 
 
 @lru_cache(maxsize=1)
@@ -176,7 +141,7 @@ class ICubContacts(Experiment):
     def trial(self, index: int, seed: int, settings: Mapping[str, Any], solver: SolverConfig) -> dict[str, Any]:
         # Single-threaded BLAS whatever the process inherited: the 64×64 and 640×640 products of the joint
         # ProMP are several times slower with OpenBLAS's second thread spin-waiting on a loaded 2-core machine.
-        with single_threaded_blas():
+        with blas_threads(1):
             return self._trial(index, seed, settings, solver)
 
     def _trial(self, index: int, seed: int, settings: Mapping[str, Any], solver: SolverConfig) -> dict[str, Any]:

@@ -16,46 +16,16 @@ medians of repeated runs in µs; compare the ratios, not the absolute numbers.
 from __future__ import annotations
 
 import contextlib
-import ctypes
-import glob
 import json
-import os
 import time
 import warnings
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 
 import numpy as np
 
+from ..blas import blas_threads
+
 __all__ = ["run_bench"]
-
-
-@contextlib.contextmanager
-def _blas_threads(n: int | None) -> Iterator[int | None]:
-    """Temporarily set the thread count of numpy's OpenBLAS (restored on exit).
-
-    On a loaded 2-core machine a multi-threaded OpenBLAS spin-waits: a
-    140×140 Cholesky measured 6.7 ms with 2 threads and 0.19 ms with 1.  The
-    benchmark therefore runs ours and the peer single-threaded (both on the
-    same BLAS).  Yields the count in force, or None if it could not be set.
-    """
-    lib = None
-    if n is not None:
-        import numpy
-
-        libs = glob.glob(os.path.join(os.path.dirname(numpy.__file__), os.pardir, "numpy.libs", "libscipy_openblas*.so"))
-        try:
-            lib = ctypes.CDLL(libs[0]) if libs else None
-            old = lib.scipy_openblas_get_num_threads64_() if lib else None
-        except (OSError, AttributeError):
-            lib = None
-    if lib is None:
-        yield None
-        return
-    lib.scipy_openblas_set_num_threads64_(int(n))
-    try:
-        yield int(n)
-    finally:
-        lib.scipy_openblas_set_num_threads64_(int(old))
 
 
 def _median_us(fn: Callable[[], object], min_time: float = 0.2, max_reps: int = 10000) -> float:
@@ -103,11 +73,11 @@ def _report(out: dict) -> str:
     return "\n".join(lines)
 
 
-def run_bench(json_path: str | None = None, verbose: bool = True, blas_threads: int | None = 1) -> dict:
+def run_bench(json_path: str | None = None, verbose: bool = True, n_threads: int | None = 1) -> dict:
     """Run the ProMP benchmark; print a summary (``verbose``), return the figures
-    (µs) and optionally write them as JSON to ``json_path``.  ``blas_threads``:
-    numpy's OpenBLAS thread count during the run (None: leave it)."""
-    with _blas_threads(blas_threads) as threads:
+    (µs) and optionally write them as JSON to ``json_path``.  ``n_threads``:
+    the OpenBLAS thread count during the run (:func:`wbc.blas.blas_threads`; None: leave it)."""
+    with (blas_threads(n_threads) if n_threads is not None else contextlib.nullcontext()) as threads:
         out = _run()
     out["blas_threads"] = threads
     if verbose:
