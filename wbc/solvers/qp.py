@@ -106,6 +106,7 @@ from .base import (
 )
 
 _dpotrf, _dtrtri, _dtrtrs, _dpocon, _dlange = lapack.dpotrf, lapack.dtrtri, lapack.dtrtrs, lapack.dpocon, lapack.dlange
+_dpotrs = lapack.dpotrs
 
 _C_INT = np.dtype(c_int)  # daqp's constraint-sense type
 
@@ -685,9 +686,15 @@ class QPSolver(Solver):
         :class:`SolverFailedError`.
         """
         xmax = 1.0 + float(np.abs(x).max(initial=0.0))
-        active = _active_rows(limits, x)
         backend = self.config["backend"]
-        if active is None:
+        # the limits active at x (as _active_count counts them)
+        tol = 1e-7 * xmax
+        at_lb = None if limits.lb is None else x - limits.lb <= tol
+        at_ub = None if limits.ub is None else limits.ub - x <= tol
+        G_active = limits.G is not None and bool(
+            (limits.h - limits.G @ x <= tol * (1.0 + float(np.abs(limits.h).max(initial=0.0)))).any()
+        )
+        if not (G_active or (at_lb is not None and at_lb.any()) or (at_ub is not None and at_ub.any())):
             delta = cov @ (H @ x + f)
             err = float(np.abs(delta).max(initial=0.0))
             info["optimality_step"] = err
@@ -704,9 +711,43 @@ class QPSolver(Solver):
             info["fallback"] = "closed_form"
             info["status"] = f"{info['status']}, not optimal (Newton step {err:.3g}): closed form used"
             return xc
-        # active inequalities: KKT on the active set
-        A_all = active if E is None else np.concatenate([E, active])
         g = H @ x + f
+        noise_eps = 100.0 * np.finfo(float).eps
+        gscale = float(np.abs(g).max(initial=0.0)) + float(np.abs(f).max(initial=0.0)) + 1.0
+        if E is None and not G_active:
+            # only bounds active: the reduced problem is H on the free joints (no SVD needed)
+            at_lb = np.zeros(x.shape, bool) if at_lb is None else at_lb
+            at_ub = np.zeros(x.shape, bool) if at_ub is None else at_ub
+            free = ~(at_lb | at_ub)
+            err, kappa = 0.0, 1.0
+            if free.any():
+                Hf = H[free][:, free]
+                Lf, inf_ = _dpotrf(Hf, lower=1, clean=1)
+                if inf_ == 0:
+                    step, _ = _dpotrs(Lf, g[free], lower=1)
+                    err = float(np.abs(step).max(initial=0.0))
+                    if err > OPTIMALITY_RTOL * xmax:  # the rounding allowance, only when needed
+                        rc, inf_c = _dpocon(Lf, _dlange("1", Hf), uplo="L")
+                        kappa = 1.0 / rc if inf_c == 0 and rc > 0 else np.inf
+            info["optimality_step"] = err
+            if err > (OPTIMALITY_RTOL + noise_eps * kappa) * xmax:
+                raise SolverFailedError(
+                    f"solver 'qp': backend {backend!r} reported {info['status']!r} but its point is not optimal on "
+                    f"its active set: the KKT stationarity (Newton) step is {err:.3g} (reduced Hessian condition "
+                    f"{kappa:.3g}); try another backend"
+                )
+            # multipliers: x_i ≤ ub_i active: λ = −g_i ≥ 0; x_i ≥ lb_i: λ = g_i ≥ 0 (both: an equality)
+            lam = np.concatenate([g[at_lb & ~at_ub], -g[at_ub & ~at_lb]])
+            if lam.size and float(lam.min()) < -1e-6 * gscale:
+                raise SolverFailedError(
+                    f"solver 'qp': backend {backend!r} reported {info['status']!r} but its point is not optimal: "
+                    f"an active bound has multiplier {float(lam.min()):.3g} < 0 (releasing it lowers the cost); "
+                    "try another backend"
+                )
+            return x
+        # active inequalities (general): KKT on the null space of the equalities and active limits
+        active = _active_rows(limits, x)
+        A_all = E if active is None else (active if E is None else np.concatenate([E, active]))
         U, sv, Vt = np.linalg.svd(A_all, full_matrices=True)
         rank = int((sv > 1e-10 * max(float(sv[0]) if sv.size else 0.0, np.finfo(float).tiny)).sum())
         Z = Vt[rank:].T
@@ -720,8 +761,7 @@ class QPSolver(Solver):
                 delta = Z @ (V @ ((V.T @ (Z.T @ g)) / w))
                 err = float(np.abs(delta).max(initial=0.0))
         info["optimality_step"] = err
-        noise = 100.0 * np.finfo(float).eps * kappa
-        if err > (OPTIMALITY_RTOL + noise) * xmax:
+        if err > (OPTIMALITY_RTOL + noise_eps * kappa) * xmax:
             raise SolverFailedError(
                 f"solver 'qp': backend {backend!r} reported {info['status']!r} but its point is not optimal on its "
                 f"active set: the KKT stationarity (Newton) step is {err:.3g} (reduced Hessian condition "
@@ -731,8 +771,7 @@ class QPSolver(Solver):
             # KKT: g + A_allᵀ μ = 0  ⇒  μ = −(A_allᵀ)⁺ g, with (A_allᵀ)⁺ = U S⁻¹ Vᵀ
             mu = -(U[:, :rank] @ ((Vt[:rank] @ g) / sv[:rank]))
             lam = mu[0 if E is None else E.shape[0]:]
-            scale = float(np.abs(g).max(initial=0.0)) + float(np.abs(f).max(initial=0.0)) + 1.0
-            if lam.size and float(lam.min()) < -1e-6 * scale:
+            if lam.size and float(lam.min()) < -1e-6 * gscale:
                 raise SolverFailedError(
                     f"solver 'qp': backend {backend!r} reported {info['status']!r} but its point is not optimal: "
                     f"an active limit has multiplier {float(lam.min()):.3g} < 0 (releasing it lowers the cost); "
