@@ -614,3 +614,16 @@ def test_property_hard_and_singular_tasks(problem: tuple[Gaussian, list[SoftCons
         if c.hard:
             assert d.residual <= 1e-7 * (1.0 + np.abs(c.b).max() + np.abs(c.A).max() * np.abs(res.mean).max())
             assert not d.incompatible or d.condition_number > 1e10
+
+
+@backends
+def test_tiny_task_covariance_relative_to_the_prior_spread_is_exact(backend: str) -> None:
+    """A 1-row task with Σx = 1e-20 (far below rounding of its spread under the prior) is an equality."""
+    rng = np.random.default_rng(21)
+    prior, cons = random_problem(rng, n=6, k=2, rows=(2, 2))
+    tiny = SoftConstraint(rng.standard_normal((1, 6)), [0.7], [[1e-20]], "tiny")
+    hard = SoftConstraint(tiny.A, tiny.b, 0.0, "tiny")
+    ref = make_solver("bayes", covariance="posterior").solve(prior, [hard] + cons)
+    res = make_solver("qp", backend=backend).solve(prior, [tiny] + cons)
+    assert rel(res.mean, ref.mean) < 1e-8
+    assert res.diagnostics[0].residual < 1e-8

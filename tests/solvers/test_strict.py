@@ -185,3 +185,12 @@ def test_diagnostics_are_lazy():
     res = make_solver("strict").solve(prior, cs)
     assert callable(res._diagnostics)
     assert len(res.diagnostics) == 2 and not callable(res._diagnostics)
+
+
+def test_kept_directions_are_a_prefix():
+    from wbc.solvers.strict import kept_directions
+
+    # the projection collapsed the large direction, the small one is intact: both dropped
+    assert not kept_directions(np.array([1e-7, 1e-7]), np.array([1.0, 1e-7]), 1e-10, 1e-6).any()
+    assert kept_directions(np.array([1.0, 1e-3]), np.array([1.0, 1e-3]), 1e-10, 1e-6).all()
+    assert list(kept_directions(np.array([1.0, 1e-11]), np.array([1.0, 1e-3]), 1e-10, 1e-6)) == [True, False]

@@ -118,11 +118,14 @@ def kept_directions(s: np.ndarray, s_task: np.ndarray, rcond: float, projection_
     projection onto what the tasks above left free removed all but a sliver of
     that direction: the task is nearly dependent on a higher one).  A genuine
     near-singularity of ``A_k L`` itself, above ``rcond``, is kept — inverted
-    undamped, the classic behaviour of this baseline.
+    undamped, the classic behaviour of this baseline.  The mask is a prefix:
+    once a direction is dropped every smaller one is dropped too.
     """
     tiny = np.finfo(float).tiny
     smax = float(s_task[0]) if s_task.size else 0.0
-    return (s > rcond * max(smax, tiny)) & (s > projection_rtol * np.maximum(s_task[: s.size], tiny))
+    keep = (s > rcond * max(smax, tiny)) & (s > projection_rtol * np.maximum(s_task[: s.size], tiny))
+    # a prefix (s is descending): once a direction is dropped, every smaller one is too
+    return np.logical_and.accumulate(keep)
 
 
 def inverse_mass_root(M: np.ndarray) -> np.ndarray:
