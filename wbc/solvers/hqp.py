@@ -79,7 +79,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ..constraints import SoftConstraint
-from ..errors import ConfigError, CovarianceError
+from ..errors import ConfigError
 from ..gaussian import Gaussian
 from ..validation import as_covariance
 from .base import (

@@ -145,17 +145,15 @@ def null_space_hierarchy(
     cond_threshold: float,
     residual_rtol: float,
     projection_rtol: float = PROJECTION_RTOL,
-) -> tuple[np.ndarray, np.ndarray, "Callable[[], list[TaskDiagnostics]]"]:
+) -> tuple[np.ndarray, np.ndarray, Callable[[], list[TaskDiagnostics]]]:
     """The recursion of the module docstring; returns ``(q̈, L P Lᵀ, diagnostics)`` (diagnostics lazily).
 
     ``P_k`` is kept as an orthonormal basis ``N`` of its range (``P = N Nᵀ``), so
     ``X_k = A_k L N`` shrinks with every task and no projector is re-factored.
     """
-    r = L.shape[1]
     N: np.ndarray | None = None  # None: the identity (nothing fixed yet)
     qdd = mean.copy()
     conds: list[float] = []
-    tiny = np.finfo(float).tiny
     for c in constraints:
         if c.rows == 0:  # nothing asked: as bayes, condition 1, not incompatible
             conds.append(1.0)
