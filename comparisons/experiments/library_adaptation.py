@@ -254,7 +254,52 @@ class LibraryAdaptation(Experiment):
         failed = {o: {c: figures[o][c]["failed"] for c in ("before", "after", "standard", "strict")} for o in objs}
         if any(v for d in failed.values() for v in d.values()):
             lines += ["", f"Rollouts stopped by a fault (counted as not avoided): {failed}"]
+        lines += ["", "## Against the paper", ""] + self._discussion(figures, objs)
         return "\n".join(lines)
+
+    @staticmethod
+    def _discussion(figures: Mapping[str, Any], objs: Sequence[str]) -> list[str]:
+        """What agrees with Table III and what does not, from the figures (nothing here is a constant)."""
+        f = figures
+        out = []
+        after = [f[o]["after"]["avoidance_rate"] for o in objs]
+        before = [f[o]["before"]["avoidance_rate"] for o in objs]
+        err = [f[o]["after"]["ee_error_cm"]["mean"] for o in objs]
+        paper_err = [PAPER["after_err"][o][0] for o in objs]
+        out.append(f"* After adaptation the obstacle is avoided in {min(after):.0%}–{max(after):.0%} of the "
+                   f"reproductions (paper 90–100 %) and the goal reached to {min(err):.2f}–{max(err):.2f} cm "
+                   f"(paper {min(paper_err):.2f}–{max(paper_err):.2f} cm).")
+        out.append(f"* Before adaptation {max(before):.0%} avoid at most (paper 0–30 %): the obstacle sits where the "
+                   "library's mean path passes, so every reproduction of ours meets it (the paper's, we assume, was "
+                   "placed by hand where real reproductions went).")
+        std = [f[o]["standard"] for o in objs]
+        if all(r["avoidance_rate"] < 1.0 for r in std):
+            out.append("* The standard approaches with λ chosen for the smallest final error (the issue's definition) "
+                       f"reach the goal to {min(r['ee_error_cm']['mean'] for r in std):.2f}–"
+                       f"{max(r['ee_error_cm']['mean'] for r in std):.2f} cm but avoid the obstacle in "
+                       f"{max(r['avoidance_rate'] for r in std):.0%} of the reproductions at most, where the paper's row "
+                       "avoids in all: that row's λ was presumably chosen among those that avoid.")
+        av = [f[o]["standard_avoiding"] for o in objs]
+        if all(r["lam"] is not None for r in av):
+            e = [r["ee_error_cm"]["mean"] for r in av]
+            pe = [PAPER["standard_err"][o][0] for o in objs]
+            out.append(f"* Among the λ that avoid, the best leaves {min(e):.1f}–{max(e):.1f} cm (paper "
+                       f"{min(pe):.1f}–{max(pe):.1f} cm): no fixed λ both avoids and reaches, the paper's conclusion; "
+                       "ours are larger, we believe because our obstacle lies on the mean path itself.")
+        strict = [f[o]["strict"]["avoidance_rate"] for o in objs]
+        out.append(f"* The strict hierarchy (end effector exact, the avoidance prior in its null space) avoids in "
+                   f"{max(strict):.0%} at most: a 3-D task on a 7-DoF arm leaves the avoidance too little room.")
+        if "after_stiff_sc" in f[objs[0]]:
+            st = [f[o]["after_stiff_sc"]["avoidance_rate"] for o in objs]
+            out.append(f"* Sensitivity to the open gains of Eq. 12: with K^SC = (100, 20) instead of (25, 10) the "
+                       f"adapted primitives avoid in {min(st):.0%}–{max(st):.0%}: a stiff return to a task's "
+                       "distribution fights the prioritization whenever the state leaves it on purpose.")
+        if "after_other_shrinkage" in f[objs[0]]:
+            sb = [f[o]["after_other_shrinkage"]["ee_error_cm"]["mean"] for o in objs]
+            out.append(f"* Sensitivity to how Σ_w is regularized: shrunk to per-joint blocks instead of the diagonal, "
+                       f"the final error grows to {min(sb):.1f}–{max(sb):.1f} cm (the task's Σ_u takes over later, "
+                       "see the priority figure): ten demonstrations do not pin the 105-dimensional Σ_w down.")
+        return out
 
     def plots(self, figures, trials, settings, out: Path) -> list[str]:
         import matplotlib
