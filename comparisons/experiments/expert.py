@@ -8,7 +8,7 @@ attractors with high gains (``kp`` = 100 1/s², ``kd`` = 20 1/s) and low
 variance (``Σ = 1e-3 I`` (m/s²)², the paper's "Σu = 10^3" read as 10⁻³)
 pull the end-effectors to (−2, 6) m and (2, 6) m
 (:class:`tasks.ExpertPDTask`, with the feed-forward of its law:
-:class:`TrackingPDTask`).  The expert's set-point moves from the
+``ExpertPDTask(target_acceleration=...)``).  The expert's set-point moves from the
 end-effector's start to its target on a minimum-jerk path in
 ``approach_time`` = 1 s and then stays (the attractor itself is the
 paper's; the moving set-point only avoids a 500 m/s² step at t = 0 from
@@ -109,19 +109,6 @@ def setpoint(x0: np.ndarray, goal: np.ndarray, t_start: float, t_end: float
     return pos, vel, acc
 
 
-class TrackingPDTask(ExpertPDTask):
-    """:class:`tasks.ExpertPDTask` with the feed-forward ``ẍ*(t)`` of its own docstring's law,
-    ``ẍ_des = ẍ* + K_d (ẋ* − ẋ) + K_p (x* − x)``, which the class takes no argument for
-    (without it a PD tracking a minimum-jerk set-point lags it by ~``ẍ*/K_p``: 0.7 cm on the iCub)."""
-
-    def __init__(self, *args: Any, target_acceleration: Callable[[float], np.ndarray], **kw: Any):
-        super().__init__(*args, **kw)
-        self.target_acceleration = target_acceleration
-
-    def desired_acceleration(self, robot, q, qd, t, J):  # type: ignore[override]
-        return super().desired_acceleration(robot, q, qd, t, J) + self.target_acceleration(t)
-
-
 def time_varying_cov(t_on: float, t_i: float, precise: float, loose: float, width: float, dim: int = 3
                      ) -> Callable[[float], np.ndarray]:
     """``(precise + loose (1 − a(t))) I``, ``a = 1`` on ``[t_on, t_i]`` with Gaussian shoulders of
@@ -171,7 +158,7 @@ class Expert(Experiment):
         for f in EES:
             pos, vel, acc = setpoint(robot.frame_position(q0, f)[:2], scen.EXPERT_TARGETS[f], 0.0,
                                      float(s["approach_time"]))
-            experts.append(TrackingPDTask(robot, f, pos, kp=float(s["kp"]), kd=float(s["kd"]), cov=float(s["expert_cov"]),
+            experts.append(ExpertPDTask(robot, f, pos, kp=float(s["kp"]), kd=float(s["kd"]), cov=float(s["expert_cov"]),
                                           coords="xy", name=f, target_velocity=vel, target_acceleration=acc))
         prior = PosturePrior(scen.HOME_Q, kp=float(s["posture_kp"]), cov=float(s["posture_cov"]))
         frames = ["hip", *EES] + (sorted({f for c in CHAINS for f in c} - {"hip", *EES}) if index == 0 else [])
@@ -215,7 +202,7 @@ class Expert(Experiment):
         for f in HANDS:
             t_i = times[f]
             pos, vel, acc = setpoint(robot.frame_position(q0, f), targets[f], t_i - float(s["icub_approach"]), t_i)
-            tasks.append(TrackingPDTask(robot, f, pos, kp=float(s["kp"]), kd=float(s["kd"]), target_acceleration=acc,
+            tasks.append(ExpertPDTask(robot, f, pos, kp=float(s["kp"]), kd=float(s["kd"]), target_acceleration=acc,
                                       cov=time_varying_cov(t_i - float(s["icub_approach"]), t_i,
                                                            float(s["icub_precise"]), float(s["icub_loose"]),
                                                            float(s["icub_width"])),
