@@ -65,16 +65,18 @@ class Rollout:
 
 def rollout(controller: WholeBodyController, plant: robots.Plant, q0: np.ndarray, duration: float,
             frames: Sequence[str], obstacle: int | None = None, mode: str = "torque", every: int = 10,
-            probe: Callable[[float, np.ndarray, np.ndarray, Any], None] | None = None) -> Rollout:
-    """Run ``controller`` on ``plant`` from rest at ``q0``; record frames every ``every`` steps.
+            probe: Callable[[float, np.ndarray, np.ndarray, Any], None] | None = None,
+            qd0: np.ndarray | None = None) -> Rollout:
+    """Run ``controller`` on ``plant`` from ``(q0, qd0)`` (default at rest); record frames every ``every`` steps.
 
     The obstacle distance is queried at every step (collision is judged over
     the whole trajectory).  A solver or model fault stops the run with its
     reason; what was recorded is kept.
     """
     robot = controller.robot
-    plant.reset(q0, None)
-    q, qd = np.array(q0, dtype=float), np.zeros(robot.nv)
+    plant.reset(q0, qd0)
+    q = np.array(q0, dtype=float)
+    qd = np.zeros(robot.nv) if qd0 is None else np.array(qd0, dtype=float)
     n = int(round(duration / plant.dt))
     ts, qs = [], []
     paths: dict[str, list[np.ndarray]] = {f: [] for f in frames}

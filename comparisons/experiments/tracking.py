@@ -68,7 +68,6 @@ from typing import Any
 import numpy as np
 
 import robots
-from wbc.errors import WbcError
 from tasks import FrameProMPTask, JointProMPPrior
 from wbc.config import SolverConfig
 from wbc.controller import WholeBodyController
@@ -77,7 +76,7 @@ from wbc.solvers import make_solver
 
 from ..demos import planar_tracking as scen
 from ..experiment import Experiment, fmt_ms, mean_std
-from .common import Rollout, fit_promp, make_plant, plant_mode, policy, settings_key
+from .common import Rollout, fit_promp, make_plant, plant_mode, policy, rollout, settings_key
 
 MODEL_KEYS = ("demo_seed", "demos", "n_basis", "shrinkage")
 SAMPLED = ("reproduce", "reproduce_rest", "reproduce_plain", "via_a", "via_b", "via_a_plain", "via_b_plain",
@@ -121,38 +120,17 @@ def initial_state(promp: ProMP, rng: np.random.Generator) -> np.ndarray:
 
 def run_from(controller: WholeBodyController, plant: robots.Plant, y0: np.ndarray, duration: float, mode: str,
              every: int, probe: Any = None) -> Rollout:
-    """:func:`~comparisons.experiments.common.rollout` from the state ``y0 = [q, q̇]`` (that one starts at rest).
+    """:func:`~comparisons.experiments.common.rollout` from the state ``y0 = [q, q̇]``, recording the
+    end effector; ``probe(t, step)`` is called every ``every`` steps."""
+    nv = controller.robot.nv
+    dt = plant.dt
 
-    Records the joints and the end effector every ``every`` steps; a solver
-    fault or a divergence stops the run with its reason.
-    """
-    robot = controller.robot
-    nv = robot.nv
-    q, qd = np.array(y0[:nv], dtype=float), np.array(y0[nv:], dtype=float)
-    plant.reset(q, qd)
-    n = int(round(duration / plant.dt))
-    ts, qs, xs = [], [], []
-    ok, reason = True, "completed"
-    for i in range(n + 1):
-        t = i * plant.dt
-        if i % every == 0 or i == n:
-            ts.append(t)
-            qs.append(q.copy())
-            xs.append(robot.frame_position(q, "ee"))
-        if i == n:
-            break
-        try:
-            step = controller.step(q, qd, t)
-        except WbcError as e:
-            ok, reason = False, f"stopped at t = {t:.3f} s: {type(e).__name__}: {e}"
-            break
-        if probe is not None and i % every == 0:
+    def every_probe(t: float, q: np.ndarray, qd: np.ndarray, step: Any) -> None:
+        if int(round(t / dt)) % every == 0:
             probe(t, step)
-        q, qd = plant.step_torque(step.u) if mode == "torque" else plant.step_acceleration(step.qdd)
-        if not (np.isfinite(q).all() and np.isfinite(qd).all()) or np.abs(qd).max() > 1e3:
-            ok, reason = False, f"diverged at t = {t:.3f} s (|qd| = {np.abs(qd).max():.3g} rad/s)"
-            break
-    return Rollout(ok, reason, np.asarray(ts), np.asarray(qs), {"ee": np.asarray(xs)})
+
+    return rollout(controller, plant, np.asarray(y0[:nv], dtype=float), duration, ["ee"], mode=mode, every=every,
+                   probe=every_probe if probe is not None else None, qd0=np.asarray(y0[nv:], dtype=float))
 
 
 def demo_statistics(m: Mapping[str, Any], grid: np.ndarray) -> dict[str, np.ndarray]:
