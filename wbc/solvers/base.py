@@ -253,3 +253,20 @@ def hard_residual_tol(c: SoftConstraint, x: np.ndarray, rtol: float = 1e-6) -> f
     """Tolerance under which a hard task counts as met: relative to ``|A| |x| + |b|``."""
     scale = float(np.abs(c.A).max(initial=0.0)) * float(np.abs(x).max(initial=0.0)) + float(np.abs(c.b).max(initial=0.0))
     return rtol * max(scale, 1.0)
+
+
+def hierarchy_diagnostics(constraints: Sequence[SoftConstraint], conds: Sequence[float], qdd: np.ndarray,
+                          cond_threshold: float, residual_rtol: float) -> Callable[[], list[TaskDiagnostics]]:
+    """Lazy diagnostics of a strict hierarchy (``strict``, ``hqp``): every task counts as hard, so a
+    task left with a residual, or whose projected matrix is past the threshold, is incompatible."""
+    cons = tuple(constraints)
+
+    def diagnostics() -> list[TaskDiagnostics]:
+        out = []
+        for c, cond in zip(cons, conds):
+            res = float(np.linalg.norm(c.A @ qdd - c.b))
+            bad = (not cond <= cond_threshold) or res > hard_residual_tol(c, qdd, residual_rtol)
+            out.append(TaskDiagnostics(c.name, cond, bool(bad), res, c.hard))
+        return out
+
+    return diagnostics

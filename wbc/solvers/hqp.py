@@ -87,9 +87,8 @@ from .base import (
     Limits,
     SolveResult,
     Solver,
-    TaskDiagnostics,
     check_problem,
-    hard_residual_tol,
+    hierarchy_diagnostics,
     option_choice,
     option_positive,
 )
@@ -300,15 +299,7 @@ class HQPSolver(Solver):
         qdd = x
         thr = cfg["cond_threshold"]
         rtol = cfg["residual_rtol"]
-        cons = tuple(constraints)
-
-        def diagnostics() -> list[TaskDiagnostics]:
-            out = []
-            for c, cond in zip(cons, conds):
-                res = float(np.linalg.norm(c.A @ qdd - c.b))
-                bad = (not cond <= thr) or res > hard_residual_tol(c, qdd, rtol)
-                out.append(TaskDiagnostics(c.name, cond, bool(bad), res, c.hard))
-            return out
+        diagnostics = hierarchy_diagnostics(constraints, conds, qdd, thr, rtol)
 
         info = {
             "backend": cfg["backend"],

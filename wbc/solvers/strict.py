@@ -57,7 +57,7 @@ from .base import (
     Solver,
     TaskDiagnostics,
     check_problem,
-    hard_residual_tol,
+    hierarchy_diagnostics,
     option_choice,
     option_positive,
 )
@@ -178,15 +178,7 @@ def null_space_hierarchy(
         N = Vnull if N is None else N @ Vnull
     LN = L if N is None else L @ N
     cov = LN @ LN.T
-    cons = tuple(constraints)
-
-    def diagnostics() -> list[TaskDiagnostics]:
-        diags = []
-        for c, cond in zip(cons, conds):
-            res = float(np.linalg.norm(c.A @ qdd - c.b))
-            incompatible = (not cond <= cond_threshold) or res > hard_residual_tol(c, qdd, residual_rtol)
-            diags.append(TaskDiagnostics(c.name, cond, bool(incompatible), res, c.hard))
-        return diags
+    diagnostics = hierarchy_diagnostics(constraints, conds, qdd, cond_threshold, residual_rtol)
 
     return qdd, cov, diagnostics
 
