@@ -16,7 +16,7 @@ from __future__ import annotations
 import inspect
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 
@@ -26,17 +26,6 @@ from wbc.robot import RobotModel
 
 #: Names of the six rows of a frame Jacobian (linear first, world-aligned).
 AXES = ("x", "y", "z", "wx", "wy", "wz")
-
-
-class AccelerationPolicy(Protocol):
-    """A stochastic controller ``ẍ ~ N(K(t) y + k(t), Σ_u(t))`` over ``y = [x, ẋ]``.
-
-    ``wbc.promp.ProMPController`` is one; anything with ``gains(t)`` works, and
-    a policy that is not linear in ``y`` (robust tracking, Eq. 10–12) provides
-    ``distribution(t, y) -> (mean, cov)`` instead.
-    """
-
-    def gains(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]: ...
 
 
 _STATE_DEPENDENT: dict[type, bool] = {}

@@ -60,11 +60,6 @@ class _Timed:
         self.const = None if callable(spec) else check(spec)
         self.check = check
 
-    @property
-    def constant(self) -> bool:
-        """A constant value was checked once, at construction."""
-        return self.fn is None
-
     def __call__(self, t: float) -> np.ndarray:
         return self.const if self.fn is None else self.check(self.fn(t))
 

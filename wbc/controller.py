@@ -31,6 +31,7 @@ from .errors import ConfigError, InputError
 from .gaussian import Gaussian
 from .robot import RobotModel
 from .solvers import Limits, SolveResult, Solver, make_solver
+from .validation import as_vector
 
 #: Backends whose ``solve`` takes ``lb, ub, G, h``.
 LIMIT_BACKENDS = ("qp", "hqp")
@@ -131,8 +132,6 @@ class WholeBodyController:
         self._needs_mass = self.solver.config.get("weighting") == "mass"
 
     def _check_state(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        from .validation import as_vector
-
         q = as_vector(q, "q", self.robot.nq)
         qd = as_vector(qd, "qd", self.robot.nv)
         return q, qd

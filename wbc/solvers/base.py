@@ -245,10 +245,6 @@ def option_positive(solver: str, key: str, value: Any, allow_zero: bool = False)
     return float(value)
 
 
-def residual_norm(c: SoftConstraint, x: np.ndarray) -> float:
-    return float(np.linalg.norm(c.A @ x - c.b))
-
-
 def hard_residual_tol(c: SoftConstraint, x: np.ndarray, rtol: float = 1e-6) -> float:
     """Tolerance under which a hard task counts as met: relative to ``|A| |x| + |b|``."""
     scale = float(np.abs(c.A).max(initial=0.0)) * float(np.abs(x).max(initial=0.0)) + float(np.abs(c.b).max(initial=0.0))

@@ -95,9 +95,9 @@ from .base import (
 from .qp import (
     DEFAULT_TOLERANCE,
     FEAS_RTOL,
-    QPBackend,
     QPData,
     check_backend,
+    qp_backend,
     diagnose_infeasible,
     eq_label_for,
     spd_inverse,
@@ -138,15 +138,9 @@ class HQPSolver(Solver):
         option_positive(self.name, "rcond", cfg["rcond"])
         option_positive(self.name, "residual_rtol", cfg["residual_rtol"])
         option_positive(self.name, "projection_rtol", cfg["projection_rtol"])
-        if cfg["tolerance"] is not None:
-            option_positive(self.name, "tolerance", cfg["tolerance"])
         if not isinstance(cfg["shortcut"], bool):
             raise ConfigError(f"solver 'hqp': shortcut must be True or False, got {cfg['shortcut']!r}")
-        mi = cfg["max_iter"]
-        if not (isinstance(mi, int) and not isinstance(mi, bool) and mi > 0):
-            raise ConfigError(f"solver 'hqp': max_iter must be a positive integer, got {mi!r}")
-        tol = cfg["tolerance"] if cfg["tolerance"] is not None else DEFAULT_TOLERANCE.get(cfg["backend"])
-        self._backend = QPBackend(cfg["backend"], tol, mi)
+        self._backend = qp_backend(self.name, cfg)
 
     def weighting_metric(
         self, prior: Gaussian, mass_matrix: ArrayLike | None

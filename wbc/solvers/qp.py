@@ -204,6 +204,16 @@ class QPData:
         return v
 
 
+def qp_backend(solver: str, cfg: dict[str, Any]) -> "QPBackend":
+    """The :class:`QPBackend` of a solver's ``backend``, ``tolerance`` and ``max_iter`` options, checked."""
+    if cfg["tolerance"] is not None:
+        option_positive(solver, "tolerance", cfg["tolerance"])
+    mi = cfg["max_iter"]
+    if not (isinstance(mi, int) and not isinstance(mi, bool) and mi > 0):
+        raise ConfigError(f"solver {solver!r}: max_iter must be a positive integer, got {mi!r}")
+    return QPBackend(cfg["backend"], cfg["tolerance"], mi)
+
+
 class QPBackend:
     """One QP solver behind a common call, keeping its workspace between solves when it can.
 
@@ -532,12 +542,7 @@ class QPSolver(Solver):
         cfg = self.config
         check_backend(self.name, cfg["backend"])
         option_positive(self.name, "eq_rtol", cfg["eq_rtol"])
-        if cfg["tolerance"] is not None:
-            option_positive(self.name, "tolerance", cfg["tolerance"])
-        mi = cfg["max_iter"]
-        if not (isinstance(mi, int) and not isinstance(mi, bool) and mi > 0):
-            raise ConfigError(f"solver {self.name!r}: max_iter must be a positive integer, got {mi!r}")
-        self._backend = QPBackend(cfg["backend"], cfg["tolerance"], mi)
+        self._backend = qp_backend(self.name, cfg)
 
     def solve(
         self,
