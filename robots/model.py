@@ -7,14 +7,19 @@ model keeps the bytes of the last ``q`` (and ``(q, qd)``) and recomputes only
 when they change.  Each pass has its own ``pinocchio.Data``, so that no pass
 overwrites another's results:
 
-* kinematics (``computeJointJacobians`` + ``updateFramePlacements``): key ``q``;
-* the velocity pass (``forwardKinematics(q, qd, 0)``, for ``J̇ q̇``): key ``(q, qd)``;
+* kinematics (``computeJointJacobians`` + ``updateFramePlacements``): key
+  ``q``; the velocity pass (``forwardKinematics(q, qd, 0)``, for ``J̇ q̇``)
+  writes into the same data at the same ``q`` (it leaves the placements and
+  Jacobians as they are): key ``(q, qd)``;
 * the centre of mass (``jacobianCenterOfMass``, ``centerOfMass(q, qd, 0)``);
 * ``crba`` (key ``q``) and ``nonLinearEffects`` (key ``(q, qd)``).
 
-:meth:`PinocchioRobot.update` runs the kinematic passes ahead of time; it is
-optional.  Returned arrays are fresh copies: modifying them never corrupts a
-cache.
+:meth:`PinocchioRobot.update` runs the kinematic passes for a new ``(q, qd)``
+ahead of time as one fused pass (``forwardKinematics(q, qd, 0)``, then the
+Jacobians and frame placements from it), which the controller calls once per
+step; it is optional.  :meth:`PinocchioRobot.frame_state` returns a frame's
+position, Jacobian and drift in one call.  Returned arrays are fresh copies:
+modifying them never corrupts a cache.
 
 Free base (``fixed_base=False``): pinocchio's free-flyer convention, ``q =
 [p (3), quaternion (x, y, z, w), joints]`` (``nq = nv + 1``), ``qd = [v, ω,
@@ -131,14 +136,13 @@ class PinocchioRobot:
         if not fixed_base:
             self._vel[:6] = np.inf
             self._eff[:6] = np.inf
-        self._data_kin = model.createData()
-        self._data_vel = model.createData()
+        self._data_kin = model.createData()  # kinematics and, at the same q, the velocity pass
         self._data_com = model.createData()
         self._data_dyn = model.createData()
         self._data_nle = model.createData()
         self._data_misc = model.createData()  # uncached: gravity, rnea, aba
         self._k_kin: bytes | None = None
-        self._k_vel: bytes | None = None
+        self._k_vel: bytes | None = None  # q bytes + qd bytes of the velocity pass in _data_kin
         self._k_com: bytes | None = None
         self._k_comvel: bytes | None = None
         self._k_M: bytes | None = None
@@ -205,10 +209,10 @@ class PinocchioRobot:
             return q
         return as_vector(q, "q", self.nq)
 
-    def _qd(self, qd: np.ndarray) -> np.ndarray:
+    def _qd(self, qd: np.ndarray, name: str = "qd") -> np.ndarray:
         if qd.__class__ is np.ndarray and qd.dtype is _F64 and qd.shape == self._vshape:
             return qd
-        return as_vector(qd, "qd", self.nv)
+        return as_vector(qd, name, self.nv)
 
     @staticmethod
     def _finite(x: np.ndarray, name: str) -> None:
@@ -238,10 +242,32 @@ class PinocchioRobot:
 
     # ------------------------------------------------------------------ passes
     def update(self, q: np.ndarray, qd: np.ndarray | None = None) -> None:
-        """Run the kinematic passes for ``q`` (and the velocity pass for ``qd``) now (optional)."""
-        self._kin(self._q(q))
-        if qd is not None:
-            self._vel_pass(self._q(q), self._qd(qd))
+        """Run the kinematic passes for ``q`` (and the velocity pass for ``qd``) now (optional).
+
+        With ``qd`` and a new ``q`` this is one fused pass: ``forwardKinematics(q,
+        qd, 0)``, then the joint Jacobians and frame placements from its
+        placements.
+        """
+        q = self._q(q)
+        if qd is None:
+            self._kin(q)
+            return
+        qd = self._qd(qd)
+        kq = q.tobytes()
+        if kq == self._k_kin:
+            self._vel_pass(q, qd)
+            return
+        self._finite(q, "q")
+        self._finite(qd, "qd")
+        model, data = self.model, self._data_kin
+        pin.forwardKinematics(model, data, q, qd, self._zero_v)
+        pin.computeJointJacobians(model, data)  # from the placements just computed
+        pin.updateFramePlacements(model, data)
+        self._k_kin = kq
+        self._k_vel = kq + qd.tobytes()
+        self._pos.clear()
+        self._jac.clear()
+        self._drift.clear()
 
     def _kin(self, q: np.ndarray) -> pin.Data:
         key = q.tobytes()
@@ -250,19 +276,39 @@ class PinocchioRobot:
             pin.computeJointJacobians(self.model, self._data_kin, q)
             pin.updateFramePlacements(self.model, self._data_kin)
             self._k_kin = key
+            self._k_vel = None  # the velocity pass belonged to the previous q
             self._pos.clear()
             self._jac.clear()
+            self._drift.clear()
         return self._data_kin
 
     def _vel_pass(self, q: np.ndarray, qd: np.ndarray) -> pin.Data:
-        key = q.tobytes() + qd.tobytes()
+        kq = q.tobytes()
+        key = kq + qd.tobytes()
         if key != self._k_vel:
-            self._finite(q, "q")
             self._finite(qd, "qd")
-            pin.forwardKinematics(self.model, self._data_vel, q, qd, self._zero_v)
+            data = self._kin(q)  # placements and Jacobians at q first
+            # at the same q it rewrites the same joint placements: Jacobians and frames stay valid
+            pin.forwardKinematics(self.model, data, q, qd, self._zero_v)
             self._k_vel = key
             self._drift.clear()
-        return self._data_vel
+        return self._data_kin
+
+    def frame_state(self, q: np.ndarray, qd: np.ndarray, frame: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(frame_position, frame_jacobian, frame_jdot_qd)`` of ``frame`` in one call (fresh copies)."""
+        fid = self.frame_id(frame)
+        q, qd = self._q(q), self._qd(qd)
+        data = self._vel_pass(q, qd)
+        p = self._pos.get(fid)
+        if p is None:
+            p = self._pos[fid] = data.oMf[fid].translation
+        J = self._jac.get(fid)
+        if J is None:
+            J = self._jac[fid] = pin.getFrameJacobian(self.model, data, fid, _LWA)
+        a = self._drift.get(fid)
+        if a is None:
+            a = self._drift[fid] = pin.getFrameClassicalAcceleration(self.model, data, fid, _LWA).vector
+        return p.copy(), J.copy(), a.copy()
 
     def frame_position(self, q: np.ndarray, frame: str) -> np.ndarray:
         """World position of ``frame``'s origin, (3,) in m."""
@@ -371,9 +417,11 @@ class PinocchioRobot:
 
     def inverse_dynamics(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
         """u = M(q) q̈ + C(q, qd) qd + G(q), (nv,) in N·m (pinocchio's rnea)."""
-        q, qd = as_vector(q, "q", self.nq), as_vector(qd, "qd", self.nv)
-        qdd = as_vector(qdd, "qdd", self.nv)
-        return np.array(pin.rnea(self.model, self._data_misc, q, qd, qdd))
+        q, qd, qdd = self._q(q), self._qd(qd), self._qd(qdd, "qdd")
+        self._finite(q, "q")
+        self._finite(qd, "qd")
+        self._finite(qdd, "qdd")
+        return pin.rnea(self.model, self._data_misc, q, qd, qdd).copy()
 
     def forward_dynamics(self, q: np.ndarray, qd: np.ndarray, u: np.ndarray) -> np.ndarray:
         """q̈ = M(q)⁻¹ (u − C qd − G), (nv,) in rad/s² (pinocchio's aba)."""

@@ -128,3 +128,55 @@ def test_cache_never_returns_a_stale_result(robot, rng):
     M = robot.mass_matrix(qa)
     M[:] = 0
     assert np.array_equal(robot.mass_matrix(qa), Ma)
+
+
+def test_fused_update_and_frame_state_equal_the_separate_passes(robot, rng):
+    """update(q, qd) (one fused pass) and frame_state give what a fresh model computes query by query,
+    whatever was computed before (the passes share one pinocchio Data)."""
+    def reference(q, qd, f):  # plain pinocchio, one new Data per pass
+        import pinocchio as pin
+        m, fid, lwa = robot.model, robot.frame_id(f), pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        d = m.createData()
+        pin.computeJointJacobians(m, d, q)
+        pin.updateFramePlacements(m, d)
+        dv = m.createData()
+        pin.forwardKinematics(m, dv, q, qd, np.zeros(robot.nv))
+        return (d.oMf[fid].translation.copy(), pin.getFrameJacobian(m, d, fid, lwa),
+                pin.getFrameClassicalAcceleration(m, dv, fid, lwa).vector.copy())
+
+    states = [(robot.random_configuration(rng), rng.normal(size=robot.nv)) for _ in range(3)]
+    q0, qd0 = states[0]
+    # interleavings: fused then another q by position only, then back; velocity only changing; q only changing
+    sequence = [("update", 0), ("position", 1), ("state", 0), ("update", 1), ("state", 1), ("vel", 2),
+                ("state", 2), ("update", 2), ("jac", 0), ("state", 2), ("state", 0)]
+    for kind, i in sequence:
+        q, qd = states[i]
+        if kind == "update":
+            robot.update(q, qd)
+        elif kind == "position":
+            robot.frame_position(q, FRAMES[robot.name][0])
+        elif kind == "jac":
+            robot.frame_jacobian(q, FRAMES[robot.name][-1])
+        elif kind == "vel":
+            robot.frame_jdot_qd(q, 2 * qd, FRAMES[robot.name][0])
+        else:
+            for f in FRAMES[robot.name]:
+                p, J, a = robot.frame_state(q, qd, f)
+                pr, Jr, ar = reference(q, qd, f)
+                np.testing.assert_allclose(p, pr, rtol=0, atol=1e-14)
+                np.testing.assert_allclose(J, Jr, rtol=0, atol=1e-14)
+                np.testing.assert_allclose(a, ar, rtol=0, atol=1e-12)
+                assert np.array_equal(robot.frame_jdot_qd(q, qd, f), a)
+                assert np.array_equal(robot.frame_jacobian(q, f), J)
+    # returned arrays are copies
+    p, J, a = robot.frame_state(q0, qd0, FRAMES[robot.name][0])
+    p[:], J[:], a[:] = 1e9, 1e9, 1e9
+    p2, J2, a2 = robot.frame_state(q0, qd0, FRAMES[robot.name][0])
+    assert np.abs(p2).max() < 1e3 and np.abs(J2).max() < 1e3 and np.abs(a2).max() < 1e6
+
+
+def test_inverse_dynamics_is_mass_matrix_times_qdd_plus_nonlinear_effects(robot, rng):
+    q, qd, qdd = robot.random_configuration(rng), rng.normal(size=robot.nv), rng.normal(size=robot.nv)
+    u = robot.inverse_dynamics(q, qd, qdd)
+    ref = robot.mass_matrix(q) @ qdd + robot.nonlinear_effects(q, qd)
+    np.testing.assert_allclose(u, ref, rtol=0, atol=1e-10 * max(1.0, np.abs(ref).max()))
