@@ -7,7 +7,9 @@ model keeps the bytes of the last ``q`` (and ``(q, qd)``) and recomputes only
 when they change.  Each pass has its own ``pinocchio.Data``, so that no pass
 overwrites another's results:
 
-* kinematics (``computeJointJacobians`` + ``updateFramePlacements``): key
+* kinematics (``computeJointJacobians``; a frame's placement is updated
+  when the frame is first asked for, ``updateFramePlacement``, since a model
+  like the iCub has hundreds of frames of which a controller reads a few): key
   ``q``; the velocity pass (``forwardKinematics(q, qd, 0)``, for ``J̇ q̇``)
   writes into the same data at the same ``q`` (it leaves the placements and
   Jacobians as they are): key ``(q, qd)``;
@@ -16,7 +18,7 @@ overwrites another's results:
 
 :meth:`PinocchioRobot.update` runs the kinematic passes for a new ``(q, qd)``
 ahead of time as one fused pass (``forwardKinematics(q, qd, 0)``, then the
-Jacobians and frame placements from it), which the controller calls once per
+joint Jacobians from its placements), which the controller calls once per
 step; it is optional.  :meth:`PinocchioRobot.frame_state` returns a frame's
 position, Jacobian and drift in one call.  Returned arrays are fresh copies:
 modifying them never corrupts a cache.
@@ -245,8 +247,7 @@ class PinocchioRobot:
         """Run the kinematic passes for ``q`` (and the velocity pass for ``qd``) now (optional).
 
         With ``qd`` and a new ``q`` this is one fused pass: ``forwardKinematics(q,
-        qd, 0)``, then the joint Jacobians and frame placements from its
-        placements.
+        qd, 0)``, then the joint Jacobians from its joint placements.
         """
         q = self._q(q)
         if qd is None:
@@ -262,7 +263,6 @@ class PinocchioRobot:
         model, data = self.model, self._data_kin
         pin.forwardKinematics(model, data, q, qd, self._zero_v)
         pin.computeJointJacobians(model, data)  # from the placements just computed
-        pin.updateFramePlacements(model, data)
         self._k_kin = kq
         self._k_vel = kq + qd.tobytes()
         self._pos.clear()
@@ -274,7 +274,6 @@ class PinocchioRobot:
         if key != self._k_kin:
             self._finite(q, "q")
             pin.computeJointJacobians(self.model, self._data_kin, q)
-            pin.updateFramePlacements(self.model, self._data_kin)
             self._k_kin = key
             self._k_vel = None  # the velocity pass belonged to the previous q
             self._pos.clear()
@@ -301,7 +300,7 @@ class PinocchioRobot:
         data = self._vel_pass(q, qd)
         p = self._pos.get(fid)
         if p is None:
-            p = self._pos[fid] = data.oMf[fid].translation
+            p = self._pos[fid] = pin.updateFramePlacement(self.model, data, fid).translation
         J = self._jac.get(fid)
         if J is None:
             J = self._jac[fid] = pin.getFrameJacobian(self.model, data, fid, _LWA)
@@ -316,13 +315,13 @@ class PinocchioRobot:
         data = self._kin(self._q(q))
         p = self._pos.get(fid)
         if p is None:
-            p = self._pos[fid] = data.oMf[fid].translation
+            p = self._pos[fid] = pin.updateFramePlacement(self.model, data, fid).translation
         return p.copy()
 
     def frame_rotation(self, q: np.ndarray, frame: str) -> np.ndarray:
         """World orientation of ``frame``, (3, 3) rotation matrix."""
         fid = self.frame_id(frame)
-        return self._kin(self._q(q)).oMf[fid].rotation.copy()
+        return pin.updateFramePlacement(self.model, self._kin(self._q(q)), fid).rotation.copy()
 
     def frame_jacobian(self, q: np.ndarray, frame: str) -> np.ndarray:
         """(6, nv): rows [linear (m/s per unit qd); angular (rad/s)], world-aligned at the frame origin."""

@@ -143,6 +143,9 @@ class FrameCoordinates:
         self.frame = frame
         self.rows = select_rows(coords)
         self.linear = bool((self.rows < 3).all())
+        r0, r1 = int(self.rows[0]), int(self.rows[-1]) + 1
+        # consecutive rows ("xyz", "xy") are a slice: a view instead of a gathered copy
+        self._sel: slice | np.ndarray = slice(r0, r1) if np.array_equal(self.rows, np.arange(r0, r1)) else self.rows
 
     @property
     def dim(self) -> int:
@@ -163,6 +166,23 @@ class FrameCoordinates:
         """``(y = [x, ẋ], J)`` with ``ẋ = J q̇``."""
         J = self.jacobian(robot, q)
         return np.concatenate([self.position(robot, q), J @ qd]), J
+
+    def terms(self, robot: RobotModel, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(x, J, J̇ q̇)`` of the selected (linear) coordinates in one call.
+
+        Uses the robot's ``frame_state`` when it has one (optional in the
+        protocol: one cache lookup instead of three).
+        """
+        if not self.linear:
+            raise InputError(f"frame {self.frame!r}: angular coordinates have no position; use x, y, z")
+        fs = getattr(robot, "frame_state", None)
+        if fs is None:
+            p, J, a = robot.frame_position(q, self.frame), robot.frame_jacobian(q, self.frame), \
+                robot.frame_jdot_qd(q, qd, self.frame)
+        else:
+            p, J, a = fs(q, qd, self.frame)
+        r = self._sel
+        return p[r], J[r], a[r]
 
 
 def check_policy_dim(policy: Any, dim: int, what: str) -> None:

@@ -53,15 +53,28 @@ def _gain(value: ArrayLike, dim: int, name: str) -> np.ndarray:
 
 
 class _Timed:
-    """A value that is either constant or a function of time."""
+    """A value that is either constant or a function of time.
+
+    What it returns is never the caller's own writeable array: the constant is
+    a read-only copy, a function's result is copied if it is writeable, so a
+    constraint built from it (without a copy, :meth:`SoftConstraint.from_validated`)
+    cannot change when the caller reuses its buffers.
+    """
 
     def __init__(self, spec: Any, check: Callable[[Any], np.ndarray]):
         self.fn = spec if callable(spec) else None
-        self.const = None if callable(spec) else check(spec)
+        self.const = None
+        if not callable(spec):
+            self.const = np.array(check(spec))
+            self.const.flags.writeable = False
         self.check = check
 
     def __call__(self, t: float) -> np.ndarray:
-        return self.const if self.fn is None else self.check(self.fn(t))
+        if self.fn is None:
+            return self.const
+        out = self.fn(t)
+        v = self.check(out)
+        return v.copy() if v is out and v.flags.writeable else v
 
 
 class ExpertPDTask(ConstraintTask):
@@ -97,17 +110,16 @@ class ExpertPDTask(ConstraintTask):
                                           lambda v: as_vector(v, f"task {self.name!r} target acceleration", d))
         self._cov = _Timed(cov, lambda v: as_covariance(v, f"task {self.name!r} cov", d))
 
-    def desired_acceleration(self, robot: RobotModel, q: np.ndarray, qd: np.ndarray, t: float,
-                             J: np.ndarray) -> np.ndarray:
-        x = self.coords.position(robot, q)
+    def desired_acceleration(self, t: float, x: np.ndarray, xd: np.ndarray) -> np.ndarray:
+        """``ẍ_des = ẍ* + K_d (ẋ* − ẋ) + K_p (x* − x)`` at time ``t`` (s), position ``x`` (m), velocity ``ẋ`` (m/s)."""
         return (self.target_acceleration(t) + self.kp @ (self.target(t) - x)
-                + self.kd @ (self.target_velocity(t) - J @ qd))
+                + self.kd @ (self.target_velocity(t) - xd))
 
     def constraint(self, robot: RobotModel, q: np.ndarray, qd: np.ndarray, t: float) -> SoftConstraint:
-        J = self.coords.jacobian(robot, q)
-        xdd = self.desired_acceleration(robot, q, qd, t, J)
-        return SoftConstraint(J, xdd - self.coords.drift(robot, q, qd), self._cov(t), self.name,
-                              check_psd=False)  # validated by _Timed (once, or at every call if time-varying)
+        x, J, drift = self.coords.terms(robot, q, qd)
+        # the covariance is validated by _Timed (once, or at every call if time-varying)
+        return SoftConstraint.from_validated(J, self.desired_acceleration(t, x, J @ qd) - drift, self._cov(t),
+                                             self.name)
 
     def error(self, robot: RobotModel, q: np.ndarray, qd: np.ndarray, t: float) -> np.ndarray:
         return self.coords.position(robot, q) - self.target(t)
@@ -135,8 +147,8 @@ class CoMPDTask(ConstraintTask):
         J = robot.com_jacobian(q)[self.rows]
         x = robot.com_position(q)[self.rows]
         xdd = self.kp @ (self.target(t) - x) - self.kd @ (J @ qd)
-        return SoftConstraint(J, xdd - robot.com_jdot_qd(q, qd)[self.rows], self._cov(t), self.name,
-                              check_psd=False)  # validated by _Timed
+        return SoftConstraint.from_validated(J, xdd - robot.com_jdot_qd(q, qd)[self.rows], self._cov(t),
+                                             self.name)  # the covariance is validated by _Timed
 
     def error(self, robot: RobotModel, q: np.ndarray, qd: np.ndarray, t: float) -> np.ndarray:
         return robot.com_position(q)[self.rows] - self.target(t)

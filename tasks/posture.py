@@ -23,7 +23,7 @@ from .base import ConstraintTask, PriorTask
 
 class _PosturePD:
     def __init__(self, target: ArrayLike, kp: float, kd: float | None, joints: Sequence[int] | None, nv: int | None):
-        self.target = as_vector(target, "posture target")
+        self.target = np.array(as_vector(target, "posture target"))
         self.joints = None if joints is None else np.asarray(joints, dtype=int)
         if self.joints is not None and (self.joints.ndim != 1 or (self.joints < 0).any()
                                         or len(set(self.joints.tolist())) != len(self.joints)):
@@ -52,10 +52,11 @@ class PosturePrior(PriorTask):
                  name: str = "posture"):
         self.pd = _PosturePD(target, kp, kd, None, None)
         self.name = name
-        self._cov = as_covariance(cov, "posture cov", self.pd.target.shape[0])
+        self._cov = np.array(as_covariance(cov, "posture cov", self.pd.target.shape[0]))
+        self._cov.flags.writeable = False  # shared by every step's Gaussian / constraint
 
     def prior(self, robot: RobotModel, q: np.ndarray, qd: np.ndarray, t: float) -> Gaussian:
-        return Gaussian(self.pd.accel(q, qd), self._cov, check_psd=False)  # checked at construction
+        return Gaussian.from_validated(self.pd.accel(q, qd), self._cov)  # the covariance is checked at construction
 
     def covariance(self, t: float) -> np.ndarray:
         return self._cov
@@ -68,7 +69,8 @@ class PostureTask(ConstraintTask):
                  joints: Sequence[int] | None = None, name: str = "posture"):
         self.pd = _PosturePD(target, kp, kd, joints, None)
         self.name = name
-        self._cov = as_covariance(cov, "posture cov", self.pd.target.shape[0])
+        self._cov = np.array(as_covariance(cov, "posture cov", self.pd.target.shape[0]))
+        self._cov.flags.writeable = False  # shared by every step's Gaussian / constraint
 
     def constraint(self, robot: RobotModel, q: np.ndarray, qd: np.ndarray, t: float) -> SoftConstraint:
         idx = np.arange(robot.nv) if self.pd.joints is None else self.pd.joints
@@ -76,7 +78,7 @@ class PostureTask(ConstraintTask):
             raise InputError(f"posture task {self.name!r}: joint index {int(idx.max())} but the robot has {robot.nv} joints")
         A = np.zeros((len(idx), robot.nv))
         A[np.arange(len(idx)), idx] = 1.0
-        return SoftConstraint(A, self.pd.accel(q, qd), self._cov, self.name, check_psd=False)
+        return SoftConstraint.from_validated(A, self.pd.accel(q, qd), self._cov, self.name)
 
     def error(self, robot: RobotModel, q: np.ndarray, qd: np.ndarray, t: float) -> np.ndarray:
         idx = slice(None) if self.pd.joints is None else self.pd.joints

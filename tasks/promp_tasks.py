@@ -41,7 +41,9 @@ class JointProMPPrior(PriorTask):
         if d is not None and d != robot.nv:
             raise ShapeError(f"{self.name}: the joint ProMP has {d} dimensions but the robot has {robot.nv} joints")
         mean, cov = policy_distribution(self.policy, t, np.concatenate([q, qd]))
-        return Gaussian(mean, cov, check_psd=not self._trusted)
+        if self._trusted:  # the policy's covariances were validated when it was built
+            return Gaussian.from_validated(mean, cov)
+        return Gaussian(mean, cov)
 
     def covariance(self, t: float) -> np.ndarray | None:
         return _policy_cov_at(self.policy, t)
@@ -61,9 +63,11 @@ class FrameProMPTask(ConstraintTask):
         self._trusted = policy_cov_validated(policy)
 
     def constraint(self, robot: RobotModel, q: np.ndarray, qd: np.ndarray, t: float) -> SoftConstraint:
-        y, J = self.coords.state(robot, q, qd)
-        mean, cov = policy_distribution(self.policy, t, y)
-        return SoftConstraint(J, mean - self.coords.drift(robot, q, qd), cov, self.name, check_psd=not self._trusted)
+        x, J, drift = self.coords.terms(robot, q, qd)
+        mean, cov = policy_distribution(self.policy, t, np.concatenate([x, J @ qd]))
+        if self._trusted:  # the policy's covariances were validated when it was built
+            return SoftConstraint.from_validated(J, mean - drift, cov, self.name)
+        return SoftConstraint(J, mean - drift, cov, self.name)
 
     def error(self, robot: RobotModel, q: np.ndarray, qd: np.ndarray, t: float) -> np.ndarray | None:
         promp = getattr(self.policy, "promp", None)
@@ -91,7 +95,10 @@ class CoMProMPTask(ConstraintTask):
         J = robot.com_jacobian(q)[self.rows]
         y = np.concatenate([robot.com_position(q)[self.rows], J @ qd])
         mean, cov = policy_distribution(self.policy, t, y)
-        return SoftConstraint(J, mean - robot.com_jdot_qd(q, qd)[self.rows], cov, self.name, check_psd=not self._trusted)
+        b = mean - robot.com_jdot_qd(q, qd)[self.rows]
+        if self._trusted:
+            return SoftConstraint.from_validated(J, b, cov, self.name)
+        return SoftConstraint(J, b, cov, self.name)
 
     def covariance(self, t: float) -> np.ndarray | None:
         return _policy_cov_at(self.policy, t)

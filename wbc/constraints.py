@@ -7,11 +7,15 @@ covariance makes it a hard constraint (the strict limit of Sec. IV-A).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import ArrayLike
 
 from .errors import ShapeError
 from .validation import as_covariance, as_matrix, as_vector
+
+_F64 = np.dtype(np.float64)
 
 
 def _own(a: np.ndarray, src: object) -> np.ndarray:
@@ -51,6 +55,27 @@ class SoftConstraint:
             raise ShapeError(f"SoftConstraint {self.name!r}: A has {m} rows but b has {self.b.shape[0]} entries")
         self.cov = _own(as_covariance(cov, f"SoftConstraint {self.name!r}: cov", m, check_psd), cov)
         self.hard = not self.cov.any()
+
+    @classmethod
+    def from_validated(cls, A: np.ndarray, b: np.ndarray, cov: np.ndarray, name: str) -> "SoftConstraint":
+        """Build from arrays a task computed itself, with checks that cost a few dot products.
+
+        For the control loop: ``A`` is a float64 ``(m, n)`` array computed from a
+        validated state (a frame Jacobian), ``cov`` a covariance validated when
+        the task was built, and the three arrays belong to the task (they are
+        not copied).  Only the shapes and the finiteness of ``b`` (``b·b``, where
+        a NaN or inf from a gain or a target function shows up) are checked;
+        anything unexpected goes through the full validation of the
+        constructor, which names what is wrong.
+        """
+        m = A.shape[0] if A.ndim == 2 else -1
+        if (A.dtype is _F64 and b.dtype is _F64 and cov.dtype is _F64 and b.shape == (m,)
+                and cov.shape == (m, m) and math.isfinite(b.dot(b))):
+            c = cls.__new__(cls)
+            c.A, c.b, c.cov, c.name = A, b, cov, name
+            c.hard = not cov.any()
+            return c
+        return cls(A, b, cov, name, check_psd=False)
 
     @property
     def rows(self) -> int:

@@ -19,8 +19,8 @@ and tasks only through the small protocols below (``tasks`` implements them).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
-from dataclasses import dataclass
 from typing import Any, Protocol
 
 import numpy as np
@@ -32,6 +32,8 @@ from .gaussian import Gaussian
 from .robot import RobotModel
 from .solvers import Limits, SolveResult, Solver, make_solver
 from .validation import as_vector
+
+_F64 = np.dtype(np.float64)
 
 #: Backends whose ``solve`` takes ``lb, ub, G, h``.
 LIMIT_BACKENDS = ("qp", "hqp")
@@ -53,22 +55,42 @@ class LimitSource(Protocol):
     def limits(self, robot: RobotModel, q: np.ndarray, qd: np.ndarray) -> Limits: ...
 
 
-@dataclass
 class ControlStep:
-    """What one control step produced."""
+    """What one control step produced.
 
-    t: float
-    qdd: np.ndarray            # the commanded q̈ (mean, or a sample), rad/s²
-    u: np.ndarray              # torque, N·m (Eq. 14)
-    M: np.ndarray              # the mass matrix at this step, kg·m²
-    result: SolveResult        # the combined Gaussian and per-task diagnostics
-    prior: Gaussian
-    constraints: list[SoftConstraint]
+    ``t`` (s); ``qdd``, the commanded q̈ (the mean, or a sample), rad/s²; ``u``,
+    the torque of Eq. 14, N·m; ``result``, the combined Gaussian and per-task
+    diagnostics; ``prior`` and ``constraints``, what the tasks gave.  ``M``
+    (kg·m²) and ``u_cov`` are computed when first read when the step did not
+    need the mass matrix.
+    """
+
+    __slots__ = ("t", "qdd", "u", "result", "prior", "constraints", "_M", "_robot", "_q")
+
+    def __init__(self, t: float, qdd: np.ndarray, u: np.ndarray, M: np.ndarray | None, result: SolveResult,
+                 prior: Gaussian, constraints: list[SoftConstraint], robot: RobotModel | None = None,
+                 q: np.ndarray | None = None):
+        if M is None and (robot is None or q is None):
+            raise InputError("ControlStep needs M, or the robot and q to compute it from")
+        self.t, self.qdd, self.u, self.result = t, qdd, u, result
+        self.prior, self.constraints = prior, constraints
+        self._M, self._robot, self._q = M, robot, None if q is None else q.copy()
+
+    @property
+    def M(self) -> np.ndarray:
+        """The mass matrix at this step's ``q``, kg·m²."""
+        if self._M is None:
+            self._M = self._robot.mass_matrix(self._q)
+        return self._M
 
     @property
     def u_cov(self) -> np.ndarray:
         """The torque covariance ``M Σ_q̈ Mᵀ``, (N·m)² (computed when read)."""
-        return self.M @ self.result.cov @ self.M.T
+        M = self.M
+        return M @ self.result.cov @ M.T
+
+    def __repr__(self) -> str:
+        return f"ControlStep(t={self.t!r}, solver={self.result.solver!r})"
 
 
 class WholeBodyController:
@@ -130,22 +152,34 @@ class WholeBodyController:
         self.sample = bool(sample)
         self.rng = np.random.default_rng(rng)
         self._needs_mass = self.solver.config.get("weighting") == "mass"
+        self._mass_in_step = self._needs_mass or prior_covariance == "mass"
+        # optional in the protocol: a fused kinematic pass, and u = M q̈ + h in one pass (rnea)
+        self._update = getattr(robot, "update", None)
+        self._inverse_dynamics = getattr(robot, "inverse_dynamics", None) or self._mass_torque
+        self._qshape, self._vshape = (robot.nq,), (robot.nv,)
 
     def _check_state(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        q = as_vector(q, "q", self.robot.nq)
-        qd = as_vector(qd, "qd", self.robot.nv)
+        # fast path for float64 arrays of the right shape: finite iff x·x is (NaN and inf propagate)
+        if not (q.__class__ is np.ndarray and q.dtype is _F64 and q.shape == self._qshape
+                and math.isfinite(q.dot(q))):
+            q = as_vector(q, "q", self.robot.nq)
+        if not (qd.__class__ is np.ndarray and qd.dtype is _F64 and qd.shape == self._vshape
+                and math.isfinite(qd.dot(qd))):
+            qd = as_vector(qd, "qd", self.robot.nv)
         return q, qd
 
     def step(self, q: np.ndarray, qd: np.ndarray, t: float) -> ControlStep:
         """One control step at time ``t`` (s) from the measured state."""
         q, qd = self._check_state(q, qd)
-        if not (isinstance(t, (int, float, np.integer, np.floating)) and np.isfinite(t)):
+        if not (isinstance(t, (int, float, np.integer, np.floating)) and math.isfinite(t)):
             raise InputError(f"t must be a finite time in seconds, got {t!r}")
         robot = self.robot
+        if self._update is not None:
+            self._update(q, qd)  # all kinematic passes of this state at once (optional in the protocol)
         prior = self.prior_task.prior(robot, q, qd, t)
         if prior.dim != robot.nv:
             raise InputError(f"prior {self.prior_task.name!r} is over {prior.dim} joints, the robot has {robot.nv}")
-        M = robot.mass_matrix(q)
+        M = robot.mass_matrix(q) if self._mass_in_step else None
         if self.prior_covariance == "mass":
             c, low = cho_factor(M, lower=True)
             prior = Gaussian._trusted(prior.mean, self.mass_scale * cho_solve((c, low), np.eye(M.shape[0])))
@@ -160,5 +194,12 @@ class WholeBodyController:
         qdd = result.mean
         if self.sample:
             qdd = result.gaussian.sample(self.rng)
-        u = M @ qdd + robot.nonlinear_effects(q, qd)  # Eq. 14
+        # Eq. 14: u = M q̈ + C q̇ + G (one recursive Newton-Euler pass when the robot has it)
+        if M is None:
+            u = self._inverse_dynamics(q, qd, qdd)
+            return ControlStep(t, qdd, u, None, result, prior, constraints, robot, q)
+        u = M @ qdd + robot.nonlinear_effects(q, qd)
         return ControlStep(t, qdd, u, M, result, prior, constraints)
+
+    def _mass_torque(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
+        return self.robot.mass_matrix(q) @ qdd + self.robot.nonlinear_effects(q, qd)

@@ -8,6 +8,7 @@ backend applies it with substituted covariances.
 
 from __future__ import annotations
 
+import math
 from typing import Literal
 
 import numpy as np
@@ -17,6 +18,8 @@ from scipy.linalg import lapack
 from .validation import as_covariance, as_vector
 
 _dpotrf, _dpotrs, _dtrtrs, _dpocon, _dlange = lapack.dpotrf, lapack.dpotrs, lapack.dtrtrs, lapack.dpocon, lapack.dlange
+
+_F64 = np.dtype(np.float64)
 
 CovarianceMode = Literal["marginal", "posterior"]
 COVARIANCE_MODES: tuple[str, ...] = ("marginal", "posterior")
@@ -40,6 +43,19 @@ class Gaussian:
         # Copies of the caller's own writeable arrays: the Gaussian must not change under it.
         self.mean = m.copy() if m is mean and m.flags.writeable else m
         self.cov = c.copy() if c is cov and c.flags.writeable else c
+
+    @classmethod
+    def from_validated(cls, mean: np.ndarray, cov: np.ndarray) -> "Gaussian":
+        """Build from a mean a task computed and a covariance validated before, cheaply.
+
+        For the control loop: the arrays are not copied; only the shapes and the
+        finiteness of ``mean`` (``μ·μ``) are checked, and anything unexpected
+        goes through the full validation, which names what is wrong.
+        """
+        n = mean.shape[0] if mean.ndim == 1 else -1
+        if mean.dtype is _F64 and cov.dtype is _F64 and cov.shape == (n, n) and math.isfinite(mean.dot(mean)):
+            return cls._trusted(mean, cov)
+        return cls(mean, cov, check_psd=False)
 
     @classmethod
     def _trusted(cls, mean: np.ndarray, cov: np.ndarray) -> "Gaussian":
@@ -75,10 +91,25 @@ class ConditioningStep:
     a pseudo-inverse was used.
     """
 
-    __slots__ = ("_cond", "_S", "_L", "singular")
+    __slots__ = ("_cond", "_S", "_L", "singular", "_deferred")
 
     def __init__(self, cond: float | None, singular: bool, S: np.ndarray | None = None, L: np.ndarray | None = None):
         self._cond, self.singular, self._S, self._L = cond, singular, S, L
+        self._deferred: tuple | None = None
+
+    def finish(self, X: np.ndarray) -> None:
+        """Apply the covariance update that ``defer_covariance=True`` left out (once; no-op otherwise)."""
+        if self._deferred is None:
+            return
+        L, T, G, marginal = self._deferred
+        self._deferred = None
+        n = X.shape[0]
+        if marginal:
+            K, _ = _dpotrs(L, T, lower=1)  # S⁻¹ A Σ_q
+            X[:, :n] -= K.T @ (G @ K)
+        else:
+            W, _ = _dtrtrs(L, T, lower=1)  # L⁻¹ A Σ_q
+            X[:, :n] -= W.T @ W
 
     @property
     def condition_number(self) -> float:
@@ -100,6 +131,7 @@ def condition_augmented(
     marginal: bool = True,
     rcond: float = 1e-12,
     floor: float = 0.0,
+    defer_covariance: bool = False,
 ) -> ConditioningStep:
     """One step of the Bayesian task combination, Eq. 7–9, in place on ``X = [Σ_q | μ_q]``.
 
@@ -127,6 +159,11 @@ def condition_augmented(
     factor below it counts as singular, so that rounding (a ``1e-17`` left of
     a direction a hard task above removed) is never inverted into a huge gain
     — which a 1-row task, whose condition number is always 1, would not show.
+    ``defer_covariance=True`` updates the mean only (``μ' = μ_q + (A Σ_q)ᵀ S⁻¹ r``,
+    the same number) and leaves ``Σ_q`` in ``X``; the returned step's
+    :meth:`ConditioningStep.finish` applies the covariance update later — for
+    the last task of a cascade, whose covariance a controller commanding the
+    mean never reads (on the pseudo-inverse path the update is never deferred).
     Arrays are trusted (validated by :class:`SoftConstraint` / :class:`Gaussian`).
     """
     n = X.shape[0]
@@ -139,6 +176,12 @@ def condition_augmented(
     T[:, n] -= b  # A μ_q − b = −r
     L, info = _dpotrf(S, lower=1, clean=1)
     if info == 0 and (floor <= 0.0 or L.diagonal().min() ** 2 > floor):
+        if defer_covariance:
+            k, _ = _dpotrs(L, T[:, n], lower=1)  # −S⁻¹ r
+            X[:, n] -= T[:, :n].T @ k
+            step = ConditioningStep(None, False, S, L)
+            step._deferred = (L, T[:, :n], G, marginal)
+            return step
         if marginal:
             # K = S⁻¹ [A Σ_q | −r];  Σ' = Σ_q − Kᵀ G K,  μ' = μ_q + Kᵀ r
             K, _ = _dpotrs(L, T, lower=1)

@@ -15,6 +15,12 @@ Conventions (SI units throughout):
   position of the frame's origin (the constraint of Eq. 5, ẍ = J q̈ + J̇ q̇).
 * ``nonlinear_effects(q, qd)`` is ``C(q, qd) qd + G(q)`` in N·m, so that
   the inverse dynamics is ``u = M(q) q̈ + nonlinear_effects(q, qd)``.
+
+Optional methods, used when a robot has them (``robots.PinocchioRobot`` does):
+``update(q, qd)`` runs the kinematic passes of a new state at once (the
+controller calls it first in every step); ``frame_state(q, qd, frame)``
+returns ``(frame_position, frame_jacobian, frame_jdot_qd)`` in one call;
+``inverse_dynamics(q, qd, qdd)`` returns ``M q̈ + C q̇ + G`` in one pass.
 """
 
 from __future__ import annotations

@@ -58,26 +58,35 @@ class TaskDiagnostics:
 class SolveResult:
     """The combined Gaussian over ``q̈`` and per-task diagnostics (highest priority first).
 
-    ``diagnostics`` may be handed over as a callable; it is then evaluated on
-    first access, so that a control loop that never reads them does not pay for
-    the residuals.
+    ``cov`` and ``diagnostics`` may be handed over as callables; they are then
+    evaluated on first access, so that a control loop that commands the mean
+    and never reads them does not pay for the last covariance update or the
+    residuals.
     """
 
-    __slots__ = ("mean", "cov", "solver", "info", "_diagnostics")
+    __slots__ = ("mean", "solver", "info", "_cov", "_diagnostics")
 
     def __init__(
         self,
         mean: np.ndarray,
-        cov: np.ndarray,
+        cov: "np.ndarray | Callable[[], np.ndarray]",
         diagnostics: "tuple[TaskDiagnostics, ...] | Callable[[], tuple[TaskDiagnostics, ...]]",
         solver: str,
         info: dict[str, Any] | None = None,
     ):
         self.mean = mean
-        self.cov = cov
+        self._cov = cov
         self.solver = solver
         self.info = {} if info is None else info
         self._diagnostics = diagnostics
+
+    @property
+    def cov(self) -> np.ndarray:
+        """The combined covariance over ``q̈``, (rad/s²)²."""
+        c = self._cov
+        if callable(c):
+            c = self._cov = c()
+        return c
 
     @property
     def diagnostics(self) -> tuple[TaskDiagnostics, ...]:

@@ -55,11 +55,20 @@ def cascade(
     marginal = covariance == "marginal"
     steps = []
     prior_scale = float(cov.diagonal().max(initial=0.0))
-    for c in constraints:
+    last = len(constraints) - 1
+    for i, c in enumerate(constraints):
         # Pivots below rcond × the task's own scale under the *original* prior count as singular.
         floor = rcond * task_scale(c.A, c.cov, prior_scale)
-        steps.append(condition_augmented(X, c.A, c.b, c.cov, marginal, rcond, floor))
-    mean, cov = split(X)
+        # the last task's covariance update waits until the covariance is read
+        steps.append(condition_augmented(X, c.A, c.b, c.cov, marginal, rcond, floor, defer_covariance=i == last))
+    n = X.shape[0]
+    mean = X[:, n].copy()
+
+    def covariance() -> np.ndarray:
+        if steps:
+            steps[-1].finish(X)
+        return split(X)[1]
+
     def diagnostics() -> list[TaskDiagnostics]:
         return [
             TaskDiagnostics(
@@ -72,7 +81,7 @@ def cascade(
             for c, st in zip(constraints, steps)
         ]
 
-    return SolveResult(mean, cov, diagnostics, solver_name)
+    return SolveResult(mean, covariance, diagnostics, solver_name)
 
 
 class BayesSolver(Solver):
