@@ -258,8 +258,9 @@ class PinocchioRobot:
         if kq == self._k_kin:
             self._vel_pass(q, qd)
             return
-        self._finite(q, "q")
-        self._finite(qd, "qd")
+        if not math.isfinite(q.dot(q) + qd.dot(qd)):
+            self._finite(q, "q")
+            self._finite(qd, "qd")
         model, data = self.model, self._data_kin
         pin.forwardKinematics(model, data, q, qd, self._zero_v)
         pin.computeJointJacobians(model, data)  # from the placements just computed
@@ -294,20 +295,26 @@ class PinocchioRobot:
         return self._data_kin
 
     def frame_state(self, q: np.ndarray, qd: np.ndarray, frame: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(frame_position, frame_jacobian, frame_jdot_qd)`` of ``frame`` in one call (fresh copies)."""
+        """``(frame_position, frame_jacobian, frame_jdot_qd)`` of ``frame`` in one call.
+
+        For the control loop: the position is a fresh copy, the Jacobian and
+        the drift are read-only arrays shared with the cache (the other
+        methods return writeable copies).
+        """
         fid = self.frame_id(frame)
-        q, qd = self._q(q), self._qd(qd)
-        data = self._vel_pass(q, qd)
+        data = self._vel_pass(self._q(q), self._qd(qd))
         p = self._pos.get(fid)
         if p is None:
             p = self._pos[fid] = pin.updateFramePlacement(self.model, data, fid).translation
         J = self._jac.get(fid)
         if J is None:
             J = self._jac[fid] = pin.getFrameJacobian(self.model, data, fid, _LWA)
+            J.flags.writeable = False
         a = self._drift.get(fid)
         if a is None:
-            a = self._drift[fid] = pin.getFrameClassicalAcceleration(self.model, data, fid, _LWA).vector
-        return p.copy(), J.copy(), a.copy()
+            a = self._drift[fid] = np.array(pin.getFrameClassicalAcceleration(self.model, data, fid, _LWA).vector)
+            a.flags.writeable = False
+        return p.copy(), J, a
 
     def frame_position(self, q: np.ndarray, frame: str) -> np.ndarray:
         """World position of ``frame``'s origin, (3,) in m."""
@@ -330,6 +337,7 @@ class PinocchioRobot:
         J = self._jac.get(fid)
         if J is None:
             J = self._jac[fid] = pin.getFrameJacobian(self.model, data, fid, _LWA)
+            J.flags.writeable = False
         return J.copy()
 
     def frame_jdot_qd(self, q: np.ndarray, qd: np.ndarray, frame: str) -> np.ndarray:
@@ -341,7 +349,8 @@ class PinocchioRobot:
         data = self._vel_pass(self._q(q), self._qd(qd))
         a = self._drift.get(fid)
         if a is None:
-            a = self._drift[fid] = pin.getFrameClassicalAcceleration(self.model, data, fid, _LWA).vector
+            a = self._drift[fid] = np.array(pin.getFrameClassicalAcceleration(self.model, data, fid, _LWA).vector)
+            a.flags.writeable = False
         return a.copy()
 
     def frame_velocity(self, q: np.ndarray, qd: np.ndarray, frame: str) -> np.ndarray:
@@ -417,9 +426,10 @@ class PinocchioRobot:
     def inverse_dynamics(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
         """u = M(q) q̈ + C(q, qd) qd + G(q), (nv,) in N·m (pinocchio's rnea)."""
         q, qd, qdd = self._q(q), self._qd(qd), self._qd(qdd, "qdd")
-        self._finite(q, "q")
-        self._finite(qd, "qd")
-        self._finite(qdd, "qdd")
+        if not math.isfinite(q.dot(q) + qd.dot(qd) + qdd.dot(qdd)):  # one test for the three
+            self._finite(q, "q")
+            self._finite(qd, "qd")
+            self._finite(qdd, "qdd")
         return pin.rnea(self.model, self._data_misc, q, qd, qdd).copy()
 
     def forward_dynamics(self, q: np.ndarray, qd: np.ndarray, u: np.ndarray) -> np.ndarray:

@@ -43,6 +43,7 @@ Geometry (both): ``add_sphere``, ``add_box``, ``min_distance``,
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -53,6 +54,8 @@ from wbc.validation import as_vector
 
 from .geometry import BulletWorld
 from .model import PinocchioRobot
+
+_F64 = np.dtype(np.float64)
 
 
 class Plant:
@@ -73,6 +76,7 @@ class Plant:
         self.u = np.zeros(robot.nv)
         self._world: BulletWorld | None = None
         self._geometry_q: bytes | None = None
+        self._ushape = (robot.nv,)
 
     # ------------------------------------------------------------------ state
     def reset(self, q: Sequence[float], qd: Sequence[float] | None = None, t: float = 0.0) -> None:
@@ -96,7 +100,11 @@ class Plant:
         pass
 
     def _torque(self, u: Sequence[float]) -> np.ndarray:
-        u = as_vector(u, "u", self.robot.nv)
+        """``u`` as a finite (nv,) float64 array owned by the plant (a copy of the caller's)."""
+        if u.__class__ is np.ndarray and u.dtype is _F64 and u.shape == self._ushape and math.isfinite(u.dot(u)):
+            u = u.copy()  # fast path of the control loop
+        else:
+            u = as_vector(u, "u", self.robot.nv).copy()
         if not self.robot.fixed_base and u[:6].any():
             u = u.copy()
             u[:6] = 0.0  # the free base is not actuated
@@ -217,12 +225,13 @@ class BulletPlant(Plant):
         qd_before = self.qd
         w = self._world
         pb.setJointMotorControlArray(
-            w.body, self._joints, pb.TORQUE_CONTROL, forces=u[self._nbase:].tolist(), physicsClientId=w.client
+            w.body, self._joints, pb.TORQUE_CONTROL, forces=(u[self._nbase:] if self._nbase else u).tolist(),
+            physicsClientId=w.client
         )
         pb.stepSimulation(physicsClientId=w.client)
         self.q, self.qd = w.get_state()
         self.qdd = (self.qd - qd_before) / self.dt  # the acceleration pybullet realised
-        self.u = u.copy()
+        self.u = u
         return self._advance()
 
     def step_acceleration(self, qdd: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:

@@ -46,10 +46,25 @@ def _gain(value: ArrayLike, dim: int, name: str) -> np.ndarray:
         raise ShapeError(f"{name} must be a scalar, ({dim},) or ({dim}, {dim}), got {a.shape}")
     if not np.isfinite(a).all():
         raise InputError(f"{name} holds NaN or inf")
+    a = np.array(a)
+    a.flags.writeable = False  # change a gain by assigning a new one (it is validated again)
     if (np.diag(a) < 0).any():
         raise InputError(f"{name} must not be negative (a negative gain pushes away from the target), got diagonal "
                          f"{np.diag(a).tolist()}")
     return a
+
+
+def _diagonal_or_matrix(K: np.ndarray) -> np.ndarray:
+    """A diagonal gain as its (d,) diagonal (applied element-wise: the same numbers as ``K @ e``), else ``K``."""
+    d = np.diag(K)
+    out = d.copy() if np.array_equal(K, np.diag(d)) else K
+    out.flags.writeable = False
+    return out
+
+
+def _apply(K: np.ndarray, e: np.ndarray) -> np.ndarray:
+    """``K e`` for a gain from :func:`_diagonal_or_matrix`."""
+    return K * e if K.ndim == 1 else K @ e
 
 
 class _Timed:
@@ -101,8 +116,8 @@ class ExpertPDTask(ConstraintTask):
         self.name = name or f"{frame}_expert"
         if not self.coords.linear:
             raise InputError(f"task {self.name!r}: a PD attractor needs position coordinates (x, y, z)")
-        self.kp = _gain(kp, d, f"{self.name} kp")
-        self.kd = _gain(2.0 * np.sqrt(np.diag(self.kp)) if kd is None else kd, d, f"{self.name} kd")
+        self.kp = kp
+        self.kd = 2.0 * np.sqrt(np.diag(self.kp)) if kd is None else kd
         self.target = _Timed(target, lambda v: as_vector(v, f"task {self.name!r} target", d))
         self.target_velocity = _Timed(np.zeros(d) if target_velocity is None else target_velocity,
                                       lambda v: as_vector(v, f"task {self.name!r} target velocity", d))
@@ -110,15 +125,35 @@ class ExpertPDTask(ConstraintTask):
                                           lambda v: as_vector(v, f"task {self.name!r} target acceleration", d))
         self._cov = _Timed(cov, lambda v: as_covariance(v, f"task {self.name!r} cov", d))
 
+    @property
+    def kp(self) -> np.ndarray:
+        """Position gain, (d, d) in 1/s² (read-only; assign a new one to change it)."""
+        return self._kp_matrix
+
+    @kp.setter
+    def kp(self, value: ArrayLike) -> None:
+        self._kp_matrix = _gain(value, self.coords.dim, f"{self.name} kp")
+        self._kp = _diagonal_or_matrix(self._kp_matrix)
+
+    @property
+    def kd(self) -> np.ndarray:
+        """Velocity gain, (d, d) in 1/s (read-only; assign a new one to change it)."""
+        return self._kd_matrix
+
+    @kd.setter
+    def kd(self, value: ArrayLike) -> None:
+        self._kd_matrix = _gain(value, self.coords.dim, f"{self.name} kd")
+        self._kd = _diagonal_or_matrix(self._kd_matrix)
+
     def desired_acceleration(self, t: float, x: np.ndarray, xd: np.ndarray) -> np.ndarray:
         """``ẍ_des = ẍ* + K_d (ẋ* − ẋ) + K_p (x* − x)`` at time ``t`` (s), position ``x`` (m), velocity ``ẋ`` (m/s)."""
-        return (self.target_acceleration(t) + self.kp @ (self.target(t) - x)
-                + self.kd @ (self.target_velocity(t) - xd))
+        return (self.target_acceleration(t) + _apply(self._kp, self.target(t) - x)
+                + _apply(self._kd, self.target_velocity(t) - xd))
 
     def constraint(self, robot: RobotModel, q: np.ndarray, qd: np.ndarray, t: float) -> SoftConstraint:
         x, J, drift = self.coords.terms(robot, q, qd)
         # the covariance is validated by _Timed (once, or at every call if time-varying)
-        return SoftConstraint.from_validated(J, self.desired_acceleration(t, x, J @ qd) - drift, self._cov(t),
+        return SoftConstraint.from_validated(J, self.desired_acceleration(t, x, J.dot(qd)) - drift, self._cov(t),
                                              self.name)
 
     def error(self, robot: RobotModel, q: np.ndarray, qd: np.ndarray, t: float) -> np.ndarray:

@@ -42,7 +42,7 @@ class SoftConstraint:
         finiteness are always checked), for a covariance validated before.
     """
 
-    __slots__ = ("A", "b", "cov", "name", "hard")
+    __slots__ = ("A", "b", "cov", "name", "_hard")
 
     def __init__(self, A: ArrayLike, b: ArrayLike, cov: ArrayLike, name: str = "task", check_psd: bool = True):
         self.name = str(name)
@@ -54,7 +54,7 @@ class SoftConstraint:
         if self.b.shape[0] != m:
             raise ShapeError(f"SoftConstraint {self.name!r}: A has {m} rows but b has {self.b.shape[0]} entries")
         self.cov = _own(as_covariance(cov, f"SoftConstraint {self.name!r}: cov", m, check_psd), cov)
-        self.hard = not self.cov.any()
+        self._hard: bool | None = None
 
     @classmethod
     def from_validated(cls, A: np.ndarray, b: np.ndarray, cov: np.ndarray, name: str) -> "SoftConstraint":
@@ -72,10 +72,17 @@ class SoftConstraint:
         if (A.dtype is _F64 and b.dtype is _F64 and cov.dtype is _F64 and b.shape == (m,)
                 and cov.shape == (m, m) and math.isfinite(b.dot(b))):
             c = cls.__new__(cls)
-            c.A, c.b, c.cov, c.name = A, b, cov, name
-            c.hard = not cov.any()
+            c.A, c.b, c.cov, c.name, c._hard = A, b, cov, name, None
             return c
         return cls(A, b, cov, name, check_psd=False)
+
+    @property
+    def hard(self) -> bool:
+        """Whether the covariance is all zeros (a hard constraint); computed when first read."""
+        h = self._hard
+        if h is None:
+            h = self._hard = not self.cov.any()
+        return h
 
     @property
     def rows(self) -> int:

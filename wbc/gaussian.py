@@ -20,6 +20,7 @@ from .validation import as_covariance, as_vector
 _dpotrf, _dpotrs, _dtrtrs, _dpocon, _dlange = lapack.dpotrf, lapack.dpotrs, lapack.dtrtrs, lapack.dpocon, lapack.dlange
 
 _F64 = np.dtype(np.float64)
+_dot = np.dot
 
 CovarianceMode = Literal["marginal", "posterior"]
 COVARIANCE_MODES: tuple[str, ...] = ("marginal", "posterior")
@@ -106,10 +107,10 @@ class ConditioningStep:
         n = X.shape[0]
         if marginal:
             K, _ = _dpotrs(L, T, lower=1)  # S⁻¹ A Σ_q
-            X[:, :n] -= K.T @ (G @ K)
+            X[:, :n] -= _dot(K.T, _dot(G, K))
         else:
             W, _ = _dtrtrs(L, T, lower=1)  # L⁻¹ A Σ_q
-            X[:, :n] -= W.T @ W
+            X[:, :n] -= _dot(W.T, W)
 
     @property
     def condition_number(self) -> float:
@@ -170,29 +171,29 @@ def condition_augmented(
     m = A.shape[0]
     if m == 0:
         return ConditioningStep(1.0, False)
-    T = A @ X  # [A Σ_q | A μ_q]
-    G = T[:, :n] @ A.T  # A Σ_q Aᵀ
+    # np.dot rather than @: the same BLAS product with less call overhead on these small arrays
+    T = _dot(A, X)  # [A Σ_q | A μ_q]
+    G = _dot(T[:, :n], A.T)  # A Σ_q Aᵀ
     S = G + Sigma_x
     T[:, n] -= b  # A μ_q − b = −r
     L, info = _dpotrf(S, lower=1, clean=1)
-    if info == 0 and (floor <= 0.0 or L.diagonal().min() ** 2 > floor):
+    if info == 0 and (floor <= 0.0 or min(L.diagonal().tolist()) ** 2 > floor):  # (a list is cheaper for small m)
+        step = ConditioningStep(None, False, S, L)
         if defer_covariance:
             k, _ = _dpotrs(L, T[:, n], lower=1)  # −S⁻¹ r
-            X[:, n] -= T[:, :n].T @ k
-            step = ConditioningStep(None, False, S, L)
+            X[:, n] -= _dot(T[:, :n].T, k)
             step._deferred = (L, T[:, :n], G, marginal)
-            return step
-        if marginal:
+        elif marginal:
             # K = S⁻¹ [A Σ_q | −r];  Σ' = Σ_q − Kᵀ G K,  μ' = μ_q + Kᵀ r
             K, _ = _dpotrs(L, T, lower=1)
-            R = G @ K
+            R = _dot(G, K)
             R[:, n] = T[:, n]
-            X -= K[:, :n].T @ R
+            X -= _dot(K[:, :n].T, R)
         else:
             # W = L⁻¹ [A Σ_q | −r];  Σ' = Σ_q − Wᵀ W,  μ' = μ_q + Wᵀ u
             Wa, _ = _dtrtrs(L, T, lower=1)
-            X -= Wa[:, :n].T @ Wa
-        return ConditioningStep(None, False, S, L)
+            X -= _dot(Wa[:, :n].T, Wa)
+        return step
     # Pseudo-inverse: eigenvalues of S below rcond·λ_max (or the floor) are discarded.
     w, v = np.linalg.eigh(0.5 * (S + S.T))
     wmax = float(w[-1])
@@ -214,7 +215,7 @@ def task_scale(A: np.ndarray, Sigma_x: np.ndarray, prior_scale: float) -> float:
 
     ``prior_scale`` is ``max diag Σq`` of the prior the cascade started from.
     """
-    return float(np.vdot(A, A)) * prior_scale + float(np.trace(Sigma_x))
+    return float(np.vdot(A, A) * prior_scale + Sigma_x.trace())
 
 
 def augment(mean: np.ndarray, cov: np.ndarray) -> np.ndarray:

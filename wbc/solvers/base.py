@@ -187,7 +187,8 @@ def check_problem(prior: Gaussian, constraints: Sequence[SoftConstraint]) -> int
     """Check types and that every constraint acts on the prior's ``n``; returns ``n``."""
     if not isinstance(prior, Gaussian):
         raise InputError(f"prior must be a wbc.Gaussian, got {type(prior).__name__}")
-    if isinstance(constraints, SoftConstraint) or not isinstance(constraints, Sequence):
+    if constraints.__class__ is not list and (isinstance(constraints, SoftConstraint)
+                                              or not isinstance(constraints, Sequence)):
         raise InputError(
             "constraints must be a list or tuple of wbc.SoftConstraint (highest priority first), "
             f"got {type(constraints).__name__}"

@@ -53,14 +53,13 @@ def cascade(
     """Apply :func:`condition` task after task (highest priority first)."""
     X = augment(mean, cov)
     marginal = covariance == "marginal"
-    steps = []
     prior_scale = float(cov.diagonal().max(initial=0.0))
     last = len(constraints) - 1
-    for i, c in enumerate(constraints):
-        # Pivots below rcond × the task's own scale under the *original* prior count as singular.
-        floor = rcond * task_scale(c.A, c.cov, prior_scale)
-        # the last task's covariance update waits until the covariance is read
-        steps.append(condition_augmented(X, c.A, c.b, c.cov, marginal, rcond, floor, defer_covariance=i == last))
+    # Pivots below rcond × the task's own scale under the *original* prior count as singular;
+    # the last task's covariance update waits until the covariance is read.
+    steps = [condition_augmented(X, c.A, c.b, c.cov, marginal, rcond, rcond * task_scale(c.A, c.cov, prior_scale),
+                                 i == last)
+             for i, c in enumerate(constraints)]
     n = X.shape[0]
     mean = X[:, n].copy()
 

@@ -34,7 +34,7 @@ def damped_constraints(constraints: Sequence[SoftConstraint], lam: float) -> lis
     out = []
     for c in constraints:
         d = SoftConstraint.__new__(SoftConstraint)
-        d.A, d.b, d.name, d.hard = c.A, c.b, c.name, c.hard
+        d.A, d.b, d.name, d._hard = c.A, c.b, c.name, c.hard
         d.cov = c.cov if c.hard else lam * np.eye(c.rows)
         out.append(d)
     return out
