@@ -12,7 +12,10 @@ positions, Jacobians, J̇q̇), the tasks, the solve, and the torques of Eq. 14
 placo's ``KinematicsSolver`` (``update_kinematics`` + ``solve``) gets the
 same frames as soft position tasks (weight 1) and the same posture as a soft
 joints task, with its floating base masked; it computes no dynamics, so the
-ratio is conservative for us.  A frame that placo's URDF does not have
+ratio is conservative for us.  Its state is set the fast way, one assignment
+of ``robot.state.q`` (``placo_us``); ``placo_set_joint_us`` is the same step
+with the state set joint by joint (``set_joint`` in a Python loop, 30 % slower
+on the iCub), reported so that both ways of driving placo are on record.  A frame that placo's URDF does not have
 (an offset frame of ours) is given to placo as its parent link.  Also the
 simulated seconds per wall second of the 1 kHz pybullet loop with the
 ``bayes`` controller.  Medians over random states near a nominal posture.
@@ -75,8 +78,13 @@ def median_us(fn, states, repeat: int = 3) -> float:
     return float(np.median(times)) / 1e3
 
 
-def placo_step(robot) -> Any:
-    """placo's KinematicsSolver on the same URDF, frames and posture; returns ``step(q, qd)``."""
+def placo_step(robot, set_joint: bool = False) -> Any:
+    """placo's KinematicsSolver on the same URDF, frames and posture; returns ``step(q, qd)``.
+
+    The state goes in as one assignment of ``state.q`` (placo's floating base
+    first, then the joints in our order, checked), or with ``set_joint=True``
+    joint by joint.
+    """
     import placo
 
     text = Path(robot.urdf_path).read_text()
@@ -88,6 +96,8 @@ def placo_step(robot) -> Any:
     solver.dt = 1e-3
     q0 = nominal(robot)
     names = list(robot.joint_names)
+    if list(pr.model.names)[2:] != names or pr.model.nq != robot.nq + 7:
+        raise RuntimeError(f"placo's joint order for {robot.name!r} differs from ours; cannot set its state by vector")
     for frame, _ in ROBOT_FRAMES[robot.name]:
         fr = robot.model.frames[robot.frame_id(frame)]
         name = fr.name if pr.model.existFrame(fr.name) else robot.model.frames[fr.parentFrame].name
@@ -96,32 +106,46 @@ def placo_step(robot) -> Any:
     posture = solver.add_joints_task()
     posture.set_joints({n: float(v) for n, v in zip(names, q0)})
     posture.configure("posture", "soft", 1e-3)
+    qfull = np.array(pr.state.q)  # [base position, base quaternion, joints]
 
-    def step(q: np.ndarray, qd: np.ndarray) -> None:
+    def step_vector(q: np.ndarray, qd: np.ndarray) -> None:
+        qfull[7:] = q
+        pr.state.q = qfull
+        pr.update_kinematics()
+        solver.solve(True)
+
+    def step_set_joint(q: np.ndarray, qd: np.ndarray) -> None:
         for n, v in zip(names, q):
             pr.set_joint(n, float(v))
         pr.update_kinematics()
         solver.solve(True)
 
-    return step
+    return step_set_joint if set_joint else step_vector
 
 
-def sim_speed(robot, seconds: float = 0.5) -> float:
-    """Simulated seconds per wall second: pybullet at 1 kHz under the ``bayes`` controller."""
+def sim_speed(robot, seconds: float = 0.5, repeat: int = 3) -> float:
+    """Simulated seconds per wall second: pybullet at 1 kHz under the ``bayes`` controller.
+
+    The median of ``repeat`` runs of ``seconds`` simulated seconds each, from rest at the nominal posture.
+    """
     ctrl = controller(robot, make_solver("bayes"))
+    speeds = []
     with robots.BulletPlant(robot, dt=1e-3) as plant:
-        q = nominal(robot)
-        plant.reset(q)
-        qd = np.zeros(robot.nv)
-        n = int(seconds / plant.dt)
-        t0 = time.perf_counter()
-        for i in range(n):
-            u = ctrl.step(q, qd, i * plant.dt).u
-            q, qd = plant.step_torque(u)
-        return seconds / (time.perf_counter() - t0)
+        for _ in range(repeat):
+            q = nominal(robot)
+            plant.reset(q)
+            qd = np.zeros(robot.nv)
+            n = int(seconds / plant.dt)
+            t0 = time.perf_counter()
+            for i in range(n):
+                u = ctrl.step(q, qd, i * plant.dt).u
+                q, qd = plant.step_torque(u)
+            speeds.append(seconds / (time.perf_counter() - t0))
+    return float(np.median(speeds))
 
 
-def run(robot_names=tuple(ROBOT_FRAMES), n_states: int = 200, seed: int = 0) -> dict[str, Any]:
+def run(robot_names=tuple(ROBOT_FRAMES), n_states: int = 200, seed: int = 0, sim_seconds: float = 0.5,
+        sim_repeat: int = 3) -> dict[str, Any]:
     rows = []
     speed = {}
     for name in robot_names:
@@ -132,36 +156,43 @@ def run(robot_names=tuple(ROBOT_FRAMES), n_states: int = 200, seed: int = 0) -> 
         states = [(np.clip(q0 + 0.05 * rng.standard_normal(robot.nv), lo, hi), 0.1 * rng.standard_normal(robot.nv))
                   for _ in range(n_states)]
         try:
-            pstep = placo_step(robot)
-            placo_us = median_us(pstep, states)
+            placo_us = median_us(placo_step(robot), states)
+            placo_sj_us = median_us(placo_step(robot, set_joint=True), states)
         except Exception as e:  # reported, not hidden
-            placo_us, placo_err = float("nan"), str(e)
+            placo_us = placo_sj_us = float("nan")
+            placo_err = str(e)
         else:
             placo_err = None
         for label, sname, opts in SOLVERS:
             ctrl = controller(robot, make_solver(sname, **opts))
             step_us = median_us(lambda q, qd: ctrl.step(q, qd, 0.0), states)
             row = {"robot": name, "solver": label, "step_us": step_us, "placo_us": placo_us,
-                   "ratio_to_placo": step_us / placo_us}
+                   "ratio_to_placo": step_us / placo_us, "placo_set_joint_us": placo_sj_us,
+                   "ratio_to_placo_set_joint": step_us / placo_sj_us}
             if placo_err:
                 row["placo_error"] = placo_err
             rows.append(row)
-        speed[name] = sim_speed(robot)
-    return {"benchmark": "control", "rows": rows, "sim_speed": speed,
-            "note": "step = kinematics + tasks + solve + torques (Eq. 14); placo = KinematicsSolver update + solve"}
+        speed[name] = sim_speed(robot, sim_seconds, sim_repeat)
+    return {"benchmark": "control", "rows": rows, "sim_speed": speed, "n_states": n_states,
+            "note": "step = kinematics + tasks + solve + torques (Eq. 14); placo = state.q assignment + "
+                    "KinematicsSolver update + solve; placo_set_joint = the same with set_joint per joint"}
 
 
 def table(result: dict[str, Any]) -> str:
-    out = ["| robot | solver | step µs | placo µs | ratio |", "|---|---|---|---|---|"]
+    out = ["| robot | solver | step µs | placo µs | ratio | placo (set_joint) µs | ratio |", "|---|---|---|---|---|---|---|"]
     for r in result["rows"]:
-        out.append(f"| {r['robot']} | {r['solver']} | {r['step_us']:.1f} | {r['placo_us']:.1f} | {r['ratio_to_placo']:.2f}× |")
+        out.append(f"| {r['robot']} | {r['solver']} | {r['step_us']:.1f} | {r['placo_us']:.1f} | "
+                   f"{r['ratio_to_placo']:.2f}× | {r['placo_set_joint_us']:.1f} | {r['ratio_to_placo_set_joint']:.2f}× |")
     out += ["", "| robot | simulated s per wall s (1 kHz pybullet + bayes) |", "|---|---|"]
     out += [f"| {k} | {v:.1f} |" for k, v in result["sim_speed"].items()]
     return "\n".join(out)
 
 
 def main(json_path: str | None = None, quick: bool = False) -> dict[str, Any]:
-    result = run(("planar7", "kuka_iiwa") if quick else tuple(ROBOT_FRAMES), n_states=50 if quick else 200)
+    if quick:
+        result = run(("planar7", "kuka_iiwa"), n_states=50, sim_seconds=0.2, sim_repeat=1)
+    else:
+        result = run(tuple(ROBOT_FRAMES))
     print(table(result))
     if json_path:
         Path(json_path).write_text(json.dumps(result, indent=2))

@@ -66,7 +66,8 @@ class SoftConstraint:
         not copied).  Only the shapes and the finiteness of ``b`` (``b·b``, where
         a NaN or inf from a gain or a target function shows up) are checked;
         anything unexpected goes through the full validation of the
-        constructor, which names what is wrong.
+        constructor, which names what is wrong (entries beyond 1e154, whose
+        square overflows, also take that path, with numpy's overflow warning).
         """
         m = A.shape[0] if A.ndim == 2 else -1
         if (A.dtype is _F64 and b.dtype is _F64 and cov.dtype is _F64 and b.shape == (m,)

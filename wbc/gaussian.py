@@ -17,7 +17,8 @@ from scipy.linalg import lapack
 
 from .validation import as_covariance, as_vector
 
-_dpotrf, _dpotrs, _dtrtrs, _dpocon, _dlange = lapack.dpotrf, lapack.dpotrs, lapack.dtrtrs, lapack.dpocon, lapack.dlange
+_dpotrf, _dpotrs, _dposv, _dtrtrs, _dpocon, _dlange = (lapack.dpotrf, lapack.dpotrs, lapack.dposv, lapack.dtrtrs,
+                                                       lapack.dpocon, lapack.dlange)
 
 _F64 = np.dtype(np.float64)
 _dot = np.dot
@@ -176,16 +177,19 @@ def condition_augmented(
     G = _dot(T[:, :n], A.T)  # A Σ_q Aᵀ
     S = G + Sigma_x
     T[:, n] -= b  # A μ_q − b = −r
-    L, info = _dpotrf(S, lower=1, clean=1)
+    if marginal or defer_covariance:
+        # factor and solve in one LAPACK call (dposv = dpotrf + dpotrs); the pivots are checked after
+        # K = S⁻¹ [A Σ_q | −r]  (or only −S⁻¹ r for the mean)
+        L, K, info = _dposv(S, T[:, n] if defer_covariance else T, lower=1)
+    else:
+        L, info = _dpotrf(S, lower=1)
     if info == 0 and (floor <= 0.0 or min(L.diagonal().tolist()) ** 2 > floor):  # (a list is cheaper for small m)
         step = ConditioningStep(None, False, S, L)
         if defer_covariance:
-            k, _ = _dpotrs(L, T[:, n], lower=1)  # −S⁻¹ r
-            X[:, n] -= _dot(T[:, :n].T, k)
+            X[:, n] -= _dot(T[:, :n].T, K)
             step._deferred = (L, T[:, :n], G, marginal)
         elif marginal:
-            # K = S⁻¹ [A Σ_q | −r];  Σ' = Σ_q − Kᵀ G K,  μ' = μ_q + Kᵀ r
-            K, _ = _dpotrs(L, T, lower=1)
+            # Σ' = Σ_q − Kᵀ G K,  μ' = μ_q + Kᵀ r
             R = _dot(G, K)
             R[:, n] = T[:, n]
             X -= _dot(K[:, :n].T, R)

@@ -2,6 +2,7 @@
 
 import json
 
+import pytest
 
 from comparisons.cli import main
 
@@ -40,3 +41,18 @@ def test_bench_solvers_quick(tmp_path, capsys):
     rows = json.loads(path.read_text())["rows"]
     assert {r["backend"] for r in rows} >= {"bayes", "qp-daqp", "strict", "hqp"}
     assert all("median_us" in r for r in rows if r["backend"] in ("bayes", "qp-daqp"))
+
+
+def test_bench_control_quick_writes_the_contract(tmp_path, capsys):
+    """``wbc bench control --json``: rows of robot, solver, step_us, placo_us and the simulated speed per robot."""
+    path = tmp_path / "control.json"
+    assert main(["bench", "control", "--quick", "--json", str(path)]) == 0
+    out = json.loads(path.read_text())
+    rows = out["rows"]
+    assert {r["robot"] for r in rows} == {"planar7", "kuka_iiwa"}
+    assert {"bayes", "qp-daqp", "strict", "damped", "hqp"} <= {r["solver"] for r in rows}
+    for r in rows:
+        assert r["step_us"] > 0 and r["placo_us"] > 0 and "placo_error" not in r
+        assert r["ratio_to_placo"] == pytest.approx(r["step_us"] / r["placo_us"])
+    assert set(out["sim_speed"]) == {"planar7", "kuka_iiwa"} and all(v > 0 for v in out["sim_speed"].values())
+    assert "placo µs" in capsys.readouterr().out

@@ -100,3 +100,38 @@ def test_strict_never_moves_a_higher_task(problem):
     # Away from singular configurations (the top task well conditioned):
     if top.diagnostics[0].condition_number < 1e8:
         assert np.abs(c.A @ full.mean - c.A @ top.mean).max() <= 1e-9 * scale
+
+
+@SETTINGS
+@given(problems(), st.booleans())
+def test_deferred_last_covariance_update_equals_the_eager_one(problem, marginal):
+    """defer_covariance=True gives the same mean at once and, after finish(), the same covariance
+    (the cascade defers its last task's covariance update until the covariance is read)."""
+    from wbc.gaussian import augment, condition_augmented, task_scale
+
+    prior, cs = problem
+    scale = float(prior.cov.diagonal().max())
+    for c in cs:
+        floor = 1e-12 * task_scale(c.A, c.cov, scale)
+        Xe, Xd = augment(prior.mean, prior.cov), augment(prior.mean, prior.cov)
+        se = condition_augmented(Xe, c.A, c.b, c.cov, marginal, 1e-12, floor)
+        sd = condition_augmented(Xd, c.A, c.b, c.cov, marginal, 1e-12, floor, defer_covariance=True)
+        assert se.singular == sd.singular
+        size = max(1.0, np.abs(Xe).max())
+        np.testing.assert_allclose(Xd[:, -1], Xe[:, -1], rtol=0, atol=1e-9 * size)
+        sd.finish(Xd)
+        sd.finish(Xd)  # a second call changes nothing
+        np.testing.assert_allclose(Xd, Xe, rtol=0, atol=1e-9 * size)
+
+
+@SETTINGS
+@given(problems())
+def test_bayes_result_covariance_read_late_equals_the_cascade_read_at_once(problem):
+    prior, cs = problem
+    solver = make_solver("bayes")
+    a, b = solver.solve(prior, cs), solver.solve(prior, cs)
+    cov_first = a.cov  # read before the diagnostics
+    _ = b.diagnostics
+    assert np.array_equal(a.mean, b.mean)
+    np.testing.assert_array_equal(cov_first, b.cov)
+    assert cov_first is a.cov  # computed once
