@@ -5,7 +5,12 @@ Problems: a random prior over ``n`` joints and ``k`` soft tasks of 6 rows
 The reference is the same cascade written plainly in numpy (Eq. 7–9 with
 ``np.linalg.inv`` and ``np.linalg.cond``, as a first implementation would),
 measured in the same run, so that ratios — not absolute figures — are what to
-compare across machines.
+compare across machines.  A timed call is ``solve`` and the reading of the
+combined covariance (``bayes`` defers its last task's covariance update until
+it is read, which a controller commanding the mean never does; the
+``mean_only_us`` column times ``solve`` alone).  Per-task diagnostics are
+computed when read and are not timed; the numpy reference computes its
+condition numbers.
 """
 
 from __future__ import annotations
@@ -91,8 +96,10 @@ def run(
                 except Exception as e:  # a backend that is not available here is reported, not hidden
                     rows.append({"backend": label, "n": n, "tasks": k, "error": str(e)})
                     continue
-                us = median_us(lambda: solver.solve(prior, cs), min_time)
-                rows.append({"backend": label, "n": n, "tasks": k, "median_us": us, "numpy_us": ref, "ratio_to_numpy": us / ref})
+                us = median_us(lambda: solver.solve(prior, cs).cov, min_time)
+                mean_us = median_us(lambda: solver.solve(prior, cs), min_time)
+                rows.append({"backend": label, "n": n, "tasks": k, "median_us": us, "mean_only_us": mean_us,
+                             "numpy_us": ref, "ratio_to_numpy": us / ref})
     return {
         "benchmark": "solvers",
         "rows": rows,
