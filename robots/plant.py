@@ -235,8 +235,7 @@ class BulletPlant(Plant):
         return self._advance()
 
     def step_acceleration(self, qdd: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
-        qdd = as_vector(qdd, "qdd", self.robot.nv)
-        u = self.robot.mass_matrix(self.q) @ qdd + self.robot.nonlinear_effects(self.q, self.qd)
+        u = self.robot.inverse_dynamics(self.q, self.qd, qdd)  # M q̈ + h in one pass (rnea)
         return self.step_torque(u)
 
     def _geometry(self) -> BulletWorld:
