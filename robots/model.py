@@ -154,7 +154,7 @@ class PinocchioRobot:
         self._zero_v = np.zeros(self.nv)
         self._qshape = (self.nq,)
         self._vshape = (self.nv,)
-        self._lower = np.tril(np.ones((self.nv, self.nv), dtype=bool), -1)
+        self._tril_mask = np.tril(np.ones((self.nv, self.nv), dtype=bool), -1)
         self._pos: dict[int, np.ndarray] = {}
         self._jac: dict[int, np.ndarray] = {}
         self._drift: dict[int, np.ndarray] = {}
@@ -402,7 +402,7 @@ class PinocchioRobot:
         if key != self._k_M:
             self._finite(q, "q")
             M = np.array(pin.crba(self.model, self._data_dyn, q))  # upper triangle filled
-            np.copyto(M, M.T, where=self._lower)  # mirror it (a mask: cheaper than fancy indexing)
+            np.copyto(M, M.T, where=self._tril_mask)  # mirror it (a mask: cheaper than fancy indexing)
             self._M = M
             self._k_M = key
         return self._M.copy()
