@@ -4,8 +4,8 @@ Caching.  The control loop asks several questions per step at the same state
 (a frame position, its Jacobian, its drift, M, h).  Every query takes the
 state explicitly, but the expensive pinocchio passes run once per state: the
 model keeps the bytes of the last ``q`` (and ``(q, qd)``) and recomputes only
-when they change.  Each pass has its own ``pinocchio.Data``, so that no pass
-overwrites another's results:
+when they change.  The passes that could overwrite each other's results have
+their own ``pinocchio.Data``:
 
 * kinematics (``computeJointJacobians``; a frame's placement is updated
   when the frame is first asked for, ``updateFramePlacement``, since a model
@@ -20,8 +20,8 @@ overwrites another's results:
 ahead of time as one fused pass (``forwardKinematics(q, qd, 0)``, then the
 joint Jacobians from its placements), which the controller calls once per
 step; it is optional.  :meth:`PinocchioRobot.frame_state` returns a frame's
-position, Jacobian and drift in one call.  Returned arrays are fresh copies:
-modifying them never corrupts a cache.
+position, Jacobian and drift in one call.  Returned arrays are fresh,
+writeable copies: modifying them never corrupts a cache.
 
 Free base (``fixed_base=False``): pinocchio's free-flyer convention, ``q =
 [p (3), quaternion (x, y, z, w), joints]`` (``nq = nv + 1``), ``qd = [v, ω,
@@ -295,12 +295,7 @@ class PinocchioRobot:
         return self._data_kin
 
     def frame_state(self, q: np.ndarray, qd: np.ndarray, frame: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(frame_position, frame_jacobian, frame_jdot_qd)`` of ``frame`` in one call.
-
-        For the control loop: the position is a fresh copy, the Jacobian and
-        the drift are read-only arrays shared with the cache (the other
-        methods return writeable copies).
-        """
+        """``(frame_position, frame_jacobian, frame_jdot_qd)`` of ``frame`` in one call (fresh copies)."""
         fid = self.frame_id(frame)
         data = self._vel_pass(self._q(q), self._qd(qd))
         p = self._pos.get(fid)
@@ -314,7 +309,7 @@ class PinocchioRobot:
         if a is None:
             a = self._drift[fid] = np.array(pin.getFrameClassicalAcceleration(self.model, data, fid, _LWA).vector)
             a.flags.writeable = False
-        return p.copy(), J, a
+        return p.copy(), J.copy(), a.copy()
 
     def frame_position(self, q: np.ndarray, frame: str) -> np.ndarray:
         """World position of ``frame``'s origin, (3,) in m."""

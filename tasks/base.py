@@ -162,6 +162,11 @@ class FrameCoordinates:
     def drift(self, robot: RobotModel, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         return robot.frame_jdot_qd(q, qd, self.frame)[self.rows]
 
+    def state(self, robot: RobotModel, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(y = [x, ẋ], J)`` with ``ẋ = J q̇``."""
+        x, J, _ = self.terms(robot, q, qd)
+        return np.concatenate([x, J @ qd]), J
+
     def terms(self, robot: RobotModel, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(x, J, J̇ q̇)`` of the selected (linear) coordinates in one call.
 

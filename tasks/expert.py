@@ -92,7 +92,43 @@ class _Timed:
         return v.copy() if v is out and v.flags.writeable else v
 
 
-class ExpertPDTask(ConstraintTask):
+class _PDGains:
+    """Validated PD gains ``kp`` (1/s²) and ``kd`` (1/s) on ``self._dim`` coordinates.
+
+    Read-only (d, d) arrays; assigning a new gain validates it again.  Diagonal
+    gains are applied element-wise (the same numbers as the matrix product).
+    """
+
+    _dim: int
+    name: str
+
+    @property
+    def kp(self) -> np.ndarray:
+        """Position gain, (d, d) in 1/s²."""
+        return self._kp_matrix
+
+    @kp.setter
+    def kp(self, value: ArrayLike) -> None:
+        self._kp_matrix = _gain(value, self._dim, f"{self.name} kp")
+        self._kp = _diagonal_or_matrix(self._kp_matrix)
+
+    @property
+    def kd(self) -> np.ndarray:
+        """Velocity gain, (d, d) in 1/s."""
+        return self._kd_matrix
+
+    @kd.setter
+    def kd(self, value: ArrayLike) -> None:
+        self._kd_matrix = _gain(value, self._dim, f"{self.name} kd")
+        self._kd = _diagonal_or_matrix(self._kd_matrix)
+
+    def _set_gains(self, kp: ArrayLike, kd: ArrayLike | None) -> None:
+        """``kd`` defaults to critical damping, ``2 √kp`` per coordinate."""
+        self.kp = kp
+        self.kd = 2.0 * np.sqrt(np.diag(self.kp)) if kd is None else kd
+
+
+class ExpertPDTask(_PDGains, ConstraintTask):
     """A PD attractor on a frame's coordinates with its own covariance.
 
     Parameters
@@ -102,9 +138,13 @@ class ExpertPDTask(ConstraintTask):
     target_velocity, target_acceleration : (d,) or callable t -> (d,), optional
         ẋ* (m/s) and the feed-forward ẍ* (m/s²); default 0 (a set-point).
     kp, kd : scalar, (d,) or (d, d)
-        Gains in 1/s² and 1/s.
+        Gains in 1/s² and 1/s (``kd`` defaults to critical damping); read-only
+        properties afterwards, validated again when a new gain is assigned.
     cov : (d, d), (d,), scalar, or callable t -> one of those
         Covariance of the commanded acceleration ((m/s²)²): small is precise.
+
+    Constant targets and covariances are copied when the task is built (and
+    returned read-only): for a target that moves, pass a function of time.
     """
 
     def __init__(self, robot: RobotModel, frame: str, target: TargetSpec, kp: ArrayLike = 100.0,
@@ -116,34 +156,14 @@ class ExpertPDTask(ConstraintTask):
         self.name = name or f"{frame}_expert"
         if not self.coords.linear:
             raise InputError(f"task {self.name!r}: a PD attractor needs position coordinates (x, y, z)")
-        self.kp = kp
-        self.kd = 2.0 * np.sqrt(np.diag(self.kp)) if kd is None else kd
+        self._dim = d
+        self._set_gains(kp, kd)
         self.target = _Timed(target, lambda v: as_vector(v, f"task {self.name!r} target", d))
         self.target_velocity = _Timed(np.zeros(d) if target_velocity is None else target_velocity,
                                       lambda v: as_vector(v, f"task {self.name!r} target velocity", d))
         self.target_acceleration = _Timed(np.zeros(d) if target_acceleration is None else target_acceleration,
                                           lambda v: as_vector(v, f"task {self.name!r} target acceleration", d))
         self._cov = _Timed(cov, lambda v: as_covariance(v, f"task {self.name!r} cov", d))
-
-    @property
-    def kp(self) -> np.ndarray:
-        """Position gain, (d, d) in 1/s² (read-only; assign a new one to change it)."""
-        return self._kp_matrix
-
-    @kp.setter
-    def kp(self, value: ArrayLike) -> None:
-        self._kp_matrix = _gain(value, self.coords.dim, f"{self.name} kp")
-        self._kp = _diagonal_or_matrix(self._kp_matrix)
-
-    @property
-    def kd(self) -> np.ndarray:
-        """Velocity gain, (d, d) in 1/s (read-only; assign a new one to change it)."""
-        return self._kd_matrix
-
-    @kd.setter
-    def kd(self, value: ArrayLike) -> None:
-        self._kd_matrix = _gain(value, self.coords.dim, f"{self.name} kd")
-        self._kd = _diagonal_or_matrix(self._kd_matrix)
 
     def desired_acceleration(self, t: float, x: np.ndarray, xd: np.ndarray) -> np.ndarray:
         """``ẍ_des = ẍ* + K_d (ẋ* − ẋ) + K_p (x* − x)`` at time ``t`` (s), position ``x`` (m), velocity ``ẋ`` (m/s)."""
@@ -163,7 +183,7 @@ class ExpertPDTask(ConstraintTask):
         return self._cov(t)
 
 
-class CoMPDTask(ConstraintTask):
+class CoMPDTask(_PDGains, ConstraintTask):
     """A PD attractor on the centre of mass (rows of x, y, z)."""
 
     def __init__(self, target: TargetSpec, kp: ArrayLike = 100.0, kd: ArrayLike | None = None,
@@ -173,15 +193,15 @@ class CoMPDTask(ConstraintTask):
             raise InputError(f"task {name!r}: the centre of mass has coordinates x, y, z (0, 1, 2), got {coords!r}")
         d = len(self.rows)
         self.name = name
-        self.kp = _gain(kp, d, f"{name} kp")
-        self.kd = _gain(2.0 * np.sqrt(np.diag(self.kp)) if kd is None else kd, d, f"{name} kd")
+        self._dim = d
+        self._set_gains(kp, kd)
         self.target = _Timed(target, lambda v: as_vector(v, f"task {name!r} target", d))
         self._cov = _Timed(cov, lambda v: as_covariance(v, f"task {name!r} cov", d))
 
     def constraint(self, robot: RobotModel, q: np.ndarray, qd: np.ndarray, t: float) -> SoftConstraint:
         J = robot.com_jacobian(q)[self.rows]
         x = robot.com_position(q)[self.rows]
-        xdd = self.kp @ (self.target(t) - x) - self.kd @ (J @ qd)
+        xdd = _apply(self._kp, self.target(t) - x) - _apply(self._kd, J @ qd)
         return SoftConstraint.from_validated(J, xdd - robot.com_jdot_qd(q, qd)[self.rows], self._cov(t),
                                              self.name)  # the covariance is validated by _Timed
 

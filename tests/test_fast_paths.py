@@ -12,7 +12,7 @@ import pytest
 
 import robots
 from tasks import ExpertPDTask, PosturePrior
-from wbc import Gaussian, SoftConstraint
+from wbc import Gaussian, SoftConstraint, make_solver
 from wbc.controller import WholeBodyController
 from wbc.errors import InputError, NonFiniteError, ShapeError
 
@@ -135,3 +135,54 @@ def test_expert_gains_are_validated_properties(iiwa):
         task.kp = -1.0
     with pytest.raises(ShapeError):
         task.kd = np.ones((2, 2))
+
+
+def test_from_validated_takes_any_input_the_constructor_takes():
+    c = SoftConstraint.from_validated([[1.0, 0.0]], [1.0], [[1.0]], "t")
+    assert c.A.shape == (1, 2) and not c.hard
+    assert SoftConstraint.from_validated(np.ones((1, 2)), np.ones(1), 1e-3, "t").cov.shape == (1, 1)
+    assert Gaussian.from_validated([0.0, 1.0], np.eye(2)).dim == 2
+    with pytest.raises(ShapeError, match="'t'"):
+        SoftConstraint.from_validated(np.ones(3), np.ones(1), 1.0, "t")
+
+
+def test_a_hard_frame_task_runs_under_every_qp_backend(iiwa):
+    """Jacobians from the robot reach the QP layer (daqp needs writeable buffers)."""
+    from tasks import JointLimits
+
+    q0 = np.full(iiwa.nv, 0.3)
+    for backend in ("daqp", "quadprog", "proxqp"):
+        for limits in (None, JointLimits(dt=1e-3)):
+            reach = ExpertPDTask(iiwa, "ee", iiwa.frame_position(q0, "ee") + 0.1, kp=50.0, cov=0.0)
+            ctrl = WholeBodyController(iiwa, PosturePrior(q0), [reach], make_solver("qp", backend=backend),
+                                       limits=limits)
+            step = ctrl.step(q0, np.zeros(iiwa.nv), 0.0)
+            c = step.constraints[0]
+            np.testing.assert_allclose(c.A @ step.qdd, c.b, atol=1e-6)
+
+
+def test_controller_configuration_is_read_only_and_steps_are_dataclasses(iiwa):
+    import dataclasses
+
+    q0 = np.full(iiwa.nv, 0.3)
+    ctrl = WholeBodyController(iiwa, PosturePrior(q0), [ExpertPDTask(iiwa, "ee", [0.1, 0.0, 1.0])])
+    for attr, value in (("robot", iiwa), ("solver", "qp"), ("prior_covariance", "mass"), ("sample", True),
+                        ("tasks", ()), ("limits", None)):
+        with pytest.raises(AttributeError):
+            setattr(ctrl, attr, value)
+    step = ctrl.step(q0, np.zeros(iiwa.nv), 0.0)
+    later = dataclasses.replace(step, t=1.0)
+    assert later.t == 1.0 and np.array_equal(later.M, step.M) and np.array_equal(step.q, q0)
+    step.result.cov = np.eye(iiwa.nv)  # results stay assignable
+    assert np.array_equal(step.result.cov, np.eye(iiwa.nv))
+
+
+def test_com_gains_are_validated_properties():
+    from tasks import CoMPDTask
+
+    task = CoMPDTask([0.0, 0.0, 0.5], kp=[10.0, 20.0, 30.0])
+    np.testing.assert_array_equal(task.kd, np.diag(2 * np.sqrt([10.0, 20.0, 30.0])))
+    with pytest.raises(ValueError):
+        task.kp[0, 0] = 1.0
+    with pytest.raises(InputError, match="negative"):
+        task.kd = [-1.0, 0.0, 0.0]

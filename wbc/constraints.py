@@ -61,20 +61,23 @@ class SoftConstraint:
         """Build from arrays a task computed itself, with checks that cost a few dot products.
 
         For the control loop: ``A`` is a float64 ``(m, n)`` array computed from a
-        validated state (a frame Jacobian), ``cov`` a covariance validated when
-        the task was built, and the three arrays belong to the task (they are
-        not copied).  Only the shapes and the finiteness of ``b`` (``b·b``, where
-        a NaN or inf from a gain or a target function shows up) are checked;
-        anything unexpected goes through the full validation of the
-        constructor, which names what is wrong (entries beyond 1e154, whose
-        square overflows, also take that path, with numpy's overflow warning).
+        validated state (a frame Jacobian); ``cov`` is a covariance the task
+        validated when it was built (it is not checked again: that is the
+        caller's promise); the three arrays belong to the task (they are not
+        copied).  The types and shapes and the finiteness of ``b`` (``b·b``,
+        where a NaN or inf from a gain or a target function shows up) are
+        checked; anything else — other types, shapes, non-finite ``b`` —
+        goes through the full validation of the constructor, which names what
+        is wrong (entries beyond 1e154, whose square overflows, also take that
+        path, with numpy's overflow warning).
         """
-        m = A.shape[0] if A.ndim == 2 else -1
-        if (A.dtype is _F64 and b.dtype is _F64 and cov.dtype is _F64 and b.shape == (m,)
-                and cov.shape == (m, m) and math.isfinite(b.dot(b))):
-            c = cls.__new__(cls)
-            c.A, c.b, c.cov, c.name, c._hard = A, b, cov, name, None
-            return c
+        if (A.__class__ is np.ndarray and b.__class__ is np.ndarray and cov.__class__ is np.ndarray
+                and A.dtype is _F64 and b.dtype is _F64 and cov.dtype is _F64 and A.ndim == 2):
+            m = A.shape[0]
+            if b.shape == (m,) and cov.shape == (m, m) and math.isfinite(b.dot(b)):
+                c = cls.__new__(cls)
+                c.A, c.b, c.cov, c.name, c._hard = A, b, cov, name, None
+                return c
         return cls(A, b, cov, name, check_psd=False)
 
     @property

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 import numpy as np
@@ -55,42 +56,43 @@ class LimitSource(Protocol):
     def limits(self, robot: RobotModel, q: np.ndarray, qd: np.ndarray) -> Limits: ...
 
 
+@dataclass(eq=False)
 class ControlStep:
     """What one control step produced.
 
     ``t`` (s); ``qdd``, the commanded q̈ (the mean, or a sample), rad/s²; ``u``,
     the torque of Eq. 14, N·m; ``result``, the combined Gaussian and per-task
-    diagnostics; ``prior`` and ``constraints``, what the tasks gave.  ``M``
-    (kg·m²) and ``u_cov`` are computed when first read when the step did not
-    need the mass matrix.
+    diagnostics; ``prior`` and ``constraints``, what the tasks gave; ``q``, a
+    copy of the state's configuration.  ``M`` (kg·m²) and ``u_cov`` are
+    computed when first read if the step did not need the mass matrix.
     """
 
-    __slots__ = ("t", "qdd", "u", "result", "prior", "constraints", "_M", "_robot", "_q")
+    t: float
+    qdd: np.ndarray
+    u: np.ndarray
+    result: SolveResult
+    prior: Gaussian
+    constraints: list[SoftConstraint]
+    mass_matrix: np.ndarray | None = field(default=None, repr=False)
+    robot: RobotModel | None = field(default=None, repr=False)
+    q: np.ndarray | None = field(default=None, repr=False)
 
-    def __init__(self, t: float, qdd: np.ndarray, u: np.ndarray, M: np.ndarray | None, result: SolveResult,
-                 prior: Gaussian, constraints: list[SoftConstraint], robot: RobotModel | None = None,
-                 q: np.ndarray | None = None):
-        if M is None and (robot is None or q is None):
-            raise InputError("ControlStep needs M, or the robot and q to compute it from")
-        self.t, self.qdd, self.u, self.result = t, qdd, u, result
-        self.prior, self.constraints = prior, constraints
-        self._M, self._robot, self._q = M, robot, None if q is None else q.copy()
+    def __post_init__(self) -> None:
+        if self.mass_matrix is None and (self.robot is None or self.q is None):
+            raise InputError("ControlStep needs mass_matrix, or the robot and q to compute it from")
 
     @property
     def M(self) -> np.ndarray:
         """The mass matrix at this step's ``q``, kg·m²."""
-        if self._M is None:
-            self._M = self._robot.mass_matrix(self._q)
-        return self._M
+        if self.mass_matrix is None:
+            self.mass_matrix = self.robot.mass_matrix(self.q)
+        return self.mass_matrix
 
     @property
     def u_cov(self) -> np.ndarray:
         """The torque covariance ``M Σ_q̈ Mᵀ``, (N·m)² (computed when read)."""
         M = self.M
         return M @ self.result.cov @ M.T
-
-    def __repr__(self) -> str:
-        return f"ControlStep(t={self.t!r}, solver={self.result.solver!r})"
 
 
 class WholeBodyController:
@@ -111,28 +113,32 @@ class WholeBodyController:
         "mass": use ``mass_scale · M⁻¹`` as the prior covariance (appendix).
     sample : bool
         Command a sample of the combined Gaussian instead of its mean.
+
+    The configuration is checked at construction and read-only afterwards
+    (``robot``, ``tasks``, ``solver``, … are properties): build a new
+    controller to change it.
     """
 
     def __init__(self, robot: RobotModel, prior: PriorSource, tasks: Sequence[ConstraintSource],
                  solver: Solver | str = "bayes", limits: LimitSource | None = None,
                  prior_covariance: str = "task", mass_scale: float = 1.0, sample: bool = False,
                  rng: np.random.Generator | int | None = None):
-        self.robot = robot
-        self.prior_task = prior
-        self.tasks = list(tasks)
-        self.solver = make_solver(solver) if isinstance(solver, str) else solver
-        if not isinstance(self.solver, Solver):
+        self._robot = robot
+        self._prior_task = prior
+        self._tasks = tuple(tasks)
+        self._solver = make_solver(solver) if isinstance(solver, str) else solver
+        if not isinstance(self._solver, Solver):
             raise ConfigError(f"solver must be a backend name or a wbc Solver, got {type(solver).__name__}")
         if not callable(getattr(prior, "prior", None)):
             raise ConfigError(f"prior must have a prior(robot, q, qd, t) method (a tasks.PriorTask), got {type(prior).__name__}")
-        for i, task in enumerate(self.tasks):
+        for i, task in enumerate(self._tasks):
             if not callable(getattr(task, "constraint", None)) or not hasattr(task, "name"):
                 raise ConfigError(f"task {i} must have a name and a constraint(robot, q, qd, t) method "
                                   f"(a tasks.ConstraintTask), got {type(task).__name__}")
-        if limits is not None and self.solver.name not in LIMIT_BACKENDS:
+        if limits is not None and self._solver.name not in LIMIT_BACKENDS:
             raise ConfigError(
                 f"limits need a backend that takes inequalities ({', '.join(LIMIT_BACKENDS)}); "
-                f"solver {self.solver.name!r} does not"
+                f"solver {self._solver.name!r} does not"
             )
         if prior_covariance not in ("task", "mass"):
             raise ConfigError(f"prior_covariance must be 'task' or 'mass', got {prior_covariance!r}")
@@ -142,30 +148,65 @@ class WholeBodyController:
         if sample and limits is not None:
             raise ConfigError("sample=True with limits: the combined covariance ignores the active inequalities, "
                               "so samples would break the limits; command the mean (sample=False)")
-        names = [t.name for t in self.tasks]
+        names = [t.name for t in self._tasks]
         dup = sorted({n for n in names if names.count(n) > 1})
         if dup:
             raise ConfigError(f"task names must be unique; repeated: {', '.join(dup)}")
-        self.limits = limits
-        self.prior_covariance = prior_covariance
-        self.mass_scale = float(mass_scale)
-        self.sample = bool(sample)
+        self._limits = limits
+        self._prior_covariance = prior_covariance
+        self._mass_scale = float(mass_scale)
+        self._sample = bool(sample)
         self.rng = np.random.default_rng(rng)
-        self._needs_mass = self.solver.config.get("weighting") == "mass"
+        self._needs_mass = self._solver.config.get("weighting") == "mass"
         self._mass_in_step = self._needs_mass or prior_covariance == "mass"
         # optional in the protocol: a fused kinematic pass, and u = M q̈ + h in one pass (rnea)
         self._update = getattr(robot, "update", None)
         self._inverse_dynamics = getattr(robot, "inverse_dynamics", None) or self._mass_torque
         self._qshape, self._vshape = (robot.nq,), (robot.nv,)
 
+    # The configuration is fixed at construction, where it is checked and the step's
+    # choices are made from it: build a new controller to change it.
+    @property
+    def robot(self) -> RobotModel:
+        return self._robot
+
+    @property
+    def prior_task(self) -> PriorSource:
+        return self._prior_task
+
+    @property
+    def tasks(self) -> tuple[ConstraintSource, ...]:
+        """The constraint tasks, highest priority first."""
+        return self._tasks
+
+    @property
+    def solver(self) -> Solver:
+        return self._solver
+
+    @property
+    def limits(self) -> LimitSource | None:
+        return self._limits
+
+    @property
+    def prior_covariance(self) -> str:
+        return self._prior_covariance
+
+    @property
+    def mass_scale(self) -> float:
+        return self._mass_scale
+
+    @property
+    def sample(self) -> bool:
+        return self._sample
+
     def _check_state(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         # fast path for float64 arrays of the right shape: finite iff x·x is (NaN and inf propagate)
         if not (q.__class__ is np.ndarray and q.dtype is _F64 and q.shape == self._qshape
                 and math.isfinite(q.dot(q))):
-            q = as_vector(q, "q", self.robot.nq)
+            q = as_vector(q, "q", self._robot.nq)
         if not (qd.__class__ is np.ndarray and qd.dtype is _F64 and qd.shape == self._vshape
                 and math.isfinite(qd.dot(qd))):
-            qd = as_vector(qd, "qd", self.robot.nv)
+            qd = as_vector(qd, "qd", self._robot.nv)
         return q, qd
 
     def step(self, q: np.ndarray, qd: np.ndarray, t: float) -> ControlStep:
@@ -173,33 +214,33 @@ class WholeBodyController:
         q, qd = self._check_state(q, qd)
         if not (isinstance(t, (int, float, np.integer, np.floating)) and math.isfinite(t)):
             raise InputError(f"t must be a finite time in seconds, got {t!r}")
-        robot = self.robot
+        robot = self._robot
         if self._update is not None:
             self._update(q, qd)  # all kinematic passes of this state at once (optional in the protocol)
-        prior = self.prior_task.prior(robot, q, qd, t)
+        prior = self._prior_task.prior(robot, q, qd, t)
         if prior.dim != robot.nv:
-            raise InputError(f"prior {self.prior_task.name!r} is over {prior.dim} joints, the robot has {robot.nv}")
+            raise InputError(f"prior {self._prior_task.name!r} is over {prior.dim} joints, the robot has {robot.nv}")
         M = robot.mass_matrix(q) if self._mass_in_step else None
-        if self.prior_covariance == "mass":
+        if self._prior_covariance == "mass":
             c, low = cho_factor(M, lower=True)
-            prior = Gaussian._trusted(prior.mean, self.mass_scale * cho_solve((c, low), np.eye(M.shape[0])))
-        constraints = [task.constraint(robot, q, qd, t) for task in self.tasks]
+            prior = Gaussian._trusted(prior.mean, self._mass_scale * cho_solve((c, low), np.eye(M.shape[0])))
+        constraints = [task.constraint(robot, q, qd, t) for task in self._tasks]
         kw: dict[str, Any] = {}
         if self._needs_mass:
             kw["mass_matrix"] = M
-        if self.limits is not None:
-            lim = self.limits.limits(robot, q, qd)
+        if self._limits is not None:
+            lim = self._limits.limits(robot, q, qd)
             kw.update(lb=lim.lb, ub=lim.ub, G=lim.G, h=lim.h)
-        result = self.solver.solve(prior, constraints, **kw)
+        result = self._solver.solve(prior, constraints, **kw)
         qdd = result.mean
-        if self.sample:
+        if self._sample:
             qdd = result.gaussian.sample(self.rng)
         # Eq. 14: u = M q̈ + C q̇ + G (one recursive Newton-Euler pass when the robot has it)
         if M is None:
             u = self._inverse_dynamics(q, qd, qdd)
-            return ControlStep(t, qdd, u, None, result, prior, constraints, robot, q)
+            return ControlStep(t, qdd, u, result, prior, constraints, None, robot, q.copy())
         u = M @ qdd + robot.nonlinear_effects(q, qd)
-        return ControlStep(t, qdd, u, M, result, prior, constraints)
+        return ControlStep(t, qdd, u, result, prior, constraints, M, robot, q.copy())
 
     def _mass_torque(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
-        return self.robot.mass_matrix(q) @ qdd + self.robot.nonlinear_effects(q, qd)
+        return self._robot.mass_matrix(q) @ qdd + self._robot.nonlinear_effects(q, qd)

@@ -48,15 +48,18 @@ class Gaussian:
 
     @classmethod
     def from_validated(cls, mean: np.ndarray, cov: np.ndarray) -> "Gaussian":
-        """Build from a mean a task computed and a covariance validated before, cheaply.
+        """Build from a mean a task computed and a covariance it validated before, cheaply.
 
-        For the control loop: the arrays are not copied; only the shapes and the
-        finiteness of ``mean`` (``μ·μ``) are checked, and anything unexpected
-        goes through the full validation, which names what is wrong.
+        For the control loop: the arrays are not copied; the types, the shapes
+        and the finiteness of ``mean`` (``μ·μ``) are checked, ``cov`` is not
+        (the caller validated it); anything else goes through the full
+        validation, which names what is wrong.
         """
-        n = mean.shape[0] if mean.ndim == 1 else -1
-        if mean.dtype is _F64 and cov.dtype is _F64 and cov.shape == (n, n) and math.isfinite(mean.dot(mean)):
-            return cls._trusted(mean, cov)
+        if (mean.__class__ is np.ndarray and cov.__class__ is np.ndarray and mean.dtype is _F64
+                and cov.dtype is _F64 and mean.ndim == 1):
+            n = mean.shape[0]
+            if cov.shape == (n, n) and math.isfinite(mean.dot(mean)):
+                return cls._trusted(mean, cov)
         return cls(mean, cov, check_psd=False)
 
     @classmethod

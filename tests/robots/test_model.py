@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import numpy as np
-import pytest
 from scipy.spatial.transform import Rotation
 
 from wbc.robot import RobotModel
@@ -169,18 +168,17 @@ def test_fused_update_and_frame_state_equal_the_separate_passes(robot, rng):
                 np.testing.assert_allclose(a, ar, rtol=0, atol=1e-12)
                 assert np.array_equal(robot.frame_jdot_qd(q, qd, f), a)
                 assert np.array_equal(robot.frame_jacobian(q, f), J)
-    # the position is a copy; the Jacobian and drift are read-only (shared with the cache)
+    # returned arrays are writeable copies: modifying them corrupts no cache
     p, J, a = robot.frame_state(q0, qd0, FRAMES[robot.name][0])
-    assert not J.flags.writeable and not a.flags.writeable
-    p[:] = 1e9
-    with pytest.raises(ValueError):
-        J[0, 0] = 1e9
-    assert np.abs(robot.frame_state(q0, qd0, FRAMES[robot.name][0])[0]).max() < 1e3
+    assert p.flags.writeable and J.flags.writeable and a.flags.writeable
+    p[:], J[:], a[:] = 1e9, 1e9, 1e9
+    p2, J2, a2 = robot.frame_state(q0, qd0, FRAMES[robot.name][0])
+    assert np.abs(p2).max() < 1e3 and np.abs(J2).max() < 1e3 and np.abs(a2).max() < 1e6
     # ... and they do not change when the robot moves on to another state
-    J0, a0 = J.copy(), a.copy()
+    J0, a0 = J2.copy(), a2.copy()
     robot.update(*states[1])
     robot.frame_state(*states[1], FRAMES[robot.name][0])
-    assert np.array_equal(J, J0) and np.array_equal(a, a0)
+    assert np.array_equal(J2, J0) and np.array_equal(a2, a0)
 
 
 def test_inverse_dynamics_is_mass_matrix_times_qdd_plus_nonlinear_effects(robot, rng):

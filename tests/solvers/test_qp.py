@@ -627,3 +627,17 @@ def test_tiny_task_covariance_relative_to_the_prior_spread_is_exact(backend: str
     res = make_solver("qp", backend=backend).solve(prior, [tiny] + cons)
     assert rel(res.mean, ref.mean) < 1e-8
     assert res.diagnostics[0].residual < 1e-8
+
+
+@pytest.mark.parametrize("backend", ["daqp", "quadprog", "proxqp", "osqp"])
+def test_read_only_task_arrays_are_accepted_by_every_backend(backend):
+    """A task may hand over read-only arrays (shared constants); no QP backend may refuse them."""
+    rng = np.random.default_rng(3)
+    A = rng.standard_normal((3, 7))
+    b = rng.standard_normal(3)
+    for arr in (A, b):
+        arr.flags.writeable = False
+    prior = Gaussian(np.zeros(7), np.eye(7))
+    hard = SoftConstraint(A, b, np.zeros((3, 3)), "hard")
+    res = make_solver("qp", backend=backend).solve(prior, [hard], lb=-np.full(7, 50.0), ub=np.full(7, 50.0))
+    np.testing.assert_allclose(A @ res.mean, b, atol=1e-6)

@@ -88,6 +88,10 @@ class SolveResult:
             c = self._cov = c()
         return c
 
+    @cov.setter
+    def cov(self, value: np.ndarray) -> None:
+        self._cov = value
+
     @property
     def diagnostics(self) -> tuple[TaskDiagnostics, ...]:
         d = self._diagnostics

@@ -133,6 +133,12 @@ DAQP_PRIMAL_TOL = 1e-10
 FEAS_RTOL = 1e-8
 
 
+def _writeable(a: np.ndarray) -> np.ndarray:
+    """``a`` as a C-contiguous writeable float64 array (a copy only when needed)."""
+    a = np.ascontiguousarray(a, dtype=float)
+    return a if a.flags.writeable else a.copy()
+
+
 def valid_backends() -> list[str]:
     """Backend names accepted by ``qp``/``hqp``: the known four plus any other installed qpsolvers solver."""
     names = set(KNOWN_BACKENDS)
@@ -240,6 +246,7 @@ class QPBackend:
         return self._qpsolvers(d)
 
     # daqp: min ½xᵀHx + fᵀx s.t. blower ≤ [x_box; A x] ≤ bupper, sense 5 = equality.
+    # (daqp's Cython interface needs C-contiguous *writeable* buffers; a task's A may be read-only.)
     def _daqp(self, d: QPData) -> tuple[np.ndarray | None, str]:
         import daqp
 
@@ -264,7 +271,7 @@ class QPBackend:
             lo[nb + mC :] = d.e
             sense[nb + mC :] = 5
         x, _, flag, _ = daqp.solve(
-            np.ascontiguousarray(d.H), np.ascontiguousarray(d.f), np.ascontiguousarray(A), up, lo, sense,
+            _writeable(d.H), _writeable(d.f), _writeable(A), up, lo, sense,
             iter_limit=self.max_iter, primal_tol=DAQP_PRIMAL_TOL,
         )
         status = {1: "optimal", 2: "soft optimal", -1: "infeasible", -2: "cycling", -3: "unbounded",
