@@ -5,8 +5,8 @@ with "different variability at different time-steps of the movement, e.g. at
 t = 0.33 s the end effector has low variability in both task-space
 dimensions".  Here, as for the iiwa library (:mod:`comparisons.demos.iiwa_library`),
 a teacher's Cartesian reference is tracked by IK with a null-space posture
-term (:func:`track_posture`, the resolved-rate law of
-:func:`comparisons.demos.ik.track` with a moving posture target); the joint
+term (the resolved-rate law of :func:`comparisons.demos.ik.track`, its
+posture target gliding to the demonstration's offset); the joint
 trajectory and its forward kinematics are the two channels, so the
 joint-space and the task-space ProMP see consistent data.
 
@@ -34,8 +34,8 @@ at t = 0, although every demonstration starts at rest):
   elsewhere.  It is what makes the acceleration given the state uncertain
   (Σ_u, field notes), not just the positions;
 * a null-space posture offset (σ = 0.1 rad per joint), reached along a
-  minimum-jerk glide of the posture target (:func:`track_posture`) so that
-  the joints too start at rest — the redundancy the joint-space ProMP learns
+  minimum-jerk glide of the posture target over the whole movement
+  (``ik.track``'s ``posture_ramp``) so that the joints too start at rest — the redundancy the joint-space ProMP learns
   and the task-space one does not see;
 * white measurement noise (1 mm on the end effector, 1 mrad on the joints).
 
@@ -57,7 +57,7 @@ from scipy.interpolate import make_interp_spline
 from wbc.robot import RobotModel
 
 from .format import DemoSet
-from .ik import minimum_jerk
+from .ik import track
 
 HOME_Q = np.array([1.9, -0.35, -0.35, -0.35, -0.35, -0.35, -0.35])
 DURATION = 1.0  # s
@@ -105,40 +105,6 @@ def reference(x0: np.ndarray, tight: np.ndarray, loose: np.ndarray, goal: np.nda
     return make_interp_spline(KNOTS, np.vstack([x0, tight, loose, goal]), k=5, bc_type=(zero, zero), axis=0)
 
 
-def track_posture(robot: RobotModel, q0: np.ndarray, x_ref, posture, record_dt: float, sub_dt: float = 0.002,
-                  kx: float = 50.0, kn: float = 5.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """:func:`comparisons.demos.ik.track` on the end effector's x–y with a *moving* posture target.
-
-    ``q̇ = J⁺ (ẋ* + k_x (x* − x)) + (I − J⁺J) k_n (q_post(t) − q)``, ``J⁺`` damped (λ² = 1e-6).
-    ``ik.track`` holds the posture target fixed, so a posture offset would
-    start the joints moving at t = 0 (k_n × offset ≈ 0.5 rad/s) while the
-    demonstrations are meant to start at rest; here the target glides from
-    ``q0`` to its offset along a minimum-jerk profile.
-    """
-    q = np.array(q0, dtype=float)
-    lo, hi = robot.position_limits
-    n_rec = int(round(DURATION / record_dt))
-    sub = max(1, int(round(record_dt / sub_dt)))
-    h = record_dt / sub
-    ts, qs, xs = [], [], []
-    t = 0.0
-    for k in range(n_rec + 1):
-        ts.append(k * record_dt)
-        qs.append(q.copy())
-        xs.append(robot.frame_position(q, "ee")[:2])
-        if k == n_rec:
-            break
-        for _ in range(sub):
-            J = robot.frame_jacobian(q, "ee")[:2]
-            x = robot.frame_position(q, "ee")[:2]
-            xd_ref = (x_ref(t + 1e-4) - x_ref(t - 1e-4)) / 2e-4
-            Jp = J.T @ np.linalg.inv(J @ J.T + 1e-6 * np.eye(2))
-            qd = Jp @ (xd_ref + kx * (x_ref(t) - x)) + (np.eye(robot.nv) - Jp @ J) @ (kn * (posture(t) - q))
-            q = np.clip(q + h * qd, lo + 1e-3, hi - 1e-3)
-            t += h
-    return np.asarray(ts), np.asarray(qs), np.asarray(xs)
-
-
 def demos(robot: RobotModel, n: int, rng: np.random.Generator, record_dt: float = 0.01) -> DemoSet:
     """``n`` demonstrations: channels ``q`` (rad, 7) and ``ee`` (m, x–y of frame ``ee``)."""
     x0 = robot.frame_position(HOME_Q, "ee")[:2]
@@ -155,10 +121,8 @@ def demos(robot: RobotModel, n: int, rng: np.random.Generator, record_dt: float 
             tau = min(max(t / DURATION, 0.0), 1.0)
             return path(tau) + wob(tau)
 
-        def posture(t: float, offset=offset) -> np.ndarray:
-            return HOME_Q + minimum_jerk(t / DURATION) * offset
-
-        t, q, x = track_posture(robot, HOME_Q, x_ref, posture, record_dt)
+        t, q, x = track(robot, "ee", HOME_Q, DURATION, x_ref, rows=slice(0, 2), q_posture=HOME_Q + offset,
+                        record_dt=record_dt, posture_ramp=DURATION)
         q = q + 1e-3 * rng.standard_normal(q.shape)
         x = x + 1e-3 * rng.standard_normal(x.shape)
         q[0], x[0] = HOME_Q, x0  # every demonstration starts at rest at home

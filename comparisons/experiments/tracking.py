@@ -71,6 +71,7 @@ import robots
 from tasks import FrameProMPTask, JointProMPPrior
 from wbc.config import SolverConfig
 from wbc.controller import WholeBodyController
+from wbc.gaussian import psd_sqrt
 from wbc.promp import ProMP
 from wbc.solvers import make_solver
 
@@ -114,8 +115,8 @@ def _policies(key: tuple, dt: float, via: str | None, via_std: float, robust: bo
 
 def initial_state(promp: ProMP, rng: np.random.Generator) -> np.ndarray:
     """A start ``y_0 = [q, q̇]`` drawn from the joint ProMP's distribution at t = 0 (the controller's contract)."""
-    w, V = np.linalg.eigh(promp.cov(0.0))
-    return promp.mean(0.0) + (V * np.sqrt(np.clip(w, 0.0, None))) @ rng.standard_normal(w.shape[0])
+    mean = promp.mean(0.0)
+    return mean + psd_sqrt(promp.cov(0.0)) @ rng.standard_normal(mean.shape[0])
 
 
 def run_from(controller: WholeBodyController, plant: robots.Plant, y0: np.ndarray, duration: float, mode: str,

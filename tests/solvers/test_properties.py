@@ -143,3 +143,48 @@ def test_bayes_result_covariance_read_late_equals_the_cascade_read_at_once(probl
     assert np.array_equal(a.mean, b.mean)
     np.testing.assert_array_equal(cov_first, b.cov)
     assert cov_first is a.cov  # computed once
+
+
+@SETTINGS
+@given(st.integers(0, 2**32 - 1), st.integers(1, 20), st.sampled_from([0.0, 1e-15, 1e-12, 1e-6]))
+def test_psd_sqrt_is_the_continuous_root_samples_are_drawn_with(seed, n, gap):
+    """C^{1/2} is symmetric, squares to C, and moves by at most ‖ΔC‖^{1/2} (operator norm) — so a sample
+    μ + C^{1/2} z cannot jump when C changes by rounding, whatever signs and bases eigh picks
+    (``gap`` makes eigenvalues repeated or nearly so; some are zero: singular C)."""
+    from wbc.gaussian import psd_sqrt
+
+    rng = np.random.default_rng(seed)
+    Q, _ = np.linalg.qr(rng.standard_normal((n, n)))
+    w = np.repeat(rng.uniform(0.0, 2.0, (n + 1) // 2), 2)[:n] + gap * np.arange(n)
+    w[rng.random(n) < 0.2] = 0.0
+    C = (Q * w) @ Q.T
+    R = psd_sqrt(C)
+    np.testing.assert_array_equal(R, R.T)
+    np.testing.assert_allclose(R @ R, 0.5 * (C + C.T), atol=1e-12 * max(1.0, w.max()))
+    E = rng.standard_normal((n, n)) * 1e-15
+    E = E + E.T
+    dR = np.linalg.norm(psd_sqrt(C + E) - R, 2)
+    assert dR <= 2.0 * np.sqrt(np.linalg.norm(E, 2)) + 1e-12, dR
+
+
+def test_gaussian_samples_do_not_jump_when_the_covariance_moves_by_rounding():
+    """The failure the tracking experiment showed: eigh's eigenvector signs flip under a change of the
+    covariance at the level of rounding (here 1e-18 on a ProMP-like covariance: a tight block of positions,
+    a loose one of velocities); samples drawn with C^{1/2} do not move, samples drawn with V·√Λ jump."""
+    rng = np.random.default_rng(5)
+    B = rng.standard_normal((14, 30))
+    C = B @ B.T * 1e-4
+    C[:7] *= 1e-2
+    C[:, :7] *= 1e-2
+    z = np.random.default_rng(1).standard_normal(14)
+    jumps_eigh = 0
+    for k in range(20):
+        E = 1e-18 * np.random.default_rng(k).standard_normal((14, 14))
+        C1 = C + E + E.T
+        a = Gaussian(np.zeros(14), C).sample(np.random.default_rng(1))
+        b = Gaussian(np.zeros(14), C1).sample(np.random.default_rng(1))
+        assert np.abs(a - b).max() < 1e-12
+        (w0, v0), (w1, v1) = np.linalg.eigh(C), np.linalg.eigh(C1)
+        old_a, old_b = (v0 * np.sqrt(np.clip(w0, 0, None))) @ z, (v1 * np.sqrt(np.clip(w1, 0, None))) @ z
+        jumps_eigh += int(np.abs(old_a - old_b).max() > 1e-6)
+    assert jumps_eigh > 0  # the root this replaced does jump on this covariance

@@ -26,6 +26,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ..errors import ConfigError, InputError, ShapeError
+from ..gaussian import psd_sqrt
 from ..validation import as_covariance, as_matrix, as_vector
 from .basis import GaussianBasis
 
@@ -118,12 +119,6 @@ def data_scale(stacked: np.ndarray) -> np.ndarray:
     """Per-dimension scale of the data for the prior: the std over all samples (or max |y|, or 1)."""
     s = stacked.std(axis=0)
     return np.where(s > 0, s, np.maximum(np.abs(stacked).max(axis=0), 1.0))
-
-
-def _psd_sqrt(C: np.ndarray) -> np.ndarray:
-    """A matrix ``L`` with ``L Lᵀ = C`` for symmetric PSD ``C`` (works when singular)."""
-    w, v = np.linalg.eigh(C)
-    return v * np.sqrt(np.clip(w, 0.0, None))
 
 
 class ProMP:
@@ -297,7 +292,7 @@ class ProMP:
         """Trajectories ``Ψ_t w`` with ``w ~ N(μ_w, Σ_w)``: ``(n_samples, len(t), d)`` positions,
         or ``(n_samples, len(t), 2d)`` states if ``velocities``."""
         rng = np.random.default_rng(rng)
-        L = _psd_sqrt(np.asarray(self.cov_w))
+        L = psd_sqrt(np.asarray(self.cov_w))
         w = self.mean_w + rng.standard_normal((int(n_samples), self.n_weights)) @ L.T
         Y = np.einsum("tab,sb->sta", self.psi(np.atleast_1d(t)), w)
         return Y if velocities else Y[..., : self.n_dims]
