@@ -155,9 +155,6 @@ class PinocchioRobot:
         self._qshape = (self.nq,)
         self._vshape = (self.nv,)
         self._tril_mask = np.tril(np.ones((self.nv, self.nv), dtype=bool), -1)
-        self._pos: dict[int, np.ndarray] = {}
-        self._jac: dict[int, np.ndarray] = {}
-        self._drift: dict[int, np.ndarray] = {}
 
     # ------------------------------------------------------------------ frames
     def _add_frame(self, alias: str, spec: FrameSpec) -> None:
@@ -266,9 +263,6 @@ class PinocchioRobot:
         pin.computeJointJacobians(model, data)  # from the placements just computed
         self._k_kin = kq
         self._k_vel = kq + qd.tobytes()
-        self._pos.clear()
-        self._jac.clear()
-        self._drift.clear()
 
     def _kin(self, q: np.ndarray) -> pin.Data:
         key = q.tobytes()
@@ -277,9 +271,6 @@ class PinocchioRobot:
             pin.computeJointJacobians(self.model, self._data_kin, q)
             self._k_kin = key
             self._k_vel = None  # the velocity pass belonged to the previous q
-            self._pos.clear()
-            self._jac.clear()
-            self._drift.clear()
         return self._data_kin
 
     def _vel_pass(self, q: np.ndarray, qd: np.ndarray) -> pin.Data:
@@ -291,34 +282,23 @@ class PinocchioRobot:
             # at the same q it rewrites the same joint placements: Jacobians and frames stay valid
             pin.forwardKinematics(self.model, data, q, qd, self._zero_v)
             self._k_vel = key
-            self._drift.clear()
         return self._data_kin
+
+    # Per-frame quantities are read from the pass's Data at every call (pinocchio's getters
+    # cost 0.1–0.5 µs and return fresh arrays; a per-frame cache cost more than it saved).
 
     def frame_state(self, q: np.ndarray, qd: np.ndarray, frame: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(frame_position, frame_jacobian, frame_jdot_qd)`` of ``frame`` in one call (fresh copies)."""
         fid = self.frame_id(frame)
-        data = self._vel_pass(self._q(q), self._qd(qd))
-        p = self._pos.get(fid)
-        if p is None:
-            p = self._pos[fid] = pin.updateFramePlacement(self.model, data, fid).translation
-        J = self._jac.get(fid)
-        if J is None:
-            J = self._jac[fid] = pin.getFrameJacobian(self.model, data, fid, _LWA)
-            J.flags.writeable = False
-        a = self._drift.get(fid)
-        if a is None:
-            a = self._drift[fid] = np.array(pin.getFrameClassicalAcceleration(self.model, data, fid, _LWA).vector)
-            a.flags.writeable = False
-        return p.copy(), J.copy(), a.copy()
+        model, data = self.model, self._vel_pass(self._q(q), self._qd(qd))
+        return (pin.updateFramePlacement(model, data, fid).translation.copy(),
+                pin.getFrameJacobian(model, data, fid, _LWA),
+                np.array(pin.getFrameClassicalAcceleration(model, data, fid, _LWA).vector))
 
     def frame_position(self, q: np.ndarray, frame: str) -> np.ndarray:
         """World position of ``frame``'s origin, (3,) in m."""
         fid = self.frame_id(frame)
-        data = self._kin(self._q(q))
-        p = self._pos.get(fid)
-        if p is None:
-            p = self._pos[fid] = pin.updateFramePlacement(self.model, data, fid).translation
-        return p.copy()
+        return pin.updateFramePlacement(self.model, self._kin(self._q(q)), fid).translation.copy()
 
     def frame_rotation(self, q: np.ndarray, frame: str) -> np.ndarray:
         """World orientation of ``frame``, (3, 3) rotation matrix."""
@@ -328,12 +308,7 @@ class PinocchioRobot:
     def frame_jacobian(self, q: np.ndarray, frame: str) -> np.ndarray:
         """(6, nv): rows [linear (m/s per unit qd); angular (rad/s)], world-aligned at the frame origin."""
         fid = self.frame_id(frame)
-        data = self._kin(self._q(q))
-        J = self._jac.get(fid)
-        if J is None:
-            J = self._jac[fid] = pin.getFrameJacobian(self.model, data, fid, _LWA)
-            J.flags.writeable = False
-        return J.copy()
+        return pin.getFrameJacobian(self.model, self._kin(self._q(q)), fid, _LWA)
 
     def frame_jdot_qd(self, q: np.ndarray, qd: np.ndarray, frame: str) -> np.ndarray:
         """(6,) classical acceleration of ``frame`` at q̈ = 0 (m/s², rad/s²), world-aligned.
@@ -342,17 +317,14 @@ class PinocchioRobot:
         """
         fid = self.frame_id(frame)
         data = self._vel_pass(self._q(q), self._qd(qd))
-        a = self._drift.get(fid)
-        if a is None:
-            a = self._drift[fid] = np.array(pin.getFrameClassicalAcceleration(self.model, data, fid, _LWA).vector)
-            a.flags.writeable = False
-        return a.copy()
+        # .vector is a view into a temporary Motion: copy it before the temporary goes
+        return np.array(pin.getFrameClassicalAcceleration(self.model, data, fid, _LWA).vector)
 
     def frame_velocity(self, q: np.ndarray, qd: np.ndarray, frame: str) -> np.ndarray:
         """(6,) [linear m/s; angular rad/s] velocity of ``frame``, world-aligned (= J qd)."""
         fid = self.frame_id(frame)
         data = self._vel_pass(self._q(q), self._qd(qd))
-        return pin.getFrameVelocity(self.model, data, fid, _LWA).vector
+        return np.array(pin.getFrameVelocity(self.model, data, fid, _LWA).vector)  # a copy: see frame_jdot_qd
 
     # ------------------------------------------------------------------ centre of mass
     def _com(self, q: np.ndarray) -> pin.Data:

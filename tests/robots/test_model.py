@@ -186,3 +186,16 @@ def test_inverse_dynamics_is_mass_matrix_times_qdd_plus_nonlinear_effects(robot,
     u = robot.inverse_dynamics(q, qd, qdd)
     ref = robot.mass_matrix(q) @ qdd + robot.nonlinear_effects(q, qd)
     np.testing.assert_allclose(u, ref, rtol=0, atol=1e-10 * max(1.0, np.abs(ref).max()))
+
+
+def test_returned_arrays_own_their_memory(robot, rng):
+    """No query returns a view into a temporary pinocchio object (``Motion.vector`` of a returned
+    temporary is such a view: its memory is freed with the temporary)."""
+    f = FRAMES[robot.name][0]
+    q, qd = robot.random_configuration(rng), rng.normal(size=robot.nv)
+    for out in (robot.frame_position(q, f), robot.frame_rotation(q, f), robot.frame_jacobian(q, f),
+                robot.frame_jdot_qd(q, qd, f), robot.frame_velocity(q, qd, f), *robot.frame_state(q, qd, f),
+                robot.com_position(q), robot.com_jacobian(q), robot.com_jdot_qd(q, qd), robot.mass_matrix(q),
+                robot.nonlinear_effects(q, qd), robot.inverse_dynamics(q, qd, qd)):
+        assert out.flags.owndata or out.base is not None
+    np.testing.assert_allclose(robot.frame_velocity(q, qd, f), robot.frame_jacobian(q, f) @ qd, atol=1e-12)
