@@ -7,10 +7,10 @@ model keeps the bytes of the last ``q`` (and ``(q, qd)``) and recomputes only
 when they change.  The passes that could overwrite each other's results have
 their own ``pinocchio.Data``:
 
-* kinematics (``computeJointJacobians``; a frame's placement is updated
-  when the frame is first asked for, ``updateFramePlacement``, since a model
-  like the iCub has hundreds of frames of which a controller reads a few): key
-  ``q``; the velocity pass (``forwardKinematics(q, qd, 0)``, for ``J̇ q̇``)
+* kinematics (``computeJointJacobians``; a frame's placement is updated for
+  that frame only, ``updateFramePlacement``, whenever it is asked for, since a
+  model like the iCub has hundreds of frames of which a controller reads a
+  few): key ``q``; the velocity pass (``forwardKinematics(q, qd, 0)``, for ``J̇ q̇``)
   writes into the same data at the same ``q`` (it leaves the placements and
   Jacobians as they are): key ``(q, qd)``;
 * the centre of mass (``jacobianCenterOfMass``, ``centerOfMass(q, qd, 0)``);
@@ -285,7 +285,8 @@ class PinocchioRobot:
         return self._data_kin
 
     # Per-frame quantities are read from the pass's Data at every call (pinocchio's getters
-    # cost 0.1–0.5 µs and return fresh arrays; a per-frame cache cost more than it saved).
+    # cost 0.1–0.5 µs and return fresh arrays): at a new state, the control loop's case, this is
+    # faster than a per-frame cache; a query repeated at the same state is ~1 µs slower.
 
     def frame_state(self, q: np.ndarray, qd: np.ndarray, frame: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(frame_position, frame_jacobian, frame_jdot_qd)`` of ``frame`` in one call (fresh copies)."""

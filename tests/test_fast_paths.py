@@ -186,3 +186,15 @@ def test_com_gains_are_validated_properties():
         task.kp[0, 0] = 1.0
     with pytest.raises(InputError, match="negative"):
         task.kd = [-1.0, 0.0, 0.0]
+
+
+def test_a_replaced_step_recomputes_its_lazy_mass_matrix(iiwa):
+    import dataclasses
+
+    q0 = np.full(iiwa.nv, 0.3)
+    ctrl = WholeBodyController(iiwa, PosturePrior(q0), [ExpertPDTask(iiwa, "ee", [0.1, 0.0, 1.0])])
+    step = ctrl.step(q0, np.zeros(iiwa.nv), 0.0)
+    _ = step.M
+    other = dataclasses.replace(step, q=q0 + 0.4)
+    np.testing.assert_array_equal(other.M, iiwa.mass_matrix(q0 + 0.4))
+    np.testing.assert_array_equal(step.M, iiwa.mass_matrix(q0))

@@ -83,10 +83,13 @@ class ControlStep:
 
     @property
     def M(self) -> np.ndarray:
-        """The mass matrix at this step's ``q``, kg·m²."""
-        if self.mass_matrix is None:
-            self.mass_matrix = self.robot.mass_matrix(self.q)
-        return self.mass_matrix
+        """The mass matrix at this step's ``q``, kg·m² (``mass_matrix``, or computed once from ``robot``, ``q``)."""
+        if self.mass_matrix is not None:
+            return self.mass_matrix
+        M = self.__dict__.get("_lazy_M")  # not a field: dataclasses.replace(step, q=...) recomputes it
+        if M is None:
+            M = self.__dict__["_lazy_M"] = self.robot.mass_matrix(self.q)
+        return M
 
     @property
     def u_cov(self) -> np.ndarray:

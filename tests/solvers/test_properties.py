@@ -64,8 +64,10 @@ def test_every_closed_form_backend_is_finite_and_psd(problem):
         scale = max(np.abs(prior.cov).max(), 1.0)
         # PSD up to the rounding of the worst solve: a task flagged incompatible (cond(S) past
         # 1e10, a direction nearly pinned by the hard tasks above) leaves eps·cond of noise
-        # (seen: −4e-9 at cond 2.8e10, a random example, on main before and after the speed work)
-        conds = [d.condition_number for d in res.diagnostics if np.isfinite(d.condition_number)]
+        # (seen: −4e-9 at cond 2.8e10, a random example, on main before and after the speed work).
+        # cond is capped at 1e10 (tol ≤ 2.2e-5): singular steps report eigenvalue ratios up to 1e19,
+        # which would let anything pass, and their pseudo-inverse path leaves no such noise.
+        conds = [min(d.condition_number, 1e10) for d in res.diagnostics if np.isfinite(d.condition_number)]
         tol = max(1e-9, 10 * np.finfo(float).eps * max(conds, default=1.0))
         assert psd_ok(res.cov, scale, tol), (name, opts, min_eig_rel(res.cov))
         assert len(res.diagnostics) == len(cs)
@@ -122,10 +124,12 @@ def test_deferred_last_covariance_update_equals_the_eager_one(problem, marginal)
         se = condition_augmented(Xe, c.A, c.b, c.cov, marginal, 1e-12, floor)
         sd = condition_augmented(Xd, c.A, c.b, c.cov, marginal, 1e-12, floor, defer_covariance=True)
         assert se.singular == sd.singular
+        if se.singular:  # the pseudo-inverse path is never deferred: the same numbers
+            sd.finish(Xd)
+            np.testing.assert_array_equal(Xd, Xe)
+            continue
         # the two orders of operations agree to the rounding of a solve with S, eps·cond(S)
-        # (a singular S takes the pseudo-inverse path, never deferred: the same numbers)
-        cond = se.condition_number if np.isfinite(se.condition_number) else 1.0
-        size = max(1.0, np.abs(Xe).max()) * max(1e-9, 10 * np.finfo(float).eps * cond)
+        size = max(1.0, np.abs(Xe).max()) * max(1e-9, 10 * np.finfo(float).eps * se.condition_number)
         np.testing.assert_allclose(Xd[:, -1], Xe[:, -1], rtol=0, atol=size)
         sd.finish(Xd)
         sd.finish(Xd)  # a second call changes nothing

@@ -67,6 +67,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ..errors import ConfigError
+from ..gaussian import psd_sqrt
 from .promp import ProMP
 
 __all__ = ["Stabilisation", "ProMPController", "continuous_time_gains", "discrete_plant"]
@@ -416,17 +417,14 @@ class ProMPController:
         rng = np.random.default_rng(rng)
         p, d = self.promp, self.n_dims
         if y0 is None:
-            w, V = np.linalg.eigh(p.cov(0.0))
-            L = V * np.sqrt(np.clip(w, 0, None))
-            y = p.mean(0.0) + rng.standard_normal((n, 2 * d)) @ L.T
+            y = p.mean(0.0) + rng.standard_normal((n, 2 * d)) @ psd_sqrt(p.cov(0.0))  # symmetric root
         else:
             y = np.broadcast_to(np.asarray(y0, dtype=float), (n, 2 * d)).copy()
         dist = np.zeros((self.n_steps, d)) if disturbance is None else \
             np.broadcast_to(np.asarray(disturbance, dtype=float), (self.n_steps, d))
         Ls = np.empty_like(self.Sigma_u)
         for i in range(self.n_steps):
-            w, V = np.linalg.eigh(self.Sigma_u[i])
-            Ls[i] = V * np.sqrt(np.clip(w, 0, None))
+            Ls[i] = psd_sqrt(self.Sigma_u[i])
         A, B = self.A_d, self.B_d
         out = np.empty((n, self.n_steps + 1, 2 * d))
         out[:, 0] = y

@@ -39,6 +39,7 @@ from numpy.typing import ArrayLike
 from scipy.stats import chi2
 
 from ..errors import ConfigError
+from ..gaussian import psd_sqrt
 from ..validation import as_matrix
 from .controller import ProMPController
 
@@ -157,8 +158,7 @@ class RobustController:
         rng = np.random.default_rng(rng)
         d = c.n_dims
         if y0 is None:
-            w, V = np.linalg.eigh(c.promp.cov(0.0))
-            y = c.promp.mean(0.0) + rng.standard_normal((n, 2 * d)) @ (V * np.sqrt(np.clip(w, 0, None))).T
+            y = c.promp.mean(0.0) + rng.standard_normal((n, 2 * d)) @ psd_sqrt(c.promp.cov(0.0))  # symmetric root
         else:
             y = np.broadcast_to(np.asarray(y0, dtype=float), (n, 2 * d)).copy()
         dist = np.zeros((c.n_steps, d)) if disturbance is None else \
@@ -168,8 +168,7 @@ class RobustController:
         for i in range(c.n_steps):
             u = self.acceleration(c.times[i], y) + dist[i]
             if noise:
-                w, V = np.linalg.eigh(c.Sigma_u[i])
-                u = u + rng.standard_normal((n, d)) @ (V * np.sqrt(np.clip(w, 0, None))).T
+                u = u + rng.standard_normal((n, d)) @ psd_sqrt(c.Sigma_u[i])
             y = y @ c.A_d.T + u @ c.B_d.T
             out[:, i + 1] = y
         return out
