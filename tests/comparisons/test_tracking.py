@@ -98,3 +98,41 @@ def test_demonstrations_start_at_rest_and_round_trip(tmp_path):
     assert back.meta == demos.meta
     for a, b in zip(back.channels["ee"], demos.channels["ee"]):
         np.testing.assert_array_equal(a, b)
+
+
+def test_figures_do_not_move_when_the_demonstrations_change_by_rounding(smoke, monkeypatch, tmp_path):
+    """A 1e-15 rad change of the demonstrations leaves the figures as they are (to 1e-9 relative).
+
+    With samples drawn as μ + V√Λ z (eigh's eigenvectors, whose signs flip under such a change) the
+    smoke figure moved from 7.97 to 4.83 cm under these two perturbations (two of five tried; which ones
+    flip depends on the LAPACK build — measured with numpy's OpenBLAS); with C^{1/2} (psd_sqrt) it agrees
+    to 1e-11."""
+    import numpy as np
+
+    from comparisons.demos import planar_tracking as scen
+    from comparisons.experiments import tracking as tr
+
+    orig = scen.demos
+    ref = smoke[0]["figures"]["cases"]
+
+    def clear():
+        tr._models.cache_clear()
+        tr._policies.cache_clear()
+
+    for pattern in (2, 5):
+        def perturbed(robot, n, rng, record_dt=0.01, pattern=pattern):
+            d = orig(robot, n, rng, record_dt)  # the start stays exact (every demonstration starts at home)
+            d.channels["q"] = [q + np.r_[0.0, np.ones(len(q) - 1)][:, None] * 1e-15
+                               * np.random.default_rng(pattern).standard_normal(q.shape) for q in d.channels["q"]]
+            return d
+
+        monkeypatch.setattr(scen, "demos", perturbed)
+        clear()
+        try:
+            got = run_experiment("tracking", smoke=True, workers=1, out=tmp_path / str(pattern))["figures"]["cases"]
+        finally:
+            monkeypatch.setattr(scen, "demos", orig)
+            clear()
+        for case in ("reproduce", "reproduce_plain", "via_a", "drift_robust"):
+            a, b = ref[case]["mean_error_cm"]["time_mean"], got[case]["mean_error_cm"]["time_mean"]
+            assert math.isclose(a, b, rel_tol=1e-9), (pattern, case, a, b)
