@@ -53,6 +53,16 @@ class Experiment(ABC):
         return int(settings["trials"])
 
 
+def pyplot() -> Any:
+    """``matplotlib.pyplot`` on the headless Agg backend (imported when a report draws its figures)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
 def mean_std(values: Sequence[float]) -> dict[str, float]:
     a = np.asarray(values, dtype=float)
     if a.size == 0:

@@ -241,28 +241,12 @@ class PinocchioRobot:
 
     # ------------------------------------------------------------------ passes
     def update(self, q: np.ndarray, qd: np.ndarray | None = None) -> None:
-        """Run the kinematic passes for ``q`` (and the velocity pass for ``qd``) now (optional).
-
-        With ``qd`` and a new ``q`` this is one fused pass: ``forwardKinematics(q,
-        qd, 0)``, then the joint Jacobians from its joint placements.
-        """
+        """Run the kinematic passes for ``q`` (and the velocity pass for ``qd``) now (optional)."""
         q = self._q(q)
         if qd is None:
             self._kin(q)
-            return
-        qd = self._qd(qd)
-        kq = q.tobytes()
-        if kq == self._k_kin:
-            self._vel_pass(q, qd)
-            return
-        if not math.isfinite(q.dot(q) + qd.dot(qd)):
-            self._finite(q, "q")
-            self._finite(qd, "qd")
-        model, data = self.model, self._data_kin
-        pin.forwardKinematics(model, data, q, qd, self._zero_v)
-        pin.computeJointJacobians(model, data)  # from the placements just computed
-        self._k_kin = kq
-        self._k_vel = kq + qd.tobytes()
+        else:
+            self._vel_pass(q, self._qd(qd))
 
     def _kin(self, q: np.ndarray) -> pin.Data:
         key = q.tobytes()
@@ -274,13 +258,21 @@ class PinocchioRobot:
         return self._data_kin
 
     def _vel_pass(self, q: np.ndarray, qd: np.ndarray) -> pin.Data:
+        """The velocity pass at ``(q, qd)``, with the kinematics at ``q``: for a new ``q`` one fused pass,
+        ``forwardKinematics(q, qd, 0)`` and then the joint Jacobians from its placements."""
         kq = q.tobytes()
         key = kq + qd.tobytes()
         if key != self._k_vel:
             self._finite(qd, "qd")
-            data = self._kin(q)  # placements and Jacobians at q first
-            # at the same q it rewrites the same joint placements: Jacobians and frames stay valid
-            pin.forwardKinematics(self.model, data, q, qd, self._zero_v)
+            model, data = self.model, self._data_kin
+            same_q = kq == self._k_kin
+            if not same_q:
+                self._finite(q, "q")
+            # at the same q this rewrites the same joint placements: the Jacobians stay valid
+            pin.forwardKinematics(model, data, q, qd, self._zero_v)
+            if not same_q:
+                pin.computeJointJacobians(model, data)  # from the placements just computed
+                self._k_kin = kq
             self._k_vel = key
         return self._data_kin
 

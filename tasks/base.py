@@ -154,13 +154,13 @@ class FrameCoordinates:
     def position(self, robot: RobotModel, q: np.ndarray) -> np.ndarray:
         if not self.linear:
             raise InputError(f"frame {self.frame!r}: angular coordinates have no position; use x, y, z")
-        return robot.frame_position(q, self.frame)[self.rows]
+        return robot.frame_position(q, self.frame)[self._sel]
 
     def jacobian(self, robot: RobotModel, q: np.ndarray) -> np.ndarray:
-        return robot.frame_jacobian(q, self.frame)[self.rows]
+        return robot.frame_jacobian(q, self.frame)[self._sel]
 
     def drift(self, robot: RobotModel, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
-        return robot.frame_jdot_qd(q, qd, self.frame)[self.rows]
+        return robot.frame_jdot_qd(q, qd, self.frame)[self._sel]
 
     def state(self, robot: RobotModel, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``(y = [x, ẋ], J)`` with ``ẋ = J q̇``."""

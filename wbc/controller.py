@@ -164,7 +164,7 @@ class WholeBodyController:
         self._mass_in_step = self._needs_mass or prior_covariance == "mass"
         # optional in the protocol: a fused kinematic pass, and u = M q̈ + h in one pass (rnea)
         self._update = getattr(robot, "update", None)
-        self._inverse_dynamics = getattr(robot, "inverse_dynamics", None) or self._mass_torque
+        self._inverse_dynamics = getattr(robot, "inverse_dynamics", None)
         self._qshape, self._vshape = (robot.nq,), (robot.nv,)
 
     # The configuration is fixed at construction, where it is checked and the step's
@@ -238,12 +238,13 @@ class WholeBodyController:
         qdd = result.mean
         if self._sample:
             qdd = result.gaussian.sample(self.rng)
-        # Eq. 14: u = M q̈ + C q̇ + G (one recursive Newton-Euler pass when the robot has it)
-        if M is None:
-            u = self._inverse_dynamics(q, qd, qdd)
-            return ControlStep(t, qdd, u, result, prior, constraints, None, robot, q.copy())
-        u = M @ qdd + robot.nonlinear_effects(q, qd)
-        return ControlStep(t, qdd, u, result, prior, constraints, M, robot, q.copy())
+        return ControlStep(t, qdd, self._torque(q, qd, qdd, M), result, prior, constraints, M, robot, q.copy())
 
-    def _mass_torque(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
-        return self._robot.mass_matrix(q) @ qdd + self._robot.nonlinear_effects(q, qd)
+    def _torque(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, M: np.ndarray | None) -> np.ndarray:
+        """Eq. 14, ``u = M q̈ + C q̇ + G``: one recursive Newton-Euler pass when the robot has
+        ``inverse_dynamics`` and the step did not need ``M`` anyway."""
+        if M is None and self._inverse_dynamics is not None:
+            return self._inverse_dynamics(q, qd, qdd)
+        if M is None:
+            M = self._robot.mass_matrix(q)
+        return M @ qdd + self._robot.nonlinear_effects(q, qd)

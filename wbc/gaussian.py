@@ -114,9 +114,10 @@ class ConditioningStep:
 
     __slots__ = ("_cond", "_S", "_L", "singular", "_deferred")
 
-    def __init__(self, cond: float | None, singular: bool, S: np.ndarray | None = None, L: np.ndarray | None = None):
+    def __init__(self, cond: float | None, singular: bool, S: np.ndarray | None = None, L: np.ndarray | None = None,
+                 deferred: tuple | None = None):
         self._cond, self.singular, self._S, self._L = cond, singular, S, L
-        self._deferred: tuple | None = None
+        self._deferred = deferred  # (L, A Σ_q, G, marginal): the covariance update finish() applies
 
     def finish(self, X: np.ndarray) -> None:
         """Apply the covariance update that ``defer_covariance=True`` left out (once; no-op otherwise)."""
@@ -203,11 +204,12 @@ def condition_augmented(
     else:
         L, info = _dpotrf(S, lower=1)
     if info == 0 and (floor <= 0.0 or min(L.diagonal().tolist()) ** 2 > floor):  # (a list is cheaper for small m)
-        step = ConditioningStep(None, False, S, L)
         if defer_covariance:
             X[:, n] -= _dot(T[:, :n].T, K)
-            step._deferred = (L, T[:, :n], G, marginal)
-        elif marginal:
+            return ConditioningStep(None, False, S, L, (L, T[:, :n], G, marginal))
+        # the covariance part of these products is the one ConditioningStep.finish applies,
+        # fused here with the mean's in a single product
+        if marginal:
             # Σ' = Σ_q − Kᵀ G K,  μ' = μ_q + Kᵀ r
             R = _dot(G, K)
             R[:, n] = T[:, n]
@@ -216,7 +218,7 @@ def condition_augmented(
             # W = L⁻¹ [A Σ_q | −r];  Σ' = Σ_q − Wᵀ W,  μ' = μ_q + Wᵀ u
             Wa, _ = _dtrtrs(L, T, lower=1)
             X -= _dot(Wa[:, :n].T, Wa)
-        return step
+        return ConditioningStep(None, False, S, L)
     # Pseudo-inverse: eigenvalues of S below rcond·λ_max (or the floor) are discarded.
     w, v = np.linalg.eigh(0.5 * (S + S.T))
     wmax = float(w[-1])

@@ -56,6 +56,7 @@ from wbc.robot import RobotModel
 
 from .format import DemoSet
 from .ik import track, via_path
+from .ik import wobble as ik_wobble
 
 DURATION = 2.0  # s, nominal
 TABLE_Z = -0.05  # m, table surface in root_link
@@ -136,16 +137,13 @@ class _ChainView:
         return self.robot.frame_jacobian(q, frame) * self._mask
 
 
+def _sin2(tau: float) -> float:
+    return np.sin(np.pi * tau) ** 2
+
+
 def wobble(rng: np.random.Generator, dim: int = 3) -> Callable[[float], np.ndarray]:
-    """A smooth deviation ``sin²(πτ) Σ_k c_k exp(−(τ−τ_k)²/2w²)``, ``c_k ~ N(0, WOBBLE_STD² I)``."""
-    c = WOBBLE_STD * rng.standard_normal((WOBBLE_BUMPS, dim))
-    centers = np.linspace(0.0, 1.0, WOBBLE_BUMPS)
-
-    def f(tau: float) -> np.ndarray:
-        g = np.exp(-0.5 * ((tau - centers) / WOBBLE_WIDTH) ** 2)
-        return np.sin(np.pi * tau) ** 2 * (g @ c)
-
-    return f
+    """:func:`comparisons.demos.ik.wobble` under ``sin²(πτ)``, ``WOBBLE_*`` bumps."""
+    return ik_wobble(rng, _sin2, WOBBLE_STD, WOBBLE_BUMPS, WOBBLE_WIDTH, dim)
 
 
 def task_target(side: str, name: str) -> np.ndarray:

@@ -41,6 +41,7 @@ from wbc.robot import RobotModel
 
 from .format import DemoSet
 from .ik import track, via_path
+from .ik import wobble as ik_wobble
 
 HOME_Q = np.array([0.0, -0.478, 0.0, -1.824, 0.0, 0.834, 0.0])
 DURATION = 2.0  # s, nominal
@@ -83,15 +84,8 @@ def avoidance_envelope(tau: float) -> float:
 
 
 def wobble(rng: np.random.Generator, envelope, dim: int = 3):
-    """A smooth random deviation ``a(τ) Σ_k c_k exp(−(τ−τ_k)²/2w²)``, ``c_k ~ N(0, WOBBLE_STD² I)``."""
-    c = WOBBLE_STD * rng.standard_normal((WOBBLE_BUMPS, dim))
-    centers = np.linspace(0.0, 1.0, WOBBLE_BUMPS)
-
-    def f(tau: float) -> np.ndarray:
-        g = np.exp(-0.5 * ((tau - centers) / WOBBLE_WIDTH) ** 2)
-        return envelope(tau) * (g @ c)
-
-    return f
+    """:func:`comparisons.demos.ik.wobble` under ``envelope``, ``WOBBLE_*`` bumps."""
+    return ik_wobble(rng, envelope, WOBBLE_STD, WOBBLE_BUMPS, WOBBLE_WIDTH, dim)
 
 
 def _demo(robot: RobotModel, rng: np.random.Generator, via: np.ndarray, goal: np.ndarray, posture_std: float,

@@ -87,3 +87,20 @@ def via_path(x0: np.ndarray, via: np.ndarray, goal: np.ndarray, duration: float,
         return x0 + minimum_jerk(tau) * (goal - x0) + np.sin(np.pi * tau) ** 2 * bend
 
     return x
+
+
+def wobble(rng: np.random.Generator, envelope: Callable[[float], float], std: float, bumps: int, width: float,
+           dim: int) -> Callable[[float], np.ndarray]:
+    """A smooth random deviation of a teacher's reference, in phase ``τ ∈ [0, 1]``:
+
+    ``envelope(τ) Σ_k c_k exp(−(τ − τ_k)² / 2 width²)`` with ``bumps`` centres ``τ_k``
+    spread over [0, 1] and ``c_k ~ N(0, std² I_dim)`` (m).
+    """
+    c = std * rng.standard_normal((bumps, dim))
+    centers = np.linspace(0.0, 1.0, bumps)
+
+    def f(tau: float) -> np.ndarray:
+        g = np.exp(-0.5 * ((tau - centers) / width) ** 2)
+        return envelope(tau) * (g @ c)
+
+    return f

@@ -58,6 +58,7 @@ from wbc.robot import RobotModel
 
 from .format import DemoSet
 from .ik import track
+from .ik import wobble as ik_wobble
 
 HOME_Q = np.array([1.9, -0.35, -0.35, -0.35, -0.35, -0.35, -0.35])
 DURATION = 1.0  # s
@@ -86,15 +87,8 @@ def envelope(tau: float) -> float:
 
 
 def wobble(rng: np.random.Generator, dim: int = 2):
-    """A smooth random deviation ``envelope(τ) Σ_k c_k exp(−(τ−τ_k)²/2w²)``, ``c_k ~ N(0, WOBBLE_STD² I)``."""
-    c = WOBBLE_STD * rng.standard_normal((WOBBLE_BUMPS, dim))
-    centers = np.linspace(0.0, 1.0, WOBBLE_BUMPS)
-
-    def f(tau: float) -> np.ndarray:
-        g = np.exp(-0.5 * ((tau - centers) / WOBBLE_WIDTH) ** 2)
-        return envelope(tau) * (g @ c)
-
-    return f
+    """:func:`comparisons.demos.ik.wobble` under :func:`envelope`, ``WOBBLE_*`` bumps."""
+    return ik_wobble(rng, envelope, WOBBLE_STD, WOBBLE_BUMPS, WOBBLE_WIDTH, dim)
 
 
 def reference(x0: np.ndarray, tight: np.ndarray, loose: np.ndarray, goal: np.ndarray):

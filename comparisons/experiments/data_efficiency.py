@@ -71,7 +71,7 @@ from wbc.solvers import make_solver
 
 from ..demos import planar_two_arm as scen
 from ..demos.format import DemoSet
-from ..experiment import Experiment, fmt_ms, mean_std
+from ..experiment import Experiment, fmt_ms, mean_std, pyplot
 from .common import fit_promp, make_plant, plant_mode, policy, rollout
 
 METHODS = ("ours", "baseline", "baseline_tasks")
@@ -283,10 +283,7 @@ class DataEfficiency(Experiment):
         return "\n".join(lines)
 
     def plots(self, figures, trials, settings, out: Path) -> list[str]:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
+        plt = pyplot()
 
         files: list[str] = []
         sizes = figures["sizes"]

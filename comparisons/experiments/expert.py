@@ -68,7 +68,7 @@ from wbc.solvers import make_solver
 from ..demos import icub_expert as icub_scene
 from ..demos import planar_two_arm as scen
 from ..demos.ik import minimum_jerk
-from ..experiment import Experiment, fmt_ms, mean_std
+from ..experiment import Experiment, fmt_ms, mean_std, pyplot
 from .common import fit_promp, make_plant, plant_mode, policy, rollout
 
 EES = ("left_ee", "right_ee")
@@ -295,10 +295,7 @@ class Expert(Experiment):
         return "\n".join(lines)
 
     def plots(self, figures, trials, settings, out: Path) -> list[str]:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
+        plt = pyplot()
 
         files: list[str] = []
         tr = next((t for t in trials if "paths" in t["planar"]), None)

@@ -89,7 +89,7 @@ from wbc.controller import WholeBodyController
 from wbc.solvers import make_solver
 
 from ..demos import icub_reaching as scen
-from ..experiment import Experiment, fmt_ms, mean_std
+from ..experiment import Experiment, fmt_ms, mean_std, pyplot
 from .common import fit_promp, make_plant, plant_mode, policy, rollout
 
 CONTACTS = tuple(scen.CONTACTS)   # blue, green, red
@@ -483,10 +483,7 @@ class ICubContacts(Experiment):
         return out
 
     def plots(self, figures, trials, settings, out: Path) -> list[str]:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
+        plt = pyplot()
 
         files = []
         keys = [combo_key(*x) for x in COMBOS]

@@ -49,7 +49,7 @@ from wbc.controller import WholeBodyController
 from wbc.solvers import make_solver
 
 from ..demos import iiwa_library as scen
-from ..experiment import Experiment, fmt_ms, mean_std
+from ..experiment import Experiment, fmt_ms, mean_std, pyplot
 from .common import fit_promp, make_plant, plant_mode, policy, rollout, settings_key
 
 OBJECTS = ("bottle", "peg", "button")
@@ -302,10 +302,7 @@ class LibraryAdaptation(Experiment):
         return out
 
     def plots(self, figures, trials, settings, out: Path) -> list[str]:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
+        plt = pyplot()
 
         files = []
         fig, axes = plt.subplots(1, 3, figsize=(13, 4))

@@ -76,7 +76,7 @@ from wbc.promp import ProMP
 from wbc.solvers import make_solver
 
 from ..demos import planar_tracking as scen
-from ..experiment import Experiment, fmt_ms, mean_std
+from ..experiment import Experiment, fmt_ms, mean_std, pyplot
 from .common import Rollout, fit_promp, make_plant, plant_mode, policy, rollout, settings_key
 
 MODEL_KEYS = ("demo_seed", "demos", "n_basis", "shrinkage")
@@ -362,10 +362,7 @@ class Tracking(Experiment):
         return "\n".join(L)
 
     def plots(self, figures, trials, settings, out: Path) -> list[str]:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
+        plt = pyplot()
 
         m = _models(settings_key(settings, MODEL_KEYS))
         sampled = [t for t in trials if t["kind"] == "sampled"]
