@@ -64,7 +64,7 @@ def test_mismatched_constraint_and_prior():
 def test_unknown_solver_and_option_list_valid_ones():
     with pytest.raises(UnknownNameError, match=r"valid: bayes, damped, hqp, (placo, )?qp, strict"):
         make_solver("newton")
-    with pytest.raises(ConfigError, match="valid options: cond_threshold, covariance, rcond"):
+    with pytest.raises(ConfigError, match="valid options: cond_threshold, covariance, kernel, rcond"):
         make_solver("bayes", lamda=1.0)
     with pytest.raises(ConfigError, match="covariance must be one of"):
         make_solver("bayes", covariance="joint")

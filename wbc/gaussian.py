@@ -109,7 +109,8 @@ class ConditioningStep:
     exact eigenvalue ratio when ``S`` is singular), computed when first read
     (a control loop that never reads it does not pay for it); ``singular``
     says that the factorization failed (or a pivot fell below the floor) and
-    a pseudo-inverse was used.
+    a pseudo-inverse was used.  A step of the compiled kernel holds ``S`` and
+    ``L`` packed in one bytes object (:meth:`packed`) until then.
     """
 
     __slots__ = ("_cond", "_S", "_L", "singular", "_deferred")
@@ -133,10 +134,19 @@ class ConditioningStep:
             W, _ = _dtrtrs(L, T, lower=1)  # L⁻¹ A Σ_q
             X[:, :n] -= _dot(W.T, W)
 
+    @classmethod
+    def packed(cls, SL: bytes) -> "ConditioningStep":
+        """A step of the compiled kernel (``wbc._cascade``): ``S`` then ``L``, (m, m) each, row-major float64."""
+        return cls(None, False, SL)
+
     @property
     def condition_number(self) -> float:
         if self._cond is None:
-            rc, info = _dpocon(self._L, _dlange("1", self._S), uplo="L")
+            S, L = self._S, self._L
+            if L is None:  # packed(): unpack S and L
+                m = math.isqrt(len(S) // 16)
+                S, L = np.frombuffer(S).reshape(2, m, m)
+            rc, info = _dpocon(L, _dlange("1", S), uplo="L")
             self._cond = 1.0 / rc if info == 0 and rc > 0.0 else np.inf
             self._S = self._L = None
         return self._cond

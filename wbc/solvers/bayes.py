@@ -18,18 +18,29 @@ cond_threshold : float, default 1e10
 rcond : float, default 1e-12
     Relative eigenvalue cut-off of the pseudo-inverse used when
     ``Σx + J Σq Jᵀ`` is singular.
+kernel : "auto" (default), "compiled" or "numpy"
+    Who computes the cascade.  "compiled" is ``wbc._cascade``, the same
+    steps in C (built at install time where a C compiler is present; 4–5×
+    faster on the iCub, where numpy spends its time in call overheads);
+    "numpy" is :func:`wbc.gaussian.condition_augmented` task after task;
+    "auto" takes the compiled kernel when it was built.  Both give the same
+    numbers to rounding (``tests/solvers/test_compiled_kernel.py``).  A
+    singular task — the pseudo-inverse path — is always handled by numpy:
+    the compiled kernel stops before it and numpy goes on from there.
 """
 
 from __future__ import annotations
 
+import os
 from collections.abc import Sequence
+from types import ModuleType
 from typing import Any
 
 import numpy as np
 
 from ..constraints import SoftConstraint
 from ..errors import ConfigError
-from ..gaussian import COVARIANCE_MODES, Gaussian, augment, condition_augmented, split, task_scale
+from ..gaussian import COVARIANCE_MODES, ConditioningStep, Gaussian, condition_augmented, split, task_scale
 from .base import (
     DEFAULT_COND_THRESHOLD,
     SolveResult,
@@ -41,6 +52,23 @@ from .base import (
 )
 
 
+def _load_compiled() -> ModuleType | None:
+    if os.environ.get("WBC_KERNEL") == "numpy":  # to run a whole program on the numpy kernel
+        return None
+    try:
+        from .. import _cascade
+    except ImportError:
+        return None
+    return _cascade
+
+
+#: ``wbc._cascade`` if it was built (and ``WBC_KERNEL=numpy`` is not set), else None.
+COMPILED = _load_compiled()
+#: The kernel ``kernel="auto"`` uses: "compiled" or "numpy".
+KERNEL = "compiled" if COMPILED is not None else "numpy"
+KERNELS = ("auto", "compiled", "numpy")
+
+
 def cascade(
     mean: np.ndarray,
     cov: np.ndarray,
@@ -49,18 +77,31 @@ def cascade(
     cond_threshold: float,
     rcond: float,
     solver_name: str,
+    compiled: ModuleType | None = COMPILED,
 ) -> SolveResult:
-    """Apply :func:`condition` task after task (highest priority first)."""
-    X = augment(mean, cov)
+    """Apply :func:`condition_augmented` task after task (highest priority first).
+
+    ``compiled``: the compiled kernel (``wbc._cascade``) to apply the tasks
+    with, up to the first singular one; None for numpy throughout.
+    """
     marginal = covariance == "marginal"
-    prior_scale = float(cov.diagonal().max(initial=0.0))
-    last = len(constraints) - 1
-    # Pivots below rcond × the task's own scale under the *original* prior count as singular;
-    # the last task's covariance update waits until the covariance is read.
-    steps = [condition_augmented(X, c.A, c.b, c.cov, marginal, rcond, rcond * task_scale(c.A, c.cov, prior_scale),
-                                 i == last)
-             for i, c in enumerate(constraints)]
-    n = X.shape[0]
+    n = mean.shape[0]
+    X = np.empty((n, n + 1))  # [Σ | μ]
+    if compiled is not None:
+        done, prior_scale, packed = compiled.run(X, mean, cov, constraints, marginal, rcond)
+        steps = [ConditioningStep(1.0, False) if p is None else ConditioningStep.packed(p) for p in packed]
+    else:
+        X[:, :n] = cov
+        X[:, n] = mean
+        done, prior_scale, steps = 0, float(cov.diagonal().max(initial=0.0)), []
+    if done < len(constraints):
+        rest = constraints[done:]
+        last = len(rest) - 1
+        # Pivots below rcond × the task's own scale under the *original* prior count as singular;
+        # the last task's covariance update waits until the covariance is read.
+        steps += [condition_augmented(X, c.A, c.b, c.cov, marginal, rcond,
+                                      rcond * task_scale(c.A, c.cov, prior_scale), i == last)
+                  for i, c in enumerate(rest)]
     mean = X[:, n].copy()
 
     def covariance() -> np.ndarray:
@@ -87,12 +128,13 @@ class BayesSolver(Solver):
     """The paper's prioritization: recursive Bayesian conditioning, Eq. 7–9."""
 
     name = "bayes"
-    options = {"covariance": "marginal", "cond_threshold": DEFAULT_COND_THRESHOLD, "rcond": 1e-12}
+    options = {"covariance": "marginal", "cond_threshold": DEFAULT_COND_THRESHOLD, "rcond": 1e-12, "kernel": "auto"}
 
     def _check_options(self) -> None:
         super()._check_options()
         option_choice(self.name, "covariance", self.config["covariance"], COVARIANCE_MODES)
         option_positive(self.name, "rcond", self.config["rcond"])
+        self._compiled = kernel_module(self.name, self.config["kernel"])
 
     def solve(self, prior: Gaussian, constraints: Sequence[SoftConstraint], **per_step: Any) -> SolveResult:
         """Combine ``prior`` with ``constraints`` (highest priority first).
@@ -106,4 +148,16 @@ class BayesSolver(Solver):
             )
         check_problem(prior, constraints)
         cfg = self.config
-        return cascade(prior.mean, prior.cov, constraints, cfg["covariance"], cfg["cond_threshold"], cfg["rcond"], self.name)
+        return cascade(prior.mean, prior.cov, constraints, cfg["covariance"], cfg["cond_threshold"], cfg["rcond"],
+                       self.name, self._compiled)
+
+
+def kernel_module(solver: str, kernel: Any) -> ModuleType | None:
+    """The compiled kernel for the ``kernel`` option ("auto", "compiled", "numpy"), or None for numpy."""
+    option_choice(solver, "kernel", kernel, KERNELS)
+    if kernel == "compiled" and COMPILED is None:
+        why = ("WBC_KERNEL=numpy is set" if os.environ.get("WBC_KERNEL") == "numpy"
+               else "wbc._cascade was not built (no C compiler at install time?); reinstall with one, or use "
+                    "kernel='numpy'")
+        raise ConfigError(f"solver {solver!r}: kernel='compiled' is not available: {why}")
+    return None if kernel == "numpy" else COMPILED

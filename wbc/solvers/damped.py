@@ -13,6 +13,8 @@ covariance : "marginal" (default) or "posterior"
     As in ``bayes``.
 cond_threshold : float
     As in ``bayes``.
+kernel : "auto" (default), "compiled" or "numpy"
+    As in ``bayes``.
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ from ..constraints import SoftConstraint
 from ..errors import ConfigError
 from ..gaussian import COVARIANCE_MODES, Gaussian
 from .base import DEFAULT_COND_THRESHOLD, SolveResult, Solver, check_problem, option_choice, option_positive
-from .bayes import cascade
+from .bayes import cascade, kernel_module
 
 
 def damped_constraints(constraints: Sequence[SoftConstraint], lam: float) -> list[SoftConstraint]:
@@ -44,13 +46,15 @@ class DampedSolver(Solver):
     """Σq = I, Σx = λI substituted into the Bayesian cascade."""
 
     name = "damped"
-    options = {"lam": 1e-2, "covariance": "marginal", "cond_threshold": DEFAULT_COND_THRESHOLD, "rcond": 1e-12}
+    options = {"lam": 1e-2, "covariance": "marginal", "cond_threshold": DEFAULT_COND_THRESHOLD, "rcond": 1e-12,
+               "kernel": "auto"}
 
     def _check_options(self) -> None:
         super()._check_options()
         option_positive(self.name, "lam", self.config["lam"])
         option_choice(self.name, "covariance", self.config["covariance"], COVARIANCE_MODES)
         option_positive(self.name, "rcond", self.config["rcond"])
+        self._compiled = kernel_module(self.name, self.config["kernel"])
 
     def solve(self, prior: Gaussian, constraints: Sequence[SoftConstraint], **per_step: Any) -> SolveResult:
         if per_step:
@@ -59,5 +63,5 @@ class DampedSolver(Solver):
         cfg = self.config
         return cascade(
             prior.mean, np.eye(n), damped_constraints(constraints, cfg["lam"]),
-            cfg["covariance"], cfg["cond_threshold"], cfg["rcond"], self.name,
+            cfg["covariance"], cfg["cond_threshold"], cfg["rcond"], self.name, self._compiled,
         )
