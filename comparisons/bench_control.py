@@ -35,6 +35,7 @@ import robots
 from tasks import ExpertPDTask, PosturePrior
 from wbc.controller import WholeBodyController
 from wbc.solvers import make_solver
+from wbc.solvers.bayes import KERNEL
 
 ROBOT_FRAMES: dict[str, tuple[tuple[str, str], ...]] = {
     "planar7": (("ee", "xy"),),
@@ -173,7 +174,7 @@ def run(robot_names=tuple(ROBOT_FRAMES), n_states: int = 200, seed: int = 0, sim
                 row["placo_error"] = placo_err
             rows.append(row)
         speed[name] = sim_speed(robot, sim_seconds, sim_repeat)
-    return {"benchmark": "control", "rows": rows, "sim_speed": speed, "n_states": n_states,
+    return {"benchmark": "control", "rows": rows, "sim_speed": speed, "n_states": n_states, "kernel": KERNEL,
             "note": "step = kinematics + tasks + solve + torques (Eq. 14); placo = state.q assignment + "
                     "KinematicsSolver update + solve; placo_set_joint = the same with set_joint per joint"}
 
@@ -194,6 +195,7 @@ def main(json_path: str | None = None, quick: bool = False) -> dict[str, Any]:
     else:
         result = run(tuple(ROBOT_FRAMES))
     print(table(result))
+    print(f"(bayes and damped on the {KERNEL} kernel)")
     if json_path:
         Path(json_path).write_text(json.dumps(result, indent=2))
         print(f"wrote {json_path}")

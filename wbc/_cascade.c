@@ -81,6 +81,27 @@ static int view_get(PyObject *obj, View *v, int ndim, int writable, const char *
 
 #define AT(v, i, j) (*(const double *)((const char *)(v).buf.buf + (i) * (v).s0 + (j) * (v).s1))
 
+/* y[0:len] += s * sum_t c[t * cs] * R[t * rs + 0:len], t < k: the one loop of every product below.
+ * Four rows of R at a time (y is loaded and stored once per four); a block whose four
+ * coefficients are zero (joints off a task's chain) is skipped. */
+static void accumulate(double *restrict y, double s, const double *restrict c, Py_ssize_t cs,
+                       const double *restrict R, Py_ssize_t rs, Py_ssize_t k, Py_ssize_t len) {
+    Py_ssize_t t = 0;
+    for (; t + 4 <= k; t += 4) {
+        const double c0 = s * c[t * cs], c1 = s * c[(t + 1) * cs], c2 = s * c[(t + 2) * cs],
+                     c3 = s * c[(t + 3) * cs];
+        if (c0 == 0.0 && c1 == 0.0 && c2 == 0.0 && c3 == 0.0) continue;
+        const double *r0 = R + t * rs, *r1 = r0 + rs, *r2 = r1 + rs, *r3 = r2 + rs;
+        for (Py_ssize_t j = 0; j < len; j++) y[j] += c0 * r0[j] + c1 * r1[j] + c2 * r2[j] + c3 * r3[j];
+    }
+    for (; t < k; t++) {
+        const double c0 = s * c[t * cs];
+        if (c0 == 0.0) continue;
+        const double *r0 = R + t * rs;
+        for (Py_ssize_t j = 0; j < len; j++) y[j] += c0 * r0[j];
+    }
+}
+
 static PyObject *run(PyObject *self, PyObject *args) {
     PyObject *Xo, *meano, *covo, *cons, *seq = NULL, *steps = NULL, *result = NULL;
     int marginal;
@@ -170,17 +191,9 @@ static PyObject *run(PyObject *self, PyObject *args) {
         for (Py_ssize_t a = 0; a < m; a++) tr += AT(Sv, a, a);
         const double floor = rcond * (fro * prior_scale + tr);
 
-        /* T = A X = [A S_q | A m_q] (zero columns of A, joints off the task's chain, skipped) */
+        /* T = A X = [A S_q | A m_q] */
         memset(T, 0, sizeof(double) * (size_t)(m * w));
-        for (Py_ssize_t a = 0; a < m; a++) {
-            double *Ta = T + a * w;
-            for (Py_ssize_t i = 0; i < n; i++) {
-                const double c = A[a * n + i];
-                if (c == 0.0) continue;
-                const double *Xi = X + i * w;
-                for (Py_ssize_t j = 0; j < w; j++) Ta[j] += c * Xi[j];
-            }
-        }
+        for (Py_ssize_t a = 0; a < m; a++) accumulate(T + a * w, 1.0, A + a * n, 1, X, w, n, w);
         /* G = A S_q A^T; S = S_x + G (lower triangle, as LAPACK's lower=1 reads it); T[:, n] = -r */
         for (Py_ssize_t a = 0; a < m; a++) {
             for (Py_ssize_t c = 0; c <= a; c++) {
@@ -218,11 +231,7 @@ static PyObject *run(PyObject *self, PyObject *args) {
         for (Py_ssize_t a = 0; a < m; a++) {
             double *Ka = K + a * w;
             memcpy(Ka, T + a * w, sizeof(double) * (size_t)w);
-            for (Py_ssize_t c = 0; c < a; c++) {
-                const double l = L[a * m + c];
-                const double *Kc = K + c * w;
-                for (Py_ssize_t j = 0; j < w; j++) Ka[j] -= l * Kc[j];
-            }
+            accumulate(Ka, -1.0, L + a * m, 1, K, w, a, w);
             const double inv = 1.0 / L[a * m + a];
             for (Py_ssize_t j = 0; j < w; j++) Ka[j] *= inv;
         }
@@ -231,38 +240,22 @@ static PyObject *run(PyObject *self, PyObject *args) {
             /* back substitution, K = L^-T (L^-1 T) = S^-1 T */
             for (Py_ssize_t a = m - 1; a >= 0; a--) {
                 double *Ka = K + a * w;
-                for (Py_ssize_t c = a + 1; c < m; c++) {
-                    const double l = L[c * m + a];
-                    const double *Kc = K + c * w;
-                    for (Py_ssize_t j = 0; j < w; j++) Ka[j] -= l * Kc[j];
-                }
+                accumulate(Ka, -1.0, L + (a + 1) * m + a, m, K + (a + 1) * w, w, m - a - 1, w);
                 const double inv = 1.0 / L[a * m + a];
                 for (Py_ssize_t j = 0; j < w; j++) Ka[j] *= inv;
             }
             /* R = [G K_q | -r] */
             for (Py_ssize_t a = 0; a < m; a++) {
                 double *Ra = R + a * w;
-                for (Py_ssize_t j = 0; j < n; j++) Ra[j] = 0.0;
-                for (Py_ssize_t c = 0; c < m; c++) {
-                    const double g = G[a * m + c];
-                    const double *Kc = K + c * w;
-                    for (Py_ssize_t j = 0; j < n; j++) Ra[j] += g * Kc[j];
-                }
+                memset(Ra, 0, sizeof(double) * (size_t)n);
+                accumulate(Ra, 1.0, G + a * m, 1, K, w, m, n);
                 Ra[n] = T[a * w + n];
             }
             U = K, V = R;
         } else {
             U = K, V = K; /* W = L^-1 [A S_q | -r] */
         }
-        for (Py_ssize_t a = 0; a < m; a++) {
-            const double *Ua = U + a * w, *Va = V + a * w;
-            for (Py_ssize_t i = 0; i < n; i++) {
-                const double c = Ua[i];
-                if (c == 0.0) continue;
-                double *Xi = X + i * w;
-                for (Py_ssize_t j = 0; j < w; j++) Xi[j] -= c * Va[j];
-            }
-        }
+        for (Py_ssize_t i = 0; i < n; i++) accumulate(X + i * w, -1.0, U + i, w, V, w, m, w);
 
         PyObject *st = PyBytes_FromStringAndSize(NULL, (Py_ssize_t)(2 * m * m * sizeof(double)));
         if (!st) goto fail;

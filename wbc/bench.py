@@ -6,9 +6,11 @@ The reference is the same cascade written plainly in numpy (Eq. 7–9 with
 ``np.linalg.inv`` and ``np.linalg.cond``, as a first implementation would),
 measured in the same run, so that ratios — not absolute figures — are what to
 compare across machines.  A timed call is ``solve`` and the reading of the
-combined covariance (``bayes`` defers its last task's covariance update until
-it is read, which a controller commanding the mean never does; the
-``mean_only_us`` column times ``solve`` alone).  Per-task diagnostics are
+combined covariance (``bayes`` on the numpy kernel defers its last task's
+covariance update until it is read, which a controller commanding the mean
+never does; the ``mean_only_us`` column times ``solve`` alone).  ``bayes`` is
+the kernel ``kernel="auto"`` picks (the compiled one where it was built; the
+JSON's ``machine.kernel`` says which), ``bayes-numpy`` the numpy kernel.  Per-task diagnostics are
 computed when read and are not timed; the numpy reference computes its
 condition numbers.
 """
@@ -27,10 +29,12 @@ import numpy as np
 from .constraints import SoftConstraint
 from .gaussian import Gaussian
 from .solvers import make_solver
+from .solvers.bayes import KERNEL
 
 #: (label, solver name, options)
 BACKENDS: tuple[tuple[str, str, dict[str, Any]], ...] = (
     ("bayes", "bayes", {}),
+    ("bayes-numpy", "bayes", {"kernel": "numpy"}),
     ("bayes-posterior", "bayes", {"covariance": "posterior"}),
     ("damped", "damped", {"lam": 1e-2}),
     ("strict", "strict", {}),
@@ -103,7 +107,8 @@ def run(
     return {
         "benchmark": "solvers",
         "rows": rows,
-        "machine": {"python": platform.python_version(), "numpy": np.__version__, "processor": platform.machine()},
+        "machine": {"python": platform.python_version(), "numpy": np.__version__, "processor": platform.machine(),
+                    "kernel": KERNEL},
     }
 
 
