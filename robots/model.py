@@ -44,7 +44,7 @@ from typing import Union
 import numpy as np
 import pinocchio as pin
 
-from wbc.errors import FileFormatError, InputError, ShapeError, UnknownNameError
+from wbc.errors import FileFormatError, InputError, NonFiniteError, ShapeError, UnknownNameError
 from wbc.validation import as_vector
 
 #: Extra frame spec: an alias of an existing frame, or (parent frame, xyz[, 3x3 rotation]).
@@ -386,11 +386,14 @@ class PinocchioRobot:
     def inverse_dynamics(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
         """u = M(q) q̈ + C(q, qd) qd + G(q), (nv,) in N·m (pinocchio's rnea)."""
         q, qd, qdd = self._q(q), self._qd(qd), self._qd(qdd, "qdd")
-        if not math.isfinite(q.dot(q) + qd.dot(qd) + qdd.dot(qdd)):  # one test for the three
+        u = pin.rnea(self.model, self._data_misc, q, qd, qdd).copy()
+        # a NaN or inf in q, qd or qdd reaches u: one test for the three (u·u, 0.3 µs)
+        if not math.isfinite(u.dot(u)) and not np.isfinite(u).all():
             self._finite(q, "q")
             self._finite(qd, "qd")
             self._finite(qdd, "qdd")
-        return pin.rnea(self.model, self._data_misc, q, qd, qdd).copy()
+            raise NonFiniteError(f"inverse dynamics of {self.name!r}: the torques overflow at finite q, qd, qdd")
+        return u
 
     def forward_dynamics(self, q: np.ndarray, qd: np.ndarray, u: np.ndarray) -> np.ndarray:
         """q̈ = M(q)⁻¹ (u − C qd − G), (nv,) in rad/s² (pinocchio's aba)."""

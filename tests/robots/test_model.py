@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from scipy.spatial.transform import Rotation
 
+from wbc.errors import NonFiniteError
 from wbc.robot import RobotModel
 
 from .conftest import FRAMES
@@ -186,6 +188,20 @@ def test_inverse_dynamics_is_mass_matrix_times_qdd_plus_nonlinear_effects(robot,
     u = robot.inverse_dynamics(q, qd, qdd)
     ref = robot.mass_matrix(q) @ qdd + robot.nonlinear_effects(q, qd)
     np.testing.assert_allclose(u, ref, rtol=0, atol=1e-10 * max(1.0, np.abs(ref).max()))
+
+
+def test_inverse_dynamics_names_a_non_finite_input(robot, rng):
+    q, qd, qdd = robot.random_configuration(rng), rng.normal(size=robot.nv), rng.normal(size=robot.nv)
+    for i, name in enumerate(("q", "qd", "qdd")):
+        args = [q.copy(), qd.copy(), qdd.copy()]
+        args[i][-1] = np.nan if i != 1 else np.inf
+        with pytest.raises(NonFiniteError, match=rf"^{name}\b"):
+            robot.inverse_dynamics(*args)
+    with np.errstate(over="ignore"):
+        big = robot.inverse_dynamics(q, qd, np.full(robot.nv, 1e200))  # huge but finite torques are returned
+        assert np.isfinite(big).all()
+        with pytest.raises(NonFiniteError, match="torques overflow"):
+            robot.inverse_dynamics(q, np.full(robot.nv, 1e200), qdd)  # C(q, q̇) q̇ ~ q̇² overflows
 
 
 def test_returned_arrays_own_their_memory(robot, rng):
