@@ -132,10 +132,12 @@ static PyObject *run(PyObject *self, PyObject *args) {
     view_release(&mv);
     view_release(&cv);
 
-    seq = PySequence_Fast(cons, "wbc._cascade: constraints must be a sequence");
+    /* a tuple of our own: reading an attribute can run Python code, which must not be able to
+     * shrink the caller's list under us */
+    seq = PySequence_Tuple(cons);
     if (!seq) goto fail;
-    const Py_ssize_t k = PySequence_Fast_GET_SIZE(seq);
-    PyObject **items = PySequence_Fast_ITEMS(seq);
+    const Py_ssize_t k = PyTuple_GET_SIZE(seq);
+    PyObject **items = &PyTuple_GET_ITEM(seq, 0);
     steps = PyList_New(0);
     if (!steps) goto fail;
 

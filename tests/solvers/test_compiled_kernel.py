@@ -1,10 +1,14 @@
 """The compiled cascade (``wbc._cascade``) against the numpy one, step for step.
 
 Both apply Eq. 7–9 task after task; they differ in the order of the sums
-only, so the results agree to rounding amplified by the conditioning of the
-``S = Σx + A Σq Aᵀ`` of each step.  On a singular step (a hard task in
+only, so the results agree to rounding amplified by ``task_scale / λmin(S)``
+of the worst step (``S = Σx + A Σq Aᵀ``; not cond(S): a 1-row task has
+cond 1 however close to singular it is).  On a singular step (a hard task in
 conflict with a hard task above) the compiled kernel stops and numpy's
-pseudo-inverse goes on: the two must then agree too.
+pseudo-inverse goes on: on the deterministic cases below the two agree; on
+random problems near the floor they need not, since the pseudo-inverse's
+cut-off alone moves the result by O(1) under a one-ulp change of the prior
+(found by review), so there only finiteness is required.
 """
 
 import os
@@ -16,8 +20,11 @@ from hypothesis import strategies as st
 
 from wbc import Gaussian, SoftConstraint
 from wbc.errors import ConfigError
+from wbc.gaussian import condition, task_scale
 from wbc.solvers import bayes, make_solver
 from tests.solvers.test_properties import SETTINGS, problems
+
+EPS = np.finfo(float).eps
 
 needs_compiled = pytest.mark.skipif(bayes.COMPILED is None,
                                     reason="the compiled kernel is not in use here (not built, or WBC_KERNEL=numpy)")
@@ -54,28 +61,161 @@ def _agree(c, p, tol, prior):
                 assert dc.condition_number == pytest.approx(dp.condition_number, rel=1e-6)
 
 
-def _tolerance(p) -> float:
-    """Rounding amplified by the worst step's conditioning (both kernels pick the same path)."""
-    cond = max([d.condition_number for d in p.diagnostics if np.isfinite(d.condition_number)] + [1.0])
-    return 1e-13 * min(cond, 1e10) * 10
+def _amplifier(prior, cs, covariance="marginal") -> float:
+    """``max task_scale / λmin(S)`` over the steps of the numpy cascade (inf at a singular step)."""
+    mean, cov = prior.mean, prior.cov
+    ps = float(prior.cov.diagonal().max(initial=0.0))
+    amp = 1.0
+    for c in cs:
+        lam = np.linalg.eigvalsh(c.cov + c.A @ cov @ c.A.T)[0] if c.rows else 1.0
+        amp = max(amp, task_scale(c.A, c.cov, ps) / lam if lam > 0 else np.inf)
+        mean, cov, _ = condition(mean, cov, c.A, c.b, c.cov, covariance)
+    return amp
+
+
+@st.composite
+def sparse_problems(draw):
+    """problems() with columns of A zeroed as a Jacobian's are off a task's chain: leading blocks,
+    single columns, and whole blocks of four (the compiled kernel skips zero coefficients)."""
+    prior, cs = draw(problems())
+    rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
+    n = prior.dim
+    out = []
+    for c in cs:
+        A = c.A.copy()
+        kind = rng.integers(0, 3)
+        if kind == 0:
+            A[:, : rng.integers(1, n + 1)] = 0.0  # a leading block
+        elif kind == 1:
+            A[:, rng.random(n) < 0.5] = 0.0  # scattered columns
+        out.append(SoftConstraint(A, c.b, c.cov, c.name))
+    return prior, out
+
+
+def _compare(prior, cs, name, **opts):
+    c, p = _both(name, prior, cs, **opts)
+    assert np.isfinite(c.mean).all() and np.isfinite(c.cov).all()
+    eff = prior if name == "bayes" else Gaussian(prior.mean, np.eye(prior.dim))
+    amp = _amplifier(eff, cs if name == "bayes" else _damped(cs, opts["lam"]), opts.get("covariance", "marginal"))
+    if amp < 1e8:  # away from the floor (rcond 1e-12) and the pseudo-inverse's cut-off
+        _agree(c, p, 100 * EPS * amp, prior)
+    return amp
+
+
+def _damped(cs, lam):
+    from wbc.solvers.damped import damped_constraints
+    return damped_constraints(cs, lam)
 
 
 @needs_compiled
 @SETTINGS
 @given(problems(), st.sampled_from(["marginal", "posterior"]))
 def test_compiled_equals_numpy_on_random_problems(problem, covariance):
-    prior, cs = problem
-    c, p = _both("bayes", prior, cs, covariance=covariance)
-    _agree(c, p, _tolerance(p), prior)
+    _compare(*problem, "bayes", covariance=covariance)
+
+
+@needs_compiled
+@SETTINGS
+@given(sparse_problems(), st.sampled_from(["marginal", "posterior"]))
+def test_compiled_equals_numpy_with_zero_columns(problem, covariance):
+    _compare(*problem, "bayes", covariance=covariance)
 
 
 @needs_compiled
 @SETTINGS
 @given(problems())
 def test_compiled_equals_numpy_under_damping(problem):
-    prior, cs = problem
-    c, p = _both("damped", prior, cs, lam=1e-3)
-    _agree(c, p, _tolerance(p), prior)
+    _compare(*problem, "damped", lam=1e-3)
+
+
+@needs_compiled
+def test_zero_leading_columns_as_off_chain_joints() -> None:
+    # the first two columns zero, the next two not: a block of four is not all zero
+    rng = np.random.default_rng(7)
+    n = 9
+    prior = Gaussian(rng.standard_normal(n), np.diag(rng.uniform(0.5, 2.0, n)))
+    A = rng.standard_normal((3, n))
+    A[:, :2] = 0.0
+    cs = [SoftConstraint(A, rng.standard_normal(3), 1e-2 * np.eye(3), "hand")]
+    c, p = _both("bayes", prior, cs)
+    _agree(c, p, 1e-13, prior)
+
+
+@needs_compiled
+def test_singular_first_task_under_a_large_prior() -> None:
+    # the floor scales with max diag Σq: a hard task whose rows repeat is singular under Σq = 1e6 I
+    n = 5
+    prior = Gaussian(np.arange(n, dtype=float), 1e6 * np.eye(n))
+    a = np.array([1.0, 2.0, 0.0, -1.0, 0.5])
+    cs = [SoftConstraint(np.vstack([a, a]), [1.0, 1.0], np.zeros((2, 2)), "repeated"),
+          SoftConstraint(np.eye(n)[:2], [0.3, -0.2], 1e-2 * np.eye(2), "soft")]
+    c, p = _both("bayes", prior, cs)
+    assert p.diagnostics[0].incompatible and c.diagnostics[0].incompatible
+    _agree(c, p, 1e-12, prior)
+    assert a @ c.mean == pytest.approx(1.0, rel=1e-9)
+
+
+@needs_compiled
+def test_a_hard_row_that_nearly_repeats_one_above_meets_the_floor_in_both_kernels() -> None:
+    # the second hard row differs from the first by 1e-7: what is left of it after the first is
+    # rounding-sized (pivot ~1e-14 of the task's scale), positive, and only the floor calls it singular
+    rng = np.random.default_rng(9)
+    n = 7
+    prior = Gaussian(rng.standard_normal(n), np.eye(n))
+    a = rng.standard_normal(n)
+    cs = [SoftConstraint(a[None], [1.0], [[0.0]], "first"),
+          SoftConstraint((a + 1e-7 * rng.standard_normal(n))[None], [1.5], [[0.0]], "nearly the same")]
+    c, p = _both("bayes", prior, cs)
+    assert [d.incompatible for d in p.diagnostics] == [False, True]
+    _agree(c, p, 1e-12, prior)
+    assert np.abs(c.mean).max() < 10.0  # not the 1e7 of inverting the rounding
+
+
+@needs_compiled
+def test_the_floor_counts_the_task_covariance() -> None:
+    # a tiny Jacobian (|A|² Σq ~ 1e-14) with a hard second row and a unit first one: tr Σx sets the
+    # floor, under which the hard row's pivot (~1e-14) is singular; without tr Σx it would be inverted
+    rng = np.random.default_rng(10)
+    n = 6
+    prior = Gaussian(rng.standard_normal(n), np.eye(n))
+    cs = [SoftConstraint(1e-7 * rng.standard_normal((2, n)), [0.2, 0.4], np.diag([1.0, 0.0]), "tiny")]
+    c, p = _both("bayes", prior, cs)
+    assert p.diagnostics[0].incompatible
+    _agree(c, p, 1e-12, prior)
+    assert np.abs(c.mean - prior.mean).max() < 1e-6
+
+
+@needs_compiled
+def test_the_kernel_reports_the_prior_scale_the_floor_uses() -> None:
+    rng = np.random.default_rng(8)
+    n = 6
+    B = rng.standard_normal((n, n))
+    cov = B @ B.T + 3.0 * np.eye(n)
+    cs = [SoftConstraint(rng.standard_normal((2, n)), [0.1, 0.2], np.eye(2), "t")]
+    done, prior_scale, packed = bayes.COMPILED.run(np.empty((n, n + 1)), np.zeros(n), cov, cs, True, 1e-12)
+    assert done == 1 and len(packed) == 1
+    assert prior_scale == cov.diagonal().max()
+
+
+@needs_compiled
+def test_a_constraint_that_changes_the_list_while_read_cannot_crash_the_kernel() -> None:
+    """Reading ``A`` may run Python code: the kernel works on its own tuple of the constraints."""
+
+    class Shrinking(SoftConstraint):
+        __slots__ = ()
+
+        @property
+        def A(self):
+            cs.clear()  # drops the list's references to every other constraint
+            cs.extend([None] * 1000)  # and reallocates its item array
+            return np.ones((1, 3))
+
+    e = Shrinking.__new__(Shrinking)
+    e.b, e.cov, e.name, e._hard = np.ones(1), np.eye(1), "shrinking", None
+    cs = [e] + [SoftConstraint(np.full((2, 3), 0.5), [1.0, 2.0], np.eye(2), f"t{i}") for i in range(5)]
+    own = list(cs)
+    done, _, _ = bayes.COMPILED.run(np.empty((3, 4)), np.zeros(3), np.eye(3), cs, True, 1e-12)
+    assert done == len(own)
 
 
 @needs_compiled

@@ -20,13 +20,15 @@ rcond : float, default 1e-12
     ``Σx + J Σq Jᵀ`` is singular.
 kernel : "auto" (default), "compiled" or "numpy"
     Who computes the cascade.  "compiled" is ``wbc._cascade``, the same
-    steps in C (built at install time where a C compiler is present; 4–5×
-    faster on the iCub, where numpy spends its time in call overheads);
-    "numpy" is :func:`wbc.gaussian.condition_augmented` task after task;
-    "auto" takes the compiled kernel when it was built.  Both give the same
-    numbers to rounding (``tests/solvers/test_compiled_kernel.py``).  A
-    singular task — the pseudo-inverse path — is always handled by numpy:
-    the compiled kernel stops before it and numpy goes on from there.
+    steps in C (built at install time where a C compiler is present; the
+    iCub's solve takes 6.6 µs instead of 25, where numpy spends its time in
+    call overheads); "numpy" is :func:`wbc.gaussian.condition_augmented`
+    task after task; "auto" takes the compiled kernel when it was built.
+    The two differ in the order of their sums: they agree to rounding
+    amplified by ``task_scale / λmin(S)`` of the worst step, away from the
+    singular floor (``tests/solvers/test_compiled_kernel.py``).  A singular
+    task — the pseudo-inverse path — is always handled by numpy: the
+    compiled kernel stops before it and numpy goes on from there.
 """
 
 from __future__ import annotations
