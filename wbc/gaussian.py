@@ -3,7 +3,9 @@
 Everything Bayesian in the project goes through :func:`condition`: the
 recursive cascade of the ``bayes`` backend applies it once per task, the
 single-step solution applies it once to all tasks stacked, the ``damped``
-backend applies it with substituted covariances.
+backend applies it with substituted covariances.  The one other copy of its
+non-singular step is ``wbc/_cascade.c``, the compiled kernel of the cascade,
+held to this one by ``tests/solvers/test_compiled_kernel.py``.
 """
 
 from __future__ import annotations

@@ -2,7 +2,8 @@
 
 Start from the joint-space prior ``N(μ_q, Σ_q)``; condition it on the highest
 priority task, use the result as the new prior for the next task, and so on
-(Sec. III-C).  Each step is :func:`wbc.gaussian.condition_augmented`.  At every step the
+(Sec. III-C).  Each step is :func:`wbc.gaussian.condition_augmented` (or the
+same step in the compiled kernel, option ``kernel``).  At every step the
 condition number of ``Σx + J Σq Jᵀ`` is recorded; a task past
 ``cond_threshold`` (or whose matrix is singular, e.g. a hard task in conflict
 with a hard task above it) is flagged incompatible with the tasks above it.
