@@ -43,6 +43,10 @@
 #include <math.h>
 #include <string.h>
 
+#if defined(_MSC_VER) && !defined(restrict)
+#define restrict __restrict /* MSVC's C compiler without /std:c11 */
+#endif
+
 typedef struct {
     Py_buffer buf;
     int held;
