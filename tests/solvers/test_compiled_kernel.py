@@ -22,6 +22,7 @@ from wbc import Gaussian, SoftConstraint
 from wbc.errors import ConfigError
 from wbc.gaussian import condition, task_scale
 from wbc.solvers import bayes, make_solver
+from wbc.solvers.damped import damped_constraints
 from tests.solvers.test_properties import SETTINGS, problems
 
 EPS = np.finfo(float).eps
@@ -95,16 +96,14 @@ def sparse_problems(draw):
 def _compare(prior, cs, name, **opts):
     c, p = _both(name, prior, cs, **opts)
     assert np.isfinite(c.mean).all() and np.isfinite(c.cov).all()
-    eff = prior if name == "bayes" else Gaussian(prior.mean, np.eye(prior.dim))
-    amp = _amplifier(eff, cs if name == "bayes" else _damped(cs, opts["lam"]), opts.get("covariance", "marginal"))
+    if name == "damped":  # the cascade damped runs: Σq = I, Σx = λI
+        prior_run, cs_run = Gaussian(prior.mean, np.eye(prior.dim)), damped_constraints(cs, opts["lam"])
+    else:
+        prior_run, cs_run = prior, cs
+    amp = _amplifier(prior_run, cs_run, opts.get("covariance", "marginal"))
     if amp < 1e8:  # away from the floor (rcond 1e-12) and the pseudo-inverse's cut-off
         _agree(c, p, 100 * EPS * amp, prior)
     return amp
-
-
-def _damped(cs, lam):
-    from wbc.solvers.damped import damped_constraints
-    return damped_constraints(cs, lam)
 
 
 @needs_compiled

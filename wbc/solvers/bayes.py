@@ -43,7 +43,7 @@ import numpy as np
 
 from ..constraints import SoftConstraint
 from ..errors import ConfigError
-from ..gaussian import COVARIANCE_MODES, ConditioningStep, Gaussian, condition_augmented, split, task_scale
+from ..gaussian import COVARIANCE_MODES, ConditioningStep, Gaussian, augment, condition_augmented, split, task_scale
 from .base import (
     DEFAULT_COND_THRESHOLD,
     SolveResult,
@@ -89,13 +89,12 @@ def cascade(
     """
     marginal = covariance == "marginal"
     n = mean.shape[0]
-    X = np.empty((n, n + 1))  # [Σ | μ]
     if compiled is not None:
+        X = np.empty((n, n + 1))  # the kernel fills it with [Σ | μ]
         done, prior_scale, packed = compiled.run(X, mean, cov, constraints, marginal, rcond)
         steps = [ConditioningStep(1.0, False) if p is None else ConditioningStep.packed(p) for p in packed]
     else:
-        X[:, :n] = cov
-        X[:, n] = mean
+        X = augment(mean, cov)
         done, prior_scale, steps = 0, float(cov.diagonal().max(initial=0.0)), []
     if done < len(constraints):
         rest = constraints[done:]

@@ -742,20 +742,10 @@ class QPSolver(Solver):
                         rc, inf_c = _dpocon(Lf, _dlange("1", Hf), uplo="L")
                         kappa = 1.0 / rc if inf_c == 0 and rc > 0 else np.inf
             info["optimality_step"] = err
-            if err > (OPTIMALITY_RTOL + noise_eps * kappa) * xmax:
-                raise SolverFailedError(
-                    f"solver 'qp': backend {backend!r} reported {info['status']!r} but its point is not optimal on "
-                    f"its active set: the KKT stationarity (Newton) step is {err:.3g} (reduced Hessian condition "
-                    f"{kappa:.3g}); try another backend"
-                )
+            _check_stationary(backend, info["status"], err, kappa, (OPTIMALITY_RTOL + noise_eps * kappa) * xmax)
             # multipliers: x_i ≤ ub_i active: λ = −g_i ≥ 0; x_i ≥ lb_i: λ = g_i ≥ 0 (both: an equality)
             lam = np.concatenate([g[at_lb & ~at_ub], -g[at_ub & ~at_lb]])
-            if lam.size and float(lam.min()) < -1e-6 * gscale:
-                raise SolverFailedError(
-                    f"solver 'qp': backend {backend!r} reported {info['status']!r} but its point is not optimal: "
-                    f"an active bound has multiplier {float(lam.min()):.3g} < 0 (releasing it lowers the cost); "
-                    "try another backend"
-                )
+            _check_multipliers(backend, info["status"], lam, gscale, "bound")
             return x
         # active inequalities (general): KKT on the null space of the equalities and active limits
         active = _active_rows(limits, x)
@@ -773,23 +763,32 @@ class QPSolver(Solver):
                 delta = Z @ (V @ ((V.T @ (Z.T @ g)) / w))
                 err = float(np.abs(delta).max(initial=0.0))
         info["optimality_step"] = err
-        if err > (OPTIMALITY_RTOL + noise_eps * kappa) * xmax:
-            raise SolverFailedError(
-                f"solver 'qp': backend {backend!r} reported {info['status']!r} but its point is not optimal on its "
-                f"active set: the KKT stationarity (Newton) step is {err:.3g} (reduced Hessian condition "
-                f"{kappa:.3g}); try another backend"
-            )
+        _check_stationary(backend, info["status"], err, kappa, (OPTIMALITY_RTOL + noise_eps * kappa) * xmax)
         if rank == A_all.shape[0]:  # unique multipliers: the active limits must push, not pull
             # KKT: g + A_allᵀ μ = 0  ⇒  μ = −(A_allᵀ)⁺ g, with (A_allᵀ)⁺ = U S⁻¹ Vᵀ
             mu = -(U[:, :rank] @ ((Vt[:rank] @ g) / sv[:rank]))
-            lam = mu[0 if E is None else E.shape[0]:]
-            if lam.size and float(lam.min()) < -1e-6 * gscale:
-                raise SolverFailedError(
-                    f"solver 'qp': backend {backend!r} reported {info['status']!r} but its point is not optimal: "
-                    f"an active limit has multiplier {float(lam.min()):.3g} < 0 (releasing it lowers the cost); "
-                    "try another backend"
-                )
+            _check_multipliers(backend, info["status"], mu[0 if E is None else E.shape[0]:], gscale, "limit")
         return x
+
+
+def _check_stationary(backend: str, status: str, err: float, kappa: float, tol: float) -> None:
+    """:class:`SolverFailedError` when the Newton step ``err`` on the active set exceeds ``tol``."""
+    if err > tol:
+        raise SolverFailedError(
+            f"solver 'qp': backend {backend!r} reported {status!r} but its point is not optimal on its "
+            f"active set: the KKT stationarity (Newton) step is {err:.3g} (reduced Hessian condition "
+            f"{kappa:.3g}); try another backend"
+        )
+
+
+def _check_multipliers(backend: str, status: str, lam: np.ndarray, gscale: float, what: str) -> None:
+    """:class:`SolverFailedError` when an active ``what`` (bound, limit) pulls: a multiplier below ``−1e-6 gscale``."""
+    if lam.size and float(lam.min()) < -1e-6 * gscale:
+        raise SolverFailedError(
+            f"solver 'qp': backend {backend!r} reported {status!r} but its point is not optimal: "
+            f"an active {what} has multiplier {float(lam.min()):.3g} < 0 (releasing it lowers the cost); "
+            "try another backend"
+        )
 
 
 def _whiten(
