@@ -21,10 +21,10 @@ import numpy as np
 from scipy.linalg import solve_triangular
 
 from wbc import Gaussian, SoftConstraint
+from wbc.problem import Limits
 from wbc.errors import CovarianceError, InfeasibleError, SolverFailedError, SolverNotInstalledError
 from wbc.solvers.base import (
     DEFAULT_COND_THRESHOLD,
-    Limits,
     SolveResult,
     Solver,
     TaskDiagnostics,

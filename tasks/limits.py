@@ -31,7 +31,7 @@ from numpy.typing import ArrayLike
 
 from wbc.errors import InputError
 from wbc.robot import RobotModel
-from wbc.solvers import Limits
+from wbc.problem import Limits
 
 
 @dataclass

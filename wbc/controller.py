@@ -31,7 +31,8 @@ from .constraints import SoftConstraint
 from .errors import ConfigError, InputError
 from .gaussian import Gaussian
 from .robot import RobotModel
-from .solvers import Limits, SolveResult, Solver, make_solver
+from .problem import Limits
+from .solvers import SolveResult, Solver, make_solver
 from .validation import as_vector
 
 _F64 = np.dtype(np.float64)

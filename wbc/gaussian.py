@@ -17,6 +17,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.linalg import lapack
 
+from .linalg import psd_sqrt
 from .validation import as_covariance, as_vector
 
 _dpotrf, _dpotrs, _dposv, _dtrtrs, _dpocon, _dlange = (lapack.dpotrf, lapack.dpotrs, lapack.dposv, lapack.dtrtrs,
@@ -83,24 +84,6 @@ class Gaussian:
 
     def __repr__(self) -> str:
         return f"Gaussian(dim={self.dim})"
-
-
-def psd_sqrt(C: np.ndarray) -> np.ndarray:
-    """The principal square root ``C^{1/2} = V diag(√λ) Vᵀ`` of a symmetric PSD ``C`` (negative
-    rounding in ``λ`` clipped to 0).
-
-    The root to sample with, ``x = μ + C^{1/2} z``: unlike ``V diag(√λ)``, it does
-    not depend on the signs LAPACK gives the eigenvectors, nor on the basis it
-    picks inside a (nearly) repeated eigenvalue — both of which flip under
-    changes of ``C`` at the level of rounding — so that a sample is a
-    continuous function of ``C`` for fixed ``z``.  (Measured on the tracking
-    experiment: with ``V diag(√λ)``, a 1e-15 change of the demonstrations
-    flipped two eigenvectors of the start distribution and moved the
-    30-rollout figure from 2.27 to 3.46 cm.)
-    """
-    w, v = np.linalg.eigh(0.5 * (C + C.T))
-    R = (v * np.sqrt(np.clip(w, 0.0, None))) @ v.T
-    return 0.5 * (R + R.T)  # exactly symmetric
 
 
 class ConditioningStep:

@@ -71,7 +71,7 @@ import robots
 from tasks import FrameProMPTask, JointProMPPrior
 from wbc.config import SolverConfig
 from wbc.controller import WholeBodyController
-from wbc.gaussian import psd_sqrt
+from wbc.linalg import psd_sqrt
 from wbc.promp import ProMP
 from wbc.solvers import make_solver
 

@@ -155,7 +155,7 @@ def test_psd_sqrt_is_the_continuous_root_samples_are_drawn_with(seed, n, gap):
     """C^{1/2} is symmetric, squares to C, and moves by at most ‖ΔC‖^{1/2} (operator norm) — so a sample
     μ + C^{1/2} z cannot jump when C changes by rounding, whatever signs and bases eigh picks
     (``gap`` makes eigenvalues repeated or nearly so; some are zero: singular C)."""
-    from wbc.gaussian import psd_sqrt
+    from wbc.linalg import psd_sqrt
 
     rng = np.random.default_rng(seed)
     Q, _ = np.linalg.qr(rng.standard_normal((n, n)))

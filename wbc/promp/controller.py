@@ -67,7 +67,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ..errors import ConfigError
-from ..gaussian import psd_sqrt
+from ..linalg import psd_sqrt
 from .promp import ProMP
 
 __all__ = ["Stabilisation", "ProMPController", "continuous_time_gains", "discrete_plant"]

@@ -26,7 +26,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ..errors import ConfigError, InputError, ShapeError
-from ..gaussian import psd_sqrt
+from ..linalg import psd_sqrt
 from ..validation import as_covariance, as_matrix, as_vector
 from .basis import GaussianBasis
 

@@ -39,7 +39,7 @@ from numpy.typing import ArrayLike
 from scipy.stats import chi2
 
 from ..errors import ConfigError
-from ..gaussian import psd_sqrt
+from ..linalg import psd_sqrt
 from ..validation import as_matrix
 from .controller import ProMPController
 

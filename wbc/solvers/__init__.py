@@ -15,7 +15,7 @@ from importlib import import_module
 from typing import Any
 
 from ..errors import UnknownNameError
-from .base import Limits, SolveResult, Solver, TaskDiagnostics
+from .base import SolveResult, Solver, TaskDiagnostics
 
 #: name → (module, class), imported on first use.
 SOLVERS: dict[str, tuple[str, str]] = {
@@ -49,4 +49,4 @@ def make_solver(name: str, **options: Any) -> Solver:
     return solver_class(name)(**options)
 
 
-__all__ = ["SOLVERS", "Limits", "SolveResult", "Solver", "TaskDiagnostics", "make_solver", "register", "solver_class"]
+__all__ = ["SOLVERS", "SolveResult", "Solver", "TaskDiagnostics", "make_solver", "register", "solver_class"]

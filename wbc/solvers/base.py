@@ -18,9 +18,9 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ..constraints import SoftConstraint
-from ..errors import ConfigError, InfeasibleError, InputError, ShapeError
+from ..errors import ConfigError, InputError, ShapeError
 from ..gaussian import Gaussian
-from ..validation import as_matrix, as_vector
+from ..problem import Limits
 
 #: Default threshold on cond(Σx + J Σq Jᵀ) past which a task is flagged incompatible (Sec. III-C).
 DEFAULT_COND_THRESHOLD = 1e10
@@ -120,71 +120,6 @@ class SolveResult:
 
     def __repr__(self) -> str:
         return f"SolveResult(solver={self.solver!r}, n={self.mean.shape[0]})"
-
-
-@dataclass(frozen=True, slots=True)
-class Limits:
-    """Bounds ``lb ≤ q̈ ≤ ub`` and inequalities ``G q̈ ≤ h`` (either may be absent)."""
-
-    lb: np.ndarray | None = None
-    ub: np.ndarray | None = None
-    G: np.ndarray | None = None
-    h: np.ndarray | None = None
-
-    @property
-    def empty(self) -> bool:
-        return self.lb is None and self.ub is None and self.G is None
-
-    @classmethod
-    def checked(
-        cls,
-        n: int,
-        lb: ArrayLike | None = None,
-        ub: ArrayLike | None = None,
-        G: ArrayLike | None = None,
-        h: ArrayLike | None = None,
-    ) -> "Limits":
-        """Validate shapes and finiteness (``±inf`` allowed in bounds); ``lb > ub`` is infeasible."""
-        lbv = _bound(lb, "lb", n, -np.inf)
-        ubv = _bound(ub, "ub", n, np.inf)
-        if lbv is not None and ubv is not None and (lbv > ubv).any():
-            i = int(np.argmax(lbv > ubv))
-            raise InfeasibleError(
-                f"bounds are infeasible: lb[{i}] = {lbv[i]:.6g} > ub[{i}] = {ubv[i]:.6g}", "bounds"
-            )
-        if (G is None) != (h is None):
-            raise InputError("inequalities need both G and h (G q̈ ≤ h)")
-        Gm = hv = None
-        if G is not None:
-            Gm = as_matrix(G, "G", cols=n)
-            hv = as_vector(h, "h", Gm.shape[0])
-        return cls(lbv, ubv, Gm, hv)
-
-    def violation(self, x: np.ndarray) -> float:
-        """Largest violation of the limits at ``x`` (0 when satisfied)."""
-        v = 0.0
-        if self.lb is not None:
-            v = max(v, float(np.max(self.lb - x, initial=0.0)))
-        if self.ub is not None:
-            v = max(v, float(np.max(x - self.ub, initial=0.0)))
-        if self.G is not None:
-            v = max(v, float(np.max(self.G @ x - self.h, initial=0.0)))
-        return v
-
-
-def _bound(x: ArrayLike | None, name: str, n: int, fill: float) -> np.ndarray | None:
-    if x is None:
-        return None
-    a = np.asarray(x, dtype=float)
-    if a.ndim == 0:
-        a = np.full(n, float(a))
-    if a.shape != (n,):
-        raise ShapeError(f"{name} must have {n} entries, got shape {a.shape}")
-    if np.isnan(a).any():
-        raise InputError(f"{name} holds NaN")
-    if np.isinf(a).any() and (np.sign(a[np.isinf(a)]) != np.sign(fill)).any():
-        raise InputError(f"{name} holds {'+' if fill < 0 else '-'}inf, which no q̈ can meet")
-    return a
 
 
 def check_problem(prior: Gaussian, constraints: Sequence[SoftConstraint]) -> int:

@@ -80,11 +80,11 @@ from numpy.typing import ArrayLike
 
 from ..constraints import SoftConstraint
 from ..errors import ConfigError
+from ..problem import Limits
 from ..gaussian import Gaussian
 from ..validation import as_covariance
 from .base import (
     DEFAULT_COND_THRESHOLD,
-    Limits,
     SolveResult,
     Solver,
     check_problem,

@@ -93,10 +93,10 @@ from ..errors import (
     SolverNotInstalledError,
     UnknownNameError,
 )
+from ..problem import Limits
 from ..gaussian import Gaussian, augment, condition, condition_augmented, task_scale
 from .base import (
     DEFAULT_COND_THRESHOLD,
-    Limits,
     SolveResult,
     Solver,
     TaskDiagnostics,
