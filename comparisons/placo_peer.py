@@ -9,7 +9,7 @@ equalities, the prior whitened by ``Σq``'s factor, bounds with
 mode when no bound is active; it is here so that every experiment can run
 with a solver the project did not write (``--solver placo``).
 
-Registered into :mod:`wbc.solvers` on import of :mod:`comparisons`.
+Register it with ``wbc.solvers.register("placo", "comparisons.placo_peer", "PlacoSolver")`` (the command line does).
 """
 
 from __future__ import annotations
@@ -20,8 +20,7 @@ from typing import Any
 import numpy as np
 from scipy.linalg import solve_triangular
 
-from wbc import Gaussian, SoftConstraint
-from wbc.problem import Limits
+from wbc import Gaussian, Limits, SoftConstraint
 from wbc.errors import CovarianceError, InfeasibleError, SolverFailedError, SolverNotInstalledError
 from wbc.solvers.base import (
     DEFAULT_COND_THRESHOLD,
@@ -30,7 +29,9 @@ from wbc.solvers.base import (
     TaskDiagnostics,
     check_problem,
     hard_residual_tol,
+    limits_of,
 )
+from wbc.solvers.cascade import cascade, kernel_module
 
 
 def _whiten(cov: np.ndarray, what: str) -> np.ndarray:
@@ -44,6 +45,7 @@ class PlacoSolver(Solver):
     """Eq. 13 through placo's QP layer."""
 
     name = "placo"
+    accepts_limits = True
     options = {"cond_threshold": DEFAULT_COND_THRESHOLD}
 
     def __init__(self, **options: Any):
@@ -54,15 +56,12 @@ class PlacoSolver(Solver):
             raise SolverNotInstalledError(f"the placo backend needs the placo package: {e}") from None
 
     def solve(self, prior: Gaussian, constraints: Sequence[SoftConstraint], lb=None, ub=None, G=None, h=None,
-              **per_step: Any) -> SolveResult:
+              limits: Limits | None = None, **per_step: Any) -> SolveResult:
         import placo
 
-        if per_step:
-            from wbc.errors import ConfigError
-
-            raise ConfigError(f"solver 'placo' takes lb, ub, G, h per step, got {', '.join(sorted(per_step))}")
+        self._reject(per_step, ("lb", "ub", "G", "h", "limits"))
         n = check_problem(prior, constraints)
-        limits = Limits.checked(n, lb, ub, G, h)
+        limits = limits_of(n, lb, ub, G, h, limits)
         prob = placo.Problem()
         x = prob.add_variable(n)
         Lq = _whiten(prior.cov, "the prior covariance")
@@ -101,9 +100,8 @@ class PlacoSolver(Solver):
         if not np.isfinite(qdd).all():
             raise SolverFailedError("placo returned a non-finite solution")
         # The covariance of the unconstrained problem: single-step conditioning (Eq. 13's inverse Hessian).
-        from wbc.solvers.bayes import cascade
-
-        ref = cascade(prior.mean, prior.cov, constraints, "posterior", self.config["cond_threshold"], 1e-12, self.name)
+        ref = cascade(prior.mean, prior.cov, constraints, "posterior", self.config["cond_threshold"], 1e-12, self.name,
+                      kernel_module(self.name, "auto"))
 
         def diagnostics() -> list[TaskDiagnostics]:
             out = []

@@ -1,9 +1,42 @@
-"""Test configuration: hypothesis runs a fixed set of examples in CI (CI=true), random ones elsewhere."""
+"""Test configuration: hypothesis runs a fixed set of examples in CI (CI=true), random ones elsewhere;
+the ``kernel`` fixture runs a test module on both kernels of the cascade (``pytestmark``)."""
 
 import os
 
-from hypothesis import settings
+import pytest
+from hypothesis import HealthCheck, settings
 
-settings.register_profile("ci", derandomize=True, deadline=None, print_blob=True)
-settings.register_profile("dev", deadline=None, print_blob=True)
+# the kernel fixture below is function-scoped and constant across a test's examples
+_FIXTURE_OK = [HealthCheck.function_scoped_fixture]
+settings.register_profile("ci", derandomize=True, deadline=None, print_blob=True, suppress_health_check=_FIXTURE_OK)
+settings.register_profile("dev", deadline=None, print_blob=True, suppress_health_check=_FIXTURE_OK)
 settings.load_profile("ci" if os.environ.get("CI") else "dev")
+
+
+@pytest.fixture(params=["compiled", "numpy"])
+def kernel(request, monkeypatch):
+    """Run a test on both kernels of the Bayesian cascade (``wbc.solvers.cascade``).
+
+    "numpy" is what a machine without a C compiler runs: the module's
+    ``COMPILED`` is set to None for the test, so every backend built in it
+    (``kernel="auto"``, the default) takes the numpy kernel.  "compiled" skips
+    where ``wbc._cascade`` was not built.
+    """
+    from wbc.solvers import cascade
+
+    if request.param == "compiled" and cascade.COMPILED is None:
+        pytest.skip("wbc._cascade was not built")
+    if request.param == "numpy":
+        monkeypatch.setattr(cascade, "COMPILED", None)
+        monkeypatch.setattr(cascade, "KERNEL", "numpy")
+    return request.param
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _one_blas_thread():
+    """The tests run on small matrices, as the control loops do: one OpenBLAS thread (wbc.blas: a second one
+    only spin-waits, 30–500× slower on a loaded machine)."""
+    from wbc.blas import blas_threads
+
+    with blas_threads(1):
+        yield

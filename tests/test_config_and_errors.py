@@ -76,7 +76,7 @@ def test_unknown_solver_and_option_list_valid_ones():
 
 def test_bayes_rejects_limits_and_points_to_qp():
     prior = Gaussian(np.zeros(2), np.eye(2))
-    with pytest.raises(ConfigError, match="'qp' or 'hqp'"):
+    with pytest.raises(ConfigError, match="limits need a backend that accepts them: 'qp' or 'hqp'"):
         make_solver("bayes").solve(prior, [], lb=-np.ones(2))
 
 
@@ -153,3 +153,43 @@ def test_config_file_that_cannot_be_read(tmp_path):
     p.write_bytes(b"\xff\xfe[solver]")
     with pytest.raises(ConfigError, match="cannot be read"):
         load_config(p)
+
+
+def test_register_refuses_to_replace_a_builtin_or_take_over_a_name(monkeypatch):
+    from wbc import solvers
+
+    monkeypatch.setattr(solvers, "SOLVERS", dict(solvers.SOLVERS))  # leave the registry as it was
+    for name in solvers.BUILTIN:
+        with pytest.raises(ConfigError, match=f"solver '{name}' is a built-in backend"):
+            solvers.register(name, "my_pkg.solvers", "MySolver")
+        assert solvers.SOLVERS[name] == solvers.BUILTIN[name]
+    solvers.register("mine", "my_pkg.solvers", "MySolver")
+    solvers.register("mine", "my_pkg.solvers", "MySolver")  # the same class again: a no-op
+    with pytest.raises(ConfigError, match="already registered as my_pkg.solvers:MySolver"):
+        solvers.register("mine", "other_pkg", "Other")
+    with pytest.raises(ConfigError, match="absolute module path"):
+        solvers.register("rel", ".bayes", "BayesSolver")
+    with pytest.raises(ConfigError, match="three non-empty strings"):
+        solvers.register("", "my_pkg", "X")
+
+
+def test_limits_as_one_record_or_as_keywords():
+    """``limits=Limits(...)`` and ``lb, ub, G, h`` give the same solve; both at once, or a wrong type, is refused."""
+    from wbc import Limits
+    from wbc.errors import InputError
+
+    rng = np.random.default_rng(5)
+    prior = Gaussian(rng.standard_normal(4), np.eye(4))
+    c = SoftConstraint(rng.standard_normal((2, 4)), rng.standard_normal(2), 1e-2 * np.eye(2), "t")
+    G, h = rng.standard_normal((1, 4)), np.array([0.1])
+    for name in ("qp", "hqp"):
+        solver = make_solver(name)
+        a = solver.solve(prior, [c], lb=-0.2, ub=0.3, G=G, h=h)
+        b = solver.solve(prior, [c], limits=Limits(np.full(4, -0.2), np.full(4, 0.3), G, h))
+        np.testing.assert_array_equal(a.mean, b.mean)
+        free = solver.solve(prior, [c]).mean
+        assert Limits.checked(4, -0.2, 0.3, G, h).violation(free) > 1e-3  # the limits matter here
+        with pytest.raises(InputError, match="not both"):
+            solver.solve(prior, [c], lb=-0.2, limits=Limits(lb=np.full(4, -0.2)))
+        with pytest.raises(InputError, match="limits must be a wbc.Limits"):
+            solver.solve(prior, [c], limits=(-0.2, 0.3))

@@ -9,6 +9,10 @@ from wbc import make_solver
 from wbc.controller import WholeBodyController
 from wbc.errors import ConfigError
 from wbc.loop import run
+from wbc.solvers import Solver
+
+#: every test here on both kernels of the cascade (tests/conftest.py)
+pytestmark = pytest.mark.usefixtures("kernel")
 
 
 @pytest.fixture(scope="module")
@@ -208,3 +212,57 @@ def test_sampling_with_limits_is_refused_and_any_task_fault_stops_the_loop(plana
     out = run(ctrl, robots.KinematicPlant(planar7, dt=1e-3), q_start(planar7), None, 0.1, rec, mode="acceleration")
     assert not out.ok and "KeyError" in out.reason and "sensor dropped out" in out.reason
     assert len(rec) == out.steps == 11
+
+
+class _Recording(Solver):
+    """A backend that records what the controller hands it per step (and solves like bayes)."""
+
+    name = "recording"
+    options: dict = {}
+
+    def __init__(self, accepts_limits: bool, needs_mass: bool):
+        super().__init__()
+        self.accepts_limits = accepts_limits
+        self._needs_mass = needs_mass
+        self.seen: list[set[str]] = []
+
+    @property
+    def needs_mass_matrix(self) -> bool:
+        return self._needs_mass
+
+    def solve(self, prior, constraints, **per_step):
+        self.seen.append(set(per_step))
+        return make_solver("bayes").solve(prior, constraints)
+
+
+@pytest.mark.parametrize("accepts_limits", [True, False])
+@pytest.mark.parametrize("needs_mass", [True, False])
+def test_the_controller_asks_the_backend_what_it_takes_not_its_name(planar7, accepts_limits, needs_mass):
+    """Capabilities are the backend's declarations (``accepts_limits``, ``needs_mass_matrix``): a backend of
+    any name that accepts limits gets them, one that needs M gets it, and the others get neither."""
+    from tasks import JointLimits
+
+    prior = PosturePrior(q_start(planar7))
+    ee = ExpertPDTask(planar7, "ee", target=[2.0, 3.0], coords="xy")
+    solver = _Recording(accepts_limits, needs_mass)
+    limits = JointLimits(dt=1e-3)
+    if not accepts_limits:
+        with pytest.raises(ConfigError, match="limits need a backend that accepts them"):
+            WholeBodyController(planar7, prior, [ee], solver, limits=limits)
+    ctrl = WholeBodyController(planar7, prior, [ee], solver, limits=limits if accepts_limits else None)
+    ctrl.step(q_start(planar7), np.zeros(7), 0.0)
+    expected = ({"lb", "ub", "G", "h"} if accepts_limits else set()) | ({"mass_matrix"} if needs_mass else set())
+    assert solver.seen == [expected]
+
+
+def test_the_placo_peer_takes_the_robots_limits_through_the_controller(planar7):
+    """placo's solve takes lb, ub, G, h: the controller gives them (it refused placo by name before)."""
+    from comparisons.placo_peer import PlacoSolver
+    from tasks import JointLimits
+
+    prior = PosturePrior(q_start(planar7))
+    ee = ExpertPDTask(planar7, "ee", target=[2.0, 3.0], coords="xy")
+    ctrl = WholeBodyController(planar7, prior, [ee], PlacoSolver(), limits=JointLimits(dt=1e-3))
+    ref = WholeBodyController(planar7, prior, [ee], make_solver("qp"), limits=JointLimits(dt=1e-3))
+    q, qd = q_start(planar7), np.zeros(7)
+    np.testing.assert_allclose(ctrl.step(q, qd, 0.0).qdd, ref.step(q, qd, 0.0).qdd, rtol=1e-6, atol=1e-8)

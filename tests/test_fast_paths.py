@@ -16,6 +16,9 @@ from wbc import Gaussian, SoftConstraint, make_solver
 from wbc.controller import WholeBodyController
 from wbc.errors import InputError, NonFiniteError, ShapeError
 
+#: every test here on both kernels of the cascade (tests/conftest.py)
+pytestmark = pytest.mark.usefixtures("kernel")
+
 PROTOCOL = ("name", "nq", "nv", "frames", "joint_names", "frame_position", "frame_rotation", "frame_jacobian",
             "frame_jdot_qd", "com_position", "com_jacobian", "com_jdot_qd", "mass_matrix", "nonlinear_effects",
             "position_limits", "velocity_limits", "torque_limits")

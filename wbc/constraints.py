@@ -37,14 +37,16 @@ class SoftConstraint:
         All zeros means a hard constraint.
     name : str
         Used in diagnostics and error messages.
-    check_psd : bool
-        ``False`` skips the symmetry/PSD test of ``cov`` (shapes and
-        finiteness are always checked), for a covariance validated before.
+
+    The constructor validates everything (finite arrays of matching shapes, a
+    symmetric PSD ``cov``) and copies the caller's own writeable arrays;
+    :meth:`from_validated` is the one other way to build a constraint, the
+    hot-loop path (cheap checks, no copies).
     """
 
     __slots__ = ("A", "b", "cov", "name", "_hard")
 
-    def __init__(self, A: ArrayLike, b: ArrayLike, cov: ArrayLike, name: str = "task", check_psd: bool = True):
+    def __init__(self, A: ArrayLike, b: ArrayLike, cov: ArrayLike, name: str = "task"):
         self.name = str(name)
         # Copies where the input is the caller's float array: the constraint must not
         # change (or turn NaN, or stop being hard) when the caller reuses its buffers.
@@ -53,23 +55,24 @@ class SoftConstraint:
         self.b = _own(as_vector(b, f"SoftConstraint {self.name!r}: b"), b)
         if self.b.shape[0] != m:
             raise ShapeError(f"SoftConstraint {self.name!r}: A has {m} rows but b has {self.b.shape[0]} entries")
-        self.cov = _own(as_covariance(cov, f"SoftConstraint {self.name!r}: cov", m, check_psd), cov)
+        self.cov = _own(as_covariance(cov, f"SoftConstraint {self.name!r}: cov", m), cov)
         self._hard: bool | None = None
 
     @classmethod
     def from_validated(cls, A: np.ndarray, b: np.ndarray, cov: np.ndarray, name: str) -> "SoftConstraint":
-        """Build from arrays a task computed itself, with checks that cost a few dot products.
+        """The hot-loop constructor: arrays a task computed this step, a covariance validated before.
 
-        For the control loop: ``A`` is a float64 ``(m, n)`` array computed from a
-        validated state (a frame Jacobian); ``cov`` is a covariance the task
-        validated when it was built (it is not checked again: that is the
-        caller's promise); the three arrays belong to the task (they are not
-        copied).  The types and shapes and the finiteness of ``b`` (``b·b``,
-        where a NaN or inf from a gain or a target function shows up) are
-        checked; anything else — other types, shapes, non-finite ``b`` —
-        goes through the full validation of the constructor, which names what
-        is wrong (entries beyond 1e154, whose square overflows, also take that
-        path, with numpy's overflow warning).
+        ``A`` is a float64 ``(m, n)`` array computed from a validated state (a
+        frame Jacobian); ``cov`` is a symmetric PSD covariance the task
+        validated when it was built — it is not checked again: that is the
+        caller's promise; the three arrays belong to the task (they are not
+        copied).  Checked, with a few attribute reads and one dot product: the
+        types, the shapes, and the finiteness of ``b`` (``b·b``, where a NaN or
+        inf from a gain or a target function shows up).  Anything else — other
+        types, shapes, non-finite ``b`` — goes through the full validation of
+        the constructor, which names what is wrong (entries beyond ~1e154,
+        whose square overflows, take that path too and pass it, with numpy's
+        overflow warning).
         """
         if (A.__class__ is np.ndarray and b.__class__ is np.ndarray and cov.__class__ is np.ndarray
                 and A.dtype is _F64 and b.dtype is _F64 and cov.dtype is _F64 and A.ndim == 2):
@@ -78,7 +81,7 @@ class SoftConstraint:
                 c = cls.__new__(cls)
                 c.A, c.b, c.cov, c.name, c._hard = A, b, cov, name, None
                 return c
-        return cls(A, b, cov, name, check_psd=False)
+        return cls(A, b, cov, name)
 
     @property
     def hard(self) -> bool:

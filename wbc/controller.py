@@ -25,21 +25,17 @@ from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 import numpy as np
-from scipy.linalg import cho_factor, cho_solve
 
 from .constraints import SoftConstraint
 from .errors import ConfigError, InputError
 from .gaussian import Gaussian
-from .robot import RobotModel
+from .linalg import spd_inverse
 from .problem import Limits
-from .solvers import SolveResult, Solver, make_solver
+from .robot import RobotModel
+from .solvers import Solver, SolveResult, limit_backends, make_solver
 from .validation import as_vector
 
 _F64 = np.dtype(np.float64)
-
-#: Backends whose ``solve`` takes ``lb, ub, G, h``.
-LIMIT_BACKENDS = ("qp", "hqp")
-
 
 class PriorSource(Protocol):
     name: str
@@ -112,7 +108,8 @@ class WholeBodyController:
         for the diagnostics of ``bayes``).
     solver : Solver or backend name
     limits : LimitSource, optional
-        Bounds on q̈ for the ``qp``/``hqp`` backends; refused by the others.
+        Bounds on q̈, for a backend whose ``accepts_limits`` is true (``qp``,
+        ``hqp``); refused by the others.
     prior_covariance : "task" (default) or "mass"
         "mass": use ``mass_scale · M⁻¹`` as the prior covariance (appendix).
     sample : bool
@@ -139,9 +136,9 @@ class WholeBodyController:
             if not callable(getattr(task, "constraint", None)) or not hasattr(task, "name"):
                 raise ConfigError(f"task {i} must have a name and a constraint(robot, q, qd, t) method "
                                   f"(a tasks.ConstraintTask), got {type(task).__name__}")
-        if limits is not None and self._solver.name not in LIMIT_BACKENDS:
+        if limits is not None and not self._solver.accepts_limits:
             raise ConfigError(
-                f"limits need a backend that takes inequalities ({', '.join(LIMIT_BACKENDS)}); "
+                f"limits need a backend that accepts them (accepts_limits: {', '.join(limit_backends())}); "
                 f"solver {self._solver.name!r} does not"
             )
         if prior_covariance not in ("task", "mass"):
@@ -161,7 +158,7 @@ class WholeBodyController:
         self._mass_scale = float(mass_scale)
         self._sample = bool(sample)
         self.rng = np.random.default_rng(rng)
-        self._needs_mass = self._solver.config.get("weighting") == "mass"
+        self._needs_mass = bool(self._solver.needs_mass_matrix)
         self._mass_in_step = self._needs_mass or prior_covariance == "mass"
         # optional in the protocol: a fused kinematic pass, and u = M q̈ + h in one pass (rnea)
         self._update = getattr(robot, "update", None)
@@ -204,7 +201,8 @@ class WholeBodyController:
         return self._sample
 
     def _check_state(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        # fast path for float64 arrays of the right shape: finite iff x·x is (NaN and inf propagate)
+        # fast path for float64 arrays of the right shape whose x·x is finite (then every entry is:
+        # NaN and inf propagate); x·x also overflows for entries beyond ~1e154, which the full check accepts
         if not (q.__class__ is np.ndarray and q.dtype is _F64 and q.shape == self._qshape
                 and math.isfinite(q.dot(q))):
             q = as_vector(q, "q", self._robot.nq)
@@ -226,8 +224,7 @@ class WholeBodyController:
             raise InputError(f"prior {self._prior_task.name!r} is over {prior.dim} joints, the robot has {robot.nv}")
         M = robot.mass_matrix(q) if self._mass_in_step else None
         if self._prior_covariance == "mass":
-            c, low = cho_factor(M, lower=True)
-            prior = Gaussian._trusted(prior.mean, self._mass_scale * cho_solve((c, low), np.eye(M.shape[0])))
+            prior = Gaussian.from_validated(prior.mean, self._mass_scale * spd_inverse(M, "the mass matrix M(q)"))
         constraints = [task.constraint(robot, q, qd, t) for task in self._tasks]
         kw: dict[str, Any] = {}
         if self._needs_mass:

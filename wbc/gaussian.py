@@ -31,54 +31,60 @@ COVARIANCE_MODES: tuple[str, ...] = ("marginal", "posterior")
 
 
 class Gaussian:
-    """``N(mean, cov)`` over an ``n``-vector; validated on construction.
+    """``N(mean, cov)`` over an ``n``-vector.
 
-    ``mean`` is ``(n,)``; ``cov`` is a symmetric positive semi-definite
-    ``(n, n)`` matrix (a 1-D array is taken as its diagonal, a scalar as
-    ``s * I``).  Units are those of the vector (rad/s² for ``q̈``).
-    ``check_psd=False`` skips the symmetry/PSD test (shapes and finiteness
-    are always checked) for a covariance validated before.
+    Two ways to build one:
+
+    * ``Gaussian(mean, cov)`` validates everything: ``mean`` is ``(n,)`` and
+      finite; ``cov`` is a finite, symmetric positive semi-definite ``(n, n)``
+      matrix (a 1-D array is taken as its diagonal, a scalar as ``s * I``).
+      The caller's own writeable arrays are copied, so the Gaussian never
+      changes under it.
+    * :meth:`from_validated` is the hot-loop path for a task's per-step result
+      (cheap checks, no copies; see there).
+
+    Units are those of the vector (rad/s² for ``q̈``).
     """
 
     __slots__ = ("mean", "cov")
 
-    def __init__(self, mean: ArrayLike, cov: ArrayLike, check_psd: bool = True):
+    def __init__(self, mean: ArrayLike, cov: ArrayLike):
         m = as_vector(mean, "Gaussian mean")
-        c = as_covariance(cov, "Gaussian cov", m.shape[0], check_psd)
-        # Copies of the caller's own writeable arrays: the Gaussian must not change under it.
+        c = as_covariance(cov, "Gaussian cov", m.shape[0])
         self.mean = m.copy() if m is mean and m.flags.writeable else m
         self.cov = c.copy() if c is cov and c.flags.writeable else c
 
     @classmethod
     def from_validated(cls, mean: np.ndarray, cov: np.ndarray) -> "Gaussian":
-        """Build from a mean a task computed and a covariance it validated before, cheaply.
+        """The hot-loop constructor: a mean computed this step, a covariance validated before.
 
-        For the control loop: the arrays are not copied; the types, the shapes
-        and the finiteness of ``mean`` (``μ·μ``) are checked, ``cov`` is not
-        (the caller validated it); anything else goes through the full
-        validation, which names what is wrong.
+        The caller promises that ``cov`` is a symmetric PSD matrix it validated
+        (a task's constant covariance, a ProMP controller's precomputed Σ_u, a
+        combination the library computed); it is not checked again.  The arrays
+        are not copied.  Checked, with a few attribute reads and one dot
+        product: that both are float64 ndarrays, their shapes, and that ``mean``
+        is finite (``μ·μ``, where a NaN or inf from a gain or a target shows
+        up).  Anything else goes through the full validation of the constructor,
+        which names what is wrong (entries beyond ~1e154, whose square
+        overflows, take that path too and pass it).
         """
         if (mean.__class__ is np.ndarray and cov.__class__ is np.ndarray and mean.dtype is _F64
                 and cov.dtype is _F64 and mean.ndim == 1):
             n = mean.shape[0]
             if cov.shape == (n, n) and math.isfinite(mean.dot(mean)):
-                return cls._trusted(mean, cov)
-        return cls(mean, cov, check_psd=False)
-
-    @classmethod
-    def _trusted(cls, mean: np.ndarray, cov: np.ndarray) -> "Gaussian":
-        """Build without validation, for results the library computed itself."""
-        g = cls.__new__(cls)
-        g.mean = mean
-        g.cov = cov
-        return g
+                g = cls.__new__(cls)
+                g.mean = mean
+                g.cov = cov
+                return g
+        return cls(mean, cov)
 
     @property
     def dim(self) -> int:
         return self.mean.shape[0]
 
     def sample(self, rng: np.random.Generator, size: int | None = None) -> np.ndarray:
-        """Draw from the Gaussian, ``μ + Σ^{1/2} z`` (works for singular covariances; see :func:`psd_sqrt`)."""
+        """Draw from the Gaussian, ``μ + Σ^{1/2} z`` (works for singular covariances; see
+        :func:`wbc.linalg.psd_sqrt`)."""
         z = rng.standard_normal((self.dim,) if size is None else (size, self.dim))
         return self.mean + z @ psd_sqrt(self.cov)  # the root is symmetric
 

@@ -67,13 +67,8 @@ def as_matrix(x: ArrayLike, name: str, rows: int | None = None, cols: int | None
     return a
 
 
-def as_covariance(x: ArrayLike, name: str, size: int, check_psd: bool = True) -> np.ndarray:
+def as_covariance(x: ArrayLike, name: str, size: int) -> np.ndarray:
     """``x`` as a symmetric PSD ``(size, size)`` covariance.
-
-    ``check_psd=False`` keeps the shape and finiteness checks but skips the
-    symmetry and PSD tests, for a covariance the caller has validated already
-    (a constant task covariance, the precomputed gains of a ProMP controller);
-    the control loop then does not pay for a factorization it has done before.
 
     A 1-D array of ``size`` entries is taken as the diagonal, a scalar as
     ``x * I``.  Symmetry is tested to :data:`SYM_RTOL` relative to the largest
@@ -92,8 +87,6 @@ def as_covariance(x: ArrayLike, name: str, size: int, check_psd: bool = True) ->
     elif a.shape != (size, size):
         raise ShapeError(f"{name} must have shape ({size}, {size}), got {a.shape}")
     _finite(a, name)
-    if not check_psd:
-        return a
     scale = float(np.abs(a).max()) if a.size else 0.0
     asym = float(np.abs(a - a.T).max()) if a.size else 0.0
     if asym > SYM_RTOL * scale:

@@ -10,6 +10,9 @@ from wbc.gaussian import condition
 from wbc.solvers import make_solver
 from tests.helpers import information_form, random_problem
 
+#: every test here on both kernels of the cascade (tests/conftest.py)
+pytestmark = pytest.mark.usefixtures("kernel")
+
 
 def naive_step(mu, Sq, A, b, Sx, marginal):
     """Eq. 7–9 written literally with an explicit inverse."""
@@ -191,3 +194,12 @@ def test_hardening_conflicting_tasks_needs_graded_variances():
         uniform = make_solver("bayes").solve(prior, [SoftConstraint(top_A, [1.0], alpha), SoftConstraint(low_A, [0.0, 0.0], alpha * np.eye(2))])
         assert abs((top_A @ graded.mean)[0] - 1.0) < 10 * alpha
         assert abs((top_A @ uniform.mean)[0] - 1.0) > 0.5  # the compromise does not vanish
+
+
+def test_the_kernel_fixture_selects_the_kernel_every_backend_gets(kernel):
+    """The parametrization is real: under "numpy" a default-built backend runs the numpy kernel."""
+    from wbc.solvers import cascade
+
+    for name in ("bayes", "damped", "qp"):
+        got = make_solver(name)._compiled
+        assert got is (None if kernel == "numpy" else cascade.COMPILED)

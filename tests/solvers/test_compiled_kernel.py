@@ -21,13 +21,13 @@ from hypothesis import strategies as st
 from wbc import Gaussian, SoftConstraint
 from wbc.errors import ConfigError
 from wbc.gaussian import condition, task_scale
-from wbc.solvers import bayes, make_solver
+from wbc.solvers import cascade, make_solver
 from wbc.solvers.damped import damped_constraints
 from tests.solvers.test_properties import SETTINGS, problems
 
 EPS = np.finfo(float).eps
 
-needs_compiled = pytest.mark.skipif(bayes.COMPILED is None,
+needs_compiled = pytest.mark.skipif(cascade.COMPILED is None,
                                     reason="the compiled kernel is not in use here (not built, or WBC_KERNEL=numpy)")
 
 
@@ -35,9 +35,9 @@ def test_the_compiled_kernel_is_built_where_ci_requires_it() -> None:
     # .ci/run sets WBC_REQUIRE_COMPILED: the CI machine has a C compiler, so a build
     # that silently fell back to numpy must fail there rather than pass slowly.
     if os.environ.get("WBC_REQUIRE_COMPILED"):
-        assert bayes.KERNEL == "compiled", "wbc._cascade did not build or import"
+        assert cascade.KERNEL == "compiled", "wbc._cascade did not build or import"
     else:
-        assert bayes.KERNEL in ("compiled", "numpy")
+        assert cascade.KERNEL in ("compiled", "numpy")
 
 
 def _both(name, prior, cs, **opts):
@@ -191,7 +191,7 @@ def test_the_kernel_reports_the_prior_scale_the_floor_uses() -> None:
     B = rng.standard_normal((n, n))
     cov = B @ B.T + 3.0 * np.eye(n)
     cs = [SoftConstraint(rng.standard_normal((2, n)), [0.1, 0.2], np.eye(2), "t")]
-    done, prior_scale, packed = bayes.COMPILED.run(np.empty((n, n + 1)), np.zeros(n), cov, cs, True, 1e-12)
+    done, prior_scale, packed = cascade.COMPILED.run(np.empty((n, n + 1)), np.zeros(n), cov, cs, True, 1e-12)
     assert done == 1 and len(packed) == 1
     assert prior_scale == cov.diagonal().max()
 
@@ -213,7 +213,7 @@ def test_a_constraint_that_changes_the_list_while_read_cannot_crash_the_kernel()
     e.b, e.cov, e.name, e._hard = np.ones(1), np.eye(1), "shrinking", None
     cs = [e] + [SoftConstraint(np.full((2, 3), 0.5), [1.0, 2.0], np.eye(2), f"t{i}") for i in range(5)]
     own = list(cs)
-    done, _, _ = bayes.COMPILED.run(np.empty((3, 4)), np.zeros(3), np.eye(3), cs, True, 1e-12)
+    done, _, _ = cascade.COMPILED.run(np.empty((3, 4)), np.zeros(3), np.eye(3), cs, True, 1e-12)
     assert done == len(own)
 
 
@@ -261,16 +261,16 @@ def test_no_tasks_returns_the_prior() -> None:
 def test_kernel_option_is_checked(monkeypatch) -> None:
     with pytest.raises(ConfigError, match="kernel must be one of"):
         make_solver("bayes", kernel="fortran")
-    monkeypatch.setattr(bayes, "COMPILED", None)
+    monkeypatch.setattr(cascade, "COMPILED", None)
     with pytest.raises(ConfigError, match="kernel='compiled' is not available"):
         make_solver("damped", kernel="compiled")
     make_solver("bayes", kernel="auto")  # falls back to numpy
 
 
 def test_the_compiled_kernel_rejects_what_it_cannot_read() -> None:
-    if bayes.COMPILED is None:
+    if cascade.COMPILED is None:
         pytest.skip("the compiled kernel is not in use here (not built, or WBC_KERNEL=numpy)")
-    run = bayes.COMPILED.run
+    run = cascade.COMPILED.run
     n = 3
     mean, cov = np.zeros(n), np.eye(n)
     c = SoftConstraint(np.ones((1, n)), [1.0], [[1.0]])

@@ -7,6 +7,9 @@ from wbc import Gaussian, SoftConstraint
 from wbc.solvers import make_solver
 from tests.helpers import random_problem
 
+#: every test here on both kernels of the cascade (tests/conftest.py)
+pytestmark = pytest.mark.usefixtures("kernel")
+
 
 @pytest.mark.parametrize("lam", [1e-4, 1e-2, 1.0])
 def test_damped_equals_bayes_with_substituted_covariances(lam):

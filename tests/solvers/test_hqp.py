@@ -24,6 +24,9 @@ from tests.solvers.test_qp import BACKENDS, installed, problems, random_problem,
 from wbc import Gaussian, SoftConstraint, make_solver
 from wbc.errors import ConfigError, InfeasibleError, UnknownNameError
 
+#: every test here on both kernels of the cascade (tests/conftest.py)
+pytestmark = pytest.mark.usefixtures("kernel")
+
 WEIGHTINGS = ["identity", "mass", "prior"]
 
 backends = pytest.mark.parametrize(
@@ -216,14 +219,14 @@ def test_options_are_checked() -> None:
         make_solver("hqp", shortcut="yes")
     rng = np.random.default_rng(44)
     prior, cons = random_problem(rng, n=3, k=1)
-    with pytest.raises(ConfigError, match="lb, ub, G, h, mass_matrix"):
+    with pytest.raises(ConfigError, match="lb, ub, G, h, limits, mass_matrix"):
         make_solver("hqp").solve(prior, cons, qd=np.zeros(3))
 
 
 # --------------------------------------------------------------------------- properties
 
 
-@settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
 @given(
     problem=problems(),
     weighting=st.sampled_from(WEIGHTINGS),
@@ -251,7 +254,7 @@ def test_property_equals_strict(problem: tuple[Gaussian, list[SoftConstraint]], 
         assert rel(res.cov, ref.cov) < 1e-9 + 1e-15 * cond_w[weighting]
 
 
-@settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
 @given(problem=problems(), weighting=st.sampled_from(WEIGHTINGS), width=st.floats(0.05, 2.0))
 def test_property_bounds_respected(problem: tuple[Gaussian, list[SoftConstraint]], weighting: str, width: float) -> None:
     prior, cons = problem
@@ -271,7 +274,7 @@ def test_property_bounds_respected(problem: tuple[Gaussian, list[SoftConstraint]
     assert np.linalg.norm(top.A @ x - top.b) <= r_best + 1e-5 * (1.0 + r_best)
 
 
-@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
 @given(
     problem=problems(),
     weighting=st.sampled_from(WEIGHTINGS),
@@ -364,10 +367,3 @@ def test_task_without_rows_is_not_incompatible() -> None:
     empty = SoftConstraint(np.zeros((0, 4)), np.zeros(0), np.zeros((0, 0)), "empty")
     res = make_solver("hqp").solve(prior, [empty] + cons)
     assert not res.diagnostics[0].incompatible and res.diagnostics[0].condition_number == 1.0
-
-
-def test_tolerances_are_defined_once() -> None:
-    from wbc.solvers import hqp as hqpmod
-    from wbc.solvers import qp as qpm
-
-    assert hqpmod.HQP_TOLERANCE is qpm.DEFAULT_TOLERANCE

@@ -7,12 +7,16 @@ by the conditioning of the problem (stated in each test).
 """
 
 import numpy as np
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from wbc import Gaussian, SoftConstraint
 from wbc.solvers import make_solver
 from tests.helpers import min_eig_rel
+
+#: every test here on both kernels of the cascade (tests/conftest.py)
+pytestmark = pytest.mark.usefixtures("kernel")
 
 
 @st.composite
@@ -43,7 +47,7 @@ def problems(draw, allow_hard=True, max_n=40):
     return prior, cs
 
 
-SETTINGS = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+SETTINGS = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
 
 
 def psd_ok(C, scale, tol=1e-9):
@@ -98,15 +102,15 @@ def test_posterior_cascade_is_order_invariant(problem):
 @SETTINGS
 @given(problems(max_n=20))
 def test_strict_never_moves_a_higher_task(problem):
+    """Every example, ill-conditioned top tasks included: the lower tasks act in the top task's null space,
+    so its ``A q̈`` is the same with or without them."""
     prior, cs = problem
     solver = make_solver("strict")
     full = solver.solve(prior, cs)
     top = solver.solve(prior, cs[:1])
     c = cs[0]
     scale = max(1.0, np.abs(c.A).max() * np.abs(full.mean).max())
-    # Away from singular configurations (the top task well conditioned):
-    if top.diagnostics[0].condition_number < 1e8:
-        assert np.abs(c.A @ full.mean - c.A @ top.mean).max() <= 1e-9 * scale
+    assert np.abs(c.A @ full.mean - c.A @ top.mean).max() <= 1e-9 * scale
 
 
 @SETTINGS

@@ -34,7 +34,10 @@ from wbc.errors import (
     SolverNotInstalledError,
     UnknownNameError,
 )
-from wbc.solvers import qp as qpmod
+from wbc.solvers import qp_backends as qpmod
+
+#: every test here on both kernels of the cascade (tests/conftest.py)
+pytestmark = pytest.mark.usefixtures("kernel")
 
 BACKENDS = ["daqp", "proxqp", "quadprog", "osqp"]
 
@@ -516,7 +519,7 @@ def problems(draw: st.DrawFn) -> tuple[Gaussian, list[SoftConstraint]]:
     return random_problem(np.random.default_rng(seed), n, k, (1, 6), lo, hi, rank_def)
 
 
-@settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
 @given(problem=problems(), backend=st.sampled_from(["daqp", "quadprog", "proxqp"]))
 def test_property_random_problems(problem: tuple[Gaussian, list[SoftConstraint]], backend: str) -> None:
     prior, cons = problem
@@ -598,7 +601,7 @@ def problems_with_exact_tasks(draw: st.DrawFn) -> tuple[Gaussian, list[SoftConst
     return prior, out
 
 
-@settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
 @given(problem=problems_with_exact_tasks(), backend=st.sampled_from(["daqp", "quadprog", "proxqp"]))
 def test_property_hard_and_singular_tasks(problem: tuple[Gaussian, list[SoftConstraint]], backend: str) -> None:
     prior, cons = problem

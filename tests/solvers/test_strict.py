@@ -8,6 +8,9 @@ from wbc.errors import ConfigError
 from wbc.solvers import make_solver
 from tests.helpers import random_problem, random_spd
 
+#: every test here on both kernels of the cascade (tests/conftest.py)
+pytestmark = pytest.mark.usefixtures("kernel")
+
 
 def weighting_cov(weighting, prior, M):
     return {"identity": np.eye(prior.dim), "mass": np.linalg.inv(M), "prior": prior.cov}[weighting]
@@ -128,7 +131,7 @@ def test_prior_weighting_with_one_zero_eigenvalue_stays_in_the_range():
 
 
 def test_covariance_range_root_drops_the_near_zero_eigenvalue():
-    from wbc.solvers.strict import covariance_range_root
+    from wbc.linalg import range_root as covariance_range_root
 
     prior, _, v0 = _one_zero_eigenvalue_problem(1)
     L, V, w = covariance_range_root(prior.cov)
@@ -188,7 +191,7 @@ def test_diagnostics_are_lazy():
 
 
 def test_kept_directions_are_a_prefix():
-    from wbc.solvers.strict import kept_directions
+    from wbc.solvers.hierarchy import kept_directions
 
     # the projection collapsed the large direction, the small one is intact: both dropped
     assert not kept_directions(np.array([1e-7, 1e-7]), np.array([1.0, 1e-7]), 1e-10, 1e-6).any()

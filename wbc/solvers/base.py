@@ -1,10 +1,15 @@
-"""What every solver backend shares: the result record, input checks, limits.
+"""What every solver backend shares: the result record, input checks, capabilities, options.
 
 A backend combines a joint-space prior ``N(μ_q, Σ_q)`` with soft constraints
 ``A_i q̈ ≈ b_i`` (``b_i ~ N(b_i, Σ_x,i)``), highest priority first, into one
-Gaussian over ``q̈`` plus per-task diagnostics.  Backends that handle
-inequalities also take ``lb ≤ q̈ ≤ ub`` and ``G q̈ ≤ h`` as keywords of
-``solve``.
+Gaussian over ``q̈`` plus per-task diagnostics.  What else a backend takes per
+step it declares, and the controller asks the declaration, never the name:
+
+* ``accepts_limits`` (class attribute): ``solve`` takes ``lb ≤ q̈ ≤ ub`` and
+  ``G q̈ ≤ h`` as the keywords ``lb, ub, G, h`` or as ``limits=``
+  :class:`wbc.problem.Limits` (:func:`limits_of` reads either);
+* ``needs_mass_matrix`` (a property: it may depend on the options):
+  ``solve`` needs ``mass_matrix=M`` at every step.
 """
 
 from __future__ import annotations
@@ -101,7 +106,7 @@ class SolveResult:
 
     @property
     def gaussian(self) -> Gaussian:
-        return Gaussian._trusted(self.mean, self.cov)
+        return Gaussian.from_validated(self.mean, self.cov)
 
     @property
     def incompatible(self) -> tuple[str, ...]:
@@ -144,12 +149,15 @@ def check_problem(prior: Gaussian, constraints: Sequence[SoftConstraint]) -> int
 class Solver(ABC):
     """A backend: ``solve(prior, constraints, **per_step) -> SolveResult``.
 
-    Subclasses declare ``name`` and ``options`` (option name → default); the
-    constructor rejects unknown options and lists the valid ones.
+    Subclasses declare ``name`` and ``options`` (option name → default), and
+    what they take per step (module docstring); the constructor rejects
+    unknown options and lists the valid ones.
     """
 
     name: ClassVar[str]
     options: ClassVar[dict[str, Any]]
+    #: Whether ``solve`` takes limits (``lb, ub, G, h`` or ``limits=``).
+    accepts_limits: ClassVar[bool] = False
 
     def __init__(self, **options: Any):
         unknown = sorted(set(options) - set(self.options))
@@ -161,12 +169,29 @@ class Solver(ABC):
         self.config: dict[str, Any] = {**self.options, **options}
         self._check_options()
 
+    @property
+    def needs_mass_matrix(self) -> bool:
+        """Whether ``solve`` needs ``mass_matrix=M`` (kg·m²) at every step."""
+        return False
+
     def _check_options(self) -> None:
         """Validate ``self.config``; subclasses extend."""
         thr = self.config.get("cond_threshold")
         if thr is not None and not (isinstance(thr, (int, float, np.integer, np.floating))
                                     and not isinstance(thr, (bool, np.bool_)) and thr > 1):
             raise ConfigError(f"solver {self.name!r}: cond_threshold must be a number > 1, got {thr!r}")
+
+    def _reject(self, per_step: dict[str, Any], takes: Sequence[str] = ()) -> None:
+        """:class:`ConfigError` naming the per-step keywords this backend does not take."""
+        if not per_step:
+            return
+        what = f"only {', '.join(takes)}" if takes else "no keywords"
+        hint = ""
+        if not self.accepts_limits and set(per_step) & {"lb", "ub", "G", "h", "limits"}:
+            from . import limit_backends  # the registry (an error path: imported only here)
+
+            hint = f"; limits need a backend that accepts them: {' or '.join(map(repr, limit_backends()))}"
+        raise ConfigError(f"solver {self.name!r} takes {what} per step, got {', '.join(sorted(per_step))}{hint}")
 
     @abstractmethod
     def solve(self, prior: Gaussian, constraints: Sequence[SoftConstraint], **per_step: Any) -> SolveResult:
@@ -175,6 +200,19 @@ class Solver(ABC):
     def __repr__(self) -> str:
         opts = ", ".join(f"{k}={v!r}" for k, v in self.config.items())
         return f"{type(self).__name__}({opts})"
+
+
+def limits_of(n: int, lb: ArrayLike | None = None, ub: ArrayLike | None = None, G: ArrayLike | None = None,
+              h: ArrayLike | None = None, limits: Limits | None = None) -> Limits:
+    """The per-step limits of a backend that accepts them: ``limits=`` or the keywords ``lb, ub, G, h``
+    (not both), validated for ``n`` joints (:meth:`Limits.checked`)."""
+    if limits is None:
+        return Limits.checked(n, lb, ub, G, h)
+    if not isinstance(limits, Limits):
+        raise InputError(f"limits must be a wbc.Limits, got {type(limits).__name__}")
+    if not (lb is None and ub is None and G is None and h is None):
+        raise InputError("give the limits either as limits=Limits(...) or as lb, ub, G, h, not both")
+    return Limits.checked(n, limits.lb, limits.ub, limits.G, limits.h)
 
 
 def option_choice(solver: str, key: str, value: Any, valid: Sequence[str]) -> str:
@@ -198,20 +236,3 @@ def hard_residual_tol(c: SoftConstraint, x: np.ndarray, rtol: float = 1e-6) -> f
     """Tolerance under which a hard task counts as met: relative to ``|A| |x| + |b|``."""
     scale = float(np.abs(c.A).max(initial=0.0)) * float(np.abs(x).max(initial=0.0)) + float(np.abs(c.b).max(initial=0.0))
     return rtol * max(scale, 1.0)
-
-
-def hierarchy_diagnostics(constraints: Sequence[SoftConstraint], conds: Sequence[float], qdd: np.ndarray,
-                          cond_threshold: float, residual_rtol: float) -> Callable[[], list[TaskDiagnostics]]:
-    """Lazy diagnostics of a strict hierarchy (``strict``, ``hqp``): every task counts as hard, so a
-    task left with a residual, or whose projected matrix is past the threshold, is incompatible."""
-    cons = tuple(constraints)
-
-    def diagnostics() -> list[TaskDiagnostics]:
-        out = []
-        for c, cond in zip(cons, conds):
-            res = float(np.linalg.norm(c.A @ qdd - c.b))
-            bad = (not cond <= cond_threshold) or res > hard_residual_tol(c, qdd, residual_rtol)
-            out.append(TaskDiagnostics(c.name, cond, bool(bad), res, c.hard))
-        return out
-
-    return diagnostics

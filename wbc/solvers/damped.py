@@ -25,21 +25,22 @@ from typing import Any
 import numpy as np
 
 from ..constraints import SoftConstraint
-from ..errors import ConfigError
 from ..gaussian import COVARIANCE_MODES, Gaussian
-from .base import DEFAULT_COND_THRESHOLD, SolveResult, Solver, check_problem, option_choice, option_positive
-from .bayes import cascade, kernel_module
+from .base import (
+    DEFAULT_COND_THRESHOLD,
+    Solver,
+    SolveResult,
+    check_problem,
+    option_choice,
+    option_positive,
+)
+from .cascade import cascade, kernel_module
 
 
 def damped_constraints(constraints: Sequence[SoftConstraint], lam: float) -> list[SoftConstraint]:
     """The same constraints with ``Σx = λI`` (hard ones kept hard)."""
-    out = []
-    for c in constraints:
-        d = SoftConstraint.__new__(SoftConstraint)
-        d.A, d.b, d.name, d._hard = c.A, c.b, c.name, c.hard
-        d.cov = c.cov if c.hard else lam * np.eye(c.rows)
-        out.append(d)
-    return out
+    return [c if c.hard else SoftConstraint.from_validated(c.A, c.b, lam * np.eye(c.rows), c.name)
+            for c in constraints]
 
 
 class DampedSolver(Solver):
@@ -57,8 +58,7 @@ class DampedSolver(Solver):
         self._compiled = kernel_module(self.name, self.config["kernel"])
 
     def solve(self, prior: Gaussian, constraints: Sequence[SoftConstraint], **per_step: Any) -> SolveResult:
-        if per_step:
-            raise ConfigError(f"solver 'damped' takes no per-step keywords, got {', '.join(sorted(per_step))}")
+        self._reject(per_step)
         n = check_problem(prior, constraints)
         cfg = self.config
         return cascade(

@@ -21,7 +21,7 @@ accumulated equality rows to an independent set, and it leaves no equality
 rows for solvers such as quadprog to choke on.  ``N₀ = I``, or for
 ``weighting="prior"`` with a singular ``Σq`` a basis of ``range(Σq)`` (by
 eigen-decomposition, eigenvalues below ``RANGE_RTOL · λ_max`` dropped — the
-helper :func:`~.strict.covariance_range_root` that ``strict`` uses) (so that
+helper :func:`wbc.linalg.range_root` that ``strict`` uses) (so that
 ``q̈ − μ_q ∈ range(Σq)``, as in ``strict``).  At level 1 the bounds are passed
 to the solver as bounds; below, the bounds become rows of ``N`` (one
 two-sided row per bounded joint, never duplicated rows), widened to contain
@@ -80,32 +80,30 @@ from numpy.typing import ArrayLike
 
 from ..constraints import SoftConstraint
 from ..errors import ConfigError
-from ..problem import Limits
 from ..gaussian import Gaussian
+from ..linalg import RANGE_RTOL, range_root, spd_inverse
+from ..problem import Limits
 from ..validation import as_covariance
 from .base import (
     DEFAULT_COND_THRESHOLD,
-    SolveResult,
     Solver,
+    SolveResult,
     check_problem,
-    hierarchy_diagnostics,
+    limits_of,
     option_choice,
     option_positive,
 )
-from .qp import (
-    DEFAULT_TOLERANCE,
-    FEAS_RTOL,
-    QPData,
-    check_backend,
-    qp_backend,
-    diagnose_infeasible,
-    eq_label_for,
-    spd_inverse,
+from .hierarchy import (
+    PROJECTION_RTOL,
+    WEIGHTINGS,
+    check_weighting_inputs,
+    hierarchy_diagnostics,
+    kept_directions,
+    singular_values,
 )
-from .strict import PROJECTION_RTOL, RANGE_RTOL, WEIGHTINGS, covariance_range_root, kept_directions, singular_values
+from .infeasibility import diagnose_infeasible, eq_label_for
+from .qp_backends import FEAS_RTOL, QPData, check_backend, qp_backend
 
-#: Stopping tolerances of the iterative backends when ``tolerance`` is None: the ones of :mod:`.qp`.
-HQP_TOLERANCE = DEFAULT_TOLERANCE
 #: Relative relaxation of the limits for the retry of a level QP that failed at a degenerate vertex.
 RELAX_RTOL = 1e-9
 #: Relative slack with which a closed-form level optimum counts as meeting the limits.
@@ -116,6 +114,7 @@ class HQPSolver(Solver):
     """Lexicographic hierarchy of QPs: each task optimal under the limits and the tasks above."""
 
     name = "hqp"
+    accepts_limits = True
     options = {
         "backend": "daqp",
         "weighting": "identity",
@@ -142,6 +141,11 @@ class HQPSolver(Solver):
             raise ConfigError(f"solver 'hqp': shortcut must be True or False, got {cfg['shortcut']!r}")
         self._backend = qp_backend(self.name, cfg)
 
+    @property
+    def needs_mass_matrix(self) -> bool:
+        """``weighting="mass"`` needs ``solve(..., mass_matrix=M)``."""
+        return self.config["weighting"] == "mass"
+
     def weighting_metric(
         self, prior: Gaussian, mass_matrix: ArrayLike | None
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
@@ -153,19 +157,16 @@ class HQPSolver(Solver):
         """
         w = self.config["weighting"]
         n = prior.dim
+        check_weighting_inputs(self.name, w, mass_matrix)
         if w == "mass":
-            if mass_matrix is None:
-                raise ConfigError("hqp weighting='mass' needs solve(..., mass_matrix=M)")
             M = as_covariance(mass_matrix, "mass_matrix", n)
             Minv = spd_inverse(M, "mass_matrix", "a mass matrix must be positive definite")
             return M, Minv, None
-        if mass_matrix is not None:
-            raise ConfigError(f"hqp weighting={w!r} takes no mass_matrix (use weighting='mass')")
         if w == "prior":
             # always by eigen-decomposition with a relative cut-off, the range strict uses
             # (a Cholesky factor of a PSD Σq with a zero eigenvalue at +2e-16 would succeed)
             S = prior.cov
-            _, Vr, lr = covariance_range_root(S, RANGE_RTOL)
+            _, Vr, lr = range_root(S, RANGE_RTOL)
             W = (Vr / lr) @ Vr.T
             if Vr.shape[1] == n:
                 return 0.5 * (W + W.T), S, None
@@ -181,19 +182,17 @@ class HQPSolver(Solver):
         G: ArrayLike | None = None,
         h: ArrayLike | None = None,
         mass_matrix: ArrayLike | None = None,
+        limits: Limits | None = None,
         **per_step: Any,
     ) -> SolveResult:
-        """The hierarchy over ``constraints`` (highest first) under ``lb ≤ q̈ ≤ ub`` and ``G q̈ ≤ h``.
+        """The hierarchy over ``constraints`` (highest first) under ``lb ≤ q̈ ≤ ub`` and ``G q̈ ≤ h`` (or ``limits=``).
 
         Raises :class:`~wbc.errors.InfeasibleError` (naming "bounds",
         "inequalities" or "bounds + inequalities") when no q̈ meets the limits.
         """
-        if per_step:
-            raise ConfigError(
-                f"solver 'hqp' takes only lb, ub, G, h, mass_matrix per step, got {', '.join(sorted(per_step))}"
-            )
+        self._reject(per_step, ("lb", "ub", "G", "h", "limits", "mass_matrix"))
         n = check_problem(prior, constraints)
-        limits = Limits.checked(n, lb, ub, G, h)
+        limits = limits_of(n, lb, ub, G, h, limits)
         W, Sigma_w, N = self.weighting_metric(prior, mass_matrix)
         cfg = self.config
         mu = prior.mean

@@ -30,7 +30,7 @@ number 1 and is never incompatible (as in ``bayes``).
 
 For ``weighting="prior"`` the root ``L`` of ``Σq`` (n × r) is built by
 eigen-decomposition with eigenvalues below ``RANGE_RTOL · λ_max`` (1e-12)
-dropped (:func:`covariance_range_root`, shared with ``hqp``): ``q̈ − μ_q`` then
+dropped (:func:`wbc.linalg.range_root`, shared with ``hqp``): ``q̈ − μ_q`` then
 stays in the numerical range of ``Σq`` even when a zero eigenvalue rounds to
 ``+2e-16`` and a Cholesky factorization would succeed.
 
@@ -45,96 +45,28 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
-from scipy.linalg import solve_triangular
 
 from ..constraints import SoftConstraint
-from ..errors import ConfigError, CovarianceError
 from ..gaussian import Gaussian
+from ..linalg import range_root, spd_inverse_root
 from ..validation import as_covariance
 from .base import (
     DEFAULT_COND_THRESHOLD,
-    SolveResult,
     Solver,
+    SolveResult,
     TaskDiagnostics,
     check_problem,
-    hierarchy_diagnostics,
     option_choice,
     option_positive,
 )
-
-WEIGHTINGS = ("identity", "mass", "prior")
-
-
-#: Eigenvalues of a PSD covariance below this fraction of the largest are outside its range.
-RANGE_RTOL = 1e-12
-#: Default ``projection_rtol``: a singular direction of the projected task ``X_k = A_k L P`` that keeps
-#: less than this fraction of the task's own singular value (of ``A_k L``) is dropped and the task
-#: flagged — the ``1e-12`` floor ``bayes`` puts on ``S ≈ σ²``.
-PROJECTION_RTOL = 1e-6
-
-
-def covariance_range_root(cov: np.ndarray, rcond: float = RANGE_RTOL) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``(L, V, w)``: ``L = V diag(√w)`` with ``L Lᵀ = cov`` restricted to its numerical range.
-
-    Always by eigen-decomposition: eigenvalues at or below ``rcond · λ_max`` are
-    dropped, so ``V`` (n × r, orthonormal) spans the range of ``cov`` and ``w``
-    holds the kept eigenvalues.  (A Cholesky factor of a PSD matrix whose zero
-    eigenvalue rounds to ``+2e-16`` would succeed and hide the null space.)
-    Shared by ``strict`` and ``hqp`` so that both use the same range.
-    """
-    w, V = np.linalg.eigh(0.5 * (cov + cov.T))
-    wmax = float(w[-1]) if w.size else 0.0
-    keep = w > rcond * max(wmax, np.finfo(float).tiny)
-    Vr, wr = V[:, keep], w[keep]
-    return Vr * np.sqrt(wr), Vr, wr
-
-
-def covariance_root(cov: np.ndarray, rcond: float = RANGE_RTOL) -> np.ndarray:
-    """``L`` (n × r) with ``L Lᵀ = cov`` on its numerical range (see :func:`covariance_range_root`)."""
-    return covariance_range_root(cov, rcond)[0]
-
-
-def singular_values(M: np.ndarray) -> np.ndarray:
-    """Singular values of ``M``, descending, from the smaller Gram matrix (a 1-row ``M``: its norm).
-
-    Cheaper than an SVD for the few-row task matrices; values below ``~1e-8 σ_max``
-    are not resolved, which is below every cut-off they are compared with.
-    """
-    m, r = M.shape
-    if m == 0 or r == 0:
-        return np.zeros(0)
-    if m == 1:
-        return np.array([np.sqrt(M[0] @ M[0])])
-    G = M @ M.T if m <= r else M.T @ M
-    return np.sqrt(np.clip(np.linalg.eigvalsh(G)[::-1], 0.0, None))
-
-
-def kept_directions(s: np.ndarray, s_task: np.ndarray, rcond: float, projection_rtol: float) -> np.ndarray:
-    """Which singular values ``s`` of a projected task ``X_k`` are kept.
-
-    ``s_task`` are the singular values of the task before the projection
-    (``A_k L``, descending, at least as many).  Dropped: ``s_i ≤ rcond · σ_max``
-    (a numerically singular task) or ``s_i ≤ projection_rtol · s_task_i`` (the
-    projection onto what the tasks above left free removed all but a sliver of
-    that direction: the task is nearly dependent on a higher one).  A genuine
-    near-singularity of ``A_k L`` itself, above ``rcond``, is kept — inverted
-    undamped, the classic behaviour of this baseline.  The mask is a prefix:
-    once a direction is dropped every smaller one is dropped too.
-    """
-    tiny = np.finfo(float).tiny
-    smax = float(s_task[0]) if s_task.size else 0.0
-    keep = (s > rcond * max(smax, tiny)) & (s > projection_rtol * np.maximum(s_task[: s.size], tiny))
-    # a prefix (s is descending): once a direction is dropped, every smaller one is too
-    return np.logical_and.accumulate(keep)
-
-
-def inverse_mass_root(M: np.ndarray) -> np.ndarray:
-    """``L`` with ``L Lᵀ = M⁻¹``: ``L = R⁻ᵀ`` for ``M = R Rᵀ``."""
-    try:
-        R = np.linalg.cholesky(M)
-    except np.linalg.LinAlgError:
-        raise CovarianceError("mass_matrix is not positive definite") from None
-    return solve_triangular(R, np.eye(M.shape[0]), lower=True).T
+from .hierarchy import (
+    PROJECTION_RTOL,
+    WEIGHTINGS,
+    check_weighting_inputs,
+    hierarchy_diagnostics,
+    kept_directions,
+    singular_values,
+)
 
 
 def null_space_hierarchy(
@@ -202,18 +134,20 @@ class StrictSolver(Solver):
         option_positive(self.name, "residual_rtol", self.config["residual_rtol"])
         option_positive(self.name, "projection_rtol", self.config["projection_rtol"])
 
+    @property
+    def needs_mass_matrix(self) -> bool:
+        """``weighting="mass"`` needs ``solve(..., mass_matrix=M)``."""
+        return self.config["weighting"] == "mass"
+
     def weighting_root(self, prior: Gaussian, mass_matrix: ArrayLike | None) -> np.ndarray:
         """``L`` with ``L Lᵀ = Σ_w`` for the configured weighting."""
         w = self.config["weighting"]
         n = prior.dim
+        check_weighting_inputs(self.name, w, mass_matrix)
         if w == "mass":
-            if mass_matrix is None:
-                raise ConfigError("strict weighting='mass' needs solve(..., mass_matrix=M)")
-            return inverse_mass_root(as_covariance(mass_matrix, "mass_matrix", n))
-        if mass_matrix is not None:
-            raise ConfigError(f"strict weighting={w!r} takes no mass_matrix (use weighting='mass')")
+            return spd_inverse_root(as_covariance(mass_matrix, "mass_matrix", n), "mass_matrix")
         if w == "prior":
-            return covariance_root(prior.cov)
+            return range_root(prior.cov)[0]
         return np.eye(n)
 
     def solve(
@@ -224,11 +158,7 @@ class StrictSolver(Solver):
         **per_step: Any,
     ) -> SolveResult:
         """Hierarchy over ``constraints`` (highest first); ``mass_matrix`` for ``weighting="mass"``."""
-        if per_step:
-            raise ConfigError(
-                f"solver 'strict' takes only mass_matrix per step, got {', '.join(sorted(per_step))}; "
-                "limits need the 'hqp' backend"
-            )
+        self._reject(per_step, ("mass_matrix",))
         check_problem(prior, constraints)
         L = self.weighting_root(prior, mass_matrix)
         cfg = self.config
