@@ -1,11 +1,19 @@
 """Gaussians over joint accelerations and the one conditioning step of Eq. 7–9.
 
-Everything Bayesian in the project goes through :func:`condition`: the
-recursive cascade of the ``bayes`` backend applies it once per task, the
-single-step solution applies it once to all tasks stacked, the ``damped``
-backend applies it with substituted covariances.  The one other copy of its
-non-singular step is ``wbc/_cascade.c``, the compiled kernel of the cascade,
-held to this one by ``tests/solvers/test_compiled_kernel.py``.
+Every combination of tasks over joint accelerations goes through
+:func:`condition_augmented`: the recursive cascade of the ``bayes`` backend
+applies it once per task, the single-step solution (``qp``'s closed form and
+covariance) once to all tasks stacked, the ``damped`` backend with
+substituted covariances.  The one other copy of its non-singular step is
+``wbc/_cascade.c``, the compiled kernel of the cascade, held to this one by
+``tests/solvers/test_compiled_kernel.py``.
+
+Conditioning a ProMP's weights on via-points (:meth:`wbc.promp.ProMP.condition_on`)
+is the same Gaussian conditioning written on ``(μ_w, Σ_w)`` with its own
+factorization (a Cholesky solve, an eigenvalue pseudo-inverse when ``S`` is
+singular); routing it through :func:`condition` changes the experiments'
+figures at the level of rounding only (up to 5e-8 relative, docs/promp.md) and
+is not done, so that their figures stay reproducible to the bit.
 """
 
 from __future__ import annotations
