@@ -17,6 +17,8 @@ coordinates is conditioned in task space exactly like one over joints.
 
 from __future__ import annotations
 
+import json
+import os
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -25,13 +27,19 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ..errors import ConfigError, InputError, ShapeError
+from ..errors import ConfigError, InputError, ShapeError, WbcError
+from .. import npzfile
 from ..linalg import psd_sqrt
 from ..validation import as_covariance, as_matrix, as_vector
 from .basis import GaussianBasis
 
 if TYPE_CHECKING:  # pragma: no cover
     from .controller import ProMPController
+
+#: The file format of ProMPs and libraries of them (see :mod:`wbc.promp.io` for its entries).
+FORMAT_NAME = "wbc.promp"
+#: Version of that format this code writes (and the newest it reads).
+FORMAT_VERSION = 1
 
 #: Times may exceed ``[0, duration]`` by this fraction of the duration (round-off).
 TIME_TOL = 1e-9
@@ -405,18 +413,44 @@ class ProMP:
         return ProMPController(self, dt, **options)
 
     # ------------------------------------------------------------------- files
-    def save(self, path) -> None:
-        """Write to ``path`` in the versioned format of :mod:`wbc.promp.io` (atomic)."""
-        from .io import save_promp
-
-        save_promp(self, path)
+    def to_entries(self, prefix: str = "promp") -> dict[str, np.ndarray]:
+        """The entries ``<prefix>/...`` that store this ProMP in a ``wbc.promp`` file (see :mod:`wbc.promp.io`)."""
+        return {
+            f"{prefix}/n_basis": np.asarray(self.basis.n_basis, dtype=np.int64),
+            f"{prefix}/width": np.asarray(self.basis.width, dtype=np.float64),
+            f"{prefix}/n_dims": np.asarray(self.n_dims, dtype=np.int64),
+            f"{prefix}/duration": np.asarray(self.duration, dtype=np.float64),
+            f"{prefix}/mean_w": np.asarray(self.mean_w, dtype=np.float64),
+            f"{prefix}/cov_w": np.asarray(self.cov_w, dtype=np.float64),
+            f"{prefix}/info": np.asarray(json.dumps(self.info, sort_keys=True)),
+        }
 
     @classmethod
-    def load(cls, path) -> "ProMP":
-        """Read a ProMP written by :meth:`save`; errors name the file and the problem."""
-        from .io import load_promp
+    def from_entries(cls, archive: npzfile.Archive, prefix: str = "promp") -> "ProMP":
+        """The ProMP stored under ``<prefix>/`` in ``archive``, validated like a constructed one;
+        every problem is a :class:`~wbc.errors.FileFormatError` naming the file and the entry."""
+        n_basis = archive.integer(f"{prefix}/n_basis", minimum=2)
+        width = archive.number(f"{prefix}/width", positive=True)
+        n_dims = archive.integer(f"{prefix}/n_dims", minimum=1)
+        duration = archive.number(f"{prefix}/duration", positive=True)
+        nw = n_basis * n_dims
+        mean_w = archive.floats(f"{prefix}/mean_w", (nw,))
+        cov_w = archive.floats(f"{prefix}/cov_w", (nw, nw))
+        info = archive.json(f"{prefix}/info", dict)
+        try:
+            return cls(GaussianBasis(n_basis, width), n_dims, duration, mean_w, cov_w, info)
+        except WbcError as e:
+            raise archive.error(f"{prefix}: {e}") from e
 
-        return load_promp(path)
+    def save(self, path: str | os.PathLike) -> None:
+        """Write to ``path``: format ``wbc.promp``, kind ``promp`` (see :mod:`wbc.promp.io`), atomically."""
+        npzfile.write(path, npzfile.Header(FORMAT_NAME, FORMAT_VERSION, "promp"), self.to_entries("promp"))
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> "ProMP":
+        """Read a ProMP written by :meth:`save`; every failure is a
+        :class:`~wbc.errors.FileFormatError` naming the file and the problem."""
+        return cls.from_entries(npzfile.read(path, FORMAT_NAME, FORMAT_VERSION, "promp"), "promp")
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, ProMP):
