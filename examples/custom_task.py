@@ -27,6 +27,7 @@ import robots
 from tasks import ExpertPDTask, FunctionTask, PosturePrior
 from wbc.controller import WholeBodyController
 from wbc.loop import run
+from wbc.recorder import Recorder
 
 
 def elbow_height(z_target: float, kp: float = 50.0, sigma: float = 1.0):
@@ -55,7 +56,7 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
     reach = ExpertPDTask(robot, "ee", target=target, kp=40.0, cov=1e-4, name="reach")
     elbow = elbow_height(z_target=robot.frame_position(q0, "lbr_iiwa_link_4")[2], sigma=args.elbow_sigma)
     ctrl = WholeBodyController(robot, PosturePrior(q0, kp=4.0, cov=1.0), [reach, elbow], args.solver)
-    rec = robots.Recorder()
+    rec = Recorder()
     with robots.BulletPlant(robot, dt=1e-3) as plant:
         out = run(ctrl, plant, q0, None, args.duration, rec)
     if not out.ok:

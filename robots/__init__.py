@@ -23,7 +23,6 @@ from wbc.errors import UnknownNameError
 from .model import FrameSpec, PinocchioRobot, build_model
 from .presets import PRESETS
 from .plant import BulletPlant, KinematicPlant, Plant
-from .recorder import Recorder
 
 __all__ = [
     "PRESETS",
@@ -31,7 +30,6 @@ __all__ = [
     "KinematicPlant",
     "PinocchioRobot",
     "Plant",
-    "Recorder",
     "from_urdf",
     "load",
 ]

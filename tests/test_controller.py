@@ -9,6 +9,7 @@ from wbc import make_solver
 from wbc.controller import WholeBodyController
 from wbc.errors import ConfigError
 from wbc.loop import run
+from wbc.recorder import Recorder
 
 
 @pytest.fixture(scope="module")
@@ -30,7 +31,7 @@ def reaching_controller(robot, solver="bayes", target=(2.0, 3.0, 0.0), kp=25.0, 
 def test_reaching_in_the_kinematic_plant(planar7, solver):
     ctrl, ee = reaching_controller(planar7, solver)
     plant = robots.KinematicPlant(planar7, dt=1e-3)
-    rec = robots.Recorder()
+    rec = Recorder()
     out = run(ctrl, plant, q_start(planar7), None, 3.0, rec, mode="acceleration")
     assert out.ok, out.reason
     err = np.linalg.norm(ee.error(planar7, out.q, out.qd, out.t_end))
@@ -57,7 +58,7 @@ def test_kinematic_and_torque_modes_agree(planar7):
     paths = []
     for Plant, mode in [(robots.KinematicPlant, "acceleration"), (robots.BulletPlant, "torque")]:
         ctrl, _ = reaching_controller(planar7, "bayes", kp=4.0)
-        rec = robots.Recorder()
+        rec = Recorder()
         plant = Plant(planar7, dt=1e-3)
         out = run(ctrl, plant, q_start(planar7), None, 1.0, rec, mode=mode)
         plant.close()
@@ -97,7 +98,7 @@ def test_a_fault_mid_rollout_stops_cleanly_and_keeps_the_recording(planar7):
 
     prior = PosturePrior(q_start(planar7), kp=1.0)
     ctrl = WholeBodyController(planar7, prior, [FunctionTask("flaky", breaks_at_50ms)], "bayes")
-    rec = robots.Recorder()
+    rec = Recorder()
     out = run(ctrl, robots.KinematicPlant(planar7, dt=1e-3), q_start(planar7), None, 1.0, rec, mode="acceleration")
     assert not out.ok
     assert "flaky" in out.reason and "NaN" in out.reason and "t = 0.05" in out.reason
@@ -180,9 +181,9 @@ def test_qp_keeps_a_joint_inside_its_position_limit(planar7):
 
     robot = Limited()
     free = run(WholeBodyController(planar7, prior, [ee], "qp"), robots.KinematicPlant(planar7, dt=1e-3), q0, None, 2.0,
-               rec_free := robots.Recorder(), mode="acceleration")
+               rec_free := Recorder(), mode="acceleration")
     lim = run(WholeBodyController(robot, prior, [ee], "qp", limits=limits), robots.KinematicPlant(planar7, dt=1e-3),
-              q0, None, 2.0, rec_lim := robots.Recorder(), mode="acceleration")
+              q0, None, 2.0, rec_lim := Recorder(), mode="acceleration")
     assert free.ok and lim.ok, (free.reason, lim.reason)
     assert rec_free.arrays()["q"][:, 0].max() > 0.4  # unconstrained, the reach bends joint 0 past 0.35 rad
     assert rec_lim.arrays()["q"][:, 0].max() <= 0.35 + 1e-6
@@ -204,7 +205,7 @@ def test_sampling_with_limits_is_refused_and_any_task_fault_stops_the_loop(plana
         return np.zeros((1, robot.nv)), [0.0], [[1.0]]
 
     ctrl = WholeBodyController(planar7, prior, [ee, FunctionTask("sensor", raises_key_error)], "bayes")
-    rec = robots.Recorder()
+    rec = Recorder()
     out = run(ctrl, robots.KinematicPlant(planar7, dt=1e-3), q_start(planar7), None, 0.1, rec, mode="acceleration")
     assert not out.ok and "KeyError" in out.reason and "sensor dropped out" in out.reason
     assert len(rec) == out.steps == 11

@@ -1,6 +1,7 @@
 """A recorder of a whole rollout: per-step arrays, saved to ``.npz`` without pickle.
 
-::
+The :class:`Recorder` is the ``Sink`` that :func:`wbc.loop.run` appends every
+control step to::
 
     rec = Recorder(meta={"robot": "planar7", "solver": "bayes"})
     for k in range(T):
@@ -18,6 +19,22 @@ shape and kind over the whole rollout (:class:`wbc.errors.ShapeError`
 otherwise) and must appear in every step (a missing or extra channel raises,
 so rows never silently misalign).  ``meta`` holds JSON-serialisable run
 information (stored as a JSON string, read back as a dict).
+
+File format ``wbc.recording`` (docs/files.md), written atomically and
+compressed, with the common header of :mod:`wbc.npzfile` (``kind`` =
+``"rollout"``):
+
+=====================  =========================================================
+``version``            2 (this code writes 2 and reads 1 and 2)
+``meta``               JSON text (an object), the run information
+``steps``              int >= 0, ``T``
+``channels``           JSON text (a list), the channel names in recording order
+``channel/<name>``     ``(T, *shape)`` array of numbers, booleans or text
+=====================  =========================================================
+
+Version 1 (the first recorder) had no common header: the channels at the top
+level beside ``__meta__`` (JSON text) and ``__format_version__`` (= 1).  Such
+files still load.
 """
 
 from __future__ import annotations
@@ -30,12 +47,16 @@ from typing import Any
 
 import numpy as np
 
-from wbc.errors import FileFormatError, InputError, ShapeError
+from . import npzfile
+from .errors import InputError, ShapeError, UnknownNameError
 
+FORMAT_NAME = "wbc.recording"
 #: Version of the file layout written by :meth:`Recorder.save`.
-FORMAT_VERSION = 1
-_META_KEY = "__meta__"
-_VERSION_KEY = "__format_version__"
+FORMAT_VERSION = 2
+KIND = "rollout"
+#: The two entries that mark a version-1 recording (no common header).
+_V1_META, _V1_VERSION = "__meta__", "__format_version__"
+_CHANNEL = "channel/"
 
 
 def _flatten(prefix: str, value: Any, out: dict[str, Any]) -> None:
@@ -53,7 +74,10 @@ class Recorder:
 
     def __init__(self, meta: Mapping[str, Any] | None = None):
         self.meta: dict[str, Any] = dict(meta or {})
-        json.dumps(self.meta)  # fail early on non-serialisable metadata
+        try:
+            json.dumps(self.meta)  # fail early on metadata that cannot be saved
+        except (TypeError, ValueError) as e:
+            raise InputError(f"recorder meta must be JSON-serialisable: {e}") from None
         self._rows: dict[str, list[np.ndarray]] = {}
         self._shapes: dict[str, tuple[tuple[int, ...], str]] = {}
         self._n = 0
@@ -103,39 +127,57 @@ class Recorder:
 
     def __getitem__(self, name: str) -> np.ndarray:
         if name not in self._rows:
-            from wbc.errors import UnknownNameError
-
             raise UnknownNameError("recorder channel", name, self._rows)
         return np.stack(self._rows[name])
 
     def save(self, path: str | os.PathLike) -> Path:
-        """Write every channel and ``meta`` to an ``.npz`` (compressed, no pickled objects)."""
-        p = Path(path)
+        """Write every channel and ``meta`` to ``path`` (format ``wbc.recording`` v2, compressed, atomic)."""
         data = self.arrays()
-        for reserved in (_META_KEY, _VERSION_KEY):
-            if reserved in data:
-                raise InputError(f"channel name {reserved!r} is reserved")
-        data[_META_KEY] = np.array(json.dumps(self.meta))
-        data[_VERSION_KEY] = np.array(FORMAT_VERSION)
-        with open(p, "wb") as f:
-            np.savez_compressed(f, **data)
-        return p
+        entries: dict[str, Any] = {"meta": np.asarray(json.dumps(self.meta)), "steps": np.asarray(self._n),
+                                   "channels": np.asarray(json.dumps(list(data)))}
+        entries.update({_CHANNEL + name: a for name, a in data.items()})
+        return npzfile.write(path, npzfile.Header(FORMAT_NAME, FORMAT_VERSION, KIND), entries, compress=True)
 
     @staticmethod
     def load(path: str | os.PathLike) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
-        """Read a file written by :meth:`save`: ``(arrays, meta)``; never unpickles."""
-        p = Path(path)
-        try:
-            with np.load(p, allow_pickle=False) as z:
-                data = {k: z[k] for k in z.files}
-        except FileNotFoundError:
-            raise FileFormatError(p, "no such file") from None
-        except (ValueError, OSError, EOFError) as e:
-            raise FileFormatError(p, f"not a recorder .npz file: {e}") from None
-        if _VERSION_KEY not in data or _META_KEY not in data:
-            raise FileFormatError(p, "not written by robots.Recorder (no format version / meta)")
-        version = int(data.pop(_VERSION_KEY))
-        if version > FORMAT_VERSION:
-            raise FileFormatError(p, f"format version {version} is newer than this reader ({FORMAT_VERSION})")
-        meta = json.loads(str(data.pop(_META_KEY)))
+        """Read a file written by :meth:`save` (or a version-1 recording): ``(arrays, meta)``.
+
+        Never unpickles; every failure is a :class:`~wbc.errors.FileFormatError`
+        naming the file and the problem.
+        """
+        archive = npzfile.open_archive(path)
+        if "format" not in archive and _V1_VERSION in archive:
+            return _load_v1(archive)
+        archive.check_header(FORMAT_NAME, FORMAT_VERSION, KIND)
+        meta = archive.json("meta", dict)
+        steps = archive.integer("steps", minimum=0)
+        names = archive.json("channels", list)
+        if not all(isinstance(n, str) and n for n in names) or len(set(names)) != len(names):
+            raise archive.error(f"entry 'channels' must list distinct non-empty names, got {names}")
+        data = {name: _channel(archive, _CHANNEL + name, steps) for name in names}
+        stray = sorted(n for n in archive.names if n.startswith(_CHANNEL) and n[len(_CHANNEL):] not in data)
+        if stray:
+            raise archive.error(f"entries {stray} are not listed in 'channels'")
         return data, meta
+
+
+def _channel(archive: npzfile.Archive, name: str, steps: int) -> np.ndarray:
+    """A channel entry: an array of numbers, booleans or text whose first axis has ``steps`` rows."""
+    a = archive.array(name)
+    if a.dtype.kind not in "biufcUS":
+        raise archive.error(f"entry {name!r} must hold numbers, booleans or text, got dtype {a.dtype}")
+    if a.ndim == 0 or a.shape[0] != steps:
+        raise archive.error(f"entry {name!r} has shape {a.shape}, expected {steps} steps on its first axis")
+    return a
+
+
+def _load_v1(archive: npzfile.Archive) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    """A version-1 recording: channels at the top level, ``__meta__`` and ``__format_version__``."""
+    version = archive.integer(_V1_VERSION)
+    if version != 1:
+        raise archive.error(f"entry {_V1_VERSION!r} is {version}; a recording without a 'format' entry "
+                            f"has version 1")
+    meta = archive.json(_V1_META, dict)
+    names = [n for n in archive.names if n not in (_V1_META, _V1_VERSION)]
+    steps = archive.array(names[0]).shape[0] if names and archive.array(names[0]).ndim else 0
+    return {name: _channel(archive, name, steps) for name in names}, meta
