@@ -24,17 +24,16 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 
-from .model import PinocchioRobot
 from . import urdf as _urdf
 from . import urdf_planar
+from .loading import from_urdf
+from .model import PinocchioRobot
 
 PLANAR_GRAVITY = (0.0, -9.81, 0.0)
 WORLD_GRAVITY = (0.0, 0.0, -9.81)
 
 
 def _from_text(text: str, stem: str, name: str, gravity: Sequence[float], info: str) -> PinocchioRobot:
-    from . import from_urdf
-
     path = _urdf.write_unique(text, stem)
     return from_urdf(path, name=name, gravity=gravity, info=info)
 
@@ -54,7 +53,6 @@ def planar_two_arm(gravity: Sequence[float] = PLANAR_GRAVITY) -> PinocchioRobot:
 def kuka_iiwa(gravity: Sequence[float] = WORLD_GRAVITY) -> PinocchioRobot:
     """The KUKA LBR iiwa 7-DoF from pybullet_data (joint damping is zeroed in the plants)."""
     import pybullet_data
-    from . import from_urdf
 
     path = f"{pybullet_data.getDataPath()}/kuka_iiwa/model.urdf"
     return from_urdf(
@@ -66,7 +64,6 @@ def kuka_iiwa(gravity: Sequence[float] = WORLD_GRAVITY) -> PinocchioRobot:
 def icub(gravity: Sequence[float] = WORLD_GRAVITY) -> PinocchioRobot:
     """iCub (icub-models ``iCubGazeboV2_7``) with its root fixed; 32 revolute joints."""
     import icub_models
-    from . import from_urdf
 
     path = icub_models.get_model_file("iCubGazeboV2_7")
     share = path.parents[3] if len(path.parents) > 3 else path.parent  # .../share (holds iCub/meshes)
