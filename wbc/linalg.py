@@ -120,3 +120,12 @@ def spd_inverse_root(C: np.ndarray, what: str) -> np.ndarray:
     except np.linalg.LinAlgError:
         raise CovarianceError(f"{what} is not positive definite") from None
     return solve_triangular(R, np.eye(C.shape[0]), lower=True).T
+
+
+def eigh_floored(C: np.ndarray, rcond: float) -> tuple[np.ndarray, np.ndarray]:
+    """``(w, V)`` with ``C = V diag(λ) Vᵀ`` (not symmetrized here; batched over leading axes) and
+    ``w = max(λ, rcond · max(λ_max, 1e-300))``: the eigenvalues of a PSD ``C`` raised to a floor
+    relative to the largest, so that ``V diag(w) Vᵀ`` is positive definite (a likelihood under a
+    covariance with zero-variance directions is then small there, not zero)."""
+    w, V = np.linalg.eigh(C)
+    return np.maximum(w, rcond * np.maximum(w[..., -1:], 1e-300)), V

@@ -1,12 +1,13 @@
-"""Acceptance of the discrete-time controller (issue 3): the closed loop,
-propagated exactly through the double integrator from the ProMP's
+"""The discrete-time controller's contract (docs/promp.md, "The controller"): the
+closed loop, propagated exactly through the double integrator from the ProMP's
 distribution at t = 0, reproduces mean(t) and cov(t) at every step."""
 
 import numpy as np
 import pytest
 
 from wbc.errors import ConfigError
-from wbc.promp import ProMPController, discrete_plant
+from wbc.linalg import pinv_psd, psd_clip, sym
+from wbc.promp import ProMP, ProMPController, discrete_plant
 
 from ._data import correlated_promp, fast_demos, quiet_fit, via_promp
 
@@ -156,11 +157,48 @@ def test_bad_controller_options(p, kw):
         ProMPController(p, **kw)
 
 
-def test_continuous_time_derivation_misses_the_goal(p):
-    """The plain continuous-time gains (field notes) run through the same
-    plant drift far outside the goals; the discrete-time ones meet them."""
-    from wbc.promp.controller import continuous_time_gains
+def continuous_time_gains(promp: ProMP, dt: float, rcond: float = 1e-12) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The continuous-time controller of Paraschos et al. (2013/2018), to compare with.
 
+    With ``A = [[0, I], [0, 0]]``, ``B = [0; I]``, ``B⁺ = [0, I]``:
+    ``Σ_s = (Σ_{t+dt} - C_tᵀ Σ_t⁻¹ C_t) / dt``,
+    ``K_t = B⁺ (Ψ̇_t Σ_w Ψ_tᵀ - A Σ_t - ½ Σ_s) Σ_t⁻¹``,
+    ``k_t = B⁺ (Ψ̇_t μ_w - (A + B K_t) Ψ_t μ_w)``, noise per step ``Σ_u / dt``
+    with ``Σ_u = B⁺ Σ_s B⁺ᵀ``.  Returns ``K (N, d, 2d)``, ``k (N, d)`` and the
+    per-step noise covariance ``(N, d, d)`` on the grid ``k dt``.
+    """
+    d, n = promp.n_dims, promp.basis.n_basis
+    N = int(np.floor(promp.duration / dt + 1e-9))
+    times = dt * np.arange(N + 1)
+    Psi = promp.psi(times)
+    B3 = promp.basis.in_time(times, promp.duration, 2)
+    dPsi = np.zeros_like(Psi)
+    for j in range(d):
+        dPsi[:, j, j * n:(j + 1) * n] = B3[1]
+        dPsi[:, d + j, j * n:(j + 1) * n] = B3[2]
+    Sw, mw = np.asarray(promp.cov_w), promp.mean_w
+    I, Z = np.eye(d), np.zeros((d, d))
+    A = np.block([[Z, I], [Z, Z]])
+    Bc = np.vstack([Z, I])
+    Bp = np.hstack([Z, I])
+    K = np.empty((N, d, 2 * d))
+    k = np.empty((N, d))
+    Su = np.empty((N, d, d))
+    for i in range(N):
+        S = Psi[i] @ Sw @ Psi[i].T
+        Sinv = pinv_psd(sym(S), rcond)
+        C = Psi[i] @ Sw @ Psi[i + 1].T
+        Sn = Psi[i + 1] @ Sw @ Psi[i + 1].T
+        Ss = (Sn - C.T @ Sinv @ C) / dt
+        K[i] = Bp @ (dPsi[i] @ Sw @ Psi[i].T - A @ S - 0.5 * Ss) @ Sinv
+        k[i] = Bp @ (dPsi[i] @ mw - (A + Bc @ K[i]) @ Psi[i] @ mw)
+        Su[i] = psd_clip(sym(Bp @ Ss @ Bp.T / dt))[0]
+    return K, k, Su
+
+
+def test_continuous_time_derivation_misses_the_goal(p):
+    """The plain continuous-time gains (:func:`continuous_time_gains`) run through the same
+    plant drift far outside the goals; the discrete-time ones meet them."""
     dt = 1e-2
     K, k, Su = continuous_time_gains(p, dt)
     A, B = discrete_plant(dt, 3)

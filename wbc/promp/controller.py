@@ -1,6 +1,6 @@
 """The closed-form stochastic feedback controller of a ProMP (Eq. 3), in discrete time.
 
-Contract (design.md): with ``ẍ ~ N(K y + k, Σ_u)`` held over one step of the
+Contract (docs/promp.md, "The controller"): with ``ẍ ~ N(K y + k, Σ_u)`` held over one step of the
 double integrator
 
     y' = A_d y + B_d ẍ,   A_d = [[I, dt I], [0, I]],   B_d = [[dt²/2 I], [dt I]],
@@ -45,7 +45,8 @@ is the trapezoid defect of the ProMP, ``ρ_k = x_{k+1} - x_k - dt (ẋ_k +
 ``(1 - c)/(1 + c)`` per step.  ``c = 1`` is dead-beat but puts the defect into
 the velocities scaled by ``2/dt``; small ``c`` lets position errors fade over
 the time constant ``τ = dt / (2c)`` (default ``τ = duration / 4``), which is
-what keeps the variances within 0.1 % at 1 ms in the tests.
+what keeps the variances within 0.1 % at 1 ms (the errors measured are in
+docs/promp.md).
 
 Because ``m_k``, ``P_k`` are the closed loop's own propagated moments
 (computed along the grid from ``μ_y(0)``, ``Σ_y(0)``), the reachable part of
@@ -61,16 +62,21 @@ mean stays reproduced and only the covariance pays.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
+from functools import cached_property
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from ..errors import ConfigError
-from ..linalg import psd_sqrt
-from .promp import ProMP
+from ..linalg import pinv_psd, psd_clip, psd_part, psd_sqrt, sym
 
-__all__ = ["Stabilisation", "ProMPController", "continuous_time_gains", "discrete_plant"]
+if TYPE_CHECKING:  # annotations only: the model builds its controller (ProMP.controller), not the reverse
+    from .promp import ProMP
+
+__all__ = ["GainReport", "ProMPController", "Stabilisation", "discrete_plant", "sample_closed_loop"]
 
 
 def discrete_plant(dt: float, d: int) -> tuple[np.ndarray, np.ndarray]:
@@ -95,8 +101,8 @@ class Stabilisation:
     ``k`` and ``Σ_u`` are recomputed along the propagation, so the *mean* is
     still reproduced; the *covariance* is not (a damped loop cannot spread
     the states as fast as the demonstrations did) — ``Σ_u`` makes up what it
-    can, the rest shows as a variance error, measured in the tests and by
-    :meth:`ProMPController.reproduction_error`.
+    can, the rest shows as a variance error, measured by
+    :meth:`ProMPController.reproduction_error` (docs/promp.md).
 
     sigma_floor : (σ_x, σ_v) or None
         Standard deviations added in quadrature to the positions and
@@ -151,15 +157,6 @@ class Stabilisation:
         return K
 
 
-def _psd_part(S: np.ndarray) -> np.ndarray:
-    """The symmetric PSD part of ``S`` (negative eigenvalues set to 0)."""
-    S = 0.5 * (S + S.T)
-    w, V = np.linalg.eigh(S)
-    if w[0] >= 0:
-        return S
-    return (V * np.clip(w, 0, None)) @ V.T
-
-
 def _largest_scale(S: np.ndarray, D: np.ndarray, rcond: float = 1e-12) -> float:
     """Largest ``λ ∈ [0, 1]`` with ``S - λ² D ⪰ 0`` for PSD ``S``, ``D``.
 
@@ -175,15 +172,6 @@ def _largest_scale(S: np.ndarray, D: np.ndarray, rcond: float = 1e-12) -> float:
     Wh = V / np.sqrt(w)
     mu = float(np.linalg.eigvalsh(Wh.T @ D @ Wh)[-1])
     return 1.0 if mu <= 1.0 else 1.0 / np.sqrt(mu)
-
-
-def _pinv_psd(P: np.ndarray, rcond: float) -> np.ndarray:
-    """Pseudo-inverse of a symmetric PSD matrix through its eigenvalues (cut at ``rcond·λ_max``)."""
-    w, V = np.linalg.eigh(P)
-    keep = w > rcond * max(w[-1], 0.0)
-    if not keep.any():
-        return np.zeros_like(P)
-    return (V[:, keep] / w[keep]) @ V[:, keep].T
 
 
 @dataclass
@@ -225,7 +213,13 @@ class ProMPController:
     times (N+1,), K (N, d, 2d), k (N, d), Sigma_u (N, d, d),
     mean_acc (N, d) = K m + k, the mean acceleration along the nominal mean,
     ref_mean (N+1, 2d), ref_cov (N+1, 2d, 2d): the exactly propagated moments.
+
+    As a policy (docs/promp.md, "Controllers as policies"): ``gains(t)`` does
+    not depend on the state, and ``Σ_u`` is PSD by construction.
     """
+
+    state_dependent = False      #: ``gains(t)`` takes the time only
+    covariance_validated = True  #: every ``Σ_u,k`` was clipped to PSD when the table was built
 
     def __init__(self, promp: ProMP, dt: float, *, position_weight: float | None = None,
                  stabilisation: Stabilisation | None = None, rcond: float = 1e-12):
@@ -285,16 +279,16 @@ class ProMPController:
             Sn = Sig[i + 1]
             Tus = Bp @ Sn @ Nm.T
             Tuu = Bp @ Sn @ Bp.T
-            G_reg = Bp @ C[i].T @ _pinv_psd(Sig[i] + floor, rc)   # ProMP regression of u' on y_k
-            gPg_inv = _pinv_psd(g @ Pi @ g.T, rc)
+            G_reg = Bp @ C[i].T @ pinv_psd(Sig[i] + floor, rc)   # ProMP regression of u' on y_k
+            gPg_inv = pinv_psd(g @ Pi @ g.T, rc)
             G_min = Tus @ gPg_inv @ g
             Delta = (G_reg - G_min) @ (I2 - Pi @ g.T @ gPg_inv @ g)
-            S = _psd_part(Tus @ gPg_inv @ Tus.T * -1.0 + Tuu)
+            S = psd_part(Tus @ gPg_inv @ Tus.T * -1.0 + Tuu)
             D = Delta @ Pi @ Delta.T
             lam[i] = _largest_scale(S, 0.5 * (D + D.T))
             G = G_min + lam[i] * Delta
             K[i] = G - BpA
-            self._step(i, G, m, P, Su, k, clipped, mu, Tuu)
+            k[i], Su[i], m[i + 1], P[i + 1], clipped[i] = _close_step(A, B, Bp, G, m[i], P[i], mu[i + 1], Tuu)
         self.K_exact = K.copy()
         if st.limits_gains:
             # Second pass: limit the exact gains, then re-derive k and Σ_u along
@@ -302,7 +296,8 @@ class ProMPController:
             for i in range(N):
                 K[i] = st.limit(self.K_exact[i], d)
                 Sn = Sig[i + 1]
-                self._step(i, K[i] + BpA, m, P, Su, k, clipped, mu, Bp @ Sn @ Bp.T)
+                k[i], Su[i], m[i + 1], P[i + 1], clipped[i] = _close_step(A, B, Bp, K[i] + BpA, m[i], P[i],
+                                                                          mu[i + 1], Bp @ Sn @ Bp.T)
         self.K, self.k, self.Sigma_u = K, k, Su
         self.ref_mean, self.ref_cov = m, P
         self.mean_acc = np.einsum("nij,nj->ni", K, m[:-1]) + k
@@ -311,24 +306,6 @@ class ProMPController:
         for arr in (self.K, self.K_exact, self.k, self.Sigma_u, self.ref_mean, self.ref_cov, self.mean_acc, self.times,
                     self.regression_scale):
             arr.flags.writeable = False
-
-    def _step(self, i: int, G: np.ndarray, m: np.ndarray, P: np.ndarray, Su: np.ndarray, k: np.ndarray,
-              clipped: np.ndarray, mu: np.ndarray, Tuu: np.ndarray) -> None:
-        """Feed-forward, noise and propagation of step ``i`` for the reachable gain ``G``."""
-        A, B, Bp = self.A_d, self.B_d, self.B_pinv
-        R = Tuu - G @ P[i] @ G.T                         # Σ_u = T_uu - G P Gᵀ
-        R = 0.5 * (R + R.T)
-        w, V = np.linalg.eigh(R)
-        clipped[i] = 0.0
-        if w[0] < -1e-12 * max(np.abs(w).max(), 1e-300):
-            clipped[i] = -w[0] / max(np.abs(w).sum(), 1e-300)
-        R = (V * np.clip(w, 0, None)) @ V.T
-        Su[i] = R
-        k[i] = Bp @ mu[i + 1] - G @ m[i]                 # G m + k = B_W⁺ μ_{k+1}
-        F = A + B @ (G - Bp @ A)
-        m[i + 1] = F @ m[i] + B @ k[i]
-        Pn = F @ P[i] @ F.T + B @ R @ B.T
-        P[i + 1] = 0.5 * (Pn + Pn.T)
 
     def reproduction_error(self, reference: ProMP | None = None) -> dict[str, float]:
         """Worst-case reproduction error of the exact propagation over the grid.
@@ -409,30 +386,21 @@ class ProMPController:
         return np.asarray(ms), np.asarray(Ps)
 
     def rollout(self, n: int, rng: np.random.Generator | int | None = None, y0: ArrayLike | None = None,
-                disturbance: ArrayLike | None = None) -> np.ndarray:
-        """``n`` sampled closed-loop trajectories, ``(n, N+1, 2d)``, vectorized.
+                disturbance: ArrayLike | None = None, noise: bool = True) -> np.ndarray:
+        """``n`` sampled closed-loop trajectories, ``(n, N+1, 2d)``: :func:`sample_closed_loop` with
+        ``ẍ = K_k y + k_k`` (+ noise of covariance ``Σ_u,k`` unless ``noise=False``)."""
+        K, k = self.K, self.k
+        return sample_closed_loop(self, lambda i, y: y @ K[i].T + k[i], n, rng, y0, disturbance, noise)
 
-        ``y0`` is ``(2d,)`` or ``(n, 2d)``; default: sampled from the ProMP at t = 0.
-        """
-        rng = np.random.default_rng(rng)
-        p, d = self.promp, self.n_dims
-        if y0 is None:
-            y = p.mean(0.0) + rng.standard_normal((n, 2 * d)) @ psd_sqrt(p.cov(0.0))  # symmetric root
-        else:
-            y = np.broadcast_to(np.asarray(y0, dtype=float), (n, 2 * d)).copy()
-        dist = np.zeros((self.n_steps, d)) if disturbance is None else \
-            np.broadcast_to(np.asarray(disturbance, dtype=float), (self.n_steps, d))
-        Ls = np.empty_like(self.Sigma_u)
+    @cached_property
+    def noise_root(self) -> np.ndarray:
+        """``Σ_u,k^{1/2}`` per grid step, ``(N, d, d)`` (the symmetric root, :func:`wbc.linalg.psd_sqrt`);
+        computed when first read."""
+        roots = np.empty_like(self.Sigma_u)
         for i in range(self.n_steps):
-            Ls[i] = psd_sqrt(self.Sigma_u[i])
-        A, B = self.A_d, self.B_d
-        out = np.empty((n, self.n_steps + 1, 2 * d))
-        out[:, 0] = y
-        for i in range(self.n_steps):
-            u = y @ self.K[i].T + self.k[i] + dist[i] + rng.standard_normal((n, d)) @ Ls[i].T
-            y = y @ A.T + u @ B.T
-            out[:, i + 1] = y
-        return out
+            roots[i] = psd_sqrt(self.Sigma_u[i])
+        roots.flags.writeable = False
+        return roots
 
     # -------------------------------------------------------------- diagnostics
     def gain_report(self) -> GainReport:
@@ -460,44 +428,55 @@ class ProMPController:
                 f"stabilised={self.stabilisation.active})")
 
 
-def continuous_time_gains(promp: ProMP, dt: float, rcond: float = 1e-12) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The continuous-time controller of Paraschos et al. (2013/2018), for comparison only.
+class _Step(NamedTuple):
+    k: np.ndarray        #: feed-forward k_k, (d,)
+    Sigma_u: np.ndarray  #: noise covariance Σ_u,k, (d, d)
+    mean: np.ndarray     #: propagated mean m_{k+1}, (2d,)
+    cov: np.ndarray      #: propagated covariance P_{k+1}, (2d, 2d)
+    clipped: float       #: |most negative eigenvalue| of Σ_u before clipping, relative to Σ|λ| (0: none)
 
-    With ``A = [[0, I], [0, 0]]``, ``B = [0; I]``, ``B⁺ = [0, I]``:
-    ``Σ_s = (Σ_{t+dt} - C_tᵀ Σ_t⁻¹ C_t) / dt``,
-    ``K_t = B⁺ (Ψ̇_t Σ_w Ψ_tᵀ - A Σ_t - ½ Σ_s) Σ_t⁻¹``,
-    ``k_t = B⁺ (Ψ̇_t μ_w - (A + B K_t) Ψ_t μ_w)``, noise per step ``Σ_u / dt``
-    with ``Σ_u = B⁺ Σ_s B⁺ᵀ``.  Returns ``K (N, d, 2d)``, ``k (N, d)`` and the
-    per-step noise covariance ``(N, d, d)`` on the grid ``k dt``.  Run through
-    the discrete plant it drifts (field notes; ``test_controller.py``
-    measures by how much): use :class:`ProMPController`.
+
+def _close_step(A: np.ndarray, B: np.ndarray, Bp: np.ndarray, G: np.ndarray, m: np.ndarray, P: np.ndarray,
+                mu_next: np.ndarray, Tuu: np.ndarray) -> _Step:
+    """Feed-forward, noise and propagation of one step for the reachable gain ``G`` (module docstring).
+
+    ``Σ_u = T_uu − G P Gᵀ`` (clipped to PSD, :func:`wbc.linalg.psd_clip`), ``k = B_W⁺ μ_{k+1} − G m``
+    (so that ``G m + k = B_W⁺ μ_{k+1}``), and with ``F = A_d + B_d (G − B_W⁺ A_d)``, the closed loop
+    ``m' = F m + B_d k``, ``P' = F P Fᵀ + B_d Σ_u B_dᵀ``.
     """
-    d, n = promp.n_dims, promp.basis.n_basis
-    N = int(np.floor(promp.duration / dt + 1e-9))
-    times = dt * np.arange(N + 1)
-    Psi = promp.psi(times)
-    B3 = promp.basis.in_time(times, promp.duration, 2)
-    dPsi = np.zeros_like(Psi)
-    for j in range(d):
-        dPsi[:, j, j * n:(j + 1) * n] = B3[1]
-        dPsi[:, d + j, j * n:(j + 1) * n] = B3[2]
-    Sw, mw = np.asarray(promp.cov_w), promp.mean_w
-    I, Z = np.eye(d), np.zeros((d, d))
-    A = np.block([[Z, I], [Z, Z]])
-    Bc = np.vstack([Z, I])
-    Bp = np.hstack([Z, I])
-    K = np.empty((N, d, 2 * d))
-    k = np.empty((N, d))
-    Su = np.empty((N, d, d))
+    R, w = psd_clip(sym(Tuu - G @ P @ G.T))
+    clipped = -w[0] / max(np.abs(w).sum(), 1e-300) if w[0] < -1e-12 * max(np.abs(w).max(), 1e-300) else 0.0
+    k = Bp @ mu_next - G @ m
+    F = A + B @ (G - Bp @ A)
+    return _Step(k, R, F @ m + B @ k, sym(F @ P @ F.T + B @ R @ B.T), clipped)
+
+
+def sample_closed_loop(ctrl: ProMPController, acceleration: Callable[[int, np.ndarray], np.ndarray], n: int,
+                       rng: np.random.Generator | int | None = None, y0: ArrayLike | None = None,
+                       disturbance: ArrayLike | None = None, noise: bool = True) -> np.ndarray:
+    """``n`` trajectories of a law over ``ctrl``'s grid through its discrete plant, ``(n, N+1, 2d)``.
+
+    At step ``k`` the states ``Y`` (n, 2d) get ``ẍ = acceleration(k, Y) + disturbance_k + Σ_u,k^{1/2} z``
+    (``z`` standard normal, left out with ``noise=False``), held over the step:
+    ``y' = A_d y + B_d ẍ``.  ``y0`` is ``(2d,)`` or ``(n, 2d)``; default: drawn from the ProMP at
+    t = 0 with its symmetric root.  ``disturbance`` (acceleration units) is ``(N, d)`` or ``(d,)``.
+    """
+    rng = np.random.default_rng(rng)
+    p, d, N = ctrl.promp, ctrl.n_dims, ctrl.n_steps
+    if y0 is None:
+        y = p.mean(0.0) + rng.standard_normal((n, 2 * d)) @ psd_sqrt(p.cov(0.0))  # the root is symmetric
+    else:
+        y = np.broadcast_to(np.asarray(y0, dtype=float), (n, 2 * d)).copy()
+    dist = np.zeros((N, d)) if disturbance is None else \
+        np.broadcast_to(np.asarray(disturbance, dtype=float), (N, d))
+    roots = ctrl.noise_root if noise else None
+    A, B = ctrl.A_d, ctrl.B_d
+    out = np.empty((n, N + 1, 2 * d))
+    out[:, 0] = y
     for i in range(N):
-        S = Psi[i] @ Sw @ Psi[i].T
-        Sinv = _pinv_psd(0.5 * (S + S.T), rcond)
-        C = Psi[i] @ Sw @ Psi[i + 1].T
-        Sn = Psi[i + 1] @ Sw @ Psi[i + 1].T
-        Ss = (Sn - C.T @ Sinv @ C) / dt
-        K[i] = Bp @ (dPsi[i] @ Sw @ Psi[i].T - A @ S - 0.5 * Ss) @ Sinv
-        k[i] = Bp @ (dPsi[i] @ mw - (A + Bc @ K[i]) @ Psi[i] @ mw)
-        R = Bp @ Ss @ Bp.T / dt
-        w, V = np.linalg.eigh(0.5 * (R + R.T))
-        Su[i] = (V * np.clip(w, 0, None)) @ V.T
-    return K, k, Su
+        u = acceleration(i, y) + dist[i]
+        if roots is not None:
+            u = u + rng.standard_normal((n, d)) @ roots[i].T
+        y = y @ A.T + u @ B.T
+        out[:, i + 1] = y
+    return out

@@ -18,8 +18,9 @@ from numpy.typing import ArrayLike
 from scipy.special import logsumexp
 
 from ..errors import ConfigError, InputError
+from ..linalg import eigh_floored, sym
 from .basis import GaussianBasis
-from .promp import ProMP, ViaPoint, data_scale, demo_weights
+from .promp import ProMP, ViaPoint, data_scale, demo_weights, stack_via_points
 
 __all__ = ["ProMPMixture"]
 
@@ -138,20 +139,14 @@ class ProMPMixture:
         return self.condition_on([vp])
 
     def condition_on(self, via_points: Sequence[ViaPoint]) -> "ProMPMixture":
+        """Condition every component on the via-points (:meth:`ProMP.condition_on`) and reweight it by
+        its likelihood of them, ``π_c ∝ π_c N(y; H μ_c, H Σ_c Hᵀ + R)`` (``H, y, R`` of
+        :func:`~wbc.promp.promp.stack_via_points`; eigenvalues floored at 1e-12 of the largest)."""
         logw = np.log(self.weights)
         comps = []
         for c, comp in enumerate(self.components):
-            H = np.concatenate([vp.A @ comp.psi(vp.t) for vp in via_points])
-            y = np.concatenate([vp.value for vp in via_points])
-            Rv = np.zeros((y.size, y.size))
-            o = 0
-            for vp in via_points:
-                k = vp.value.size
-                Rv[o:o + k, o:o + k] = vp.cov
-                o += k
-            S = H @ np.asarray(comp.cov_w) @ H.T + Rv
-            w, V = np.linalg.eigh(0.5 * (S + S.T))
-            w = np.maximum(w, 1e-12 * max(w.max(), 1e-300))
+            H, y, Rv = stack_via_points(comp, via_points)
+            w, V = eigh_floored(sym(H @ np.asarray(comp.cov_w) @ H.T + Rv), 1e-12)
             r = V.T @ (y - H @ comp.mean_w)
             logw[c] += -0.5 * float((r * r / w).sum()) - 0.5 * float(np.log(2 * np.pi * w).sum())
             comps.append(comp.condition_on(via_points))

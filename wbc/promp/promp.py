@@ -20,18 +20,16 @@ from __future__ import annotations
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike
+from scipy.linalg import block_diag
 
 from ..errors import ConfigError, InputError, ShapeError
-from ..linalg import psd_sqrt
+from ..linalg import pinv_psd, psd_sqrt, sym
 from ..validation import as_covariance, as_matrix, as_vector
 from .basis import GaussianBasis
-
-if TYPE_CHECKING:  # pragma: no cover
-    from .controller import ProMPController
+from .controller import ProMPController
 
 #: Times may exceed ``[0, duration]`` by this fraction of the duration (round-off).
 TIME_TOL = 1e-9
@@ -119,6 +117,15 @@ def data_scale(stacked: np.ndarray) -> np.ndarray:
     """Per-dimension scale of the data for the prior: the std over all samples (or max |y|, or 1)."""
     s = stacked.std(axis=0)
     return np.where(s > 0, s, np.maximum(np.abs(stacked).max(axis=0), 1.0))
+
+
+def stack_via_points(p: "ProMP", via_points: Sequence[ViaPoint]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(H, y, R)`` of via-points ``A_k y_{t_k} ~ N(value_k, cov_k)`` as one observation of the
+    weights of ``p``: ``H`` the stacked ``A_k Ψ_{t_k}``, ``y`` the stacked values, ``R`` the
+    block-diagonal covariances (so that ``y ~ N(H w, R)``)."""
+    H = np.concatenate([vp.A @ p.psi(vp.t) for vp in via_points])
+    y = np.concatenate([vp.value for vp in via_points])
+    return H, y, block_diag(*[vp.cov for vp in via_points])
 
 
 class ProMP:
@@ -211,8 +218,8 @@ class ProMP:
             correlations are damped, each dimension's own covariance — and so
             its variance profile over time — is kept exactly), or its diagonal
             (also damps the correlations between neighbouring weights of one
-            dimension, which carry the dips of the variance: a 1 cm σ at a
-            tight point of a demonstration set rose to 9 cm).
+            dimension, which carry the dips of the variance, so a tight point
+            of the demonstrations widens; docs/promp.md).
         """
         basis = GaussianBasis(int(n_basis), float(width))
         if not (prior_scale > 0 and np.isfinite(prior_scale)):
@@ -351,19 +358,10 @@ class ProMP:
         """
         if len(via_points) == 0:
             return self
-        H = np.concatenate([vp.A @ self.psi(vp.t) for vp in via_points])
-        y = np.concatenate([vp.value for vp in via_points])
-        m = y.shape[0]
-        R = np.zeros((m, m))
-        o = 0
-        for vp in via_points:
-            k = vp.value.shape[0]
-            R[o:o + k, o:o + k] = vp.cov
-            o += k
+        H, y, R = stack_via_points(self, via_points)
         Sw = np.asarray(self.cov_w)
         SH = Sw @ H.T
-        S = H @ SH + R
-        S = 0.5 * (S + S.T)
+        S = sym(H @ SH + R)
         try:
             L = np.linalg.cholesky(S)
             G = np.linalg.solve(L, SH.T)            # L⁻¹ H Σ_w
@@ -371,15 +369,13 @@ class ProMP:
             mean_w = self.mean_w + G.T @ innov
             cov_w = Sw - G.T @ G
         except np.linalg.LinAlgError:
-            w, V = np.linalg.eigh(S)
-            keep = w > 1e-12 * max(w.max(), 1e-300)
-            Sinv = (V[:, keep] / w[keep]) @ V[:, keep].T
+            Sinv = pinv_psd(S, 1e-12)
             mean_w = self.mean_w + SH @ (Sinv @ (y - H @ self.mean_w))
             cov_w = Sw - SH @ Sinv @ SH.T
         # Σ_w - GᵀG is PSD up to round-off (eigenvalues of order -1e-16·scale
         # where a hard via-point removes all variance); every consumer factors
         # it by eigenvalues with a cut-off, so no clipping pass is needed here.
-        cov_w = 0.5 * (cov_w + cov_w.T)
+        cov_w = sym(cov_w)
         info = dict(self.info)
         info["conditioned_on"] = list(info.get("conditioned_on", [])) + [
             {"t": vp.t, "A": vp.A.tolist(), "value": vp.value.tolist(), "cov": vp.cov.tolist()} for vp in via_points]
@@ -397,11 +393,9 @@ class ProMP:
         return p
 
     # -------------------------------------------------------------- controller
-    def controller(self, dt: float, **options) -> "ProMPController":
+    def controller(self, dt: float, **options) -> ProMPController:
         """The closed-form discrete-time stochastic feedback controller (Eq. 3); see
         :class:`wbc.promp.controller.ProMPController` for ``options``."""
-        from .controller import ProMPController
-
         return ProMPController(self, dt, **options)
 
     # ------------------------------------------------------------------- files

@@ -39,9 +39,9 @@ from numpy.typing import ArrayLike
 from scipy.stats import chi2
 
 from ..errors import ConfigError
-from ..linalg import psd_sqrt
+from ..linalg import eigh_floored
 from ..validation import as_matrix
-from .controller import ProMPController
+from .controller import ProMPController, sample_closed_loop
 
 __all__ = ["RobustController"]
 
@@ -63,7 +63,13 @@ class RobustController:
         Eigenvalues of ``Σ_y(t)`` below ``rcond · λ_max`` are raised to it for
         the likelihood (a state off a zero-variance direction is then far
         outside, not infinitely outside).
+
+    As a policy (docs/promp.md, "Controllers as policies"): ``gains(t, y)``
+    depends on the state through γ; ``Σ_u`` is the wrapped controller's.
     """
+
+    state_dependent = True       #: ``gains(t, y)``: γ of Eq. 11 depends on the state
+    covariance_validated = True  #: ``Σ_u`` is the wrapped controller's, PSD by construction
 
     def __init__(self, controller: ProMPController, *, alpha: float | None = None, beta: float = 1.0,
                  K_sc: ArrayLike | tuple[float, float] = (100.0, 20.0), normalised: bool = True,
@@ -85,10 +91,7 @@ class RobustController:
         self.normalised = bool(normalised)
         # Per grid step: a whitening factor L_k with L_kᵀ Σ_k L_k = I on the kept
         # eigen-directions, and log det(2π Σ_k), so γ costs one small mat-vec.
-        S = controller.promp.cov(controller.times[:-1])
-        w, V = np.linalg.eigh(S)
-        top = w[:, -1:]
-        w = np.maximum(w, rcond * np.maximum(top, 1e-300))
+        w, V = eigh_floored(controller.promp.cov(controller.times[:-1]), rcond)
         self._white = V / np.sqrt(w)[:, None, :]               # (N, 2d, 2d)
         self._whiteT = np.ascontiguousarray(np.swapaxes(self._white, 1, 2))
         self._logdet = np.log(2 * np.pi * w).sum(axis=1)        # (N,)
@@ -150,25 +153,8 @@ class RobustController:
 
     def rollout(self, n: int, rng: np.random.Generator | int | None = None, y0: ArrayLike | None = None,
                 disturbance: ArrayLike | None = None, noise: bool = True) -> np.ndarray:
-        """``n`` closed-loop trajectories through the discrete plant, ``(n, N+1, 2d)``.
-
-        ``noise=False`` gives the deterministic (mean-law) trajectory of each start.
-        """
+        """``n`` closed-loop trajectories of the robust law, ``(n, N+1, 2d)``: see
+        :func:`wbc.promp.controller.sample_closed_loop`; ``noise=False`` gives the deterministic
+        (mean-law) trajectory of each start."""
         c = self.controller
-        rng = np.random.default_rng(rng)
-        d = c.n_dims
-        if y0 is None:
-            y = c.promp.mean(0.0) + rng.standard_normal((n, 2 * d)) @ psd_sqrt(c.promp.cov(0.0))  # symmetric root
-        else:
-            y = np.broadcast_to(np.asarray(y0, dtype=float), (n, 2 * d)).copy()
-        dist = np.zeros((c.n_steps, d)) if disturbance is None else \
-            np.broadcast_to(np.asarray(disturbance, dtype=float), (c.n_steps, d))
-        out = np.empty((n, c.n_steps + 1, 2 * d))
-        out[:, 0] = y
-        for i in range(c.n_steps):
-            u = self.acceleration(c.times[i], y) + dist[i]
-            if noise:
-                u = u + rng.standard_normal((n, d)) @ psd_sqrt(c.Sigma_u[i])
-            y = y @ c.A_d.T + u @ c.B_d.T
-            out[:, i + 1] = y
-        return out
+        return sample_closed_loop(c, lambda i, y: self.acceleration(c.times[i], y), n, rng, y0, disturbance, noise)
