@@ -1,19 +1,24 @@
 """The task library: each task turns robot state and time into a prior or soft constraints.
 
 * priors: :class:`JointProMPPrior`, :class:`PosturePrior`
-* constraints: :class:`FrameProMPTask`, :class:`CoMProMPTask`, :class:`ExpertPDTask`,
-  :class:`CoMPDTask`, :class:`PostureTask`, :class:`FunctionTask`
+* constraints over coordinates (:class:`FrameCoordinates`, :class:`CoMCoordinates`):
+  :class:`PDTask` (:class:`ExpertPDTask`, :class:`CoMPDTask`) and :class:`ProMPTask`
+  (:class:`FrameProMPTask`, :class:`CoMProMPTask`); :class:`PostureTask`, :class:`FunctionTask`
 * limits for the QP backends: :class:`JointLimits`
+
+A learned controller enters through the :class:`Policy` protocol.
 """
 
-from .base import AXES, ConstraintTask, FrameCoordinates, PriorTask, Task, policy_distribution
-from .expert import CoMPDTask, ExpertPDTask, FunctionTask
+from .base import ConstraintTask, PriorTask, Task
+from .coordinates import AXES, CoMCoordinates, Coordinates, FrameCoordinates
+from .expert import CoMPDTask, ExpertPDTask, FunctionTask, PDTask
 from .limits import JointLimits
+from .policy import Policy
 from .posture import PosturePrior, PostureTask
-from .promp_tasks import CoMProMPTask, FrameProMPTask, JointProMPPrior
+from .promp_tasks import CoMProMPTask, FrameProMPTask, JointProMPPrior, ProMPTask
 
 __all__ = [
-    "AXES", "CoMPDTask", "CoMProMPTask", "ConstraintTask", "ExpertPDTask", "FrameCoordinates",
-    "FrameProMPTask", "FunctionTask", "JointLimits", "JointProMPPrior", "PosturePrior", "PostureTask",
-    "PriorTask", "Task", "policy_distribution",
+    "AXES", "CoMCoordinates", "CoMPDTask", "CoMProMPTask", "ConstraintTask", "Coordinates", "ExpertPDTask",
+    "FrameCoordinates", "FrameProMPTask", "FunctionTask", "JointLimits", "JointProMPPrior", "PDTask", "Policy",
+    "PosturePrior", "PostureTask", "PriorTask", "ProMPTask", "Task",
 ]

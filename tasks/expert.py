@@ -1,9 +1,10 @@
 """Hand-written controllers as tasks (Sec. V-B: "an expert designed two feedback controllers").
 
-* :class:`ExpertPDTask`: a PD attractor on coordinates of a frame,
+* :class:`PDTask`: a PD attractor on any :class:`~tasks.coordinates.Coordinates`,
   ``ẍ_des = ẍ* + K_d (ẋ* − ẋ) + K_p (x* − x)``, with its own covariance
-  (constant, or a function of time for a time-varying priority).
-* :class:`CoMPDTask`: the same on the centre of mass.
+  (constant, or a function of time for a time-varying priority);
+  :class:`ExpertPDTask` on coordinates of a frame, :class:`CoMPDTask` on the
+  centre of mass.
 * :class:`FunctionTask`: any user function ``(robot, q, qd, t) -> (A, b, Σ)``.
 
 A new hand-written controller takes a few lines::
@@ -29,7 +30,10 @@ from wbc.errors import InputError, ShapeError
 from wbc.robot import RobotModel
 from wbc.validation import as_covariance, as_float_array, as_vector
 
-from .base import ConstraintTask, FrameCoordinates, select_rows
+from .base import ConstraintTask
+from .coordinates import CoMCoordinates, Coordinates, FrameCoordinates
+
+__all__ = ["CoMPDTask", "ExpertPDTask", "FunctionTask", "PDTask"]
 
 CovarianceSpec = ArrayLike | Callable[[float], ArrayLike]
 TargetSpec = ArrayLike | Callable[[float], ArrayLike]
@@ -92,15 +96,43 @@ class _Timed:
         return v.copy() if v is out and v.flags.writeable else v
 
 
-class _PDGains:
-    """Validated PD gains ``kp`` (1/s²) and ``kd`` (1/s) on ``self._dim`` coordinates.
+class PDTask(ConstraintTask):
+    """A PD attractor on coordinates with its own covariance, as ``A = J``, ``b = ẍ_des − J̇ q̇`` (Eq. 5).
 
-    Read-only (d, d) arrays; assigning a new gain validates it again.  Diagonal
-    gains are applied element-wise (the same numbers as the matrix product).
+    Parameters
+    ----------
+    coordinates : Coordinates
+        Where ``x``, ``J`` and ``J̇ q̇`` come from (``d`` coordinates).
+    target : (d,) or callable t -> (d,)
+        Desired position x* (m).
+    kp, kd : scalar, (d,) or (d, d)
+        Gains in 1/s² and 1/s (``kd`` defaults to critical damping, ``2 √kp``
+        per coordinate); read-only properties afterwards, validated again when
+        a new gain is assigned.  Diagonal gains are applied element-wise (the
+        same numbers as the matrix product).
+    cov : (d, d), (d,), scalar, or callable t -> one of those
+        Covariance of the commanded acceleration ((m/s²)²): small is precise.
+    target_velocity, target_acceleration : (d,) or callable t -> (d,), optional
+        ẋ* (m/s) and the feed-forward ẍ* (m/s²); default 0 (a set-point).
+
+    Constant targets and covariances are copied when the task is built (and
+    returned read-only): for a target that moves, pass a function of time.
     """
 
-    _dim: int
-    name: str
+    def __init__(self, coordinates: Coordinates, target: TargetSpec, kp: ArrayLike = 100.0, kd: ArrayLike | None = None,
+                 cov: CovarianceSpec = 1e-3, name: str = "pd", target_velocity: TargetSpec | None = None,
+                 target_acceleration: TargetSpec | None = None):
+        self.coordinates = coordinates
+        self.name = name
+        d = coordinates.dim
+        self.kp = kp
+        self.kd = 2.0 * np.sqrt(np.diag(self.kp)) if kd is None else kd
+        self.target = _Timed(target, lambda v: as_vector(v, f"task {name!r} target", d))
+        self.target_velocity = _Timed(np.zeros(d) if target_velocity is None else target_velocity,
+                                      lambda v: as_vector(v, f"task {name!r} target velocity", d))
+        self.target_acceleration = _Timed(np.zeros(d) if target_acceleration is None else target_acceleration,
+                                          lambda v: as_vector(v, f"task {name!r} target acceleration", d))
+        self._cov = _Timed(cov, lambda v: as_covariance(v, f"task {name!r} cov", d))
 
     @property
     def kp(self) -> np.ndarray:
@@ -109,7 +141,7 @@ class _PDGains:
 
     @kp.setter
     def kp(self, value: ArrayLike) -> None:
-        self._kp_matrix = _gain(value, self._dim, f"{self.name} kp")
+        self._kp_matrix = _gain(value, self.coordinates.dim, f"{self.name} kp")
         self._kp = _diagonal_or_matrix(self._kp_matrix)
 
     @property
@@ -119,51 +151,8 @@ class _PDGains:
 
     @kd.setter
     def kd(self, value: ArrayLike) -> None:
-        self._kd_matrix = _gain(value, self._dim, f"{self.name} kd")
+        self._kd_matrix = _gain(value, self.coordinates.dim, f"{self.name} kd")
         self._kd = _diagonal_or_matrix(self._kd_matrix)
-
-    def _set_gains(self, kp: ArrayLike, kd: ArrayLike | None) -> None:
-        """``kd`` defaults to critical damping, ``2 √kp`` per coordinate."""
-        self.kp = kp
-        self.kd = 2.0 * np.sqrt(np.diag(self.kp)) if kd is None else kd
-
-
-class ExpertPDTask(_PDGains, ConstraintTask):
-    """A PD attractor on a frame's coordinates with its own covariance.
-
-    Parameters
-    ----------
-    target : (d,) or callable t -> (d,)
-        Desired position x* (m).
-    target_velocity, target_acceleration : (d,) or callable t -> (d,), optional
-        ẋ* (m/s) and the feed-forward ẍ* (m/s²); default 0 (a set-point).
-    kp, kd : scalar, (d,) or (d, d)
-        Gains in 1/s² and 1/s (``kd`` defaults to critical damping); read-only
-        properties afterwards, validated again when a new gain is assigned.
-    cov : (d, d), (d,), scalar, or callable t -> one of those
-        Covariance of the commanded acceleration ((m/s²)²): small is precise.
-
-    Constant targets and covariances are copied when the task is built (and
-    returned read-only): for a target that moves, pass a function of time.
-    """
-
-    def __init__(self, robot: RobotModel, frame: str, target: TargetSpec, kp: ArrayLike = 100.0,
-                 kd: ArrayLike | None = None, cov: CovarianceSpec = 1e-3, coords: str | Sequence[int] = "xyz",
-                 name: str | None = None, target_velocity: TargetSpec | None = None,
-                 target_acceleration: TargetSpec | None = None):
-        self.coords = FrameCoordinates(robot, frame, coords)
-        d = self.coords.dim
-        self.name = name or f"{frame}_expert"
-        if not self.coords.linear:
-            raise InputError(f"task {self.name!r}: a PD attractor needs position coordinates (x, y, z)")
-        self._dim = d
-        self._set_gains(kp, kd)
-        self.target = _Timed(target, lambda v: as_vector(v, f"task {self.name!r} target", d))
-        self.target_velocity = _Timed(np.zeros(d) if target_velocity is None else target_velocity,
-                                      lambda v: as_vector(v, f"task {self.name!r} target velocity", d))
-        self.target_acceleration = _Timed(np.zeros(d) if target_acceleration is None else target_acceleration,
-                                          lambda v: as_vector(v, f"task {self.name!r} target acceleration", d))
-        self._cov = _Timed(cov, lambda v: as_covariance(v, f"task {self.name!r} cov", d))
 
     def desired_acceleration(self, t: float, x: np.ndarray, xd: np.ndarray) -> np.ndarray:
         """``ẍ_des = ẍ* + K_d (ẋ* − ẋ) + K_p (x* − x)`` at time ``t`` (s), position ``x`` (m), velocity ``ẋ`` (m/s)."""
@@ -171,45 +160,35 @@ class ExpertPDTask(_PDGains, ConstraintTask):
                 + _apply(self._kd, self.target_velocity(t) - xd))
 
     def constraint(self, robot: RobotModel, q: np.ndarray, qd: np.ndarray, t: float) -> SoftConstraint:
-        x, J, drift = self.coords.terms(robot, q, qd)
+        x, J, drift = self.coordinates.terms(robot, q, qd)
         # the covariance is validated by _Timed (once, or at every call if time-varying)
         return SoftConstraint.from_validated(J, self.desired_acceleration(t, x, J.dot(qd)) - drift, self._cov(t),
                                              self.name)
 
     def error(self, robot: RobotModel, q: np.ndarray, qd: np.ndarray, t: float) -> np.ndarray:
-        return self.coords.position(robot, q) - self.target(t)
-
-    def covariance(self, t: float) -> np.ndarray:
-        return self._cov(t)
+        """``x − x*`` (m)."""
+        return self.coordinates.position(robot, q) - self.target(t)
 
 
-class CoMPDTask(_PDGains, ConstraintTask):
-    """A PD attractor on the centre of mass (rows of x, y, z)."""
+class ExpertPDTask(PDTask):
+    """A :class:`PDTask` on coordinates ``coords`` (among x, y, z) of ``frame``; named ``<frame>_expert``
+    by default."""
+
+    def __init__(self, robot: RobotModel, frame: str, target: TargetSpec, kp: ArrayLike = 100.0,
+                 kd: ArrayLike | None = None, cov: CovarianceSpec = 1e-3, coords: str | Sequence[int] = "xyz",
+                 name: str | None = None, target_velocity: TargetSpec | None = None,
+                 target_acceleration: TargetSpec | None = None):
+        super().__init__(FrameCoordinates(robot, frame, coords), target, kp, kd, cov, name or f"{frame}_expert",
+                         target_velocity, target_acceleration)
+
+
+class CoMPDTask(PDTask):
+    """A :class:`PDTask` on the centre of mass (coordinates among x, y, z)."""
 
     def __init__(self, target: TargetSpec, kp: ArrayLike = 100.0, kd: ArrayLike | None = None,
-                 cov: CovarianceSpec = 1e-3, coords: Sequence[int] = (0, 1, 2), name: str = "com"):
-        self.rows = select_rows(coords)
-        if not (self.rows < 3).all():
-            raise InputError(f"task {name!r}: the centre of mass has coordinates x, y, z (0, 1, 2), got {coords!r}")
-        d = len(self.rows)
-        self.name = name
-        self._dim = d
-        self._set_gains(kp, kd)
-        self.target = _Timed(target, lambda v: as_vector(v, f"task {name!r} target", d))
-        self._cov = _Timed(cov, lambda v: as_covariance(v, f"task {name!r} cov", d))
-
-    def constraint(self, robot: RobotModel, q: np.ndarray, qd: np.ndarray, t: float) -> SoftConstraint:
-        J = robot.com_jacobian(q)[self.rows]
-        x = robot.com_position(q)[self.rows]
-        xdd = _apply(self._kp, self.target(t) - x) - _apply(self._kd, J @ qd)
-        return SoftConstraint.from_validated(J, xdd - robot.com_jdot_qd(q, qd)[self.rows], self._cov(t),
-                                             self.name)  # the covariance is validated by _Timed
-
-    def error(self, robot: RobotModel, q: np.ndarray, qd: np.ndarray, t: float) -> np.ndarray:
-        return robot.com_position(q)[self.rows] - self.target(t)
-
-    def covariance(self, t: float) -> np.ndarray:
-        return self._cov(t)
+                 cov: CovarianceSpec = 1e-3, coords: str | Sequence[int] = (0, 1, 2), name: str = "com",
+                 target_velocity: TargetSpec | None = None, target_acceleration: TargetSpec | None = None):
+        super().__init__(CoMCoordinates(coords), target, kp, kd, cov, name, target_velocity, target_acceleration)
 
 
 class FunctionTask(ConstraintTask):

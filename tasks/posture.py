@@ -1,9 +1,9 @@
 """Joint-space posture: as the prior, or as a constraint.
 
 ``q̈_des = K_p (q* − q) − K_d q̇`` over all joints (or a subset).
-:class:`PosturePrior` gives ``N(q̈_des, Σ)`` as the joint-space prior (the
-"same posture" placo is given in the benchmarks); :class:`PostureTask` gives
-``A = S`` (the selection of joints), ``b = q̈_des``.
+:class:`PosturePrior` gives ``N(q̈_des, Σ)`` as the joint-space prior (what
+holds the joints no task asks for); :class:`PostureTask` gives ``A = S`` (the
+selection of joints), ``b = q̈_des``.
 """
 
 from __future__ import annotations
@@ -58,9 +58,6 @@ class PosturePrior(PriorTask):
     def prior(self, robot: RobotModel, q: np.ndarray, qd: np.ndarray, t: float) -> Gaussian:
         return Gaussian.from_validated(self.pd.accel(q, qd), self._cov)  # the covariance is checked at construction
 
-    def covariance(self, t: float) -> np.ndarray:
-        return self._cov
-
 
 class PostureTask(ConstraintTask):
     """Posture as a soft constraint on selected joints, ``A = S``."""
@@ -83,6 +80,3 @@ class PostureTask(ConstraintTask):
     def error(self, robot: RobotModel, q: np.ndarray, qd: np.ndarray, t: float) -> np.ndarray:
         idx = slice(None) if self.pd.joints is None else self.pd.joints
         return q[idx] - self.pd.target
-
-    def covariance(self, t: float) -> np.ndarray:
-        return self._cov
