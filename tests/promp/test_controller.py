@@ -121,6 +121,23 @@ def test_monte_carlo_agrees_with_propagation(p):
     assert np.abs(v / var - 1).max() < 6 * np.sqrt(2.0 / n)
 
 
+def test_one_sampler_for_the_plain_and_the_robust_law(p):
+    """Both rollouts go through one sampler: without noise the plain one is the exactly propagated
+    mean from the same start; with γ = 1 everywhere the robust law is the plain one and draws the
+    same noise, through the precomputed roots Σ_u^{1/2}."""
+    from wbc.promp import RobustController
+
+    ctrl = p.controller(1e-2)
+    y0 = p.mean(0.0) + 0.01
+    m, _ = ctrl.propagate(mean0=y0, cov0=np.zeros((6, 6)))
+    np.testing.assert_allclose(ctrl.rollout(1, y0=y0, noise=False)[0], m, rtol=1e-9, atol=1e-12)
+    R = ctrl.noise_root
+    np.testing.assert_allclose(R @ R, ctrl.Sigma_u, atol=1e-12 * np.abs(ctrl.Sigma_u).max())
+    assert not R.flags.writeable
+    always_inside = RobustController(ctrl, alpha=1e6)  # γ = 1: Eq. 10–12 reduce to Eq. 3
+    np.testing.assert_allclose(always_inside.rollout(4, rng=5), ctrl.rollout(4, rng=5), rtol=1e-9, atol=1e-12)
+
+
 def test_gains_are_a_table_lookup(p):
     ctrl = p.controller(1e-2)
     K, k, Su = ctrl.gains(0.314)

@@ -1,5 +1,5 @@
 """Closed-loop behaviour off the distribution: robust tracking (Eq. 10–12)
-and the explicit stabilisation options (issue 3, 'Stable in closed loop')."""
+and the explicit stabilisation options (docs/promp.md, "Off the distribution")."""
 
 import numpy as np
 import pytest

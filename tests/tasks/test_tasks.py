@@ -7,6 +7,8 @@ import robots
 from tasks import CoMPDTask, ExpertPDTask, FrameProMPTask, FunctionTask, JointLimits, PosturePrior, PostureTask
 from wbc.errors import InputError, ShapeError, UnknownNameError
 
+from ._policies import ConstantPolicy
+
 
 @pytest.fixture(scope="module")
 def planar7():
@@ -16,19 +18,6 @@ def planar7():
 @pytest.fixture(scope="module")
 def iiwa():
     return robots.load("kuka_iiwa")
-
-
-class ConstantPolicy:
-    """ẍ ~ N(K y + k, Σ) with fixed gains: a stand-in for a ProMP controller."""
-
-    def __init__(self, d, rng):
-        self.n_dims = d
-        self.K = rng.standard_normal((d, 2 * d))
-        self.k = rng.standard_normal(d)
-        self.S = np.eye(d) * 0.1
-
-    def gains(self, t):
-        return self.K, self.k, self.S
 
 
 def second_derivative_of_position(robot, frame, q, qd, qdd, h=1e-4):
@@ -153,7 +142,7 @@ def test_joint_limits_bounds(planar7):
 
 
 def test_joint_limits_never_exceed_the_acceleration_limit(planar7):
-    """An over-speed joint brakes at the acceleration limit (the review found 500 rad/s² against 100)."""
+    """An over-speed joint brakes at the acceleration limit (500 rad/s² against a limit of 100 once)."""
     v = planar7.velocity_limits
     q = np.zeros(7)
     qd = v + 0.5

@@ -1,0 +1,115 @@
+"""Tasks over coordinate sources: one PD task and one ProMP task, whatever ``x, J, J̇ q̇`` are."""
+
+import numpy as np
+import pytest
+
+import robots
+from tasks import (CoMCoordinates, CoMPDTask, CoMProMPTask, Coordinates, ExpertPDTask, FrameCoordinates,
+                   FrameProMPTask, PDTask, ProMPTask)
+from wbc.errors import InputError
+from wbc.promp import ProMP
+
+from ._policies import ConstantPolicy
+
+
+@pytest.fixture(scope="module")
+def two_arm():
+    return robots.load("planar_two_arm")
+
+
+@pytest.fixture(scope="module")
+def iiwa():
+    return robots.load("kuka_iiwa")
+
+
+class Midpoint(Coordinates):
+    """The midpoint of two frames' positions (x, y): a new kind of coordinate in a few lines."""
+
+    dim = 2
+    label = "the midpoint of the hands"
+
+    def __init__(self, a: str, b: str):
+        self.a, self.b = a, b
+
+    def terms(self, robot, q, qd):
+        (pa, Ja, da), (pb, Jb, db) = (robot.frame_state(q, qd, f) for f in (self.a, self.b))
+        return 0.5 * (pa + pb)[:2], 0.5 * (Ja + Jb)[:2], 0.5 * (da + db)[:2]
+
+    def position(self, robot, q):
+        return 0.5 * (robot.frame_position(q, self.a) + robot.frame_position(q, self.b))[:2]
+
+
+def second_derivative(f, q, qd, qdd, h=1e-4):
+    """d²/ds² f(q + s q̇ + s²/2 q̈) at s = 0 by central differences."""
+    g = lambda s: f(q + s * qd + 0.5 * s * s * qdd)
+    return (g(h) - 2 * g(0.0) + g(-h)) / (h * h)
+
+
+def test_a_new_kind_of_coordinate_drives_both_task_families(two_arm):
+    """A PD task and a ProMP task on the midpoint of the two hands: any q̈ meeting the constraint
+    moves the midpoint with the commanded acceleration (finite differences, Eq. 5)."""
+    rng = np.random.default_rng(0)
+    mid = Midpoint("left_ee", "right_ee")
+    target, kp, kd = np.array([0.2, 3.5]), 30.0, 7.0
+    pd = PDTask(mid, target, kp=kp, kd=kd, cov=1e-3, name="mid")
+    policy = ConstantPolicy(2, rng)
+    promp = ProMPTask(mid, policy, name="mid_promp")
+    for _ in range(3):
+        q = two_arm.random_configuration(rng)
+        qd = rng.standard_normal(two_arm.nv)
+        x, J = mid.position(two_arm, q), 0.5 * (two_arm.frame_jacobian(q, "left_ee")
+                                                 + two_arm.frame_jacobian(q, "right_ee"))[:2]
+        y = np.concatenate([x, J @ qd])
+        for task, commanded in ((pd, kp * (target - x) - kd * (J @ qd)), (promp, policy.K @ y + policy.k)):
+            c = task.constraint(two_arm, q, qd, 0.0)
+            qdd = np.linalg.lstsq(c.A, c.b, rcond=None)[0]
+            xdd = second_derivative(lambda qq: mid.position(two_arm, qq), q, qd, qdd)
+            np.testing.assert_allclose(xdd, commanded, atol=1e-4 * max(1.0, np.abs(commanded).max()))
+        np.testing.assert_allclose(pd.error(two_arm, q, qd, 0.0), x - target)
+
+
+def test_the_named_tasks_are_the_two_tasks_on_frames_and_the_com(two_arm):
+    pol = ConstantPolicy(2, np.random.default_rng(1))
+    assert isinstance(ExpertPDTask(two_arm, "hip", [0, 3], coords="xy"), PDTask)
+    assert isinstance(CoMPDTask([0, 3], coords="xy"), PDTask)
+    assert isinstance(FrameProMPTask(two_arm, "hip", pol, coords="xy"), ProMPTask)
+    assert isinstance(CoMProMPTask(pol, coords="xy"), ProMPTask)
+
+
+def test_com_pd_task_tracks_a_target_velocity(iiwa):
+    """The CoM PD law has the target velocity and feed-forward of the frame's:
+    ẍ = ẍ* + kd (ẋ* − ẋ) + kp (x* − x) (it had neither)."""
+    rng = np.random.default_rng(3)
+    xs = lambda t: np.array([0.1 * t, 0.0, 0.5])
+    vs = lambda t: np.array([0.1, 0.0, 0.0])
+    a = np.array([0.0, 0.2, 0.0])
+    task = CoMPDTask(target=xs, kp=10.0, kd=4.0, target_velocity=vs, target_acceleration=a)
+    q = iiwa.random_configuration(rng)
+    qd = rng.standard_normal(iiwa.nv)
+    c = task.constraint(iiwa, q, qd, 0.7)
+    qdd = np.linalg.lstsq(c.A, c.b, rcond=None)[0]
+    fd = second_derivative(iiwa.com_position, q, qd, qdd)
+    commanded = a + 4.0 * (vs(0.7) - iiwa.com_jacobian(q) @ qd) + 10.0 * (xs(0.7) - iiwa.com_position(q))
+    np.testing.assert_allclose(fd, commanded, atol=1e-4 * max(1.0, np.abs(commanded).max()))
+
+
+def test_com_promp_task_reports_its_error(iiwa):
+    """Like the frame's ProMP task, the CoM's reports x − μ_x(t) (it reported nothing)."""
+    rng = np.random.default_rng(4)
+    t = np.linspace(0, 1, 50)
+    demos = [np.stack([0.1 * t + 0.01 * rng.standard_normal(), 0.0 * t, 0.5 + 0.0 * t + 0.01 * k], 1) for k in range(6)]
+    p = ProMP.fit([t] * 6, demos, n_basis=6)
+    task = CoMProMPTask(p.controller(0.01))
+    q = iiwa.random_configuration(rng)
+    np.testing.assert_allclose(task.error(iiwa, q, np.zeros(iiwa.nv), 0.4), iiwa.com_position(q) - p.mean(0.4)[:3])
+
+
+def test_coordinates_refuse_what_they_cannot_give(two_arm):
+    with pytest.raises(InputError, match="frame 'hip' has position coordinates x, y, z"):
+        FrameCoordinates(two_arm, "hip", "wz")
+    with pytest.raises(InputError, match="centre of mass has position coordinates"):
+        CoMCoordinates((0, 4))
+    c = FrameCoordinates(two_arm, "hip", "xz")  # rows that are not a slice
+    x, J, drift = c.terms(two_arm, np.zeros(two_arm.nv), np.ones(two_arm.nv))
+    assert x.shape == (2,) and J.shape == (2, two_arm.nv) and drift.shape == (2,)
+    np.testing.assert_array_equal(J, two_arm.frame_jacobian(np.zeros(two_arm.nv), "hip")[[0, 2]])
