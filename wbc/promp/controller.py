@@ -285,7 +285,7 @@ class ProMPController:
             Delta = (G_reg - G_min) @ (I2 - Pi @ g.T @ gPg_inv @ g)
             S = psd_part(Tus @ gPg_inv @ Tus.T * -1.0 + Tuu)
             D = Delta @ Pi @ Delta.T
-            lam[i] = _largest_scale(S, 0.5 * (D + D.T))
+            lam[i] = _largest_scale(S, sym(D))
             G = G_min + lam[i] * Delta
             K[i] = G - BpA
             k[i], Su[i], m[i + 1], P[i + 1], clipped[i] = _close_step(A, B, Bp, G, m[i], P[i], mu[i + 1], Tuu)
