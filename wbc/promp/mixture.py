@@ -83,8 +83,7 @@ class ProMPMixture:
             for c in range(C):
                 X = W - means[c]
                 S = (R[:, c, None] * X).T @ X
-                covs.append(0.5 * ((S + prior_strength * Sigma0) / (Nc[c] + prior_strength) +
-                                   ((S + prior_strength * Sigma0) / (Nc[c] + prior_strength)).T))
+                covs.append(sym((S + prior_strength * Sigma0) / (Nc[c] + prior_strength)))
             logp = np.stack([np.log(pis[c]) + _logpdf(W, means[c], covs[c]) for c in range(C)], axis=1)
             ll = float(logsumexp(logp, axis=1).sum())
             R = np.exp(logp - logsumexp(logp, axis=1, keepdims=True))

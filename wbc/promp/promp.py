@@ -235,8 +235,7 @@ class ProMP:
         scatter = (W - mean_w).T @ (W - mean_w)
         prior_std = prior_scale * data_scale(stacked)
         Sigma0 = np.kron(np.diag(prior_std**2), np.eye(n))
-        cov_w = (scatter + prior_strength * Sigma0) / (N - 1 + prior_strength)
-        cov_w = 0.5 * (cov_w + cov_w.T)
+        cov_w = sym((scatter + prior_strength * Sigma0) / (N - 1 + prior_strength))
         if not (0.0 <= shrinkage <= 1.0):
             raise ConfigError(f"shrinkage must be in [0, 1], got {shrinkage!r}")
         if shrinkage_target not in ("blocks", "diagonal"):
