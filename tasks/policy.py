@@ -45,7 +45,9 @@ class Policy(Protocol):
     covariance_validated: bool
 
     def gains(self, t: float, *y: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(K (d, 2d), k (d,), Σ_u (d, d))`` at time ``t`` (s) (and state ``y`` if state-dependent)."""
+        """``(K, k, Σ_u)`` at time ``t`` (s), called ``gains(t)``, or ``gains(t, y)`` when
+        ``state_dependent``: ``K`` (d, 2d) in 1/s² (positions) and 1/s (velocities), ``k`` (d,) and
+        ``Σ_u`` (d, d) in acceleration units."""
         ...
 
 

@@ -34,9 +34,10 @@ class JointProMPPrior(PriorTask):
         self.name = name
         self._law = policy_law(policy, f"prior {name!r}")
         self._validated = bool(getattr(policy, "covariance_validated", False))
+        self._dims = policy_dims(policy)
 
     def prior(self, robot: RobotModel, q: np.ndarray, qd: np.ndarray, t: float) -> Gaussian:
-        d = policy_dims(self.policy)
+        d = self._dims
         if d is not None and d != robot.nv:
             raise ShapeError(f"{self.name}: the joint ProMP has {d} dimensions but the robot has {robot.nv} joints")
         mean, cov = self._law(t, np.concatenate([q, qd]))
