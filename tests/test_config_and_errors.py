@@ -74,9 +74,12 @@ def test_unknown_solver_and_option_list_valid_ones():
         make_solver("strict", weighting="inertia")
 
 
-def test_bayes_rejects_limits_and_points_to_qp():
+def test_bayes_rejects_limits_and_points_to_the_backends_that_take_them():
+    from wbc.solvers import limit_backends
+
+    assert limit_backends() == ["qp", "hqp"]
     prior = Gaussian(np.zeros(2), np.eye(2))
-    with pytest.raises(ConfigError, match="limits need a backend that accepts them: 'qp' or 'hqp'"):
+    with pytest.raises(ConfigError, match=r"limits need a backend that accepts them \(wbc.solvers.limit_backends\(\)"):
         make_solver("bayes").solve(prior, [], lb=-np.ones(2))
 
 

@@ -188,9 +188,7 @@ class Solver(ABC):
         what = f"only {', '.join(takes)}" if takes else "no keywords"
         hint = ""
         if not self.accepts_limits and set(per_step) & {"lb", "ub", "G", "h", "limits"}:
-            from . import limit_backends  # the registry (an error path: imported only here)
-
-            hint = f"; limits need a backend that accepts them: {' or '.join(map(repr, limit_backends()))}"
+            hint = "; limits need a backend that accepts them (wbc.solvers.limit_backends() lists them)"
         raise ConfigError(f"solver {self.name!r} takes {what} per step, got {', '.join(sorted(per_step))}{hint}")
 
     @abstractmethod
