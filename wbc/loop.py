@@ -1,19 +1,48 @@
-"""The control loop: controller and plant, step after step, everything recorded.
+"""The control loop: controller and plant, step after step — the only loop there is.
 
-A fault in the middle of a rollout (a solver failure, an infeasible QP, a NaN
-from the plant) stops the loop cleanly: the reason is returned and the partial
-recording is kept.
+::
+
+    rollout = run(controller, plant, q0, qd0, duration, sink=None, mode="torque", observers=())
+    rollout.ok, rollout.reason, rollout.steps, rollout.q
+
+With ``N = round(duration / dt)`` and ``t_k = t0 + k dt`` (``dt`` the
+plant's period, s), step ``k = 0 … N−1`` does, in this order:
+
+1. every observer's ``state(k, t_k, q_k, q̇_k)``;
+2. ``controller.step(q_k, q̇_k, t_k)``: the tasks, the solve and the torque
+   ``u = M q̈ + C q̇ + G`` of Eq. 14;
+3. the sink's record of the step (:func:`record_step`) and every observer's
+   ``step(k, step, q_k, q̇_k)``;
+4. the plant holds the command for ``dt``: ``u`` (``mode="torque"``) or
+   ``q̈`` (``mode="acceleration"``, the kinematic plant of fast sweeps),
+   which gives ``(q_{k+1}, q̇_{k+1})``.
+
+The last state ``(q_N, q̇_N)`` is observed as well (observers see ``N + 1``
+states, the start and the end included), then every observer's ``end``.
+
+Fault policy.  A project error (:class:`wbc.errors.WbcError`: a task, the
+robot model or the solver refusing its input, an infeasible QP, a plant
+refusing a command), a non-finite command or a non-finite plant state stops
+the run cleanly: ``ok`` is False, ``reason`` says what happened and when,
+and the sink and the observers keep everything up to the last finite state,
+which is what ``q``, ``q̇``, ``t_end`` of the result hold.  Any other
+exception (a ``TypeError``, a ``KeyError`` … a defect in the calling code,
+not a fault of the rollout) propagates unchanged, with a note of the step
+it was raised at; the sink keeps the steps before it.  The loop has no
+divergence guard of its own: a plant's state is judged finite or not
+(limit-based health checks belong to the tasks and the plant).
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 import numpy as np
 
 from .controller import ControlStep, WholeBodyController
-from .errors import ConfigError, WbcError
+from .errors import ConfigError, InputError, WbcError
 
 
 class Plant(Protocol):
@@ -34,7 +63,12 @@ class Sink(Protocol):
 
 @dataclass
 class RolloutResult:
-    """How a rollout ended."""
+    """How a rollout ended.
+
+    ``steps``: the commands the plant applied; ``t_end`` (s), ``q``, ``qd``: the
+    last state the observers saw (the end of the run, or the last finite state
+    before a fault); ``ok``: True when all ``N`` steps ran; ``reason``: why not.
+    """
 
     steps: int
     t_end: float
@@ -43,6 +77,23 @@ class RolloutResult:
     q: np.ndarray | None = None
     qd: np.ndarray | None = None
     extra: dict[str, Any] = field(default_factory=dict)
+
+
+class Observer:
+    """Watches a run: every state it reaches, every control step, its end.
+
+    Subclass and override what you need; the defaults do nothing.  An
+    observer must not change the arrays it is shown.
+    """
+
+    def state(self, k: int, t: float, q: np.ndarray, qd: np.ndarray) -> None:
+        """State ``k`` at ``t`` s: ``k = 0`` is the start, ``k = N`` the end; called before the step from it."""
+
+    def step(self, k: int, step: ControlStep, q: np.ndarray, qd: np.ndarray) -> None:
+        """Control step ``k`` (computed from state ``k``), before the plant applies it."""
+
+    def end(self, rollout: RolloutResult) -> None:
+        """Once, when the run has ended, completed or stopped by a fault."""
 
 
 def record_step(sink: Sink, step: ControlStep, q: np.ndarray, qd: np.ndarray, controller: WholeBodyController) -> None:
@@ -66,34 +117,81 @@ def record_step(sink: Sink, step: ControlStep, q: np.ndarray, qd: np.ndarray, co
     )
 
 
-def run(controller: WholeBodyController, plant: Plant, q0: Any, qd0: Any | None, duration: float,
-        sink: Sink | None = None, mode: str = "torque", t0: float = 0.0) -> RolloutResult:
-    """Run the loop for ``duration`` seconds at the plant's ``dt``.
+class _SinkRecorder(Observer):
+    def __init__(self, sink: Sink, controller: WholeBodyController):
+        self.sink, self.controller = sink, controller
 
-    ``mode="torque"`` sends ``u`` (Eq. 14) to the plant, ``"acceleration"``
-    sends ``q̈`` (the kinematic plant of fast sweeps).
+    def step(self, k: int, step: ControlStep, q: np.ndarray, qd: np.ndarray) -> None:
+        record_step(self.sink, step, q, qd, self.controller)
+
+
+def _overridden(observers: Sequence[Observer], hook: str) -> list[Any]:
+    """The observers' bound ``hook`` methods, leaving out the ones that do nothing."""
+    return [getattr(o, hook) for o in observers if getattr(type(o), hook, None) is not getattr(Observer, hook)]
+
+
+def _at(t: float, k: int) -> str:
+    return f"at t = {t:.4f} s (step {k})"
+
+
+def run(controller: WholeBodyController, plant: Plant, q0: Any, qd0: Any | None, duration: float,
+        sink: Sink | None = None, mode: str = "torque", t0: float = 0.0,
+        observers: Sequence[Observer] = ()) -> RolloutResult:
+    """Run the loop for ``duration`` seconds at the plant's ``dt`` from ``(q0, qd0)`` (at rest if ``qd0`` is None).
+
+    ``sink`` (a :class:`robots.Recorder`, say) records every step; ``observers``
+    see every state and step (see the module docstring for the order and the
+    fault policy).
     """
     if mode not in ("torque", "acceleration"):
         raise ConfigError(f"mode must be 'torque' or 'acceleration', got {mode!r}")
+    if not (isinstance(duration, (int, float, np.integer, np.floating)) and np.isfinite(duration) and duration >= 0):
+        raise InputError(f"duration must be a finite number of seconds >= 0, got {duration!r}")
+    watchers = list(observers) + ([_SinkRecorder(sink, controller)] if sink is not None else [])
+    on_state, on_step, on_end = (_overridden(watchers, h) for h in ("state", "step", "end"))
     plant.reset(q0, qd0, t0)
     q = np.array(q0, dtype=float)
     qd = np.zeros(controller.robot.nv) if qd0 is None else np.array(qd0, dtype=float)
-    n = int(round(duration / plant.dt))
-    t = t0
-    for i in range(n):
-        t = t0 + i * plant.dt
+    dt = plant.dt
+    n = int(round(duration / dt))
+    send = plant.step_torque if mode == "torque" else plant.step_acceleration
+    torque = mode == "torque"
+    k, ok, reason = 0, True, "completed"
+    steps = 0  # commands the plant applied
+    while True:
+        t = t0 + k * dt
+        for observe in on_state:
+            observe(k, t, q, qd)
+        if k == n:
+            break
         try:
             step = controller.step(q, qd, t)
-            if not (np.isfinite(step.u).all() and np.isfinite(step.qdd).all()):
-                raise WbcError("the controller produced a non-finite command")
-        except Exception as e:  # a task, the robot model or the solver failed: stop cleanly, keep the recording
-            return RolloutResult(i, t, False, f"stopped at t = {t:.4f} s: {type(e).__name__}: {e}", q, qd)
-        if sink is not None:
-            record_step(sink, step, q, qd, controller)
-        try:
-            q, qd = plant.step_torque(step.u) if mode == "torque" else plant.step_acceleration(step.qdd)
+            command = step.u if torque else step.qdd
+            if not np.isfinite(command).all():
+                raise WbcError(f"the controller produced a non-finite {'torque' if torque else 'acceleration'}")
+            for observe in on_step:
+                observe(k, step, q, qd)
+        except WbcError as e:  # a task, the robot model or the solver refused: stop, keep the recording
+            ok, reason = False, f"stopped {_at(t, k)}: {type(e).__name__}: {e}"
+            break
         except Exception as e:
-            return RolloutResult(i + 1, t, False, f"the plant failed at t = {t:.4f} s: {type(e).__name__}: {e}", q, qd)
-        if not (np.isfinite(q).all() and np.isfinite(qd).all()):
-            return RolloutResult(i + 1, t + plant.dt, False, f"the plant state became non-finite at t = {t + plant.dt:.4f} s", q, qd)
-    return RolloutResult(n, t0 + n * plant.dt, True, "completed", q, qd)
+            e.add_note(f"wbc.loop.run: raised {_at(t, k)}; the sink holds the {k} steps before")
+            raise
+        try:
+            q_next, qd_next = send(command)
+        except WbcError as e:
+            ok, reason = False, f"the plant failed {_at(t, k)}: {type(e).__name__}: {e}"
+            break
+        except Exception as e:
+            e.add_note(f"wbc.loop.run: raised by the plant {_at(t, k)}")
+            raise
+        steps += 1
+        if not (np.isfinite(q_next).all() and np.isfinite(qd_next).all()):
+            ok, reason = False, f"the plant state became non-finite at t = {t0 + (k + 1) * dt:.4f} s (after step {k})"
+            break
+        q, qd = q_next, qd_next
+        k += 1
+    result = RolloutResult(steps, t0 + k * dt, ok, reason, q, qd)  # state k: the last one observed
+    for finish in on_end:
+        finish(result)
+    return result

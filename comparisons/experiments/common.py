@@ -1,4 +1,4 @@
-"""Pieces the experiments share: ProMP controllers from demonstrations, rollouts with metrics."""
+"""Pieces the experiments share: ProMP controllers from demonstrations, rollouts with what they record."""
 
 from __future__ import annotations
 
@@ -10,8 +10,9 @@ from typing import Any
 import numpy as np
 
 import robots
-from wbc.controller import WholeBodyController
+from wbc.controller import ControlStep, WholeBodyController
 from wbc.errors import WbcError
+from wbc.loop import Observer, RolloutResult, run
 from wbc.promp import PriorWarning, ProMP
 from wbc.promp.robust import RobustController
 
@@ -63,51 +64,85 @@ class Rollout:
     extra: dict[str, Any] = field(default_factory=dict)
 
 
-def rollout(controller: WholeBodyController, plant: robots.Plant, q0: np.ndarray, duration: float,
-            frames: Sequence[str], obstacle: int | None = None, mode: str = "torque", every: int = 10,
-            probe: Callable[[float, np.ndarray, np.ndarray, Any], None] | None = None,
-            qd0: np.ndarray | None = None) -> Rollout:
-    """Run ``controller`` on ``plant`` from ``(q0, qd0)`` (default at rest); record frames every ``every`` steps.
+class FramePath(Observer):
+    """Every ``every``-th state of a run and its last one: times (s), configurations and frame positions (m)."""
 
-    The obstacle distance is queried at every step (collision is judged over
-    the whole trajectory).  A solver or model fault stops the run with its
-    reason; what was recorded is kept.
+    def __init__(self, robot: Any, frames: Sequence[str], every: int):
+        self.robot, self.frames, self.every = robot, tuple(frames), int(every)
+        self.t: list[float] = []
+        self.q: list[np.ndarray] = []
+        self.paths: dict[str, list[np.ndarray]] = {f: [] for f in self.frames}
+        self._last: tuple[int, float, np.ndarray] | None = None
+
+    def _record(self, t: float, q: np.ndarray) -> None:
+        self.t.append(t)
+        self.q.append(q.copy())
+        for f in self.frames:
+            self.paths[f].append(self.robot.frame_position(q, f))
+
+    def state(self, k: int, t: float, q: np.ndarray, qd: np.ndarray) -> None:
+        self._last = (k, t, q)
+        if k % self.every == 0:
+            self._record(t, q)
+
+    def end(self, rollout: RolloutResult) -> None:
+        if self._last is not None and self._last[0] % self.every:
+            self._record(self._last[1], self._last[2])
+
+
+class ClosestApproach(Observer):
+    """The smallest signed robot–obstacle distance (m) over every state of a run, the first and the last included."""
+
+    def __init__(self, plant: robots.Plant, obstacle: int, max_distance: float = 0.5):
+        self.plant, self.obstacle, self.max_distance = plant, obstacle, max_distance
+        self.min_distance = float("inf")
+
+    def state(self, k: int, t: float, q: np.ndarray, qd: np.ndarray) -> None:
+        self.min_distance = min(self.min_distance, self.plant.min_distance(self.obstacle, max_distance=self.max_distance))
+
+
+class Probe(Observer):
+    """Calls ``probe(t, step)`` at every ``every``-th control step."""
+
+    def __init__(self, probe: Callable[[float, ControlStep], None], every: int = 1):
+        self.probe, self.every = probe, int(every)
+
+    def step(self, k: int, step: ControlStep, q: np.ndarray, qd: np.ndarray) -> None:
+        if k % self.every == 0:
+            self.probe(step.t, step)
+
+
+def reproduce(controller: WholeBodyController, plant: str, dt: float, q0: np.ndarray, duration: float,
+              frames: Sequence[str], *, every: int, qd0: np.ndarray | None = None,
+              obstacle: tuple[Sequence[float], float] | None = None,
+              probe: Callable[[float, ControlStep], None] | None = None, probe_every: int | None = None) -> Rollout:
+    """Run ``controller`` from ``(q0, qd0)`` (default at rest) for ``duration`` s on a new plant of kind ``plant``
+    (:func:`make_plant`) at ``dt`` s, through :func:`wbc.loop.run`; the plant is closed afterwards.
+
+    Recorded: ``frames`` at every ``every``-th state and the last (:class:`FramePath`); with ``obstacle =
+    (centre, radius)``, a sphere in the plant and the smallest distance to it over every state
+    (:class:`ClosestApproach`; a collision is judged over the whole trajectory); ``probe(t, step)`` at every
+    ``probe_every``-th control step (default ``every``).  A fault stops the run with its reason
+    (:mod:`wbc.loop`); what was recorded is kept.
     """
     robot = controller.robot
-    plant.reset(q0, qd0)
-    q = np.array(q0, dtype=float)
-    qd = np.zeros(robot.nv) if qd0 is None else np.array(qd0, dtype=float)
-    n = int(round(duration / plant.dt))
-    ts, qs = [], []
-    paths: dict[str, list[np.ndarray]] = {f: [] for f in frames}
-    dmin = float("inf")
-    ok, reason = True, "completed"
-    for i in range(n + 1):
-        t = i * plant.dt
-        if obstacle is not None:
-            dmin = min(dmin, plant.min_distance(obstacle, max_distance=0.5))
-        if i % every == 0 or i == n:
-            ts.append(t)
-            qs.append(q.copy())
-            for f in frames:
-                paths[f].append(robot.frame_position(q, f))
-        if i == n:
-            break
-        try:
-            step = controller.step(q, qd, t)
-        except WbcError as e:
-            ok, reason = False, f"stopped at t = {t:.3f} s: {type(e).__name__}: {e}"
-            break
+    path = FramePath(robot, frames, every)
+    observers: list[Observer] = []
+    with make_plant(robot, plant, dt) as p:
+        closest = ClosestApproach(p, p.add_sphere(*obstacle)) if obstacle is not None else None
+        if closest is not None:
+            observers.append(closest)
+        observers.append(path)
         if probe is not None:
-            probe(t, q, qd, step)
-        q, qd = plant.step_torque(step.u) if mode == "torque" else plant.step_acceleration(step.qdd)
-        if not (np.isfinite(q).all() and np.isfinite(qd).all()) or np.abs(qd).max() > 1e3:
-            ok, reason = False, f"diverged at t = {t:.3f} s (|qd| = {np.abs(qd).max():.3g} rad/s)"
-            break
-    return Rollout(ok, reason, np.asarray(ts), np.asarray(qs), {f: np.asarray(p) for f, p in paths.items()}, dmin)
+            observers.append(Probe(probe, every if probe_every is None else probe_every))
+        r = run(controller, p, q0, qd0, duration, mode=plant_mode(plant), observers=observers)
+    return Rollout(r.ok, r.reason, np.asarray(path.t), np.asarray(path.q),
+                   {f: np.asarray(x) for f, x in path.paths.items()},
+                   closest.min_distance if closest is not None else float("inf"))
 
 
 def make_plant(robot: Any, kind: str, dt: float) -> robots.Plant:
+    """A new plant: ``"bullet"`` (pybullet under torque control) or ``"kinematic"`` (exact integration of q̈)."""
     if kind == "bullet":
         return robots.BulletPlant(robot, dt=dt)
     if kind == "kinematic":
@@ -116,6 +151,7 @@ def make_plant(robot: Any, kind: str, dt: float) -> robots.Plant:
 
 
 def plant_mode(kind: str) -> str:
+    """What the loop sends to a plant of this kind: torques to pybullet, accelerations to the kinematic plant."""
     return "torque" if kind == "bullet" else "acceleration"
 
 

@@ -72,7 +72,7 @@ from wbc.solvers import make_solver
 from ..demos import planar_two_arm as scen
 from ..demos.format import DemoSet
 from ..experiment import Experiment, fmt_ms, mean_std, pyplot
-from .common import fit_promp, make_plant, plant_mode, policy, rollout
+from .common import fit_promp, policy, reproduce
 
 METHODS = ("ours", "baseline", "baseline_tasks")
 LABELS = {"ours": "ours (one ProMP per end-effector task, prioritized)",
@@ -140,12 +140,8 @@ class DataEfficiency(Experiment):
 
         def run(prior, tasks, combo, solv=None) -> dict[str, Any]:
             ctrl = WholeBodyController(robot, prior, tasks, solver.make() if solv is None else solv)
-            plant = make_plant(robot, s["plant"], dt)
-            try:
-                r = rollout(ctrl, plant, scen.HOME_Q, T, list(EES), mode=plant_mode(s["plant"]),
-                            every=max(1, int(round(float(s["record_dt"]) / dt))))
-            finally:
-                plant.close()
+            r = reproduce(ctrl, s["plant"], dt, scen.HOME_Q, T, list(EES),
+                          every=max(1, int(round(float(s["record_dt"]) / dt))))
             final = {f: r.frames[f][-1] for f in EES}
             return {"ok": r.ok, "reason": r.reason, "neg_sq_dev": _neg_sq(final, combo),
                     "final": {f: final[f][:2].tolist() for f in EES}, "q_final": r.q[-1].tolist()}

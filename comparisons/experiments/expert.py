@@ -69,7 +69,7 @@ from ..demos import icub_expert as icub_scene
 from ..demos import planar_two_arm as scen
 from ..demos.ik import minimum_jerk
 from ..experiment import Experiment, fmt_ms, mean_std, pyplot
-from .common import fit_promp, make_plant, plant_mode, policy, rollout
+from .common import fit_promp, policy, reproduce
 
 EES = ("left_ee", "right_ee")
 HANDS = ("left_hand", "right_hand")
@@ -168,12 +168,8 @@ class Expert(Experiment):
         for case, tasks, solv in (("ours", [hip, *experts], solver.make()),
                                   ("strict", [hip, *experts], make_solver("strict")),
                                   ("no_hip", experts, solver.make())):
-            ctrl = WholeBodyController(robot, prior, tasks, solv)
-            plant = make_plant(robot, s["plant"], dt)
-            try:
-                r = rollout(ctrl, plant, q0, T, frames, mode=plant_mode(s["plant"]), every=int(s["record_every"]))
-            finally:
-                plant.close()
+            r = reproduce(WholeBodyController(robot, prior, tasks, solv), s["plant"], dt, q0, T, frames,
+                          every=int(s["record_every"]))
             H = r.frames["hip"][:, :2]
             dev = np.abs(H[:, 1] - scen.HIP[1])
             res = {"ok": r.ok, "reason": r.reason,
@@ -210,13 +206,8 @@ class Expert(Experiment):
         prior = PosturePrior(q0, kp=float(s["posture_kp"]), cov=float(s["posture_cov"]))
         out: dict[str, Any] = {"targets": {f: targets[f].tolist() for f in HANDS}, "cases": {}}
         for case, solv in (("ours", solver.make()), ("strict", make_solver("strict"))):
-            ctrl = WholeBodyController(robot, prior, tasks, solv)
-            plant = make_plant(robot, s["icub_plant"], dt)
-            try:
-                r = rollout(ctrl, plant, q0, icub_scene.DURATION, [*HANDS, "hip"], mode=plant_mode(s["icub_plant"]),
-                            every=int(s["icub_record_every"]))
-            finally:
-                plant.close()
+            r = reproduce(WholeBodyController(robot, prior, tasks, solv), s["icub_plant"], dt, q0,
+                          icub_scene.DURATION, [*HANDS, "hip"], every=int(s["icub_record_every"]))
             res: dict[str, Any] = {"ok": r.ok, "reason": r.reason,
                                    "hip_motion_cm": 100 * float(np.abs(r.frames["hip"] - r.frames["hip"][0]).max())}
             for f, other in (("left_hand", "right_hand"), ("right_hand", "left_hand")):

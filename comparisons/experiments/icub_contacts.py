@@ -90,7 +90,7 @@ from wbc.solvers import make_solver
 
 from ..demos import icub_reaching as scen
 from ..experiment import Experiment, fmt_ms, mean_std, pyplot
-from .common import fit_promp, make_plant, plant_mode, policy, rollout
+from .common import fit_promp, policy, reproduce
 
 CONTACTS = tuple(scen.CONTACTS)   # blue, green, red
 OBJECTS = tuple(scen.OBJECTS)     # marker, ball, cake
@@ -193,13 +193,8 @@ class ICubContacts(Experiment):
                 order: tuple[str, str] = ("left", "right")) -> tuple[Any, dict[str, Any]]:
             """Reproduce the tasks ``names`` (side → task) with ``solv``, highest priority first by ``order``."""
             tasks = [task(side, names[side]) for side in order if side in names]
-            ctrl = WholeBodyController(robot, prior, tasks, solv)
-            plant = make_plant(robot, settings["plant"], dt)
-            try:
-                r = rollout(ctrl, plant, home, T, ["left_hand", "right_hand"], mode=plant_mode(settings["plant"]),
-                            every=int(settings["record_every"]), probe=probe)
-            finally:
-                plant.close()
+            r = reproduce(WholeBodyController(robot, prior, tasks, solv), settings["plant"], dt, home, T,
+                          ["left_hand", "right_hand"], every=int(settings["record_every"]), probe=probe)
             com = np.array([robot.com_position(q) for q in r.q])
             margins = [scen.polygon_margin(feet, c) for c in com]
             out: dict[str, Any] = {"ok": r.ok, "reason": r.reason,
@@ -216,7 +211,6 @@ class ICubContacts(Experiment):
                 out["com_margin_end_with_contact_cm"] = 100 * float(scen.polygon_margin(supp, com[-1]))
             return r, out
 
-        every = int(settings["record_every"])
         combos: dict[str, Any] = {}
         paths: dict[str, Any] = {}
         profiles: dict[str, dict[str, list[float]]] = {}
@@ -226,9 +220,7 @@ class ICubContacts(Experiment):
             profile = profiles[case] = {"t": [], "left": [], "right": [], "prior_left": [], "prior_right": [],
                                         "incompatible": []}
 
-            def probe(t, q, qd, step):
-                if int(round(t / dt)) % every:
-                    return
+            def probe(t, step):
                 profile["t"].append(t)
                 for c in step.constraints:
                     profile[c.name].append(float(np.trace(c.cov)))

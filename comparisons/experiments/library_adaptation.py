@@ -50,7 +50,7 @@ from wbc.solvers import make_solver
 
 from ..demos import iiwa_library as scen
 from ..experiment import Experiment, fmt_ms, mean_std, pyplot
-from .common import fit_promp, make_plant, plant_mode, policy, rollout, settings_key
+from .common import fit_promp, policy, reproduce, settings_key
 
 OBJECTS = ("bottle", "peg", "button")
 PAPER = {
@@ -117,23 +117,16 @@ class LibraryAdaptation(Experiment):
         ee_task = FrameProMPTask(robot, "ee", ee_policy, coords="xyz", name="ee")
 
         def run(prior, solv, probe=None, task=ee_task):
-            ctrl = WholeBodyController(robot, prior, [task], solv)
-            plant = make_plant(robot, settings["plant"], dt)
-            try:
-                obs = plant.add_sphere(scen.OBSTACLE_CENTER, scen.OBSTACLE_RADIUS)
-                r = rollout(ctrl, plant, scen.HOME_Q, T, ["ee"], obstacle=obs, mode=plant_mode(settings["plant"]),
-                            every=int(settings["record_every"]), probe=probe)
-            finally:
-                plant.close()
+            r = reproduce(WholeBodyController(robot, prior, [task], solv), settings["plant"], dt, scen.HOME_Q, T,
+                          ["ee"], every=int(settings["record_every"]),
+                          obstacle=(scen.OBSTACLE_CENTER, scen.OBSTACLE_RADIUS), probe=probe)
             err = float(np.linalg.norm(r.frames["ee"][-1] - goal))
             return r, {"ok": r.ok, "reason": r.reason, "avoided": bool(r.ok and r.min_distance > 0.0),
                        "min_distance_cm": 100 * r.min_distance, "ee_error_cm": 100 * err}
 
         profile: dict[str, list[float]] = {"t": [], "task_var": [], "prior_var": []}
 
-        def probe(t, q, qd, step):
-            if int(round(t / dt)) % int(settings["record_every"]):
-                return
+        def probe(t, step):
             c = step.constraints[0]
             profile["t"].append(t)
             profile["task_var"].append(float(np.trace(c.cov)))

@@ -77,7 +77,7 @@ from wbc.solvers import make_solver
 
 from ..demos import planar_tracking as scen
 from ..experiment import Experiment, fmt_ms, mean_std, pyplot
-from .common import Rollout, fit_promp, make_plant, plant_mode, policy, rollout, settings_key
+from .common import Rollout, fit_promp, policy, reproduce, settings_key
 
 MODEL_KEYS = ("demo_seed", "demos", "n_basis", "shrinkage")
 SAMPLED = ("reproduce", "reproduce_rest", "reproduce_plain", "via_a", "via_b", "via_a_plain", "via_b_plain",
@@ -119,21 +119,6 @@ def initial_state(promp: ProMP, rng: np.random.Generator) -> np.ndarray:
     return mean + psd_sqrt(promp.cov(0.0)) @ rng.standard_normal(mean.shape[0])
 
 
-def run_from(controller: WholeBodyController, plant: robots.Plant, y0: np.ndarray, duration: float, mode: str,
-             every: int, probe: Any = None) -> Rollout:
-    """:func:`~comparisons.experiments.common.rollout` from the state ``y0 = [q, q̇]``, recording the
-    end effector; ``probe(t, step)`` is called every ``every`` steps."""
-    nv = controller.robot.nv
-    dt = plant.dt
-
-    def every_probe(t: float, q: np.ndarray, qd: np.ndarray, step: Any) -> None:
-        if int(round(t / dt)) % every == 0:
-            probe(t, step)
-
-    return rollout(controller, plant, np.asarray(y0[:nv], dtype=float), duration, ["ee"], mode=mode, every=every,
-                   probe=every_probe if probe is not None else None, qd0=np.asarray(y0[nv:], dtype=float))
-
-
 def demo_statistics(m: Mapping[str, Any], grid: np.ndarray) -> dict[str, np.ndarray]:
     """The demonstrated end-effector distribution on ``grid`` (s): sample mean and std (ddof 1), and the ProMP's."""
     X = np.array([np.array([np.interp(grid, t, x[:, j]) for j in range(2)]).T
@@ -170,12 +155,10 @@ class Tracking(Experiment):
         ctrl = WholeBodyController(robot, JointProMPPrior(jpol, name="joint"),
                                    [FrameProMPTask(robot, "ee", epol, coords="xy", name="ee")], solver,
                                    sample=sample, rng=seed)
-        plant = make_plant(robot, kind, dt)
-        try:
-            return run_from(ctrl, plant, y0, m["ee"].duration, plant_mode(kind),
-                            every=max(1, int(round(float(settings["record_dt"]) / dt))), probe=probe)
-        finally:
-            plant.close()
+        nv = robot.nv
+        return reproduce(ctrl, kind, dt, np.asarray(y0[:nv], dtype=float), m["ee"].duration, ["ee"],
+                         qd0=np.asarray(y0[nv:], dtype=float), every=max(1, int(round(float(settings["record_dt"]) / dt))),
+                         probe=probe)
 
     def trial(self, index: int, seed: int, settings: Mapping[str, Any], solver: SolverConfig) -> dict[str, Any]:
         if index == int(settings["trials"]):
