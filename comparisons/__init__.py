@@ -1,9 +1,6 @@
-"""comparisons: the paper's experiments (Sec. V), demonstration generators, reports, the CLI.
+"""comparisons: the paper's experiments (Sec. V), demonstration generators, reports, benchmarks, the CLI.
 
-Importing it registers the external peer backend ``placo`` (:mod:`comparisons.placo_peer`)
-with :func:`wbc.make_solver`.
+The external peer backend ``placo`` is registered with :func:`wbc.make_solver`
+by :func:`comparisons.peers.register_peers` (the command line and the runner
+call it), not by importing this package.
 """
-
-from wbc.solvers import register as _register
-
-_register("placo", "comparisons.placo_peer", "PlacoSolver")

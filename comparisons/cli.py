@@ -3,7 +3,7 @@
 ::
 
     wbc compare EXPERIMENT [--solver NAME] [--config FILE] [--trials N] [--seed S] [--smoke]
-                           [--out DIR] [--json FILE] [--workers N]
+                           [--out DIR] [--json FILE] [--overwrite] [--workers N]
     wbc compare all [...]            every experiment
     wbc compare --list               the experiments
     wbc demo                         the solvers side by side on a small problem
@@ -13,10 +13,11 @@
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
+from pathlib import Path
+from typing import Any
 
-from wbc.blas import blas_threads
-from wbc.errors import WbcError
 
 
 def _bench(args: argparse.Namespace) -> int:
@@ -44,48 +45,78 @@ def _bench(args: argparse.Namespace) -> int:
     return 2
 
 
-def _compare(args: argparse.Namespace) -> int:
-    from wbc.config import load_config, solver_config
+def _experiment_table(path: str) -> tuple[Any, dict[str, Any], int | None]:
+    """``[solver]`` and ``[experiment]`` of a config file; ``seed`` is taken out of the latter, type-checked."""
+    from wbc.config import load_config
+    from wbc.errors import ConfigError
 
+    cfg = load_config(path, sections={"experiment": None})
+    table = cfg.get("experiment", {})
+    if not isinstance(table, dict):
+        raise ConfigError(f"config file {path}: [experiment] must be a table")
+    overrides = dict(table)
+    seed = overrides.pop("seed", None)
+    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int) or seed < 0):
+        raise ConfigError(f"config file {path}: [experiment] seed must be an integer >= 0, got {seed!r}")
+    return cfg["solver"], overrides, seed
+
+
+def _compare(args: argparse.Namespace) -> int:
     from . import registry
-    from .runner import run_experiment
 
     if args.list or args.experiment is None:
         for name in registry.available():
             exp = registry.get(name)
             print(f"{name:<20} Sec. {exp.section:<18} {exp.summary}")
         return 0
+    from wbc.config import solver_config
+
+    from .outdir import new_run_dir
+
+    out = Path(args.out) if args.out is not None else None  # checked and created by main
+    json_path = Path(args.json) if args.json is not None else None
+
+    from .peers import register_peers
+    from .runner import execute, plan_experiment
+
+    register_peers()
     names = registry.available() if args.experiment == "all" else [args.experiment]
     for name in names:
         registry.get(name)  # unknown names fail before anything runs
-    solver = None
-    overrides: dict = {}
-    seed = args.seed
+    solver, overrides, seed = None, {}, None
     if args.config:
-        cfg = load_config(args.config, sections={"experiment": None})
-        solver = cfg["solver"]
-        overrides = dict(cfg.get("experiment", {}))
-        if "seed" in overrides:
-            seed = int(overrides.pop("seed")) if args.seed is None else seed
+        solver, overrides, seed = _experiment_table(args.config)
     if args.solver:
         solver = solver_config({"name": args.solver, **(solver.options if solver and solver.name == args.solver else {})})
-    seed = 0 if seed is None else seed
-    for name in names:
-        exp = registry.get(name)
-        known = exp.settings(args.smoke)
-        bad = sorted(set(overrides) - set(known))
-        if bad:
-            from wbc.errors import ConfigError
-
-            raise ConfigError(f"[experiment] unknown key {', '.join(map(repr, bad))} for {name!r}; "
-                              f"valid keys: seed, {', '.join(sorted(known))}")
-        out = args.out if args.out is not None else "results"
-        json_path = args.json if len(names) == 1 else None
-        r = run_experiment(name, solver=solver, overrides=overrides, trials=args.trials, seed=seed, smoke=args.smoke,
-                           out=out, json_path=json_path, workers=args.workers)
+    seed = args.seed if args.seed is not None else (seed if seed is not None else 0)  # --seed wins over the file
+    plans = [plan_experiment(name, solver=solver, overrides=overrides, trials=args.trials, seed=seed, smoke=args.smoke)
+             for name in names]  # every setting of every experiment checked before the first trial
+    if out is None:
+        out = new_run_dir(args.experiment)
+    for plan in plans:
+        try:
+            r = execute(plan, out=out, json_path=json_path, workers=args.workers)
+        except KeyboardInterrupt:
+            print(f"wbc: {plan.name} stopped; its finished trials are in {out / (plan.name + '.incomplete.json')}",
+                  file=sys.stderr)
+            raise
         print(r["report"])
-        print(f"\n[{name}: {r['timing']['wall_s']:.1f} s wall; results in {out}/]\n")
+        print(f"\n[{plan.name}: {r['timing']['wall_s']:.1f} s wall; results in {out}/]\n")
     return 0
+
+
+def _at_least(minimum: int) -> Any:
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be an integer >= {minimum}, got {text!r}") from None
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"must be an integer >= {minimum}, got {value}")
+        return value
+
+    parse.__name__ = f"integer >= {minimum}"
+    return parse
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -96,12 +127,14 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--list", action="store_true", help="list the experiments")
     c.add_argument("--solver", help="backend of the prioritized rows (bayes, qp, strict, damped, hqp)")
     c.add_argument("--config", metavar="FILE", help="TOML: [solver] and [experiment] (settings, seed)")
-    c.add_argument("--trials", type=int)
-    c.add_argument("--seed", type=int)
+    c.add_argument("--trials", type=_at_least(1), help="trials per experiment (>= 1; default: the experiment's)")
+    c.add_argument("--seed", type=_at_least(0), help="the run's seed (>= 0; wins over [experiment] seed)")
     c.add_argument("--smoke", action="store_true", help="a reduced size that runs in seconds")
-    c.add_argument("--out", metavar="DIR", help="where the Markdown, JSON and PNG files go (default: results/)")
-    c.add_argument("--json", metavar="FILE", help="also write the JSON here")
-    c.add_argument("--workers", type=int, help="trials in parallel processes (default: all cores)")
+    c.add_argument("--out", metavar="DIR", help="where the Markdown, JSON and PNG files go; must be empty or new "
+                   "(default: a new results/EXPERIMENT/<date-time>/, linked as results/EXPERIMENT/latest)")
+    c.add_argument("--json", metavar="FILE", help="also write the JSON here (a new file)")
+    c.add_argument("--overwrite", action="store_true", help="allow --out and --json to replace earlier results")
+    c.add_argument("--workers", type=_at_least(1), help="trials in parallel processes (>= 1; default: all cores)")
     sub.add_parser("demo", help="the solver backends side by side on a small problem")
     b = sub.add_parser("bench", help="benchmarks (median µs, ratios to a peer measured in the same run)")
     b.add_argument("what", nargs="?", default="solvers", choices=["solvers", "promp", "control"])
@@ -110,13 +143,43 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _output_problem(args: argparse.Namespace) -> str | None:
+    """``--out`` and ``--json`` of ``wbc compare``, checked before anything else is imported."""
+    from .outdir import file_problem, out_problem
+
+    if args.command != "compare" or args.list or args.experiment is None:
+        return None
+    if args.json is not None and args.experiment == "all":
+        return "--json names one file: give one experiment (with 'all', each JSON goes into --out)"
+    if args.out is not None and (problem := out_problem(args.out, args.overwrite)):
+        return problem
+    if args.json is not None and (problem := file_problem(args.json, args.overwrite)):
+        return problem
+    return None
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    with blas_threads(1):  # small matrices everywhere: see wbc.blas
-        return _main(args)
+    problem = _output_problem(args)  # an unwritable or occupied --out fails at once
+    if problem is not None:
+        print(f"wbc: error: {problem}", file=sys.stderr)
+        return 1
+    from wbc.blas import blas_threads
+
+    from .runner import Interrupted, stop_on_sigterm
+
+    try:
+        with stop_on_sigterm(), blas_threads(1):  # small matrices everywhere: see wbc.blas
+            return _main(args)
+    except KeyboardInterrupt as e:  # Ctrl-C, or SIGTERM (Interrupted): the workers are stopped by now
+        name = e.signame if isinstance(e, Interrupted) else "SIGINT"
+        print(f"wbc: interrupted by {name}", file=sys.stderr)
+        return 128 + int(getattr(signal, name))
 
 
 def _main(args: argparse.Namespace) -> int:
+    from wbc.errors import WbcError
+
     try:
         if args.command == "demo":
             from .demo import main as demo

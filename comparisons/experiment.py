@@ -1,7 +1,7 @@
 """The experiment framework: settings, seeded trials, results, reports.
 
-An :class:`Experiment` declares its default settings (full and ``--smoke``
-size), runs one *trial* from a seed (a pure function of its inputs, so that
+An :class:`Experiment` declares its settings — a frozen record
+(:class:`comparisons.settings.Settings`) of full and ``--smoke`` size —, runs one *trial* from a seed (a pure function of its inputs, so that
 trials can run in parallel processes and give the same numbers as a serial
 run), and summarizes the trials into figures, a Markdown report and PNG
 plots.  The runner (:mod:`comparisons.runner`) does the rest.
@@ -18,6 +18,8 @@ import numpy as np
 
 from wbc.config import SolverConfig
 
+from .settings import Settings
+
 
 class Experiment(ABC):
     """One of the paper's experiments."""
@@ -29,28 +31,29 @@ class Experiment(ABC):
     default_solver: ClassVar[SolverConfig] = SolverConfig("bayes")
 
     @abstractmethod
-    def settings(self, smoke: bool) -> dict[str, Any]:
-        """Default settings (trials, sizes, durations …), JSON-serialisable."""
+    def settings(self, smoke: bool) -> Settings:
+        """The default settings (trials, sizes, durations …): the full-size or the smoke-size record."""
 
     @abstractmethod
-    def trial(self, index: int, seed: int, settings: Mapping[str, Any], solver: SolverConfig) -> dict[str, Any]:
+    def trial(self, index: int, seed: int, settings: Any, solver: SolverConfig) -> dict[str, Any]:
         """One trial; returns JSON-serialisable figures.  Must depend only on its arguments."""
 
     @abstractmethod
-    def summarize(self, trials: Sequence[dict[str, Any]], settings: Mapping[str, Any]) -> dict[str, Any]:
+    def summarize(self, trials: Sequence[dict[str, Any]], settings: Any) -> dict[str, Any]:
         """The experiment's figures from all trials (JSON-serialisable)."""
 
     @abstractmethod
-    def report(self, figures: Mapping[str, Any], settings: Mapping[str, Any]) -> str:
+    def report(self, figures: Mapping[str, Any], settings: Any, solver: SolverConfig) -> str:
         """A Markdown report of the figures, with the paper's values beside them."""
 
-    def plots(self, figures: Mapping[str, Any], trials: Sequence[dict[str, Any]], settings: Mapping[str, Any],
+    def plots(self, figures: Mapping[str, Any], trials: Sequence[dict[str, Any]], settings: Any,
               out: Path) -> list[str]:
         """Write PNG figures into ``out``; returns the file names."""
         return []
 
-    def n_trials(self, settings: Mapping[str, Any]) -> int:
-        return int(settings["trials"])
+    def n_trials(self, settings: Any) -> int:
+        """How many trials the runner starts (``settings.trials`` unless the experiment adds its own)."""
+        return settings.trials
 
 
 def pyplot() -> Any:

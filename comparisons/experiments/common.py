@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import warnings
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -155,13 +155,6 @@ def plant_mode(kind: str) -> str:
     return "torque" if kind == "bullet" else "acceleration"
 
 
-def settings_key(settings: Mapping[str, Any], keys: Sequence[str]) -> tuple:
-    return tuple((k, _freeze(settings[k])) for k in keys)
-
-
-def _freeze(v: Any) -> Any:
-    if isinstance(v, list):
-        return tuple(_freeze(x) for x in v)
-    if isinstance(v, dict):
-        return tuple(sorted((k, _freeze(x)) for k, x in v.items()))
-    return v
+def settings_key(settings: Any, keys: Sequence[str]) -> tuple:
+    """``((key, value), ...)`` of the settings ``keys``: a cache key of what a model is built from."""
+    return tuple((k, getattr(settings, k)) for k in keys)

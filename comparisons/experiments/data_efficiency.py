@@ -57,6 +57,7 @@ would score, i.e. the part of the error that is the data's.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, replace
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
@@ -72,6 +73,7 @@ from wbc.solvers import make_solver
 from ..demos import planar_two_arm as scen
 from ..demos.format import DemoSet
 from ..experiment import Experiment, fmt_ms, mean_std, pyplot
+from ..settings import PlantKind, Settings
 from .common import fit_promp, policy, reproduce
 
 METHODS = ("ours", "baseline", "baseline_tasks")
@@ -107,32 +109,53 @@ def _score_model(r: dict[str, Any], model_final: Mapping[str, np.ndarray], combo
         [np.sum((np.asarray(r["final"][f]) - np.asarray(model_final[f])[:2]) ** 2) for f in EES])))
 
 
+@dataclass(frozen=True)
+class DataEfficiencySettings(Settings):
+    """``data-efficiency``: ``trials`` independent demonstration draws; ``demos``: the sweep of
+    demonstrations per combination; ``n_basis`` basis functions; Σ_w shrinkage of the joint priors
+    (``shrinkage_prior``), the baseline's primitives (``shrinkage_primitive``) and the task ProMPs
+    (``shrinkage_task``); ``plant`` at ``dt`` s, robust tracking if ``robust``; demonstrations recorded
+    every ``record_dt`` s from an IK loop at ``ik_dt`` s; ``task_baseline``: run ``baseline_tasks``."""
+
+    n_basis: int = 10
+    shrinkage_prior: float = 0.5
+    shrinkage_primitive: float = 0.0
+    shrinkage_task: float = 0.0
+    robust: bool = True
+    plant: PlantKind = "kinematic"
+    record_dt: float = 0.01
+    ik_dt: float = 0.01
+    task_baseline: bool = True
+    demos: tuple[int, ...] = (1, 2, 3, 5, 10)
+    dt: float = 0.01
+
+    positive = ("n_basis", "record_dt", "ik_dt", "demos", "dt")
+
+
+FULL = DataEfficiencySettings(trials=10)
+SMOKE = replace(FULL, trials=1, demos=(1, 2), dt=0.02, record_dt=0.02, ik_dt=0.02, task_baseline=False)
+
+
 class DataEfficiency(Experiment):
     name = "data-efficiency"
     section = "V-C, Fig. 6-7"
     summary = "two-arm planar robot: per-end-effector primitives (prioritized) vs one primitive per task combination"
 
-    def settings(self, smoke: bool) -> dict[str, Any]:
-        common = {"n_basis": 10, "shrinkage_prior": 0.5, "shrinkage_primitive": 0.0, "shrinkage_task": 0.0,
-                  "robust": True, "plant": "kinematic", "record_dt": 0.01,
-                  "ik_dt": 0.01, "task_baseline": True}
-        if smoke:
-            return {**common, "trials": 1, "demos": [1, 2], "dt": 0.02, "record_dt": 0.02, "ik_dt": 0.02,
-                    "task_baseline": False}
-        return {**common, "trials": 10, "demos": [1, 2, 3, 5, 10], "dt": 0.01}
+    def settings(self, smoke: bool) -> DataEfficiencySettings:
+        return SMOKE if smoke else FULL
 
     # ------------------------------------------------------------------ trial
-    def trial(self, index: int, seed: int, settings: Mapping[str, Any], solver: SolverConfig) -> dict[str, Any]:
+    def trial(self, index: int, seed: int, settings: DataEfficiencySettings, solver: SolverConfig) -> dict[str, Any]:
         s = settings
         robot = _robot()
         rng = np.random.default_rng(seed)
-        sizes = [int(n) for n in s["demos"]]
-        pool = {c: scen.reaching_demos(robot, c[0], c[1], max(sizes), rng, record_dt=float(s["record_dt"]),
-                                       sub_dt=float(s["ik_dt"])) for c in scen.COMBINATIONS}
-        dt, robust, nb = float(s["dt"]), bool(s["robust"]), int(s["n_basis"])
-        rho = {k: float(s[f"shrinkage_{k}"]) for k in ("prior", "primitive", "task")}
+        sizes = [int(n) for n in s.demos]
+        pool = {c: scen.reaching_demos(robot, c[0], c[1], max(sizes), rng, record_dt=s.record_dt,
+                                       sub_dt=s.ik_dt) for c in scen.COMBINATIONS}
+        dt, robust, nb = s.dt, s.robust, s.n_basis
+        rho = {k: getattr(s, f"shrinkage_{k}") for k in ("prior", "primitive", "task")}
         T = scen.REACH_DURATION
-        methods = [m for m in METHODS if m != "baseline_tasks" or s.get("task_baseline", True)]
+        methods = [m for m in METHODS if m != "baseline_tasks" or s.task_baseline]
         out: dict[str, Any] = {"sizes": {}}
 
         def fit(d: DemoSet, ch: str, kind: str = "task"):
@@ -140,8 +163,8 @@ class DataEfficiency(Experiment):
 
         def run(prior, tasks, combo, solv=None) -> dict[str, Any]:
             ctrl = WholeBodyController(robot, prior, tasks, solver.make() if solv is None else solv)
-            r = reproduce(ctrl, s["plant"], dt, scen.HOME_Q, T, list(EES),
-                          every=max(1, int(round(float(s["record_dt"]) / dt))))
+            r = reproduce(ctrl, s.plant, dt, scen.HOME_Q, T, list(EES),
+                          every=max(1, int(round(s.record_dt / dt))))
             final = {f: r.frames[f][-1] for f in EES}
             return {"ok": r.ok, "reason": r.reason, "neg_sq_dev": _neg_sq(final, combo),
                     "final": {f: final[f][:2].tolist() for f in EES}, "q_final": r.q[-1].tolist()}
@@ -193,8 +216,8 @@ class DataEfficiency(Experiment):
         return out
 
     # -------------------------------------------------------------- summaries
-    def summarize(self, trials: Sequence[dict[str, Any]], settings: Mapping[str, Any]) -> dict[str, Any]:
-        sizes = [str(int(n)) for n in settings["demos"]]
+    def summarize(self, trials: Sequence[dict[str, Any]], settings: DataEfficiencySettings) -> dict[str, Any]:
+        sizes = [str(int(n)) for n in settings.demos]
         methods = list(trials[0]["sizes"][sizes[0]]) if trials else []
         figs: dict[str, Any] = {"sizes": [int(n) for n in sizes], "methods": methods, "by_size": {}}
         for n in sizes:
@@ -217,15 +240,15 @@ class DataEfficiency(Experiment):
             figs["ours_ge_baseline_on_average"] = bool(np.mean(gaps) >= 0)
         return figs
 
-    def report(self, figures: Mapping[str, Any], settings: Mapping[str, Any]) -> str:
+    def report(self, figures: Mapping[str, Any], settings: DataEfficiencySettings, solver: SolverConfig) -> str:
         s = settings
         methods = figures["methods"]
         lines = ["# data-efficiency (Sec. V-C, Fig. 6-7)", "",
-                 f"Two-arm planar robot, 9 target combinations, {s['trials']} trials (independent demonstration "
-                 f"draws) per size; {s['n_basis']} basis functions, Σ_w shrinkage {s['shrinkage_prior']} (joint priors) / "
-                 f"{s['shrinkage_primitive']} (the baseline's joint primitives) / {s['shrinkage_task']} (task ProMPs), "
+                 f"Two-arm planar robot, 9 target combinations, {s.trials} trials (independent demonstration "
+                 f"draws) per size; {s.n_basis} basis functions, Σ_w shrinkage {s.shrinkage_prior} (joint priors) / "
+                 f"{s.shrinkage_primitive} (the baseline's joint primitives) / {s.shrinkage_task} (task ProMPs), "
                  f"plant "
-                 f"`{s['plant']}` at dt = {s['dt']} s, robust tracking {'on' if s['robust'] else 'off'}; "
+                 f"`{s.plant}` at dt = {s.dt} s, robust tracking {'on' if s.robust else 'off'}; "
                  f"teacher's end-point error σ = {scen.GOAL_STD} m per axis.", "",
                  "Negative squared end-point deviation at t = 1 s, averaged over both end-effectors and the nine "
                  "combinations (m², mean ± std over trials; closer to 0 is better). The paper gives this only as a "

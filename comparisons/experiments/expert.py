@@ -53,6 +53,7 @@ hand's time.
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, replace
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
@@ -69,6 +70,7 @@ from ..demos import icub_expert as icub_scene
 from ..demos import planar_two_arm as scen
 from ..demos.ik import minimum_jerk
 from ..experiment import Experiment, fmt_ms, mean_std, pyplot
+from ..settings import PlantKind, Settings
 from .common import fit_promp, policy, reproduce
 
 EES = ("left_ee", "right_ee")
@@ -120,47 +122,80 @@ def time_varying_cov(t_on: float, t_i: float, precise: float, loose: float, widt
     return cov
 
 
+@dataclass(frozen=True)
+class ExpertSettings(Settings):
+    """``expert``: ``trials`` trials.  Planar: experts' gains ``kp`` (1/s²), ``kd`` (1/s) and covariance
+    ``expert_cov`` ((m/s²)²), set-point moved in ``approach_time`` s; posture prior ``posture_kp``,
+    ``posture_cov``; hip ProMP from ``hip_demos`` demonstrations, ``n_basis`` basis functions,
+    ``shrinkage``; start perturbed by N(0, ``q0_std``²) rad; ``plant`` at ``dt`` s, a path point every
+    ``record_every`` steps.  iCub (if ``icub``): covariance ``icub_precise`` … ``icub_precise +
+    icub_loose`` with shoulders ``icub_width`` s, approach ``icub_approach`` s; ``icub_plant`` at
+    ``icub_dt`` s, a point every ``icub_record_every`` steps."""
+
+    kp: float = 100.0
+    kd: float = 20.0
+    expert_cov: float = 1e-3
+    approach_time: float = 1.0
+    posture_kp: float = 10.0
+    posture_cov: float = 1.0
+    robust: bool = True
+    shrinkage: float = 0.0
+    q0_std: float = 0.01
+    icub_precise: float = 1e-3
+    icub_loose: float = 10.0
+    icub_width: float = 0.3
+    icub_approach: float = 0.8
+    hip_demos: int = 10
+    n_basis: int = 15
+    dt: float = 0.001
+    plant: PlantKind = "bullet"
+    record_every: int = 10
+    icub: bool = True
+    icub_dt: float = 0.002
+    icub_plant: PlantKind = "kinematic"
+    icub_record_every: int = 5
+
+    positive = ("expert_cov", "approach_time", "posture_cov", "icub_precise", "icub_width", "icub_approach",
+                "hip_demos", "n_basis", "dt", "record_every", "icub_dt", "icub_record_every")
+
+
+FULL = ExpertSettings(trials=10)
+SMOKE = replace(FULL, trials=1, hip_demos=6, n_basis=10, dt=0.005, plant="kinematic", record_every=2,
+                icub_dt=0.01, icub_record_every=1)
+
+
 class Expert(Experiment):
     name = "expert"
     section = "V-B, Fig. 4-5"
     summary = "two-arm planar robot and iCub: learned hip movement + expert PD attractors on the end-effectors"
 
-    def settings(self, smoke: bool) -> dict[str, Any]:
-        common = {"kp": 100.0, "kd": 20.0, "expert_cov": 1e-3, "approach_time": 1.0, "posture_kp": 10.0,
-                  "posture_cov": 1.0, "robust": True, "shrinkage": 0.0, "q0_std": 0.01,
-                  "icub_precise": 1e-3, "icub_loose": 10.0, "icub_width": 0.3, "icub_approach": 0.8}
-        if smoke:
-            return {**common, "trials": 1, "hip_demos": 6, "n_basis": 10, "dt": 0.005, "plant": "kinematic",
-                    "record_every": 2, "icub": True, "icub_dt": 0.01, "icub_plant": "kinematic",
-                    "icub_record_every": 1}
-        return {**common, "trials": 10, "hip_demos": 10, "n_basis": 15, "dt": 0.001, "plant": "bullet",
-                "record_every": 10, "icub": True, "icub_dt": 0.002, "icub_plant": "kinematic",
-                "icub_record_every": 5}
+    def settings(self, smoke: bool) -> ExpertSettings:
+        return SMOKE if smoke else FULL
 
     # ------------------------------------------------------------------ trial
-    def trial(self, index: int, seed: int, settings: Mapping[str, Any], solver: SolverConfig) -> dict[str, Any]:
+    def trial(self, index: int, seed: int, settings: ExpertSettings, solver: SolverConfig) -> dict[str, Any]:
         rng = np.random.default_rng(seed)
         out: dict[str, Any] = {"planar": self._planar(index, rng, settings, solver)}
-        if settings.get("icub", True):
+        if settings.icub:
             out["icub"] = self._icub(index, rng, settings, solver)
         return out
 
-    def _planar(self, index: int, rng: np.random.Generator, s: Mapping[str, Any], solver: SolverConfig
+    def _planar(self, index: int, rng: np.random.Generator, s: ExpertSettings, solver: SolverConfig
                 ) -> dict[str, Any]:
         robot = _robot("planar_two_arm")
-        dt = float(s["dt"])
-        demos = scen.hip_demos(robot, int(s["hip_demos"]), rng, sub_dt=0.005)
-        hip_promp = fit_promp(demos.times, demos.channels["hip"], int(s["n_basis"]), float(s["shrinkage"]))
+        dt = s.dt
+        demos = scen.hip_demos(robot, s.hip_demos, rng, sub_dt=0.005)
+        hip_promp = fit_promp(demos.times, demos.channels["hip"], s.n_basis, s.shrinkage)
         T = hip_promp.duration
-        q0 = scen.HOME_Q + float(s["q0_std"]) * rng.standard_normal(robot.nv)
-        hip = FrameProMPTask(robot, "hip", policy(hip_promp, dt, bool(s["robust"])), coords="xy", name="hip")
+        q0 = scen.HOME_Q + s.q0_std * rng.standard_normal(robot.nv)
+        hip = FrameProMPTask(robot, "hip", policy(hip_promp, dt, s.robust), coords="xy", name="hip")
         experts = []
         for f in EES:
             pos, vel, acc = setpoint(robot.frame_position(q0, f)[:2], scen.EXPERT_TARGETS[f], 0.0,
-                                     float(s["approach_time"]))
-            experts.append(ExpertPDTask(robot, f, pos, kp=float(s["kp"]), kd=float(s["kd"]), cov=float(s["expert_cov"]),
+                                     s.approach_time)
+            experts.append(ExpertPDTask(robot, f, pos, kp=s.kp, kd=s.kd, cov=s.expert_cov,
                                           coords="xy", name=f, target_velocity=vel, target_acceleration=acc))
-        prior = PosturePrior(scen.HOME_Q, kp=float(s["posture_kp"]), cov=float(s["posture_cov"]))
+        prior = PosturePrior(scen.HOME_Q, kp=s.posture_kp, cov=s.posture_cov)
         frames = ["hip", *EES] + (sorted({f for c in CHAINS for f in c} - {"hip", *EES}) if index == 0 else [])
         hip_mean = lambda ts: np.asarray([hip_promp.mean(min(t, T))[:2] for t in ts])  # noqa: E731
         cases: dict[str, Any] = {}
@@ -168,8 +203,8 @@ class Expert(Experiment):
         for case, tasks, solv in (("ours", [hip, *experts], solver.make()),
                                   ("strict", [hip, *experts], make_solver("strict")),
                                   ("no_hip", experts, solver.make())):
-            r = reproduce(WholeBodyController(robot, prior, tasks, solv), s["plant"], dt, q0, T, frames,
-                          every=int(s["record_every"]))
+            r = reproduce(WholeBodyController(robot, prior, tasks, solv), s.plant, dt, q0, T, frames,
+                          every=s.record_every)
             H = r.frames["hip"][:, :2]
             dev = np.abs(H[:, 1] - scen.HIP[1])
             res = {"ok": r.ok, "reason": r.reason,
@@ -187,27 +222,27 @@ class Expert(Experiment):
                                 "std": [np.sqrt(np.diag(hip_promp.cov(t))[:2]).tolist() for t in np.linspace(0, T, 41)]}
         return out
 
-    def _icub(self, index: int, rng: np.random.Generator, s: Mapping[str, Any], solver: SolverConfig
+    def _icub(self, index: int, rng: np.random.Generator, s: ExpertSettings, solver: SolverConfig
               ) -> dict[str, Any]:
         robot = _robot("icub")
-        dt = float(s["icub_dt"])
+        dt = s.icub_dt
         q0 = icub_scene.home_q(robot)
         targets = icub_scene.sample_targets(robot, rng)
         times = {"left_hand": icub_scene.LEFT_TIME, "right_hand": icub_scene.RIGHT_TIME}
         tasks = []
         for f in HANDS:
             t_i = times[f]
-            pos, vel, acc = setpoint(robot.frame_position(q0, f), targets[f], t_i - float(s["icub_approach"]), t_i)
-            tasks.append(ExpertPDTask(robot, f, pos, kp=float(s["kp"]), kd=float(s["kd"]), target_acceleration=acc,
-                                      cov=time_varying_cov(t_i - float(s["icub_approach"]), t_i,
-                                                           float(s["icub_precise"]), float(s["icub_loose"]),
-                                                           float(s["icub_width"])),
+            pos, vel, acc = setpoint(robot.frame_position(q0, f), targets[f], t_i - s.icub_approach, t_i)
+            tasks.append(ExpertPDTask(robot, f, pos, kp=s.kp, kd=s.kd, target_acceleration=acc,
+                                      cov=time_varying_cov(t_i - s.icub_approach, t_i,
+                                                           s.icub_precise, s.icub_loose,
+                                                           s.icub_width),
                                       coords="xyz", name=f, target_velocity=vel))
-        prior = PosturePrior(q0, kp=float(s["posture_kp"]), cov=float(s["posture_cov"]))
+        prior = PosturePrior(q0, kp=s.posture_kp, cov=s.posture_cov)
         out: dict[str, Any] = {"targets": {f: targets[f].tolist() for f in HANDS}, "cases": {}}
         for case, solv in (("ours", solver.make()), ("strict", make_solver("strict"))):
-            r = reproduce(WholeBodyController(robot, prior, tasks, solv), s["icub_plant"], dt, q0,
-                          icub_scene.DURATION, [*HANDS, "hip"], every=int(s["icub_record_every"]))
+            r = reproduce(WholeBodyController(robot, prior, tasks, solv), s.icub_plant, dt, q0,
+                          icub_scene.DURATION, [*HANDS, "hip"], every=s.icub_record_every)
             res: dict[str, Any] = {"ok": r.ok, "reason": r.reason,
                                    "hip_motion_cm": 100 * float(np.abs(r.frames["hip"] - r.frames["hip"][0]).max())}
             for f, other in (("left_hand", "right_hand"), ("right_hand", "left_hand")):
@@ -222,7 +257,7 @@ class Expert(Experiment):
         return out
 
     # -------------------------------------------------------------- summaries
-    def summarize(self, trials: Sequence[dict[str, Any]], settings: Mapping[str, Any]) -> dict[str, Any]:
+    def summarize(self, trials: Sequence[dict[str, Any]], settings: ExpertSettings) -> dict[str, Any]:
         figs: dict[str, Any] = {"planar": {}}
         keys = ("hip_height_max_cm", "hip_height_rms_cm", "hip_x_dev_max_cm", "left_ee_err_cm", "right_ee_err_cm")
         for case in PLANAR_CASES:
@@ -239,14 +274,14 @@ class Expert(Experiment):
                                          for f in HANDS for k in ("err_cm", "at_other_time_cm", "start_cm")}}
         return figs
 
-    def report(self, figures: Mapping[str, Any], settings: Mapping[str, Any]) -> str:
+    def report(self, figures: Mapping[str, Any], settings: ExpertSettings, solver: SolverConfig) -> str:
         s = settings
         P = figures["planar"]
         lines = ["# expert (Sec. V-B, Fig. 4-5)", "",
-                 f"{s['trials']} trials. Planar 13-DoF robot: hip ProMP from {s['hip_demos']} demonstrations "
-                 f"({s['n_basis']} basis functions, shrinkage {s['shrinkage']}), experts kp = {s['kp']:g}, "
-                 f"kd = {s['kd']:g}, Σ = {s['expert_cov']:g} I, plant `{s['plant']}` at dt = {s['dt']} s, "
-                 f"robust tracking {'on' if s['robust'] else 'off'}.", "",
+                 f"{s.trials} trials. Planar 13-DoF robot: hip ProMP from {s.hip_demos} demonstrations "
+                 f"({s.n_basis} basis functions, shrinkage {s.shrinkage}), experts kp = {s.kp:g}, "
+                 f"kd = {s.kd:g}, Σ = {s.expert_cov:g} I, plant `{s.plant}` at dt = {s.dt} s, "
+                 f"robust tracking {'on' if s.robust else 'off'}.", "",
                  "The paper gives no numbers for this experiment, only that the robot \"reproduces accurately the hip "
                  "movement staying at the desired height and places its end-effectors at the desired locations\" "
                  "(Fig. 5) and, for the iCub, that it \"can successfully perform all tasks\" (Fig. 4).", "",
@@ -267,10 +302,10 @@ class Expert(Experiment):
         if "icub" in figures:
             I = figures["icub"]
             lines += ["", "## iCub: a target for each hand at its own time, root (hip) fixed", "",
-                      f"Time-varying covariance {s['icub_precise']:g} (over the {s['icub_approach']} s approach up to the "
-                      f"hand's own time) … {s['icub_precise'] + s['icub_loose']:g} (away from it), shoulders "
-                      f"{s['icub_width']} s; "
-                      f"plant `{s['icub_plant']}` at dt = {s['icub_dt']} s.", "",
+                      f"Time-varying covariance {s.icub_precise:g} (over the {s.icub_approach} s approach up to the "
+                      f"hand's own time) … {s.icub_precise + s.icub_loose:g} (away from it), shoulders "
+                      f"{s.icub_width} s; "
+                      f"plant `{s.icub_plant}` at dt = {s.icub_dt} s.", "",
                       "| case | hand | its time | error at its time (cm) | distance at the other hand's time (cm) "
                       "| distance at the start (cm) |", "|---|---|---|---|---|---|"]
             for case, label in (("ours", "ours (configured solver)"), ("strict", "strict hierarchy (left > right)")):

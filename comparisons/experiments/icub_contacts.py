@@ -13,8 +13,8 @@ configured solver.
 
 Joint-space prior: a posture prior (:class:`tasks.PosturePrior`), PD towards
 the home posture (``prior_kp`` = 10, critically damped) with a diagonal
-covariance: legs and neck *held* (σ = ``prior_std["held"]`` = 0.1 rad/s²),
-torso and arms *free* (σ = ``prior_std["free"]`` = 100 rad/s², about ten
+covariance: legs and neck *held* (σ = ``prior_std.held`` = 0.1 rad/s²),
+torso and arms *free* (σ = ``prior_std.free`` = 100 rad/s², about ten
 times the largest joint accelerations the demonstrations use: RMS 1–7
 rad/s², 99th percentile 10–17 rad/s² on the torso and arm joints, measured
 on noise-free demonstrations).  It is set by hand, not learned: the
@@ -75,6 +75,7 @@ simulation.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, replace
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
@@ -90,6 +91,7 @@ from wbc.solvers import make_solver
 
 from ..demos import icub_reaching as scen
 from ..experiment import Experiment, fmt_ms, mean_std, pyplot
+from ..settings import PlantKind, Settings, ShrinkageTarget
 from .common import fit_promp, policy, reproduce
 
 CONTACTS = tuple(scen.CONTACTS)   # blue, green, red
@@ -114,12 +116,58 @@ def _robot() -> Any:
     return robots.load("icub")
 
 
-def _prior(robot: Any, settings: Mapping[str, Any], free: float | None = None) -> PosturePrior:
-    held = float(settings["prior_std"]["held"])
-    free = float(settings["prior_std"]["free"]) if free is None else float(free)
+def _prior(robot: Any, settings: ICubContactsSettings, free: float | None = None) -> PosturePrior:
+    held = float(settings.prior_std.held)
+    free = float(settings.prior_std.free) if free is None else float(free)
     std = np.full(robot.nv, held)
     std[scen.torso_joints(robot) + scen.arm_joints(robot, "left") + scen.arm_joints(robot, "right")] = free
-    return PosturePrior(scen.home_posture(robot), kp=float(settings["prior_kp"]), cov=np.diag(std**2), name="posture")
+    return PosturePrior(scen.home_posture(robot), kp=settings.prior_kp, cov=np.diag(std**2), name="posture")
+
+
+@dataclass(frozen=True)
+class PriorStd:
+    """The posture prior's standard deviations, rad/s²: legs and neck ``held``, torso and arms ``free``."""
+
+    held: float = 0.1
+    free: float = 100.0
+
+
+@dataclass(frozen=True)
+class ICubContactsSettings(Settings):
+    """``icub-contacts``: ``trials`` reproductions of the nine combinations, each from ``demos`` freshly drawn
+    single-arm demonstrations per task (recorded every ``record_dt`` s from an IK loop at ``ik_dt`` s);
+    hand ProMPs with ``n_basis`` basis functions, the joint ProMP prior with ``joint_n_basis``, Σ_w shrunk
+    by ``shrinkage`` towards ``shrinkage_target``; ``plant`` at ``dt`` s, robust tracking if ``robust``,
+    a path point every ``record_every`` steps; posture prior PD ``prior_kp`` (1/s²) with ``prior_std``;
+    the cases ``strict``, ``alone``, ``joint_prior`` and the order ones if their flag is set;
+    ``ablation_prior_free`` (rad/s², None: off): σ_free of the ``tight_prior`` case."""
+
+    plant: PlantKind = "kinematic"
+    robust: bool = True
+    shrinkage: float = 0.5
+    shrinkage_target: ShrinkageTarget = "diagonal"
+    prior_kp: float = 10.0
+    prior_std: PriorStd = PriorStd()
+    strict_case: bool = True
+    alone_case: bool = True
+    ablation_prior_free: float | None = 10.0
+    joint_prior_case: bool = True
+    order_case: bool = True
+    demos: int = 10
+    n_basis: int = 20
+    joint_n_basis: int = 20
+    dt: float = 0.005
+    record_dt: float = 0.01
+    ik_dt: float = 0.002
+    record_every: int = 10
+
+    positive = ("ablation_prior_free", "demos", "n_basis", "joint_n_basis", "dt", "record_dt", "ik_dt",
+                "record_every")
+
+
+FULL = ICubContactsSettings(trials=10)
+SMOKE = replace(FULL, trials=1, demos=5, joint_n_basis=8, dt=0.01, record_dt=0.02, ik_dt=0.005, record_every=5,
+                order_case=False)
 
 
 class ICubContacts(Experiment):
@@ -127,27 +175,20 @@ class ICubContacts(Experiment):
     section = "V-D, Table II"
     summary = "iCub: left-hand supporting contact + right-hand reach, nine combinations from single-arm demos"
 
-    def settings(self, smoke: bool) -> dict[str, Any]:
-        common = {"plant": "kinematic", "robust": True, "shrinkage": 0.5, "shrinkage_target": "diagonal", "prior_kp": 10.0,
-                  "prior_std": {"held": 0.1, "free": 100.0}, "strict_case": True, "alone_case": True,
-                  "ablation_prior_free": 10.0, "joint_prior_case": True, "order_case": True}
-        if smoke:
-            return {**common, "trials": 1, "demos": 5, "n_basis": 20, "joint_n_basis": 8, "dt": 0.01, "record_dt": 0.02,
-                    "ik_dt": 0.005, "record_every": 5, "order_case": False}
-        return {**common, "trials": 10, "demos": 10, "n_basis": 20, "joint_n_basis": 20, "dt": 0.005, "record_dt": 0.01,
-                "ik_dt": 0.002, "record_every": 10}
+    def settings(self, smoke: bool) -> ICubContactsSettings:
+        return SMOKE if smoke else FULL
 
     # ------------------------------------------------------------------ trial
-    def trial(self, index: int, seed: int, settings: Mapping[str, Any], solver: SolverConfig) -> dict[str, Any]:
+    def trial(self, index: int, seed: int, settings: ICubContactsSettings, solver: SolverConfig) -> dict[str, Any]:
         # Single-threaded BLAS whatever the process inherited: the 64×64 and 640×640 products of the joint
         # ProMP are several times slower with OpenBLAS's second thread spin-waiting on a loaded 2-core machine.
         with blas_threads(1):
             return self._trial(index, seed, settings, solver)
 
-    def _trial(self, index: int, seed: int, settings: Mapping[str, Any], solver: SolverConfig) -> dict[str, Any]:
+    def _trial(self, index: int, seed: int, settings: ICubContactsSettings, solver: SolverConfig) -> dict[str, Any]:
         robot = _robot()
         rng = np.random.default_rng(seed)
-        dt, robust = float(settings["dt"]), bool(settings["robust"])
+        dt, robust = settings.dt, settings.robust
         T = scen.DURATION
         home = scen.home_posture(robot)
         feet = scen.support_polygon(robot, home)  # the hip is fixed: the soles do not move
@@ -155,10 +196,10 @@ class ICubContacts(Experiment):
         promps, demo_stats, joint_t, joint_q = {}, {}, [], []
         for side, names in (("left", CONTACTS), ("right", OBJECTS)):
             for name in names:
-                d = scen.task_demos(robot, side, name, int(settings["demos"]), rng, float(settings["record_dt"]),
-                                    float(settings["ik_dt"]))
-                p = fit_promp(d.times, d.channels["hand"], int(settings["n_basis"]), float(settings["shrinkage"]),
-                              settings["shrinkage_target"])
+                d = scen.task_demos(robot, side, name, settings.demos, rng, settings.record_dt,
+                                    settings.ik_dt)
+                p = fit_promp(d.times, d.channels["hand"], settings.n_basis, settings.shrinkage,
+                              settings.shrinkage_target)
                 p = p.retimed(T)  # both hands on the nominal 2 s
                 promps[name] = p
                 joint_t += d.times
@@ -172,7 +213,7 @@ class ICubContacts(Experiment):
                 }
 
         prior = _prior(robot, settings)
-        tight = _prior(robot, settings, settings.get("ablation_prior_free") or None)
+        tight = _prior(robot, settings, settings.ablation_prior_free or None)
         ours = solver.make()
         posterior = make_solver("bayes", covariance="posterior")
 
@@ -180,10 +221,10 @@ class ICubContacts(Experiment):
         policies = {name: policy(p, dt, robust) for name, p in promps.items()}
 
         joint_prior = None
-        if settings.get("joint_prior_case", True):
+        if settings.joint_prior_case:
             # the paper's joint-space prior: one joint ProMP over all 32 joints from every single-arm demonstration
-            jp = fit_promp(joint_t, joint_q, int(settings["joint_n_basis"]), float(settings["shrinkage"]),
-                           settings["shrinkage_target"]).retimed(T)
+            jp = fit_promp(joint_t, joint_q, settings.joint_n_basis, settings.shrinkage,
+                           settings.shrinkage_target).retimed(T)
             joint_prior = JointProMPPrior(policy(jp, dt, robust), name="joint_promp")
 
         def task(side: str, name: str) -> FrameProMPTask:
@@ -193,8 +234,8 @@ class ICubContacts(Experiment):
                 order: tuple[str, str] = ("left", "right")) -> tuple[Any, dict[str, Any]]:
             """Reproduce the tasks ``names`` (side → task) with ``solv``, highest priority first by ``order``."""
             tasks = [task(side, names[side]) for side in order if side in names]
-            r = reproduce(WholeBodyController(robot, prior, tasks, solv), settings["plant"], dt, home, T,
-                          ["left_hand", "right_hand"], every=int(settings["record_every"]), probe=probe)
+            r = reproduce(WholeBodyController(robot, prior, tasks, solv), settings.plant, dt, home, T,
+                          ["left_hand", "right_hand"], every=settings.record_every, probe=probe)
             com = np.array([robot.com_position(q) for q in r.q])
             margins = [scen.polygon_margin(feet, c) for c in com]
             out: dict[str, Any] = {"ok": r.ok, "reason": r.reason,
@@ -235,14 +276,14 @@ class ICubContacts(Experiment):
             first = index == 0 and k == len(COMBOS) - 1  # profile of red-cake in the first trial
             r, res = run(names, ours, probe_into("ours") if first else None)
             entry = {"ours": res}
-            if settings.get("strict_case", True):
+            if settings.strict_case:
                 entry["strict"] = run(names, make_solver("strict"))[1]
-            if settings.get("ablation_prior_free") is not None:
+            if settings.ablation_prior_free is not None:
                 entry["tight_prior"] = run(names, ours, prior=tight)[1]
             if joint_prior is not None:
                 entry["joint_prior"] = run(names, ours, probe_into("joint_prior") if first else None,
                                            prior=joint_prior)[1]
-                if settings.get("order_case", True):
+                if settings.order_case:
                     entry["joint_prior_right_first"] = run(names, ours, prior=joint_prior, order=("right", "left"))[1]
                     # the single-step posterior (Sec. III-C): order-invariant by construction
                     entry["joint_prior_posterior"] = run(names, posterior, prior=joint_prior)[1]
@@ -251,7 +292,7 @@ class ICubContacts(Experiment):
                 paths[key] = {"com": [robot.com_position(q)[:2].tolist() for q in r.q],
                               "left": r.frames["left_hand"].tolist(), "right": r.frames["right_hand"].tolist()}
         alone: dict[str, Any] = {}
-        if settings.get("alone_case", True):
+        if settings.alone_case:
             for side, names in (("left", CONTACTS), ("right", OBJECTS)):
                 for name in names:
                     alone[name] = run({side: name}, ours)[1]
@@ -262,7 +303,7 @@ class ICubContacts(Experiment):
         return out
 
     # -------------------------------------------------------------- summaries
-    def summarize(self, trials: Sequence[dict[str, Any]], settings: Mapping[str, Any]) -> dict[str, Any]:
+    def summarize(self, trials: Sequence[dict[str, Any]], settings: ICubContactsSettings) -> dict[str, Any]:
         figs: dict[str, Any] = {"combos": {}, "alone": {}, "demos": {}}
         for contact, obj in COMBOS:
             key = combo_key(contact, obj)
@@ -309,15 +350,15 @@ class ICubContacts(Experiment):
         }
         return figs
 
-    def report(self, figures: Mapping[str, Any], settings: Mapping[str, Any]) -> str:
+    def report(self, figures: Mapping[str, Any], settings: ICubContactsSettings, solver: SolverConfig) -> str:
         c = figures["combos"]
         lines = ["# icub-contacts (Sec. V-D, Table II)", "",
-                 f"iCub (32 joints, hip fixed), {settings['demos']} single-arm demonstrations per task, "
-                 f"{settings['trials']} reproductions per combination (each with a freshly drawn demonstration set), "
-                 f"plant `{settings['plant']}` at dt = {settings['dt']} s, robust tracking "
-                 f"{'on' if settings['robust'] else 'off'}, {settings['n_basis']} basis functions (shrinkage "
-                 f"{settings['shrinkage']} towards the {settings['shrinkage_target']}), posture prior "
-                 f"(legs/neck σ = {settings['prior_std']['held']}, torso/arms σ = {settings['prior_std']['free']} "
+                 f"iCub (32 joints, hip fixed), {settings.demos} single-arm demonstrations per task, "
+                 f"{settings.trials} reproductions per combination (each with a freshly drawn demonstration set), "
+                 f"plant `{settings.plant}` at dt = {settings.dt} s, robust tracking "
+                 f"{'on' if settings.robust else 'off'}, {settings.n_basis} basis functions (shrinkage "
+                 f"{settings.shrinkage} towards the {settings.shrinkage_target}), posture prior "
+                 f"(legs/neck σ = {settings.prior_std.held}, torso/arms σ = {settings.prior_std.free} "
                  "rad/s²).  None of the nine combinations was demonstrated: every demonstration moves one arm.", "",
                  "## Final task errors, cm (mean ± std) — Table II", "",
                  "Error = distance of the hand at the end to the contact location / the object.  *Posture prior* "
@@ -340,7 +381,7 @@ class ICubContacts(Experiment):
                   (("joint_prior_right_first", "joint ProMP prior, right task first in the cascade"),
                    ("joint_prior_posterior", "joint ProMP prior, bayes with the posterior covariance"),
                    ("strict", "strict hierarchy (left over right)"),
-                   ("tight_prior", f"ours, prior σ_free = {settings.get('ablation_prior_free')} rad/s² (ablation)"))
+                   ("tight_prior", f"ours, prior σ_free = {settings.ablation_prior_free} rad/s² (ablation)"))
                   if case in c[combo_key(*COMBOS[0])]]
         if others:
             lines += ["", "Other cases, final errors left / right, cm:", "",
@@ -381,7 +422,7 @@ class ICubContacts(Experiment):
         return "\n".join(lines)
 
     @staticmethod
-    def _reading(figures: Mapping[str, Any], settings: Mapping[str, Any]) -> list[str]:
+    def _reading(figures: Mapping[str, Any], settings: ICubContactsSettings) -> list[str]:
         """What the figures say, against the paper (numbers from this run)."""
         c, d, a = figures["combos"], figures["demos"], figures["alone"]
         ov = figures["overall"]
@@ -392,7 +433,7 @@ class ICubContacts(Experiment):
                              for s in ("left", "right")]))
         out = [f"- Errors: {ours:.2f} cm on average against the paper's {paper:.2f} cm "
                f"({paper / max(ours, 1e-9):.1f}× smaller).  Their parts: the offset of each ProMP's mean end "
-               f"point from the target ({bias:.2f} cm on average: the mean of the teacher's {settings['demos']} end points, "
+               f"point from the target ({bias:.2f} cm on average: the mean of the teacher's {settings.demos} end points, "
                "σ = 1 cm per axis, 2 mm in height at the contacts), plus the tracking deviation from that mean "
                f"end ({dev:.2f} cm).  The "
                "kinematic plant tracks the commanded accelerations exactly and the target positions are known "
@@ -418,8 +459,8 @@ class ICubContacts(Experiment):
         if "tight_prior" in c[combo_key(*COMBOS[0])]:
             tl = float(np.mean([c[combo_key(*x)]["tight_prior"][f"{s}_error_cm"]["mean"] for x in COMBOS
                                 for s in ("left", "right")]))
-            out.append(f"- With a prior that competes (σ_free = {settings.get('ablation_prior_free')} rad/s² "
-                       f"instead of {settings['prior_std']['free']}) the mean error is {tl:.2f} cm against {ours:.2f}: "
+            out.append(f"- With a prior that competes (σ_free = {settings.ablation_prior_free} rad/s² "
+                       f"instead of {settings.prior_std.free}) the mean error is {tl:.2f} cm against {ours:.2f}: "
                        "the prior's PD pull towards home leaks into the hand tasks, and the exact ProMP gains do not "
                        "correct a state that stays inside the demonstrated distribution.")
         def ratio(case: str) -> str:

@@ -36,6 +36,7 @@ scenario is fixed in :mod:`comparisons.demos.iiwa_library`.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, replace
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
@@ -50,6 +51,7 @@ from wbc.solvers import make_solver
 
 from ..demos import iiwa_library as scen
 from ..experiment import Experiment, fmt_ms, mean_std, pyplot
+from ..settings import PlantKind, Settings, ShrinkageTarget
 from .common import fit_promp, policy, reproduce, settings_key
 
 OBJECTS = ("bottle", "peg", "button")
@@ -81,44 +83,68 @@ def _models(key: tuple) -> dict[str, Any]:
     return out
 
 
+@dataclass(frozen=True)
+class LibrarySettings(Settings):
+    """``library-adaptation``: ``trials`` reproductions per primitive; ``demos`` demonstrations per primitive
+    (drawn with ``demo_seed``), ``n_basis`` basis functions per dimension, Σ_w shrunk by ``shrinkage``
+    towards ``shrinkage_target``; ``plant`` at ``dt`` s, robust tracking (Eq. 10–12) if ``robust``;
+    ``lambdas``: the damped least-squares sweep; ``goal_std`` (m): the conditioning σ on the goal; a path
+    point every ``record_every`` steps; ``posture_ramp``: see :mod:`comparisons.demos.iiwa_library`;
+    ``ablation_*``: the two ablation cases."""
+
+    demos: int = 10
+    n_basis: int = 15
+    dt: float = 0.001
+    plant: PlantKind = "bullet"
+    robust: bool = True
+    lambdas: tuple[float, ...] = (1e-3, 3e-3, 1e-2, 3e-2, 0.1, 0.3, 1.0, 3.0, 10.0, 30.0, 100.0)
+    goal_std: float = 1e-3
+    demo_seed: int = 7
+    record_every: int = 20
+    shrinkage: float = 0.5
+    shrinkage_target: ShrinkageTarget = "diagonal"
+    posture_ramp: bool = True
+    ablation_stiff_sc: bool = True
+    ablation_blocks: bool = True
+
+    positive = ("demos", "n_basis", "dt", "lambdas", "goal_std", "record_every")
+
+
+FULL = LibrarySettings(trials=10)
+SMOKE = replace(FULL, trials=1, dt=0.005, plant="kinematic", lambdas=(1e-2, 1.0), record_every=10,
+                ablation_stiff_sc=False, ablation_blocks=False)
+
+
 class LibraryAdaptation(Experiment):
     name = "library-adaptation"
     section = "V-E, Table III"
     summary = "iiwa: adapt a 3-primitive library to an obstacle by prioritizing an avoidance primitive"
 
-    def settings(self, smoke: bool) -> dict[str, Any]:
-        if smoke:
-            return {"trials": 1, "demos": 10, "n_basis": 15, "dt": 0.005, "plant": "kinematic", "robust": True,
-                    "lambdas": [1e-2, 1.0], "goal_std": 1e-3, "demo_seed": 7, "record_every": 10, "shrinkage": 0.5,
-                    "shrinkage_target": "diagonal", "posture_ramp": True, "ablation_blocks": False,
-                    "ablation_stiff_sc": False}
-        return {"trials": 10, "demos": 10, "n_basis": 15, "dt": 0.001, "plant": "bullet", "robust": True,
-                "lambdas": [1e-3, 3e-3, 1e-2, 3e-2, 0.1, 0.3, 1.0, 3.0, 10.0, 30.0, 100.0], "goal_std": 1e-3, "demo_seed": 7,
-                "record_every": 20, "shrinkage": 0.5, "shrinkage_target": "diagonal", "posture_ramp": True,
-                "ablation_stiff_sc": True, "ablation_blocks": True}
+    def settings(self, smoke: bool) -> LibrarySettings:
+        return SMOKE if smoke else FULL
 
-    def n_trials(self, settings: Mapping[str, Any]) -> int:
-        return len(OBJECTS) * int(settings["trials"])
+    def n_trials(self, settings: LibrarySettings) -> int:
+        return len(OBJECTS) * settings.trials
 
     # ------------------------------------------------------------------ trial
-    def trial(self, index: int, seed: int, settings: Mapping[str, Any], solver: SolverConfig) -> dict[str, Any]:
-        obj = OBJECTS[index // int(settings["trials"])]
+    def trial(self, index: int, seed: int, settings: LibrarySettings, solver: SolverConfig) -> dict[str, Any]:
+        obj = OBJECTS[index // settings.trials]
         m = _models(settings_key(settings, MODEL_KEYS))
         robot = m["robot"]
         rng = np.random.default_rng(seed)
         goal = scen.sample_goal(obj, rng)
-        dt, robust = float(settings["dt"]), bool(settings["robust"])
+        dt, robust = settings.dt, settings.robust
         ee_promp = m["library"][obj]["ee"]
         T = ee_promp.duration
-        ee_cond = ee_promp.condition(T, goal, (settings["goal_std"] ** 2) * np.eye(3))
+        ee_cond = ee_promp.condition(T, goal, (settings.goal_std ** 2) * np.eye(3))
         ee_policy = policy(ee_cond, dt, robust)
         lib_prior = JointProMPPrior(policy(m["library"][obj]["joint"], dt, robust), name="library_joint")
         avoid_prior = JointProMPPrior(policy(m["avoid"], dt, robust), name="avoid_joint")
         ee_task = FrameProMPTask(robot, "ee", ee_policy, coords="xyz", name="ee")
 
         def run(prior, solv, probe=None, task=ee_task):
-            r = reproduce(WholeBodyController(robot, prior, [task], solv), settings["plant"], dt, scen.HOME_Q, T,
-                          ["ee"], every=int(settings["record_every"]),
+            r = reproduce(WholeBodyController(robot, prior, [task], solv), settings.plant, dt, scen.HOME_Q, T,
+                          ["ee"], every=settings.record_every,
                           obstacle=(scen.OBSTACLE_CENTER, scen.OBSTACLE_RADIUS), probe=probe)
             err = float(np.linalg.norm(r.frames["ee"][-1] - goal))
             return r, {"ok": r.ok, "reason": r.reason, "avoided": bool(r.ok and r.min_distance > 0.0),
@@ -137,29 +163,29 @@ class LibraryAdaptation(Experiment):
         r_before, cases["before"] = run(lib_prior, ours)
         r_after, cases["after"] = run(avoid_prior, ours, probe)
         _, cases["strict"] = run(avoid_prior, make_solver("strict"))
-        if settings.get("ablation_stiff_sc", True):
+        if settings.ablation_stiff_sc:
             stiff = JointProMPPrior(policy(m["avoid"], dt, robust, (100.0, 20.0)), name="avoid_joint")
             ee_stiff = FrameProMPTask(robot, "ee", policy(ee_cond, dt, robust, (100.0, 20.0)), coords="xyz", name="ee")
             _, cases["after_stiff_sc"] = run(stiff, ours, task=ee_stiff)
-        if settings.get("ablation_blocks", False):
-            other = "blocks" if settings["shrinkage_target"] == "diagonal" else "diagonal"
-            mb = _models(settings_key({**settings, "shrinkage_target": other}, MODEL_KEYS))
+        if settings.ablation_blocks:
+            other = "blocks" if settings.shrinkage_target == "diagonal" else "diagonal"
+            mb = _models(settings_key(replace(settings, shrinkage_target=other), MODEL_KEYS))
             eb = mb["library"][obj]["ee"]
-            eb_task = FrameProMPTask(robot, "ee", policy(eb.condition(eb.duration, goal, (settings["goal_std"] ** 2) * np.eye(3)),
+            eb_task = FrameProMPTask(robot, "ee", policy(eb.condition(eb.duration, goal, (settings.goal_std ** 2) * np.eye(3)),
                                                          dt, robust), coords="xyz", name="ee")
             _, cases["after_other_shrinkage"] = run(JointProMPPrior(policy(mb["avoid"], dt, robust), name="avoid_joint"),
                                                     ours, task=eb_task)
         cases["standard"] = {}
-        for lam in settings["lambdas"]:
+        for lam in settings.lambdas:
             _, cases["standard"][repr(float(lam))] = run(avoid_prior, make_solver("damped", lam=float(lam)))
         out = {"object": obj, "goal": goal.tolist(), "cases": cases}
-        if index % int(settings["trials"]) == 0:  # paths and the priority profile of the first reproduction
+        if index % settings.trials == 0:  # paths and the priority profile of the first reproduction
             out["paths"] = {"before": r_before.frames["ee"].tolist(), "after": r_after.frames["ee"].tolist()}
             out["profile"] = profile
         return out
 
     # -------------------------------------------------------------- summaries
-    def summarize(self, trials: Sequence[dict[str, Any]], settings: Mapping[str, Any]) -> dict[str, Any]:
+    def summarize(self, trials: Sequence[dict[str, Any]], settings: LibrarySettings) -> dict[str, Any]:
         figs: dict[str, Any] = {}
         for obj in OBJECTS:
             ts = [t for t in trials if t["object"] == obj]
@@ -192,13 +218,13 @@ class LibraryAdaptation(Experiment):
             figs[obj]["before"]["ee_error_cm"] = mean_std([t["cases"]["before"]["ee_error_cm"] for t in ts])
         return figs
 
-    def report(self, figures: Mapping[str, Any], settings: Mapping[str, Any]) -> str:
+    def report(self, figures: Mapping[str, Any], settings: LibrarySettings, solver: SolverConfig) -> str:
         objs = [o for o in OBJECTS if o in figures]
         lines = ["# library-adaptation (Sec. V-E, Table III)", "",
-                 f"KUKA iiwa, {settings['trials']} reproductions per primitive, {settings['demos']} demonstrations "
-                 f"per primitive, plant `{settings['plant']}` at dt = {settings['dt']} s, robust tracking "
-                 f"{'on' if settings['robust'] else 'off'}; before/after rows solved by "
-                 f"`{settings.get('solver', {'name': 'bayes'})}`.", "",
+                 f"KUKA iiwa, {settings.trials} reproductions per primitive, {settings.demos} demonstrations "
+                 f"per primitive, plant `{settings.plant}` at dt = {settings.dt} s, robust tracking "
+                 f"{'on' if settings.robust else 'off'}; before/after rows solved by "
+                 f"`{solver.as_dict()}`.", "",
                  "## Obstacle avoidance rate (ours | paper)", "",
                  "| case | " + " | ".join(objs) + " |", "|---|" + "---|" * len(objs)]
         cases = [("before", "Before adaptation"), ("after", "After adaptation"),

@@ -61,6 +61,7 @@ over time, mean-command runs).
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, replace
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
@@ -77,6 +78,7 @@ from wbc.solvers import make_solver
 
 from ..demos import planar_tracking as scen
 from ..experiment import Experiment, fmt_ms, mean_std, pyplot
+from ..settings import PlantKind, Settings
 from .common import Rollout, fit_promp, policy, reproduce, settings_key
 
 MODEL_KEYS = ("demo_seed", "demos", "n_basis", "shrinkage")
@@ -129,48 +131,73 @@ def demo_statistics(m: Mapping[str, Any], grid: np.ndarray) -> dict[str, np.ndar
             "promp_std": np.sqrt(np.einsum("tii->ti", ee.cov(tt))[:, :2])}
 
 
+@dataclass(frozen=True)
+class TrackingSettings(Settings):
+    """``tracking``: ``trials`` sampled rollouts per case (plus one mean-command trial); ``demos``
+    demonstrations (drawn with ``demo_seed``), ``n_basis`` basis functions, Σ_w shrunk by ``shrinkage``
+    towards its per-dimension blocks; ``plant`` at ``dt`` s (``reproduce_coarse``: kinematic at
+    ``coarse_dt`` s), robust tracking if ``robust``; ``via_std`` (m): the conditioning σ at the
+    via-points; ``drift_std`` (rad): the start offset of the drift cases; a path point every ``record_dt``
+    s; ``lambdas``: the damped backends of the mean-command trial."""
+
+    demos: int = 10
+    n_basis: int = 15
+    shrinkage: float = 0.5
+    robust: bool = True
+    via_std: float = 1e-3
+    drift_std: float = 0.03
+    demo_seed: int = 7
+    record_dt: float = 0.01
+    coarse_dt: float = 0.005
+    lambdas: tuple[float, ...] = (1e-2, 1.0)
+    dt: float = 0.001
+    plant: PlantKind = "bullet"
+
+    positive = ("demos", "n_basis", "via_std", "record_dt", "coarse_dt", "lambdas", "dt")
+
+
+FULL = TrackingSettings(trials=30)
+SMOKE = replace(FULL, trials=6, dt=0.005, plant="kinematic", lambdas=(1e-2,))
+
+
 class Tracking(Experiment):
     name = "tracking"
     section = "V-A, Fig. 2–3"
     summary = "planar 7-link arm: joint + task-space ProMPs combined; reproduction, via-points at 0.66 s, robust vs plain"
 
-    def settings(self, smoke: bool) -> dict[str, Any]:
-        common = {"demos": 10, "n_basis": 15, "shrinkage": 0.5, "robust": True, "via_std": 1e-3, "drift_std": 0.03,
-                  "demo_seed": 7, "record_dt": 0.01, "coarse_dt": 0.005, "lambdas": [1e-2, 1.0]}
-        if smoke:
-            return {**common, "trials": 6, "dt": 0.005, "plant": "kinematic", "lambdas": [1e-2]}
-        return {**common, "trials": 30, "dt": 0.001, "plant": "bullet"}
+    def settings(self, smoke: bool) -> TrackingSettings:
+        return SMOKE if smoke else FULL
 
-    def n_trials(self, settings: Mapping[str, Any]) -> int:
-        return int(settings["trials"]) + 1  # the last one: mean-command runs and the backends
+    def n_trials(self, settings: TrackingSettings) -> int:
+        return settings.trials + 1  # the last one: mean-command runs and the backends
 
     # ------------------------------------------------------------------ trial
     def _run(self, settings, solver, *, robust: bool, via: str | None, y0: np.ndarray, sample: bool,
              seed: int | None, dt: float | None = None, plant_kind: str | None = None, probe: Any = None) -> Rollout:
         m = _models(settings_key(settings, MODEL_KEYS))
         robot = m["robot"]
-        dt = float(settings["dt"]) if dt is None else dt
-        kind = settings["plant"] if plant_kind is None else plant_kind
-        jpol, epol = _policies(settings_key(settings, MODEL_KEYS), dt, via, float(settings["via_std"]), robust)
+        dt = settings.dt if dt is None else dt
+        kind = settings.plant if plant_kind is None else plant_kind
+        jpol, epol = _policies(settings_key(settings, MODEL_KEYS), dt, via, settings.via_std, robust)
         ctrl = WholeBodyController(robot, JointProMPPrior(jpol, name="joint"),
                                    [FrameProMPTask(robot, "ee", epol, coords="xy", name="ee")], solver,
                                    sample=sample, rng=seed)
         nv = robot.nv
         return reproduce(ctrl, kind, dt, np.asarray(y0[:nv], dtype=float), m["ee"].duration, ["ee"],
-                         qd0=np.asarray(y0[nv:], dtype=float), every=max(1, int(round(float(settings["record_dt"]) / dt))),
+                         qd0=np.asarray(y0[nv:], dtype=float), every=max(1, int(round(settings.record_dt / dt))),
                          probe=probe)
 
-    def trial(self, index: int, seed: int, settings: Mapping[str, Any], solver: SolverConfig) -> dict[str, Any]:
-        if index == int(settings["trials"]):
+    def trial(self, index: int, seed: int, settings: TrackingSettings, solver: SolverConfig) -> dict[str, Any]:
+        if index == settings.trials:
             return self._mean_trial(settings, solver)
         m = _models(settings_key(settings, MODEL_KEYS))
         rng = np.random.default_rng(seed)
         ctrl_seed = int(rng.integers(2**31))
         start = initial_state(m["joint"], rng)
-        offset = float(settings["drift_std"]) * rng.standard_normal(7)
+        offset = settings.drift_std * rng.standard_normal(7)
         pushed = start + np.r_[offset, np.zeros(7)]
         rest = np.r_[scen.HOME_Q, np.zeros(7)]
-        robust = bool(settings["robust"])
+        robust = settings.robust
         ours = solver.make()
         specs = {
             "reproduce": dict(robust=robust, via=None, y0=start),
@@ -182,7 +209,7 @@ class Tracking(Experiment):
             "via_b_plain": dict(robust=False, via="via_b", y0=start),
             "drift_robust": dict(robust=True, via=None, y0=pushed),
             "drift_plain": dict(robust=False, via=None, y0=pushed),
-            "reproduce_coarse": dict(robust=robust, via=None, y0=start, dt=float(settings["coarse_dt"]),
+            "reproduce_coarse": dict(robust=robust, via=None, y0=start, dt=settings.coarse_dt,
                                      plant_kind="kinematic"),
         }
         out: dict[str, Any] = {"kind": "sampled", "offset_rad": offset.tolist(), "cases": {}}
@@ -191,12 +218,12 @@ class Tracking(Experiment):
             out["cases"][case] = {"ok": r.ok, "reason": r.reason, "t": r.t.tolist(), "ee": r.frames["ee"][:, :2].tolist()}
         return out
 
-    def _mean_trial(self, settings: Mapping[str, Any], solver: SolverConfig) -> dict[str, Any]:
+    def _mean_trial(self, settings: TrackingSettings, solver: SolverConfig) -> dict[str, Any]:
         m = _models(settings_key(settings, MODEL_KEYS))
         jp = m["joint"]
-        robust = bool(settings["robust"])
+        robust = settings.robust
         backends = {"ours": solver.make(), "strict": make_solver("strict")}
-        for lam in settings["lambdas"]:
+        for lam in settings.lambdas:
             backends[f"damped λ={float(lam):g}"] = make_solver("damped", lam=float(lam))
         out: dict[str, Any] = {"kind": "mean", "runs": {}}
         for via in (None, *VIAS):
@@ -228,7 +255,7 @@ class Tracking(Experiment):
         return out
 
     # -------------------------------------------------------------- summaries
-    def summarize(self, trials: Sequence[dict[str, Any]], settings: Mapping[str, Any]) -> dict[str, Any]:
+    def summarize(self, trials: Sequence[dict[str, Any]], settings: TrackingSettings) -> dict[str, Any]:
         m = _models(settings_key(settings, MODEL_KEYS))
         sampled = [t for t in trials if t["kind"] == "sampled"]
         mean_runs = next((t for t in trials if t["kind"] == "mean"), None)
@@ -248,7 +275,7 @@ class Tracking(Experiment):
             figs["cases"][case] = {"failed": failed, "n": len(good),
                                    **_distribution_metrics(grid, E, demo, T, via=CASE_VIA.get(case))}
             if case in CASE_VIA:  # against the adapted (conditioned) task-space distribution as well
-                mu_c, sd_c = _conditioned(m, CASE_VIA[case], float(settings["via_std"]), grid)
+                mu_c, sd_c = _conditioned(m, CASE_VIA[case], settings.via_std, grid)
                 w = grid >= 0.1 * T
                 err = 100 * np.linalg.norm(E.mean(0) - mu_c, axis=1)
                 figs["cases"][case]["vs_conditioned"] = {
@@ -258,7 +285,7 @@ class Tracking(Experiment):
             figs["backends"] = {case: {b: {k: v for k, v in res.items() if k not in ("t", "ee", "q", "profile")}
                                        for b, res in runs.items()} for case, runs in mean_runs["runs"].items()}
         # the model itself, against the demonstrations (what no controller can fix)
-        grid = np.arange(0.0, T + 1e-9, float(settings["record_dt"]))
+        grid = np.arange(0.0, T + 1e-9, settings.record_dt)
         demo = demo_statistics(m, grid)
         w = grid >= 0.1 * T
         figs["model"] = {
@@ -270,14 +297,14 @@ class Tracking(Experiment):
         }
         return figs
 
-    def report(self, figures: Mapping[str, Any], settings: Mapping[str, Any]) -> str:
+    def report(self, figures: Mapping[str, Any], settings: TrackingSettings, solver: SolverConfig) -> str:
         c = figures["cases"]
         mod = figures["model"]
         L = ["# tracking (Sec. V-A, Fig. 2–3)", "",
-             f"7-link planar arm, {settings['demos']} demonstrations, {settings['trials']} sampled rollouts per case, "
-             f"plant `{settings['plant']}` at dt = {settings['dt']} s, {settings['n_basis']} basis functions, "
-             f"Σ_w shrunk {settings['shrinkage']} towards its per-dimension blocks; solver of the prioritized rows "
-             f"(\"ours\"): `{_solver_name(settings)}`. Rollouts start from a sample of the "
+             f"7-link planar arm, {settings.demos} demonstrations, {settings.trials} sampled rollouts per case, "
+             f"plant `{settings.plant}` at dt = {settings.dt} s, {settings.n_basis} basis functions, "
+             f"Σ_w shrunk {settings.shrinkage} towards its per-dimension blocks; solver of the prioritized rows "
+             f"(\"ours\"): `{_solver_name(solver)}`. Rollouts start from a sample of the "
              "joint ProMP's state distribution at t = 0 and command a sample of the combined Gaussian at every step.", "",
              "The paper gives no numbers for this experiment, only figures; its claims are quoted beside ours.", "",
              "## The demonstrated distribution and the model", "",
@@ -296,7 +323,7 @@ class Tracking(Experiment):
                   "reproduce_plain": "reproduce (plain)",
                   "via_a": "via-point a", "via_b": "via-point b", "via_a_plain": "via-point a (plain)",
                   "via_b_plain": "via-point b (plain)", "drift_robust": "drift, robust",
-                  "drift_plain": "drift, plain", "reproduce_coarse": f"reproduce, kinematic dt = {settings['coarse_dt']} s"}
+                  "drift_plain": "drift, plain", "reproduce_coarse": f"reproduce, kinematic dt = {settings.coarse_dt} s"}
         for case in SAMPLED:
             f = c.get(case, {})
             if "mean_error_cm" not in f:
@@ -307,14 +334,14 @@ class Tracking(Experiment):
                      f"{f['std_ratio_median'][0]:.2f}, {f['std_ratio_median'][1]:.2f} | "
                      f"{f['std_ratio_at_0.33'][0]:.2f}, {f['std_ratio_at_0.33'][1]:.2f} | {f['frac_in_2sigma']:.2f} |")
         if "start_offset_cm" in c.get("drift_robust", {}):
-            L += ["", f"Drift cases: every joint of the start offset by N(0, ({settings['drift_std']} rad)²); the end "
+            L += ["", f"Drift cases: every joint of the start offset by N(0, ({settings.drift_std} rad)²); the end "
                   f"effector starts {fmt_ms(c['drift_robust']['start_offset_cm'])} cm from the demonstrated start "
                   f"(the reproduce cases: {fmt_ms(c['reproduce']['start_offset_cm'], digits=3)} cm)."]
         L += ["", f"Paper: {PAPER['reproduce']}; {PAPER['drift']}.", "",
               "## Via-points at t = 0.66 s (Fig. 2, Fig. 3 rows 2–3)", "",
               "Via-points " + ", ".join(f"{v} = ({scen.VIA_POINTS[v][0]:.2f}, {scen.VIA_POINTS[v][1]:.2f}) m"
                                         for v in VIAS) +
-              f", conditioning σ = {1000 * settings['via_std']:.1f} mm; the joint prior is not conditioned. "
+              f", conditioning σ = {1000 * settings.via_std:.1f} mm; the joint prior is not conditioned. "
               "Goal: within 1 cm.", "",
               "| case | sampled mean: distance cm | sampled rollouts: distance cm | within 1 cm "
               "| vs the conditioned ProMP: mean error cm, time-mean / max | σ ratio x, y |",
@@ -375,7 +402,7 @@ class Tracking(Experiment):
                 if case in VIAS:
                     ax.plot([scen.VIA_TIME], [scen.VIA_POINTS[case][j]], "ks", mfc="none", ms=9)
                     gg = np.linspace(0.0, m["ee"].duration, 101)
-                    ax.plot(gg, _conditioned(m, case, float(settings["via_std"]), gg)[0][:, j], "k--", lw=0.8,
+                    ax.plot(gg, _conditioned(m, case, settings.via_std, gg)[0][:, j], "k--", lw=0.8,
                             label="conditioned ProMP mean")
                 if k == 0:
                     ax.axvline(0.33, color="k", lw=0.5, ls=":")
@@ -439,8 +466,8 @@ def _conditioned(m: Mapping[str, Any], via: str, via_std: float, grid: np.ndarra
     return p.mean(tt)[:, :2], np.sqrt(np.einsum("tii->ti", p.cov(tt))[:, :2])
 
 
-def _solver_name(settings: Mapping[str, Any]) -> str:
-    sv = settings.get("solver") or {"name": Tracking.default_solver.name}
+def _solver_name(solver: SolverConfig) -> str:
+    sv = solver.as_dict()
     opts = ", ".join(f"{k}={v}" for k, v in sv.items() if k != "name")
     return sv["name"] + (f" ({opts})" if opts else "")
 

@@ -3,9 +3,11 @@
 import numpy as np
 import pytest
 
-import comparisons  # noqa: F401  (registers the backend)
+from comparisons.peers import register_peers
 from tests.helpers import random_problem
 from wbc import make_solver
+
+register_peers()
 
 
 @pytest.mark.parametrize("seed", range(5))
