@@ -7,7 +7,7 @@
     wbc compare all [...]            every experiment
     wbc compare --list               the experiments
     wbc demo                         the solvers side by side on a small problem
-    wbc bench [solvers|promp|control] [--json FILE] [--quick]
+    wbc bench [solvers|promp|robots|control] [--json FILE] [--overwrite] [--quick]
 """
 
 from __future__ import annotations
@@ -21,28 +21,13 @@ from typing import Any
 
 
 def _bench(args: argparse.Namespace) -> int:
-    if args.json is None:  # figures are always saved; --json picks where
-        from pathlib import Path
+    from .bench import run
+    from .outdir import new_run_dir
 
-        Path("results").mkdir(exist_ok=True)
-        args.json = f"results/bench-{args.what}.json"
-    if args.what == "solvers":
-        from wbc.bench import main as bench_solvers
-
-        bench_solvers(args.json, quick=args.quick)
-        return 0
-    if args.what == "promp":
-        from wbc.promp.bench import run_bench
-
-        run_bench(args.json)
-        return 0
-    if args.what == "control":
-        from .bench_control import main as bench_control
-
-        bench_control(args.json, quick=args.quick)
-        return 0
-    print(f"unknown benchmark {args.what!r}", file=sys.stderr)
-    return 2
+    name = f"bench-{args.what}"
+    path = Path(args.json) if args.json is not None else new_run_dir(name) / f"{name}.json"  # checked by main
+    run(args.what, path, quick=args.quick)  # figures are always saved; --json picks where
+    return 0
 
 
 def _experiment_table(path: str) -> tuple[Any, dict[str, Any], int | None]:
@@ -137,16 +122,20 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--workers", type=_at_least(1), help="trials in parallel processes (>= 1; default: all cores)")
     sub.add_parser("demo", help="the solver backends side by side on a small problem")
     b = sub.add_parser("bench", help="benchmarks (median µs, ratios to a peer measured in the same run)")
-    b.add_argument("what", nargs="?", default="solvers", choices=["solvers", "promp", "control"])
-    b.add_argument("--json", metavar="FILE", help="where to write the figures as JSON (default results/bench-WHAT.json)")
+    b.add_argument("what", nargs="?", default="solvers", choices=["solvers", "promp", "robots", "control"])
+    b.add_argument("--json", metavar="FILE", help="where to write the figures as JSON, a new file "
+                   "(default: a new results/bench-WHAT/<date-time>/bench-WHAT.json)")
+    b.add_argument("--overwrite", action="store_true", help="allow --json to replace an earlier file")
     b.add_argument("--quick", action="store_true", help="fewer sizes, shorter timing")
     return p
 
 
 def _output_problem(args: argparse.Namespace) -> str | None:
-    """``--out`` and ``--json`` of ``wbc compare``, checked before anything else is imported."""
+    """``--out`` and ``--json`` of ``wbc compare`` and ``wbc bench``, checked before anything else is imported."""
     from .outdir import file_problem, out_problem
 
+    if args.command == "bench" and args.json is not None:
+        return file_problem(args.json, args.overwrite)
     if args.command != "compare" or args.list or args.experiment is None:
         return None
     if args.json is not None and args.experiment == "all":

@@ -142,6 +142,17 @@ def test_bench_control_quick_writes_the_contract(tmp_path, capsys):
     assert "placo µs" in capsys.readouterr().out
 
 
+def test_bench_writes_a_new_file_by_default_and_refuses_to_replace_one(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    assert main(["bench", "robots", "--quick"]) == 0
+    (written,) = [p for p in (tmp_path / "results" / "bench-robots").glob("*/bench-robots.json")
+                  if p.parent.name != "latest"]
+    assert (tmp_path / "results" / "bench-robots" / "latest" / "bench-robots.json").exists()
+    assert set(json.loads(written.read_text())) == {"planar7", "kuka_iiwa"}
+    assert main(["bench", "robots", "--quick", "--json", str(written)]) == 1
+    assert "exists" in capsys.readouterr().err
+
+
 def test_placo_is_registered_by_the_command_line_not_by_importing_comparisons(tmp_path, capsys):
     import subprocess
     import sys

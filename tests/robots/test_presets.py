@@ -224,12 +224,3 @@ def test_continuous_joints_are_one_unlimited_coordinate(tmp_path):
         p.reset(q)  # 12 rad is fine on a continuous joint
         p.step_torque(r.gravity_torques(q))
         assert p.q[2] == pytest.approx(12.0, abs=1e-9)
-
-
-def test_bench_reports_every_metric():
-    from robots.bench import run_bench
-
-    res = run_bench(("planar7",), n_states=5, sim_seconds=0.02)
-    keys = {"kinematics_us", "cached_us", "crba_us", "nle_us", "distance_us", "link_distances_us",
-            "sim_speed_raw", "sim_speed_computed_torque", "sim_speed_kinematic"}
-    assert keys <= set(res["planar7"]) and all(v > 0 for v in res["planar7"].values())

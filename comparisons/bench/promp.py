@@ -1,6 +1,6 @@
 """``wbc bench promp``: speed of fitting, conditioning and one control step.
 
-Workload (issue 3): 10 demonstrations × 1,000 steps × 7 dimensions, 20 basis
+Workload: 10 demonstrations × 1,000 steps × 7 dimensions, 20 basis
 functions per dimension.  Timed: ``ProMP.fit``; ``condition`` on the 7
 positions at mid-movement; one control step, ``gains(t)`` and the robust
 term (``RobustController.acceleration``).  The fit and the conditioning are
@@ -10,7 +10,8 @@ data (if installed): its per-demonstration regularized least squares
 ``from_weight_distribution``) — the same estimator as ours; its EM
 ``imitate`` needs ``(T d)²`` dense matrices per demonstration (3.9 GB here)
 and is not run.  Conditioning: its ``condition_position``.  Figures are
-medians of repeated runs in µs; compare the ratios, not the absolute numbers.
+medians in µs (:func:`~comparisons.bench.timer.median_us`, at least 5 calls
+over 0.2 s); compare the ratios, not the absolute numbers.
 """
 
 from __future__ import annotations
@@ -23,20 +24,16 @@ from collections.abc import Callable
 
 import numpy as np
 
-from ..blas import blas_threads
+from wbc.blas import blas_threads
+
+from .timer import median_us
 
 __all__ = ["run_bench"]
 
 
-def _median_us(fn: Callable[[], object], min_time: float = 0.2, max_reps: int = 10000) -> float:
-    fn()  # warm-up
-    times = []
-    start = time.perf_counter()
-    while len(times) < max_reps and (time.perf_counter() - start < min_time or len(times) < 5):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return float(np.median(times) * 1e6)
+def _median_us(fn: Callable[[], object]) -> float:
+    """:func:`~comparisons.bench.timer.median_us` with at least 5 calls over 0.2 s."""
+    return median_us(fn, min_calls=5, min_time=0.2, max_calls=10_000)
 
 
 def _data(n_demos: int = 10, n_steps: int = 1000, d: int = 7, seed: int = 0):
@@ -89,7 +86,7 @@ def run_bench(json_path: str | None = None, verbose: bool = True, n_threads: int
 
 
 def _run() -> dict:
-    from . import ProMP, RobustController
+    from wbc.promp import ProMP, RobustController
 
     ts, ys = _data()
     d, n_basis = ys[0].shape[1], 20
@@ -128,5 +125,6 @@ def _run() -> dict:
     return out
 
 
-if __name__ == "__main__":  # pragma: no cover
-    run_bench()
+def main(json_path: str | None = None, quick: bool = False) -> dict:
+    """``wbc bench promp`` (one workload: ``quick`` changes nothing)."""
+    return run_bench(json_path)

@@ -1,4 +1,4 @@
-"""``wbc bench solvers``: median µs per solve of every backend, next to plain numpy.
+"""``wbc bench solvers``: median µs per solve of every backend (:func:`~comparisons.bench.timer.median_us`), next to plain numpy.
 
 Problems: a random prior over ``n`` joints and ``k`` soft tasks of 6 rows
 (covariances well conditioned), ``n ∈ {7, 13, 32, 100}``, ``k ∈ {1, 2, 4, 8}``.
@@ -19,17 +19,18 @@ from __future__ import annotations
 
 import json
 import platform
-import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from .constraints import SoftConstraint
-from .gaussian import Gaussian
-from .solvers import make_solver
-from .solvers.bayes import KERNEL
+from wbc.constraints import SoftConstraint
+from wbc.gaussian import Gaussian
+from wbc.solvers import make_solver
+from wbc.solvers.bayes import KERNEL
+
+from .timer import median_us
 
 #: (label, solver name, options)
 BACKENDS: tuple[tuple[str, str, dict[str, Any]], ...] = (
@@ -70,18 +71,6 @@ def numpy_cascade(prior: Gaussian, constraints: Sequence[SoftConstraint]) -> tup
     return mu, S, conds
 
 
-def median_us(fn: Callable[[], Any], min_time: float = 0.05, min_calls: int = 30, max_calls: int = 5000) -> float:
-    """Median wall time of one call in µs (each call timed on its own)."""
-    fn()  # warm-up (imports, workspace allocation)
-    times = []
-    start = time.perf_counter()
-    while len(times) < max_calls and (len(times) < min_calls or time.perf_counter() - start < min_time):
-        t0 = time.perf_counter_ns()
-        fn()
-        times.append(time.perf_counter_ns() - t0)
-    return float(np.median(times)) / 1e3
-
-
 def run(
     sizes: Sequence[int] = (7, 13, 32, 100),
     task_counts: Sequence[int] = (1, 2, 4, 8),
@@ -93,15 +82,15 @@ def run(
     for n in sizes:
         for k in task_counts:
             prior, cs = bench_problem(n, k)
-            ref = median_us(lambda: numpy_cascade(prior, cs), min_time)
+            ref = median_us(lambda: numpy_cascade(prior, cs), min_time=min_time, max_calls=5000)
             for label, name, opts in backends:
                 try:
                     solver = make_solver(name, **opts)
                 except Exception as e:  # a backend that is not available here is reported, not hidden
                     rows.append({"backend": label, "n": n, "tasks": k, "error": str(e)})
                     continue
-                us = median_us(lambda: solver.solve(prior, cs).cov, min_time)
-                mean_us = median_us(lambda: solver.solve(prior, cs), min_time)
+                us = median_us(lambda: solver.solve(prior, cs).cov, min_time=min_time, max_calls=5000)
+                mean_us = median_us(lambda: solver.solve(prior, cs), min_time=min_time, max_calls=5000)
                 rows.append({"backend": label, "n": n, "tasks": k, "median_us": us, "mean_only_us": mean_us,
                              "numpy_us": ref, "ratio_to_numpy": us / ref})
     return {

@@ -1,6 +1,8 @@
-"""Micro-benchmarks of the robot models and the plants.
+"""``wbc bench robots``: micro-benchmarks of the robot models and the plants.
 
-:func:`run_bench` returns, per robot, the median µs per call of
+:func:`run_bench` returns, per robot, the median µs per call
+(:func:`~comparisons.bench.timer.median_us`, each of ``n_states`` states five
+times) of
 
 * ``kinematics``: frame position + frame Jacobian + J̇q̇ of one frame at a new
   state (what one frame task costs per control step, through this package);
@@ -19,26 +21,24 @@ M q̈ + h from pinocchio, then pybullet).
 
 from __future__ import annotations
 
+import json
 import time
 from collections.abc import Sequence
+from pathlib import Path
 
 import numpy as np
 
-from . import load
-from .plant import BulletPlant, KinematicPlant
+from robots import BulletPlant, KinematicPlant, load
+
+from .timer import median_us
 
 #: The frame timed on each preset.
 BENCH_FRAME = {"planar7": "ee", "planar_two_arm": "left_ee", "kuka_iiwa": "ee", "icub": "right_hand"}
 
 
 def _median_us(fn, states, repeat: int = 5) -> float:
-    best = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        for s in states:
-            fn(*s)
-        best.append((time.perf_counter() - t0) / len(states) * 1e6)
-    return float(np.median(best))
+    """µs per call of ``fn(*s)``: every state ``repeat`` times (:func:`~comparisons.bench.timer.median_us`)."""
+    return median_us(fn, states, min_calls=repeat * len(states), min_time=0.0)
 
 
 def bench_robot(name: str, n_states: int = 200, sim_seconds: float = 0.5, seed: int = 0) -> dict[str, float]:
@@ -93,6 +93,12 @@ def run_bench(robots: Sequence[str] = ("planar7", "planar_two_arm", "kuka_iiwa",
     return {name: bench_robot(name, **kw) for name in robots}
 
 
-if __name__ == "__main__":  # python -m robots.bench
-    for name, res in run_bench().items():
+def main(json_path: str | None = None, quick: bool = False) -> dict:
+    """``wbc bench robots``: print one line per robot, write the figures as JSON to ``json_path``."""
+    result = run_bench(("planar7", "kuka_iiwa"), n_states=50, sim_seconds=0.1) if quick else run_bench()
+    for name, res in result.items():
         print(name, "  ".join(f"{k}={v:.3g}" for k, v in res.items()))
+    if json_path:
+        Path(json_path).write_text(json.dumps(result, indent=2))
+        print(f"wrote {json_path}")
+    return result

@@ -15,7 +15,9 @@ joints task, with its floating base masked; it computes no dynamics, so the
 ratio is conservative for us.  Its state is set the fast way, one assignment
 of ``robot.state.q`` (``placo_us``); ``placo_set_joint_us`` is the same step
 with the state set joint by joint (``set_joint`` in a Python loop, 30 % slower
-on the iCub), reported so that both ways of driving placo are on record.  A frame that placo's URDF does not have
+on the iCub), reported so that both ways of driving placo are on record.
+Per-step figures are :func:`~comparisons.bench.timer.median_us` over every
+state three times.  A frame that placo's URDF does not have
 (an offset frame of ours) is given to placo as its parent link.  Also the
 simulated seconds per wall second of the 1 kHz pybullet loop with the
 ``bayes`` controller.  Medians over random states near a nominal posture.
@@ -34,8 +36,12 @@ import numpy as np
 import robots
 from tasks import ExpertPDTask, PosturePrior
 from wbc.controller import WholeBodyController
+from wbc.errors import WbcError
+from wbc.loop import run as run_loop
 from wbc.solvers import make_solver
 from wbc.solvers.bayes import KERNEL
+
+from .timer import median_us
 
 ROBOT_FRAMES: dict[str, tuple[tuple[str, str], ...]] = {
     "planar7": (("ee", "xy"),),
@@ -69,14 +75,9 @@ def controller(robot, solver) -> WholeBodyController:
     return WholeBodyController(robot, PosturePrior(q0, kp=10.0, cov=1.0), tasks, solver)
 
 
-def median_us(fn, states, repeat: int = 3) -> float:
-    times = []
-    for _ in range(repeat):
-        for q, qd in states:
-            t0 = time.perf_counter_ns()
-            fn(q, qd)
-            times.append(time.perf_counter_ns() - t0)
-    return float(np.median(times)) / 1e3
+def step_us(fn, states, repeat: int = 3) -> float:
+    """µs per call of ``fn(q, qd)``: every state ``repeat`` times (:func:`~comparisons.bench.timer.median_us`)."""
+    return median_us(fn, states, min_calls=repeat * len(states), min_time=0.0)
 
 
 def placo_step(robot, set_joint: bool = False) -> Any:
@@ -125,23 +126,18 @@ def placo_step(robot, set_joint: bool = False) -> Any:
 
 
 def sim_speed(robot, seconds: float = 0.5, repeat: int = 3) -> float:
-    """Simulated seconds per wall second: pybullet at 1 kHz under the ``bayes`` controller.
-
-    The median of ``repeat`` runs of ``seconds`` simulated seconds each, from rest at the nominal posture.
-    """
+    """Simulated seconds per wall second: pybullet at 1 kHz under the ``bayes`` controller, through the
+    control loop :func:`wbc.loop.run` — the median of ``repeat`` runs of ``seconds`` simulated seconds each,
+    from rest at the nominal posture."""
     ctrl = controller(robot, make_solver("bayes"))
     speeds = []
     with robots.BulletPlant(robot, dt=1e-3) as plant:
         for _ in range(repeat):
-            q = nominal(robot)
-            plant.reset(q)
-            qd = np.zeros(robot.nv)
-            n = int(seconds / plant.dt)
             t0 = time.perf_counter()
-            for i in range(n):
-                u = ctrl.step(q, qd, i * plant.dt).u
-                q, qd = plant.step_torque(u)
+            out = run_loop(ctrl, plant, nominal(robot), None, seconds, mode="torque")
             speeds.append(seconds / (time.perf_counter() - t0))
+            if not out.ok:
+                raise WbcError(f"bench control: the {robot.name} loop stopped: {out.reason}")
     return float(np.median(speeds))
 
 
@@ -157,8 +153,8 @@ def run(robot_names=tuple(ROBOT_FRAMES), n_states: int = 200, seed: int = 0, sim
         states = [(np.clip(q0 + 0.05 * rng.standard_normal(robot.nv), lo, hi), 0.1 * rng.standard_normal(robot.nv))
                   for _ in range(n_states)]
         try:
-            placo_us = median_us(placo_step(robot), states)
-            placo_sj_us = median_us(placo_step(robot, set_joint=True), states)
+            placo_us = step_us(placo_step(robot), states)
+            placo_sj_us = step_us(placo_step(robot, set_joint=True), states)
         except Exception as e:  # reported, not hidden
             placo_us = placo_sj_us = float("nan")
             placo_err = str(e)
@@ -166,10 +162,10 @@ def run(robot_names=tuple(ROBOT_FRAMES), n_states: int = 200, seed: int = 0, sim
             placo_err = None
         for label, sname, opts in SOLVERS:
             ctrl = controller(robot, make_solver(sname, **opts))
-            step_us = median_us(lambda q, qd: ctrl.step(q, qd, 0.0), states)
-            row = {"robot": name, "solver": label, "step_us": step_us, "placo_us": placo_us,
-                   "ratio_to_placo": step_us / placo_us, "placo_set_joint_us": placo_sj_us,
-                   "ratio_to_placo_set_joint": step_us / placo_sj_us}
+            us = step_us(lambda q, qd: ctrl.step(q, qd, 0.0), states)
+            row = {"robot": name, "solver": label, "step_us": us, "placo_us": placo_us,
+                   "ratio_to_placo": us / placo_us, "placo_set_joint_us": placo_sj_us,
+                   "ratio_to_placo_set_joint": us / placo_sj_us}
             if placo_err:
                 row["placo_error"] = placo_err
             rows.append(row)

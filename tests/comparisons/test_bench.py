@@ -1,0 +1,63 @@
+"""The benchmarks beside the command line: one timer with one semantics, every bench's figures."""
+
+import json
+
+import pytest
+
+from comparisons.bench import BENCHES
+from comparisons.bench.timer import median_us
+
+
+def test_the_timer_warms_up_on_the_last_arguments_then_cycles_through_all_of_them():
+    calls = []
+    median_us(calls.append, [("a",), ("b",), ("c",)], min_calls=7, min_time=0.0)
+    assert calls == ["c", "a", "b", "c", "a", "b", "c", "a"]  # one warm-up, then exactly min_calls timed
+
+
+def test_the_timer_runs_for_min_time_but_never_beyond_max_calls():
+    calls = []
+    median_us(lambda: calls.append(1), min_calls=3, min_time=0.05, max_calls=10)
+    assert len(calls) == 1 + 10
+    calls.clear()
+    median_us(lambda: calls.append(1), min_calls=3, min_time=10.0, max_calls=50)
+    assert len(calls) == 51
+
+
+def test_the_timer_gives_the_median_of_single_calls_in_microseconds():
+    import time
+
+    def sleep(s):
+        time.sleep(s)
+
+    us = median_us(sleep, [(0.002,), (0.002,), (0.03,)], min_calls=9, min_time=0.0)  # one slow call in three
+    assert 1.9e3 < us < 1.5e4
+
+
+def test_every_bench_of_the_command_line_is_a_module_with_main():
+    from importlib import import_module
+
+    assert set(BENCHES) == {"solvers", "promp", "robots", "control"}
+    for module in BENCHES.values():
+        assert callable(import_module(module).main)
+    with pytest.raises(ImportError):
+        import_module("wbc.bench")
+
+
+def test_promp_bench_runs_and_writes_json(tmp_path):
+    from comparisons.bench.promp import run_bench
+
+    path = tmp_path / "b.json"
+    res = run_bench(str(path))
+    assert json.loads(path.read_text()) == json.loads(json.dumps(res))
+    for key in ("ours_fit_us", "ours_condition_us", "ours_gains_us", "ours_gains_plus_robust_us"):
+        assert res[key] > 0
+    assert res["workload"] == {"demos": 10, "steps": 1000, "dims": 7, "n_basis": 20}
+
+
+def test_robots_bench_reports_every_metric():
+    from comparisons.bench.plants import run_bench
+
+    res = run_bench(("planar7",), n_states=5, sim_seconds=0.02)
+    keys = {"kinematics_us", "cached_us", "crba_us", "nle_us", "distance_us", "link_distances_us",
+            "sim_speed_raw", "sim_speed_computed_torque", "sim_speed_kinematic"}
+    assert keys <= set(res["planar7"]) and all(v > 0 for v in res["planar7"].values())
