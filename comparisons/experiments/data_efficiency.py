@@ -27,23 +27,19 @@ All ProMPs: ``n_basis`` = 10 basis functions, robust tracking (Eq. 10–12)
 with ``K^SC`` from the 1 s time scale.  ``Σ_w`` is shrunk half-way to its
 diagonal (:func:`~comparisons.experiments.common.fit_promp`) only for the
 joint ProMPs used as *priors* under tasks (ours, ``baseline_tasks``):
-without it the 9n-demonstration prior of ours pins the arms against the tasks
-(measured, n = 1: −0.89 m² instead of −0.010).  The primitives that are
+without it the 9n-demonstration prior of ours pins the arms against the tasks.
+The primitives that are
 *tracked* — the baseline's joint ProMP, the end-effector and hip ProMPs —
 are the plain fit: with shrinkage the exact gains amplify the robot's small
 start offset from the ProMP's mean state at t = 0 (the basis fit of
 demonstrations that all start at rest at home: a few mrad, and a nonzero
-mean velocity).  Measured, a 13-D joint ProMP from 3 demonstrations started
-at rest: 0.11 rad off its mean at t = 1 s with ρ = 0.5 (positive velocity
-feedback in 57 % of the steps), 2 mrad with ρ = 0 (24 %); from its exact
-mean state both reproduce the mean to 1e-5 rad on a double integrator.
-End-effector tasks: 15–20 cm off their mean instead of 1–5 cm.  So every
-tracked primitive, the baseline's included, gets its best setting.  With one demonstration
+mean velocity).  So every tracked primitive, the baseline's included, gets
+its best setting (the measurements behind both choices: docs/experiments.md,
+"Why a setting is what it is").  With one demonstration
 ``ProMP.fit`` uses its prior for ``Σ_w`` (expected, silenced).
 Reproduction: from rest at the start posture, the kinematic plant (exact
 integration of the commanded q̈) at ``dt`` = 10 ms (a speed choice for
-9 combinations × 3 methods × 5 sizes × 10 trials = 1350 rollouts; 5 ms gave
-the same end-points to a few mm in a check).  Smoke size: one trial, 1 and 2
+9 combinations × 3 methods × 5 sizes × 10 trials = 1350 rollouts).  Smoke size: one trial, 1 and 2
 demonstrations, 20 ms, no ``baseline_tasks``.
 
 Metric (Fig. 7): the negative squared deviation of each end-effector from its

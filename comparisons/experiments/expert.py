@@ -26,8 +26,7 @@ Cases (each trial runs all three from the same demonstrations and start):
 
 The hip ProMP is the plain fit (``Σ_w`` not shrunk towards its diagonal):
 with shrinkage the exact gains amplify the start's small offset from the
-ProMP's mean state (measured in ``data-efficiency``; here, two trials: hip
-height error 1.5 and 1.2 cm with ρ = 0.5, 0.8 and 0.9 cm without).
+ProMP's mean state (docs/experiments.md, "Why a setting is what it is").
 
 Metrics: the hip's height error |y_hip − 2.5| (max over the movement and
 RMS), its sideways deviation from the ProMP's mean, and both end-effector

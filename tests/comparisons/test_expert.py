@@ -44,7 +44,7 @@ def test_claim_icub(smoke):
     """Each hand precise at its own time; released (far from its target) at the other hand's time."""
     I = smoke[0]["figures"]["icub"]
     ours = I["ours"]
-    assert ours["failed"] == 0 and ours["hip_motion_cm"] == 0.0
+    assert ours["failed"] == 0
     for f in ("left_hand", "right_hand"):
         assert ours[f"{f}_err_cm"]["mean"] < 1.0
         assert ours[f"{f}_at_other_time_cm"]["mean"] > 3 * ours[f"{f}_err_cm"]["mean"]

@@ -30,13 +30,34 @@ def test_json_has_the_documented_keys(smoke):
 
 
 def test_adaptation_avoids_where_the_library_alone_collides(smoke):
-    """The paper's claim (Table III): before adaptation the primitives hit the obstacle, after they do not."""
+    """Table III: before adaptation every reproduction meets the obstacle, after it none does, and the goal
+    is still reached (the README: 30/30 avoid, goals to 0.1–1.0 cm; this deterministic smoke run: 1.0)."""
     figs = smoke[0]["figures"]
-    before = sum(figs[o]["before"]["avoidance_rate"] for o in OBJECTS) / 3
-    after = sum(figs[o]["after"]["avoidance_rate"] for o in OBJECTS) / 3
-    assert before <= 0.34 and after >= 0.66
     for o in OBJECTS:
-        assert figs[o]["after"]["ee_error_cm"]["mean"] < 2.0
+        assert figs[o]["before"]["avoidance_rate"] == 0.0, o
+        assert figs[o]["after"]["avoidance_rate"] == 1.0, o
+        assert figs[o]["after"]["failed"] == 0 and figs[o]["after"]["ee_error_cm"]["mean"] < 1.0, o
+
+
+#: A reproduction "reaches" its goal when it ends this close (cm); after adaptation ours end within 1 cm.
+REACHES_CM = 2.0
+
+
+def test_no_fixed_lambda_both_avoids_and_reaches_and_the_strict_hierarchy_never_avoids(smoke):
+    """Table III's comparison as the README states it: no λ of the damped least-squares sweep both avoids the
+    obstacle and reaches the goal, and the strict hierarchy (the task exact, avoidance in its null space)
+    never avoids."""
+    figs = smoke[0]["figures"]
+    for o in OBJECTS:
+        sweep = figs[o]["standard_sweep"]
+        assert len(sweep) == 2
+        for lam, row in sweep.items():
+            assert not (row["avoidance_rate"] == 1.0 and row["ee_error_cm"]["mean"] <= REACHES_CM), (o, lam)
+        reaching = [row for row in sweep.values() if row["ee_error_cm"]["mean"] <= REACHES_CM]
+        assert reaching and all(row["avoidance_rate"] == 0.0 for row in reaching), o  # the small λ reach, and hit
+        assert figs[o]["standard"]["avoidance_rate"] == 0.0, o  # the λ with the smallest error collides
+        assert figs[o]["strict"]["avoidance_rate"] == 0.0, o
+        assert figs[o]["strict"]["ee_error_cm"]["mean"] <= REACHES_CM, o  # it reaches: the task is exact
 
 
 def test_same_seed_same_numbers_serial_and_parallel(tmp_path):
