@@ -79,6 +79,34 @@ def test_overrides_are_converted_to_the_field_types(sleepy):
     assert plan.settings.scale == (2.0, 3.5)
 
 
+def test_a_nested_record_and_an_optional_field_are_checked_too():
+    from comparisons.experiments.icub_contacts import PriorStd
+
+    plan = plan_experiment("icub-contacts", smoke=True, overrides={"prior_std": {"held": 0.2, "free": 50},
+                                                                   "ablation_prior_free": None})
+    assert plan.settings.prior_std == PriorStd(0.2, 50.0) and plan.settings.ablation_prior_free is None
+    assert plan.settings.as_dict()["prior_std"] == {"held": 0.2, "free": 50.0}
+    with pytest.raises(ConfigError, match=r"prior_std must have the keys free, held; missing: free"):
+        plan_experiment("icub-contacts", overrides={"prior_std": {"held": 0.2}})
+    with pytest.raises(ConfigError, match=r"prior_std.free must be a number, got 'x'"):
+        plan_experiment("icub-contacts", overrides={"prior_std": {"held": 0.2, "free": "x"}})
+    with pytest.raises(ConfigError, match=r"ablation_prior_free must be a number \(or none\), got 'x'"):
+        plan_experiment("icub-contacts", overrides={"ablation_prior_free": "x"})
+    with pytest.raises(ConfigError, match="ablation_prior_free must be positive, got -1.0"):
+        plan_experiment("icub-contacts", overrides={"ablation_prior_free": -1})
+
+
+def test_the_json_settings_are_the_records_fields_and_the_smoke_record_differs_where_it_should():
+    from comparisons.experiments import library_adaptation as la
+
+    full, smoke = la.FULL.as_dict(), la.SMOKE.as_dict()
+    assert set(full) == set(smoke) and full["lambdas"][0] == 1e-3 and smoke["lambdas"] == [0.01, 1.0]
+    assert {k for k in full if full[k] != smoke[k]} == {"trials", "dt", "plant", "lambdas", "record_every",
+                                                        "ablation_stiff_sc", "ablation_blocks"}
+    with pytest.raises(Exception):
+        la.FULL.trials = 3  # frozen
+
+
 @pytest.mark.parametrize(("kw", "message"), [
     ({"trials": -3}, "trials must be an integer >= 1, got -3"),
     ({"trials": 0}, "trials must be an integer >= 1, got 0"),
