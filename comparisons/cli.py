@@ -57,14 +57,12 @@ def _compare(args: argparse.Namespace) -> int:
     from wbc.config import solver_config
 
     from .outdir import new_run_dir
-
-    out = Path(args.out) if args.out is not None else None  # checked and created by main
-    json_path = Path(args.json) if args.json is not None else None
-
     from .peers import register_peers
     from .runner import execute, plan_experiment
 
-    register_peers()
+    out = Path(args.out) if args.out is not None else None  # checked and created by main
+    json_path = Path(args.json) if args.json is not None else None
+    register_peers()  # before a solver name is read
     names = registry.available() if args.experiment == "all" else [args.experiment]
     for name in names:
         registry.get(name)  # unknown names fail before anything runs
