@@ -28,7 +28,8 @@ and the sink and the observers keep everything up to the last finite state,
 which is what ``q``, ``q̇``, ``t_end`` of the result hold.  Any other
 exception (a ``TypeError``, a ``KeyError`` … a defect in the calling code,
 not a fault of the rollout) propagates unchanged, with a note of the step
-it was raised at; the sink keeps the steps before it.  The loop has no
+it was raised at; the sink keeps the steps before it.  So does any
+exception an observer raises.  The loop has no
 divergence guard of its own: a plant's state is judged finite or not
 (limit-based health checks belong to the tasks and the plant).
 """
@@ -169,14 +170,14 @@ def run(controller: WholeBodyController, plant: Plant, q0: Any, qd0: Any | None,
             command = step.u if torque else step.qdd
             if not np.isfinite(command).all():
                 raise WbcError(f"the controller produced a non-finite {'torque' if torque else 'acceleration'}")
-            for observe in on_step:
-                observe(k, step, q, qd)
         except WbcError as e:  # a task, the robot model or the solver refused: stop, keep the recording
             ok, reason = False, f"stopped {_at(t, k)}: {type(e).__name__}: {e}"
             break
         except Exception as e:
             e.add_note(f"wbc.loop.run: raised {_at(t, k)}; the sink holds the {k} steps before")
             raise
+        for observe in on_step:  # the observers' own errors are theirs: they propagate
+            observe(k, step, q, qd)
         try:
             q_next, qd_next = send(command)
         except WbcError as e:
