@@ -171,3 +171,14 @@ def test_a_bad_duration_is_refused(planar7, duration):
     with pytest.raises(InputError, match="duration"):
         run(controller(planar7), robots.KinematicPlant(planar7, dt=1e-2), q_start(planar7), None, duration,
             mode="acceleration")
+
+
+def test_an_observers_own_error_propagates_it_is_not_a_fault_of_the_rollout(planar7):
+    class Broken(Observer):
+        def step(self, k, step, q, qd):
+            if k == 2:
+                raise SolverFailedError("the observer's own bug")
+
+    with pytest.raises(SolverFailedError, match="the observer's own bug"):
+        run(controller(planar7), robots.KinematicPlant(planar7, dt=1e-2), q_start(planar7), None, 0.1,
+            mode="acceleration", observers=[Broken()])
