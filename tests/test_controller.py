@@ -193,7 +193,7 @@ def test_qp_keeps_a_joint_inside_its_position_limit(planar7):
     assert rec_lim.arrays()["q"][:, 0].max() <= 0.35 + 1e-6
 
 
-def test_sampling_with_limits_is_refused_and_any_task_fault_stops_the_loop(planar7):
+def test_sampling_with_limits_is_refused_and_a_task_fault_propagates_after_the_recorded_steps(planar7):
     from tasks import JointLimits
 
     prior = PosturePrior(q_start(planar7))
@@ -210,9 +210,11 @@ def test_sampling_with_limits_is_refused_and_any_task_fault_stops_the_loop(plana
 
     ctrl = WholeBodyController(planar7, prior, [ee, FunctionTask("sensor", raises_key_error)], "bayes")
     rec = Recorder()
-    out = run(ctrl, robots.KinematicPlant(planar7, dt=1e-3), q_start(planar7), None, 0.1, rec, mode="acceleration")
-    assert not out.ok and "KeyError" in out.reason and "sensor dropped out" in out.reason
-    assert len(rec) == out.steps == 11
+    # not a project error: a programming or sensor fault propagates (wbc.loop's fault policy), the steps
+    # finished before it stay recorded
+    with pytest.raises(KeyError, match="sensor dropped out"):
+        run(ctrl, robots.KinematicPlant(planar7, dt=1e-3), q_start(planar7), None, 0.1, rec, mode="acceleration")
+    assert len(rec) == 11
 
 
 class _Recording(Solver):
