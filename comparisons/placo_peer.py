@@ -9,7 +9,7 @@ equalities, the prior whitened by ``Σq``'s factor, bounds with
 mode when no bound is active; it is here so that every experiment can run
 with a solver the project did not write (``--solver placo``).
 
-Register it with ``wbc.solvers.register("placo", "comparisons.placo_peer", "PlacoSolver")`` (the command line does).
+Registered by :func:`comparisons.peers.register_peers` (the command line and the runner call it).
 """
 
 from __future__ import annotations
