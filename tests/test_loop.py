@@ -10,6 +10,7 @@ from tasks import ExpertPDTask, FunctionTask, PosturePrior
 from wbc.controller import WholeBodyController
 from wbc.errors import InputError, SolverFailedError
 from wbc.loop import Observer, run
+from wbc.recorder import Recorder
 
 
 @pytest.fixture(scope="module")
@@ -95,7 +96,7 @@ def test_observers_see_every_state_start_and_end_included_and_every_step_in_orde
 
 
 def test_a_project_error_stops_the_run_and_keeps_the_recording(planar7):
-    log, rec = Log(), robots.Recorder()
+    log, rec = Log(), Recorder()
     ctrl = controller(planar7, failing_at(3, SolverFailedError("the sensor's QP gave up")))
     out = run(ctrl, robots.KinematicPlant(planar7, dt=1e-2), q_start(planar7), None, 0.1, rec, mode="acceleration",
               observers=[log])
@@ -107,7 +108,7 @@ def test_a_project_error_stops_the_run_and_keeps_the_recording(planar7):
 
 
 def test_any_other_exception_is_a_defect_and_propagates_with_the_step_it_was_raised_at(planar7):
-    rec = robots.Recorder()
+    rec = Recorder()
     ctrl = controller(planar7, failing_at(4, KeyError("sensor dropped out")))
     with pytest.raises(KeyError, match="sensor dropped out") as info:
         run(ctrl, robots.KinematicPlant(planar7, dt=1e-2), q_start(planar7), None, 0.1, rec, mode="acceleration")

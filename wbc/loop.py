@@ -140,7 +140,7 @@ def run(controller: WholeBodyController, plant: Plant, q0: Any, qd0: Any | None,
         observers: Sequence[Observer] = ()) -> RolloutResult:
     """Run the loop for ``duration`` seconds at the plant's ``dt`` from ``(q0, qd0)`` (at rest if ``qd0`` is None).
 
-    ``sink`` (a :class:`robots.Recorder`, say) records every step; ``observers``
+    ``sink`` (a :class:`wbc.recorder.Recorder`, say) records every step; ``observers``
     see every state and step (see the module docstring for the order and the
     fault policy).
     """
