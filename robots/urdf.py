@@ -1,7 +1,7 @@
 """URDF files: parsing errors, unique file names, and a pybullet-ready copy.
 
 pybullet and pinocchio read the same URDF, but pybullet needs a few
-adjustments to give the *same* dynamics as pinocchio (field notes):
+adjustments to give the *same* dynamics as pinocchio (docs/robots.md):
 
 * a link without ``<inertial>`` silently gets mass 1 in pybullet (pinocchio
   gives it mass 0).  Massless leaf links hanging on fixed joints (sensor and

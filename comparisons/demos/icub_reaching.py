@@ -25,7 +25,7 @@ z up; the soles are 0.62 m below the hip, the floor 0.63 m.
   demonstration).  Posture targets glide in from home over the first half of
   the movement (``POSTURE_RAMP``), so that every joint starts at rest.
 
-Independent sources of variation per demonstration (field notes: one source
+Independent sources of variation per demonstration (docs/promp.md: one source
 leaves Σ_u ≈ 0): the teacher's end point (contact: σ = 1 cm on the table
 plane, 2 mm in height — the palm rests on the table; objects: 1 cm per axis),
 the via point of the approach (σ = 2 cm per axis; the contacts are approached

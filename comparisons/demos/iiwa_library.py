@@ -18,7 +18,7 @@ The scenario, fixed before anything was measured:
   large at the end).  A demonstration that comes closer than 3 cm to the
   obstacle is discarded and drawn again (the teacher kept clear of the cat).
 
-Independent sources of variation per demonstration (field notes: one source
+Independent sources of variation per demonstration (docs/promp.md: one source
 leaves Σ_u ≈ 0): goal (2), via point (3), null-space posture offset (7 joints),
 duration (±5 %), time warp, white measurement noise (0.5 mm / 1 mrad), and a
 *wobble*: the teacher's hand follows the reference with a smooth random

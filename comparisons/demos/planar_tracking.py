@@ -32,7 +32,7 @@ at t = 0, although every demonstration starts at rest):
   independent amplitudes of σ = ``WOBBLE_STD``), under the envelope
   :func:`envelope`: zero at the start, nearly zero around τ = 1/3, full
   elsewhere.  It is what makes the acceleration given the state uncertain
-  (Σ_u, field notes), not just the positions;
+  (Σ_u, docs/promp.md), not just the positions;
 * a null-space posture offset (σ = 0.1 rad per joint), reached along a
   minimum-jerk glide of the posture target over the whole movement
   (``ik.track``'s ``posture_ramp``) so that the joints too start at rest — the redundancy the joint-space ProMP learns

@@ -16,7 +16,7 @@ The scenario, fixed before anything was measured:
   to one of its three targets (left (−4, 1), (−4, 4), (−2, 6); right
   mirrored) at t_end = 1 s, the hip held at (0, 2.5); nine combinations.
 
-Independent sources of variation per demonstration (field notes: one source
+Independent sources of variation per demonstration (docs/promp.md: one source
 leaves Σ_u ≈ 0): per end-effector an end-point error of the teacher
 (σ = ``GOAL_STD`` per axis, the inaccuracy the primitives average out), a
 via point (the straight line bent by σ = 0.2 m per axis at mid-phase), its

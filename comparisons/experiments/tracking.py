@@ -10,7 +10,7 @@ configured solver ("ours", Bayesian by default), with robust tracking
 
 How the reproduced distribution is made: a rollout starts from a state drawn
 from the joint ProMP's distribution at t = 0 (the controller's contract,
-design.md: within 1 mrad of ``HOME_Q`` and a few cm/s of rest, about the
+docs/promp.md: within 1 mrad of ``HOME_Q`` and a few cm/s of rest, about the
 demonstrations' own noise) and at each control step commands a *sample* of the
 combined Gaussian over q̈ (Eq. 6–8) instead of its mean — the stochastic
 controllers' own noise Σ_u, nothing added.  ``trials`` such rollouts per case
