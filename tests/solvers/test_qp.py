@@ -644,3 +644,24 @@ def test_read_only_task_arrays_are_accepted_by_every_backend(backend):
     hard = SoftConstraint(A, b, np.zeros((3, 3)), "hard")
     res = make_solver("qp", backend=backend).solve(prior, [hard], lb=-np.full(7, 50.0), ub=np.full(7, 50.0))
     np.testing.assert_allclose(A @ res.mean, b, atol=1e-6)
+
+
+@pytest.mark.parametrize("backend", [b for b in BACKENDS if installed(b)])
+def test_infinite_bounds_and_a_zero_hard_row_are_no_constraints(backend):
+    """All-infinite bounds, and a hard task with A = 0, leave the problem unconstrained (quadprog raised
+    IndexError on the empty constraint matrix); the zero task is flagged as singular, as by ``bayes``."""
+    prior = Gaussian(np.zeros(3), np.eye(3))
+    c = SoftConstraint(np.eye(3)[:2], [1.0, 2.0], 1e-2 * np.eye(2), "t")
+    free = make_solver("qp", backend=backend).solve(prior, [c]).mean
+    solver = make_solver("qp", backend=backend)
+    np.testing.assert_allclose(solver.solve(prior, [c], lb=-np.inf, ub=np.inf).mean, free, atol=1e-7)
+    np.testing.assert_allclose(solver.solve(prior, [c], lb=np.full(3, -np.inf), ub=np.full(3, np.inf)).mean, free,
+                               atol=1e-7)
+    zero = SoftConstraint(np.zeros((1, 3)), [0.0], [[0.0]], "zero")
+    res = solver.solve(prior, [zero, c])
+    np.testing.assert_allclose(res.mean, free, atol=1e-7)
+    assert res.incompatible == ("zero",) == make_solver("bayes").solve(prior, [zero, c]).incompatible
+    unmeetable = SoftConstraint(np.zeros((1, 3)), [1.0], [[0.0]], "unmeetable")
+    res = solver.solve(prior, [unmeetable, c])
+    np.testing.assert_allclose(res.mean, free, atol=1e-7)
+    assert res.incompatible == ("unmeetable",)

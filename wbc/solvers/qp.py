@@ -234,6 +234,8 @@ class QPSolver(Solver):
         if eq_blocks:
             E, e, dropped = compress_equalities(eq_blocks)
             reduced = {eq_task[j] for j in dropped}
+            if E.shape[0] == 0:  # every equality row dropped (e.g. a hard task with A = 0)
+                E = e = None
         H = 0.5 * (H + H.T)
         # scale the objective to a unit largest Hessian diagonal: the iterative backends'
         # absolute tolerances then act as relative ones (the minimizer is unchanged)

@@ -217,9 +217,11 @@ class QPBackend:
             fin = np.isfinite(d.lb)
             rows.append(eye[fin])
             rhs.append(d.lb[fin])
+        # quadprog indexes out of bounds on a constraint matrix with no rows (every bound infinite,
+        # or no equality left): those problems are unconstrained
+        Cm = np.concatenate(rows) if rows else np.zeros((0, n))
         try:
-            if rows:
-                Cm = np.concatenate(rows)
+            if Cm.shape[0]:
                 res = quadprog.solve_qp(d.H, -d.f, np.ascontiguousarray(Cm.T), np.concatenate(rhs), meq)
             else:
                 res = quadprog.solve_qp(d.H, -d.f)
