@@ -64,7 +64,7 @@ def test_mismatched_constraint_and_prior():
 def test_unknown_solver_and_option_list_valid_ones():
     with pytest.raises(UnknownNameError, match=r"valid: bayes, damped, hqp, (placo, )?qp, strict"):
         make_solver("newton")
-    with pytest.raises(ConfigError, match="valid options: cond_threshold, covariance, kernel, rcond"):
+    with pytest.raises(ConfigError, match="valid options: backend, cond_threshold, covariance, demand_threshold, kernel, max_iter, rcond, residual_rtol, tolerance"):
         make_solver("bayes", lamda=1.0)
     with pytest.raises(ConfigError, match="covariance must be one of"):
         make_solver("bayes", covariance="joint")
@@ -74,13 +74,23 @@ def test_unknown_solver_and_option_list_valid_ones():
         make_solver("strict", weighting="inertia")
 
 
-def test_bayes_rejects_limits_and_points_to_the_backends_that_take_them():
-    from wbc.solvers import limit_backends
+def test_every_builtin_backend_takes_limits_and_one_that_does_not_says_so():
+    from wbc.solvers import BUILTIN, limit_backends
+    from wbc.solvers.bayes import BayesSolver
 
-    assert limit_backends() == ["qp", "hqp"]
+    assert sorted(limit_backends()) == sorted(BUILTIN)
+
+    class NoLimits(BayesSolver):
+        name = "no_limits"
+        accepts_limits = False
+
+        def solve(self, prior, constraints, **per_step):
+            self._reject(per_step)
+            return super().solve(prior, constraints)
+
     prior = Gaussian(np.zeros(2), np.eye(2))
     with pytest.raises(ConfigError, match=r"limits need a backend that accepts them \(wbc.solvers.limit_backends\(\)"):
-        make_solver("bayes").solve(prior, [], lb=-np.ones(2))
+        NoLimits().solve(prior, [], lb=-np.ones(2))
 
 
 def test_config_file_selects_the_backend(tmp_path):

@@ -113,9 +113,16 @@ def test_controller_configuration_errors(planar7):
     prior = PosturePrior(q_start(planar7))
     ee = ExpertPDTask(planar7, "ee", target=[2.0, 3.0], coords="xy")
     from tasks import JointLimits
+    from wbc.solvers.bayes import BayesSolver
+
+    class NoLimits(BayesSolver):  # a backend that does not take limits
+        name = "no_limits"
+        accepts_limits = False
 
     with pytest.raises(ConfigError, match="limits need a backend"):
-        WholeBodyController(planar7, prior, [ee], "bayes", limits=JointLimits(dt=1e-3))
+        WholeBodyController(planar7, prior, [ee], NoLimits(), limits=JointLimits(dt=1e-3))
+    for name in ("bayes", "damped", "strict", "qp", "hqp"):  # every built-in backend takes them
+        WholeBodyController(planar7, prior, [ee], name, limits=JointLimits(dt=1e-3))
     with pytest.raises(ConfigError, match="unique"):
         WholeBodyController(planar7, prior, [ee, ee], "bayes")
     with pytest.raises(ConfigError, match="unknown solver"):

@@ -17,6 +17,10 @@ from .errors import InfeasibleError, InputError, ShapeError
 from .validation import as_matrix, as_vector
 
 
+#: Relative slack with which a point counts as meeting the limits (:meth:`Limits.satisfied_by`).
+SATISFIED_RTOL = 1e-12
+
+
 @dataclass(frozen=True, slots=True)
 class Limits:
     """Bounds ``lb ≤ q̈ ≤ ub`` and inequalities ``G q̈ ≤ h`` (either may be absent)."""
@@ -65,6 +69,11 @@ class Limits:
         if self.G is not None:
             v = max(v, float(np.max(self.G @ x - self.h, initial=0.0)))
         return v
+
+    def satisfied_by(self, x: np.ndarray, rtol: float = SATISFIED_RTOL) -> bool:
+        """Whether ``x`` meets the limits within ``rtol · (1 + |x|∞)`` (a point a QP solver returned
+        sits on an active limit up to its rounding)."""
+        return self.violation(x) <= rtol * (1.0 + float(np.abs(x).max(initial=0.0)))
 
 
 def _bound(x: ArrayLike | None, name: str, n: int, fill: float) -> np.ndarray | None:

@@ -412,22 +412,34 @@ def test_infeasible_sets_are_named(backend: str) -> None:
     with pytest.raises(InfeasibleError) as err:
         solver.solve(prior, cons, G=G, h=[-1.0, -1.0])
     assert err.value.constraint_set == "inequalities"
-    # bounds and equalities: hard x0 = 5 with x0 ≤ 1
-    hard = SoftConstraint(np.eye(n)[:1], [5.0], 0.0, name="pin")
-    with pytest.raises(InfeasibleError) as err:
-        solver.solve(prior, [hard] + cons, lb=-np.ones(n), ub=np.ones(n))
-    assert err.value.constraint_set == "bounds + equalities (hard tasks pin)"
-    assert "pin" in str(err.value)
     # bounds and inequalities: x0 + x1 ≥ 3 with |x| ≤ 1
     G2 = -np.ones((1, n))
     G2[0, 2:] = 0.0
     with pytest.raises(InfeasibleError) as err:
         solver.solve(prior, cons, lb=-np.ones(n), ub=np.ones(n), G=G2, h=[-3.0])
     assert err.value.constraint_set == "bounds + inequalities"
-    # equalities and inequalities: x0 = 5 and x0 ≤ 1
-    with pytest.raises(InfeasibleError) as err:
-        solver.solve(prior, [hard] + cons, G=np.eye(n)[:1], h=[1.0])
-    assert err.value.constraint_set == "equalities (hard tasks pin) + inequalities"
+
+
+@backends
+def test_hard_task_against_limits_the_limits_win(backend: str) -> None:
+    """A hard x0 = 5 against x0 ≤ 1 (as bounds, or as an inequality): no exception, x0 = 1 and the
+    hard task flagged incompatible with its residual 4 — as hqp and the limited bayes do."""
+    rng = np.random.default_rng(9)
+    n = 4
+    prior, cons = random_problem(rng, n=n, k=1)
+    solver = make_solver("qp", backend=backend)
+    hard = SoftConstraint(np.eye(n)[:1], [5.0], 0.0, name="pin")
+    for kw in ({"lb": -np.ones(n), "ub": np.ones(n)}, {"G": np.eye(n)[:1], "h": [1.0]}):
+        res = solver.solve(prior, [hard] + cons, **kw)
+        assert np.isfinite(res.mean).all()
+        assert res.mean[0] == pytest.approx(1.0, abs=1e-7)
+        assert res.info["limits_win"] is True
+        assert res.incompatible[:1] == ("pin",)
+        assert res.diagnostics[0].residual == pytest.approx(4.0, abs=1e-6)
+        # the rest is Eq. 13 with x0 held at 1: the same as qp with x0 = 1 as the hard task
+        held = SoftConstraint(np.eye(n)[:1], [res.mean[0]], 0.0, name="pin")
+        ref = solver.solve(prior, [held] + cons, **kw)
+        assert rel(res.mean, ref.mean) < 1e-6
 
 
 # --------------------------------------------------------------------------- options and errors

@@ -41,7 +41,10 @@ class TaskDiagnostics:
     null space of the tasks above (``strict``, ``hqp``).  ``incompatible``:
     the task cannot be met together with the ones above it (condition past the
     threshold, or a hard task left with a residual).  ``residual``: the norm of
-    ``A q̈ − b`` at the returned mean.
+    ``A q̈ − b`` at the returned mean.  ``demand_met``: the fraction of the
+    task's unlimited change ``A(μ − μ_q)`` that survived the limits (1 when no
+    limit cut it; :mod:`wbc.solvers.limited`); ``limited``: the limits cut it
+    below the backend's ``demand_threshold``.
     """
 
     name: str
@@ -49,6 +52,8 @@ class TaskDiagnostics:
     incompatible: bool
     residual: float
     hard: bool
+    demand_met: float = 1.0
+    limited: bool = False
 
     def as_dict(self) -> dict[str, Any]:
         return {
@@ -57,6 +62,8 @@ class TaskDiagnostics:
             "incompatible": self.incompatible,
             "residual": self.residual,
             "hard": self.hard,
+            "demand_met": self.demand_met,
+            "limited": self.limited,
         }
 
 
@@ -113,14 +120,20 @@ class SolveResult:
         """Names of the tasks flagged incompatible."""
         return tuple(d.name for d in self.diagnostics if d.incompatible)
 
+    @property
+    def limited(self) -> tuple[str, ...]:
+        """Names of the tasks whose demand the limits cut (``TaskDiagnostics.limited``)."""
+        return tuple(d.name for d in self.diagnostics if d.limited)
+
     def status(self) -> str:
         """A table of every task's residual, condition number and flag (cf. placo's ``dump_status``)."""
         lines = [f"solver {self.solver}: {len(self.diagnostics)} task(s)"]
-        lines.append(f"  {'task':<20} {'kind':<5} {'residual':>11} {'cond':>11}  flag")
+        lines.append(f"  {'task':<20} {'kind':<5} {'residual':>11} {'cond':>11} {'met':>5}  flag")
         for d in self.diagnostics:
-            flag = "INCOMPATIBLE" if d.incompatible else ""
+            flags = [f for f, on in (("INCOMPATIBLE", d.incompatible), ("LIMITED", d.limited)) if on]
             kind = "hard" if d.hard else "soft"
-            lines.append(f"  {d.name:<20} {kind:<5} {d.residual:11.3e} {d.condition_number:11.3e}  {flag}")
+            lines.append(f"  {d.name:<20} {kind:<5} {d.residual:11.3e} {d.condition_number:11.3e} "
+                         f"{d.demand_met:5.2f}  {' '.join(flags)}")
         return "\n".join(lines)
 
     def __repr__(self) -> str:

@@ -1,5 +1,8 @@
 """``bayes``: the recursive Bayesian cascade of Sec. III-B/C (Eq. 7–9).
 
+Under limits (``lb, ub, G, h`` or ``limits=``) the command is the mode of
+the cascade's Gaussian restricted to the feasible set (:mod:`.limited`).
+
 Start from the joint-space prior ``N(μ_q, Σ_q)``; condition it on the highest
 priority task, use the result as the new prior for the next task, and so on
 (Sec. III-C).  Each step is :func:`wbc.gaussian.condition_augmented` (or the
@@ -19,6 +22,14 @@ cond_threshold : float, default 1e10
 rcond : float, default 1e-12
     Relative eigenvalue cut-off of the pseudo-inverse used when
     ``Σx + J Σq Jᵀ`` is singular.
+backend, tolerance, max_iter : the QP solver of the limited cascade
+    ("daqp" by default; :mod:`.qp_backends`), used only when a limit is active.
+demand_threshold : float in [0, 1], default 0.5
+    A task keeping less than this fraction of its unlimited change under the
+    limits is flagged ``limited`` (:mod:`wbc.solvers.limited`).
+residual_rtol : float, default 1e-6
+    A hard task left with a larger relative residual under the limits is
+    flagged incompatible.
 kernel : "auto" (default), "compiled" or "numpy"
     Who computes the cascade.  "compiled" is ``wbc._cascade``, the same
     steps in C (built at install time where a C compiler is present; the
@@ -34,17 +45,22 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
+from numpy.typing import ArrayLike
+
 from ..constraints import SoftConstraint
 from ..gaussian import COVARIANCE_MODES, Gaussian
+from ..problem import Limits
 from .base import (
     DEFAULT_COND_THRESHOLD,
     Solver,
     SolveResult,
     check_problem,
+    limits_of,
     option_choice,
     option_positive,
 )
 from .cascade import COMPILED, KERNEL, cascade, kernel_module
+from .limited import LIMIT_OPTIONS, check_limit_options, limited_mode
 
 __all__ = ["COMPILED", "KERNEL", "BayesSolver"]
 
@@ -53,18 +69,32 @@ class BayesSolver(Solver):
     """The paper's prioritization: recursive Bayesian conditioning, Eq. 7–9."""
 
     name = "bayes"
-    options = {"covariance": "marginal", "cond_threshold": DEFAULT_COND_THRESHOLD, "rcond": 1e-12, "kernel": "auto"}
+    accepts_limits = True
+    options = {"covariance": "marginal", "cond_threshold": DEFAULT_COND_THRESHOLD, "rcond": 1e-12, "kernel": "auto",
+               **LIMIT_OPTIONS}
 
     def _check_options(self) -> None:
         super()._check_options()
         option_choice(self.name, "covariance", self.config["covariance"], COVARIANCE_MODES)
         option_positive(self.name, "rcond", self.config["rcond"])
         self._compiled = kernel_module(self.name, self.config["kernel"])
+        self._backend = check_limit_options(self.name, self.config)
 
-    def solve(self, prior: Gaussian, constraints: Sequence[SoftConstraint], **per_step: Any) -> SolveResult:
-        """Combine ``prior`` with ``constraints`` (highest priority first); no per-step keywords."""
-        self._reject(per_step)
-        check_problem(prior, constraints)
+    def solve(self, prior: Gaussian, constraints: Sequence[SoftConstraint], lb: ArrayLike | None = None,
+              ub: ArrayLike | None = None, G: ArrayLike | None = None, h: ArrayLike | None = None,
+              limits: Limits | None = None, **per_step: Any) -> SolveResult:
+        """Combine ``prior`` with ``constraints`` (highest priority first), under ``lb ≤ q̈ ≤ ub`` and
+        ``G q̈ ≤ h`` (or ``limits=``) when given: :mod:`wbc.solvers.limited`."""
+        if per_step:
+            self._reject(per_step, ("lb", "ub", "G", "h", "limits"))
+        n = check_problem(prior, constraints)
         cfg = self.config
-        return cascade(prior.mean, prior.cov, constraints, cfg["covariance"], cfg["cond_threshold"], cfg["rcond"],
-                       self.name, self._compiled)
+        def run(cons: Sequence[SoftConstraint]) -> SolveResult:
+            return cascade(prior.mean, prior.cov, cons, cfg["covariance"], cfg["cond_threshold"], cfg["rcond"],
+                           self.name, self._compiled)
+
+        res = run(constraints)
+        if limits is None and lb is None and ub is None and G is None and h is None:
+            return res
+        return limited_mode(res, prior.mean, constraints, limits_of(n, lb, ub, G, h, limits), self._backend,
+                            cfg["demand_threshold"], cfg["residual_rtol"], run)

@@ -15,6 +15,9 @@ cond_threshold : float
     As in ``bayes``.
 kernel : "auto" (default), "compiled" or "numpy"
     As in ``bayes``.
+backend, tolerance, max_iter, demand_threshold, residual_rtol
+    The limited cascade's, as in ``bayes`` (under limits the command is the
+    mode of the damped Gaussian ``N(μ, Σ)`` restricted to the feasible set).
 """
 
 from __future__ import annotations
@@ -23,18 +26,22 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..constraints import SoftConstraint
 from ..gaussian import COVARIANCE_MODES, Gaussian
+from ..problem import Limits
 from .base import (
     DEFAULT_COND_THRESHOLD,
     Solver,
     SolveResult,
     check_problem,
+    limits_of,
     option_choice,
     option_positive,
 )
 from .cascade import cascade, kernel_module
+from .limited import LIMIT_OPTIONS, check_limit_options, limited_mode
 
 
 def damped_constraints(constraints: Sequence[SoftConstraint], lam: float) -> list[SoftConstraint]:
@@ -47,8 +54,10 @@ class DampedSolver(Solver):
     """Σq = I, Σx = λI substituted into the Bayesian cascade."""
 
     name = "damped"
+    accepts_limits = True
     options = {"lam": 1e-2, "covariance": "marginal", "cond_threshold": DEFAULT_COND_THRESHOLD, "rcond": 1e-12,
-               "kernel": "auto"}
+               "kernel": "auto",
+               **LIMIT_OPTIONS}
 
     def _check_options(self) -> None:
         super()._check_options()
@@ -56,12 +65,25 @@ class DampedSolver(Solver):
         option_choice(self.name, "covariance", self.config["covariance"], COVARIANCE_MODES)
         option_positive(self.name, "rcond", self.config["rcond"])
         self._compiled = kernel_module(self.name, self.config["kernel"])
+        self._backend = check_limit_options(self.name, self.config)
 
-    def solve(self, prior: Gaussian, constraints: Sequence[SoftConstraint], **per_step: Any) -> SolveResult:
-        self._reject(per_step)
+    def solve(self, prior: Gaussian, constraints: Sequence[SoftConstraint], lb: ArrayLike | None = None,
+              ub: ArrayLike | None = None, G: ArrayLike | None = None, h: ArrayLike | None = None,
+              limits: Limits | None = None, **per_step: Any) -> SolveResult:
+        """The damped cascade, under the limits when given (as ``bayes``: :mod:`wbc.solvers.limited`)."""
+        if per_step:
+            self._reject(per_step, ("lb", "ub", "G", "h", "limits"))
         n = check_problem(prior, constraints)
         cfg = self.config
-        return cascade(
-            prior.mean, np.eye(n), damped_constraints(constraints, cfg["lam"]),
-            cfg["covariance"], cfg["cond_threshold"], cfg["rcond"], self.name, self._compiled,
-        )
+        damped = damped_constraints(constraints, cfg["lam"])
+        eye = np.eye(n)
+
+        def run(cons: Sequence[SoftConstraint]) -> SolveResult:
+            return cascade(prior.mean, eye, cons, cfg["covariance"], cfg["cond_threshold"], cfg["rcond"],
+                           self.name, self._compiled)
+
+        res = run(damped)
+        if limits is None and lb is None and ub is None and G is None and h is None:
+            return res
+        return limited_mode(res, prior.mean, damped, limits_of(n, lb, ub, G, h, limits), self._backend,
+                            cfg["demand_threshold"], cfg["residual_rtol"], run)

@@ -102,10 +102,8 @@ from .hierarchy import (
     singular_values,
 )
 from .infeasibility import diagnose_infeasible, eq_label_for
-from .qp_backends import FEAS_RTOL, QPData, check_backend, qp_backend
+from .qp_backends import FEAS_RTOL, RELAX_RTOL, check_backend, limits_qp, qp_backend
 
-#: Relative relaxation of the limits for the retry of a level QP that failed at a degenerate vertex.
-RELAX_RTOL = 1e-9
 #: Relative slack with which a closed-form level optimum counts as meeting the limits.
 SHORTCUT_RTOL = 1e-12
 
@@ -204,13 +202,13 @@ class HQPSolver(Solver):
         qp_calls = 0
 
         def feasible(x: np.ndarray) -> bool:
-            return limits.violation(x) <= SHORTCUT_RTOL * (1.0 + float(np.abs(x).max(initial=0.0)))
+            return limits.satisfied_by(x, SHORTCUT_RTOL)
 
         def solve_level(H: np.ndarray, f: np.ndarray, x0: np.ndarray, N: np.ndarray | None, known: bool, level: str) -> np.ndarray:
             """``x0 + N y`` for ``min ½ yᵀHy + fᵀy`` s.t. the limits; ``known``: ``x0`` is feasible."""
             nonlocal qp_calls
             qp_calls += 1
-            data = _level_data(H, f, x0, N, limits, known, 0.0)
+            data = limits_qp(H, f, x0, N, limits, known, 0.0)
             y, status = self._backend.solve(data, feasible=known)
             ok = y is not None and np.isfinite(y).all() and data.violation(y) <= FEAS_RTOL
             if ok and known and 0.5 * y @ H @ y + f @ y > 1e-12 * (1.0 + float(np.abs(f).max(initial=0.0))):
@@ -222,7 +220,7 @@ class HQPSolver(Solver):
             if not known:  # the first QP: the limits are at fault, or the backend
                 raise diagnose_infeasible(n, limits, None, None, eq_label_for([]), self.name, cfg["backend"], status)
             # a degenerate vertex: retry with the limits relaxed, else keep x0 (see the module docstring)
-            data = _level_data(H, f, x0, N, limits, known, RELAX_RTOL)
+            data = limits_qp(H, f, x0, N, limits, known, RELAX_RTOL)
             y, status2 = self._backend.solve(data, feasible=True)
             if y is not None and np.isfinite(y).all() and data.violation(y) <= FEAS_RTOL \
                     and 0.5 * y @ H @ y + f @ y <= 1e-12 * (1.0 + float(np.abs(f).max(initial=0.0))):
@@ -302,59 +300,3 @@ class HQPSolver(Solver):
         }
         return SolveResult(qdd, cov, diagnostics, self.name, info)
 
-
-def _relax(v: np.ndarray, sign: int, rtol: float) -> np.ndarray:
-    """``v`` moved outwards by ``rtol · (1 + |v|)`` (``sign`` +1 for upper, −1 for lower limits)."""
-    return v + sign * rtol * (1.0 + np.abs(np.where(np.isfinite(v), v, 0.0)))
-
-
-def _level_data(
-    H: np.ndarray,
-    f: np.ndarray,
-    x0: np.ndarray,
-    N: np.ndarray | None,
-    limits: Limits,
-    known: bool,
-    relax: float,
-) -> QPData:
-    """The QP of one level in ``y`` (``q̈ = x0 + N y``, ``N`` None: the identity).
-
-    With ``N`` the identity the bounds stay bounds; otherwise each bounded
-    joint is one two-sided row of ``N``.  ``known``: ``x0`` is feasible, so each
-    limit is widened to contain it (it may sit outside by the backend's
-    rounding, ≤ ``FEAS_RTOL`` = 1e-8 relative).  ``relax`` > 0 widens every limit further by
-    that much (relative).
-    """
-    rows: list[np.ndarray] = []
-    los: list[np.ndarray] = []
-    his: list[np.ndarray] = []
-    lb = ub = None
-    if limits.lb is not None or limits.ub is not None:
-        lo = np.full(x0.shape, -np.inf) if limits.lb is None else limits.lb - x0
-        hi = np.full(x0.shape, np.inf) if limits.ub is None else limits.ub - x0
-        if N is None:
-            lb = None if limits.lb is None else lo
-            ub = None if limits.ub is None else hi
-        else:
-            bounded = np.isfinite(lo) | np.isfinite(hi)
-            rows.append(N[bounded])
-            los.append(lo[bounded])
-            his.append(hi[bounded])
-    if limits.G is not None:
-        rows.append(limits.G if N is None else limits.G @ N)
-        los.append(np.full(limits.G.shape[0], -np.inf))
-        his.append(limits.h - limits.G @ x0)
-    C = np.concatenate(rows) if rows else None
-    lo_c = np.concatenate(los) if rows else None
-    hi_c = np.concatenate(his) if rows else None
-    if known:
-        lb = None if lb is None else np.minimum(lb, 0.0)
-        ub = None if ub is None else np.maximum(ub, 0.0)
-        lo_c = None if lo_c is None else np.minimum(lo_c, 0.0)
-        hi_c = None if hi_c is None else np.maximum(hi_c, 0.0)
-    if relax > 0:
-        lb = None if lb is None else _relax(lb, -1, relax)
-        ub = None if ub is None else _relax(ub, 1, relax)
-        lo_c = None if lo_c is None else _relax(lo_c, -1, relax)
-        hi_c = None if hi_c is None else _relax(hi_c, 1, relax)
-    return QPData(H, f, None, None, C, lo_c, hi_c, lb, ub)

@@ -44,9 +44,14 @@ rejected with :class:`~wbc.errors.CovarianceError` (use ``bayes`` or ``strict``)
 
 Limits (``lb, ub, G, h`` or ``limits=``) are passed to the QP solver as bounds
 (``lb``/``ub``), never as duplicated inequality rows (:mod:`.qp_backends`).
-When a solve fails, the smallest infeasible combination of {bounds,
-equalities, inequalities} is named in the error's ``constraint_set``
-(:mod:`.infeasibility`).
+When the limits themselves are infeasible, the smallest infeasible combination
+of {bounds, inequalities} is named in the error's ``constraint_set``
+(:mod:`.infeasibility`).  When the hard tasks cannot hold within the limits,
+the limits win, as in ``hqp`` and the limited ``bayes``: stage 1 finds the feasible ``q̈₁`` closest to the
+hard rows (``min |E q̈ − e|²``, :func:`wbc.solvers.limited.closest_feasible`,
+the same stage as in ``bayes``), stage 2 solves Eq. 13 with
+the hard rows held at ``E q̈₁``; the hard tasks that kept a residual are flagged
+incompatible (``info["limits_win"] = True``), and the step returns.
 
 Options
 -------
@@ -94,8 +99,16 @@ from .base import (
 from .cascade import cascade, kernel_module
 from .hierarchy import kept_directions, singular_values
 from .infeasibility import diagnose_infeasible, eq_label_for
+from .limited import closest_feasible
 from .optimality import active_count, verified_optimum
-from .qp_backends import FEAS_RTOL, QPData, check_backend, qp_backend
+from .qp_backends import (
+    FEAS_RTOL,
+    RELAX_RTOL,
+    QPData,
+    check_backend,
+    qp_backend,
+    relax_outwards,
+)
 
 _dpotrf, _dtrtrs, _dpocon, _dlange = lapack.dpotrf, lapack.dtrtrs, lapack.dpocon, lapack.dlange
 
@@ -243,13 +256,18 @@ class QPSolver(Solver):
         data = QPData(H * w, f * w, E, e, limits.G, None, limits.h, limits.lb, limits.ub)
         x, status = self._backend.solve(data)
         failed = x is None or not np.isfinite(x).all() or data.violation(x) > FEAS_RTOL
+        limits_win = False
         if failed:
             if x is not None and np.isfinite(x).all():
                 status = f"{status}, but constraints violated by {data.violation(x):.3g}"
             if not limits.empty:
-                raise diagnose_infeasible(n, limits, E, e, eq_label, self.name, cfg["backend"], status)
-            # no limits: the equalities are consistent by construction, so the closed form is the optimum
-            x = cascade(prior.mean, prior.cov, constraints, "posterior", np.inf, 1e-12, self.name, self._compiled).mean
+                x = self._limits_win(data, limits, eq_blocks, E, prior.mean, eq_label, status)
+                failed, limits_win = False, True
+                status = f"{status}; the hard tasks cannot be met within the limits: the limits win"
+            else:
+                # no limits: the equalities are consistent by construction, so the closed form is the optimum
+                x = cascade(prior.mean, prior.cov, constraints, "posterior", np.inf, 1e-12, self.name,
+                            self._compiled).mean
 
         # The covariance of the unconstrained posterior: H⁻¹ (the Hessian of Eq. 13 is the
         # posterior precision); with equality rows, single-step conditioning on all tasks.
@@ -265,6 +283,8 @@ class QPSolver(Solver):
         if failed:
             info["fallback"] = "closed_form"
             info["status"] = f"{status}: no solution from the backend, closed form used (no limits)"
+        elif limits_win:
+            info["limits_win"] = True
         else:
             x = verified_optimum(x, H, f, E, cov, limits, info, cfg["backend"],
                                  lambda: cascade(prior.mean, prior.cov, constraints, "posterior", np.inf, 1e-12,
@@ -290,6 +310,33 @@ class QPSolver(Solver):
         info["active_limits"] = active_count(limits, x)
         return SolveResult(x, cov, diagnostics, self.name, info)
 
+    def _limits_win(self, data: QPData, limits: Limits, eq_blocks: list[tuple[np.ndarray, np.ndarray]],
+                    E: np.ndarray | None, mu: np.ndarray, eq_label: str, status: str) -> np.ndarray:
+        """When the hard tasks and the limits cannot hold together: the limits win (module docstring).
+
+        Stage 1 is :func:`wbc.solvers.limited.closest_feasible` on the hard rows as given
+        (``eq_blocks``, not compressed: the metric is the tasks' own residual), the same stage 1 as
+        ``bayes``.  Raises what :func:`diagnose_infeasible` finds when the limits alone are infeasible.
+        """
+        n = mu.shape[0]
+        backend = self.config["backend"]
+        if E is None:
+            raise diagnose_infeasible(n, limits, None, None, eq_label, self.name, backend, status)
+        Eraw = np.concatenate([A for A, _ in eq_blocks])
+        eraw = np.concatenate([b for _, b in eq_blocks])
+        x1, st1 = closest_feasible(Eraw, eraw, mu, limits)
+        if x1 is None:
+            raise diagnose_infeasible(n, limits, None, None, eq_label, self.name, backend, f"{status}; {st1}")
+        # stage 2: Eq. 13 with the hard rows held where stage 1 left them (x1 is feasible)
+        for relax in (0.0, RELAX_RTOL):
+            lb = data.lb if data.lb is None or relax == 0 else relax_outwards(data.lb, -1, relax)
+            ub = data.ub if data.ub is None or relax == 0 else relax_outwards(data.ub, 1, relax)
+            hi = data.hi if data.hi is None or relax == 0 else relax_outwards(data.hi, 1, relax)
+            d2 = QPData(data.H, data.f, E, E @ x1, data.C, data.lo, hi, lb, ub)
+            x2, _ = self._backend.solve(d2, feasible=True)
+            if x2 is not None and np.isfinite(x2).all() and d2.violation(x2) <= FEAS_RTOL:
+                return x2
+        return x1
 
 def _whiten(
     c: SoftConstraint, eq_rtol: float, prior_scale: float = 0.0

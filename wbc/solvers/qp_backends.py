@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import ConfigError, SolverNotInstalledError, UnknownNameError
+from ..problem import Limits
 from .base import option_positive
 
 _C_INT = np.dtype(c_int)  # daqp's constraint-sense type
@@ -41,6 +42,9 @@ DEFAULT_TOLERANCE: dict[str, float] = {"proxqp": 1e-12, "osqp": 1e-9}
 DAQP_PRIMAL_TOL = 1e-10
 #: Relative tolerance of the post-solve check of limits and equalities.
 FEAS_RTOL = 1e-8
+#: Relative relaxation of the limits for the retry of a QP that failed at a degenerate vertex
+#: although a feasible point is known (``hqp`` below level 1, the limited cascade's second stage).
+RELAX_RTOL = 1e-9
 
 
 def _writeable(a: np.ndarray) -> np.ndarray:
@@ -318,3 +322,61 @@ class QPBackend:
         if not sol.found or sol.x is None:
             return None, "not found"
         return np.asarray(sol.x, dtype=float), "optimal"
+
+
+def relax_outwards(v: np.ndarray, sign: int, rtol: float) -> np.ndarray:
+    """``v`` moved outwards by ``rtol · (1 + |v|)`` (``sign`` +1 for upper, −1 for lower limits)."""
+    return v + sign * rtol * (1.0 + np.abs(np.where(np.isfinite(v), v, 0.0)))
+
+
+def limits_qp(
+    H: np.ndarray,
+    f: np.ndarray,
+    x0: np.ndarray,
+    N: np.ndarray | None,
+    limits: Limits,
+    known: bool,
+    relax: float,
+) -> QPData:
+    """The QP ``min ½ yᵀHy + fᵀy`` s.t. the limits on ``q̈ = x0 + N y`` (``N`` n × d, None: the identity).
+
+    With ``N`` the identity the bounds stay bounds; otherwise each bounded
+    joint is one two-sided row of ``N`` (``N`` need not be orthonormal: ``hqp``
+    passes a null-space basis, the limited cascade a covariance root).  ``known``: ``x0`` is feasible, so each
+    limit is widened to contain it (it may sit outside by the backend's
+    rounding, ≤ ``FEAS_RTOL`` = 1e-8 relative).  ``relax`` > 0 widens every limit further by
+    that much (relative).
+    """
+    rows: list[np.ndarray] = []
+    los: list[np.ndarray] = []
+    his: list[np.ndarray] = []
+    lb = ub = None
+    if limits.lb is not None or limits.ub is not None:
+        lo = np.full(x0.shape, -np.inf) if limits.lb is None else limits.lb - x0
+        hi = np.full(x0.shape, np.inf) if limits.ub is None else limits.ub - x0
+        if N is None:
+            lb = None if limits.lb is None else lo
+            ub = None if limits.ub is None else hi
+        else:
+            bounded = np.isfinite(lo) | np.isfinite(hi)
+            rows.append(N[bounded])
+            los.append(lo[bounded])
+            his.append(hi[bounded])
+    if limits.G is not None:
+        rows.append(limits.G if N is None else limits.G @ N)
+        los.append(np.full(limits.G.shape[0], -np.inf))
+        his.append(limits.h - limits.G @ x0)
+    C = np.concatenate(rows) if rows else None
+    lo_c = np.concatenate(los) if rows else None
+    hi_c = np.concatenate(his) if rows else None
+    if known:
+        lb = None if lb is None else np.minimum(lb, 0.0)
+        ub = None if ub is None else np.maximum(ub, 0.0)
+        lo_c = None if lo_c is None else np.minimum(lo_c, 0.0)
+        hi_c = None if hi_c is None else np.maximum(hi_c, 0.0)
+    if relax > 0:
+        lb = None if lb is None else relax_outwards(lb, -1, relax)
+        ub = None if ub is None else relax_outwards(ub, 1, relax)
+        lo_c = None if lo_c is None else relax_outwards(lo_c, -1, relax)
+        hi_c = None if hi_c is None else relax_outwards(hi_c, 1, relax)
+    return QPData(H, f, None, None, C, lo_c, hi_c, lb, ub)

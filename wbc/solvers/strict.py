@@ -34,8 +34,17 @@ dropped (:func:`wbc.linalg.range_root`, shared with ``hqp``): ``q̈ − μ_q`` t
 stays in the numerical range of ``Σq`` even when a zero eigenvalue rounds to
 ``+2e-16`` and a Cholesky factorization would succeed.
 
+Limits.  ``strict`` with limits (``lb, ub, G, h`` or ``limits=``) has the
+semantics of ``hqp`` with the same weighting and the limits above every task:
+when the null-space hierarchy's ``q̈`` meets the limits it is returned as it is
+(``hqp`` would return the same point: its feasible set only shrinks), otherwise
+the hierarchy is solved by :class:`~.hqp.HQPSolver` (``info["hqp"] = True``),
+whose levels are QPs over the limits.  A task the limits keep from being met is
+then flagged incompatible with its residual, as in ``hqp``.
+
 Options: ``weighting`` ("identity"), ``rcond`` (1e-10), ``projection_rtol`` (1e-6), ``cond_threshold`` (1e10),
-``residual_rtol`` (1e-6: a task left with a larger relative residual is flagged).
+``residual_rtol`` (1e-6: a task left with a larger relative residual is flagged); under limits the ``hqp``
+options ``backend`` ("daqp"), ``tolerance`` (None), ``max_iter`` (20000).
 """
 
 from __future__ import annotations
@@ -49,6 +58,7 @@ from numpy.typing import ArrayLike
 from ..constraints import SoftConstraint
 from ..gaussian import Gaussian
 from ..linalg import range_root, spd_inverse_root
+from ..problem import Limits
 from ..validation import as_covariance
 from .base import (
     DEFAULT_COND_THRESHOLD,
@@ -56,6 +66,7 @@ from .base import (
     SolveResult,
     TaskDiagnostics,
     check_problem,
+    limits_of,
     option_choice,
     option_positive,
 )
@@ -67,6 +78,7 @@ from .hierarchy import (
     kept_directions,
     singular_values,
 )
+from .hqp import HQPSolver
 
 
 def null_space_hierarchy(
@@ -119,12 +131,16 @@ class StrictSolver(Solver):
     """Strict prioritization by null-space projection, weighted as in Table I."""
 
     name = "strict"
+    accepts_limits = True
     options = {
         "weighting": "identity",
         "rcond": 1e-10,
         "projection_rtol": PROJECTION_RTOL,
         "cond_threshold": DEFAULT_COND_THRESHOLD,
         "residual_rtol": 1e-6,
+        "backend": "daqp",
+        "tolerance": None,
+        "max_iter": 20000,
     }
 
     def _check_options(self) -> None:
@@ -133,6 +149,7 @@ class StrictSolver(Solver):
         option_positive(self.name, "rcond", self.config["rcond"])
         option_positive(self.name, "residual_rtol", self.config["residual_rtol"])
         option_positive(self.name, "projection_rtol", self.config["projection_rtol"])
+        self._hqp = HQPSolver(**self.config)  # the same options; checks backend, tolerance, max_iter
 
     @property
     def needs_mass_matrix(self) -> bool:
@@ -155,14 +172,27 @@ class StrictSolver(Solver):
         prior: Gaussian,
         constraints: Sequence[SoftConstraint],
         mass_matrix: ArrayLike | None = None,
+        lb: ArrayLike | None = None,
+        ub: ArrayLike | None = None,
+        G: ArrayLike | None = None,
+        h: ArrayLike | None = None,
+        limits: Limits | None = None,
         **per_step: Any,
     ) -> SolveResult:
-        """Hierarchy over ``constraints`` (highest first); ``mass_matrix`` for ``weighting="mass"``."""
-        self._reject(per_step, ("mass_matrix",))
-        check_problem(prior, constraints)
+        """Hierarchy over ``constraints`` (highest first); ``mass_matrix`` for ``weighting="mass"``; under
+        ``lb ≤ q̈ ≤ ub``, ``G q̈ ≤ h`` (or ``limits=``) when given, with the semantics of ``hqp``."""
+        if per_step:
+            self._reject(per_step, ("mass_matrix", "lb", "ub", "G", "h", "limits"))
+        n = check_problem(prior, constraints)
         L = self.weighting_root(prior, mass_matrix)
         cfg = self.config
         qdd, cov, diags = null_space_hierarchy(
             prior.mean, L, constraints, cfg["rcond"], cfg["cond_threshold"], cfg["residual_rtol"], cfg["projection_rtol"]
         )
-        return SolveResult(qdd, cov, diags, self.name)
+        if limits is None and lb is None and ub is None and G is None and h is None:
+            return SolveResult(qdd, cov, diags, self.name)
+        lim = limits_of(n, lb, ub, G, h, limits)
+        if lim.empty or lim.satisfied_by(qdd):
+            return SolveResult(qdd, cov, diags, self.name)
+        res = self._hqp.solve(prior, constraints, mass_matrix=mass_matrix, limits=lim)
+        return SolveResult(res.mean, res.cov, res.diagnostics, self.name, {**res.info, "hqp": True})

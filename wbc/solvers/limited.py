@@ -1,0 +1,215 @@
+"""The Bayesian cascade under limits: the mode of ``N(μ, Σ)`` restricted to the feasible set.
+
+``bayes`` and ``damped`` combine the prior and the tasks into one Gaussian
+``N(μ, Σ)`` over ``q̈`` (Eq. 7–9).  Under limits ``lb ≤ q̈ ≤ ub``, ``G q̈ ≤ h``
+the command is the most probable feasible ``q̈`` (docs/solvers.md, "Limits in
+the Bayesian backends")::
+
+    q̈* = argmin (q̈ − μ)ᵀ Σ⁺ (q̈ − μ)   s.t.  the limits,  q̈ − μ ∈ range(Σ)
+
+The range condition keeps what hard tasks fixed (a hard task's rows span the
+null space of ``Σ``).  With ``Σ = L Lᵀ`` on its range (:func:`wbc.linalg.range_root`,
+``L`` n × r of full column rank) and ``q̈ = μ + L u`` the problem is the
+least-distance QP ``min ½|u|²`` subject to the limits on ``μ + L u``, solved by
+the project's QP backends (daqp by default).  When ``μ`` meets every limit it is
+the answer and no QP runs: the result is the unconstrained cascade's, object
+for object.
+
+With ``covariance="posterior"`` the density's exponent is Eq. 13's objective
+(``Σ⁻¹ = Σq⁻¹ + Σ_i A_iᵀ Σx_i⁻¹ A_i``), so ``bayes`` under limits equals ``qp``
+under the same limits.
+
+When the limits win.  If no ``q̈`` in ``μ + range(Σ)`` meets the limits — a hard
+task asks what the limits forbid — the limits are kept and the hard tasks give
+way: stage 1 (:func:`closest_feasible`) finds the feasible ``q̈₁`` closest to
+the hard tasks' rows, ``min Σ_h |A_h q̈ − b_h|²`` (pulled towards ``μ_q`` on what
+they leave free); stage 2 moves each hard task's target to ``A_h q̈₁`` — where
+the limits allow it — and takes the mode of the cascade so recomputed, which
+now meets the limits.  This is what ``qp`` does (Eq. 13 with the hard rows held
+at ``E q̈₁``), so ``bayes`` with ``covariance="posterior"`` equals ``qp`` here too.
+The hard tasks left with a residual are flagged incompatible; no exception
+leaves the step unless the limits alone are infeasible
+(:class:`~wbc.errors.InfeasibleError`, as in ``qp`` and ``hqp``).
+
+Covariance: ``Σ`` conditioned on the active limits as exact observations,
+``Σ − Σ Cᵀ (C Σ Cᵀ)⁺ C Σ`` with ``C`` the outward normals of the active rows.
+
+How much of each task's demand survived.  For a task ``A q̈ ≈ b`` and the prior
+mean ``μ_q``, ``Δ = A(μ − μ_q)`` is the change the unlimited cascade made in
+the task's space and ``Δ* = A(q̈* − μ_q)`` the change that survived the limits;
+``demand_met = clip(⟨Δ*, Δ⟩ / |Δ|², 0, 1)`` (1 when ``|Δ|`` is below rounding).
+A task with ``demand_met < demand_threshold`` (default 0.5: the limits, not the
+task, decided its motion) is flagged ``limited``.  The condition number of
+``Σx + J Σq Jᵀ`` cannot show this: it is bounded by ``Σx`` however far away
+the target is.  ``info["limit_distance"]`` is the Mahalanobis distance
+``|u|`` between the limited and unlimited commands.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+
+from ..constraints import SoftConstraint
+from ..errors import ConfigError
+from ..linalg import pinv_psd, range_root, sym
+from ..problem import Limits
+from .base import SolveResult, TaskDiagnostics, hard_residual_tol, option_positive
+from .infeasibility import diagnose_infeasible, eq_label_for
+from .optimality import active_rows
+from .qp_backends import (
+    FEAS_RTOL,
+    QPBackend,
+    check_backend,
+    limits_qp,
+    qp_backend,
+)
+
+#: Options every limited cascade takes (``bayes``, ``damped``), with their defaults.
+LIMIT_OPTIONS: dict[str, Any] = {
+    "backend": "daqp",
+    "tolerance": None,
+    "max_iter": 20000,
+    "demand_threshold": 0.5,
+    "residual_rtol": 1e-6,
+}
+#: Stage 1's pull towards ``μ`` on the free directions (relative to the fixed ones' unit weight).
+REGULARIZATION = 1e-8
+#: Eigenvalues of ``Σ`` at or below this fraction of the largest are fixed directions (``null(Σ)``).
+RANGE_RCOND = 1e-14
+#: Relative eigenvalue cut-off of the pseudo-inverse of ``C Σ Cᵀ`` (the active rows' covariance).
+ACTIVE_RCOND = 1e-12
+_STAGE1 = QPBackend("daqp")
+
+
+def check_limit_options(solver: str, cfg: dict[str, Any]) -> QPBackend:
+    """Validate the :data:`LIMIT_OPTIONS` in ``cfg``; returns the QP backend."""
+    check_backend(solver, cfg["backend"])
+    thr = cfg["demand_threshold"]
+    option_positive(solver, "demand_threshold", thr, allow_zero=True)
+    if thr > 1:
+        raise ConfigError(f"solver {solver!r}: demand_threshold must be in [0, 1], got {thr!r}")
+    option_positive(solver, "residual_rtol", cfg["residual_rtol"])
+    return qp_backend(solver, cfg)
+
+
+def demand_met(A: np.ndarray, free: np.ndarray, limited: np.ndarray, scale: float) -> float:
+    """``clip(⟨Δ*, Δ⟩/|Δ|², 0, 1)`` with ``Δ = A free``, ``Δ* = A limited``; 1 when ``|Δ| ≤ 1e-12 scale``."""
+    d = A @ free
+    dd = float(d @ d)
+    if dd <= (1e-12 * scale) ** 2:
+        return 1.0
+    return float(min(max(float(A @ limited @ d) / dd, 0.0), 1.0))
+
+
+def closest_feasible(E: np.ndarray | None, e: np.ndarray | None, pull: np.ndarray, limits: Limits
+                     ) -> tuple[np.ndarray | None, str]:
+    """``argmin |E q̈ − e|² + ε s² |q̈ − pull|²`` s.t. the limits (``s² = max_i |E_i|²``, ``ε = REGULARIZATION``).
+
+    Stage 1 of "the limits win" (``bayes``, ``damped`` and ``qp``): the feasible
+    point closest to the rows the limits forbid, pulled towards ``pull`` on the
+    directions ``E`` leaves free.  ``E|q̈`` at the optimum is unique (the
+    objective is strictly convex in it); the pull moves it by O(ε).  Solved by
+    daqp whatever the backend: the Hessian has condition ``1/ε``, where osqp
+    gives up (cond ≳ 1e8) and an active-set solver is exact.  Returns
+    ``(q̈, status)``, ``q̈`` None when the limits themselves are infeasible.
+    """
+    n = pull.shape[0]
+    if E is None or E.shape[0] == 0:
+        H, f, s2 = np.eye(n), np.zeros(n), 1.0  # no rows: the feasible point nearest to the pull
+    else:
+        s2 = max(float(np.max(np.sum(E * E, axis=1))), 1e-300)
+        H = E.T @ E + REGULARIZATION * s2 * np.eye(n)
+        f = E.T @ (E @ pull - e)
+    data = limits_qp(sym(H) / s2, f / s2, pull, None, limits, False, 0.0)
+    y, status = _STAGE1.solve(data)
+    if y is None or not np.isfinite(y).all() or data.violation(y) > FEAS_RTOL:
+        return None, status
+    return pull + y, status
+
+
+def limited_mode(
+    result: SolveResult,
+    prior_mean: np.ndarray,
+    constraints: Sequence[SoftConstraint],
+    limits: Limits,
+    backend: QPBackend,
+    demand_threshold: float,
+    residual_rtol: float,
+    rerun: Callable[[list[SoftConstraint]], SolveResult],
+) -> SolveResult:
+    """The mode of ``N(result.mean, result.cov)`` under ``limits`` (module docstring).
+
+    ``rerun(constraints)`` is the backend's unlimited cascade on other
+    constraints (the hard tasks' targets moved, when the limits win).
+    Returns ``result`` itself when its mean meets the limits.
+    """
+    mu = result.mean
+    if limits.empty or limits.satisfied_by(mu):
+        return result
+    n = mu.shape[0]
+    qp_calls = 0
+
+    def mode(res: SolveResult) -> tuple[np.ndarray | None, float]:
+        """The least-distance QP in ``u`` (``q̈ = μ + L u``); None when ``μ + range(Σ)`` misses the limits."""
+        nonlocal qp_calls
+        L, _, _ = range_root(res.cov, RANGE_RCOND)
+        r = L.shape[1]
+        if r == 0:
+            return (res.mean if limits.satisfied_by(res.mean) else None), 0.0
+        qp_calls += 1
+        data = limits_qp(np.eye(r), np.zeros(r), res.mean, L, limits, False, 0.0)
+        u, _ = backend.solve(data)
+        if u is None or not np.isfinite(u).all() or data.violation(u) > FEAS_RTOL:
+            return None, 0.0
+        return res.mean + L @ u, float(np.linalg.norm(u))
+
+    final = result
+    x, dist = mode(result)
+    limits_win = x is None
+    if x is None:  # μ + range(Σ) misses the feasible set: the limits win
+        hard = [c for c in constraints if c.hard and c.rows]
+        E = np.concatenate([c.A for c in hard]) if hard else None
+        e = np.concatenate([c.b for c in hard]) if hard else None
+        x1, status = closest_feasible(E, e, prior_mean, limits)
+        qp_calls += 1
+        if x1 is None:  # the limits themselves are infeasible, or the backend failed
+            raise diagnose_infeasible(n, limits, None, None, eq_label_for([]), result.solver, "daqp", status)
+        # the hard tasks' targets moved to where the limits allow, then the cascade and its mode again
+        moved = [SoftConstraint.from_validated(c.A, c.A @ x1, c.cov, c.name) if c.hard and c.rows else c
+                 for c in constraints]
+        final = rerun(moved)
+        x, _ = mode(final)
+        if x is None:  # directions fixed by other than the hard tasks (a singular prior): keep stage 1
+            x = x1
+        _, V, w = range_root(result.cov, RANGE_RCOND)
+        dist = float(np.linalg.norm(V.T @ (x - mu) / np.sqrt(w))) if w.size else 0.0
+    active = active_rows(limits, x)
+    Sigma = final.cov
+
+    def covariance() -> np.ndarray:
+        if active is None:
+            return Sigma
+        SC = Sigma @ active.T
+        return sym(Sigma - SC @ pinv_psd(active @ SC, ACTIVE_RCOND) @ SC.T)
+
+    cons = tuple(constraints)
+
+    def diagnostics() -> list[TaskDiagnostics]:
+        free, lim = mu - prior_mean, x - prior_mean
+        out = []
+        for c, d in zip(cons, result.diagnostics):
+            res = float(np.linalg.norm(c.A @ x - c.b))
+            scale = 1.0 + float(np.abs(c.b).max(initial=0.0)) + float(np.abs(c.A @ prior_mean).max(initial=0.0))
+            met = demand_met(c.A, free, lim, scale) if c.rows else 1.0
+            bad = d.incompatible or (c.hard and res > hard_residual_tol(c, x, residual_rtol))
+            out.append(TaskDiagnostics(c.name, d.condition_number, bool(bad), res, c.hard, met,
+                                       met < demand_threshold))
+        return out
+
+    info = dict(result.info)
+    info.update({"limit_backend": backend.name, "limit_qp_calls": qp_calls, "limits_win": limits_win,
+                 "limit_distance": dist, "active_limits": 0 if active is None else int(active.shape[0])})
+    return SolveResult(x, covariance, diagnostics, result.solver, info)
