@@ -206,3 +206,34 @@ def test_limits_as_one_record_or_as_keywords():
             solver.solve(prior, [c], lb=-0.2, limits=Limits(lb=np.full(4, -0.2)))
         with pytest.raises(InputError, match="limits must be a wbc.Limits"):
             solver.solve(prior, [c], limits=(-0.2, 0.3))
+
+
+def test_config_file_sets_the_limits(tmp_path):
+    from wbc.joint_limits import JointLimits
+
+    p = tmp_path / "c.toml"
+    p.write_text('[solver]\nname = "bayes"\n')
+    assert load_config(p)["limits"] == "robot"  # the controller's default: the robot's own limits
+    p.write_text('[limits]\non = false\n')
+    assert load_config(p)["limits"] is None
+    p.write_text('[limits]\nhorizon = 0.05\ntorque = false\nacceleration = 40\n')
+    lim = load_config(p)["limits"]
+    assert isinstance(lim, JointLimits) and lim.horizon == 0.05 and not lim.torque and lim.acceleration == 40
+    assert lim.with_period(1e-3).dt == 1e-3 and lim.with_period(1e-3).horizon == 0.05
+
+
+@pytest.mark.parametrize(
+    "text, match",
+    [
+        ("[limits]\nhorizn = 0.05\n", "unknown key 'horizn'"),
+        ('[limits]\ntorque = "yes"\n', "torque must be true or false"),
+        ("[limits]\nhorizon = true\n", "horizon must be a number"),
+        ("[limits]\nhorizon = -1.0\n", "horizon must be > 0"),
+        ("limits = 3\n", r"\[limits\] must be a table"),
+    ],
+)
+def test_bad_limits_in_a_config_file_are_named(tmp_path, text, match):
+    p = tmp_path / "c.toml"
+    p.write_text(text)
+    with pytest.raises(ConfigError, match=match):
+        load_config(p)

@@ -8,7 +8,7 @@ from tasks import ExpertPDTask, FunctionTask, PosturePrior
 from wbc import make_solver
 from wbc.controller import WholeBodyController
 from wbc.errors import ConfigError
-from wbc.loop import run
+from wbc.loop import Observer, run
 from wbc.recorder import Recorder
 from wbc.solvers import Solver
 
@@ -75,7 +75,7 @@ def test_kinematic_and_torque_modes_agree(planar7):
 
 
 def test_torque_is_inverse_dynamics_of_the_commanded_acceleration(planar7):
-    ctrl, _ = reaching_controller(planar7, "bayes")
+    ctrl, _ = reaching_controller(planar7, "bayes", dt=1e-3)
     q = q_start(planar7)
     qd = np.linspace(-0.2, 0.2, 7)
     step = ctrl.step(q, qd, 0.0)
@@ -89,8 +89,8 @@ def test_mass_weighted_prior_with_a_hard_task_is_the_dynamically_consistent_inve
     prior = PosturePrior(q_start(planar7), kp=1.0, kd=2.0)
     ee = ExpertPDTask(planar7, "ee", target=[2.0, 3.0], kp=25.0, cov=0.0, coords="xy")
     q, qd = q_start(planar7), np.zeros(7)
-    a = WholeBodyController(planar7, prior, [ee], "bayes", prior_covariance="mass").step(q, qd, 0.0)
-    b = WholeBodyController(planar7, prior, [ee], make_solver("strict", weighting="mass")).step(q, qd, 0.0)
+    a = WholeBodyController(planar7, prior, [ee], "bayes", prior_covariance="mass", limits=None).step(q, qd, 0.0)
+    b = WholeBodyController(planar7, prior, [ee], make_solver("strict", weighting="mass"), limits=None).step(q, qd, 0.0)
     np.testing.assert_allclose(a.qdd, b.qdd, atol=1e-8)
 
 
@@ -153,7 +153,8 @@ def test_backends_agree_where_the_theory_says_they_must(iiwa):
     q0, prior, soft = iiwa_tasks(iiwa, 1e-2)
     q = q0 + 0.05 * rng.standard_normal(7)
     qd = 0.1 * rng.standard_normal(7)
-    step = lambda solver, tasks, **kw: WholeBodyController(iiwa, prior, tasks, solver, **kw).step(q, qd, 0.0).qdd
+    step = lambda solver, tasks, **kw: WholeBodyController(iiwa, prior, tasks, solver, limits=None,
+                                                           **kw).step(q, qd, 0.0).qdd
     post = step(make_solver("bayes", covariance="posterior"), soft)
     np.testing.assert_allclose(step(make_solver("qp", backend="daqp"), soft), post, rtol=1e-7, atol=1e-7)
     # One task: the marginal and the posterior cascade have the same mean.
@@ -261,7 +262,7 @@ def test_the_controller_asks_the_backend_what_it_takes_not_its_name(planar7, acc
             WholeBodyController(planar7, prior, [ee], solver, limits=limits)
     ctrl = WholeBodyController(planar7, prior, [ee], solver, limits=limits if accepts_limits else None)
     ctrl.step(q_start(planar7), np.zeros(7), 0.0)
-    expected = ({"lb", "ub", "G", "h"} if accepts_limits else set()) | ({"mass_matrix"} if needs_mass else set())
+    expected = ({"limits"} if accepts_limits else set()) | ({"mass_matrix"} if needs_mass else set())
     assert solver.seen == [expected]
 
 
@@ -276,3 +277,102 @@ def test_the_placo_peer_takes_the_robots_limits_through_the_controller(planar7):
     ref = WholeBodyController(planar7, prior, [ee], make_solver("qp"), limits=JointLimits(dt=1e-3))
     q, qd = q_start(planar7), np.zeros(7)
     np.testing.assert_allclose(ctrl.step(q, qd, 0.0).qdd, ref.step(q, qd, 0.0).qdd, rtol=1e-6, atol=1e-8)
+
+
+# --------------------------------------------------------------------------- the robot's limits, on by default
+
+
+class _Worst(Observer):
+    """The worst ratio of |u|, |q̇| to the robot's limits over a run, and where q went."""
+
+    def __init__(self, robot):
+        self.robot, self.u, self.qd, self.q_out = robot, 0.0, 0.0, 0.0
+        self.limited_at = self.active_at = None
+
+    def state(self, k, t, q, qd):
+        lo, hi = self.robot.position_limits
+        self.qd = max(self.qd, float(np.max(np.abs(qd) / self.robot.velocity_limits)))
+        self.q_out = max(self.q_out, float(np.max(np.maximum(lo - q, q - hi))))
+
+    def step(self, k, step, q, qd):
+        self.u = max(self.u, float(np.max(np.abs(step.u) / self.robot.torque_limits)))
+        info = step.result.info
+        if self.active_at is None and (info.get("active_limits", 0) > 0 or info.get("qp_calls", 0) > 0):
+            self.active_at = step.t
+        if self.limited_at is None and "reach" in step.result.limited:
+            self.limited_at = step.t
+
+
+@pytest.mark.parametrize("solver", ["bayes", "damped", "strict", "qp", "hqp"])
+def test_an_unreachable_target_keeps_every_limit_in_every_mode(solver):
+    """iiwa, 1 kHz, torque control on the rigid-body plant: a precise reach (σ² = 1e-4) to a target 3 m away.
+    With the robot's limits (the default) no command passes an effort limit and no joint its speed or
+    position limit; the reach is flagged as cut by the limits within 0.1 s of a limit becoming active.
+    With limits=None the same run commands many times the effort limit (the test can fail)."""
+    iiwa = robots.load("kuka_iiwa")
+    q0 = np.array([0.0, 0.5, 0.0, -1.0, 0.0, 0.8, 0.0])
+    far = iiwa.frame_position(q0, "ee") + np.array([3.0, 0.0, 0.0])
+
+    def go(limits, duration=0.3):
+        reach = ExpertPDTask(iiwa, "ee", target=far, kp=100.0, cov=1e-4, name="reach")
+        kw = {} if limits == "robot" else {"limits": limits}
+        ctrl = WholeBodyController(iiwa, PosturePrior(q0, kp=10.0, cov=1.0), [reach], solver, **kw)
+        worst = _Worst(iiwa)
+        out = run(ctrl, robots.KinematicPlant(iiwa, dt=1e-3), q0, None, duration, observers=[worst])
+        return out, worst
+
+    out, worst = go("robot")
+    assert out.steps == 300
+    assert worst.u <= 1.0 + 1e-6 and worst.qd <= 1.0 + 1e-6 and worst.q_out <= 1e-9, (worst.u, worst.qd, worst.q_out)
+    assert worst.active_at is not None and worst.limited_at is not None
+    assert worst.limited_at - worst.active_at <= 0.1
+    _, free = go(None, 0.01)
+    assert free.u > 2.0
+
+
+def test_limits_are_on_by_default_and_off_with_none(planar7):
+    from wbc.joint_limits import JointLimits
+
+    prior = PosturePrior(q_start(planar7))
+    ee = ExpertPDTask(planar7, "ee", target=[2.0, 3.0], coords="xy")
+    ctrl = WholeBodyController(planar7, prior, [ee])
+    assert isinstance(ctrl.limits, JointLimits) and ctrl.limits.torque and ctrl.limits.dt is None
+    with pytest.raises(ConfigError, match="control period"):
+        ctrl.step(q_start(planar7), np.zeros(7), 0.0)
+    ctrl.bind_period(1e-3)
+    assert ctrl.dt == 1e-3 and ctrl.limits.dt == 1e-3 and ctrl.limits.horizon == pytest.approx(1e-2)
+    ctrl.step(q_start(planar7), np.zeros(7), 0.0)
+    with pytest.raises(ConfigError, match="plant"):
+        ctrl.bind_period(2e-3)
+    assert WholeBodyController(planar7, prior, [ee], limits=None).limits is None
+    with pytest.raises(ConfigError, match="'robot'"):
+        WholeBodyController(planar7, prior, [ee], limits="joint")
+    with pytest.raises(ConfigError, match="sample=True"):
+        WholeBodyController(planar7, prior, [ee], sample=True)
+    WholeBodyController(planar7, prior, [ee], sample=True, limits=None)
+
+
+def test_a_robot_without_limits_gets_infinite_bounds_on_every_backend(planar7):
+    """Continuous joints or missing limits (±inf in the model): the limits are infinite and every backend,
+    quadprog included, solves the unlimited problem."""
+
+    class Unlimited:
+        def __init__(self, robot):
+            self._r = robot
+
+        def __getattr__(self, name):
+            return getattr(self._r, name)
+
+        position_limits = property(lambda self: (np.full(self._r.nv, -np.inf), np.full(self._r.nv, np.inf)))
+        velocity_limits = property(lambda self: np.full(self._r.nv, np.inf))
+        torque_limits = property(lambda self: np.full(self._r.nv, np.inf))
+
+    robot = Unlimited(planar7)
+    prior = PosturePrior(q_start(planar7), cov=1.0)
+    ee = ExpertPDTask(planar7, "ee", target=[2.0, 3.0], coords="xy", cov=1e-3)
+    ref = WholeBodyController(robot, prior, [ee], "bayes", limits=None).step(q_start(planar7), np.zeros(7), 0.0)
+    for solver in ("bayes", "damped", "strict", make_solver("qp", backend="quadprog"), "qp", "hqp"):
+        step = WholeBodyController(robot, prior, [ee], solver, dt=1e-3).step(q_start(planar7), np.zeros(7), 0.0)
+        assert np.isfinite(step.qdd).all()
+        if solver == "bayes":
+            assert np.array_equal(step.qdd, ref.qdd)

@@ -81,7 +81,7 @@ def test_optional_robot_methods_change_nothing(iiwa, solver):
         prior = PosturePrior(q0, kp=10.0, cov=1.0)
         ee = ExpertPDTask(iiwa, "ee", target=x0 + 0.05, kp=100.0, cov=1e-3)
         wrist = ExpertPDTask(iiwa, "lbr_iiwa_link_4", target=[0.0, 0.1], kp=50.0, cov=1e-2, coords="xz")
-        return WholeBodyController(robot, prior, [ee, wrist], solver)
+        return WholeBodyController(robot, prior, [ee, wrist], solver, dt=1e-3)
 
     fast, slow = ctrl(iiwa), ctrl(ProtocolOnly(robots.load("kuka_iiwa")))  # own model: no shared caches
     rng = np.random.default_rng(1)
@@ -97,7 +97,7 @@ def test_optional_robot_methods_change_nothing(iiwa, solver):
 def test_lazy_mass_matrix_is_that_of_the_step_state(iiwa):
     q0 = np.full(iiwa.nv, 0.3)
     ctrl = WholeBodyController(iiwa, PosturePrior(q0, kp=10.0, cov=1.0),
-                               [ExpertPDTask(iiwa, "ee", target=[0.1, 0.0, 1.0], kp=100.0, cov=1e-3)])
+                               [ExpertPDTask(iiwa, "ee", target=[0.1, 0.0, 1.0], kp=100.0, cov=1e-3)], dt=1e-3)
     q = q0.copy()
     step = ctrl.step(q, np.zeros(iiwa.nv), 0.0)
     M_expected = iiwa.mass_matrix(q0)
@@ -168,7 +168,7 @@ def test_controller_configuration_is_read_only_and_steps_are_dataclasses(iiwa):
     import dataclasses
 
     q0 = np.full(iiwa.nv, 0.3)
-    ctrl = WholeBodyController(iiwa, PosturePrior(q0), [ExpertPDTask(iiwa, "ee", [0.1, 0.0, 1.0])])
+    ctrl = WholeBodyController(iiwa, PosturePrior(q0), [ExpertPDTask(iiwa, "ee", [0.1, 0.0, 1.0])], dt=1e-3)
     for attr, value in (("robot", iiwa), ("solver", "qp"), ("prior_covariance", "mass"), ("sample", True),
                         ("tasks", ()), ("limits", None)):
         with pytest.raises(AttributeError):
@@ -195,7 +195,7 @@ def test_a_replaced_step_recomputes_its_lazy_mass_matrix(iiwa):
     import dataclasses
 
     q0 = np.full(iiwa.nv, 0.3)
-    ctrl = WholeBodyController(iiwa, PosturePrior(q0), [ExpertPDTask(iiwa, "ee", [0.1, 0.0, 1.0])])
+    ctrl = WholeBodyController(iiwa, PosturePrior(q0), [ExpertPDTask(iiwa, "ee", [0.1, 0.0, 1.0])], limits=None)  # no torque rows: M is lazy
     step = ctrl.step(q0, np.zeros(iiwa.nv), 0.0)
     _ = step.M
     other = dataclasses.replace(step, q=q0 + 0.4)

@@ -162,7 +162,8 @@ def test_a_non_finite_command_never_reaches_the_plant(planar7):
 
 def test_a_fast_but_finite_state_is_not_judged_by_the_loop(planar7):
     """No divergence guard: |q̇| far beyond 1e3 rad/s is the plant's and the tasks' business, not the loop's."""
-    pull = WholeBodyController(planar7, PosturePrior(q_start(planar7) + 1.0, kp=1e9, cov=1e-6), [], "bayes")
+    pull = WholeBodyController(planar7, PosturePrior(q_start(planar7) + 1.0, kp=1e9, cov=1e-6), [], "bayes",
+                               limits=None)
     out = run(pull, robots.KinematicPlant(planar7, dt=1e-3), q_start(planar7), None, 0.003, mode="acceleration")
     assert out.ok and out.steps == 3 and np.abs(out.qd).max() > 1e3
 

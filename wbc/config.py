@@ -6,6 +6,14 @@
     name = "qp"          # bayes | qp | strict | damped | hqp
     backend = "daqp"     # every other key is an option of that solver
 
+    [limits]             # optional: the robot's limits (on by default)
+    on = true            # false: no limits (WholeBodyController(..., limits=None))
+    horizon = 0.01       # s, the position damper's horizon (default 10 dt)
+    position = true
+    velocity = true
+    torque = true        # −τ ≤ M q̈ + h ≤ τ
+    acceleration = 50.0  # rad/s², optional symmetric bound
+
 Unknown sections, unknown keys and values of the wrong type are rejected with
 a :class:`wbc.errors.ConfigError` that names the key.  Other layers (the
 comparison suite) declare their own sections through ``sections``.
@@ -19,8 +27,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from .errors import ConfigError
+from .errors import ConfigError, InputError
+from .joint_limits import JointLimits
 from .solvers import SOLVERS, Solver, solver_class
+
+#: The keys of a ``[limits]`` table and their types.
+LIMIT_KEYS: dict[str, tuple[type, ...]] = {"on": (bool,), "horizon": (int, float), "position": (bool,),
+                                           "velocity": (bool,), "torque": (bool,), "acceleration": (int, float)}
 
 
 @dataclass(frozen=True)
@@ -73,8 +86,31 @@ def solver_config(table: Mapping[str, Any], where: str = "[solver]") -> SolverCo
     return cfg
 
 
+def limits_config(table: Mapping[str, Any], where: str = "[limits]") -> JointLimits | None:
+    """Check a ``[limits]`` table: :class:`JointLimits` (its control period left to the controller), or
+    None for ``on = false``."""
+    if not isinstance(table, Mapping):
+        raise ConfigError(f"{where} must be a table, got {type(table).__name__}")
+    for key, value in table.items():
+        if key not in LIMIT_KEYS:
+            raise ConfigError(f"{where} unknown key {key!r}; valid keys: {', '.join(LIMIT_KEYS)}")
+        types = LIMIT_KEYS[key]
+        if not isinstance(value, types) or (bool not in types and isinstance(value, bool)):
+            raise ConfigError(f"{where} {key} must be {'true or false' if bool in types else 'a number'}, "
+                              f"got {value!r}")
+    if not table.get("on", True):
+        return None
+    try:
+        return JointLimits(**{k: v for k, v in table.items() if k != "on"})
+    except InputError as e:
+        raise ConfigError(f"{where} {e}") from None
+
+
 def load_config(path: str | Path, sections: Mapping[str, Any] | None = None) -> dict[str, Any]:
-    """Read a TOML config; returns ``{"solver": SolverConfig, <section>: table, ...}``.
+    """Read a TOML config; returns ``{"solver": SolverConfig, "limits": ..., <section>: table, ...}``.
+
+    ``"limits"`` is :func:`limits_config` of the ``[limits]`` table, or ``"robot"`` (the
+    controller's default, the robot's own limits) when the file has none.
 
     ``sections`` maps further allowed section names to a validator
     ``callable(table) -> value`` (or None to accept the table as it is).
@@ -88,12 +124,13 @@ def load_config(path: str | Path, sections: Mapping[str, Any] | None = None) -> 
         raise ConfigError(f"config file {p} cannot be read: {e}") from None
     except tomllib.TOMLDecodeError as e:
         raise ConfigError(f"config file {p} is not valid TOML: {e}") from None
-    allowed = {"solver"} | set(sections or {})
+    allowed = {"solver", "limits"} | set(sections or {})
     unknown = sorted(set(raw) - allowed)
     if unknown:
         raise ConfigError(f"config file {p}: unknown section or key {', '.join(map(repr, unknown))}; valid: {', '.join(sorted(allowed))}")
     try:
-        out: dict[str, Any] = {"solver": solver_config(raw.get("solver", {}))}
+        out: dict[str, Any] = {"solver": solver_config(raw.get("solver", {})),
+                               "limits": limits_config(raw["limits"]) if "limits" in raw else "robot"}
     except ConfigError as e:
         raise ConfigError(f"config file {p}: {e}") from None
     for name, check in (sections or {}).items():

@@ -29,6 +29,7 @@ import numpy as np
 from .constraints import SoftConstraint
 from .errors import ConfigError, InputError
 from .gaussian import Gaussian
+from .joint_limits import JointLimits
 from .linalg import spd_inverse
 from .problem import Limits
 from .robot import RobotModel
@@ -107,9 +108,16 @@ class WholeBodyController:
         Highest priority first (the order matters for ``strict``/``hqp`` and
         for the diagnostics of ``bayes``).
     solver : Solver or backend name
-    limits : LimitSource, optional
-        Bounds on q̈, for a backend whose ``accepts_limits`` is true (``qp``,
-        ``hqp``); refused by the others.
+    limits : LimitSource, "robot" (default) or None
+        Bounds on q̈, for a backend whose ``accepts_limits`` is true (every
+        built-in one).  "robot": the robot's own position, velocity and effort
+        limits, read from its model (:class:`wbc.joint_limits.JointLimits`
+        with its defaults: horizon ``10 dt``, torque rows
+        ``−τ ≤ M q̈ + h ≤ τ``); ``None`` turns limits off.
+    dt : float, optional
+        The control period, s, which the limits need (velocity over one
+        period, the position damper's horizon).  ``wbc.loop.run`` sets it from
+        the plant when not given (:meth:`bind_period`).
     prior_covariance : "task" (default) or "mass"
         "mass": use ``mass_scale · M⁻¹`` as the prior covariance (appendix).
     sample : bool
@@ -121,9 +129,9 @@ class WholeBodyController:
     """
 
     def __init__(self, robot: RobotModel, prior: PriorSource, tasks: Sequence[ConstraintSource],
-                 solver: Solver | str = "bayes", limits: LimitSource | None = None,
+                 solver: Solver | str = "bayes", limits: LimitSource | str | None = "robot",
                  prior_covariance: str = "task", mass_scale: float = 1.0, sample: bool = False,
-                 rng: np.random.Generator | int | None = None):
+                 rng: np.random.Generator | int | None = None, dt: float | None = None):
         self._robot = robot
         self._prior_task = prior
         self._tasks = tuple(tasks)
@@ -136,6 +144,14 @@ class WholeBodyController:
             if not callable(getattr(task, "constraint", None)) or not hasattr(task, "name"):
                 raise ConfigError(f"task {i} must have a name and a constraint(robot, q, qd, t) method "
                                   f"(a tasks.ConstraintTask), got {type(task).__name__}")
+        if isinstance(limits, str):
+            if limits != "robot":
+                raise ConfigError(f"limits must be 'robot' (the robot's own, the default), None (off) or a limit "
+                                  f"source such as wbc.joint_limits.JointLimits, got {limits!r}")
+            limits = JointLimits()
+        if limits is not None and not callable(getattr(limits, "limits", None)):
+            raise ConfigError(f"limits must have a limits(robot, q, qd) method (e.g. wbc.joint_limits.JointLimits), "
+                              f"got {type(limits).__name__}")
         if limits is not None and not self._solver.accepts_limits:
             raise ConfigError(
                 f"limits need a backend that accepts them (accepts_limits: {', '.join(limit_backends())}); "
@@ -147,19 +163,25 @@ class WholeBodyController:
                 and mass_scale > 0):
             raise ConfigError(f"mass_scale must be a positive number, got {mass_scale!r}")
         if sample and limits is not None:
-            raise ConfigError("sample=True with limits: the combined covariance ignores the active inequalities, "
-                              "so samples would break the limits; command the mean (sample=False)")
+            raise ConfigError("sample=True with limits: a sample of the combined Gaussian can break the limits the "
+                              "mean meets; command the mean (sample=False), or turn the limits off (limits=None)")
         names = [t.name for t in self._tasks]
         dup = sorted({n for n in names if names.count(n) > 1})
         if dup:
             raise ConfigError(f"task names must be unique; repeated: {', '.join(dup)}")
         self._limits = limits
+        self._dt: float | None = None
+        if dt is not None:
+            self.bind_period(dt)
         self._prior_covariance = prior_covariance
         self._mass_scale = float(mass_scale)
         self._sample = bool(sample)
         self.rng = np.random.default_rng(rng)
         self._needs_mass = bool(self._solver.needs_mass_matrix)
-        self._mass_in_step = self._needs_mass or prior_covariance == "mass"
+        # M in the step when the backend or the prior needs it, or when the limits compute it anyway
+        # (torque rows; the robot caches M(q) and h(q, q̇), so Eq. 14 is then one product)
+        self._mass_in_step = (self._needs_mass or prior_covariance == "mass"
+                              or bool(getattr(limits, "uses_dynamics", False)))
         # optional in the protocol: a fused kinematic pass, and u = M q̈ + h in one pass (rnea)
         self._update = getattr(robot, "update", None)
         self._inverse_dynamics = getattr(robot, "inverse_dynamics", None)
@@ -187,6 +209,28 @@ class WholeBodyController:
     @property
     def limits(self) -> LimitSource | None:
         return self._limits
+
+    @property
+    def dt(self) -> float | None:
+        """The control period, s (None until given or bound by :meth:`bind_period`)."""
+        return self._dt
+
+    def bind_period(self, dt: float) -> None:
+        """Give the controller its control period ``dt`` (s), and the limits that have none.
+
+        A second call with another period is refused: the limits were made for the first.
+        """
+        if not (isinstance(dt, (int, float, np.integer, np.floating)) and math.isfinite(dt) and dt > 0):
+            raise ConfigError(f"the control period dt must be a positive number of seconds, got {dt!r}")
+        if self._dt is not None:
+            if not math.isclose(self._dt, dt, rel_tol=1e-12):
+                raise ConfigError(f"the controller runs at dt = {self._dt} s, the plant at {dt} s: build the "
+                                  "controller with the plant's period")
+            return
+        self._dt = float(dt)
+        with_period = getattr(self._limits, "with_period", None)
+        if with_period is not None:
+            self._limits = with_period(self._dt)
 
     @property
     def prior_covariance(self) -> str:
@@ -230,8 +274,7 @@ class WholeBodyController:
         if self._needs_mass:
             kw["mass_matrix"] = M
         if self._limits is not None:
-            lim = self._limits.limits(robot, q, qd)
-            kw.update(lb=lim.lb, ub=lim.ub, G=lim.G, h=lim.h)
+            kw["limits"] = self._limits.limits(robot, q, qd)
         result = self._solver.solve(prior, constraints, **kw)
         qdd = result.mean
         if self._sample:

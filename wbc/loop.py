@@ -154,6 +154,7 @@ def run(controller: WholeBodyController, plant: Plant, q0: Any, qd0: Any | None,
     q = np.array(q0, dtype=float)
     qd = np.zeros(controller.robot.nv) if qd0 is None else np.array(qd0, dtype=float)
     dt = plant.dt
+    controller.bind_period(dt)  # the limits need the control period: the plant's
     n = int(round(duration / dt))
     send = plant.step_torque if mode == "torque" else plant.step_acceleration
     torque = mode == "torque"

@@ -8,7 +8,7 @@ here (``tasks.JointLimits``) without importing the solver package.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -23,12 +23,25 @@ SATISFIED_RTOL = 1e-12
 
 @dataclass(frozen=True, slots=True)
 class Limits:
-    """Bounds ``lb ≤ q̈ ≤ ub`` and inequalities ``G q̈ ≤ h`` (either may be absent)."""
+    """Bounds ``lb ≤ q̈ ≤ ub`` and inequalities ``G q̈ ≤ h`` (either may be absent).
+
+    ``n``: the number of joints the limits were validated for by :meth:`checked` (or promised by
+    :meth:`from_validated`); None for limits built directly, which a backend validates when given them.
+    """
 
     lb: np.ndarray | None = None
     ub: np.ndarray | None = None
     G: np.ndarray | None = None
     h: np.ndarray | None = None
+    n: int | None = field(default=None, compare=False)
+
+    @classmethod
+    def from_validated(cls, n: int, lb: np.ndarray | None, ub: np.ndarray | None, G: np.ndarray | None,
+                       h: np.ndarray | None) -> "Limits":
+        """The hot-loop constructor: float64 arrays of the right shapes for ``n`` joints, computed this
+        step from a validated state (``tasks.JointLimits``), ``lb ≤ ub``, no NaN — the caller's promise;
+        nothing is checked."""
+        return cls(lb, ub, G, h, n)
 
     @property
     def empty(self) -> bool:
@@ -57,7 +70,7 @@ class Limits:
         if G is not None:
             Gm = as_matrix(G, "G", cols=n)
             hv = as_vector(h, "h", Gm.shape[0])
-        return cls(lbv, ubv, Gm, hv)
+        return cls(lbv, ubv, Gm, hv, n)
 
     def violation(self, x: np.ndarray) -> float:
         """Largest violation of the limits at ``x`` (0 when satisfied)."""
@@ -72,8 +85,16 @@ class Limits:
 
     def satisfied_by(self, x: np.ndarray, rtol: float = SATISFIED_RTOL) -> bool:
         """Whether ``x`` meets the limits within ``rtol · (1 + |x|∞)`` (a point a QP solver returned
-        sits on an active limit up to its rounding)."""
-        return self.violation(x) <= rtol * (1.0 + float(np.abs(x).max(initial=0.0)))
+        sits on an active limit up to its rounding).  The same test as ``violation(x) <= tol``, with
+        fewer operations: it runs at every control step."""
+        if x.shape[0] == 0:
+            return True
+        tol = rtol * (1.0 + float(abs(x).max()))
+        if self.lb is not None and float((self.lb - x).max()) > tol:
+            return False
+        if self.ub is not None and float((x - self.ub).max()) > tol:
+            return False
+        return self.G is None or self.G.shape[0] == 0 or float((self.G @ x - self.h).max()) <= tol
 
 
 def _bound(x: ArrayLike | None, name: str, n: int, fill: float) -> np.ndarray | None:

@@ -65,14 +65,16 @@ def nominal(robot) -> np.ndarray:
     return np.clip(q, lo + 0.1, hi - 0.1)
 
 
-def controller(robot, solver) -> WholeBodyController:
+def controller(robot, solver, limits: bool = False) -> WholeBodyController:
+    """The bench's controller at 1 kHz; ``limits``: the robot's position, velocity and torque limits on."""
     q0 = nominal(robot)
     tasks = []
     for frame, coords in ROBOT_FRAMES[robot.name]:
         x = robot.frame_position(q0, frame)
         rows = ["xyz".index(c) for c in coords]
         tasks.append(ExpertPDTask(robot, frame, target=x[rows] + 0.05, kp=100.0, cov=1e-3, coords=coords, name=frame))
-    return WholeBodyController(robot, PosturePrior(q0, kp=10.0, cov=1.0), tasks, solver)
+    return WholeBodyController(robot, PosturePrior(q0, kp=10.0, cov=1.0), tasks, solver,
+                               limits="robot" if limits else None, dt=1e-3)
 
 
 def step_us(fn, states, repeat: int = 3) -> float:
@@ -80,8 +82,11 @@ def step_us(fn, states, repeat: int = 3) -> float:
     return median_us(fn, states, min_calls=repeat * len(states), min_time=0.0)
 
 
-def placo_step(robot, set_joint: bool = False) -> Any:
+def placo_step(robot, set_joint: bool = False, limits: bool = False) -> Any:
     """placo's KinematicsSolver on the same URDF, frames and posture; returns ``step(q, qd)``.
+
+    ``limits``: placo's joint and velocity limits on (``enable_joint_limits``,
+    ``enable_velocity_limits``; placo's kinematics solver has no torque limits).
 
     The state goes in as one assignment of ``state.q`` (placo's floating base
     first, then the joints in our order, checked), or with ``set_joint=True``
@@ -96,6 +101,8 @@ def placo_step(robot, set_joint: bool = False) -> Any:
     solver = placo.KinematicsSolver(pr)
     solver.mask_fbase(True)
     solver.dt = 1e-3
+    solver.enable_joint_limits(limits)
+    solver.enable_velocity_limits(limits)
     q0 = nominal(robot)
     names = list(robot.joint_names)
     if list(pr.model.names)[2:] != names or pr.model.nq != robot.nq + 7:
@@ -126,10 +133,10 @@ def placo_step(robot, set_joint: bool = False) -> Any:
 
 
 def sim_speed(robot, seconds: float = 0.5, repeat: int = 3) -> float:
-    """Simulated seconds per wall second: pybullet at 1 kHz under the ``bayes`` controller, through the
+    """Simulated seconds per wall second: pybullet at 1 kHz under the ``bayes`` controller (limits on), through the
     control loop :func:`wbc.loop.run` — the median of ``repeat`` runs of ``seconds`` simulated seconds each,
     from rest at the nominal posture."""
-    ctrl = controller(robot, make_solver("bayes"))
+    ctrl = controller(robot, make_solver("bayes"), limits=True)
     speeds = []
     with robots.BulletPlant(robot, dt=1e-3) as plant:
         for _ in range(repeat):
@@ -152,33 +159,38 @@ def run(robot_names=tuple(ROBOT_FRAMES), n_states: int = 200, seed: int = 0, sim
         lo, hi = robot.position_limits
         states = [(np.clip(q0 + 0.05 * rng.standard_normal(robot.nv), lo, hi), 0.1 * rng.standard_normal(robot.nv))
                   for _ in range(n_states)]
-        try:
-            placo_us = step_us(placo_step(robot), states)
-            placo_sj_us = step_us(placo_step(robot, set_joint=True), states)
-        except Exception as e:  # reported, not hidden
-            placo_us = placo_sj_us = float("nan")
-            placo_err = str(e)
-        else:
-            placo_err = None
-        for label, sname, opts in SOLVERS:
-            ctrl = controller(robot, make_solver(sname, **opts))
-            us = step_us(lambda q, qd: ctrl.step(q, qd, 0.0), states)
-            row = {"robot": name, "solver": label, "step_us": us, "placo_us": placo_us,
-                   "ratio_to_placo": us / placo_us, "placo_set_joint_us": placo_sj_us,
-                   "ratio_to_placo_set_joint": us / placo_sj_us}
-            if placo_err:
-                row["placo_error"] = placo_err
-            rows.append(row)
+        for limits in (False, True):
+            try:
+                placo_us = step_us(placo_step(robot, limits=limits), states)
+                placo_sj_us = step_us(placo_step(robot, set_joint=True, limits=limits), states)
+            except Exception as e:  # reported, not hidden
+                placo_us = placo_sj_us = float("nan")
+                placo_err = str(e)
+            else:
+                placo_err = None
+            for label, sname, opts in SOLVERS:
+                ctrl = controller(robot, make_solver(sname, **opts), limits)
+                us = step_us(lambda q, qd: ctrl.step(q, qd, 0.0), states)
+                row = {"robot": name, "solver": label, "limits": limits, "step_us": us, "placo_us": placo_us,
+                       "ratio_to_placo": us / placo_us, "placo_set_joint_us": placo_sj_us,
+                       "ratio_to_placo_set_joint": us / placo_sj_us}
+                if placo_err:
+                    row["placo_error"] = placo_err
+                rows.append(row)
         speed[name] = sim_speed(robot, sim_seconds, sim_repeat)
     return {"benchmark": "control", "rows": rows, "sim_speed": speed, "n_states": n_states, "kernel": KERNEL,
             "note": "step = kinematics + tasks + solve + torques (Eq. 14); placo = state.q assignment + "
-                    "KinematicsSolver update + solve; placo_set_joint = the same with set_joint per joint"}
+                    "KinematicsSolver update + solve; placo_set_joint = the same with set_joint per joint; "
+                    "limits: ours the robot's position, velocity and torque limits, placo's its joint and "
+                    "velocity limits"}
 
 
 def table(result: dict[str, Any]) -> str:
-    out = ["| robot | solver | step µs | placo µs | ratio | placo (set_joint) µs | ratio |", "|---|---|---|---|---|---|---|"]
+    out = ["| robot | solver | limits | step µs | placo µs | ratio | placo (set_joint) µs | ratio |",
+           "|---|---|---|---|---|---|---|---|"]
     for r in result["rows"]:
-        out.append(f"| {r['robot']} | {r['solver']} | {r['step_us']:.1f} | {r['placo_us']:.1f} | "
+        out.append(f"| {r['robot']} | {r['solver']} | {'on' if r['limits'] else 'off'} | {r['step_us']:.1f} | "
+                   f"{r['placo_us']:.1f} | "
                    f"{r['ratio_to_placo']:.2f}× | {r['placo_set_joint_us']:.1f} | {r['ratio_to_placo_set_joint']:.2f}× |")
     out += ["", "| robot | simulated s per wall s (1 kHz pybullet + bayes) |", "|---|---|"]
     out += [f"| {k} | {v:.1f} |" for k, v in result["sim_speed"].items()]

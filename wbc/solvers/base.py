@@ -223,6 +223,10 @@ def limits_of(n: int, lb: ArrayLike | None = None, ub: ArrayLike | None = None, 
         raise InputError(f"limits must be a wbc.Limits, got {type(limits).__name__}")
     if not (lb is None and ub is None and G is None and h is None):
         raise InputError("give the limits either as limits=Limits(...) or as lb, ub, G, h, not both")
+    if limits.n == n:  # validated (or promised) for these joints
+        return limits
+    if limits.n is not None:
+        raise InputError(f"the limits are for {limits.n} joints, the problem has {n}")
     return Limits.checked(n, limits.lb, limits.ub, limits.G, limits.h)
 
 

@@ -64,6 +64,10 @@ level's optimal residual is above ``residual_rtol`` (relative, see
 :func:`~.base.hard_residual_tol`) — it cannot be met together with the levels
 above and the limits — or the condition number is past ``cond_threshold``.
 
+With a QP solved (a limit shaped the answer) each task also reports
+``demand_met`` against the unlimited hierarchy (``strict``'s answer) and is
+flagged ``limited`` below ``demand_threshold`` (0.5; :mod:`.limited`).
+
 Options: ``backend`` ("daqp"), ``weighting`` ("identity"), ``regularization``
 (1e-8), ``rcond`` (1e-10), ``projection_rtol`` (1e-6), ``cond_threshold`` (1e10), ``residual_rtol``
 (1e-6), ``shortcut`` (True), ``tolerance`` (None: per backend, proxqp 1e-12,
@@ -88,6 +92,7 @@ from .base import (
     DEFAULT_COND_THRESHOLD,
     Solver,
     SolveResult,
+    TaskDiagnostics,
     check_problem,
     limits_of,
     option_choice,
@@ -102,6 +107,7 @@ from .hierarchy import (
     singular_values,
 )
 from .infeasibility import diagnose_infeasible, eq_label_for
+from .limited import check_demand_threshold, with_demand
 from .qp_backends import FEAS_RTOL, RELAX_RTOL, check_backend, limits_qp, qp_backend
 
 #: Relative slack with which a closed-form level optimum counts as meeting the limits.
@@ -124,6 +130,7 @@ class HQPSolver(Solver):
         "shortcut": True,
         "tolerance": None,
         "max_iter": 20000,
+        "demand_threshold": 0.5,
     }
 
     def _check_options(self) -> None:
@@ -138,6 +145,7 @@ class HQPSolver(Solver):
         if not isinstance(cfg["shortcut"], bool):
             raise ConfigError(f"solver 'hqp': shortcut must be True or False, got {cfg['shortcut']!r}")
         self._backend = qp_backend(self.name, cfg)
+        check_demand_threshold(self.name, cfg["demand_threshold"])
 
     @property
     def needs_mass_matrix(self) -> bool:
@@ -291,6 +299,12 @@ class HQPSolver(Solver):
         thr = cfg["cond_threshold"]
         rtol = cfg["residual_rtol"]
         diagnostics = hierarchy_diagnostics(constraints, conds, qdd, thr, rtol)
+        if qp_calls:  # a limit shaped the answer: how much of each task's demand it left (wbc.solvers.limited)
+            levels = diagnostics
+
+            def diagnostics() -> list[TaskDiagnostics]:
+                free = self.solve(prior, constraints, mass_matrix=mass_matrix).mean  # no limits: no QP
+                return with_demand(levels(), constraints, free, qdd, mu, cfg["demand_threshold"])
 
         info = {
             "backend": cfg["backend"],

@@ -48,6 +48,7 @@ the target is.  ``info["limit_distance"]`` is the Mahalanobis distance
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -87,12 +88,17 @@ _STAGE1 = QPBackend("daqp")
 def check_limit_options(solver: str, cfg: dict[str, Any]) -> QPBackend:
     """Validate the :data:`LIMIT_OPTIONS` in ``cfg``; returns the QP backend."""
     check_backend(solver, cfg["backend"])
-    thr = cfg["demand_threshold"]
-    option_positive(solver, "demand_threshold", thr, allow_zero=True)
-    if thr > 1:
-        raise ConfigError(f"solver {solver!r}: demand_threshold must be in [0, 1], got {thr!r}")
+    check_demand_threshold(solver, cfg["demand_threshold"])
     option_positive(solver, "residual_rtol", cfg["residual_rtol"])
     return qp_backend(solver, cfg)
+
+
+def check_demand_threshold(solver: str, value: Any) -> float:
+    """The option ``demand_threshold``: a number in [0, 1]."""
+    option_positive(solver, "demand_threshold", value, allow_zero=True)
+    if value > 1:
+        raise ConfigError(f"solver {solver!r}: demand_threshold must be in [0, 1], got {value!r}")
+    return float(value)
 
 
 def demand_met(A: np.ndarray, free: np.ndarray, limited: np.ndarray, scale: float) -> float:
@@ -102,6 +108,22 @@ def demand_met(A: np.ndarray, free: np.ndarray, limited: np.ndarray, scale: floa
     if dd <= (1e-12 * scale) ** 2:
         return 1.0
     return float(min(max(float(A @ limited @ d) / dd, 0.0), 1.0))
+
+
+def with_demand(diagnostics: Sequence[TaskDiagnostics], constraints: Sequence[SoftConstraint], free: np.ndarray,
+                limited: np.ndarray, prior_mean: np.ndarray, threshold: float) -> list[TaskDiagnostics]:
+    """``diagnostics`` with ``demand_met`` and ``limited`` of each task (module docstring): ``free`` is the
+    backend's unlimited command, ``limited`` its command under the limits, ``prior_mean`` ``μ_q``."""
+    df, dl = free - prior_mean, limited - prior_mean
+    out = []
+    for c, d in zip(constraints, diagnostics):
+        if c.rows == 0:
+            out.append(d)
+            continue
+        scale = 1.0 + float(np.abs(c.b).max(initial=0.0)) + float(np.abs(c.A @ prior_mean).max(initial=0.0))
+        met = demand_met(c.A, df, dl, scale)
+        out.append(replace(d, demand_met=met, limited=met < threshold))
+    return out
 
 
 def closest_feasible(E: np.ndarray | None, e: np.ndarray | None, pull: np.ndarray, limits: Limits
@@ -198,16 +220,12 @@ def limited_mode(
     cons = tuple(constraints)
 
     def diagnostics() -> list[TaskDiagnostics]:
-        free, lim = mu - prior_mean, x - prior_mean
         out = []
         for c, d in zip(cons, result.diagnostics):
             res = float(np.linalg.norm(c.A @ x - c.b))
-            scale = 1.0 + float(np.abs(c.b).max(initial=0.0)) + float(np.abs(c.A @ prior_mean).max(initial=0.0))
-            met = demand_met(c.A, free, lim, scale) if c.rows else 1.0
             bad = d.incompatible or (c.hard and res > hard_residual_tol(c, x, residual_rtol))
-            out.append(TaskDiagnostics(c.name, d.condition_number, bool(bad), res, c.hard, met,
-                                       met < demand_threshold))
-        return out
+            out.append(TaskDiagnostics(c.name, d.condition_number, bool(bad), res, c.hard))
+        return with_demand(out, cons, mu, x, prior_mean, demand_threshold)
 
     info = dict(result.info)
     info.update({"limit_backend": backend.name, "limit_qp_calls": qp_calls, "limits_win": limits_win,

@@ -70,6 +70,10 @@ tolerance : float or None, default None
     beyond 1e-5; osqp gives up on ``cond(H) ≳ 1e8``), others 1e-10.
 max_iter : int, default 20000
     Iteration cap of the iterative backends.
+demand_threshold : float in [0, 1], default 0.5
+    With a limit active, each task's ``demand_met`` (the share of its change
+    under the unlimited optimum that the limits left) is reported, and a task
+    below this is flagged ``limited`` (:mod:`.limited`).
 """
 
 from __future__ import annotations
@@ -99,7 +103,7 @@ from .base import (
 from .cascade import cascade, kernel_module
 from .hierarchy import kept_directions, singular_values
 from .infeasibility import diagnose_infeasible, eq_label_for
-from .limited import closest_feasible
+from .limited import check_demand_threshold, closest_feasible, with_demand
 from .optimality import active_count, verified_optimum
 from .qp_backends import (
     FEAS_RTOL,
@@ -176,6 +180,7 @@ class QPSolver(Solver):
         "eq_rtol": 1e-12,
         "tolerance": None,
         "max_iter": 20000,
+        "demand_threshold": 0.5,
     }
 
     def _check_options(self) -> None:
@@ -183,6 +188,7 @@ class QPSolver(Solver):
         cfg = self.config
         check_backend(self.name, cfg["backend"])
         option_positive(self.name, "eq_rtol", cfg["eq_rtol"])
+        check_demand_threshold(self.name, cfg["demand_threshold"])
         self._backend = qp_backend(self.name, cfg)
         self._compiled = kernel_module(self.name, "auto")  # for the closed form (the single-step posterior)
 
@@ -305,9 +311,12 @@ class QPSolver(Solver):
                 if c.hard and res > hard_residual_tol(c, x):
                     bad = True
                 out.append(TaskDiagnostics(c.name, step.condition_number, bool(bad), res, c.hard))
+            if active:  # how much of each task's demand the limits left (wbc.solvers.limited)
+                free = cascade(mean_prior, cov_prior, cons, "posterior", np.inf, 1e-12, self.name, self._compiled).mean
+                out = with_demand(out, cons, free, x, mean_prior, cfg["demand_threshold"])
             return out
 
-        info["active_limits"] = active_count(limits, x)
+        info["active_limits"] = active = active_count(limits, x)
         return SolveResult(x, cov, diagnostics, self.name, info)
 
     def _limits_win(self, data: QPData, limits: Limits, eq_blocks: list[tuple[np.ndarray, np.ndarray]],

@@ -141,6 +141,7 @@ class StrictSolver(Solver):
         "backend": "daqp",
         "tolerance": None,
         "max_iter": 20000,
+        "demand_threshold": 0.5,
     }
 
     def _check_options(self) -> None:
