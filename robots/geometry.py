@@ -65,7 +65,8 @@ class BulletWorld:
         if self.client < 0:
             raise WbcError("pybullet could not connect" + (" a GUI (no display?)" if gui else ""))
         self._closed = False
-        path = _urdf.bullet_copy(robot.urdf_path, package_dirs=robot.package_dirs, keep_visuals=gui)
+        path = _urdf.bullet_copy(robot.urdf_path, package_dirs=robot.package_dirs, keep_visuals=gui,
+                                 inertia_scale=getattr(robot, "inertia_scale", None))
         try:
             self.body = pb.loadURDF(
                 str(path), useFixedBase=self.fixed_base, flags=pb.URDF_USE_INERTIA_FROM_FILE,
@@ -75,6 +76,8 @@ class BulletWorld:
             self.close()
             raise FileFormatError(robot.urdf_path, f"pybullet cannot load it ({path}): {e}") from None
         self.bullet_urdf = path
+        #: ``{link: [mesh files]}``: links whose collision mesh was not found (distance queries refuse them)
+        self.links_without_collision = _urdf.missing_collision_meshes(robot.urdf_path, robot.package_dirs)
         c = self.client
         pb.setGravity(*robot.gravity, physicsClientId=c)
         pb.setTimeStep(self.dt, physicsClientId=c)
@@ -257,11 +260,25 @@ class BulletWorld:
         if obstacle_id not in self.obstacles:
             raise UnknownNameError("obstacle id", obstacle_id, [str(i) for i in self.obstacles])
 
+    def _refuse_missing(self, link: str | None) -> None:
+        """:class:`FileFormatError` when a query needs a link whose collision mesh was not found."""
+        missing = self.links_without_collision
+        if missing and (link is None or link in missing):
+            names = [link] if link is not None else sorted(missing)
+            raise FileFormatError(
+                self.robot.urdf_path,
+                "distances are unknown: the collision mesh of link(s) "
+                + "; ".join(f"{n!r} ({', '.join(missing[n])})" for n in names)
+                + " was not found, so pybullet has no shape for them; pass the directory holding the mesh "
+                "package in package_dirs" + ("" if link is not None else ", or query other links with link=..."))
+
     def link_distances(self, obstacle_id: int, max_distance: float = 1.0) -> dict[str, float]:
         """Signed distance (m, negative = penetration) from each robot link with a
         collision shape to the obstacle, for links closer than ``max_distance``;
-        the others are absent from the dict.  At the joints' current state."""
+        the others are absent from the dict.  At the joints' current state.
+        Refused (:class:`FileFormatError`) when a link's collision mesh was not found."""
         self._obstacle(obstacle_id)
+        self._refuse_missing(None)
         pts = pb.getClosestPoints(self.body, obstacle_id, float(max_distance), physicsClientId=self.client)
         out: dict[str, float] = {}
         for p in pts:
@@ -273,8 +290,11 @@ class BulletWorld:
 
     def min_distance(self, obstacle_id: int, max_distance: float = 1.0, link: str | None = None) -> float:
         """Smallest signed distance (m) between the robot (or one ``link``) and the
-        obstacle; ``inf`` when nothing is within ``max_distance``."""
+        obstacle; ``inf`` when nothing is within ``max_distance``.  Refused
+        (:class:`FileFormatError`) for a link whose collision mesh was not found,
+        and for the whole robot when it has such a link."""
         self._obstacle(obstacle_id)
+        self._refuse_missing(link)
         kw = {}
         if link is not None:
             kw["linkIndexA"] = self._link(link)

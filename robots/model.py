@@ -32,6 +32,7 @@ base frame (pinocchio's LOCAL convention).  Frame Jacobians are ``(6, nv)``.
 from __future__ import annotations
 
 import contextlib
+import copy
 import math
 import os
 import sys
@@ -72,7 +73,9 @@ class PinocchioRobot:
 
     Attributes: ``name``, ``nq``, ``nv``, ``model`` (``pinocchio.Model``),
     ``urdf_path`` (the file pinocchio read), ``fixed_base``, ``gravity`` (3,)
-    m/s² in the world frame (pinocchio's and, through the plants, pybullet's).
+    m/s² in the world frame (pinocchio's and, through the plants, pybullet's),
+    ``inertia_scale`` (``{link: factor}`` applied to the URDF's masses and
+    inertias, in both simulators; empty for the URDF as written).
     """
 
     def __init__(
@@ -86,10 +89,13 @@ class PinocchioRobot:
         package_dirs: Sequence[str | os.PathLike] = (),
         gravity: Sequence[float] = (0.0, 0.0, -9.81),
         info: str = "",
+        inertia_scale: Mapping[str, float] | None = None,
     ):
         self.model = model
         self.name = name
         self.urdf_path = Path(urdf_path)
+        #: ``{link: factor}`` applied to the URDF's masses and inertias (pinocchio's model and the pybullet copy)
+        self.inertia_scale = dict(inertia_scale or {})
         self.fixed_base = bool(fixed_base)
         self.package_dirs = tuple(str(d) for d in package_dirs)
         self.info = info
@@ -473,21 +479,76 @@ def _captured_stderr():
 _CONTINUOUS_LIMIT = 1e300
 
 
-def build_model(path: str | os.PathLike, fixed_base: bool) -> pin.Model:
+def inertia_scale_map(path: str | os.PathLike, scale: float | Mapping[str, float]) -> dict[str, float]:
+    """``{link: factor}`` from one factor for every link, or from a ``{link: factor}`` mapping.
+
+    Factors are finite and positive; a link name not in the URDF raises
+    :class:`UnknownNameError` listing the links.  Factors equal to 1 are left out.
+    """
+    from . import urdf as _urdf
+
+    links = [l.get("name") for l in _urdf.parse(path).findall("link")]
+    items = {name: scale for name in links} if not isinstance(scale, Mapping) else dict(scale)
+    out = {}
+    for name, s in items.items():
+        if name not in links:
+            raise UnknownNameError(f"link of {path} (inertia_scale)", name, links)
+        try:
+            ok = math.isfinite(float(s)) and float(s) > 0
+        except (TypeError, ValueError):
+            ok = False
+        if not ok:
+            raise InputError(f"inertia_scale of link {name!r} must be a finite number > 0, got {s!r}")
+        if float(s) != 1.0:
+            out[name] = float(s)
+    return out
+
+
+def apply_limit_overrides(model: pin.Model, overrides: Mapping[str, Mapping[str, float]], path: object) -> None:
+    """Replace the effort (N·m) and velocity (rad/s) limits of named joints in ``model``, in place.
+
+    ``overrides = {"torso_pitch": {"effort": 36.0, "velocity": 2.09}}``; a
+    joint may give one of the two.  Unknown joints or keys raise
+    :class:`UnknownNameError`; a value must be finite and > 0.
+    """
+    names = [model.names[j] for j in range(1, model.njoints) if model.joints[j].nv == 1]
+    for joint, limits in overrides.items():
+        if joint not in names:
+            raise UnknownNameError(f"joint of {path} (limit override)", joint, names)
+        idx = model.joints[model.getJointId(joint)].idx_v
+        for key, value in limits.items():
+            if key not in ("effort", "velocity"):
+                raise UnknownNameError(f"limit of joint {joint!r}", key, ("effort", "velocity"))
+            if not (math.isfinite(float(value)) and float(value) > 0):
+                raise InputError(f"{key} limit of joint {joint!r} must be a finite number > 0, got {value!r}")
+            target = model.effortLimit if key == "effort" else model.velocityLimit
+            target[idx] = float(value)
+
+
+def build_model(path: str | os.PathLike, fixed_base: bool, inertia_scale: Mapping[str, float] | None = None) -> pin.Model:
     """``pinocchio.buildModelFromUrdf``; a failure names the path and the parser's message.
 
-    ``continuous`` joints are read as unlimited revolute joints (one
-    coordinate, as pybullet has them) rather than pinocchio's (cos, sin) pair.
+    The inertial data is checked first (:func:`robots.urdf.check_inertials`:
+    a negative mass, an indefinite inertia tensor, a mass of 0 with a tensor,
+    a joint that moves no inertia are refused with :class:`FileFormatError`
+    naming the link and the value).  ``inertia_scale`` (``{link: factor}``,
+    see :func:`inertia_scale_map`) multiplies those links' masses and
+    rotational inertias (:func:`robots.urdf.scale_inertials`).  ``continuous``
+    joints are read as unlimited revolute joints (one coordinate, as pybullet
+    has them) rather than pinocchio's (cos, sin) pair.
     """
     from . import urdf as _urdf
 
     p = Path(path)
     root = _urdf.parse(p)  # missing file / XML errors with a clear message
+    as_written = copy.deepcopy(root) if inertia_scale else root
+    if inertia_scale:
+        _urdf.scale_inertials(root, inertia_scale)
     continuous = [j for j in root.findall("joint") if j.get("type") == "continuous"]
     args = () if fixed_base else (pin.JointModelFreeFlyer(),)
     with _captured_stderr() as err:
         try:
-            if continuous:
+            if continuous or inertia_scale:
                 for j in continuous:
                     j.set("type", "revolute")
                     lim = j.find("limit")
@@ -505,4 +566,5 @@ def build_model(path: str | os.PathLike, fixed_base: bool) -> pin.Model:
     if failure is not None:
         detail = " ".join(line.strip() for line in err["text"].splitlines() if line.strip())
         raise FileFormatError(p, f"pinocchio cannot load it: {failure}" + (f" [parser: {detail}]" if detail else "")) from None
+    _urdf.check_inertials(as_written, p, fixed_base)  # after the parser: its messages about the syntax come first
     return model

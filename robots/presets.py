@@ -13,7 +13,8 @@ name               nv     frames added to the URDF links                      gr
                           (= ``l_sole``/``r_sole``)
 =================  =====  ==================================================  ===============
 
-The planar robots move in the x-y plane, y up, with gravity in the plane
+Every preset takes ``inertia_scale`` (a factor for every link's mass and
+inertia, or ``{link: factor}``; see :func:`robots.from_urdf`).  The planar robots move in the x-y plane, y up, with gravity in the plane
 (along −y) by default; ``load("planar7", gravity=(0, 0, 0))`` turns it off
 (both the pinocchio model and the plants follow ``robot.gravity``).  The iCub
 has its root (``root_link``, the hip) fixed at the origin, as in Sec. V-B; its
@@ -22,10 +23,12 @@ centre of mass is given by the ``com_*`` methods.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
+from typing import Union
 
 from . import urdf as _urdf
 from . import urdf_planar
+from .limit_tables import ICUB_LIMITS
 from .loading import from_urdf
 from .model import PinocchioRobot
 
@@ -33,36 +36,46 @@ PLANAR_GRAVITY = (0.0, -9.81, 0.0)
 WORLD_GRAVITY = (0.0, 0.0, -9.81)
 
 
-def _from_text(text: str, stem: str, name: str, gravity: Sequence[float], info: str) -> PinocchioRobot:
+#: What every preset's ``inertia_scale`` option takes (see :func:`robots.from_urdf`).
+InertiaScale = Union[float, Mapping[str, float]]
+
+
+def _from_text(text: str, stem: str, name: str, gravity: Sequence[float], info: str,
+               inertia_scale: InertiaScale) -> PinocchioRobot:
     path = _urdf.write_unique(text, stem)
-    return from_urdf(path, name=name, gravity=gravity, info=info)
+    return from_urdf(path, name=name, gravity=gravity, info=info, inertia_scale=inertia_scale)
 
 
-def planar7(gravity: Sequence[float] = PLANAR_GRAVITY) -> PinocchioRobot:
+def planar7(gravity: Sequence[float] = PLANAR_GRAVITY, inertia_scale: InertiaScale = 1.0) -> PinocchioRobot:
     """The 7-link planar arm of Sec. V-A (1 m, 1 kg links; base at the origin; q = 0 along +x)."""
-    return _from_text(urdf_planar.planar7_urdf(), "planar7", "planar7", gravity, "Sec. V-A planar arm")
+    return _from_text(urdf_planar.planar7_urdf(), "planar7", "planar7", gravity, "Sec. V-A planar arm", inertia_scale)
 
 
-def planar_two_arm(gravity: Sequence[float] = PLANAR_GRAVITY) -> PinocchioRobot:
+def planar_two_arm(gravity: Sequence[float] = PLANAR_GRAVITY, inertia_scale: InertiaScale = 1.0) -> PinocchioRobot:
     """The 13-DoF two-arm planar robot of Sec. V-B/V-C (see :func:`robots.urdf_planar.planar_two_arm_urdf`)."""
     return _from_text(
-        urdf_planar.planar_two_arm_urdf(), "planar_two_arm", "planar_two_arm", gravity, "Sec. V-B/V-C two-arm planar robot"
+        urdf_planar.planar_two_arm_urdf(), "planar_two_arm", "planar_two_arm", gravity,
+        "Sec. V-B/V-C two-arm planar robot", inertia_scale,
     )
 
 
-def kuka_iiwa(gravity: Sequence[float] = WORLD_GRAVITY) -> PinocchioRobot:
+def kuka_iiwa(gravity: Sequence[float] = WORLD_GRAVITY, inertia_scale: InertiaScale = 1.0) -> PinocchioRobot:
     """The KUKA LBR iiwa 7-DoF from pybullet_data (joint damping is zeroed in the plants)."""
     import pybullet_data
 
     path = f"{pybullet_data.getDataPath()}/kuka_iiwa/model.urdf"
     return from_urdf(
         path, name="kuka_iiwa", frames={"ee": ("lbr_iiwa_link_7", (0.0, 0.0, 0.045))}, gravity=gravity,
-        info="KUKA LBR iiwa (pybullet_data)",
+        info="KUKA LBR iiwa (pybullet_data)", inertia_scale=inertia_scale,
     )
 
 
-def icub(gravity: Sequence[float] = WORLD_GRAVITY) -> PinocchioRobot:
-    """iCub (icub-models ``iCubGazeboV2_7``) with its root fixed; 32 revolute joints."""
+def icub(gravity: Sequence[float] = WORLD_GRAVITY, inertia_scale: InertiaScale = 1.0) -> PinocchioRobot:
+    """iCub (icub-models ``iCubGazeboV2_7``) with its root fixed; 32 revolute joints.
+
+    The URDF's placeholder effort and velocity limits (50000) of the torso,
+    arms and neck are replaced by :data:`robots.limit_tables.ICUB_LIMITS`.
+    """
     import icub_models
 
     path = icub_models.get_model_file("iCubGazeboV2_7")
@@ -75,7 +88,8 @@ def icub(gravity: Sequence[float] = WORLD_GRAVITY) -> PinocchioRobot:
         "left_foot": "l_sole",
         "right_foot": "r_sole",
     }
-    return from_urdf(path, name="icub", frames=frames, package_dirs=[share], gravity=gravity, info="iCubGazeboV2_7")
+    return from_urdf(path, name="icub", frames=frames, package_dirs=[share], gravity=gravity, info="iCubGazeboV2_7",
+                     inertia_scale=inertia_scale, limit_overrides=ICUB_LIMITS)
 
 
 PRESETS: dict[str, Callable[..., PinocchioRobot]] = {

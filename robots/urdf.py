@@ -29,8 +29,9 @@ from __future__ import annotations
 import hashlib
 import os
 import tempfile
+import warnings
 import xml.etree.ElementTree as ET
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -78,6 +79,111 @@ def parse(path: str | os.PathLike) -> ET.Element:
     if root.tag != "robot":
         raise FileFormatError(p, f"the root element is <{root.tag}>, a URDF needs <robot>")
     return root
+
+
+def inertia_tensor(inertial: ET.Element) -> np.ndarray:
+    """The (3, 3) rotational inertia (kg·m², about the centre of mass, in the inertial frame) of an ``<inertial>``."""
+    tensor = inertial.find("inertia")
+    I = np.zeros((3, 3))
+    if tensor is not None:
+        for k, (i, j) in _INERTIA_KEYS.items():
+            I[i, j] = I[j, i] = float(tensor.get(k, "0"))
+    return I
+
+
+def _mass(inertial: ET.Element) -> float:
+    m = inertial.find("mass")
+    return float(m.get("value", "0")) if m is not None else 0.0
+
+
+def check_inertials(root: ET.Element, path: str | os.PathLike, fixed_base: bool = True) -> None:
+    """Refuse inertial data that no physical body has, naming the link and the value (:class:`FileFormatError`).
+
+    For every ``<inertial>``: the mass ``m`` (kg) and the six tensor entries
+    must be finite numbers; ``m ≥ 0``; the rotational inertia ``I`` about the
+    centre of mass must be positive semi-definite (``λ_min(I) ≥ −10⁻⁹ λ_max``:
+    a point mass or a thin rod has zero eigenvalues, an indefinite tensor is
+    no body's, and it makes ``M(q)`` indefinite).  A zero mass is accepted
+    only for a massless frame (``I = 0`` as well: sensor and tool frames) or
+    for the root of a fixed base (its inertia never enters ``M(q)``); a zero
+    mass carrying a non-zero tensor is refused.  Finally every movable joint
+    must move some inertia: a joint whose child subtree is massless gives
+    ``M(q)`` a zero row and column (singular at every ``q``) and is refused.
+    """
+    links = {l.get("name"): l for l in root.findall("link")}
+    children: dict[str, list[str]] = {}
+    parent_of: dict[str, str] = {}
+    movable: list[tuple[str, str]] = []
+    for j in root.findall("joint"):
+        pe, ce = j.find("parent"), j.find("child")
+        if pe is None or ce is None:
+            continue
+        children.setdefault(pe.get("link"), []).append(ce.get("link"))
+        parent_of[ce.get("link")] = pe.get("link")
+        if j.get("type") != "fixed":
+            movable.append((j.get("name"), ce.get("link")))
+    roots = [n for n in links if n not in parent_of]
+    carries: dict[str, bool] = {}
+    for name, link in links.items():
+        inertial = link.find("inertial")
+        carries[name] = False
+        if inertial is None:
+            continue
+        try:
+            m = _mass(inertial)
+            I = inertia_tensor(inertial)
+        except ValueError as e:
+            raise FileFormatError(path, f"link {name!r}: inertial values are not numbers ({e})") from None
+        if not (np.isfinite(m) and np.isfinite(I).all()):
+            raise FileFormatError(path, f"link {name!r}: inertial holds NaN or inf (mass {m!r}, tensor {I.tolist()})")
+        if m < 0:
+            raise FileFormatError(path, f"link {name!r} has a negative mass, {m!r} kg; a mass must be >= 0 kg")
+        lam = np.linalg.eigvalsh(I)
+        if lam[0] < -1e-9 * max(abs(lam[-1]), abs(lam[0])):
+            raise FileFormatError(
+                path, f"link {name!r}: its inertia tensor is not positive semi-definite (eigenvalues "
+                f"{', '.join(f'{v:.6g}' for v in lam)} kg·m²; ixx ixy ixz iyy iyz izz = "
+                f"{I[0, 0]:.6g} {I[0, 1]:.6g} {I[0, 2]:.6g} {I[1, 1]:.6g} {I[1, 2]:.6g} {I[2, 2]:.6g})")
+        if m == 0 and lam[-1] > 0 and not (fixed_base and name in roots):
+            raise FileFormatError(path, f"link {name!r} has mass 0 kg but an inertia tensor (eigenvalues "
+                                  f"{', '.join(f'{v:.6g}' for v in lam)} kg·m²): give it its mass, or remove its inertial")
+        carries[name] = m > 0 or lam[-1] > 0
+
+    def subtree_carries(link: str) -> bool:
+        stack = [link]
+        while stack:
+            n = stack.pop()
+            if carries.get(n, False):
+                return True
+            stack.extend(children.get(n, ()))
+        return False
+
+    for joint, child in movable:
+        if child in links and not subtree_carries(child):  # a dangling child: pinocchio's parser says so
+            raise FileFormatError(path, f"joint {joint!r} moves only massless links (link {child!r} and its children "
+                                  "have mass 0 kg and no inertia): the mass matrix M(q) would be singular")
+
+
+def scale_inertials(root: ET.Element, scale: Mapping[str, float]) -> None:
+    """Multiply the mass and the rotational inertia of the named links by their factor, in place.
+
+    ``m' = s m``, ``I' = s I`` (about the centre of mass, which stays where it
+    is): the link's spatial inertia is multiplied by ``s``.  With one factor
+    for every link, ``M(q)``, ``C(q, q̇) q̇`` and ``G(q)`` — all linear in the
+    spatial inertias — are multiplied by ``s`` exactly.
+    """
+    for link in root.findall("link"):
+        s = scale.get(link.get("name"))
+        inertial = link.find("inertial")
+        if s is None or s == 1.0 or inertial is None:
+            continue
+        m = inertial.find("mass")
+        if m is not None:
+            m.set("value", repr(float(m.get("value", "0")) * s))
+        tensor = inertial.find("inertia")
+        if tensor is not None:
+            for k in _INERTIA_KEYS:
+                tensor.set(k, repr(float(tensor.get(k, "0")) * s))
 
 
 def _resolve_mesh(filename: str, urdf_dir: Path, package_dirs: Sequence[Path]) -> str | None:
@@ -172,22 +278,61 @@ def _principal_inertial(inertial: ET.Element) -> None:
         tensor.set(k, "0")
 
 
+class MissingMeshWarning(UserWarning):
+    """A collision mesh of a URDF cannot be found: the link has no collision shape in pybullet."""
+
+
+def _mesh_dirs(src: Path, package_dirs: Sequence[str | os.PathLike]) -> list[Path]:
+    return [Path(d) for d in package_dirs] + [src.parent, src.parent.parent, src.parent.parent.parent]
+
+
+def missing_collision_meshes(path: str | os.PathLike, package_dirs: Sequence[str | os.PathLike] = ()) -> dict[str, list[str]]:
+    """``{link: [mesh file names]}`` of the ``<collision>`` meshes that cannot be found.
+
+    ``package://pkg/rel`` is looked up as ``<dir>/pkg/rel`` and ``<dir>/rel``
+    for every ``dir`` of ``package_dirs`` and the URDF's directory and its two
+    parents; a relative path from the URDF's directory.  pybullet refuses a
+    URDF with such a mesh ("Cannot load URDF file") and pinocchio's geometry
+    builder raises; the copy that pybullet loads (:func:`bullet_copy`) drops
+    the element, and the world built on it refuses distance queries that
+    would need it (:class:`robots.geometry.BulletWorld`).
+    """
+    src = Path(path)
+    root = parse(src)
+    dirs = _mesh_dirs(src, package_dirs)
+    out: dict[str, list[str]] = {}
+    for link in root.findall("link"):
+        for el in link.findall("collision"):
+            mesh = el.find("geometry/mesh")
+            if mesh is not None and _resolve_mesh(mesh.get("filename", ""), src.parent, dirs) is None:
+                out.setdefault(link.get("name"), []).append(mesh.get("filename", ""))
+    return out
+
+
 def bullet_copy(
     path: str | os.PathLike,
     *,
     package_dirs: Sequence[str | os.PathLike] = (),
     keep_visuals: bool = False,
     keep_collisions: bool = True,
+    inertia_scale: Mapping[str, float] | None = None,
 ) -> Path:
     """A pybullet-ready copy of the URDF at ``path`` (see the module docstring).
 
     Meshes that cannot be found are dropped with their ``<visual>`` or
-    ``<collision>`` element (pybullet would otherwise fail or warn).
-    Returns the path of the copy (content-addressed name).
+    ``<collision>`` element (pybullet would refuse the file); a dropped
+    collision mesh is reported by a :class:`MissingMeshWarning` naming the
+    link (see :func:`missing_collision_meshes`).  ``inertia_scale``
+    (``{link: factor}``) scales masses and inertias as the pinocchio model
+    does (:func:`scale_inertials`).  Returns the path of the copy
+    (content-addressed name).
     """
     src = Path(path)
     root = parse(src)
-    dirs = [Path(d) for d in package_dirs] + [src.parent, src.parent.parent, src.parent.parent.parent]
+    if inertia_scale:
+        scale_inertials(root, inertia_scale)
+    dirs = _mesh_dirs(src, package_dirs)
+    dropped: dict[str, list[str]] = {}
     links = {l.get("name"): l for l in root.findall("link")}
     joints = root.findall("joint")
     # prune massless leaves on fixed joints, repeatedly (a chain of frames)
@@ -229,6 +374,8 @@ def bullet_copy(
                     resolved = _resolve_mesh(mesh.get("filename", ""), src.parent, dirs)
                     if resolved is None:
                         link.remove(el)
+                        if tag == "collision":
+                            dropped.setdefault(name, []).append(mesh.get("filename", ""))
                     else:
                         mesh.set("filename", resolved)
     # the simulated plant matches the damping-free pinocchio model
@@ -243,5 +390,11 @@ def bullet_copy(
         if dyn is not None:
             dyn.set("damping", "0")
             dyn.set("friction", "0")
+    if dropped:
+        warnings.warn(
+            f"{src}: collision meshes not found, these links have no collision shape and distance queries "
+            f"refuse them: " + "; ".join(f"{k} ({', '.join(v)})" for k, v in dropped.items())
+            + " — pass the directory that holds the mesh package in package_dirs",
+            MissingMeshWarning, stacklevel=2)
     text = ET.tostring(root, encoding="unicode")
     return write_unique(text, f"bullet-{src.stem}-{root.get('name', 'robot')}")
