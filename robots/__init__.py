@@ -8,6 +8,7 @@
     plant = robots.BulletPlant(r)       # or robots.KinematicPlant(r)
     plant.reset(q0)
     q, qd = plant.step_torque(u)        # plant.step_acceleration(qdd)
+    plant = robots.with_faults(plant, robots.faults.Push("ee", (50, 0, 0), t0=0.5, duration=0.1))
 
 A robot implements :class:`wbc.robot.RobotModel` (see :mod:`robots.model`).
 """
@@ -18,6 +19,8 @@ import inspect
 
 from wbc.errors import UnknownNameError
 
+from . import faults
+from .faults import with_faults
 from .loading import from_urdf
 from .model import PinocchioRobot
 from .presets import PRESETS
@@ -29,8 +32,10 @@ __all__ = [
     "KinematicPlant",
     "PinocchioRobot",
     "Plant",
+    "faults",
     "from_urdf",
     "load",
+    "with_faults",
 ]
 
 

@@ -125,6 +125,35 @@ class Plant:
         """Hold the joint accelerations ``qdd`` (nv,) rad/s² for one step; returns (q, qd)."""
         raise NotImplementedError
 
+    # ------------------------------------------------------------------ disturbances (robots.faults)
+    def apply_wrench(self, link: str, force: Sequence[float], torque: Sequence[float] | None = None,
+                     offset: Sequence[float] | None = None) -> None:
+        """An external wrench on ``link`` during the next step only (what :class:`robots.faults.Push` uses).
+
+        ``force`` (3,) N and ``torque`` (3,) N·m are world-frame vectors; the
+        force acts at ``offset`` (3,) m in the link's frame (default its
+        origin).  Its effect is that of the generalized force
+        ``τ_ext = J_pᵀ f + J_ωᵀ τ`` with ``J_p = J_v − [p − o]× J_ω`` the
+        Jacobian of the point ``p`` (``o`` the link origin, ``J_v``, ``J_ω``
+        its world-aligned linear and angular rows): ``M q̈ = u + τ_ext − h``.
+        """
+        raise NotImplementedError
+
+    def kick(self, dqd: Sequence[float]) -> None:
+        """Add ``dqd`` (nv,) rad/s to the velocities now: an impulsive disturbance, no limit check
+        (what :class:`robots.faults.Kick` uses)."""
+        raise NotImplementedError
+
+    def _wrench_terms(self, link: str, force: Sequence[float], torque: Sequence[float] | None,
+                      offset: Sequence[float] | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(force, torque, point): validated world vectors and the world point of application (m)."""
+        f = as_vector(force, "force", 3)
+        tau = np.zeros(3) if torque is None else as_vector(torque, "torque", 3)
+        point = self.robot.frame_position(self.q, link)  # UnknownNameError lists the frames
+        if offset is not None:
+            point = point + self.robot.frame_rotation(self.q, link) @ as_vector(offset, "offset", 3)
+        return f, tau, point
+
     # ------------------------------------------------------------------ geometry
     def _geometry(self) -> BulletWorld:
         raise NotImplementedError
@@ -183,10 +212,30 @@ class KinematicPlant(Plant):
 
     def step_torque(self, u: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
         u = self._torque(u)
-        qdd = self.robot.forward_dynamics(self.q, self.qd, u)
+        tau_ext, self._tau_ext = self._tau_ext, None
+        qdd = self.robot.forward_dynamics(self.q, self.qd, u if tau_ext is None else u + tau_ext)
         out = self.step_acceleration(qdd)
         self.u = u.copy()
         return out
+
+    _tau_ext: np.ndarray | None = None
+
+    def _reset_backend(self) -> None:
+        self._tau_ext = None  # a wrench pending from before the reset does not act after it
+
+    def apply_wrench(self, link: str, force: Sequence[float], torque: Sequence[float] | None = None,
+                     offset: Sequence[float] | None = None) -> None:
+        """See :meth:`Plant.apply_wrench`; here ``τ_ext`` enters the forward dynamics of the next
+        :meth:`step_torque` (a :meth:`step_acceleration` imposes q̈ and ignores it)."""
+        f, tau, point = self._wrench_terms(link, force, torque, offset)
+        J = self.robot.frame_jacobian(self.q, link)
+        r = point - self.robot.frame_position(self.q, link)
+        Jp = J[:3] - np.cross(r, J[3:].T).T  # v_p = v_o + ω × r = J_v q̇ − [r]× J_ω q̇
+        t_ext = Jp.T @ f + J[3:].T @ tau
+        self._tau_ext = t_ext if self._tau_ext is None else self._tau_ext + t_ext
+
+    def kick(self, dqd: Sequence[float]) -> None:
+        self.qd = self.qd + as_vector(dqd, "dqd", self.robot.nv)
 
     def _geometry(self) -> BulletWorld:
         if self._world is None:
@@ -237,6 +286,21 @@ class BulletPlant(Plant):
     def step_acceleration(self, qdd: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
         u = self.robot.inverse_dynamics(self.q, self.qd, qdd)  # M q̈ + h in one pass (rnea)
         return self.step_torque(u)
+
+    def apply_wrench(self, link: str, force: Sequence[float], torque: Sequence[float] | None = None,
+                     offset: Sequence[float] | None = None) -> None:
+        """See :meth:`Plant.apply_wrench`; here pybullet's ``applyExternalForce`` / ``applyExternalTorque``
+        (world frame), which pybullet clears after the next ``stepSimulation``."""
+        f, tau, point = self._wrench_terms(link, force, torque, offset)
+        w = self._world
+        j = w._link(link)
+        pb.applyExternalForce(w.body, j, f.tolist(), point.tolist(), pb.WORLD_FRAME, physicsClientId=w.client)
+        if tau.any():
+            pb.applyExternalTorque(w.body, j, tau.tolist(), pb.WORLD_FRAME, physicsClientId=w.client)
+
+    def kick(self, dqd: Sequence[float]) -> None:
+        self.qd = self.qd + as_vector(dqd, "dqd", self.robot.nv)
+        self._world.set_state(self.q, self.qd)
 
     def _geometry(self) -> BulletWorld:
         return self._world
