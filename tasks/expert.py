@@ -2,7 +2,9 @@
 
 * :class:`PDTask`: a PD attractor on any :class:`~tasks.coordinates.Coordinates`,
   ``ẍ_des = ẍ* + K_d (ẋ* − ẋ) + K_p (x* − x)``, with its own covariance
-  (constant, or a function of time for a time-varying priority);
+  (constant, or a function of time for a time-varying priority) and an
+  optional integral term ``K_i ∫ (x* − x) dt`` (off by default) for a model
+  that is wrong;
   :class:`ExpertPDTask` on coordinates of a frame, :class:`CoMPDTask` on the
   centre of mass.
 * :class:`FunctionTask`: any user function ``(robot, q, qd, t) -> (A, b, Σ)``.
@@ -114,6 +116,20 @@ class PDTask(ConstraintTask):
         Covariance of the commanded acceleration ((m/s²)²): small is precise.
     target_velocity, target_acceleration : (d,) or callable t -> (d,), optional
         ẋ* (m/s) and the feed-forward ẍ* (m/s²); default 0 (a set-point).
+    ki : scalar or (d,), keyword only
+        Integral gain in 1/s³ (default 0: no integral term, and the task's
+        arithmetic is the PD's, bit for bit).  With ``ki > 0`` the commanded
+        acceleration gains ``K_i z``, ``z = ∫ (x* − x) dt`` (m·s), integrated
+        over the control steps (``z += (t − t_prev)(x* − x)``, the error at
+        the current step) and reset when time goes back (a new run) or by
+        :meth:`reset_integral`.  On the task's coordinates (a double
+        integrator under the controller) the closed loop is
+        ``s³ + k_d s² + k_p s + k_i``, stable iff ``0 < k_i < k_p k_d``
+        (Routh–Hurwitz); a larger ``ki`` is refused.  Why an integral term
+        and not a torque observer: docs/robots.md, "Model mismatch".
+    integral_max : scalar or (d,), keyword only
+        Anti-windup: ``|K_i z|`` is held at most this many m/s² per
+        coordinate (``z`` clipped; default unlimited).
 
     Constant targets and covariances are copied when the task is built (and
     returned read-only): for a target that moves, pass a function of time.
@@ -121,12 +137,14 @@ class PDTask(ConstraintTask):
 
     def __init__(self, coordinates: Coordinates, target: TargetSpec, kp: ArrayLike = 100.0, kd: ArrayLike | None = None,
                  cov: CovarianceSpec = 1e-3, name: str = "pd", target_velocity: TargetSpec | None = None,
-                 target_acceleration: TargetSpec | None = None):
+                 target_acceleration: TargetSpec | None = None, *, ki: ArrayLike = 0.0,
+                 integral_max: ArrayLike = np.inf):
         self.coordinates = coordinates
         self.name = name
         d = coordinates.dim
         self.kp = kp
         self.kd = 2.0 * np.sqrt(np.diag(self.kp)) if kd is None else kd
+        self._set_integral(ki, integral_max)
         self.target = _Timed(target, lambda v: as_vector(v, f"task {name!r} target", d))
         self.target_velocity = _Timed(np.zeros(d) if target_velocity is None else target_velocity,
                                       lambda v: as_vector(v, f"task {name!r} target velocity", d))
@@ -154,6 +172,56 @@ class PDTask(ConstraintTask):
         self._kd_matrix = _gain(value, self.coordinates.dim, f"{self.name} kd")
         self._kd = _diagonal_or_matrix(self._kd_matrix)
 
+    def _set_integral(self, ki: ArrayLike, integral_max: ArrayLike) -> None:
+        d = self.coordinates.dim
+        K = _gain(ki, d, f"{self.name} ki")
+        k = np.diag(K).copy()
+        if not np.array_equal(K, np.diag(k)):
+            raise InputError(f"{self.name} ki must be a scalar or a (d,) diagonal, got a full matrix")
+        lim = as_float_array(integral_max, f"{self.name} integral_max")
+        lim = np.full(d, float(lim)) if lim.ndim == 0 else as_vector(lim, f"{self.name} integral_max", d).copy()
+        if np.isnan(lim).any() or (lim <= 0).any():
+            raise InputError(f"{self.name} integral_max must be > 0 (m/s²), got {lim.tolist()}")
+        if k.any():
+            kp, kd = self._kp_matrix, self._kd_matrix
+            if not (np.array_equal(kp, np.diag(np.diag(kp))) and np.array_equal(kd, np.diag(np.diag(kd)))):
+                raise InputError(f"{self.name}: an integral term needs diagonal kp and kd")
+            bound = np.diag(kp) * np.diag(kd)
+            bad = np.flatnonzero(k >= bound)
+            if bad.size:
+                raise InputError(
+                    f"{self.name} ki = {k[bad].tolist()} makes the loop s³ + kd s² + kp s + ki unstable on coordinates "
+                    f"{bad.tolist()}: it needs ki < kp·kd = {bound[bad].tolist()} (Routh–Hurwitz)")
+        self._ki = k if k.any() else None
+        with np.errstate(divide="ignore"):
+            self._z_max = np.where(k > 0, lim / np.where(k > 0, k, 1.0), np.inf)
+        self._z = np.zeros(d)
+        self._t_prev: float | None = None
+
+    @property
+    def ki(self) -> np.ndarray:
+        """Integral gain, (d,) diagonal in 1/s³ (zeros: no integral term)."""
+        return np.zeros(self.coordinates.dim) if self._ki is None else self._ki.copy()
+
+    @property
+    def integral(self) -> np.ndarray:
+        """The integrated error ``z = ∫ (x* − x) dt`` (m·s) at the last step."""
+        return self._z.copy()
+
+    def reset_integral(self) -> None:
+        """Forget the integrated error (a new run also resets it: time going back)."""
+        self._z = np.zeros(self.coordinates.dim)
+        self._t_prev = None
+
+    def _integral_term(self, t: float, e: np.ndarray) -> np.ndarray:
+        """``K_i z`` after integrating the error ``e = x* − x`` (m) up to time ``t`` (s)."""
+        if self._t_prev is None or t < self._t_prev:
+            self._z = np.zeros_like(e)
+        else:
+            self._z = np.clip(self._z + (t - self._t_prev) * e, -self._z_max, self._z_max)
+        self._t_prev = t
+        return self._ki * self._z
+
     def desired_acceleration(self, t: float, x: np.ndarray, xd: np.ndarray) -> np.ndarray:
         """``ẍ_des = ẍ* + K_d (ẋ* − ẋ) + K_p (x* − x)`` at time ``t`` (s), position ``x`` (m), velocity ``ẋ`` (m/s)."""
         return (self.target_acceleration(t) + _apply(self._kp, self.target(t) - x)
@@ -161,9 +229,11 @@ class PDTask(ConstraintTask):
 
     def constraint(self, robot: RobotModel, q: np.ndarray, qd: np.ndarray, t: float) -> SoftConstraint:
         x, J, drift = self.coordinates.terms(robot, q, qd)
+        a = self.desired_acceleration(t, x, J.dot(qd))
+        if self._ki is not None:
+            a = a + self._integral_term(t, self.target(t) - x)
         # the covariance is validated by _Timed (once, or at every call if time-varying)
-        return SoftConstraint.from_validated(J, self.desired_acceleration(t, x, J.dot(qd)) - drift, self._cov(t),
-                                             self.name)
+        return SoftConstraint.from_validated(J, a - drift, self._cov(t), self.name)
 
     def error(self, robot: RobotModel, q: np.ndarray, qd: np.ndarray, t: float) -> np.ndarray:
         """``x − x*`` (m)."""
@@ -177,9 +247,10 @@ class ExpertPDTask(PDTask):
     def __init__(self, robot: RobotModel, frame: str, target: TargetSpec, kp: ArrayLike = 100.0,
                  kd: ArrayLike | None = None, cov: CovarianceSpec = 1e-3, coords: str | Sequence[int] = "xyz",
                  name: str | None = None, target_velocity: TargetSpec | None = None,
-                 target_acceleration: TargetSpec | None = None):
+                 target_acceleration: TargetSpec | None = None, *, ki: ArrayLike = 0.0,
+                 integral_max: ArrayLike = np.inf):
         super().__init__(FrameCoordinates(robot, frame, coords), target, kp, kd, cov, name or f"{frame}_expert",
-                         target_velocity, target_acceleration)
+                         target_velocity, target_acceleration, ki=ki, integral_max=integral_max)
 
 
 class CoMPDTask(PDTask):
@@ -187,8 +258,10 @@ class CoMPDTask(PDTask):
 
     def __init__(self, target: TargetSpec, kp: ArrayLike = 100.0, kd: ArrayLike | None = None,
                  cov: CovarianceSpec = 1e-3, coords: str | Sequence[int] = (0, 1, 2), name: str = "com",
-                 target_velocity: TargetSpec | None = None, target_acceleration: TargetSpec | None = None):
-        super().__init__(CoMCoordinates(coords), target, kp, kd, cov, name, target_velocity, target_acceleration)
+                 target_velocity: TargetSpec | None = None, target_acceleration: TargetSpec | None = None, *,
+                 ki: ArrayLike = 0.0, integral_max: ArrayLike = np.inf):
+        super().__init__(CoMCoordinates(coords), target, kp, kd, cov, name, target_velocity, target_acceleration,
+                         ki=ki, integral_max=integral_max)
 
 
 class FunctionTask(ConstraintTask):
