@@ -29,6 +29,8 @@ class Experiment(ABC):
     summary: ClassVar[str]
     #: The solver of the "ours" rows (``--solver`` / ``[solver]`` override it).
     default_solver: ClassVar[SolverConfig] = SolverConfig("bayes")
+    #: The runs that do not enforce the robot's limits even with ``limits = true``, and why ("" for none).
+    unlimited_runs: ClassVar[str] = ""
 
     @abstractmethod
     def settings(self, smoke: bool) -> Settings:
@@ -50,6 +52,15 @@ class Experiment(ABC):
               out: Path) -> list[str]:
         """Write PNG figures into ``out``; returns the file names."""
         return []
+
+    def limits_statement(self, settings: Settings) -> str:
+        """The report's sentence on whether the controllers enforce the robot's limits (the runner puts it
+        under the report's title)."""
+        if not settings.limits:
+            return "Limits: off (`limits = false`): no controller enforces the robot's limits."
+        tail = f", except {self.unlimited_runs}" if self.unlimited_runs else ""
+        return ("Limits: on — every controller enforces the robot's position, velocity and effort limits, read "
+                f"from its model (`limits = false` in `[experiment]` turns them off){tail}.")
 
     def n_trials(self, settings: Any) -> int:
         """How many trials the runner starts (``settings.trials`` unless the experiment adds its own)."""

@@ -234,6 +234,8 @@ def execute(plan: Plan, *, out: Path | None = None, json_path: Path | None = Non
         "timing": {"wall_s": wall, "trial_s": trial_time, "workers": workers},
     }
     report = exp.report(figures, plan.settings, plan.solver)
+    title, _, rest = report.partition("\n")
+    report = f"{title}\n\n{exp.limits_statement(plan.settings)}\n{rest}"
     if out is not None:
         _write_results(exp, plan, result, report, out)
         partial.unlink()

@@ -35,11 +35,15 @@ ShrinkageTarget = Literal["diagonal", "blocks"]
 class Settings:
     """The settings of one experiment (a subclass per experiment; its fields are the keys of the JSON's settings).
 
-    ``trials`` is the number of trials (≥ 1).  Subclasses list in ``positive``
+    ``trials`` is the number of trials (≥ 1).  ``limits``: every controller of
+    the experiment enforces the robot's position, velocity and effort limits
+    (the controller's default, ``limits="robot"``); ``false`` turns them off
+    (``limits=None``) — the report says which.  Subclasses list in ``positive``
     the fields that must be > 0 (periods in seconds, sizes).
     """
 
     trials: int
+    limits: bool = dataclasses.field(default=True, kw_only=True)
 
     positive: ClassVar[tuple[str, ...]] = ()
 

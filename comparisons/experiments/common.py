@@ -112,6 +112,11 @@ class Probe(Observer):
             self.probe(step.t, step)
 
 
+def robot_limits(settings: Any) -> str | None:
+    """The controller's ``limits`` for an experiment's settings: the robot's own ("robot"), or None (off)."""
+    return "robot" if settings.limits else None
+
+
 def reproduce(controller: WholeBodyController, plant: str, dt: float, q0: np.ndarray, duration: float,
               frames: Sequence[str], *, every: int, qd0: np.ndarray | None = None,
               obstacle: tuple[Sequence[float], float] | None = None,

@@ -70,7 +70,7 @@ from ..demos import planar_two_arm as scen
 from ..demos.format import DemoSet
 from ..experiment import Experiment, fmt_ms, mean_std, pyplot
 from ..settings import PlantKind, Settings
-from .common import fit_promp, policy, reproduce
+from .common import fit_promp, policy, reproduce, robot_limits
 
 METHODS = ("ours", "baseline", "baseline_tasks")
 LABELS = {"ours": "ours (one ProMP per end-effector task, prioritized)",
@@ -158,7 +158,8 @@ class DataEfficiency(Experiment):
             return fit_promp(d.times, d.channels[ch], nb, rho[kind])
 
         def run(prior, tasks, combo, solv=None) -> dict[str, Any]:
-            ctrl = WholeBodyController(robot, prior, tasks, solver.make() if solv is None else solv)
+            ctrl = WholeBodyController(robot, prior, tasks, solver.make() if solv is None else solv,
+                                       limits=robot_limits(s))
             r = reproduce(ctrl, s.plant, dt, scen.HOME_Q, T, list(EES),
                           every=max(1, int(round(s.record_dt / dt))))
             final = {f: r.frames[f][-1] for f in EES}

@@ -70,7 +70,7 @@ from ..demos import planar_two_arm as scen
 from ..demos.ik import minimum_jerk
 from ..experiment import Experiment, fmt_ms, mean_std, pyplot
 from ..settings import PlantKind, Settings
-from .common import fit_promp, policy, reproduce
+from .common import fit_promp, policy, reproduce, robot_limits
 
 EES = ("left_ee", "right_ee")
 HANDS = ("left_hand", "right_hand")
@@ -202,7 +202,7 @@ class Expert(Experiment):
         for case, tasks, solv in (("ours", [hip, *experts], solver.make()),
                                   ("strict", [hip, *experts], make_solver("strict")),
                                   ("no_hip", experts, solver.make())):
-            r = reproduce(WholeBodyController(robot, prior, tasks, solv), s.plant, dt, q0, T, frames,
+            r = reproduce(WholeBodyController(robot, prior, tasks, solv, limits=robot_limits(s)), s.plant, dt, q0, T, frames,
                           every=s.record_every)
             H = r.frames["hip"][:, :2]
             dev = np.abs(H[:, 1] - scen.HIP[1])
@@ -240,7 +240,7 @@ class Expert(Experiment):
         prior = PosturePrior(q0, kp=s.posture_kp, cov=s.posture_cov)
         out: dict[str, Any] = {"targets": {f: targets[f].tolist() for f in HANDS}, "cases": {}}
         for case, solv in (("ours", solver.make()), ("strict", make_solver("strict"))):
-            r = reproduce(WholeBodyController(robot, prior, tasks, solv), s.icub_plant, dt, q0,
+            r = reproduce(WholeBodyController(robot, prior, tasks, solv, limits=robot_limits(s)), s.icub_plant, dt, q0,
                           icub_scene.DURATION, [*HANDS, "hip"], every=s.icub_record_every)
             res: dict[str, Any] = {"ok": r.ok, "reason": r.reason,
                                    "hip_motion_cm": 100 * float(np.abs(r.frames["hip"] - r.frames["hip"][0]).max())}

@@ -52,7 +52,7 @@ from wbc.solvers import make_solver
 from ..demos import iiwa_library as scen
 from ..experiment import Experiment, fmt_ms, mean_std, pyplot
 from ..settings import PlantKind, Settings, ShrinkageTarget
-from .common import fit_promp, policy, reproduce, settings_key
+from .common import fit_promp, policy, reproduce, robot_limits, settings_key
 
 OBJECTS = ("bottle", "peg", "button")
 PAPER = {
@@ -143,7 +143,7 @@ class LibraryAdaptation(Experiment):
         ee_task = FrameProMPTask(robot, "ee", ee_policy, coords="xyz", name="ee")
 
         def run(prior, solv, probe=None, task=ee_task):
-            r = reproduce(WholeBodyController(robot, prior, [task], solv), settings.plant, dt, scen.HOME_Q, T,
+            r = reproduce(WholeBodyController(robot, prior, [task], solv, limits=robot_limits(settings)), settings.plant, dt, scen.HOME_Q, T,
                           ["ee"], every=settings.record_every,
                           obstacle=(scen.OBSTACLE_CENTER, scen.OBSTACLE_RADIUS), probe=probe)
             err = float(np.linalg.norm(r.frames["ee"][-1] - goal))

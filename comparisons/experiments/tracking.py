@@ -79,7 +79,7 @@ from wbc.solvers import make_solver
 from ..demos import planar_tracking as scen
 from ..experiment import Experiment, fmt_ms, mean_std, pyplot
 from ..settings import PlantKind, Settings
-from .common import Rollout, fit_promp, policy, reproduce, settings_key
+from .common import Rollout, fit_promp, policy, reproduce, robot_limits, settings_key
 
 MODEL_KEYS = ("demo_seed", "demos", "n_basis", "shrinkage")
 SAMPLED = ("reproduce", "reproduce_rest", "reproduce_plain", "via_a", "via_b", "via_a_plain", "via_b_plain",
@@ -164,6 +164,9 @@ class Tracking(Experiment):
     name = "tracking"
     section = "V-A, Fig. 2–3"
     summary = "planar 7-link arm: joint + task-space ProMPs combined; reproduction, via-points at 0.66 s, robust vs plain"
+    unlimited_runs = ("the sampled runs (every case but the mean-command table), which command samples of the "
+                      "combined Gaussian to reproduce the demonstrated distribution: a sample can break a limit its "
+                      "mean meets, so the controller refuses samples under limits")
 
     def settings(self, smoke: bool) -> TrackingSettings:
         return SMOKE if smoke else FULL
@@ -181,7 +184,9 @@ class Tracking(Experiment):
         jpol, epol = _policies(settings_key(settings, MODEL_KEYS), dt, via, settings.via_std, robust)
         ctrl = WholeBodyController(robot, JointProMPPrior(jpol, name="joint"),
                                    [FrameProMPTask(robot, "ee", epol, coords="xy", name="ee")], solver,
-                                   sample=sample, rng=seed)
+                                   sample=sample, rng=seed,
+                                   # a sample of the Gaussian can break the limits its mean meets
+                                   limits=None if sample else robot_limits(settings))
         nv = robot.nv
         return reproduce(ctrl, kind, dt, np.asarray(y0[:nv], dtype=float), m["ee"].duration, ["ee"],
                          qd0=np.asarray(y0[nv:], dtype=float), every=max(1, int(round(settings.record_dt / dt))),

@@ -16,7 +16,7 @@ from wbc.promp import ProMP
 from wbc.solvers import Solver, make_solver
 
 from ...demos import icub_reaching as scen
-from ..common import Rollout, fit_promp, policy, reproduce
+from ..common import Rollout, fit_promp, policy, reproduce, robot_limits
 from .scenario import COMBOS, CONTACTS, OBJECTS, ICubContactsSettings, combo_key, icub, posture_prior
 
 FRAMES = ["left_hand", "right_hand"]
@@ -97,7 +97,7 @@ class Reproduction:
         s = self.settings
         tasks = [FrameProMPTask(self.robot, scen.HAND[side], self.learned.policies[names[side]], coords="xyz",
                                 name=side) for side in order if side in names]
-        r = reproduce(WholeBodyController(self.robot, prior, tasks, solver), s.plant, s.dt, self.home,
+        r = reproduce(WholeBodyController(self.robot, prior, tasks, solver, limits=robot_limits(s)), s.plant, s.dt, self.home,
                       scen.DURATION, FRAMES, every=s.record_every, probe=probe)
         return r, self.measure(r, names)
 
