@@ -9,12 +9,15 @@ accuracy.  Loose (``--elbow-sigma 1``), the elbow gives way and the reach
 is exact.  At this reach the elbow cannot stay as high as it started, so a
 precise elbow task (``--elbow-sigma 1e-4``, as precise as the reach) conflicts
 with the reach and the Bayesian combination splits the error between them
-by their accuracies.  A strict hierarchy (``--solver strict``) keeps the
-reach exact only until the arm nears its wrist singularity, where the
-undamped inverse of the elbow task explodes — the instability of Sec. II
-that the Bayesian inverse's regularization avoids.
+by their accuracies.  The controller enforces the robot's position, velocity
+and effort limits (the default).  Without them (``--no-limits``) a strict
+hierarchy (``--solver strict``) keeps the reach exact only until the arm nears
+its wrist singularity, where the undamped inverse of the elbow task explodes —
+the instability of Sec. II that the Bayesian inverse's regularization avoids;
+with them the explosion is cut at the limits (``strict`` then has the
+semantics of ``hqp`` with the limits above every task).
 
-Run:  .venv/bin/python examples/custom_task.py [--duration 2.0] [--solver bayes]
+Run:  .venv/bin/python examples/custom_task.py [--duration 2.0] [--solver bayes] [--no-limits]
 """
 
 from __future__ import annotations
@@ -48,6 +51,7 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
     ap.add_argument("--duration", type=float, default=2.0)
     ap.add_argument("--solver", default="bayes")
     ap.add_argument("--elbow-sigma", type=float, default=1.0)
+    ap.add_argument("--no-limits", action="store_true", help="do not enforce the robot's limits")
     args = ap.parse_args(argv)
 
     robot = robots.load("kuka_iiwa")
@@ -55,7 +59,8 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
     target = np.array([0.55, 0.25, 0.35])
     reach = ExpertPDTask(robot, "ee", target=target, kp=40.0, cov=1e-4, name="reach")
     elbow = elbow_height(z_target=robot.frame_position(q0, "lbr_iiwa_link_4")[2], sigma=args.elbow_sigma)
-    ctrl = WholeBodyController(robot, PosturePrior(q0, kp=4.0, cov=1.0), [reach, elbow], args.solver)
+    ctrl = WholeBodyController(robot, PosturePrior(q0, kp=4.0, cov=1.0), [reach, elbow], args.solver,
+                               limits=None if args.no_limits else "robot")
     rec = Recorder()
     with robots.BulletPlant(robot, dt=1e-3) as plant:
         out = run(ctrl, plant, q0, None, args.duration, rec)

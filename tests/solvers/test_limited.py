@@ -294,3 +294,15 @@ def test_limit_options_are_checked() -> None:
         make_solver("bayes", residual_rtol=-1.0)
     with pytest.raises(UnknownNameError):
         make_solver("strict", backend="not-a-solver")
+
+
+@pytest.mark.parametrize("name", ["bayes", "damped", "qp", "strict", "hqp"])
+def test_a_soft_task_with_a_zero_jacobian_row_and_a_demand_is_flagged(name: str) -> None:
+    """S = Σx + J Σq Jᵀ is as well conditioned as Σx when J = 0: the condition number cannot see it."""
+    prior = Gaussian(np.zeros(3), np.eye(3))
+    A = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
+    asks = SoftConstraint(A, [0.5, 1.0], 1e-2 * np.eye(2), name="asks")
+    quiet = SoftConstraint(A, [0.5, 0.0], 1e-2 * np.eye(2), name="quiet")
+    assert make_solver(name).solve(prior, [asks]).incompatible == ("asks",)
+    if name not in ("strict", "hqp"):  # those flag every rank-deficient task (a lost direction), asked or not
+        assert make_solver(name).solve(prior, [quiet]).incompatible == ()

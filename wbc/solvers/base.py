@@ -247,6 +247,20 @@ def option_positive(solver: str, key: str, value: Any, allow_zero: bool = False)
     return float(value)
 
 
+def demands_the_impossible(c: SoftConstraint) -> bool:
+    """Whether a row of the task's ``A`` is zero (below ``1e-12 max(1, |A|∞)``) while its ``b`` is not
+    (above ``1e-12 (1 + |b|∞)``): no ``q̈`` can move that row, so its demand cannot be met — a soft task
+    flagged incompatible although ``Σx + J Σq Jᵀ`` is well conditioned (``Σx`` bounds it)."""
+    A, b = c.A, c.b
+    if A.shape[0] == 0:
+        return False
+    scale = max(1.0, float(np.abs(A).max(initial=0.0)))
+    dead = np.abs(A).max(axis=1, initial=0.0) <= 1e-12 * scale
+    if not dead.any():
+        return False
+    return bool((np.abs(b[dead]) > 1e-12 * (1.0 + float(np.abs(b).max()))).any())
+
+
 def hard_residual_tol(c: SoftConstraint, x: np.ndarray, rtol: float = 1e-6) -> float:
     """Tolerance under which a hard task counts as met: relative to ``|A| |x| + |b|``."""
     scale = float(np.abs(c.A).max(initial=0.0)) * float(np.abs(x).max(initial=0.0)) + float(np.abs(c.b).max(initial=0.0))

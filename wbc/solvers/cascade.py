@@ -30,7 +30,7 @@ import numpy as np
 from ..constraints import SoftConstraint
 from ..errors import ConfigError
 from ..gaussian import ConditioningStep, augment, condition_augmented, split, task_scale
-from .base import SolveResult, TaskDiagnostics, option_choice
+from .base import SolveResult, TaskDiagnostics, demands_the_impossible, option_choice
 
 
 def _load_compiled() -> ModuleType | None:
@@ -95,7 +95,8 @@ def cascade(
             TaskDiagnostics(
                 name=c.name,
                 condition_number=st.condition_number,
-                incompatible=bool(st.singular or not (st.condition_number <= cond_threshold)),
+                incompatible=bool(st.singular or not (st.condition_number <= cond_threshold)
+                                  or demands_the_impossible(c)),
                 residual=float(np.linalg.norm(c.A @ mean - c.b)),
                 hard=c.hard,
             )

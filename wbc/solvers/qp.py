@@ -96,6 +96,7 @@ from .base import (
     SolveResult,
     TaskDiagnostics,
     check_problem,
+    demands_the_impossible,
     hard_residual_tol,
     limits_of,
     option_positive,
@@ -307,7 +308,7 @@ class QPSolver(Solver):
                 floor = 1e-12 * task_scale(c.A, c.cov, prior_scale)
                 step = condition_augmented(X, c.A, c.b, c.cov, False, 1e-12, floor)
                 res = float(np.linalg.norm(c.A @ x - c.b))
-                bad = step.singular or not (step.condition_number <= thr) or i in reduced
+                bad = step.singular or not (step.condition_number <= thr) or i in reduced or demands_the_impossible(c)
                 if c.hard and res > hard_residual_tol(c, x):
                     bad = True
                 out.append(TaskDiagnostics(c.name, step.condition_number, bool(bad), res, c.hard))
