@@ -10,6 +10,18 @@ URDF joint damping, e.g. 0.5 on the iiwa) so that it matches the pinocchio
 model.  Obstacles are static spheres and boxes; by default they are *ghosts*
 (no contact with the robot, distance queries only) so that an avoidance
 metric never changes the dynamics it measures.
+
+pybullet clamps every joint speed of a body at one ``maxJointVelocity``
+(default 100 rad/s, whatever the URDF says): past it the simulated state
+is no longer physics, yet stays finite.  The world sets that cap from the
+robot's own velocity limits, ``velocity_cap = CAP_FACTOR × max finite
+limit`` (the default 100 rad/s if the robot has none), so that a joint's
+speed is simulated faithfully up to ten times its limit — a speed beyond
+its limit is then seen as it is by the loop's velocity check, with its true
+ratio — and a joint reaching the cap is reported by the loop's
+``plant_velocity_cap`` check (docs/robots.md).  One value for the body:
+pybullet has no per-joint cap (setting it on any link sets it for all,
+measured).
 """
 
 from __future__ import annotations
@@ -25,6 +37,11 @@ from wbc.validation import as_vector
 
 from . import urdf as _urdf
 from .model import PinocchioRobot
+
+#: pybullet's speed cap, in multiples of the robot's largest finite velocity limit (see the module docstring).
+CAP_FACTOR = 10.0
+#: pybullet's own cap, rad/s, kept for a robot without a finite velocity limit.
+PYBULLET_DEFAULT_CAP = 100.0
 
 
 def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -106,6 +123,11 @@ class BulletWorld:
         pb.setJointMotorControlArray(
             self.body, self.joint_indices, pb.VELOCITY_CONTROL, forces=[0.0] * self._n, physicsClientId=c
         )
+        vmax = robot.velocity_limits
+        finite = vmax[np.isfinite(vmax)]
+        #: rad/s, the speed pybullet caps every joint at (see the module docstring)
+        self.velocity_cap = float(CAP_FACTOR * finite.max()) if finite.size else PYBULLET_DEFAULT_CAP
+        pb.changeDynamics(self.body, -1, maxJointVelocity=self.velocity_cap, physicsClientId=c)
         info = pb.getDynamicsInfo(self.body, -1, physicsClientId=c)
         # pybullet's base pose is its inertial frame (principal axes): root link frame ∘ this
         self._base_c = np.array(info[3], dtype=float)

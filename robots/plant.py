@@ -6,6 +6,8 @@ Both plants share one interface (:class:`Plant`)::
     q, qd = plant.step_torque(u)     # hold the torque u (N·m) for dt
     q, qd = plant.step_acceleration(qdd)   # hold the acceleration qdd (rad/s²) for dt
     plant.t, plant.q, plant.qd, plant.qdd, plant.u   # time (s) and the last step
+    plant.applied_torque             # (nv,) N·m the plant really applied in the last step
+    plant.velocity_cap               # (nv,) rad/s at which the plant silently caps a joint (inf: never)
 
 * :class:`BulletPlant` — pybullet (DIRECT, GUI optional) at ``dt`` = 1 ms,
   gravity on, default velocity motors off, every damping zeroed.  Natively
@@ -23,7 +25,17 @@ Both plants share one interface (:class:`Plant`)::
 Both accept ``clip_torques=True``: ``step_torque`` then saturates ``u`` at
 ``±robot.torque_limits`` (``plant.u`` holds the torque actually applied).
 In kinematic mode ``plant.u`` is NaN after ``step_acceleration`` (no torque
-is computed there; use ``robot.inverse_dynamics`` if needed).
+is computed there).
+
+What the plant really did, for the loop's health checks (:mod:`wbc.health`):
+``applied_torque`` is the torque of the last step after clipping and after
+zeroing a free base's rows — the command pybullet was given; after the
+kinematic plant's ``step_acceleration``, the torque its own model needs for
+the q̈ it integrated, ``M(q) q̈ + h(q, q̇)`` at the step's start state (an
+ideal actuator; computed when first read).  ``velocity_cap`` is the speed
+pybullet silently caps every joint at (``maxJointVelocity``, set by
+:class:`robots.geometry.BulletWorld` from the robot's velocity limits), inf
+for the kinematic plant and the free base's rows.
 
 pybullet enforces the URDF joint position limits as constraints (a joint
 stops at its limit); the kinematic plant does not (the controller's limit
@@ -74,6 +86,7 @@ class Plant:
         self.qd = np.zeros(robot.nv)
         self.qdd = np.zeros(robot.nv)
         self.u = np.zeros(robot.nv)
+        self._applied: np.ndarray | None = np.zeros(robot.nv)
         self._world: BulletWorld | None = None
         self._geometry_q: bytes | None = None
         self._ushape = (robot.nv,)
@@ -92,12 +105,23 @@ class Plant:
         self.q, self.qd = q, qd
         self.qdd = np.zeros(self.robot.nv)
         self.u = np.zeros(self.robot.nv)
+        self._applied = np.zeros(self.robot.nv)
         self.t = float(t)
         self.steps = 0
         self._reset_backend()
 
     def _reset_backend(self) -> None:
         pass
+
+    @property
+    def applied_torque(self) -> np.ndarray:
+        """(nv,) N·m: the torque the plant applied in its last step (see the module docstring); zeros after reset."""
+        return self._applied
+
+    @property
+    def velocity_cap(self) -> np.ndarray:
+        """(nv,) rad/s: the speed at which the plant silently caps a joint; inf where it never does."""
+        return np.full(self.robot.nv, np.inf)
 
     def _torque(self, u: Sequence[float]) -> np.ndarray:
         """``u`` as a finite (nv,) float64 array owned by the plant (a copy of the caller's)."""
@@ -175,6 +199,8 @@ class KinematicPlant(Plant):
     def step_acceleration(self, qdd: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
         qdd = as_vector(qdd, "qdd", self.robot.nv)
         dt = self.dt
+        self._from = (self.q, self.qd, qdd)  # the torque it took is computed if asked (applied_torque)
+        self._applied = None
         self.q = self.robot.integrate(self.q, dt * self.qd + 0.5 * dt * dt * qdd)
         self.qd = self.qd + dt * qdd
         self.qdd = qdd.copy()
@@ -186,7 +212,17 @@ class KinematicPlant(Plant):
         qdd = self.robot.forward_dynamics(self.q, self.qd, u)
         out = self.step_acceleration(qdd)
         self.u = u.copy()
+        self._applied = self.u
         return out
+
+    @property
+    def applied_torque(self) -> np.ndarray:
+        """(nv,) N·m: the torque of the last ``step_torque``; after ``step_acceleration``, ``M(q) q̈ + h(q, q̇)``
+        of the plant's own model at the step's start state, the torque an ideal actuator applied."""
+        if self._applied is None:
+            q, qd, qdd = self._from
+            self._applied = self.robot.inverse_dynamics(q, qd, qdd)
+        return self._applied
 
     def _geometry(self) -> BulletWorld:
         if self._world is None:
@@ -216,6 +252,13 @@ class BulletPlant(Plant):
         self._joints = self._world.joint_indices
         self._nbase = 0 if robot.fixed_base else 6
         self._world.set_state(self.q, self.qd)
+        self._cap = np.full(robot.nv, self._world.velocity_cap)
+        self._cap[:self._nbase] = np.inf
+
+    @property
+    def velocity_cap(self) -> np.ndarray:
+        """(nv,) rad/s: pybullet's ``maxJointVelocity`` on every joint (inf on a free base's rows)."""
+        return self._cap.copy()
 
     def _reset_backend(self) -> None:
         self._world.set_state(self.q, self.qd)
@@ -232,6 +275,7 @@ class BulletPlant(Plant):
         self.q, self.qd = w.get_state()
         self.qdd = (self.qd - qd_before) / self.dt  # the acceleration pybullet realised
         self.u = u
+        self._applied = u
         return self._advance()
 
     def step_acceleration(self, qdd: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:

@@ -1,7 +1,10 @@
 """A recorder of a whole rollout: per-step arrays, saved to ``.npz`` without pickle.
 
 The :class:`Recorder` is the ``Sink`` that :func:`wbc.loop.run` appends every
-control step to::
+control step to, once the plant has applied it (:func:`wbc.loop.record_step`:
+``t``, ``q``, ``qd``, ``qdd``, the commanded torque ``u`` of Eq. 14 and the
+torque the plant really applied, ``u_applied`` — they differ where the plant
+clips — the task errors, covariances and diagnostics).  By hand::
 
     rec = Recorder(meta={"robot": "planar7", "solver": "bayes"})
     for k in range(T):

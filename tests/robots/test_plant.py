@@ -159,3 +159,59 @@ def test_clip_torques_saturates_at_the_limits(cls):
         free.step_torque(np.r_[300.0, -300.0, np.zeros(5)])
         np.testing.assert_array_equal(p.u, np.r_[300.0, -300.0, np.zeros(5)])
         np.testing.assert_allclose(p.q, free.q, atol=1e-14)
+
+
+# ---------------------------------------------------------------- what the plant applied, pybullet's cap
+
+def wheel(tmp_path, velocity):
+    """One disc (1 kg, 0.01 kg·m²) spinning about the vertical: no position or effort limit, a speed limit
+    of ``velocity`` rad/s (0: none)."""
+    path = tmp_path / f"wheel{velocity}.urdf"
+    zero = 'ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"'
+    path.write_text(f"""<?xml version="1.0"?>
+<robot name="wheel"><link name="base"><inertial><mass value="0"/><inertia {zero}/></inertial></link>
+<link name="disc"><inertial><mass value="1"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/>
+</inertial></link>
+<joint name="spin" type="continuous"><parent link="base"/><child link="disc"/><axis xyz="0 0 1"/>
+<limit effort="0" velocity="{velocity}"/></joint></robot>""")
+    return robots.from_urdf(path)
+
+
+@pytest.mark.parametrize("velocity, cap", [(30.0, 300.0), (0, 100.0)])
+def test_pybullets_speed_cap_is_ten_times_the_robots_fastest_limit(tmp_path, velocity, cap):
+    """pybullet caps every joint at one maxJointVelocity, 100 rad/s unless set: the world sets it to ten times
+    the largest finite velocity limit (pybullet's 100 without one), and the plant reports it."""
+    r = wheel(tmp_path, velocity)
+    with BulletPlant(r) as p:
+        assert p.world.velocity_cap == cap
+        np.testing.assert_array_equal(p.velocity_cap, [cap])
+        top = 0.0
+        for _ in range(400):  # 50 N·m on 0.01 kg·m²: 5000 rad/s², the cap within 0.06 s
+            top = max(top, abs(p.step_torque([50.0])[1][0]))
+        assert top == pytest.approx(cap, rel=1e-9)  # before: 100 whatever the limit
+    with KinematicPlant(r) as p:
+        np.testing.assert_array_equal(p.velocity_cap, [np.inf])
+
+
+@pytest.mark.parametrize("cls", [KinematicPlant, BulletPlant])
+def test_applied_torque_is_what_the_plant_applied(cls):
+    r = robots.load("kuka_iiwa")
+    q0 = np.full(7, 0.2)
+    with cls(r, clip_torques=True) as p:
+        p.reset(q0)
+        np.testing.assert_array_equal(p.applied_torque, np.zeros(7))
+        p.step_torque(np.r_[1e4, -1e4, np.ones(5)])
+        np.testing.assert_array_equal(p.applied_torque, np.r_[300.0, -300.0, np.ones(5)])
+        q, qd = p.q.copy(), p.qd.copy()
+        qdd = np.linspace(-1.0, 1.0, 7)
+        p.step_acceleration(qdd)
+        # acceleration mode: the torque of the plant's own model for the q̈ it realised, from the step's start
+        np.testing.assert_allclose(p.applied_torque, r.mass_matrix(q) @ qdd + r.nonlinear_effects(q, qd),
+                                   rtol=1e-12, atol=1e-9)
+
+
+def test_the_free_base_rows_are_never_capped(tmp_path):
+    wheel(tmp_path, 30.0)
+    r = robots.from_urdf(tmp_path / "wheel30.0.urdf", fixed_base=False)
+    with BulletPlant(r) as p:
+        np.testing.assert_array_equal(p.velocity_cap, [np.inf] * 6 + [300.0])
