@@ -213,7 +213,7 @@ def _positive_limit(x: np.ndarray, what: str, names: Sequence[str], unit: str) -
     bad = np.flatnonzero(~(x > 0))  # NaN, zero or negative
     if bad.size:
         raise InputError(f"the robot's {what} must be > 0 ({unit}; inf where unlimited): "
-                         + ", ".join(f"{names[i]} = {x[i]!r}" for i in bad))
+                         + ", ".join(f"{names[i]} = {float(x[i])!r}" for i in bad))
     return x
 
 
