@@ -176,6 +176,7 @@ def test_the_locked_and_one_sided_joints_are_measured_in_rad_past_their_bound():
     q = np.array([0.0, 0.0, -2.5, 0.75, 0.0, 0.0])  # j2 0.5 rad past its bound, j3 0.25 rad
     v = mon.check(1, 0.1, q, z)
     assert (v.joint, v.ratio, v.value, v.limit) == ("j2", 1.5, -2.5, -2.0)
+    pos = mon.record.checks["position"]
     assert (pos.beyond, pos.worst_ratio, pos.worst_joint, pos.first_joint) == (1, 1.5, "j2", "j2")
 
 

@@ -219,17 +219,25 @@ def test_a_run_inside_the_limits_is_ok_and_its_record_says_how_close_it_came(pla
     assert tasks["ee_expert"].worst_error_t == pytest.approx(data["t"][np.argmax(err)])
     assert tasks["ee_expert"].worst_condition == pytest.approx(data["cond/ee_expert"].max(), rel=1e-12)
     assert tasks["ee_expert"].incompatible_steps == int(data["incompatible/ee_expert"].sum())
-    assert tasks["ee_expert"].steps == 50
+    assert tasks["ee_expert"].steps == 50  # with a sink, the diagnostics of every step
+    quiet = run(controller(planar7), robots.KinematicPlant(planar7, dt=1e-2), q_start(planar7), None, 0.5,
+                mode="acceleration", task_every=7).health.tasks["ee_expert"]
+    assert quiet.steps == 8  # steps 0, 7, ..., 49
+    assert quiet.worst_error == pytest.approx(err[::7].max(), rel=1e-12)
+    assert quiet.worst_condition == pytest.approx(data["cond/ee_expert"][::7].max(), rel=1e-12)
     import json
     json.dumps(out.health.as_dict(), allow_nan=False)
 
 
-def test_an_unknown_violation_policy_is_refused(planar7):
+def test_an_unknown_violation_policy_or_task_period_is_refused(planar7):
     from wbc.errors import ConfigError
 
     with pytest.raises(ConfigError, match="on_violation"):
         run(controller(planar7), robots.KinematicPlant(planar7, dt=1e-2), q_start(planar7), None, 0.1,
             mode="acceleration", on_violation="ignore")
+    with pytest.raises(ConfigError, match="task_every"):
+        run(controller(planar7), robots.KinematicPlant(planar7, dt=1e-2), q_start(planar7), None, 0.1,
+            mode="acceleration", task_every=0)
 
 
 @pytest.mark.parametrize("duration", [-1, -0.1, float("nan"), float("inf"), -float("inf"), "1", True, None])

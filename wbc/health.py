@@ -54,14 +54,20 @@ The safety checks are ``position``, ``velocity``, ``torque`` and
 with ``ok=False`` under the ``"stop"`` policy, and makes it ``ok=False``
 with every later step still recorded under ``"record"`` (docs/loop.md).
 
-Per task, from every control step: the worst norm of the task's
-``error(robot, q, q̇, t)`` (for tasks that have one, in the task's units),
-the worst condition number of its diagnostics and how many steps flagged it
-incompatible.
+Per task, over the control steps the loop reads them at: the worst norm
+of the task's ``error(robot, q, q̇, t)`` (for tasks that have one, in the
+task's units), the worst condition number of its diagnostics and how many
+steps flagged it incompatible.  A solve computes its diagnostics when they
+are first read, at about the cost of the solve itself (47 µs on the iiwa,
+110 µs on the iCub, against a 70 µs and a 130 µs step, measured), and the
+errors cost a kinematic query per task: the loop reads both at every
+``task_every``-th step (default 10: every 10 ms at 1 kHz) and at every step
+when a sink records them anyway.
 
-Cost: one fused pass per step, a handful of vectorised operations over
-``[q, q̇, u, u_cmd − u, q̇]``; the per-joint detail is computed only when a
-ratio reaches a new worst or a limit.
+Cost: one fused pass per step, eight vectorised operations over
+``[q − m, q̇, u, u_cmd − u, q̇]`` scaled so that one ``max`` against 1
+says whether any entry reached its at-the-limit band (about 10 µs on the
+development machine); the per-joint detail is computed only then.
 """
 
 from __future__ import annotations
@@ -111,8 +117,8 @@ class Tolerances:
     def __post_init__(self) -> None:
         for name in ("position", "relative"):
             v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
-                raise InputError(f"tolerance {name!r} must be a finite number >= 0, got {v!r}")
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and 0 <= v < (1 if name == "relative" else math.inf)):
+                raise InputError(f"tolerance {name!r} must be a finite number >= 0 (relative: < 1), got {v!r}")
 
 
 @dataclass
@@ -127,7 +133,6 @@ class CheckRecord:
     at_limit: int = 0
     worst_ratio: float = 0.0
     worst_joint: str | None = None
-    worst_t: float | None = None
     first_t: float | None = None
     first_joint: str | None = None
     first_value: float | None = None
@@ -140,8 +145,9 @@ class CheckRecord:
 
 @dataclass
 class TaskRecord:
-    """One task over a run: worst error norm (task units) and when, worst condition number, steps flagged
-    incompatible, of ``steps`` control steps."""
+    """One task over the ``steps`` control steps the loop read (every ``task_every``-th, every one when a
+    sink records them; :func:`wbc.loop.run`): worst error norm (task units) and when, worst condition
+    number, steps flagged incompatible."""
 
     name: str
     steps: int = 0
@@ -259,24 +265,44 @@ class HealthMonitor:
         if has_cap:
             segs.append("plant_velocity_cap")
         self._segs = segs
-        centers = {"position": mid, "saturation": np.zeros(nv)}
         scales = {"position": inv(half), "velocity": inv(vmax), "torque": inv(tau),
                   "saturation": 1.0 / self._sat_scale, "plant_velocity_cap": inv(cap)}
-        self._center = np.concatenate([centers.get(s, np.zeros(nv)) for s in segs])
-        self._scale = np.concatenate([scales[s] for s in segs])
+        # the ratio at which an entry needs a closer look: the low edge of its at-the-limit band
+        thr = {"position": np.where(two, 1.0 - self._eps_pos, 1.0), "saturation": np.full(nv, rel)}
+        self._thr = np.concatenate([thr.get(s, np.full(nv, 1.0 - rel)) for s in segs])
+        self._mid = mid
+        # scaled so that the fused pass compares every entry with 1: b_i = r_i / thr_i
+        self._scale = np.concatenate([scales[s] for s in segs]) / np.maximum(self._thr, 1e-300)
         self._buf = np.zeros(len(segs) * nv)
-        self._starts = np.arange(len(segs)) * nv
+        self._worst = np.zeros(len(segs) * nv)  # per entry, scaled as the buffer
         self._slice = {s: slice(i * nv, (i + 1) * nv) for i, s in enumerate(segs)}
-        # a segment needs a closer look when its largest scaled entry reaches this
-        pos_thr = float(np.min(1.0 - self._eps_pos[two])) if two.any() else math.inf
+        self._views = [self._buf[self._slice[s]] for s in segs]  # in the order of segs
+        self._has_cap = has_cap
         self._has_ex = bool(self._excess.size)
-        if self._has_ex:
-            pos_thr = min(pos_thr, 1.0 - tol.position)
-        self._thr = [{"position": pos_thr, "saturation": rel}.get(s, 1.0 - rel) for s in segs]
-        self.record = HealthRecord(policy, tol, {c: CheckRecord(c, c in SAFETY_CHECKS) for c in CHECKS})
-        self._checks = [self.record.checks[s] for s in segs]
-        self._tasks: dict[str, TaskRecord] = self.record.tasks
+        self._worst_ex = np.zeros(self._excess.size)  # ratios of the one-bound joints, unscaled
+        self._record = HealthRecord(policy, tol, {c: CheckRecord(c, c in SAFETY_CHECKS) for c in CHECKS})
+        self._tasks: dict[str, TaskRecord] = self._record.tasks
+        self._states = self._steps = 0
         self.first: Violation | None = None
+
+    @property
+    def record(self) -> HealthRecord:
+        """The record so far (its worst ratios brought up to date)."""
+        rec, names = self._record, self.names
+        for name, sl in self._slice.items():
+            if name == "saturation":
+                continue  # its worst is the commanded torque's ratio, kept when it saturates
+            r = self._worst[sl] * self._thr[sl]
+            if name == "position" and self._has_ex:
+                r[self._excess] = self._worst_ex
+            j = int(np.argmax(r))
+            c = rec.checks[name]
+            c.worst_ratio, c.worst_joint = float(r[j]), (names[j] if r[j] > 0 else None)
+        for name, c in rec.checks.items():
+            c.samples = self._steps if name in ("torque", "saturation") else self._states
+        if not self.torque_mode:
+            rec.checks["saturation"].samples = 0
+        return rec
 
     # ---------------------------------------------------------------- signals
     def check(self, k: int, t: float, q: np.ndarray, qd: np.ndarray,
@@ -285,42 +311,43 @@ class HealthMonitor:
         """State ``k`` at ``t`` s and, unless None, the torques of the step that led to it (taken at
         ``t_step``).  Returns the earliest safety violation of this sample (its worst joint), or None; the
         first of the run is the record's ``reason``, which lists the other checks broken with it."""
-        b, nv, sl = self._buf, self.nv, self._slice
+        b, v = self._buf, self._views
         step = u_applied is not None
-        b[sl["position"]] = q[self._off:] if self._off else q
-        b[sl["velocity"]] = qd
+        np.subtract(q[self._off:] if self._off else q, self._mid, out=v[0])
+        v[1][:] = qd
         if step:
-            b[sl["torque"]] = u_applied
+            self._steps += 1
+            v[2][:] = u_applied
             if self.torque_mode:
-                np.subtract(u_cmd, u_applied, out=b[sl["saturation"]])
+                np.subtract(u_cmd, u_applied, out=v[3])
         else:
-            b[2 * nv:] = self._center[2 * nv:]  # no torque in this sample: every torque ratio 0
-        if "plant_velocity_cap" in sl:
-            b[sl["plant_velocity_cap"]] = qd
-        np.subtract(b, self._center, out=b)
+            b[2 * self.nv:] = 0.0  # no torque in this sample: every torque ratio 0
+        self._states += 1
+        if self._has_cap:
+            v[-1][:] = qd
         np.abs(b, out=b)
         np.multiply(b, self._scale, out=b)
-        worst = np.fmax.reduceat(b, self._starts).tolist()  # fmax: a NaN entry (not reported) is skipped
+        np.fmax(self._worst, b, out=self._worst)  # fmax: a NaN entry (not reported) is skipped
+        close = b.max() >= 1.0
         if self._has_ex:
-            worst[0] = max(worst[0], self._excess_ratio(q).max())
+            r = self._excess_ratio(q)
+            np.maximum(self._worst_ex, r, out=self._worst_ex)
+            close = close or r.max() >= 1.0 - self.tol.position
+        if not close:  # the fast path: every entry below its at-the-limit band
+            return None
         found: list[Violation] = []
-        for i, (name, rec, w) in enumerate(zip(self._segs, self._checks, worst)):
-            state_check = i < 2 or name == "plant_velocity_cap"
+        for name in self._segs:
+            state_check = name in ("position", "velocity", "plant_velocity_cap")
             if not (state_check or step):
                 continue
-            rec.samples += 1
-            ts = t if state_check else t_step
             if name == "saturation":
-                if w > self._thr[i]:
-                    self._saturated(rec, u_cmd, u_applied, ts)
+                if b[self._slice[name]].max() >= 1.0:
+                    self._saturated(u_cmd, u_applied, t_step)
                 continue
-            if w > rec.worst_ratio:
-                j, r = self._argmax(name, q, i)
-                rec.worst_ratio, rec.worst_joint, rec.worst_t = r, self.names[j], ts
-            if w >= self._thr[i]:
-                v = self._classify(name, rec, q, qd, u_applied, ts, k if state_check else k - 1, state_check)
-                if v is not None:
-                    found.append(v)
+            v = self._classify(name, q, qd, u_applied, t if state_check else t_step,
+                               k if state_check else k - 1, state_check)
+            if v is not None:
+                found.append(v)
         if not found:
             return None
         found.sort(key=lambda v: (v.t, SAFETY_CHECKS.index(v.check)))  # a step's torque precedes the state after it
@@ -328,11 +355,11 @@ class HealthMonitor:
         if self.first is None:
             self.first = first
             also = [v.check for v in found[1:]]
-            self.record.reason = first.reason() + (f"; also beyond: {', '.join(also)}" if also else "")
+            self._record.reason = first.reason() + (f"; also beyond: {', '.join(also)}" if also else "")
         return first
 
     def tasks(self, t: float, step: Any, errors: dict[str, np.ndarray]) -> None:
-        """One control step's task errors (name → array, task units) and diagnostics."""
+        """One control step's task errors (name → array, task units) and its solve's per-task diagnostics."""
         recs = self._tasks
         for name, e in errors.items():
             rec = recs.get(name) or recs.setdefault(name, TaskRecord(name))
@@ -355,28 +382,19 @@ class HealthMonitor:
         x = q[i + self._off]
         return 1.0 + np.maximum(self.lo[i] - x, x - self.hi[i])
 
-    def _ratios(self, name: str, i: int, q: np.ndarray) -> np.ndarray:
-        r = self._buf[self._slice[name]].copy()
-        if name == "position" and self._has_ex:
-            r[self._excess] = self._excess_ratio(q)
-        return r
-
-    def _argmax(self, name: str, q: np.ndarray, i: int) -> tuple[int, float]:
-        r = self._ratios(name, i, q)
-        j = int(np.nanargmax(r))
-        return j, float(r[j])
-
-    def _classify(self, name: str, rec: CheckRecord, q: np.ndarray, qd: np.ndarray, u: np.ndarray | None,
+    def _classify(self, name: str, q: np.ndarray, qd: np.ndarray, u: np.ndarray | None,
                   t: float, k: int, state_check: bool) -> Violation | None:
-        i = self._segs.index(name)
-        r = self._ratios(name, i, q)
+        sl = self._slice[name]
+        r = self._buf[sl] * self._thr[sl]  # the ratios
         rel = self.tol.relative
         if name == "position":
             eps = self._eps_pos.copy()
             if self._has_ex:
-                eps[self._excess] = self._eps_pos_ex
+                r[self._excess] = self._excess_ratio(q)
+                eps[self._excess] = self.tol.position
         else:
             eps = rel
+        rec = self._record.checks[name]
         if name == "plant_velocity_cap":
             beyond = r >= 1.0 - rel
             at = beyond
@@ -403,14 +421,16 @@ class HealthMonitor:
         where = f"state {k}" if state_check else f"step {k}"
         return Violation(name, self.names[j], value, limit, float(r[j]), t, where)
 
-    def _saturated(self, rec: CheckRecord, u_cmd: np.ndarray, u: np.ndarray, t: float) -> None:
-        d = self._buf[self._slice["saturation"]]
-        hit = d > self.tol.relative
+    def _saturated(self, u_cmd: np.ndarray, u: np.ndarray, t: float) -> None:
+        rec = self._record.checks["saturation"]
+        hit = self._buf[self._slice["saturation"]] > 1.0  # |u_cmd − u| > relative · s
+        if not hit.any():
+            return
         rec.beyond += 1
         r = np.where(hit, np.abs(u_cmd) / self._sat_scale, 0.0)
         j = int(np.argmax(r))
         if r[j] > rec.worst_ratio:
-            rec.worst_ratio, rec.worst_joint, rec.worst_t = float(r[j]), self.names[j], t
+            rec.worst_ratio, rec.worst_joint = float(r[j]), self.names[j]
         if rec.first_t is None:
             rec.first_t, rec.first_joint = t, self.names[j]
             rec.first_value, rec.first_limit = abs(float(u_cmd[j])), abs(float(u[j]))

@@ -11,8 +11,8 @@ plant's period, s), step ``k = 0 … N−1`` does, in this order:
 
 1. every observer's ``state(k, t_k, q_k, q̇_k)``;
 2. ``controller.step(q_k, q̇_k, t_k)``: the tasks, the solve and the torque
-   ``u = M q̈ + C q̇ + G`` of Eq. 14; the tasks' errors and diagnostics go to
-   the health record;
+   ``u = M q̈ + C q̇ + G`` of Eq. 14; at every ``task_every``-th step (every
+   step with a sink) the tasks' errors and diagnostics go to the health record;
 3. every observer's ``step(k, step, q_k, q̇_k)``;
 4. the plant holds the command for ``dt``: ``u`` (``mode="torque"``) or
    ``q̈`` (``mode="acceleration"``, the kinematic plant of fast sweeps),
@@ -178,18 +178,22 @@ def _plant_reports(plant: Plant) -> Any:
 def run(controller: WholeBodyController, plant: Plant, q0: Any, qd0: Any | None, duration: float,
         sink: Sink | None = None, mode: str = "torque", t0: float = 0.0,
         observers: Sequence[Observer] = (), on_violation: str = "stop",
-        tolerances: Tolerances | None = None) -> RolloutResult:
+        tolerances: Tolerances | None = None, task_every: int = 10) -> RolloutResult:
     """Run the loop for ``duration`` seconds at the plant's ``dt`` from ``(q0, qd0)`` (at rest if ``qd0`` is None).
 
     ``sink`` (a :class:`wbc.recorder.Recorder`, say) records every step the plant applied; ``observers``
     see every state and step; ``on_violation`` is ``"stop"`` or ``"record"``, ``tolerances`` how far past
-    a limit is still at it (:class:`wbc.health.Tolerances`; see the module docstring for the order, the
-    safety and the fault policy).
+    a limit is still at it (:class:`wbc.health.Tolerances`), ``task_every`` how often the health
+    record reads the tasks' errors and the solve's per-task diagnostics (every step when a sink records
+    them; see :mod:`wbc.health`).  See the module docstring for the order, the safety and the fault policy.
     """
     if mode not in ("torque", "acceleration"):
         raise ConfigError(f"mode must be 'torque' or 'acceleration', got {mode!r}")
     if on_violation not in POLICIES:
         raise ConfigError(f"on_violation must be 'stop' or 'record', got {on_violation!r}")
+    if not (isinstance(task_every, (int, np.integer)) and not isinstance(task_every, bool)
+            and task_every >= 1):
+        raise ConfigError(f"task_every must be an integer >= 1 (control steps), got {task_every!r}")
     if not (isinstance(duration, (int, float, np.integer, np.floating)) and not isinstance(duration, bool)
             and np.isfinite(duration) and duration >= 0):
         raise InputError(f"duration must be a finite number of seconds >= 0, got {duration!r}")
@@ -217,14 +221,16 @@ def run(controller: WholeBodyController, plant: Plant, q0: Any, qd0: Any | None,
             command = step.u if torque else step.qdd
             if not np.isfinite(command).all():
                 raise WbcError(f"the controller produced a non-finite {'torque' if torque else 'acceleration'}")
-            errors = task_errors(controller, q, qd, t)
+            read_tasks = sink is not None or k % task_every == 0
+            errors = task_errors(controller, q, qd, t) if read_tasks else None
         except WbcError as e:  # a task, the robot model or the solver refused: stop, keep the recording
             ok, reason = False, f"stopped {_at(t, k)}: {type(e).__name__}: {e}"
             break
         except Exception as e:
             e.add_note(f"wbc.loop.run: raised {_at(t, k)}; the sink holds the {k} steps before")
             raise
-        monitor.tasks(t, step, errors)
+        if read_tasks:
+            monitor.tasks(t, step, errors)
         for observe in on_step:  # the observers' own errors are theirs: they propagate
             observe(k, step, q, qd)
         try:
