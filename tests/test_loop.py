@@ -177,8 +177,9 @@ def test_a_fast_but_finite_state_is_judged_against_the_limits_and_stops_the_run(
     u = np.abs(plant.applied_torque)
     j = int(np.argmax(u))
     assert u[j] > 1000.0
-    assert out.reason == (f"torque limit broken at t = 0.0000 s (step 0): {planar7.joint_names[j]} |u| = {u[j]:.6g} N·m "
-                          f"against its effort limit 1000 N·m (ratio {u[j] / 1000:.4g}); also beyond: position, velocity")
+    assert out.reason == (f"torque limit broken at t = 0.0000 s (step 0): {planar7.joint_names[j]} |u| = "
+                          f"{u[j]:.6g} N·m against its effort limit 1000 N·m (ratio {u[j] / 1000:.4g}); "
+                          f"also beyond: position, velocity")
     assert [e[1] for e in log.states()] == [0, 1]  # the state that broke the limits is observed, none after it
     np.testing.assert_array_equal(out.q, plant.q)
     h = out.health
@@ -300,7 +301,8 @@ def test_a_push_that_drives_a_joint_past_its_velocity_limit_fails_the_run_naming
     j = int(np.argmax(speed))
     assert speed[j] > 10.0 and 0.1 < out.t_end < 0.2  # it stopped at the first state beyond, during the push
     assert out.reason == (f"velocity limit broken at t = {out.t_end:.4f} s (state {out.steps}): {iiwa.joint_names[j]} "
-                          f"|qd| = {speed[j]:.6g} rad/s against its velocity limit 10 rad/s (ratio {speed[j] / 10:.4g})")
+                          f"|qd| = {speed[j]:.6g} rad/s against its velocity limit 10 rad/s "
+                          f"(ratio {speed[j] / 10:.4g})")
     assert np.abs(log.states()[-2][4]).max() <= 10.0  # the state before was inside
     with Pushed(iiwa, 80.0, (0.1, 0.2), "lbr_iiwa_link_7") as plant:
         rec = run(hold(iiwa, IIWA_Q0), plant, IIWA_Q0, None, 0.5, on_violation="record")
@@ -345,3 +347,19 @@ def test_pybullets_silent_speed_cap_is_reported_when_no_limit_can_fire(tmp_path)
     assert not out.ok and out.qd[0] == pytest.approx(100.0)
     assert out.reason.startswith(f"plant_velocity_cap reached at t = {out.t_end:.4f} s (state {out.steps}): spin ")
     assert out.health.checks["velocity"].samples == out.steps + 1 and out.health.checks["velocity"].worst_ratio == 0
+
+
+def test_a_joint_held_on_its_stop_by_pybullet_is_at_the_limit_not_beyond(iiwa):
+    """Started on joint 4's upper limit and pulled past it by the posture prior: pybullet's constraint holds
+    it there (within the 1e-4 rad tolerance), every state counts *at* the limit, and the run is ok."""
+    hi = iiwa.position_limits[1][3]
+    q0 = IIWA_Q0.copy()
+    q0[3] = hi
+    beyond = q0 + np.r_[0.0, 0.0, 0.0, 0.5, 0.0, 0.0, 0.0]
+    ctrl = WholeBodyController(iiwa, PosturePrior(beyond, kp=400.0, cov=1.0), [], "bayes", limits=None)
+    with robots.BulletPlant(iiwa) as plant:
+        out = run(ctrl, plant, q0, None, 0.5)
+        assert abs(plant.q[3] - hi) < 1e-4
+    pos = out.health.checks["position"]
+    assert out.ok and pos.beyond == 0 and pos.at_limit == pos.samples == 501
+    assert pos.worst_joint == "lbr_iiwa_joint_4" and pos.worst_ratio == pytest.approx(1.0, abs=1e-4 / hi)

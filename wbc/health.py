@@ -117,7 +117,8 @@ class Tolerances:
     def __post_init__(self) -> None:
         for name in ("position", "relative"):
             v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and 0 <= v < (1 if name == "relative" else math.inf)):
+            top = 1.0 if name == "relative" else math.inf
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and 0 <= v < top):
                 raise InputError(f"tolerance {name!r} must be a finite number >= 0 (relative: < 1), got {v!r}")
 
 
