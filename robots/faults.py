@@ -344,6 +344,17 @@ class FaultyPlant:
         """The torque the wrapped plant applied in the last step (after the actuator faults)."""
         return self.plant.u
 
+    @property
+    def applied_torque(self) -> np.ndarray:
+        """(nv,) N·m the wrapped plant really applied in the last step (after the actuator faults, a lowered
+        effort limit included): what the loop's health checks judge."""
+        return self.plant.applied_torque
+
+    @property
+    def velocity_cap(self) -> np.ndarray:
+        """The wrapped plant's speed cap, (nv,) rad/s."""
+        return self.plant.velocity_cap
+
     def _reset_faults(self) -> None:
         children = np.random.SeedSequence(self.seed).spawn(len(self.faults))
         for f, child in zip(self.faults, children):
