@@ -201,13 +201,38 @@ def test_qp_keeps_a_joint_inside_its_position_limit(planar7):
     assert rec_lim.arrays()["q"][:, 0].max() <= 0.35 + 1e-6
 
 
-def test_sampling_with_limits_is_refused_and_a_task_fault_propagates_after_the_recorded_steps(planar7):
+def test_samples_under_limits_are_the_gaussians_inside_and_projected_outside(planar7):
+    """sample=True with limits: a sample inside the limits is commanded as drawn; one outside is replaced by
+    the feasible q̈ closest to it in the Gaussian's metric, so no sampled command breaks a limit."""
     from tasks import JointLimits
+    from wbc.solvers.limited import SAMPLE_FLOOR, mode_under_limits
+    from wbc.solvers.qp_backends import QPBackend
 
+    prior = PosturePrior(q_start(planar7), cov=1e4)  # wide: samples reach far past the effort limits
+    ee = ExpertPDTask(planar7, "ee", target=[2.0, 3.0], coords="xy", cov=1e-2)
+    lim = JointLimits(dt=1e-3)
+    q, qd = q_start(planar7), np.zeros(7)
+    ctrl = WholeBodyController(planar7, prior, [ee], "bayes", limits=lim, sample=True, rng=3)
+    twin = np.random.default_rng(3)  # draws the same samples as the controller
+    inside = outside = 0
+    for _ in range(40):
+        step = ctrl.step(q, qd, 0.0)
+        drawn = step.result.gaussian.sample(twin)
+        limits = lim.limits(planar7, q, qd)
+        assert limits.satisfied_by(step.qdd, 1e-9)
+        if limits.satisfied_by(drawn):
+            inside += 1
+            assert np.array_equal(step.qdd, drawn)
+        else:
+            outside += 1
+            ref = mode_under_limits(drawn, step.result.cov, limits, QPBackend("daqp"), SAMPLE_FLOOR)[0]
+            np.testing.assert_allclose(step.qdd, ref, rtol=1e-9, atol=1e-9)
+    assert inside and outside
+
+
+def test_a_task_fault_propagates_after_the_recorded_steps(planar7):
     prior = PosturePrior(q_start(planar7))
     ee = ExpertPDTask(planar7, "ee", target=[2.0, 3.0], coords="xy")
-    with pytest.raises(ConfigError, match="sample=True with limits"):
-        WholeBodyController(planar7, prior, [ee], "qp", limits=JointLimits(dt=1e-3), sample=True)
     with pytest.raises(ConfigError, match="task 0 must have a name and a constraint"):
         WholeBodyController(planar7, prior, [object()], "bayes")
 
@@ -347,8 +372,6 @@ def test_limits_are_on_by_default_and_off_with_none(planar7):
     assert WholeBodyController(planar7, prior, [ee], limits=None).limits is None
     with pytest.raises(ConfigError, match="'robot'"):
         WholeBodyController(planar7, prior, [ee], limits="joint")
-    with pytest.raises(ConfigError, match="sample=True"):
-        WholeBodyController(planar7, prior, [ee], sample=True)
     WholeBodyController(planar7, prior, [ee], sample=True, limits=None)
 
 

@@ -34,6 +34,8 @@ from .linalg import spd_inverse
 from .problem import Limits
 from .robot import RobotModel
 from .solvers import Solver, SolveResult, limit_backends, make_solver
+from .solvers.limited import SAMPLE_FLOOR, mode_under_limits
+from .solvers.qp_backends import QPBackend
 from .validation import as_vector
 
 _F64 = np.dtype(np.float64)
@@ -121,7 +123,14 @@ class WholeBodyController:
     prior_covariance : "task" (default) or "mass"
         "mass": use ``mass_scale · M⁻¹`` as the prior covariance (appendix).
     sample : bool
-        Command a sample of the combined Gaussian instead of its mean.
+        Command a sample of the combined Gaussian instead of its mean.  Under
+        limits, a sample that breaks one is replaced by the feasible ``q̈``
+        most probable under the same Gaussian centred on the sample
+        (``argmin (q̈ − s)ᵀ Σ⁺ (q̈ − s)`` s.t. the limits, as the limited
+        mode of docs/solvers.md, with Σ's eigenvalues floored at
+        ``1e-12 λ_max`` so that a sample's rounding off the mean's range does
+        not make it infeasible): the samples are those of the Gaussian inside
+        the limits and projected onto them outside.
 
     The configuration is checked at construction and read-only afterwards
     (``robot``, ``tasks``, ``solver``, … are properties): build a new
@@ -162,14 +171,12 @@ class WholeBodyController:
         if not (isinstance(mass_scale, (int, float, np.integer, np.floating)) and np.isfinite(mass_scale)
                 and mass_scale > 0):
             raise ConfigError(f"mass_scale must be a positive number, got {mass_scale!r}")
-        if sample and limits is not None:
-            raise ConfigError("sample=True with limits: a sample of the combined Gaussian can break the limits the "
-                              "mean meets; command the mean (sample=False), or turn the limits off (limits=None)")
         names = [t.name for t in self._tasks]
         dup = sorted({n for n in names if names.count(n) > 1})
         if dup:
             raise ConfigError(f"task names must be unique; repeated: {', '.join(dup)}")
         self._limits = limits
+        self._projection = QPBackend("daqp")  # the sample's projection onto the limits (sample=True)
         self._dt: float | None = None
         if dt is not None:
             self.bind_period(dt)
@@ -279,6 +286,11 @@ class WholeBodyController:
         qdd = result.mean
         if self._sample:
             qdd = result.gaussian.sample(self.rng)
+            if self._limits is not None and not kw["limits"].satisfied_by(qdd):
+                # a sample can break a limit the mean meets: the feasible q̈ most probable under the same
+                # Gaussian centred on the sample (the limited mode of wbc.solvers.limited); the mean if none
+                x = mode_under_limits(qdd, result.cov, kw["limits"], self._projection, SAMPLE_FLOOR)[0]
+                qdd = result.mean if x is None else x
         return ControlStep(t, qdd, self._torque(q, qd, qdd, M), result, prior, constraints, M, robot, q.copy())
 
     def _torque(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, M: np.ndarray | None) -> np.ndarray:

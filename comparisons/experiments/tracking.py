@@ -164,9 +164,6 @@ class Tracking(Experiment):
     name = "tracking"
     section = "V-A, Fig. 2–3"
     summary = "planar 7-link arm: joint + task-space ProMPs combined; reproduction, via-points at 0.66 s, robust vs plain"
-    unlimited_runs = ("the sampled runs (every case but the mean-command table), which command samples of the "
-                      "combined Gaussian to reproduce the demonstrated distribution: a sample can break a limit its "
-                      "mean meets, so the controller refuses samples under limits")
 
     def settings(self, smoke: bool) -> TrackingSettings:
         return SMOKE if smoke else FULL
@@ -184,9 +181,7 @@ class Tracking(Experiment):
         jpol, epol = _policies(settings_key(settings, MODEL_KEYS), dt, via, settings.via_std, robust)
         ctrl = WholeBodyController(robot, JointProMPPrior(jpol, name="joint"),
                                    [FrameProMPTask(robot, "ee", epol, coords="xy", name="ee")], solver,
-                                   sample=sample, rng=seed,
-                                   # a sample of the Gaussian can break the limits its mean meets
-                                   limits=None if sample else robot_limits(settings))
+                                   sample=sample, rng=seed, limits=robot_limits(settings))
         nv = robot.nv
         return reproduce(ctrl, kind, dt, np.asarray(y0[:nv], dtype=float), m["ee"].duration, ["ee"],
                          qd0=np.asarray(y0[nv:], dtype=float), every=max(1, int(round(settings.record_dt / dt))),

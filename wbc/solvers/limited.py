@@ -55,7 +55,7 @@ import numpy as np
 
 from ..constraints import SoftConstraint
 from ..errors import ConfigError
-from ..linalg import pinv_psd, range_root, sym
+from ..linalg import eigh_floored, pinv_psd, range_root, sym
 from ..problem import Limits
 from .base import SolveResult, TaskDiagnostics, hard_residual_tol, option_positive
 from .infeasibility import diagnose_infeasible, eq_label_for
@@ -80,6 +80,8 @@ LIMIT_OPTIONS: dict[str, Any] = {
 REGULARIZATION = 1e-8
 #: Eigenvalues of ``Σ`` at or below this fraction of the largest are fixed directions (``null(Σ)``).
 RANGE_RCOND = 1e-14
+#: The floor (relative to λ_max) on the covariance's eigenvalues when a sample is projected onto the limits.
+SAMPLE_FLOOR = 1e-12
 #: Relative eigenvalue cut-off of the pseudo-inverse of ``C Σ Cᵀ`` (the active rows' covariance).
 ACTIVE_RCOND = 1e-12
 _STAGE1 = QPBackend("daqp")
@@ -152,6 +154,34 @@ def closest_feasible(E: np.ndarray | None, e: np.ndarray | None, pull: np.ndarra
     return pull + y, status
 
 
+def mode_under_limits(mean: np.ndarray, cov: np.ndarray, limits: Limits, backend: QPBackend,
+                      floor: float | None = None) -> tuple[np.ndarray | None, float, int]:
+    """``argmin (q̈ − mean)ᵀ cov⁺ (q̈ − mean)`` s.t. the limits and ``q̈ − mean ∈ range(cov)``.
+
+    The least-distance QP ``min ½|u|²`` over ``q̈ = mean + L u`` (``L Lᵀ = cov`` on its range).
+    Returns ``(q̈, |u|, QP calls)``; ``q̈`` None when ``mean + range(cov)`` misses the limits.
+    ``mean`` itself when it meets them (no QP).  With ``floor``, ``cov``'s eigenvalues are raised to
+    ``floor · λ_max`` instead (:func:`wbc.linalg.eigh_floored`): no direction is fixed, the zero-variance
+    ones become very expensive, and the QP is feasible whenever the limits are (used to project a sample,
+    which sits off ``mean + range(cov)`` by its rounding).
+    """
+    if limits.satisfied_by(mean):
+        return mean, 0.0, 0
+    if floor is None:
+        L, _, _ = range_root(cov, RANGE_RCOND)
+    else:
+        w, V = eigh_floored(sym(cov), floor)
+        L = V * np.sqrt(w)
+    r = L.shape[1]
+    if r == 0:
+        return None, 0.0, 0
+    data = limits_qp(np.eye(r), np.zeros(r), mean, L, limits, False, 0.0)
+    u, _ = backend.solve(data)
+    if u is None or not np.isfinite(u).all() or data.violation(u) > FEAS_RTOL:
+        return None, 0.0, 1
+    return mean + L @ u, float(np.linalg.norm(u)), 1
+
+
 def limited_mode(
     result: SolveResult,
     prior_mean: np.ndarray,
@@ -175,18 +205,10 @@ def limited_mode(
     qp_calls = 0
 
     def mode(res: SolveResult) -> tuple[np.ndarray | None, float]:
-        """The least-distance QP in ``u`` (``q̈ = μ + L u``); None when ``μ + range(Σ)`` misses the limits."""
         nonlocal qp_calls
-        L, _, _ = range_root(res.cov, RANGE_RCOND)
-        r = L.shape[1]
-        if r == 0:
-            return (res.mean if limits.satisfied_by(res.mean) else None), 0.0
-        qp_calls += 1
-        data = limits_qp(np.eye(r), np.zeros(r), res.mean, L, limits, False, 0.0)
-        u, _ = backend.solve(data)
-        if u is None or not np.isfinite(u).all() or data.violation(u) > FEAS_RTOL:
-            return None, 0.0
-        return res.mean + L @ u, float(np.linalg.norm(u))
+        x, d, calls = mode_under_limits(res.mean, res.cov, limits, backend)
+        qp_calls += calls
+        return x, d
 
     final = result
     x, dist = mode(result)
