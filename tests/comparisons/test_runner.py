@@ -65,7 +65,7 @@ def test_a_new_run_directory_per_run_and_latest_links_the_newest(tmp_path):
     ({"scale": [1.0, "x"]}, "[experiment] scale[1] must be a number, got 'x'"),
     ({"trials": 0}, "trials must be at least 1, got 0"),
     ({"trials": True}, "[experiment] trials must be an integer, got True"),
-    ({"nope": 1}, "[experiment] unknown key 'nope' for 'sleepy'; valid keys: delay, fail_at, label, scale, trials"),
+    ({"nope": 1}, "[experiment] unknown key 'nope' for 'sleepy'; valid keys: delay, fail_at, label, limits, scale, trials"),
 ])
 def test_overrides_are_checked_by_field_type_with_the_key_named(sleepy, overrides, message):
     with pytest.raises(ConfigError) as e:
