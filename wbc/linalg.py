@@ -26,7 +26,7 @@ from scipy.linalg import lapack, solve_triangular
 
 from .errors import CovarianceError
 
-_dpotrf, _dtrtri = lapack.dpotrf, lapack.dtrtri
+_dpotrf, _dtrtri, _dpocon, _dlange = lapack.dpotrf, lapack.dtrtri, lapack.dpocon, lapack.dlange
 _TINY = np.finfo(float).tiny
 
 #: Eigenvalues of a PSD matrix at or below this fraction of the largest are outside its range.
@@ -98,6 +98,20 @@ def range_root(C: np.ndarray, rcond: float = RANGE_RTOL) -> tuple[np.ndarray, np
     keep = w > rcond * max(wmax, _TINY)
     Vr, wr = V[:, keep], w[keep]
     return Vr * np.sqrt(wr), Vr, wr
+
+
+def well_conditioned_root(C: np.ndarray, rcond: float) -> np.ndarray | None:
+    """The Cholesky factor ``L`` (``L Lᵀ = C``, lower) of a symmetric ``C`` whose reciprocal condition
+    number (LAPACK's 1-norm estimate) is above ``rcond``; None otherwise (not positive definite, or too
+    close to singular for its null space to be told from rounding: use :func:`range_root`).  A few µs
+    where an eigen-decomposition takes tens."""
+    L, info = _dpotrf(C, lower=1, clean=1)
+    if info != 0:
+        return None
+    rc, info_c = _dpocon(L, _dlange("1", C), uplo="L")
+    if info_c != 0 or not rc > rcond:
+        return None
+    return L
 
 
 def spd_inverse(C: np.ndarray, what: str, hint: str = "") -> np.ndarray:

@@ -8,8 +8,9 @@ the Bayesian backends")::
     q̈* = argmin (q̈ − μ)ᵀ Σ⁺ (q̈ − μ)   s.t.  the limits,  q̈ − μ ∈ range(Σ)
 
 The range condition keeps what hard tasks fixed (a hard task's rows span the
-null space of ``Σ``).  With ``Σ = L Lᵀ`` on its range (:func:`wbc.linalg.range_root`,
-``L`` n × r of full column rank) and ``q̈ = μ + L u`` the problem is the
+null space of ``Σ``).  With ``Σ = L Lᵀ`` on its range (Cholesky when ``Σ`` is
+well conditioned, reciprocal condition above ``CHOLESKY_RCOND``; else
+:func:`wbc.linalg.range_root`, ``L`` n × r of full column rank) and ``q̈ = μ + L u`` the problem is the
 least-distance QP ``min ½|u|²`` subject to the limits on ``μ + L u``, solved by
 the project's QP backends (daqp by default).  When ``μ`` meets every limit it is
 the answer and no QP runs: the result is the unconstrained cascade's, object
@@ -55,7 +56,7 @@ import numpy as np
 
 from ..constraints import SoftConstraint
 from ..errors import ConfigError
-from ..linalg import eigh_floored, pinv_psd, range_root, sym
+from ..linalg import eigh_floored, pinv_psd, range_root, sym, well_conditioned_root
 from ..problem import Limits
 from .base import SolveResult, TaskDiagnostics, hard_residual_tol, option_positive
 from .infeasibility import diagnose_infeasible, eq_label_for
@@ -80,6 +81,9 @@ LIMIT_OPTIONS: dict[str, Any] = {
 REGULARIZATION = 1e-8
 #: Eigenvalues of ``Σ`` at or below this fraction of the largest are fixed directions (``null(Σ)``).
 RANGE_RCOND = 1e-14
+#: ``Σ`` is factored by Cholesky (``q̈ = μ + L u`` with ``L`` triangular; the same objective ``|u|²``)
+#: when its estimated reciprocal condition number is above this, by eigen-decomposition otherwise.
+CHOLESKY_RCOND = 1e-10
 #: The floor (relative to λ_max) on the covariance's eigenvalues when a sample is projected onto the limits.
 SAMPLE_FLOOR = 1e-12
 #: Relative eigenvalue cut-off of the pseudo-inverse of ``C Σ Cᵀ`` (the active rows' covariance).
@@ -168,7 +172,10 @@ def mode_under_limits(mean: np.ndarray, cov: np.ndarray, limits: Limits, backend
     if limits.satisfied_by(mean):
         return mean, 0.0, 0
     if floor is None:
-        L, _, _ = range_root(cov, RANGE_RCOND)
+        # positive definite and well conditioned (no hard task fixed a direction): Cholesky, else the range
+        L = well_conditioned_root(cov, CHOLESKY_RCOND)
+        if L is None:
+            L, _, _ = range_root(cov, RANGE_RCOND)
     else:
         w, V = eigh_floored(sym(cov), floor)
         L = V * np.sqrt(w)

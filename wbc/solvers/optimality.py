@@ -152,23 +152,27 @@ def _check_multipliers(backend: str, status: str, lam: np.ndarray, gscale: float
         )
 
 
+_NONE = np.zeros(0, dtype=np.intp)
+
+
 def active_rows(limits: Limits, x: np.ndarray, rtol: float = 1e-7) -> np.ndarray | None:
     """The outward normals ``a`` (``aᵀ q̈ ≤ d``) of the limits active at ``x`` (as :func:`active_count`), or None."""
-    rows: list[np.ndarray] = []
     n = x.shape[0]
-    tol = rtol * (1.0 + float(np.abs(x).max(initial=0.0)))
-    eye = None
-    if limits.lb is not None and (x - limits.lb <= tol).any():
-        eye = np.eye(n)
-        rows.append(-eye[x - limits.lb <= tol])
-    if limits.ub is not None and (limits.ub - x <= tol).any():
-        eye = np.eye(n) if eye is None else eye
-        rows.append(eye[limits.ub - x <= tol])
+    tol = rtol * (1.0 + float(abs(x).max(initial=0.0)))
+    lo = np.flatnonzero(x - limits.lb <= tol) if limits.lb is not None else _NONE
+    hi = np.flatnonzero(limits.ub - x <= tol) if limits.ub is not None else _NONE
+    g = None
     if limits.G is not None:
-        act = limits.h - limits.G @ x <= tol * (1.0 + float(np.abs(limits.h).max(initial=0.0)))
+        act = limits.h - limits.G @ x <= tol * (1.0 + float(abs(limits.h).max(initial=0.0)))
         if act.any():
-            rows.append(limits.G[act])
-    return np.concatenate(rows) if rows else None
+            g = limits.G[act]
+    k = lo.shape[0] + hi.shape[0]
+    if k == 0:
+        return g
+    rows = np.zeros((k, n))
+    rows[np.arange(lo.shape[0]), lo] = -1.0
+    rows[np.arange(lo.shape[0], k), hi] = 1.0
+    return rows if g is None else np.concatenate([rows, g])
 
 
 def active_count(limits: Limits, x: np.ndarray, rtol: float = 1e-7) -> int:
