@@ -399,3 +399,27 @@ def test_a_robot_without_limits_gets_infinite_bounds_on_every_backend(planar7):
         assert np.isfinite(step.qdd).all()
         if solver == "bayes":
             assert np.array_equal(step.qdd, ref.qdd)
+
+
+@pytest.mark.parametrize("solver", ["bayes", "damped", "strict", "qp", "hqp"])
+def test_a_joint_too_fast_to_brake_brakes_as_hard_as_its_efforts_allow(solver):
+    """iiwa joint 0 at 9 rad/s, 0.01 rad before its stop: the position damper asks q̈ ≈ −8000 rad/s², the
+    effort limits allow far less.  The torque rows win, the bounds give way (by the least total amount),
+    the command stays within every effort limit and brakes the joint, and the step says so."""
+    from wbc.joint_limits import JointLimits
+
+    iiwa = robots.load("kuka_iiwa")
+    lo, hi = iiwa.position_limits
+    q = np.array([0.0, 0.5, 0.0, -1.0, 0.0, 0.8, 0.0])
+    q[0] = hi[0] - 0.01
+    qd = np.zeros(7)
+    qd[0] = 9.0
+    reach = ExpertPDTask(iiwa, "ee", target=iiwa.frame_position(q, "ee"), kp=100.0, cov=1e-4, name="reach")
+    ctrl = WholeBodyController(iiwa, PosturePrior(q, kp=10.0, cov=1.0), [reach], solver, dt=1e-3)
+    lim = JointLimits(dt=1e-3).limits(iiwa, q, qd)
+    assert lim.ub[0] < -5000  # what the damper asks
+    step = ctrl.step(q, qd, 0.0)
+    assert step.result.info["bounds_widened"] > 0
+    assert np.all(np.abs(step.u) <= iiwa.torque_limits * (1 + 1e-6))
+    assert step.qdd[0] < -100.0  # braking
+    assert np.isfinite(step.qdd).all()

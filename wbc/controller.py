@@ -27,13 +27,14 @@ from typing import Any, Protocol
 import numpy as np
 
 from .constraints import SoftConstraint
-from .errors import ConfigError, InputError
+from .errors import ConfigError, InfeasibleError, InputError
 from .gaussian import Gaussian
 from .joint_limits import JointLimits
 from .linalg import spd_inverse
 from .problem import Limits
 from .robot import RobotModel
 from .solvers import Solver, SolveResult, limit_backends, make_solver
+from .solvers.infeasibility import widen_bounds
 from .solvers.limited import SAMPLE_FLOOR, mode_under_limits
 from .solvers.qp_backends import QPBackend
 from .validation import as_vector
@@ -116,6 +117,11 @@ class WholeBodyController:
         limits, read from its model (:class:`wbc.joint_limits.JointLimits`
         with its defaults: horizon ``10 dt``, torque rows
         ``−τ ≤ M q̈ + h ≤ τ``); ``None`` turns limits off.
+        When the bounds (velocity, position dampers) and the inequalities
+        (torque rows) cannot hold together — a joint too fast to brake within
+        one period under its effort limit — the inequalities win: the bounds
+        give way by the least total amount (:func:`wbc.solvers.infeasibility.widen_bounds`)
+        and ``result.info["bounds_widened"]`` says by how much (rad/s²).
     dt : float, optional
         The control period, s, which the limits need (velocity over one
         period, the position damper's horizon).  ``wbc.loop.run`` sets it from
@@ -282,7 +288,17 @@ class WholeBodyController:
             kw["mass_matrix"] = M
         if self._limits is not None:
             kw["limits"] = self._limits.limits(robot, q, qd)
-        result = self._solver.solve(prior, constraints, **kw)
+        try:
+            result = self._solver.solve(prior, constraints, **kw)
+        except InfeasibleError as e:
+            # the state's bounds (velocity, position dampers) against the inequalities (the torque limits):
+            # the inequalities win, the bounds give way as little as they must (widen_bounds), once
+            widened = None if e.constraint_set != "bounds + inequalities" else widen_bounds(kw["limits"])
+            if widened is None:
+                raise
+            kw["limits"] = widened[0]
+            result = self._solver.solve(prior, constraints, **kw)
+            result.info["bounds_widened"] = widened[1]
         qdd = result.mean
         if self._sample:
             qdd = result.gaussian.sample(self.rng)

@@ -77,3 +77,51 @@ def diagnose_infeasible(
 def eq_label_for(names: Sequence[str]) -> str:
     """The constraint-set label of the equality rows contributed by the tasks ``names``."""
     return f"equalities (hard tasks {', '.join(names)})"
+
+
+#: How much further than the LP's vertex a bound that gives way is moved (relative to ``1 + |q̈|``).
+WIDEN_MARGIN = 1e-6
+
+
+def widen_bounds(limits: Limits) -> tuple[Limits, float] | None:
+    """When the bounds and the inequalities cannot hold together: the inequalities win, the bounds give way.
+
+    For :class:`wbc.joint_limits.JointLimits` the inequalities are the torque limits (what the
+    actuators can do) and the bounds the velocity and position dampers (what the state asks over the
+    next period): a joint moving fast towards a limit may be unable to brake within one period under
+    its effort limit, and then braking as hard as the efforts allow is the answer.  The bounds are
+    widened by the least total amount (L1, so the fewest joints give way): the LP
+    ``min Σ (d⁻ + d⁺)`` s.t. ``G q̈ ≤ h``, ``lb − d⁻ ≤ q̈ ≤ ub + d⁺``, ``d ≥ 0`` (scipy's HiGHS).
+    Returns the widened limits and the largest widening (rad/s²), or None when the inequalities
+    alone are infeasible.
+    """
+    if limits.G is None or (limits.lb is None and limits.ub is None):
+        return None
+    n = limits.G.shape[1]
+    lb = np.full(n, -np.inf) if limits.lb is None else limits.lb
+    ub = np.full(n, np.inf) if limits.ub is None else limits.ub
+    eye, zero = np.eye(n), np.zeros((n, n))
+    # variables [q̈, d⁻, d⁺]; rows: G q̈ ≤ h; −q̈ − d⁻ ≤ −lb; q̈ − d⁺ ≤ ub (infinite bounds dropped)
+    gz = np.zeros((limits.G.shape[0], n))
+    rows = [np.hstack([limits.G, gz, gz])]
+    rhs = [limits.h]
+    fl, fu = np.isfinite(lb), np.isfinite(ub)
+    if fl.any():
+        rows.append(np.hstack([-eye, -eye, zero])[fl])
+        rhs.append(-lb[fl])
+    if fu.any():
+        rows.append(np.hstack([eye, zero, -eye])[fu])
+        rhs.append(ub[fu])
+    c = np.concatenate([np.zeros(n), np.ones(2 * n)])
+    bounds = [(None, None)] * n + [(0, None)] * (2 * n)
+    res = linprog(c, A_ub=np.concatenate(rows), b_ub=np.concatenate(rhs), bounds=bounds, method="highs")
+    if res.status != 0:
+        return None
+    x = res.x[:n]
+    # the joints that give way get WIDEN_MARGIN more (relative), so that the feasible set has an interior
+    # for the QP solvers instead of the LP's vertex
+    margin = WIDEN_MARGIN * (1.0 + np.abs(x))
+    new_lb = None if limits.lb is None else np.where(x < limits.lb, x - margin, limits.lb)
+    new_ub = None if limits.ub is None else np.where(x > limits.ub, x + margin, limits.ub)
+    widening = float(res.x[n:].max(initial=0.0))
+    return Limits.from_validated(n, new_lb, new_ub, limits.G, limits.h), widening
