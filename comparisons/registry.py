@@ -15,6 +15,7 @@ EXPERIMENTS: dict[str, tuple[str, str]] = {
     "expert": ("comparisons.experiments.expert", "Expert"),
     "data-efficiency": ("comparisons.experiments.data_efficiency", "DataEfficiency"),
     "icub-contacts": ("comparisons.experiments.icub_contacts", "ICubContacts"),
+    "robustness": ("comparisons.experiments.robustness", "Robustness"),
 }
 DEFAULT = "library-adaptation"
 

@@ -1,0 +1,575 @@
+"""``robustness``: success rate of every backend under faults, on the KUKA iiwa (issue 11).
+
+The iiwa in pybullet at 1 kHz under torque control, the robot's position,
+velocity and effort limits enforced by every controller (``limits = true``),
+under two controllers, each combined by every backend (``bayes``,
+``damped``, ``strict``, ``qp``, ``hqp`` and the ``placo`` peer):
+
+* ``primitive``: a learned primitive — the bottle primitive of
+  ``library-adaptation``, as that experiment builds it (its ``before`` case):
+  the end-effector ProMP conditioned on a goal as a
+  :class:`~tasks.FrameProMPTask`, the joint ProMP as the
+  :class:`~tasks.JointProMPPrior`, robust tracking (Eq. 10–12) on, the same
+  demonstrations (``demo_seed`` 7, 10 demonstrations, 15 basis functions,
+  Σ_w shrunk by 0.5 towards its diagonal).  The bottle is the library's first
+  primitive: its demonstrations are the first drawn from the demonstration
+  seed, so it is exactly that experiment's primitive without fitting the
+  other three.  Run for its duration (≈ 2 s) plus ``hold`` = 0.3 s.
+* ``expert``: an expert reach — :class:`~tasks.ExpertPDTask` on the ``ee``
+  frame (x, y, z) to the same goal, ``kp`` = 100 1/s², ``kd`` = 20 1/s
+  (critically damped, the ``expert`` experiment's gains), ``Σ = 1e-3 I``
+  (m/s²)², over a posture prior towards the start (``PosturePrior``, kp = 10,
+  Σ = I, the ``expert`` experiment's).  The target is constant (a step from
+  the start); run for ``expert_duration`` = 1 s (with ω = 10 rad/s the
+  critically damped error is below 2 % of the step after 0.6 s).
+
+The goal is drawn per seed from the bottle's 25 cm square
+(:func:`comparisons.demos.iiwa_library.sample_goal`), so it is reachable: the
+demonstrations reach it.  Both controllers start at rest at ``HOME_Q``.
+
+Faults (one per cell, :mod:`robots.faults`), magnitudes fixed before any
+result was seen; each seed draws the fault's randomness and shares it among
+all backends and both controllers (paired comparisons):
+
+* ``push``: a world-frame force of 20, 100 or 400 N on ``lbr_iiwa_link_7``
+  (the flange, where the task frame sits) for 0.1 s, direction uniform on the
+  sphere, onset uniform in [0.1, 0.5] of the run's duration;
+* ``sensor_noise``: white noise on the measured ``q`` with σ = 1e-3 or
+  1e-2 rad and on ``q̇`` with ten times that in rad/s (two decades of a
+  joint encoder's error and its differentiated speed);
+* ``delay``: the controller sees the state of 1 or 5 steps ago (1 and 5 ms);
+* ``inertia``: the controller's model has every link's mass and inertia
+  scaled by 0.8 or 1.2 (``robots.load(..., inertia_scale=s)``), the plant
+  simulates the URDF as written;
+* ``torque_limit``: the actuators deliver at most 50 % of the model's effort
+  limits (:class:`~robots.faults.TorqueLimit`); the controller does not know;
+* ``nominal``: no fault.
+
+Rules, fixed before measuring (docs/experiments.md, "robustness"):
+
+* **success**: the run completed with no safety violation (``rollout.ok``:
+  no position, velocity, effort limit or plant speed cap broken, judged on
+  the plant's true state by :mod:`wbc.health`) *and* the end effector ends
+  within ``success_cm`` = 2 cm of the goal (a grasp's tolerance).  A run that
+  broke a limit, stopped on a fault or reached a non-finite state is a
+  failure whatever its error;
+* **recovery** (push cells): the time from the push's end until the task's
+  error — the end effector's distance from the task's own reference, the
+  conditioned ProMP's mean at ``t`` (primitive) or the target (expert),
+  sampled every ``record_every`` steps on the true state — is back under
+  ``recovery_cm`` = 2 cm and stays there to the end; 0 if it never left,
+  *not recovered* if it is above at the end;
+* runs use ``on_violation="record"``: a violation makes the run a failure
+  either way, and going on gives the worst ratio to each limit over the
+  whole run (how far past its limits the fault took the robot) and a
+  recovery time; stopping would report only the first sample past a limit.
+
+Figures per controller × backend × fault × magnitude: the success rate with
+its 95 % Wilson interval, the final error (cm) with a 95 % Student-t
+interval on the mean, the recovery time (s, t interval over the recovered
+runs, and how many recovered), the worst ratio to each limit (from
+``rollout.health``: position, velocity, torque, plant speed cap; 1 is the
+limit) and how many runs went beyond it.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, replace
+from functools import lru_cache
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+import robots
+from robots.faults import Delay, Fault, Push, SensorNoise, TorqueLimit
+from tasks import ExpertPDTask, FrameProMPTask, JointProMPPrior, PosturePrior
+from wbc.config import SolverConfig
+from wbc.controller import WholeBodyController
+from wbc.loop import Observer, run
+from wbc.solvers import make_solver
+
+from ..demos import iiwa_library as scen
+from ..experiment import Experiment, pyplot
+from ..peers import register_peers
+from ..settings import Settings
+from .common import fit_promp, make_plant, plant_mode, policy, robot_limits
+
+OBJECT = "bottle"
+CONTROLLERS = ("primitive", "expert")
+FAULTS = ("push", "sensor_noise", "delay", "inertia", "torque_limit")
+#: The magnitude at which each fault is absent (where the nominal cell is drawn in the figure).
+NO_FAULT = {"push": 0.0, "sensor_noise": 0.0, "delay": 0.0, "inertia": 1.0, "torque_limit": 1.0}
+UNITS = {"push": "N", "sensor_noise": "rad (σ of q)", "delay": "steps (ms)", "inertia": "model / true",
+         "torque_limit": "fraction of the effort limit"}
+#: The limits of the health record reported per cell (saturation is recorded, not a violation).
+CHECKS = ("position", "velocity", "torque", "plant_velocity_cap")
+Z95 = 1.959963984540054
+
+
+@dataclass(frozen=True)
+class RobustnessSettings(Settings):
+    """``robustness``: ``trials`` seeds (each one trial, run in every cell) (backend × controller × fault × magnitude); ``backends``
+    and ``controllers`` to run; fault magnitudes ``push_forces`` (N, on ``push_link`` for
+    ``push_duration`` s), ``noise_q_std`` (rad; q̇ gets ``noise_qd_ratio`` times it in rad/s),
+    ``delays`` (steps), ``inertia_scales`` (the controller's model over the plant's), ``torque_fractions``
+    (of the effort limits), for the ``faults`` listed; ``nominal`` adds the fault-free cell.  Rules: ``success_cm`` final error,
+    ``recovery_cm`` recovery threshold.  Plant ``bullet`` at ``dt`` s; primitive from ``demos``
+    demonstrations (``demo_seed``), ``n_basis``, ``shrinkage``, goal σ ``goal_std`` (m), robust tracking
+    if ``robust``, held ``hold`` s after its end; expert ``expert_kp``, ``expert_kd``, ``expert_cov``,
+    posture ``posture_kp``, ``posture_cov``, run ``expert_duration`` s; the task error sampled every
+    ``record_every`` steps."""
+
+    backends: tuple[str, ...] = ("bayes", "damped", "strict", "qp", "hqp", "placo")
+    controllers: tuple[str, ...] = CONTROLLERS
+    faults: tuple[str, ...] = FAULTS
+    nominal: bool = True
+    push_forces: tuple[float, ...] = (20.0, 100.0, 400.0)
+    push_link: str = "lbr_iiwa_link_7"
+    push_duration: float = 0.1
+    noise_q_std: tuple[float, ...] = (1e-3, 1e-2)
+    noise_qd_ratio: float = 10.0
+    delays: tuple[int, ...] = (1, 5)
+    inertia_scales: tuple[float, ...] = (0.8, 1.2)
+    torque_fractions: tuple[float, ...] = (0.5,)
+    success_cm: float = 2.0
+    recovery_cm: float = 2.0
+    dt: float = 0.001
+    demos: int = 10
+    n_basis: int = 15
+    shrinkage: float = 0.5
+    demo_seed: int = 7
+    goal_std: float = 1e-3
+    robust: bool = True
+    hold: float = 0.3
+    expert_kp: float = 100.0
+    expert_kd: float = 20.0
+    expert_cov: float = 1e-3
+    posture_kp: float = 10.0
+    posture_cov: float = 1.0
+    expert_duration: float = 1.0
+    record_every: int = 10
+
+    positive = ("push_forces", "push_duration", "noise_q_std", "delays", "inertia_scales", "torque_fractions",
+                "success_cm", "recovery_cm", "dt", "demos", "n_basis", "goal_std", "expert_cov", "posture_cov",
+                "expert_duration", "record_every")
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        from wbc.errors import ConfigError
+
+        for what, names, valid in (("faults", self.faults, FAULTS), ("controllers", self.controllers, CONTROLLERS)):
+            bad = sorted(set(names) - set(valid))
+            if bad:
+                raise ConfigError(f"{what}: unknown {', '.join(map(repr, bad))}; valid: {', '.join(valid)}")
+
+    def cells(self) -> list[tuple[str, float]]:
+        """``(fault, magnitude)`` of every cell, the nominal one first (``("nominal", 0.0)``)."""
+        out: list[tuple[str, float]] = [("nominal", 0.0)] if self.nominal else []
+        for fault, mags in (("push", self.push_forces), ("sensor_noise", self.noise_q_std),
+                            ("delay", self.delays), ("inertia", self.inertia_scales),
+                            ("torque_limit", self.torque_fractions)):
+            if fault in self.faults:
+                out += [(fault, float(m)) for m in mags]
+        return out
+
+
+FULL = RobustnessSettings(trials=10)
+#: A check that the pieces run, not figures: 2 seeds, the nominal cell and the largest push, pybullet at
+#: 200 Hz (5× fewer steps than at full size).
+SMOKE = replace(FULL, trials=2, faults=("push",), push_forces=(400.0,), dt=0.005, record_every=2)
+
+
+# ------------------------------------------------------------------ models
+@lru_cache(maxsize=2)
+def _robot(inertia_scale: float = 1.0) -> Any:
+    return robots.load("kuka_iiwa") if inertia_scale == 1.0 else robots.load("kuka_iiwa", inertia_scale=inertia_scale)
+
+
+@lru_cache(maxsize=2)
+def _primitive(demo_seed: int, demos: int, n_basis: int, shrinkage: float) -> dict[str, Any]:
+    """The bottle's joint and end-effector ProMPs, fitted as ``library-adaptation`` fits them (the first
+    primitive drawn from ``demo_seed``: the same demonstrations, without the other primitives)."""
+    rng = np.random.default_rng(demo_seed)
+    d = scen.library_demos(_robot(), OBJECT, demos, rng, posture_ramp=True)
+    return {"joint": fit_promp(d.times, d.channels["q"], n_basis, shrinkage, "diagonal"),
+            "ee": fit_promp(d.times, d.channels["ee"], n_basis, shrinkage, "diagonal")}
+
+
+@dataclass(frozen=True)
+class Draw:
+    """What a seed decides, shared by every backend and both controllers: the goal (m), the push's unit
+    direction and onset (a fraction of the run's duration), the faults' own seed."""
+
+    goal: np.ndarray
+    direction: np.ndarray
+    onset: float
+    fault_seed: int
+
+    @classmethod
+    def from_seed(cls, seed: int) -> Draw:
+        rng = np.random.default_rng(seed)
+        goal = scen.sample_goal(OBJECT, rng)
+        v = rng.standard_normal(3)
+        return cls(goal, v / np.linalg.norm(v), float(rng.uniform(0.1, 0.5)), int(rng.integers(2**31)))
+
+
+@lru_cache(maxsize=2)
+def _prior_policy(demo_seed: int, demos: int, n_basis: int, shrinkage: float, dt: float, robust: bool) -> Any:
+    """The primitive's joint-space controller (the prior's), built once per process: its discrete gains over
+    the whole movement take about as long to compute as a run."""
+    return policy(_primitive(demo_seed, demos, n_basis, shrinkage)["joint"], dt, robust)
+
+
+def task_policy(goal: np.ndarray, s: RobustnessSettings) -> tuple[Any, float, MeanPath]:
+    """The end-effector controller of the primitive conditioned on ``goal`` (σ ``goal_std``), its duration and
+    its mean path (the task's reference, tabulated every ``record_every`` steps): built once per seed and
+    shared by every cell and backend (none holds state of a run)."""
+    ee = _primitive(s.demo_seed, s.demos, s.n_basis, s.shrinkage)["ee"]
+    T = ee.duration
+    cond = ee.condition(T, goal, (s.goal_std ** 2) * np.eye(3))
+    return policy(cond, s.dt, s.robust), T, MeanPath(cond, s.record_every * s.dt)
+
+
+def controller_parts(kind: str, robot: Any, goal: np.ndarray, s: RobustnessSettings,
+                     ee_policy: tuple[Any, float, MeanPath] | None = None
+                     ) -> tuple[Any, list[Any], float, Any]:
+    """``(prior, tasks, duration, reference)`` of controller ``kind`` ("primitive" or "expert") on the model
+    ``robot``, ``reference(t)`` the task's own reference position (m); ``ee_policy`` is :func:`task_policy`
+    of ``goal`` (computed here if not given)."""
+    if kind == "primitive":
+        ctrl, T, mean_path = ee_policy if ee_policy is not None else task_policy(goal, s)
+        prior = JointProMPPrior(_prior_policy(s.demo_seed, s.demos, s.n_basis, s.shrinkage, s.dt, s.robust),
+                                name="library_joint")
+        task = FrameProMPTask(robot, "ee", ctrl, coords="xyz", name="ee")
+        return prior, [task], T + s.hold, mean_path
+    if kind == "expert":
+        prior = PosturePrior(scen.HOME_Q, kp=s.posture_kp, cov=s.posture_cov)
+        task = ExpertPDTask(robot, "ee", goal, kp=s.expert_kp, kd=s.expert_kd, cov=s.expert_cov, coords="xyz",
+                            name="ee")
+        target = np.array(goal, dtype=float)
+        return prior, [task], s.expert_duration, lambda t: target
+    raise ValueError(f"unknown controller {kind!r}; valid: {', '.join(CONTROLLERS)}")
+
+
+def cell_faults(fault: str, magnitude: float, draw: Draw, duration: float, s: RobustnessSettings) -> list[Fault]:
+    """The plant's faults for a cell (none for ``nominal`` and ``inertia``: that one is in the model)."""
+    if fault == "push":
+        return [Push(s.push_link, force=magnitude * draw.direction, t0=draw.onset * duration,
+                     duration=s.push_duration)]
+    if fault == "sensor_noise":
+        return [SensorNoise(q_std=magnitude, qd_std=s.noise_qd_ratio * magnitude)]
+    if fault == "delay":
+        return [Delay(int(magnitude))]
+    if fault == "torque_limit":
+        return [TorqueLimit(fraction=magnitude)]
+    if fault in ("nominal", "inertia"):
+        return []
+    raise ValueError(f"unknown fault {fault!r}")
+
+
+class ErrorTrace(Observer):
+    """The task's error (m) on the plant's *true* state every ``every``-th state and the last one:
+    the distance of ``frame`` from ``reference(t)`` (the task's own reference, (3,) m)."""
+
+    def __init__(self, plant: Any, robot: Any, frame: str, reference: Any, every: int):
+        self.plant, self.robot, self.frame, self.reference, self.every = plant, robot, frame, reference, int(every)
+        self.t: list[float] = []
+        self.e: list[float] = []
+        self._k = -1
+
+    def state(self, k: int, t: float, q: np.ndarray, qd: np.ndarray) -> None:
+        self._k = k
+        if k % self.every == 0:
+            self._sample(t)
+
+    def _sample(self, t: float) -> None:
+        q = np.asarray(getattr(self.plant, "true_q", self.plant.q))
+        self.t.append(t)
+        self.e.append(float(np.linalg.norm(self.robot.frame_position(q, self.frame) - self.reference(t))))
+
+    def end(self, rollout: Any) -> None:
+        if self._k >= 0 and self._k % self.every:
+            self._sample(rollout.t_end)
+
+
+class MeanPath:
+    """A ProMP's mean position over time, tabulated on a grid of ``step`` s (``t`` clipped to the duration):
+    ``ProMP.mean`` evaluates the basis at every call, 0.1–0.5 ms, as much as a control step."""
+
+    def __init__(self, promp: Any, step: float):
+        T = promp.duration
+        self.step = float(step)
+        n = int(np.ceil(T / self.step)) + 1
+        self.table = np.array([promp.mean(min(i * self.step, T))[:3] for i in range(n)])
+
+    def __call__(self, t: float) -> np.ndarray:
+        return self.table[min(max(int(round(t / self.step)), 0), len(self.table) - 1)]
+
+
+def recovery_time(t: Sequence[float], err: Sequence[float], t_release: float, threshold: float) -> float | None:
+    """Seconds from ``t_release`` until ``err`` (sampled at ``t``) is under ``threshold`` and stays under it
+    to the end; 0 if it never leaves; None if it is not under it at the end (or nothing was sampled after)."""
+    t, err = np.asarray(t, float), np.asarray(err, float)
+    after = t >= t_release - 1e-12
+    if not after.any():
+        return None
+    ta, ea = t[after], err[after]
+    above = ~(ea < threshold)  # NaN counts as above
+    if above[-1]:
+        return None
+    if not above.any():
+        return 0.0
+    last = int(np.flatnonzero(above)[-1])
+    return float(ta[last + 1] - t_release)
+
+
+def run_case(kind: str, backend: str, fault: str, magnitude: float, draw: Draw, s: RobustnessSettings,
+             extra_faults: Sequence[Fault] = (), ee_policy: tuple[Any, float, MeanPath] | None = None) -> dict[str, Any]:
+    """One rollout: controller ``kind`` combined by ``backend`` under ``(fault, magnitude)``; its figures.
+
+    ``extra_faults`` are added to the plant (tests use them to make a plant blow up); ``ee_policy``: the
+    primitive's :func:`task_policy` for ``draw.goal``, if already built.  The controller's
+    model is the nominal iiwa except under ``inertia`` (then scaled by ``magnitude``); the plant is
+    always the nominal one.
+    """
+    true_robot = _robot()
+    model = _robot(magnitude) if fault == "inertia" else true_robot
+    prior, tasks, duration, reference = controller_parts(kind, model, draw.goal, s, ee_policy)
+    controller = WholeBodyController(model, prior, tasks, make_solver(backend), limits=robot_limits(s))
+    faults = [*cell_faults(fault, magnitude, draw, duration, s), *extra_faults]
+    with robots.with_faults(make_plant(true_robot, "bullet", s.dt), *faults, seed=draw.fault_seed) as plant:
+        trace = ErrorTrace(plant, true_robot, "ee", reference, s.record_every)
+        r = run(controller, plant, scen.HOME_Q, None, duration, mode=plant_mode("bullet"), observers=[trace],
+                on_violation="record", task_every=100)
+        q_end = np.asarray(plant.true_q, dtype=float)
+    final = (float(np.linalg.norm(true_robot.frame_position(q_end, "ee") - draw.goal))
+             if np.isfinite(q_end).all() else float("nan"))
+    final_cm = 100 * final
+    completed = r.t_end >= duration - 0.5 * s.dt
+    success = bool(r.ok and completed and math.isfinite(final_cm) and final_cm < s.success_cm)
+    health = r.health.as_dict() if r.health is not None else {"checks": {}}
+    out: dict[str, Any] = {
+        "ok": bool(r.ok), "reason": r.reason, "success": success,
+        "final_error_cm": final_cm if math.isfinite(final_cm) else None,
+        "worst_ratio": {c: float(health["checks"][c]["worst_ratio"]) for c in CHECKS if c in health["checks"]},
+        "beyond": {c: int(health["checks"][c]["beyond"]) for c in CHECKS if c in health["checks"]},
+    }
+    if fault == "push":
+        release = draw.onset * duration + s.push_duration
+        out["recovery_s"] = recovery_time(trace.t, trace.e, release, s.recovery_cm / 100)
+    return out
+
+
+# ------------------------------------------------------------------ statistics
+def wilson(k: int, n: int, z: float = Z95) -> list[float] | None:
+    """The Wilson score interval of a proportion ``k / n`` (None for n = 0)."""
+    if n == 0:
+        return None
+    p = k / n
+    den = 1 + z * z / n
+    centre = (p + z * z / (2 * n)) / den
+    half = z / den * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n))
+    return [max(0.0, centre - half), min(1.0, centre + half)]
+
+
+def t_interval(values: Sequence[float]) -> dict[str, Any]:
+    """``{"mean", "ci95", "n"}``: the mean and its 95 % Student-t interval (None for fewer than 2 values)."""
+    from scipy.stats import t as student
+
+    a = np.asarray([v for v in values if v is not None and math.isfinite(v)], dtype=float)
+    n = int(a.size)
+    if n == 0:
+        return {"mean": None, "ci95": None, "n": 0}
+    m = float(a.mean())
+    if n < 2:
+        return {"mean": m, "ci95": None, "n": n}
+    half = float(student.ppf(0.975, n - 1) * a.std(ddof=1) / math.sqrt(n))
+    return {"mean": m, "ci95": [m - half, m + half], "n": n}
+
+
+def magnitude_key(m: float) -> str:
+    return f"{m:g}"
+
+
+def summarize_cell(runs: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """The figures of one cell from its runs (one per seed)."""
+    n = len(runs)
+    k = sum(r["success"] for r in runs)
+    cell: dict[str, Any] = {
+        "success_rate": {"mean": k / n if n else None, "ci95": wilson(k, n), "n": n},
+        "successes": int(k),
+        "violated": int(sum(not r["ok"] for r in runs)),
+        "final_error_cm": t_interval([r["final_error_cm"] for r in runs]),
+        "worst_ratio": {c: max((r["worst_ratio"].get(c, 0.0) for r in runs), default=0.0) for c in CHECKS},
+        "runs_beyond": {c: int(sum(r["beyond"].get(c, 0) > 0 for r in runs)) for c in CHECKS},
+    }
+    if runs and "recovery_s" in runs[0]:
+        rec = [r["recovery_s"] for r in runs]
+        cell["recovery_s"] = t_interval([x for x in rec if x is not None])
+        cell["recovered"] = int(sum(x is not None for x in rec))
+    first_failure = next((r["reason"] for r in runs if not r["ok"]), None)
+    if first_failure is not None:
+        cell["first_violation"] = first_failure
+    return cell
+
+
+def _fmt_rate(c: Mapping[str, Any]) -> str:
+    sr = c["success_rate"]
+    lo, hi = sr["ci95"]
+    return f"{c['successes']}/{sr['n']} [{lo:.2f}, {hi:.2f}]"
+
+
+def _fmt_mean(d: Mapping[str, Any], digits: int = 2) -> str:
+    if d["mean"] is None:
+        return "–"
+    if d["ci95"] is None:
+        return f"{d['mean']:.{digits}f}"
+    return f"{d['mean']:.{digits}f} [{d['ci95'][0]:.{digits}f}, {d['ci95'][1]:.{digits}f}]"
+
+
+def _cell_label(fault: str, key: str) -> str:
+    if fault == "nominal":
+        return "nominal"
+    unit = {"push": " N", "sensor_noise": " rad", "delay": " ms", "inertia": "×", "torque_limit": "× τ"}[fault]
+    return f"{fault} {key}{unit}"
+
+
+class Robustness(Experiment):
+    name = "robustness"
+    section = "issue 11"
+    summary = "iiwa: success rate of every backend under pushes, noise, delay, model error and weak actuators"
+
+    def settings(self, smoke: bool) -> RobustnessSettings:
+        return SMOKE if smoke else FULL
+
+    # ------------------------------------------------------------------ trial
+    def trial(self, index: int, seed: int, settings: RobustnessSettings, solver: SolverConfig) -> dict[str, Any]:
+        """One seed: its draw (goal, push direction and onset, the faults' seed) under every cell, every
+        controller and every backend — a paired design, each cell and backend facing the same scenario."""
+        register_peers()  # placo, when the trial runs outside the runner's workers
+        draw = Draw.from_seed(seed)
+        ee = task_policy(draw.goal, settings) if "primitive" in settings.controllers else None
+        cells = []
+        for fault, magnitude in settings.cells():
+            runs = {kind: {b: run_case(kind, b, fault, magnitude, draw, settings, ee_policy=ee)
+                           for b in settings.backends}
+                    for kind in settings.controllers}
+            cells.append({"fault": fault, "magnitude": magnitude, "runs": runs})
+        return {"goal": draw.goal.tolist(), "push_direction": draw.direction.tolist(), "push_onset": draw.onset,
+                "fault_seed": draw.fault_seed, "cells": cells}
+
+    # -------------------------------------------------------------- summaries
+    def summarize(self, trials: Sequence[dict[str, Any]], settings: RobustnessSettings) -> dict[str, Any]:
+        cells: dict[str, Any] = {}
+        for kind in settings.controllers:
+            cells[kind] = {}
+            for b in settings.backends:
+                per: dict[str, Any] = {}
+                for fault, mag in settings.cells():
+                    key = magnitude_key(mag)
+                    runs = [c["runs"][kind][b] for t in trials for c in t["cells"]
+                            if c["fault"] == fault and c["magnitude"] == mag]
+                    per.setdefault(fault, {})[key] = summarize_cell(runs)
+                cells[kind][b] = per
+        return {
+            "cells": cells,
+            "rules": {"success": f"rollout.ok (no safety limit broken, run completed) and final end-effector "
+                                 f"error < {settings.success_cm:g} cm",
+                      "recovery": f"time after the push ends until the task error is under {settings.recovery_cm:g} "
+                                  "cm and stays under it to the end (not recovered: above at the end)",
+                      "success_ci": "Wilson score interval, 95 %",
+                      "error_ci": "Student-t interval on the mean, 95 %",
+                      "on_violation": "record"},
+            "faults": [{"fault": f, "magnitude": m} for f, m in settings.cells()],
+        }
+
+    def report(self, figures: Mapping[str, Any], settings: RobustnessSettings, solver: SolverConfig) -> str:
+        s = settings
+        cells = s.cells()
+        lines = ["# robustness (issue 11): every backend under faults, KUKA iiwa", "",
+                 f"pybullet at dt = {s.dt} s, torque control; {s.trials} seed(s) per cell; backends "
+                 f"{', '.join(s.backends)}. Controllers: `primitive` (the library's bottle primitive, joint ProMP "
+                 f"prior + end-effector ProMP task, robust tracking {'on' if s.robust else 'off'}, run "
+                 f"≈ 2 s + {s.hold:g} s) and `expert` (ExpertPDTask kp = {s.expert_kp:g}, kd = {s.expert_kd:g} "
+                 f"to the same goal over a posture prior, {s.expert_duration:g} s).", "",
+                 f"**Success**: no safety limit broken (health record, `on_violation=\"record\"`) and final error "
+                 f"< {s.success_cm:g} cm; k/n [95 % Wilson interval]. **Final error**: cm, mean [95 % t "
+                 f"interval]. **Recovery**: s after the push ends until the task error stays under "
+                 f"{s.recovery_cm:g} cm, mean [95 % t interval] over the recovered runs (recovered/n). Pushes: "
+                 f"{s.push_duration:g} s on `{s.push_link}`, random direction, onset in [0.1, 0.5] of the run.",
+                 ""]
+        header = "| backend | " + " | ".join(_cell_label(f, magnitude_key(m)) for f, m in cells) + " |"
+        rule = "|---|" + "---|" * len(cells)
+        for kind in s.controllers:
+            C = figures["cells"][kind]
+            for title, fmt in (("success", _fmt_rate),
+                               ("final error, cm", lambda c: _fmt_mean(c["final_error_cm"]))):
+                lines += [f"## {kind}: {title}", "", header, rule]
+                for b in s.backends:
+                    lines.append(f"| {b} | " + " | ".join(fmt(C[b][f][magnitude_key(m)]) for f, m in cells) + " |")
+                lines.append("")
+            pushes = [(f, m) for f, m in cells if f == "push"]
+            if pushes:
+                lines += [f"## {kind}: recovery after a push, s", "",
+                          "| backend | " + " | ".join(_cell_label(f, magnitude_key(m)) for f, m in pushes) + " |",
+                          "|---|" + "---|" * len(pushes)]
+                for b in s.backends:
+                    row = []
+                    for f, m in pushes:
+                        c = C[b][f][magnitude_key(m)]
+                        row.append(f"{_fmt_mean(c['recovery_s'])} ({c['recovered']}/{c['success_rate']['n']})")
+                    lines.append(f"| {b} | " + " | ".join(row) + " |")
+                lines.append("")
+            lines += [f"## {kind}: worst ratio to each limit over the cell's runs (1 = at the limit; runs beyond "
+                      "in brackets)", "",
+                      "position / velocity / torque / plant speed cap", "", header, rule]
+            for b in s.backends:
+                row = []
+                for f, m in cells:
+                    c = C[b][f][magnitude_key(m)]
+                    row.append(" / ".join(f"{c['worst_ratio'][k]:.2f}" + (f" ({c['runs_beyond'][k]})"
+                                                                           if c["runs_beyond"][k] else "")
+                                          for k in CHECKS))
+                lines.append(f"| {b} | " + " | ".join(row) + " |")
+            lines.append("")
+        return "\n".join(lines)
+
+    def plots(self, figures, trials, settings: RobustnessSettings, out: Path) -> list[str]:
+        plt = pyplot()
+        faults = [f for f in FAULTS if any(c[0] == f for c in settings.cells())]
+        if not faults:
+            return []
+        kinds = list(settings.controllers)
+        fig, axes = plt.subplots(len(kinds), len(faults), figsize=(3.2 * len(faults), 2.8 * len(kinds)),
+                                 squeeze=False, sharey=True)
+        for i, kind in enumerate(kinds):
+            C = figures["cells"][kind]
+            for j, fault in enumerate(faults):
+                ax = axes[i][j]
+                for b in settings.backends:
+                    xs, ys = [], []
+                    if "nominal" in C[b]:
+                        xs.append(NO_FAULT[fault])
+                        ys.append(C[b]["nominal"]["0"]["success_rate"]["mean"])
+                    for key, c in C[b][fault].items():
+                        xs.append(float(key))
+                        ys.append(c["success_rate"]["mean"])
+                    order = np.argsort(xs)
+                    ax.plot(np.asarray(xs)[order], np.asarray(ys, dtype=float)[order], "o-", label=b, ms=4)
+                if fault == "push":
+                    ax.set_xscale("symlog", linthresh=20)
+                elif fault == "sensor_noise":
+                    ax.set_xscale("symlog", linthresh=1e-3)
+                ax.set_ylim(-0.05, 1.05)
+                ax.set_title(f"{kind}: {fault}", fontsize=9)
+                ax.set_xlabel(UNITS[fault], fontsize=8)
+                if j == 0:
+                    ax.set_ylabel("success rate")
+        axes[0][0].legend(fontsize=7)
+        fig.tight_layout()
+        fig.savefig(out / "robustness-success.png", dpi=100)
+        plt.close(fig)
+        return ["robustness-success.png"]
