@@ -107,6 +107,9 @@ UNITS = {"push": "N", "sensor_noise": "rad (σ of q)", "delay": "steps (ms)", "i
 #: The limits of the health record reported per cell (saturation is recorded, not a violation).
 CHECKS = ("position", "velocity", "torque", "plant_velocity_cap")
 Z95 = 1.959963984540054
+#: Final-error tolerances (cm) at which every cell's success rate is also reported: the 2 cm rule sits on the
+#: primitive's nominal errors (docs/experiments.md, "robustness"), so the reader sees how much it decides.
+TOLERANCES_CM = (1.0, 2.0, 5.0)
 
 
 @dataclass(frozen=True)
@@ -352,7 +355,7 @@ def run_case(kind: str, backend: str, fault: str, magnitude: float, draw: Draw, 
     success = bool(r.ok and completed and math.isfinite(final_cm) and final_cm < s.success_cm)
     health = r.health.as_dict() if r.health is not None else {"checks": {}}
     out: dict[str, Any] = {
-        "ok": bool(r.ok), "reason": r.reason, "success": success,
+        "ok": bool(r.ok), "completed": bool(completed), "reason": r.reason, "success": success,
         "final_error_cm": final_cm if math.isfinite(final_cm) else None,
         "worst_ratio": {c: float(health["checks"][c]["worst_ratio"]) for c in CHECKS if c in health["checks"]},
         "beyond": {c: int(health["checks"][c]["beyond"]) for c in CHECKS if c in health["checks"]},
@@ -394,6 +397,11 @@ def magnitude_key(m: float) -> str:
     return f"{m:g}"
 
 
+def _rate(flags: Sequence[bool]) -> dict[str, Any]:
+    n, k = len(flags), int(sum(flags))
+    return {"mean": k / n if n else None, "ci95": wilson(k, n), "n": n}
+
+
 def summarize_cell(runs: Sequence[dict[str, Any]]) -> dict[str, Any]:
     """The figures of one cell from its runs (one per seed)."""
     n = len(runs)
@@ -410,6 +418,9 @@ def summarize_cell(runs: Sequence[dict[str, Any]]) -> dict[str, Any]:
         rec = [r["recovery_s"] for r in runs]
         cell["recovery_s"] = t_interval([x for x in rec if x is not None])
         cell["recovered"] = int(sum(x is not None for x in rec))
+    cell["success_by_tolerance_cm"] = {
+        f"{tol:g}": _rate([bool(r["ok"] and r["final_error_cm"] is not None and r["final_error_cm"] < tol)
+                              for r in runs]) for tol in TOLERANCES_CM}
     first_failure = next((r["reason"] for r in runs if not r["ok"]), None)
     if first_failure is not None:
         cell["first_violation"] = first_failure
@@ -535,6 +546,19 @@ class Robustness(Experiment):
                                           for k in CHECKS))
                 lines.append(f"| {b} | " + " | ".join(row) + " |")
             lines.append("")
+        if s.nominal:
+            tols = [f"{t:g}" for t in TOLERANCES_CM]
+            lines += ["## How much the tolerance decides: success in the nominal cell at other final-error "
+                      "tolerances", "",
+                      "| backend | " + " | ".join(f"{k} < {t} cm" for k in s.controllers for t in tols) + " |",
+                      "|---|" + "---|" * (len(tols) * len(s.controllers))]
+            for b in s.backends:
+                row = []
+                for k in s.controllers:
+                    by = figures["cells"][k][b]["nominal"]["0"]["success_by_tolerance_cm"]
+                    row += [f"{by[t]['mean']:.1f}" for t in tols]
+                lines.append(f"| {b} | " + " | ".join(row) + " |")
+            lines.append("")
         return "\n".join(lines)
 
     def plots(self, figures, trials, settings: RobustnessSettings, out: Path) -> list[str]:
@@ -549,7 +573,7 @@ class Robustness(Experiment):
             C = figures["cells"][kind]
             for j, fault in enumerate(faults):
                 ax = axes[i][j]
-                for b in settings.backends:
+                for n_b, b in enumerate(settings.backends):
                     xs, ys = [], []
                     if "nominal" in C[b]:
                         xs.append(NO_FAULT[fault])
@@ -558,7 +582,10 @@ class Robustness(Experiment):
                         xs.append(float(key))
                         ys.append(c["success_rate"]["mean"])
                     order = np.argsort(xs)
-                    ax.plot(np.asarray(xs)[order], np.asarray(ys, dtype=float)[order], "o-", label=b, ms=4)
+                    # backends often tie: widths and markers shrink down the list, so that a tie still shows both
+                    ax.plot(np.asarray(xs)[order], np.asarray(ys, dtype=float)[order], label=b,
+                            marker="osD^vx"[n_b % 6], ls=("-", "--", ":", "-.")[n_b % 4], lw=3.0 - 0.4 * n_b,
+                            ms=9 - n_b, alpha=0.85, mfc="none")
                 if fault == "push":
                     ax.set_xscale("symlog", linthresh=20)
                 elif fault == "sensor_noise":
@@ -569,6 +596,9 @@ class Robustness(Experiment):
                 if j == 0:
                     ax.set_ylabel("success rate")
         axes[0][0].legend(fontsize=7)
+        fig.suptitle(f"success = no safety limit broken and final error < {settings.success_cm:g} cm "
+                     f"\n({settings.trials} seeds per point; the leftmost point of each panel is the nominal cell)",
+                     fontsize=9)
         fig.tight_layout()
         fig.savefig(out / "robustness-success.png", dpi=100)
         plt.close(fig)
