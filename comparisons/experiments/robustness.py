@@ -114,16 +114,16 @@ TOLERANCES_CM = (1.0, 2.0, 5.0)
 
 @dataclass(frozen=True)
 class RobustnessSettings(Settings):
-    """``robustness``: ``trials`` seeds (each one trial, run in every cell) (backend × controller × fault × magnitude); ``backends``
-    and ``controllers`` to run; fault magnitudes ``push_forces`` (N, on ``push_link`` for
-    ``push_duration`` s), ``noise_q_std`` (rad; q̇ gets ``noise_qd_ratio`` times it in rad/s),
-    ``delays`` (steps), ``inertia_scales`` (the controller's model over the plant's), ``torque_fractions``
-    (of the effort limits), for the ``faults`` listed; ``nominal`` adds the fault-free cell.  Rules: ``success_cm`` final error,
-    ``recovery_cm`` recovery threshold.  Plant ``bullet`` at ``dt`` s; primitive from ``demos``
-    demonstrations (``demo_seed``), ``n_basis``, ``shrinkage``, goal σ ``goal_std`` (m), robust tracking
-    if ``robust``, held ``hold`` s after its end; expert ``expert_kp``, ``expert_kd``, ``expert_cov``,
-    posture ``posture_kp``, ``posture_cov``, run ``expert_duration`` s; the task error sampled every
-    ``record_every`` steps."""
+    """``robustness``: ``trials`` seeds, each one trial run in every cell (controller × backend × fault ×
+    magnitude); the ``backends`` and ``controllers`` to run; fault magnitudes ``push_forces`` (N, on
+    ``push_link`` for ``push_duration`` s), ``noise_q_std`` (rad; q̇ gets ``noise_qd_ratio`` times it in
+    rad/s), ``delays`` (steps), ``inertia_scales`` (the controller's model over the plant's),
+    ``torque_fractions`` (of the effort limits), for the ``faults`` listed; ``nominal`` adds the fault-free
+    cell.  Rules: ``success_cm`` final error, ``recovery_cm`` recovery threshold.  Plant ``bullet`` at
+    ``dt`` s; primitive from ``demos`` demonstrations (``demo_seed``), ``n_basis``, ``shrinkage``, goal σ
+    ``goal_std`` (m), robust tracking if ``robust``, held ``hold`` s after its end; expert ``expert_kp``,
+    ``expert_kd``, ``expert_cov``, posture ``posture_kp``, ``posture_cov``, run ``expert_duration`` s; the
+    task error sampled every ``record_every`` steps."""
 
     backends: tuple[str, ...] = ("bayes", "damped", "strict", "qp", "hqp", "placo")
     controllers: tuple[str, ...] = CONTROLLERS
@@ -186,9 +186,12 @@ SMOKE = replace(FULL, trials=2, faults=("push",), push_forces=(400.0,), dt=0.005
 
 
 # ------------------------------------------------------------------ models
-@lru_cache(maxsize=2)
+@lru_cache(maxsize=4)
 def _robot(inertia_scale: float = 1.0) -> Any:
-    return robots.load("kuka_iiwa") if inertia_scale == 1.0 else robots.load("kuka_iiwa", inertia_scale=inertia_scale)
+    """The iiwa, its links' masses and inertias scaled by ``inertia_scale`` (the URDF's for 1)."""
+    if inertia_scale == 1.0:
+        return robots.load("kuka_iiwa")
+    return robots.load("kuka_iiwa", inertia_scale=inertia_scale)
 
 
 @lru_cache(maxsize=2)
@@ -330,7 +333,8 @@ def recovery_time(t: Sequence[float], err: Sequence[float], t_release: float, th
 
 
 def run_case(kind: str, backend: str, fault: str, magnitude: float, draw: Draw, s: RobustnessSettings,
-             extra_faults: Sequence[Fault] = (), ee_policy: tuple[Any, float, MeanPath] | None = None) -> dict[str, Any]:
+             extra_faults: Sequence[Fault] = (), ee_policy: tuple[Any, float, MeanPath] | None = None
+             ) -> dict[str, Any]:
     """One rollout: controller ``kind`` combined by ``backend`` under ``(fault, magnitude)``; its figures.
 
     ``extra_faults`` are added to the plant (tests use them to make a plant blow up); ``ee_policy``: the
