@@ -22,6 +22,10 @@ under two controllers, each combined by every backend (``bayes``,
   Σ = I, the ``expert`` experiment's).  The target is constant (a step from
   the start); run for ``expert_duration`` = 1 s (with ω = 10 rad/s the
   critically damped error is below 2 % of the step after 0.6 s).
+* ``expert_integral`` (not in the default set: ``controllers`` adds it): the
+  expert with the integral term of ``PDTask`` (``ki`` = 400 1/s³, the value
+  docs/robots.md measured on this robot with these gains; stable for
+  ``ki < kp kd`` = 2000), the remedy docs/robots.md gives for model error.
 
 The goal is drawn per seed from the bottle's 25 cm square
 (:func:`comparisons.demos.iiwa_library.sample_goal`), so it is reachable: the
@@ -98,7 +102,8 @@ from ..settings import Settings
 from .common import fit_promp, make_plant, plant_mode, policy, robot_limits
 
 OBJECT = "bottle"
-CONTROLLERS = ("primitive", "expert")
+#: The controllers; ``expert_integral`` (the expert with an integral term) is not in the default set.
+CONTROLLERS = ("primitive", "expert", "expert_integral")
 FAULTS = ("push", "sensor_noise", "delay", "inertia", "torque_limit")
 #: The magnitude at which each fault is absent (where the nominal cell is drawn in the figure).
 NO_FAULT = {"push": 0.0, "sensor_noise": 0.0, "delay": 0.0, "inertia": 1.0, "torque_limit": 1.0}
@@ -122,11 +127,11 @@ class RobustnessSettings(Settings):
     cell.  Rules: ``success_cm`` final error, ``recovery_cm`` recovery threshold.  Plant ``bullet`` at
     ``dt`` s; primitive from ``demos`` demonstrations (``demo_seed``), ``n_basis``, ``shrinkage``, goal σ
     ``goal_std`` (m), robust tracking if ``robust``, held ``hold`` s after its end; expert ``expert_kp``,
-    ``expert_kd``, ``expert_cov``, posture ``posture_kp``, ``posture_cov``, run ``expert_duration`` s; the
-    task error sampled every ``record_every`` steps."""
+    ``expert_kd``, ``expert_cov`` (and ``expert_ki`` for ``expert_integral``), posture ``posture_kp``,
+    ``posture_cov``, run ``expert_duration`` s; the task error sampled every ``record_every`` steps."""
 
     backends: tuple[str, ...] = ("bayes", "damped", "strict", "qp", "hqp", "placo")
-    controllers: tuple[str, ...] = CONTROLLERS
+    controllers: tuple[str, ...] = ("primitive", "expert")
     faults: tuple[str, ...] = FAULTS
     nominal: bool = True
     push_forces: tuple[float, ...] = (20.0, 100.0, 400.0)
@@ -153,6 +158,7 @@ class RobustnessSettings(Settings):
     posture_kp: float = 10.0
     posture_cov: float = 1.0
     expert_duration: float = 1.0
+    expert_ki: float = 400.0
     record_every: int = 10
 
     positive = ("push_forces", "push_duration", "noise_q_std", "delays", "inertia_scales", "torque_fractions",
@@ -251,10 +257,10 @@ def controller_parts(kind: str, robot: Any, goal: np.ndarray, s: RobustnessSetti
                                 name="library_joint")
         task = FrameProMPTask(robot, "ee", ctrl, coords="xyz", name="ee")
         return prior, [task], T + s.hold, mean_path
-    if kind == "expert":
+    if kind in ("expert", "expert_integral"):
         prior = PosturePrior(scen.HOME_Q, kp=s.posture_kp, cov=s.posture_cov)
         task = ExpertPDTask(robot, "ee", goal, kp=s.expert_kp, kd=s.expert_kd, cov=s.expert_cov, coords="xyz",
-                            name="ee")
+                            name="ee", ki=s.expert_ki if kind == "expert_integral" else 0.0)
         target = np.array(goal, dtype=float)
         return prior, [task], s.expert_duration, lambda t: target
     raise ValueError(f"unknown controller {kind!r}; valid: {', '.join(CONTROLLERS)}")
