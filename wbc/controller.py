@@ -35,8 +35,7 @@ from .problem import Limits
 from .robot import RobotModel
 from .solvers import Solver, SolveResult, limit_backends, make_solver
 from .solvers.infeasibility import widen_bounds
-from .solvers.limited import SAMPLE_FLOOR, mode_under_limits
-from .solvers.qp_backends import QPBackend
+from .solvers.limited import DAQP, SAMPLE_FLOOR, mode_under_limits
 from .validation import as_vector
 
 _F64 = np.dtype(np.float64)
@@ -182,7 +181,6 @@ class WholeBodyController:
         if dup:
             raise ConfigError(f"task names must be unique; repeated: {', '.join(dup)}")
         self._limits = limits
-        self._projection = QPBackend("daqp")  # the sample's projection onto the limits (sample=True)
         self._dt: float | None = None
         if dt is not None:
             self.bind_period(dt)
@@ -305,7 +303,7 @@ class WholeBodyController:
             if self._limits is not None and not kw["limits"].satisfied_by(qdd):
                 # a sample can break a limit the mean meets: the feasible q̈ most probable under the same
                 # Gaussian centred on the sample (the limited mode of wbc.solvers.limited); the mean if none
-                x = mode_under_limits(qdd, result.cov, kw["limits"], self._projection, SAMPLE_FLOOR)[0]
+                x = mode_under_limits(qdd, result.cov, kw["limits"], DAQP, SAMPLE_FLOOR)[0]
                 qdd = result.mean if x is None else x
         return ControlStep(t, qdd, self._torque(q, qd, qdd, M), result, prior, constraints, M, robot, q.copy())
 

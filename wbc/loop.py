@@ -206,6 +206,7 @@ def run(controller: WholeBodyController, plant: Plant, q0: Any, qd0: Any | None,
     qd = np.zeros(controller.robot.nv) if qd0 is None else np.array(qd0, dtype=float)
     dt = plant.dt
     controller.bind_period(dt)  # the limits need the control period: the plant's
+    true_state = hasattr(plant, "true_q")
     n = int(round(duration / dt))
     send = plant.step_torque if torque else plant.step_acceleration
     k, ok, reason = 0, True, "completed"
@@ -251,8 +252,10 @@ def run(controller: WholeBodyController, plant: Plant, q0: Any, qd0: Any | None,
             break
         q, qd = q_next, qd_next
         k += 1
-        # judged on the plant's true state where it has one (a plant seen through sensor faults)
-        true_q, true_qd = getattr(plant, "true_q", q), getattr(plant, "true_qd", qd)
+        if true_state:  # judged on the plant's true state (a plant seen through sensor faults)
+            true_q, true_qd = plant.true_q, plant.true_qd
+        else:
+            true_q, true_qd = q, qd
         if monitor.check(k, t0 + k * dt, true_q, true_qd, step.u, applied, t) is not None and stop_at_violation:
             broken = True
     health = monitor.record

@@ -16,7 +16,6 @@ from numpy.typing import ArrayLike
 from .errors import InfeasibleError, InputError, ShapeError
 from .validation import as_matrix, as_vector
 
-
 #: Relative slack with which a point counts as meeting the limits (:meth:`Limits.satisfied_by`).
 SATISFIED_RTOL = 1e-12
 

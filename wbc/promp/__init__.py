@@ -7,8 +7,8 @@ Knows nothing of robots: a ProMP is a distribution over trajectories of some
 
 from .basis import GaussianBasis
 from .controller import GainReport, ProMPController, Stabilisation, discrete_plant
-from .mixture import ProMPMixture
 from .io import ProMPLibrary, load_library, load_promp, save_library, save_promp
+from .mixture import ProMPMixture
 from .promp import PriorWarning, ProMP, ViaPoint
 from .robust import RobustController
 

@@ -213,6 +213,11 @@ class Solver(ABC):
         return f"{type(self).__name__}({opts})"
 
 
+def no_limits(lb: Any, ub: Any, G: Any, h: Any, limits: Any) -> bool:
+    """Whether none of the limit keywords was given (the unlimited fast path)."""
+    return limits is None and lb is None and ub is None and G is None and h is None
+
+
 def limits_of(n: int, lb: ArrayLike | None = None, ub: ArrayLike | None = None, G: ArrayLike | None = None,
               h: ArrayLike | None = None, limits: Limits | None = None) -> Limits:
     """The per-step limits of a backend that accepts them: ``limits=`` or the keywords ``lb, ub, G, h``

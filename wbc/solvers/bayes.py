@@ -55,12 +55,11 @@ from .base import (
     Solver,
     SolveResult,
     check_problem,
-    limits_of,
     option_choice,
     option_positive,
 )
-from .cascade import COMPILED, KERNEL, cascade, kernel_module
-from .limited import LIMIT_OPTIONS, check_limit_options, limited_mode
+from .cascade import COMPILED, KERNEL, kernel_module
+from .limited import LIMIT_OPTIONS, cascade_under_limits, check_limit_options
 
 __all__ = ["COMPILED", "KERNEL", "BayesSolver"]
 
@@ -87,14 +86,5 @@ class BayesSolver(Solver):
         ``G q̈ ≤ h`` (or ``limits=``) when given: :mod:`wbc.solvers.limited`."""
         if per_step:
             self._reject(per_step, ("lb", "ub", "G", "h", "limits"))
-        n = check_problem(prior, constraints)
-        cfg = self.config
-        def run(cons: Sequence[SoftConstraint]) -> SolveResult:
-            return cascade(prior.mean, prior.cov, cons, cfg["covariance"], cfg["cond_threshold"], cfg["rcond"],
-                           self.name, self._compiled)
-
-        res = run(constraints)
-        if limits is None and lb is None and ub is None and G is None and h is None:
-            return res
-        return limited_mode(res, prior.mean, constraints, limits_of(n, lb, ub, G, h, limits), self._backend,
-                            cfg["demand_threshold"], cfg["residual_rtol"], run)
+        check_problem(prior, constraints)
+        return cascade_under_limits(self, prior.mean, prior.cov, constraints, lb, ub, G, h, limits)

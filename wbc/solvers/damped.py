@@ -36,12 +36,11 @@ from .base import (
     Solver,
     SolveResult,
     check_problem,
-    limits_of,
     option_choice,
     option_positive,
 )
-from .cascade import cascade, kernel_module
-from .limited import LIMIT_OPTIONS, check_limit_options, limited_mode
+from .cascade import kernel_module
+from .limited import LIMIT_OPTIONS, cascade_under_limits, check_limit_options
 
 
 def damped_constraints(constraints: Sequence[SoftConstraint], lam: float) -> list[SoftConstraint]:
@@ -74,16 +73,5 @@ class DampedSolver(Solver):
         if per_step:
             self._reject(per_step, ("lb", "ub", "G", "h", "limits"))
         n = check_problem(prior, constraints)
-        cfg = self.config
-        damped = damped_constraints(constraints, cfg["lam"])
-        eye = np.eye(n)
-
-        def run(cons: Sequence[SoftConstraint]) -> SolveResult:
-            return cascade(prior.mean, eye, cons, cfg["covariance"], cfg["cond_threshold"], cfg["rcond"],
-                           self.name, self._compiled)
-
-        res = run(damped)
-        if limits is None and lb is None and ub is None and G is None and h is None:
-            return res
-        return limited_mode(res, prior.mean, damped, limits_of(n, lb, ub, G, h, limits), self._backend,
-                            cfg["demand_threshold"], cfg["residual_rtol"], run)
+        damped = damped_constraints(constraints, self.config["lam"])
+        return cascade_under_limits(self, prior.mean, np.eye(n), damped, lb, ub, G, h, limits)

@@ -80,6 +80,8 @@ def eq_label_for(names: Sequence[str]) -> str:
 
 
 #: How much further than the LP's vertex a bound that gives way is moved (relative to ``1 + |q̈|``).
+#: Set after a measurement: with no margin, hqp's daqp reported the widened limits (a vertex) infeasible
+#: in tests/test_controller.py's too-fast joint; 1e-6 was the first value tried and works on every backend.
 WIDEN_MARGIN = 1e-6
 
 

@@ -58,7 +58,15 @@ from ..constraints import SoftConstraint
 from ..errors import ConfigError
 from ..linalg import eigh_floored, pinv_psd, range_root, sym, well_conditioned_root
 from ..problem import Limits
-from .base import SolveResult, TaskDiagnostics, hard_residual_tol, option_positive
+from .base import (
+    SolveResult,
+    TaskDiagnostics,
+    hard_residual_tol,
+    limits_of,
+    no_limits,
+    option_positive,
+)
+from .cascade import cascade
 from .infeasibility import diagnose_infeasible, eq_label_for
 from .optimality import active_rows
 from .qp_backends import (
@@ -80,6 +88,10 @@ LIMIT_OPTIONS: dict[str, Any] = {
 #: Stage 1's pull towards ``μ`` on the free directions (relative to the fixed ones' unit weight).
 REGULARIZATION = 1e-8
 #: Eigenvalues of ``Σ`` at or below this fraction of the largest are fixed directions (``null(Σ)``).
+#: Chosen after a measurement: the project's ``RANGE_RTOL`` (1e-12) was tried first, and on graded
+#: three-task problems (``Σx = α³, α², α`` at α = 1e-4) it took precise soft directions for fixed ones, so
+#: that feasible problems went to "the limits win" (errors 5e-2–1e-1 against hqp, 1e-15 with 1e-14).
+#: A hard task's direction keeps ~1e-16 λ_max (rounding), still below the cut.
 RANGE_RCOND = 1e-14
 #: ``Σ`` is factored by Cholesky (``q̈ = μ + L u`` with ``L`` triangular; the same objective ``|u|²``)
 #: when its estimated reciprocal condition number is above this, by eigen-decomposition otherwise.
@@ -88,7 +100,8 @@ CHOLESKY_RCOND = 1e-10
 SAMPLE_FLOOR = 1e-12
 #: Relative eigenvalue cut-off of the pseudo-inverse of ``C Σ Cᵀ`` (the active rows' covariance).
 ACTIVE_RCOND = 1e-12
-_STAGE1 = QPBackend("daqp")
+#: daqp, for stage 1 of "the limits win" and for projecting a sample onto the limits (stateless).
+DAQP = QPBackend("daqp")
 
 
 def check_limit_options(solver: str, cfg: dict[str, Any]) -> QPBackend:
@@ -152,7 +165,7 @@ def closest_feasible(E: np.ndarray | None, e: np.ndarray | None, pull: np.ndarra
         H = E.T @ E + REGULARIZATION * s2 * np.eye(n)
         f = E.T @ (E @ pull - e)
     data = limits_qp(sym(H) / s2, f / s2, pull, None, limits, False, 0.0)
-    y, status = _STAGE1.solve(data)
+    y, status = DAQP.solve(data)
     if y is None or not np.isfinite(y).all() or data.violation(y) > FEAS_RTOL:
         return None, status
     return pull + y, status
@@ -187,6 +200,24 @@ def mode_under_limits(mean: np.ndarray, cov: np.ndarray, limits: Limits, backend
     if u is None or not np.isfinite(u).all() or data.violation(u) > FEAS_RTOL:
         return None, 0.0, 1
     return mean + L @ u, float(np.linalg.norm(u)), 1
+
+
+def cascade_under_limits(solver: Any, prior_mean: np.ndarray, prior_cov: np.ndarray,
+                         constraints: Sequence[SoftConstraint], lb: Any, ub: Any, G: Any, h: Any,
+                         limits: Limits | None) -> SolveResult:
+    """The cascade of ``bayes`` or ``damped`` (``solver``: its ``config``, ``_compiled``, ``_backend``) on
+    ``N(prior_mean, prior_cov)`` and ``constraints``, then its mode under the limits when any is given."""
+    cfg = solver.config
+
+    def run(cons: Sequence[SoftConstraint]) -> SolveResult:
+        return cascade(prior_mean, prior_cov, cons, cfg["covariance"], cfg["cond_threshold"], cfg["rcond"],
+                       solver.name, solver._compiled)
+
+    res = run(constraints)
+    if no_limits(lb, ub, G, h, limits):
+        return res
+    return limited_mode(res, prior_mean, constraints, limits_of(prior_mean.shape[0], lb, ub, G, h, limits),
+                        solver._backend, cfg["demand_threshold"], cfg["residual_rtol"], run)
 
 
 def limited_mode(

@@ -67,6 +67,7 @@ from .base import (
     TaskDiagnostics,
     check_problem,
     limits_of,
+    no_limits,
     option_choice,
     option_positive,
 )
@@ -190,7 +191,7 @@ class StrictSolver(Solver):
         qdd, cov, diags = null_space_hierarchy(
             prior.mean, L, constraints, cfg["rcond"], cfg["cond_threshold"], cfg["residual_rtol"], cfg["projection_rtol"]
         )
-        if limits is None and lb is None and ub is None and G is None and h is None:
+        if no_limits(lb, ub, G, h, limits):
             return SolveResult(qdd, cov, diags, self.name)
         lim = limits_of(n, lb, ub, G, h, limits)
         if lim.empty or lim.satisfied_by(qdd):
