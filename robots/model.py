@@ -420,6 +420,13 @@ class PinocchioRobot:
             return q + dq
         return np.array(pin.integrate(self.model, q, dq))
 
+    def difference(self, q0: np.ndarray, q1: np.ndarray) -> np.ndarray:
+        """``q1 ⊖ q0`` (nv,): the velocity that carries ``q0`` to ``q1`` in unit time (``integrate``'s inverse)."""
+        q0, q1 = self._q(q0), self._q(q1)
+        if self.fixed_base:
+            return q1 - q0
+        return np.array(pin.difference(self.model, q0, q1))
+
     def random_configuration(self, rng: np.random.Generator, margin: float = 0.1) -> np.ndarray:
         """A uniformly random configuration inside the joint limits shrunk by ``margin`` rad
         at each end (at most a quarter of a joint's range).

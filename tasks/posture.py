@@ -37,10 +37,16 @@ class _PosturePD:
         self.kp = float(kp)
         self.kd = 2.0 * np.sqrt(self.kp) if kd is None else float(kd)
 
-    def accel(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+    def accel(self, q: np.ndarray, qd: np.ndarray, robot: RobotModel | None = None) -> np.ndarray:
         if self.joints is None:
             if q.shape[0] != self.target.shape[0]:
                 raise InputError(f"posture target has {self.target.shape[0]} entries but q has {q.shape[0]}")
+            if q.shape[0] != qd.shape[0]:  # a free-flyer base: the error on the manifold, q* ⊖ q (nv,)
+                difference = getattr(robot, "difference", None)
+                if difference is None:
+                    raise InputError(f"posture over nq = {q.shape[0]} coordinates and nv = {qd.shape[0]} velocities "
+                                     "needs a robot with difference(q0, q1) (robots.PinocchioRobot has it)")
+                return self.kp * difference(q, self.target) - self.kd * qd
             return self.kp * (self.target - q) - self.kd * qd
         return self.kp * (self.target - q[self.joints]) - self.kd * qd[self.joints]
 
@@ -52,11 +58,20 @@ class PosturePrior(PriorTask):
                  name: str = "posture"):
         self.pd = _PosturePD(target, kp, kd, None, None)
         self.name = name
-        self._cov = np.array(as_covariance(cov, "posture cov", self.pd.target.shape[0]))
-        self._cov.flags.writeable = False  # shared by every step's Gaussian / constraint
+        self._cov_spec = cov
+        self._cov = self._make_cov(self.pd.target.shape[0])
+
+    def _make_cov(self, nv: int) -> np.ndarray:
+        c = np.array(as_covariance(self._cov_spec, "posture cov", nv))
+        c.flags.writeable = False  # shared by every step's Gaussian / constraint
+        return c
 
     def prior(self, robot: RobotModel, q: np.ndarray, qd: np.ndarray, t: float) -> Gaussian:
-        return Gaussian.from_validated(self.pd.accel(q, qd), self._cov)  # the covariance is checked at construction
+        """The prior over the ``nv`` accelerations (on a free-flyer base the target has ``nq = nv + 1``
+        entries and a scalar ``cov`` is sized for ``nv`` at the first step)."""
+        if self._cov.shape[0] != qd.shape[0]:
+            self._cov = self._make_cov(qd.shape[0])
+        return Gaussian.from_validated(self.pd.accel(q, qd, robot), self._cov)  # the covariance is checked at construction
 
 
 class PostureTask(ConstraintTask):
@@ -75,7 +90,7 @@ class PostureTask(ConstraintTask):
             raise InputError(f"posture task {self.name!r}: joint index {int(idx.max())} but the robot has {robot.nv} joints")
         A = np.zeros((len(idx), robot.nv))
         A[np.arange(len(idx)), idx] = 1.0
-        return SoftConstraint.from_validated(A, self.pd.accel(q, qd), self._cov, self.name)
+        return SoftConstraint.from_validated(A, self.pd.accel(q, qd, robot), self._cov, self.name)
 
     def error(self, robot: RobotModel, q: np.ndarray, qd: np.ndarray, t: float) -> np.ndarray:
         idx = slice(None) if self.pd.joints is None else self.pd.joints

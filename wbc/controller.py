@@ -19,6 +19,7 @@ and tasks only through the small protocols below (``tasks`` implements them).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -27,6 +28,17 @@ from typing import Any, Protocol
 import numpy as np
 
 from .constraints import SoftConstraint
+from .contact_forces import (
+    ContactStack,
+    UnsupportedMotionError,
+    closest_supported,
+    describe_unsupported,
+    joint_problem,
+    stack_contacts,
+    supporting_forces,
+    unactuated_rows,
+)
+from .contacts import Contact
 from .errors import ConfigError, InfeasibleError, InputError
 from .gaussian import Gaussian
 from .joint_limits import JointLimits
@@ -39,6 +51,12 @@ from .solvers.limited import DAQP, SAMPLE_FLOOR, mode_under_limits
 from .validation import as_vector
 
 _F64 = np.dtype(np.float64)
+#: The ways of computing contact-consistent torques (wbc.contact_forces): two stages, or one QP over (q̈, f).
+CONTACT_FORMULATIONS = ("two_stage", "joint")
+#: The backends that solve the joint (q̈, f) problem.
+JOINT_BACKENDS = ("qp", "hqp")
+#: σ_f of the joint formulation's force prior, N (a weak pull of the forces towards zero).
+DEFAULT_FORCE_STD = 1e3
 
 class PriorSource(Protocol):
     name: str
@@ -61,7 +79,9 @@ class ControlStep:
     """What one control step produced.
 
     ``t`` (s); ``qdd``, the commanded q̈ (the mean, or a sample), rad/s²; ``u``,
-    the torque of Eq. 14, N·m; ``result``, the combined Gaussian and per-task
+    the torque of Eq. 14, N·m (with contacts ``M q̈ + h − J_cᵀ f``: its unactuated
+    rows hold the balance residual, ~0); ``forces``, the stacked contact forces
+    ``f`` of the active contacts (``contact_forces`` by name; None without contacts); ``result``, the combined Gaussian and per-task
     diagnostics; ``prior`` and ``constraints``, what the tasks gave; ``q``, a
     copy of the state's configuration.  ``M`` (kg·m²) and ``u_cov`` are
     computed when first read if the step did not need the mass matrix.
@@ -76,6 +96,23 @@ class ControlStep:
     mass_matrix: np.ndarray | None = field(default=None, repr=False)
     robot: RobotModel | None = field(default=None, repr=False)
     q: np.ndarray | None = field(default=None, repr=False)
+    forces: np.ndarray | None = field(default=None, repr=False)
+    contact_stack: ContactStack | None = field(default=None, repr=False)
+
+    @property
+    def contact_forces(self) -> dict[str, np.ndarray]:
+        """``{contact name: force (3,) N or wrench (6,) N, N·m}``, world-aligned at the contact frame (empty
+        without contacts)."""
+        if self.contact_stack is None or self.forces is None:
+            return {}
+        return self.contact_stack.by_contact(self.forces)
+
+    @property
+    def normal_forces(self) -> dict[str, float]:
+        """``{contact name: normal force, N}`` (empty without contacts)."""
+        if self.contact_stack is None or self.forces is None:
+            return {}
+        return self.contact_stack.normal_forces(self.forces)
 
     def __post_init__(self) -> None:
         if self.mass_matrix is None and (self.robot is None or self.q is None):
@@ -145,7 +182,9 @@ class WholeBodyController:
     def __init__(self, robot: RobotModel, prior: PriorSource, tasks: Sequence[ConstraintSource],
                  solver: Solver | str = "bayes", limits: LimitSource | str | None = "robot",
                  prior_covariance: str = "task", mass_scale: float = 1.0, sample: bool = False,
-                 rng: np.random.Generator | int | None = None, dt: float | None = None):
+                 rng: np.random.Generator | int | None = None, dt: float | None = None,
+                 contacts: Sequence[Contact] = (), contact_formulation: str = "two_stage",
+                 force_std: float = DEFAULT_FORCE_STD):
         self._robot = robot
         self._prior_task = prior
         self._tasks = tuple(tasks)
@@ -180,6 +219,35 @@ class WholeBodyController:
         dup = sorted({n for n in names if names.count(n) > 1})
         if dup:
             raise ConfigError(f"task names must be unique; repeated: {', '.join(dup)}")
+        self._contacts = tuple(contacts)
+        for c in self._contacts:
+            if not isinstance(c, Contact):
+                raise ConfigError(f"contacts must be wbc.contacts.Contact objects (PointContact, SurfaceContact), "
+                                  f"got {type(c).__name__}")
+        cnames = [c.name for c in self._contacts]
+        clash = sorted({n for n in cnames if cnames.count(n) > 1 or n in names})
+        if clash:
+            raise ConfigError(f"contact names must be unique and differ from the task names; repeated: {', '.join(clash)}")
+        if contact_formulation not in CONTACT_FORMULATIONS:
+            raise ConfigError(f"contact_formulation must be one of {', '.join(CONTACT_FORMULATIONS)}, "
+                              f"got {contact_formulation!r}")
+        if contact_formulation == "joint" and self._solver.name not in JOINT_BACKENDS:
+            raise ConfigError(f"contact_formulation='joint' is one QP over (q̈, f): solver must be one of "
+                              f"{', '.join(JOINT_BACKENDS)}, got {self._solver.name!r} (use 'two_stage')")
+        if contact_formulation == "joint" and self._solver.needs_mass_matrix:
+            raise ConfigError("contact_formulation='joint' takes no mass-matrix weighting (the variables hold forces)")
+        if not (isinstance(force_std, (int, float, np.integer, np.floating)) and math.isfinite(force_std)
+                and force_std > 0):
+            raise ConfigError(f"force_std must be a positive number of newtons, got {force_std!r}")
+        self._formulation = contact_formulation
+        self._force_std = float(force_std)
+        self._nb = unactuated_rows(robot)
+        self._contact_stage = bool(self._contacts) or self._nb > 0
+        # the torque rows of the limits involve the contact forces: the contact stage takes them over
+        self._contact_torque = False
+        if self._contact_stage and isinstance(limits, JointLimits) and limits.torque:
+            limits = dataclasses.replace(limits, torque=False)
+            self._contact_torque = True
         self._limits = limits
         self._dt: float | None = None
         if dt is not None:
@@ -191,7 +259,7 @@ class WholeBodyController:
         self._needs_mass = bool(self._solver.needs_mass_matrix)
         # M in the step when the backend or the prior needs it, or when the limits compute it anyway
         # (torque rows; the robot caches M(q) and h(q, q̇), so Eq. 14 is then one product)
-        self._mass_in_step = (self._needs_mass or prior_covariance == "mass"
+        self._mass_in_step = (self._needs_mass or prior_covariance == "mass" or self._contact_stage
                               or bool(getattr(limits, "uses_dynamics", False)))
         # optional in the protocol: a fused kinematic pass, and u = M q̈ + h in one pass (rnea)
         self._update = getattr(robot, "update", None)
@@ -220,6 +288,15 @@ class WholeBodyController:
     @property
     def limits(self) -> LimitSource | None:
         return self._limits
+
+    @property
+    def contacts(self) -> tuple[Contact, ...]:
+        """The contacts (each switched by its ``active`` flag)."""
+        return self._contacts
+
+    @property
+    def contact_formulation(self) -> str:
+        return self._formulation
 
     @property
     def dt(self) -> float | None:
@@ -281,11 +358,18 @@ class WholeBodyController:
         if self._prior_covariance == "mass":
             prior = Gaussian.from_validated(prior.mean, self._mass_scale * spd_inverse(M, "the mass matrix M(q)"))
         constraints = [task.constraint(robot, q, qd, t) for task in self._tasks]
+        stack = None
+        if self._contact_stage:
+            stack = stack_contacts(self._contacts, robot, q, qd,
+                                   robot.torque_limits if self._contact_torque else None)
+            constraints = [c.constraint(robot, q, qd, t) for c in stack.contacts] + constraints
         kw: dict[str, Any] = {}
         if self._needs_mass:
             kw["mass_matrix"] = M
         if self._limits is not None:
             kw["limits"] = self._limits.limits(robot, q, qd)
+        if stack is not None and self._formulation == "joint":
+            return self._joint_step(q, qd, t, prior, constraints, kw.get("limits"), M, stack)
         try:
             result = self._solver.solve(prior, constraints, **kw)
         except InfeasibleError as e:
@@ -305,7 +389,41 @@ class WholeBodyController:
                 # Gaussian centred on the sample (the limited mode of wbc.solvers.limited); the mean if none
                 x = mode_under_limits(qdd, result.cov, kw["limits"], DAQP, SAMPLE_FLOOR)[0]
                 qdd = result.mean if x is None else x
-        return ControlStep(t, qdd, self._torque(q, qd, qdd, M), result, prior, constraints, M, robot, q.copy())
+        if stack is None:
+            return ControlStep(t, qdd, self._torque(q, qd, qdd, M), result, prior, constraints, M, robot, q.copy())
+        h = robot.nonlinear_effects(q, qd)
+        f = supporting_forces(qdd, M, h, stack)
+        if f is None:  # stage (a), second QP: the supported q̈ most probable under the backend's Gaussian
+            sol = closest_supported(qdd, result.cov, M, h, stack, kw.get("limits"))
+            if sol is None:
+                raise UnsupportedMotionError(describe_unsupported(stack, robot, q))
+            qdd, f, dist = sol
+            result.info["support_moved"] = dist
+        u = stack.generalized_torque(qdd, f, M, h)
+        return ControlStep(t, qdd, u, result, prior, constraints, M, robot, q.copy(), f, stack)
+
+    def _joint_step(self, q: np.ndarray, qd: np.ndarray, t: float, prior: Gaussian,
+                    constraints: list[SoftConstraint], limits: Limits | None, M: np.ndarray,
+                    stack: ContactStack) -> ControlStep:
+        """Formulation (b): one QP over ``(q̈, f)`` (:func:`wbc.contact_forces.joint_problem`)."""
+        robot, nv = self._robot, self._robot.nv
+        h = robot.nonlinear_effects(q, qd)
+        p, cons, lim = joint_problem(prior, constraints, limits, M, h, stack, self._force_std)
+        res = self._solver.solve(p, cons, limits=lim)
+        x = res.mean
+        # Newton's rows and the contacts are physics, not preferences: a residual on them is a motion
+        # no admissible force supports (qp's "limits win" would otherwise move them)
+        nhard = (1 if stack.nb else 0) + len(stack.contacts)
+        for d in res.diagnostics[:nhard]:
+            if d.hard and d.incompatible:
+                raise UnsupportedMotionError(describe_unsupported(stack, robot, q)
+                                             + f" ({d.name!r} left with residual {d.residual:.3g})")
+        qdd, f = x[:nv], x[nv:]
+        full_cov = res.cov
+        diags = res.diagnostics[1:] if stack.nb else res.diagnostics
+        result = SolveResult(qdd, full_cov[:nv, :nv], tuple(diags), res.solver, res.info)
+        u = stack.generalized_torque(qdd, f, M, h)
+        return ControlStep(t, qdd, u, result, prior, constraints, M, robot, q.copy(), f, stack)
 
     def _torque(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, M: np.ndarray | None) -> np.ndarray:
         """Eq. 14, ``u = M q̈ + C q̇ + G``: one recursive Newton-Euler pass when the robot has

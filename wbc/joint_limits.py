@@ -115,6 +115,8 @@ class JointLimits:
                               "controller its period (WholeBodyController(..., dt=...); wbc.loop.run sets it "
                               "from the plant)")
         n, v, lo, hi, finite, tau, acc = self._constants(robot)
+        if q.shape[0] == n + 1:  # a free-flyer base: its 7 coordinates (position, quaternion) are unlimited
+            q = np.concatenate([np.zeros(6), q[7:]])
         qdt = qd / dt
         if self.velocity:
             lb, ub = (-v) / dt - qdt, v / dt - qdt

@@ -1,0 +1,285 @@
+"""Contacts: the cones against what they stand for, and contact-consistent torques on a free-base iCub.
+
+Physics that can fail: in static equilibrium the normal forces carry the weight (Σ f_n = m g), every force lies
+in its cone, the unactuated rows of M q̈ + h − J_cᵀ f vanish, the torques stay within their limits, a motion
+friction cannot carry is moved to the closest one it can (two stages) or refused by name.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import scipy.optimize as so
+from scipy.spatial.transform import Rotation
+
+import robots
+from tasks import CoMPDTask, PosturePrior
+from wbc.contact_forces import UnsupportedMotionError, stack_contacts, supporting_forces
+from wbc.contacts import PointContact, SurfaceContact, friction_pyramid
+from wbc.controller import WholeBodyController
+from wbc.errors import ConfigError, InputError, UnknownNameError
+
+SOLE = dict(length=0.12, width=0.05)
+
+
+# ---------------------------------------------------------------------- the cones
+def _corner_wrench_map(X: float, Y: float) -> np.ndarray:
+    """(6, 12): the wrench about the centre of four corner forces (x, y, z each), local frame."""
+    corners = [np.array([sx * X, sy * Y, 0.0]) for sx in (1, -1) for sy in (1, -1)]
+    cols = []
+    for p in corners:
+        for e in np.eye(3):
+            cols.append(np.r_[e, np.cross(p, e)])
+    return np.array(cols).T
+
+
+def _corner_pyramids(m: float) -> np.ndarray:
+    P = np.zeros((20, 12))
+    for i in range(4):
+        for j, r in enumerate(([1, 0, -m], [-1, 0, -m], [0, 1, -m], [0, -1, -m], [0, 0, -1])):
+            P[5 * i + j, 3 * i:3 * i + 3] = r
+    return P
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_surface_cone_is_the_wrench_set_of_corner_forces_in_their_pyramids(seed):
+    """Every sum of corner forces in the 4-facet pyramids meets the 17 rows (tight: some row reaches 0), and
+    every wrench meeting the rows is such a sum (an LP finds the corner forces) — in a rotated frame too."""
+    rng = np.random.default_rng(seed)
+    L, W, mu = 0.2, 0.08, 0.7
+    c = SurfaceContact("sole", mu=mu, length=L, width=W)
+    R = Rotation.random(random_state=seed).as_matrix()
+    C, d = c.force_rows(R)
+    assert C.shape == (17, 6)
+    B = np.zeros((6, 6))
+    B[:3, :3] = B[3:, 3:] = R  # local wrench -> world
+    Wmap = B @ _corner_wrench_map(L / 2, W / 2)
+    m = mu / math.sqrt(2)
+    worst = -np.inf
+    for _ in range(500):
+        fz = rng.uniform(0, 1, 4)
+        ft = rng.uniform(-1, 1, (4, 2)) * m * fz[:, None]
+        w = Wmap @ np.c_[ft, fz].ravel()
+        worst = max(worst, float((C @ w - d).max()))
+    assert worst <= 1e-12
+    # vertices of the corner pyramids reach the boundary
+    fs = np.zeros(12)
+    fs[[0, 2]] = (m, 1.0)
+    assert abs(float((C @ (Wmap @ fs) - d).max())) < 1e-12
+    P = _corner_pyramids(m)
+    tested = 0
+    for _ in range(4000):
+        wl = rng.normal(size=6) * [1, 1, 1, 0.05, 0.05, 0.05]
+        wl[2] = abs(wl[2]) + 0.2
+        w = B @ wl
+        if (C @ w - d).max() > 0:
+            continue
+        tested += 1
+        res = so.linprog(np.zeros(12), A_ub=P, b_ub=np.zeros(20), A_eq=Wmap, b_eq=w, bounds=[(None, None)] * 12)
+        assert res.status == 0, (wl, C @ w - d)
+    assert tested >= 30
+    # and a wrench just outside a row has no corner forces
+    fs[[0, 2]] = (m * 1.01, 1.0)
+    res = so.linprog(np.zeros(12), A_ub=P, b_ub=np.zeros(20), A_eq=Wmap, b_eq=Wmap @ fs, bounds=[(None, None)] * 12)
+    assert res.status == 2
+
+
+@pytest.mark.parametrize("facets", [3, 4, 8])
+def test_point_pyramid_is_inscribed_in_the_coulomb_cone(facets):
+    mu = 0.6
+    P = friction_pyramid(mu, facets)
+    rng = np.random.default_rng(facets)
+    inside = 0
+    for _ in range(3000):
+        f = rng.normal(size=3)
+        f[2] = abs(f[2])
+        if (P @ f).max() <= 0:
+            inside += 1
+            assert math.hypot(f[0], f[1]) <= mu * f[2] * (1 + 1e-12)
+    assert inside > 50
+    # the pyramid's edges touch the cone: θ = π/k is a vertex direction at |f_t| = μ f_n
+    th = math.pi / facets
+    v = np.array([mu * math.cos(th), mu * math.sin(th), 1.0])
+    assert abs((P @ v)[:facets]).min() < 1e-12 and (P @ v).max() <= 1e-12
+
+
+def test_point_contact_normal_need_not_be_vertical():
+    n = np.array([0.0, 1.0, 1.0]) / math.sqrt(2)
+    c = PointContact("hand", mu=0.5, normal=n, f_min=2.0)
+    C, d = c.force_rows(np.eye(3))
+    assert (C @ (10 * n) - d).max() < 0  # a push along the normal is admissible
+    assert (C @ (-10 * n) - d).max() > 0  # a pull is not
+    assert (C @ (1.0 * n) - d).max() > 0  # below f_min
+    assert c.normal_force(3 * n, np.eye(3)) == pytest.approx(3.0)
+
+
+@pytest.mark.parametrize("kw, match", [
+    (dict(mu=0.0, **SOLE), "mu must"), (dict(mu=float("nan"), **SOLE), "mu must"),
+    (dict(mu=0.5, f_min=-1.0, **SOLE), "f_min"), (dict(mu=0.5), "length"),
+    (dict(mu=0.5, length=0.0, width=0.05), "length"), (dict(mu=0.5, length=0.1, width=-1), "width"),
+    (dict(mu=0.5, length=0.1, width=0.05, cov=np.ones((3, 3))), "cov"),
+    (dict(mu=0.5, length=0.1, width=0.05, cov=-np.eye(6)), "positive semi-definite"),
+])
+def test_bad_surface_contacts_are_refused_by_name(kw, match):
+    with pytest.raises(InputError, match=match):
+        SurfaceContact("sole", **kw)
+
+
+def test_bad_point_contacts_are_refused_by_name():
+    with pytest.raises(InputError, match="facets"):
+        PointContact("hand", mu=0.5, facets=2)
+    with pytest.raises(InputError, match="normal"):
+        PointContact("hand", mu=0.5, normal=(0, 0, 0))
+
+
+# ---------------------------------------------------------------------- on the free-base iCub
+@pytest.fixture(scope="module")
+def icub():
+    import icub_models
+
+    return robots.from_urdf(icub_models.get_model_file("iCubGazeboV2_7"), fixed_base=False,
+                            frames={"left_foot": "l_sole", "right_foot": "r_sole", "left_hand": "l_hand"})
+
+
+def standing(r) -> np.ndarray:
+    """The joints at 0 (inside their limits), soles flat on z = 0."""
+    q = r.neutral()
+    lo, hi = r.position_limits
+    q[7:] = np.clip(0.0, lo[6:] + 0.05, hi[6:] - 0.05)
+    q[2] -= r.frame_position(q, "left_foot")[2]
+    return q
+
+
+def feet(**kw):
+    return [SurfaceContact("left_foot", mu=0.8, **SOLE, **kw), SurfaceContact("right_foot", mu=0.8, **SOLE, **kw)]
+
+
+CASES = [("bayes", "two_stage"), ("damped", "two_stage"), ("qp", "two_stage"), ("strict", "two_stage"),
+         ("hqp", "two_stage"), ("qp", "joint"), ("hqp", "joint")]
+
+
+@pytest.mark.parametrize("solver, form", CASES)
+def test_static_equilibrium_the_soles_carry_the_weight(icub, solver, form):
+    q = standing(icub)
+    contacts = feet()
+    ctl = WholeBodyController(icub, PosturePrior(q, kp=10.0), [CoMPDTask(icub.com_position(q), kp=50.0)], solver,
+                              contacts=contacts, contact_formulation=form, dt=1e-3, force_std=1e4)
+    st = ctl.step(q, np.zeros(icub.nv), 0.0)
+    mg = icub.total_mass * 9.81
+    fz = sum(st.normal_forces.values())
+    # two stages: q̈ = 0 exactly, so the forces carry m g to rounding; one QP: the force prior (σ_f = 1e4 N)
+    # trades a q̈ of ~1e-7 rad/s² for smaller forces, and hqp stops at its tolerances
+    tol = 1e-9 if form == "two_stage" else 1e-6
+    assert fz == pytest.approx(mg, rel=tol)
+    s = st.contact_stack
+    assert (s.C @ st.forces - s.d).max() <= 1e-9 * mg
+    assert np.abs(st.u[:6]).max() <= 1e-6 * mg  # Newton-Euler: no force on the unactuated base
+    assert set(st.contact_forces) == {"left_foot", "right_foot"}
+    assert (np.abs(st.u[6:]) <= icub.torque_limits[6:] * (1 + 1e-9)).all()
+
+
+def test_two_stage_forces_realise_the_commanded_motion(icub):
+    """Moving (q̇ ≠ 0, a CoM target off centre): M q̈ + h − J_cᵀ f has zero base rows, the soles do not
+    accelerate (J_c q̈ + J̇_c q̇ = 0), and the forces are the least-norm ones (a QP over f alone agrees)."""
+    q = standing(icub)
+    rng = np.random.default_rng(3)
+    qd = np.zeros(icub.nv)
+    qd[6:] = 0.1 * rng.normal(size=icub.nv - 6)
+    J = np.vstack([icub.frame_jacobian(q, f) for f in ("left_foot", "right_foot")])
+    qd -= np.linalg.pinv(J) @ (J @ qd)  # feet at rest
+    target = icub.com_position(q) + [0.01, 0.005, -0.01]
+    ctl = WholeBodyController(icub, PosturePrior(q, kp=10.0), [CoMPDTask(target, kp=50.0)], "bayes",
+                              contacts=feet(), dt=1e-3)
+    st = ctl.step(q, qd, 0.0)
+    M, h = icub.mass_matrix(q), icub.nonlinear_effects(q, qd)
+    drift = np.concatenate([icub.frame_jdot_qd(q, qd, f) for f in ("left_foot", "right_foot")])
+    assert np.abs(J @ st.qdd + drift).max() < 1e-8
+    tau = M @ st.qdd + h - J.T @ st.forces
+    np.testing.assert_allclose(tau, st.u, atol=1e-9)
+    assert np.abs(tau[:6]).max() < 1e-7 * icub.total_mass * 9.81
+    # least norm: f = f_p + N z minimises |f| over the base rows' solutions, inside the cones it is the QP's
+    Jb = J[:, :6].T
+    f_ln = np.linalg.lstsq(Jb, M[:6] @ st.qdd + h[:6], rcond=None)[0]
+    s = st.contact_stack
+    if (s.C @ f_ln - s.d).max() <= 0:
+        np.testing.assert_allclose(st.forces, f_ln, atol=1e-6)
+
+
+def test_a_motion_friction_cannot_carry_moves_to_the_closest_supported_one(icub):
+    """A CoM acceleration of 5 m/s² forward needs |F_x| = m·5 > μ' F_z: stage (a)'s second QP gives the
+    supported q̈ closest under the Gaussian, and some sole then sits on its friction facet."""
+    q = standing(icub)
+    mu = 0.3
+    contacts = [SurfaceContact("left_foot", mu=mu, **SOLE), SurfaceContact("right_foot", mu=mu, **SOLE)]
+    com = CoMPDTask(icub.com_position(q) + [0.1, 0.0, 0.0], kp=50.0)  # 5 m/s² asked
+    ctl = WholeBodyController(icub, PosturePrior(q, kp=10.0), [com], "bayes", contacts=contacts, dt=1e-3)
+    st = ctl.step(q, np.zeros(icub.nv), 0.0)
+    assert st.result.info["support_moved"] > 0
+    s = st.contact_stack
+    assert (s.C @ st.forces - s.d).max() <= 1e-7 * icub.total_mass
+    Fx = sum(f[0] for f in st.contact_forces.values())
+    Fz = sum(f[2] for f in st.contact_forces.values())
+    assert abs(Fx) == pytest.approx(mu / math.sqrt(2) * Fz, rel=1e-6)  # friction saturated, no more
+    assert np.abs(st.u[:6]).max() < 1e-6 * icub.total_mass * 9.81
+
+
+@pytest.mark.parametrize("form, solver", [("two_stage", "bayes"), ("joint", "qp")])
+def test_an_unsupportable_motion_is_refused_by_name(icub, form, solver):
+    """The CoM asked, as a hard task, to accelerate sideways at 5 m/s² on soles with μ = 0.1."""
+    q = standing(icub)
+    contacts = [SurfaceContact("left_foot", mu=0.1, **SOLE), SurfaceContact("right_foot", mu=0.1, **SOLE)]
+    com = CoMPDTask(icub.com_position(q) + [0.0, 0.1, 0.0], kp=50.0, cov=0.0)
+    ctl = WholeBodyController(icub, PosturePrior(q, kp=10.0), [com], solver, contacts=contacts,
+                              contact_formulation=form, dt=1e-3)
+    with pytest.raises(UnsupportedMotionError, match="left_foot, right_foot"):
+        ctl.step(q, np.zeros(icub.nv), 0.0)
+
+
+def test_contacts_switch_on_and_off_between_steps(icub):
+    q = standing(icub)
+    contacts = feet()
+    ctl = WholeBodyController(icub, PosturePrior(q, kp=10.0), [], "bayes", contacts=contacts, dt=1e-3)
+    assert len(ctl.step(q, np.zeros(icub.nv), 0.0).constraints) == 2
+    contacts[1].active = False
+    st = ctl.step(q, np.zeros(icub.nv), 0.0)
+    assert list(st.contact_forces) == ["left_foot"] and len(st.constraints) == 1
+    contacts[1].active = True
+    assert set(ctl.step(q, np.zeros(icub.nv), 0.0).contact_forces) == {"left_foot", "right_foot"}
+
+
+def test_without_contacts_a_free_base_falls_freely(icub):
+    """No contact: the base rows M_b q̈ + h_b = 0 hold (nothing pushes), the CoM falls at g."""
+    q = standing(icub)
+    ctl = WholeBodyController(icub, PosturePrior(q, kp=10.0), [], "bayes", dt=1e-3)
+    st = ctl.step(q, np.zeros(icub.nv), 0.0)
+    assert st.contact_forces == {} and np.abs(st.u[:6]).max() < 1e-6
+    com_acc = icub.com_jacobian(q) @ st.qdd + icub.com_jdot_qd(q, np.zeros(icub.nv))
+    np.testing.assert_allclose(com_acc, icub.gravity, atol=1e-6)
+
+
+def test_supporting_forces_without_contacts_on_a_fixed_base_are_empty():
+    arm = robots.load("kuka_iiwa")
+    q = np.zeros(arm.nv)
+    s = stack_contacts([], arm, q, q, None)
+    M, h = arm.mass_matrix(q), arm.nonlinear_effects(q, q)
+    assert supporting_forces(q, M, h, s).shape == (0,)
+
+
+def test_controller_contact_configuration_errors(icub):
+    q = standing(icub)
+    prior = PosturePrior(q)
+    with pytest.raises(ConfigError, match="contact_formulation"):
+        WholeBodyController(icub, prior, [], "bayes", contacts=feet(), contact_formulation="one")
+    with pytest.raises(ConfigError, match="qp, hqp"):
+        WholeBodyController(icub, prior, [], "bayes", contacts=feet(), contact_formulation="joint")
+    with pytest.raises(ConfigError, match="unique"):
+        WholeBodyController(icub, prior, [], "bayes", contacts=[feet()[0], feet()[0]])
+    with pytest.raises(ConfigError, match="Contact objects"):
+        WholeBodyController(icub, prior, [], "bayes", contacts=["left_foot"])
+    with pytest.raises(ConfigError, match="force_std"):
+        WholeBodyController(icub, prior, [], "qp", contacts=feet(), contact_formulation="joint", force_std=0)
+    ctl = WholeBodyController(icub, prior, [], "bayes", contacts=[SurfaceContact("nowhere", mu=1, **SOLE)], dt=1e-3)
+    with pytest.raises(UnknownNameError, match="nowhere"):
+        ctl.step(q, np.zeros(icub.nv), 0.0)
