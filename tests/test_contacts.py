@@ -283,3 +283,29 @@ def test_controller_contact_configuration_errors(icub):
     ctl = WholeBodyController(icub, prior, [], "bayes", contacts=[SurfaceContact("nowhere", mu=1, **SOLE)], dt=1e-3)
     with pytest.raises(UnknownNameError, match="nowhere"):
         ctl.step(q, np.zeros(icub.nv), 0.0)
+
+
+def test_the_joint_qp_tends_to_the_two_stage_one_as_the_force_prior_widens(icub):
+    """Formulation (b) with qp is Eq. 13 over (q̈, f) plus |f|²/σ_f²: with no inequality active its q̈ differs
+    from formulation (a)'s (qp, then the least forces) by O(1/σ_f²) — ×100 closer per decade of σ_f."""
+    from wbc import make_solver
+
+    q = standing(icub)
+    rng = np.random.default_rng(0)
+    qd = np.zeros(icub.nv)
+    qd[6:] = 0.2 * rng.normal(size=icub.nv - 6)
+    J = np.vstack([icub.frame_jacobian(q, f) for f in ("left_foot", "right_foot")])
+    qd -= np.linalg.pinv(J) @ (J @ qd)
+    tasks = [CoMPDTask(icub.com_position(q) + [0.01, 0.0, 0.0], kp=50.0)]
+
+    def qdd(solver, form, force_std=1e3):
+        ctl = WholeBodyController(icub, PosturePrior(q, kp=10.0), tasks, solver, contacts=feet(), limits=None,
+                                  contact_formulation=form, force_std=force_std, dt=1e-3)
+        return ctl.step(q, qd, 0.0).qdd
+
+    ref = qdd("qp", "two_stage")
+    np.testing.assert_allclose(qdd(make_solver("bayes", covariance="posterior"), "two_stage"), ref, atol=1e-10)
+    e3 = np.abs(qdd("qp", "joint", 1e3) - ref).max()
+    e4 = np.abs(qdd("qp", "joint", 1e4) - ref).max()
+    assert 1e-9 < e4 < e3 < 1e-3
+    assert 80 < e3 / e4 < 125, (e3, e4)

@@ -118,6 +118,11 @@ class ContactStack:
         """``{contact name: normal force, N}``."""
         return {c.name: c.normal_force(f[s], R) for c, s, R in zip(self.contacts, self.slices, self.rotations)}
 
+    def constraints(self) -> list[SoftConstraint]:
+        """Each active contact's kinematic constraint ``J_c q̈ ≈ −J̇_c q̇`` (:meth:`wbc.contacts.Contact.constraint`),
+        from the stacked rows (no second kinematics pass)."""
+        return [c.constraint_from(self.J[sl], self.drift[sl]) for c, sl in zip(self.contacts, self.slices)]
+
     def generalized_torque(self, qdd: np.ndarray, f: np.ndarray, M: np.ndarray, h: np.ndarray) -> np.ndarray:
         """``M q̈ + h − J_cᵀ f`` (nv,): the joint torques in the actuated rows, the balance residual in the others."""
         return M @ qdd + h - self.J.T @ f

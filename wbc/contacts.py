@@ -157,7 +157,11 @@ class Contact:
     def constraint(self, robot: RobotModel, q: np.ndarray, qd: np.ndarray, t: float = 0.0) -> SoftConstraint:
         """The kinematic constraint ``J_c q̈ ≈ −J̇_c q̇`` (hard unless ``cov`` was given)."""
         J, a, _ = self.kinematics(robot, q, qd)
-        return SoftConstraint.from_validated(J, -a, self._zero_cov if self.cov is None else self.cov, self.name)
+        return self.constraint_from(J, a)
+
+    def constraint_from(self, J: np.ndarray, drift: np.ndarray) -> SoftConstraint:
+        """The kinematic constraint from the contact's rows ``J`` and drift ``J̇ q̇``."""
+        return SoftConstraint.from_validated(J, -drift, self._zero_cov if self.cov is None else self.cov, self.name)
 
     # ------------------------------------------------------------------ forces
     def force_rows(self, R: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -362,7 +362,7 @@ class WholeBodyController:
         if self._contact_stage:
             stack = stack_contacts(self._contacts, robot, q, qd,
                                    robot.torque_limits if self._contact_torque else None)
-            constraints = [c.constraint(robot, q, qd, t) for c in stack.contacts] + constraints
+            constraints = stack.constraints() + constraints
         kw: dict[str, Any] = {}
         if self._needs_mass:
             kw["mass_matrix"] = M
