@@ -9,8 +9,8 @@ pytest.importorskip("placo")
 icub_models = pytest.importorskip("icub_models")
 qpsolvers = pytest.importorskip("qpsolvers")
 
-import robots  # noqa: E402
-from comparisons.placo_dynamics import (  # noqa: E402
+import robots
+from comparisons.placo_dynamics import (
     FRICTION_FACETS,
     TORQUE_COST,
     PlacoDynamics,
@@ -22,7 +22,13 @@ from comparisons.placo_dynamics import (  # noqa: E402
     placo_qp,
     split_solution,
 )
-from wbc.errors import InputError, NonFiniteError, ShapeError, UnknownNameError  # noqa: E402
+from wbc.errors import (
+    InfeasibleError,
+    InputError,
+    NonFiniteError,
+    ShapeError,
+    UnknownNameError,
+)
 
 SOLES = [{"kind": "planar", "frame": f, "length": 0.1, "width": 0.05, "mu": 0.5} for f in ("l_sole", "r_sole")]
 HAND = {"kind": "point", "frame": "l_hand", "mu": 0.3}  # a table under the left hand, normal +z
@@ -199,6 +205,14 @@ def test_torque_limits(icub, standing):
     assert newton_euler_residual(weak, q, qd, SOLES, limited) < 1e-8
     assert cone_violation(weak, q, SOLES, limited) < 1e-9
     assert_same_as_placo(weak, q, qd, SOLES, tasks, limited, torque_limits=True)
+
+
+def test_rank_deficient_hard_tasks_raise(icub, standing):
+    """A hard posture on every joint on top of two planar contacts: 44 hard rows on 38 accelerations, which
+    placo's QR elimination refuses — a named error, not a NaN."""
+    q, qd = standing, np.zeros(icub.nv)
+    with pytest.raises(InfeasibleError):
+        PlacoDynamics(icub, SOLES, [{**posture(q), "hard": True}]).solve(q, qd)
 
 
 def test_objective_data(icub, standing):
