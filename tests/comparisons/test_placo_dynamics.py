@@ -207,6 +207,22 @@ def test_torque_limits(icub, standing):
     assert_same_as_placo(weak, q, qd, SOLES, tasks, limited, torque_limits=True)
 
 
+def test_alias_frames_and_scaled_inertia(icub, standing):
+    """An alias frame of ours is placo's link; a robot built with inertia_scale is the same robot in placo (its
+    mass matrix is checked at construction); an offset frame placo cannot have is refused by name."""
+    path = icub_models.get_model_file("iCubGazeboV2_7")
+    r = robots.from_urdf(path, fixed_base=False, inertia_scale=1.3,
+                         frames={"left_hand": "l_hand", "tip": ("l_hand", (0.0, 0.0, 0.05))})
+    q, qd = standing, np.zeros(r.nv)
+    contacts = [*SOLES, {**HAND, "frame": "left_hand"}]
+    res = PlacoDynamics(r, contacts, [posture(q, weight=1e3)]).solve(q, qd)
+    assert newton_euler_residual(r, q, qd, contacts, res) < 1e-8
+    fz = sum(f[2] for f in res.forces)
+    assert abs(fz - 9.81 * r.total_mass) < 1e-6 * 9.81 * r.total_mass  # 1.3 × the iCub's 33.06 kg
+    with pytest.raises(InputError, match="offset frame"):
+        PlacoDynamics(r, SOLES, [{"kind": "position", "frame": "tip", "target": np.zeros(3), "kp": 1.0}])
+
+
 def test_rank_deficient_hard_tasks_raise(icub, standing):
     """A hard posture on every joint on top of two planar contacts: 44 hard rows on 38 accelerations, which
     placo's QR elimination refuses — a named error, not a NaN."""
