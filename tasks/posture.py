@@ -59,7 +59,10 @@ class PosturePrior(PriorTask):
         self.pd = _PosturePD(target, kp, kd, None, None)
         self.name = name
         self._cov_spec = cov
-        self._cov = self._make_cov(self.pd.target.shape[0])
+        n = self.pd.target.shape[0]
+        c = np.asarray(cov, dtype=float) if not callable(cov) else None
+        # on a free-flyer base the target has nq = nv + 1 entries and a vector or matrix cov has nv
+        self._cov = self._make_cov(n - 1 if c is not None and c.ndim >= 1 and c.shape[0] == n - 1 else n)
 
     def _make_cov(self, nv: int) -> np.ndarray:
         c = np.array(as_covariance(self._cov_spec, "posture cov", nv))

@@ -272,14 +272,16 @@ def describe_unsupported(s: ContactStack, robot: RobotModel, q: np.ndarray) -> s
 
 # ---------------------------------------------------------------------- formulation (b)
 def joint_problem(prior: Gaussian, constraints: Sequence[SoftConstraint], limits: Limits | None, M: np.ndarray,
-                  h: np.ndarray, s: ContactStack, force_std: float
+                  h: np.ndarray, s: ContactStack, force_std: float, torque_std: float | None = None
                   ) -> tuple[Gaussian, list[SoftConstraint], Limits]:
     """The problem over ``x = (q̈, f)`` of formulation (b) (module docstring).
 
     Returns the extended prior ``N((μ_q, 0), blockdiag(Σ_q, σ_f² I))``, the
     constraints ``[dynamics (hard, unactuated rows), *constraints with zero
-    columns for f]`` and the limits: ``limits`` on ``q̈`` (bounds, rows), the
-    cones ``C f ≤ d`` and the torque rows ``|M_j q̈ + h_j − J_jᵀ f| ≤ τ_max``.
+    columns for f]`` (and last, with ``torque_std`` σ_τ in N·m, the soft task
+    ``"torque"``: ``τ_j = M_j q̈ + h_j − J_jᵀ f ≈ 0`` with covariance ``σ_τ² I``,
+    a torque cost ``|τ_j|²/(2σ_τ²)`` — placo's ``torque_cost`` is ``1/σ_τ²``) and the limits: ``limits`` on
+    ``q̈`` (bounds, rows), the cones ``C f ≤ d`` and the torque rows ``|M_j q̈ + h_j − J_jᵀ f| ≤ τ_max``.
     """
     nv, nf, nb = prior.dim, s.nf, s.nb
     n = nv + nf
@@ -296,6 +298,10 @@ def joint_problem(prior: Gaussian, constraints: Sequence[SoftConstraint], limits
         if zeros.shape[0] != c.rows:
             zeros = np.zeros((c.rows, nf))
         out.append(SoftConstraint.from_validated(np.hstack([c.A, zeros]), c.b, c.cov, c.name))
+    if torque_std is not None:
+        nj = nv - nb
+        A = np.hstack([M[nb:], -s.J[:, nb:].T])
+        out.append(SoftConstraint.from_validated(A, -h[nb:], torque_std**2 * np.eye(nj), "torque"))
     lb = np.full(n, -np.inf)
     ub = np.full(n, np.inf)
     Gs, hs = [], []

@@ -184,7 +184,7 @@ class WholeBodyController:
                  prior_covariance: str = "task", mass_scale: float = 1.0, sample: bool = False,
                  rng: np.random.Generator | int | None = None, dt: float | None = None,
                  contacts: Sequence[Contact] = (), contact_formulation: str = "two_stage",
-                 force_std: float = DEFAULT_FORCE_STD):
+                 force_std: float = DEFAULT_FORCE_STD, torque_std: float | None = None):
         self._robot = robot
         self._prior_task = prior
         self._tasks = tuple(tasks)
@@ -239,8 +239,14 @@ class WholeBodyController:
         if not (isinstance(force_std, (int, float, np.integer, np.floating)) and math.isfinite(force_std)
                 and force_std > 0):
             raise ConfigError(f"force_std must be a positive number of newtons, got {force_std!r}")
+        if torque_std is not None and (contact_formulation != "joint" or not (
+                isinstance(torque_std, (int, float, np.integer, np.floating)) and math.isfinite(torque_std)
+                and torque_std > 0)):
+            raise ConfigError(f"torque_std is the joint formulation's torque cost: a positive number of N·m with "
+                              f"contact_formulation='joint', got {torque_std!r} with {contact_formulation!r}")
         self._formulation = contact_formulation
         self._force_std = float(force_std)
+        self._torque_std = None if torque_std is None else float(torque_std)
         self._nb = unactuated_rows(robot)
         self._contact_stage = bool(self._contacts) or self._nb > 0
         # the torque rows of the limits involve the contact forces: the contact stage takes them over
@@ -408,7 +414,7 @@ class WholeBodyController:
         """Formulation (b): one QP over ``(q̈, f)`` (:func:`wbc.contact_forces.joint_problem`)."""
         robot, nv = self._robot, self._robot.nv
         h = robot.nonlinear_effects(q, qd)
-        p, cons, lim = joint_problem(prior, constraints, limits, M, h, stack, self._force_std)
+        p, cons, lim = joint_problem(prior, constraints, limits, M, h, stack, self._force_std, self._torque_std)
         res = self._solver.solve(p, cons, limits=lim)
         x = res.mean
         # Newton's rows and the contacts are physics, not preferences: a residual on them is a motion
@@ -421,6 +427,8 @@ class WholeBodyController:
         qdd, f = x[:nv], x[nv:]
         full_cov = res.cov
         diags = res.diagnostics[1:] if stack.nb else res.diagnostics
+        if self._torque_std is not None:
+            diags = diags[:-1]
         result = SolveResult(qdd, full_cov[:nv, :nv], tuple(diags), res.solver, res.info)
         u = stack.generalized_torque(qdd, f, M, h)
         return ControlStep(t, qdd, u, result, prior, constraints, M, robot, q.copy(), f, stack)
