@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 import pybullet as pb
@@ -42,6 +43,92 @@ from .model import PinocchioRobot
 CAP_FACTOR = 10.0
 #: pybullet's own cap, rad/s, kept for a robot without a finite velocity limit.
 PYBULLET_DEFAULT_CAP = 100.0
+#: lateral friction of every robot link once something solid is in the world: pybullet multiplies the two
+#: bodies' coefficients at a contact (measured, see the module docstring), so the floor's or object's own μ
+#: is the contact's μ.
+ROBOT_FRICTION = 1.0
+
+
+def _nonnegative(x: object, name: str, unit: str) -> float:
+    """``x`` as a finite float >= 0, else :class:`InputError` naming ``name``."""
+    try:
+        v = float(x)
+    except (TypeError, ValueError):
+        v = math.nan
+    if not (math.isfinite(v) and v >= 0.0):
+        raise InputError(f"{name} must be a finite number >= 0 ({unit}), got {x!r}")
+    return v
+
+
+@dataclass(frozen=True)
+class Floor:
+    """A static horizontal floor: the plane ``z = height`` (m), solid, with Coulomb friction ``friction`` (μ).
+
+    ``friction`` is the coefficient of a robot-floor contact: the robot's links carry
+    :data:`ROBOT_FRICTION` = 1 and pybullet uses the product of the two.
+    """
+
+    height: float = 0.0
+    friction: float = 1.0
+    rgba: tuple[float, float, float, float] = (0.8, 0.8, 0.8, 1.0)
+
+    def __post_init__(self) -> None:
+        try:
+            h = float(self.height)
+        except (TypeError, ValueError):
+            h = math.nan
+        if not math.isfinite(h):
+            raise InputError(f"Floor.height must be a finite number of metres, got {self.height!r}")
+        object.__setattr__(self, "height", h)
+        object.__setattr__(self, "friction", _nonnegative(self.friction, "Floor.friction", "μ"))
+
+
+@dataclass(frozen=True)
+class ContactPoint:
+    """One contact point pybullet solved in the last step, as the force ON the robot (world frame).
+
+    ``position`` (3,) m: the point on the robot's surface; ``normal`` (3,): the unit contact normal
+    pointing from the other body into the robot; ``normal_force`` N >= 0 along ``normal``;
+    ``friction1``, ``friction2`` (3,) N: the two friction forces (pybullet's two lateral directions
+    times their forces); ``distance`` m: the signed separation (negative: penetration);
+    ``other``: the body touched (the floor's id or an obstacle id).
+    """
+
+    link: str
+    other: int
+    position: np.ndarray
+    normal: np.ndarray
+    normal_force: float
+    friction1: np.ndarray
+    friction2: np.ndarray
+    distance: float
+
+    @property
+    def friction(self) -> np.ndarray:
+        """(3,) N: the tangential force, ``friction1 + friction2``."""
+        return self.friction1 + self.friction2
+
+    @property
+    def force(self) -> np.ndarray:
+        """(3,) N: the whole force on the robot at this point, ``normal_force · normal + friction``."""
+        return self.normal_force * self.normal + self.friction1 + self.friction2
+
+
+@dataclass(frozen=True)
+class LinkContact:
+    """All contact points of one robot link in the last step; ``force`` (3,) N their sum (on the robot)."""
+
+    link: str
+    force: np.ndarray
+    points: tuple[ContactPoint, ...]
+
+    def moment(self, about: Sequence[float]) -> np.ndarray:
+        """(3,) N·m: ``Σ_i (p_i − about) × f_i`` over the points, world frame."""
+        a = as_vector(about, "about", 3)
+        m = np.zeros(3)
+        for p in self.points:
+            m += np.cross(p.position - a, p.force)
+        return m
 
 
 def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -138,6 +225,11 @@ class BulletWorld:
         self._base_qin_conj = self._base_qin * [-1.0, -1.0, -1.0, 1.0]
         self.obstacles: dict[int, str] = {}
         self._link_index = {name: j for j, name in self.link_names.items()}
+        #: the floor's pybullet body id (None: no floor) and its :class:`Floor`
+        self.floor_id: int | None = None
+        self.floor: Floor | None = None
+        self._solid: set[int] = set()  # obstacles that collide with the robot
+        self._robot_friction = False  # True once the links carry ROBOT_FRICTION
 
     # ------------------------------------------------------------------ state
     def set_state(self, q: np.ndarray, qd: np.ndarray) -> None:
@@ -167,9 +259,9 @@ class BulletWorld:
     def get_state(self) -> tuple[np.ndarray, np.ndarray]:
         """(q, qd) in pinocchio's order and conventions (see :meth:`set_state`)."""
         c = self.client
-        states = pb.getJointStates(self.body, self.joint_indices, physicsClientId=c)
-        q = np.array([s[0] for s in states])
-        qd = np.array([s[1] for s in states])
+        states = pb.getJointStates(self.body, self.joint_indices, physicsClientId=c) if self._n else ()
+        q = np.array([s[0] for s in states], dtype=float)
+        qd = np.array([s[1] for s in states], dtype=float)
         if not self.fixed_base:
             pos_b, quat_b = pb.getBasePositionAndOrientation(self.body, physicsClientId=c)
             v, w = pb.getBaseVelocity(self.body, physicsClientId=c)
@@ -223,17 +315,36 @@ class BulletWorld:
             raise UnknownNameError(f"pybullet link of robot {self.robot.name!r}", link, self._link_index) from None
 
     # ------------------------------------------------------------------ obstacles
-    def _finish_obstacle(self, body: int, kind: str, solid: bool) -> int:
-        if not solid:
+    def _give_robot_friction(self) -> None:
+        """Set every robot link's lateral friction to :data:`ROBOT_FRICTION` (once, when something solid appears).
+
+        Until then the links keep the zero friction set at load, so a world without a floor or solid
+        object steps exactly as before (there is no contact for friction to act in anyway).
+        """
+        if not self._robot_friction:
             for j in [-1, *range(pb.getNumJoints(self.body, physicsClientId=self.client))]:
-                pb.setCollisionFilterPair(self.body, body, j, -1, 0, physicsClientId=self.client)
+                pb.changeDynamics(self.body, j, lateralFriction=ROBOT_FRICTION, physicsClientId=self.client)
+            self._robot_friction = True
+
+    def _finish_obstacle(self, body: int, kind: str, solid: bool, friction: float = ROBOT_FRICTION) -> int:
+        c = self.client
+        pb.changeDynamics(body, -1, lateralFriction=friction, spinningFriction=0.0, rollingFriction=0.0,
+                          restitution=0.0, physicsClientId=c)
+        if solid:
+            self._give_robot_friction()
+            self._solid.add(body)
+        else:
+            for j in [-1, *range(pb.getNumJoints(self.body, physicsClientId=c))]:
+                pb.setCollisionFilterPair(self.body, body, j, -1, 0, physicsClientId=c)
         self.obstacles[body] = kind
         return body
 
-    def add_sphere(self, center: Sequence[float], radius: float, *, solid: bool = False, rgba=(1, 0, 0, 0.6)) -> int:
+    def add_sphere(self, center: Sequence[float], radius: float, *, solid: bool = False, friction: float = 1.0,
+                   rgba=(1, 0, 0, 0.6)) -> int:
         """A static sphere (center (3,) m, radius m); returns its obstacle id.
 
         ``solid=False`` (default): no contact with the robot, distance queries only.
+        ``solid=True``: it collides with the robot, with Coulomb friction ``friction`` (μ of the contact).
         """
         center = as_vector(center, "center", 3)
         try:
@@ -242,11 +353,12 @@ class BulletWorld:
             ok = False
         if not ok:
             raise InputError(f"radius must be a positive finite number of metres, got {radius!r}")
+        friction = _nonnegative(friction, "friction", "μ")
         c = self.client
         col = pb.createCollisionShape(pb.GEOM_SPHERE, radius=float(radius), physicsClientId=c)
         vis = pb.createVisualShape(pb.GEOM_SPHERE, radius=float(radius), rgbaColor=rgba, physicsClientId=c)
         body = pb.createMultiBody(0.0, col, vis, basePosition=center.tolist(), physicsClientId=c)
-        return self._finish_obstacle(body, "sphere", solid)
+        return self._finish_obstacle(body, "sphere", solid, friction)
 
     def add_box(
         self,
@@ -255,28 +367,177 @@ class BulletWorld:
         *,
         orientation: Sequence[float] = (0.0, 0.0, 0.0, 1.0),
         solid: bool = False,
+        friction: float = 1.0,
+        mass: float = 0.0,
         rgba=(1, 0, 0, 0.6),
     ) -> int:
-        """A static box (center (3,) m, half extents (3,) m, quaternion x y z w); returns its id."""
+        """A box (center (3,) m, half extents (3,) m, quaternion x y z w); returns its id.
+
+        ``solid=False`` (default): a ghost, distance queries only.  ``solid=True``: it collides with the
+        robot, Coulomb friction ``friction`` (μ of a robot contact).  ``mass`` kg: 0 (default) is static;
+        a positive mass makes a loose box that falls, rests on the floor and can be pushed (a uniform
+        solid box's inertia).
+        """
         center = as_vector(center, "center", 3)
         half = as_vector(half_extents, "half_extents", 3)
         if (half <= 0).any():
             raise InputError(f"half_extents must be positive (m), got {half.tolist()}")
         quat = as_vector(orientation, "orientation", 4)
+        friction = _nonnegative(friction, "friction", "μ")
+        mass = _nonnegative(mass, "mass", "kg")
         c = self.client
         col = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=half.tolist(), physicsClientId=c)
         vis = pb.createVisualShape(pb.GEOM_BOX, halfExtents=half.tolist(), rgbaColor=rgba, physicsClientId=c)
         body = pb.createMultiBody(
-            0.0, col, vis, basePosition=center.tolist(), baseOrientation=(quat / np.linalg.norm(quat)).tolist(),
+            mass, col, vis, basePosition=center.tolist(), baseOrientation=(quat / np.linalg.norm(quat)).tolist(),
             physicsClientId=c,
         )
-        return self._finish_obstacle(body, "box", solid)
+        if mass > 0:
+            pb.changeDynamics(body, -1, linearDamping=0.0, angularDamping=0.0, physicsClientId=c)
+        return self._finish_obstacle(body, "box", solid, friction)
+
+    def add_table(
+        self,
+        center: Sequence[float],
+        size: Sequence[float],
+        height: float,
+        *,
+        base: float | None = None,
+        top_thickness: float = 0.03,
+        leg_width: float = 0.04,
+        friction: float = 1.0,
+        solid: bool = True,
+        rgba=(0.6, 0.4, 0.2, 1.0),
+    ) -> int:
+        """A static table (one obstacle, solid by default): a top and four square legs; returns its id.
+
+        ``center`` (x, y) m: the top's centre; ``size`` (length along x, width along y) m of the top;
+        ``height`` m: its upper surface above ``base`` (default the floor's height, 0 without a floor).
+        The top is ``top_thickness`` m thick; the legs (``leg_width`` m square) stand flush with the
+        top's corners and reach from ``base`` to the top's underside.
+        """
+        xy = as_vector(center, "center", 2)
+        sx, sy = as_vector(size, "size", 2)
+        h = _nonnegative(height, "height", "m")
+        t = _nonnegative(top_thickness, "top_thickness", "m")
+        w = _nonnegative(leg_width, "leg_width", "m")
+        if not (0 < t < h and 0 < w <= min(sx, sy) / 2):
+            raise InputError(f"a table needs 0 < top_thickness < height and 0 < leg_width <= size/2 (m), got "
+                             f"height={h}, top_thickness={t}, leg_width={w}, size={[sx, sy]}")
+        z0 = (self.floor.height if self.floor is not None else 0.0) if base is None else float(base)
+        if not math.isfinite(z0):
+            raise InputError(f"base must be a finite height (m), got {base!r}")
+        friction = _nonnegative(friction, "friction", "μ")
+        leg = (h - t) / 2
+        halves = [[sx / 2, sy / 2, t / 2]] + [[w / 2, w / 2, leg]] * 4
+        dx, dy = sx / 2 - w / 2, sy / 2 - w / 2
+        frames = [[0.0, 0.0, h - t / 2]] + [[i * dx, j * dy, leg] for i in (-1, 1) for j in (-1, 1)]
+        c = self.client
+        col = pb.createCollisionShapeArray([pb.GEOM_BOX] * 5, halfExtents=halves, collisionFramePositions=frames,
+                                           physicsClientId=c)
+        vis = pb.createVisualShapeArray([pb.GEOM_BOX] * 5, halfExtents=halves, visualFramePositions=frames,
+                                        rgbaColors=[rgba] * 5, physicsClientId=c)
+        body = pb.createMultiBody(0.0, col, vis, basePosition=[float(xy[0]), float(xy[1]), z0], physicsClientId=c)
+        return self._finish_obstacle(body, "table", solid, friction)
+
+    def add_floor(self, floor: Floor | None = None) -> int:
+        """Add the static floor (default ``Floor()``: z = 0, μ = 1); returns its body id (:attr:`floor_id`).
+
+        A plane that collides with the robot and the loose objects; not an obstacle (``obstacles``,
+        ``obstacle_distances`` leave it out: a foot on the floor is no collision), see
+        :meth:`floor_distance`.  One floor per world (a second one is an :class:`InputError`).
+        """
+        floor = Floor() if floor is None else floor
+        if not isinstance(floor, Floor):
+            raise InputError(f"floor must be a robots.geometry.Floor, got {floor!r}")
+        if self.floor_id is not None:
+            raise InputError(f"this world has a floor already ({self.floor})")
+        c = self.client
+        col = pb.createCollisionShape(pb.GEOM_PLANE, planeNormal=[0, 0, 1], physicsClientId=c)
+        vis = pb.createVisualShape(pb.GEOM_BOX, halfExtents=[10.0, 10.0, 1e-4], visualFramePosition=[0, 0, -1e-4],
+                                   rgbaColor=floor.rgba, physicsClientId=c)
+        body = pb.createMultiBody(0.0, col, vis, basePosition=[0.0, 0.0, floor.height], physicsClientId=c)
+        pb.changeDynamics(body, -1, lateralFriction=floor.friction, spinningFriction=0.0, rollingFriction=0.0,
+                          restitution=0.0, physicsClientId=c)
+        self._give_robot_friction()
+        self.floor_id, self.floor = body, floor
+        return body
+
+    def floor_distance(self, link: str | None = None, max_distance: float = 10.0) -> float:
+        """Signed height (m) of the robot's (or one link's) lowest collision point above the floor, at the
+        current state (negative: below it; ``inf`` beyond ``max_distance``).  :class:`InputError` without a floor."""
+        if self.floor_id is None:
+            raise InputError("this world has no floor (add_floor)")
+        self._refuse_missing(link)
+        kw = {} if link is None else {"linkIndexA": self._link(link)}
+        pts = pb.getClosestPoints(self.body, self.floor_id, float(max_distance), physicsClientId=self.client, **kw)
+        return min((float(p[8]) for p in pts), default=math.inf)
+
+    # ------------------------------------------------------------------ contacts
+    def contact_points(self) -> list[ContactPoint]:
+        """The robot's contact points with the floor and the solid obstacles that pybullet solved in its
+        last ``stepSimulation``, each as the force ON the robot (world frame; see :class:`ContactPoint`).
+
+        Read from the unfiltered ``getContactPoints()``, which keeps pybullet's own order of the pair:
+        asked for a pair with the robot as A, pybullet flips the normal when it swaps the pair but not the
+        friction directions (measured), so a filtered query would give friction the wrong sign whenever
+        the robot is pybullet's body B.  Here: robot = A, force = ``f_n n + f_1 d_1 + f_2 d_2`` (n on B
+        towards A); robot = B, the opposite.  Object-object and self contacts are left out.
+        """
+        others = set(self._solid)
+        if self.floor_id is not None:
+            others.add(self.floor_id)
+        out: list[ContactPoint] = []
+        if not others:
+            return out
+        for p in pb.getContactPoints(physicsClientId=self.client):
+            a, b = p[1], p[2]
+            if a == self.body and b in others:
+                sign, link, other, pos = 1.0, p[3], b, p[5]
+            elif b == self.body and a in others:
+                sign, link, other, pos = -1.0, p[4], a, p[6]
+            else:
+                continue
+            out.append(ContactPoint(
+                link=self.link_names[link], other=other, position=np.array(pos, dtype=float),
+                normal=sign * np.array(p[7], dtype=float), normal_force=float(p[9]),
+                friction1=sign * p[10] * np.array(p[11], dtype=float),
+                friction2=sign * p[12] * np.array(p[13], dtype=float), distance=float(p[8]),
+            ))
+        return out
+
+    def contact_forces(self) -> dict[str, LinkContact]:
+        """``{link: LinkContact}`` for every robot link in contact in the last step (see :meth:`contact_points`)."""
+        by_link: dict[str, list[ContactPoint]] = {}
+        for p in self.contact_points():
+            by_link.setdefault(p.link, []).append(p)
+        return {name: LinkContact(name, np.sum([p.force for p in pts], axis=0), tuple(pts))
+                for name, pts in by_link.items()}
+
+    def body_link(self, frame: str) -> str:
+        """The pybullet link (a URDF link name) that carries the pinocchio ``frame``: the frame itself when it
+        is a link pybullet kept, else the first such link up its chain of parent frames (``l_sole`` and an
+        alias of it -> ``l_foot``: the copy for pybullet drops massless leaf links).  :class:`UnknownNameError`
+        for a name that is neither."""
+        if isinstance(frame, str) and frame in self._link_index:
+            return frame
+        fid = self.robot.frame_id(frame)  # UnknownNameError listing the frames
+        model = self.robot.model
+        while True:
+            f = model.frames[fid]
+            if f.name in self._link_index:
+                return f.name
+            if f.parentFrame == fid:
+                break
+            fid = f.parentFrame
+        raise UnknownNameError(f"pybullet link of robot {self.robot.name!r}", frame, self._link_index)
 
     def remove_obstacle(self, obstacle_id: int) -> None:
         """Remove an obstacle added by :meth:`add_sphere` / :meth:`add_box`."""
         self._obstacle(obstacle_id)
         pb.removeBody(obstacle_id, physicsClientId=self.client)
         del self.obstacles[obstacle_id]
+        self._solid.discard(obstacle_id)
 
     def _obstacle(self, obstacle_id: int) -> None:
         if obstacle_id not in self.obstacles:

@@ -64,7 +64,9 @@ import pybullet as pb
 from wbc.errors import InputError
 from wbc.validation import as_vector
 
-from .geometry import BulletWorld
+from .geometry import BulletWorld, ContactPoint, Floor, LinkContact
+
+__all__ = ["BulletPlant", "ContactPoint", "Floor", "KinematicPlant", "LinkContact", "Plant"]
 from .model import PinocchioRobot
 
 _F64 = np.dtype(np.float64)
@@ -190,6 +192,59 @@ class Plant:
         """A static box obstacle; see :meth:`BulletWorld.add_box`."""
         return self._geometry().add_box(center, half_extents, **kw)
 
+    def add_table(self, center: Sequence[float], size: Sequence[float], height: float, **kw) -> int:
+        """A static table (top and four legs, solid by default); see :meth:`BulletWorld.add_table`."""
+        return self._geometry().add_table(center, size, height, **kw)
+
+    def add_floor(self, floor: Floor | bool | None = None, **kw) -> int:
+        """Add the floor: a :class:`Floor`, or its fields as keywords (``height`` m, ``friction`` μ);
+        returns its body id.  See :meth:`BulletWorld.add_floor` (the kinematic plant: geometry only)."""
+        if floor is None or floor is True:
+            floor = Floor(**kw)
+        elif kw:
+            raise InputError("pass a Floor or its fields as keywords, not both")
+        return self._geometry().add_floor(floor)
+
+    @property
+    def floor(self) -> Floor | None:
+        """The :class:`Floor`, or None."""
+        return None if self._world is None else self._world.floor
+
+    def floor_distance(self, link: str | None = None, max_distance: float = 10.0) -> float:
+        """Signed height (m) of the robot's (or a link's) lowest collision point above the floor, at the current q."""
+        return self._synced().floor_distance(link, max_distance)
+
+    def place_on_floor(self, q: Sequence[float], clearance: float = 1e-3) -> np.ndarray:
+        """``q`` of a free-base robot with the base raised or lowered so that the robot's lowest collision
+        point is ``clearance`` m above the floor (the orientation and the joints untouched; the URDF's
+        collision shapes decide, e.g. the iCub's sole boxes).  The plant's own state is not changed.
+
+        ``z' = z + clearance − d(q)`` with ``d`` the signed robot-floor distance at ``q``: exact for a
+        horizontal plane.  :class:`InputError` on a fixed base or without a floor.
+        """
+        if self.robot.fixed_base:
+            raise InputError(f"place_on_floor moves a free base; {self.robot.name!r} has a fixed base")
+        q = as_vector(q, "q", self.robot.nq).copy()
+        if not math.isfinite(float(clearance)):
+            raise InputError(f"clearance must be a finite number of metres, got {clearance!r}")
+        w = self._geometry()
+        if w.floor is None:
+            raise InputError("this plant has no floor (add_floor)")
+        w.set_state(q, np.zeros(self.robot.nv))
+        d = w.floor_distance()
+        w.set_state(self.q, self.qd)
+        self._geometry_q = None
+        q[2] += float(clearance) - d
+        return q
+
+    def contact_forces(self) -> dict[str, LinkContact]:
+        """``{link: LinkContact}``: the contact forces of the last step, ON the robot, world frame (BulletPlant)."""
+        raise InputError(f"{type(self).__name__} simulates no contacts; contact forces come from BulletPlant")
+
+    def contact_wrench(self, link: str, about: Sequence[float] | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(force (3,) N, moment (3,) N·m) of the last step's contacts on ``link`` (BulletPlant)."""
+        raise InputError(f"{type(self).__name__} simulates no contacts; contact forces come from BulletPlant")
+
     def remove_obstacle(self, obstacle_id: int) -> None:
         self._geometry().remove_obstacle(obstacle_id)
 
@@ -294,7 +349,8 @@ class BulletPlant(Plant):
     is the :class:`BulletWorld` (obstacles, pybullet's own dynamics).
     """
 
-    def __init__(self, robot: PinocchioRobot, dt: float = 1e-3, *, gui: bool = False, clip_torques: bool = False):
+    def __init__(self, robot: PinocchioRobot, dt: float = 1e-3, *, gui: bool = False, clip_torques: bool = False,
+                 floor: Floor | bool | None = None):
         super().__init__(robot, dt, clip_torques=clip_torques)
         self._world = BulletWorld(robot, gui=gui, dt=self.dt)
         self.world = self._world
@@ -303,6 +359,13 @@ class BulletPlant(Plant):
         self._world.set_state(self.q, self.qd)
         self._cap = np.full(robot.nv, self._world.velocity_cap)
         self._cap[:self._nbase] = np.inf
+        self._contacts: dict[str, LinkContact] | None = {}  # None: not read yet since the last step
+        if floor is not None and floor is not False:
+            try:
+                self.add_floor(floor)
+            except Exception:
+                self.close()
+                raise
 
     @property
     def velocity_cap(self) -> np.ndarray:
@@ -311,6 +374,33 @@ class BulletPlant(Plant):
 
     def _reset_backend(self) -> None:
         self._world.set_state(self.q, self.qd)
+        self._contacts = {}  # pybullet still holds the last step's points: not this state's
+
+    def contact_forces(self) -> dict[str, LinkContact]:
+        """``{link: LinkContact}``: every robot link (a URDF link name) touching the floor or a solid object
+        in the last step, with the total force (3,) N and the contact points pybullet solved, each the
+        force ON the robot in the world frame (normal force along the normal pointing into the robot,
+        two friction forces); see :class:`robots.geometry.ContactPoint`.  Empty before the first step
+        after a reset.  The dict is the plant's; treat it as read-only."""
+        if self._contacts is None:
+            self._contacts = self._world.contact_forces()
+        return self._contacts
+
+    def contact_wrench(self, link: str, about: Sequence[float] | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(force (3,) N, moment (3,) N·m) of the last step's contacts ON ``link``, world frame.
+
+        ``f = Σ_i f_i`` and ``m = Σ_i (p_i − a) × f_i`` over the link's contact points ``p_i`` about
+        the point ``a`` = ``about`` (3,) m (default: the frame's origin at the current q).  ``link`` is a
+        URDF link name or any pinocchio frame (``"l_sole"``, an alias such as ``"left_foot"``), taken as
+        the link that carries it.  Zeros for a link not in contact; :class:`UnknownNameError` for a name
+        that is not a frame.
+        """
+        body = self._world.body_link(link)
+        a = self.robot.frame_position(self.q, link) if about is None else as_vector(about, "about", 3)
+        c = self.contact_forces().get(body)
+        if c is None:
+            return np.zeros(3), np.zeros(3)
+        return c.force.copy(), c.moment(a)
 
     def step_torque(self, u: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
         u = self._torque(u)
@@ -321,6 +411,7 @@ class BulletPlant(Plant):
             physicsClientId=w.client
         )
         pb.stepSimulation(physicsClientId=w.client)
+        self._contacts = None
         self.q, self.qd = w.get_state()
         self.qdd = (self.qd - qd_before) / self.dt  # the acceleration pybullet realised
         self.u = u
