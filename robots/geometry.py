@@ -22,6 +22,29 @@ ratio — and a joint reaching the cap is reported by the loop's
 ``plant_velocity_cap`` check (docs/robots.md).  One value for the body:
 pybullet has no per-joint cap (setting it on any link sets it for all,
 measured).
+
+Floor, solid objects, contacts.  :meth:`BulletWorld.add_floor` adds a
+:class:`Floor`: the static plane ``z = height`` with Coulomb friction ``μ``,
+in contact with the robot and loose objects (not an obstacle: distance
+queries leave it out; :meth:`BulletWorld.floor_distance` measures it).
+Obstacles with ``solid=True`` collide too, with their own ``friction``;
+``add_box(..., mass=m)`` makes a loose box, :meth:`BulletWorld.add_table` a
+static table (a top and four legs, one obstacle).  **Friction**: pybullet
+combines the two bodies' ``lateralFriction`` as their product ``μ = μ_A μ_B``
+(measured on a sliding block: 0.5 × 0.6, 0.8 × 0.25 and 0.5 × 1 gave
+``Σ|f_t| / Σ f_n`` = 0.30, 0.20, 0.50 to 1e-3), and its friction is a cone
+(pushed at 45°, ``|f_t| = μ f_n`` per point, not the pyramid's √2 μ f_n).
+The robot's links keep friction 0 until the first floor or solid object is
+added, then all carry :data:`ROBOT_FRICTION` = 1, so a contact's μ is the
+floor's or the object's; a world with nothing solid steps exactly as before.
+**Contact forces** (:meth:`BulletWorld.contact_points`,
+:meth:`BulletWorld.contact_forces`) are those pybullet solved in its last
+``stepSimulation`` (``appliedImpulse / dt``), each turned into the force ON
+the robot, world frame: the normal points from the other body into the robot,
+``f = f_n n + f_1 d_1 + f_2 d_2`` (:class:`ContactPoint`).  pybullet's A/B:
+a filtered ``getContactPoints(A, B)`` flips the normal when it swaps the pair
+but not the friction directions (measured), so the world reads the unfiltered
+list, in pybullet's own order, and negates where the robot is body B.
 """
 
 from __future__ import annotations

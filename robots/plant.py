@@ -51,6 +51,25 @@ dictates.
 Geometry (both): ``add_sphere``, ``add_box``, ``min_distance``,
 ``link_distances`` at the plant's current configuration (see
 :class:`robots.geometry.BulletWorld`).
+
+Floor, solid objects and contact forces (docs/robots.md)::
+
+    plant = BulletPlant(robot, floor=True)          # or floor=Floor(height=0.0, friction=1.0); plant.add_floor(...)
+    q0 = plant.place_on_floor(q, clearance=1e-3)    # free base: lowest collision point 1 mm above the floor
+    plant.add_box(c, half, solid=True, friction=0.5, mass=0.0)   # solid: collides; mass > 0: a loose box
+    plant.add_table((x, y), (length, width), height)             # a solid table, top and four legs
+    plant.step_torque(u)
+    plant.contact_forces()    # {link: LinkContact(force (3,) N, points)}: the last step's, ON the robot, world frame
+    f, m = plant.contact_wrench("left_foot", about=p)   # N, N·m about p (default the frame's origin)
+
+No floor unless asked: without one (and without a solid obstacle) the
+plant is bit for bit what it was.  A floor's ``friction`` is the contact's
+μ (the robot's links carry 1; pybullet multiplies the two).  Contact forces
+are pybullet's own, from the last ``stepSimulation`` (empty after a reset);
+links are URDF link names, and ``contact_wrench`` also takes any pinocchio
+frame (``l_sole``, ``left_foot`` -> the link ``l_foot`` that carries it).
+The kinematic plant has the floor as geometry only (``floor_distance``,
+``place_on_floor``) and no contact forces (:class:`InputError`).
 """
 
 from __future__ import annotations

@@ -272,8 +272,9 @@ def standing(icub):
             p.step_torque(u)
             if k >= 1400:
                 cs = p.contact_forces()
-                steps.append({"contacts": cs, "com": icub.com_position(p.q),
-                              "wrench": {f: p.contact_wrench(f) for f in ("left_foot", "right_foot")}})
+                com = icub.com_position(p.q)
+                steps.append({"contacts": cs, "com": com, "sole": icub.frame_position(p.q, "left_foot"),
+                              "wrench": p.contact_wrench("left_foot"), "wrench_com": p.contact_wrench("l_sole", com)})
         yield {"steps": steps, "q0": q0, "q": p.q.copy(), "qd": p.qd.copy(), "cap": p.velocity_cap,
                "floor": p.world.floor_id}
 
@@ -298,8 +299,11 @@ def test_icub_stands_and_the_floor_carries_its_weight(icub, standing):
                 assert np.linalg.norm(pt.friction) <= 1.0 * pt.normal_force * (1 + 1e-9) + 1e-12  # (c)
                 assert abs(pt.friction @ pt.normal) < 1e-9 * (1 + np.linalg.norm(pt.friction))
         # contact_wrench of the alias frames is the sum over the sole's points
-        f, m = s["wrench"]["left_foot"]
-        np.testing.assert_allclose(f, s["contacts"]["l_foot"].force, atol=1e-12)
+        c = s["contacts"]["l_foot"]
+        f, m = s["wrench"]  # about the frame's origin by default
+        np.testing.assert_allclose(f, c.force, atol=1e-12)
+        np.testing.assert_allclose(m, c.moment(s["sole"]), atol=1e-12)
+        np.testing.assert_allclose(s["wrench_com"][1], c.moment(s["com"]), atol=1e-12)
     # at rest the centre of pressure is under the centre of mass
     cop = np.mean([sum(pt.normal_force * pt.position for c in s["contacts"].values() for pt in c.points)
                    / sum(pt.normal_force for c in s["contacts"].values() for pt in c.points) for s in steps], axis=0)
