@@ -106,7 +106,7 @@ class Floor:
         object.__setattr__(self, "friction", _nonnegative(self.friction, "Floor.friction", "μ"))
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # arrays inside: compare fields, not objects
 class ContactPoint:
     """One contact point pybullet solved in the last step, as the force ON the robot (world frame).
 
@@ -137,7 +137,7 @@ class ContactPoint:
         return self.normal_force * self.normal + self.friction1 + self.friction2
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # arrays inside: compare fields, not objects
 class LinkContact:
     """All contact points of one robot link in the last step; ``force`` (3,) N their sum (on the robot)."""
 
