@@ -30,7 +30,7 @@ def test_unknown_frame_lists_the_valid_ones(arm):
 
 
 def test_unknown_robot_lists_the_presets():
-    with pytest.raises(UnknownNameError, match="valid: icub, kuka_iiwa, planar7, planar_two_arm"):
+    with pytest.raises(UnknownNameError, match="valid: go2, icub, kuka_iiwa, planar7, planar_two_arm"):
         robots.load("lwr")
 
 
