@@ -176,16 +176,18 @@ def _joint_index(robot: PinocchioRobot, joint: str) -> tuple[int, int]:
     return robot.model.joints[j].idx_q, robot.model.joints[j].idx_v
 
 
-#: rad: the elbows of :func:`icub_standing_configuration` (0 is outside their range, [0.26, 1.85] rad)
-ICUB_STANDING_ELBOW = 0.5
+#: rad: the arm joints of :func:`icub_standing_configuration` that are not 0, per side (``l_``/``r_``):
+#: 0 is outside the elbow's range ([0.26, 1.85] rad) and on the shoulder roll's lower limit
+#: (pybullet stops a joint there: measured, a free-floating iCub's shoulders stuck at 0)
+ICUB_STANDING_ARMS = {"shoulder_roll": 0.3, "elbow": 0.5}
 
 
 def icub_standing_configuration(robot: PinocchioRobot, knee_bend: float = 0.35, *,
                                 max_iter: int = 50, tol: float = 1e-12) -> np.ndarray:
     """A standing ``q`` (39,) of the floating iCub: both soles flat on z = 0.
 
-    Chosen: every joint 0 except the legs and the elbows
-    (:data:`ICUB_STANDING_ELBOW`); both knees bent by ``knee_bend``
+    Chosen: every joint 0 except the legs, the shoulder rolls and the
+    elbows (:data:`ICUB_STANDING_ARMS`: 0 is on or past their limits); both knees bent by ``knee_bend``
     rad (``l_knee = r_knee = −knee_bend``: slightly bent is better for
     balance); the hip and ankle pitches of each leg (four unknowns) solve,
     by Gauss–Newton on the kinematics with the base at the identity,
@@ -203,7 +205,7 @@ def icub_standing_configuration(robot: PinocchioRobot, knee_bend: float = 0.35, 
     the knees' range or the solution breaks a joint limit.
     """
     legs = ("l", "r")
-    joints = [f"{s}_{j}" for s in legs for j in ("hip_pitch", "knee", "ankle_pitch", "elbow")]
+    joints = [f"{s}_{j}" for s in legs for j in ("hip_pitch", "knee", "ankle_pitch", *ICUB_STANDING_ARMS)]
     _require(robot, joints, "icub_standing_configuration")
     bend = float(knee_bend)
     lo, hi = robot.position_limits
@@ -215,7 +217,8 @@ def icub_standing_configuration(robot: PinocchioRobot, knee_bend: float = 0.35, 
     R0 = {s: robot.frame_rotation(q0, f"{s}_sole") for s in legs}
     for s in legs:
         q[_joint_index(robot, f"{s}_knee")[0]] = -bend
-        q[_joint_index(robot, f"{s}_elbow")[0]] = ICUB_STANDING_ELBOW
+        for joint, angle in ICUB_STANDING_ARMS.items():
+            q[_joint_index(robot, f"{s}_{joint}")[0]] = angle
     hip = [_joint_index(robot, f"{s}_hip_pitch") for s in legs]
     ankle = [_joint_index(robot, f"{s}_ankle_pitch") for s in legs]
 
