@@ -3,7 +3,8 @@
 ::
 
     import robots
-    r = robots.load("planar7")          # "planar_two_arm", "kuka_iiwa", "icub"
+    r = robots.load("planar7")          # "planar_two_arm", "kuka_iiwa", "icub", "go2"
+    r = robots.load("icub", floating_base=True)   # free flyer: nq = nv + 1 = 39
     r = robots.from_urdf("my.urdf", frames={"tool": ("link_6", (0, 0, 0.1))})
     plant = robots.BulletPlant(r)       # or robots.KinematicPlant(r)
     plant.reset(q0)

@@ -1,4 +1,4 @@
-"""The four robots of the paper's experiments, as presets of :func:`robots.from_urdf`.
+"""The robots of the paper's experiments and a floating-base quadruped, as presets of :func:`robots.from_urdf`.
 
 =================  =====  ==================================================  ===============
 name               nv     frames added to the URDF links                      gravity (m/s²)
@@ -11,14 +11,23 @@ name               nv     frames added to the URDF links                      gr
                           ``r_hand``), ``torso`` (= ``chest``), ``hip``
                           (= ``root_link``), ``left_foot``/``right_foot``
                           (= ``l_sole``/``r_sole``)
+``icub``,          38     the same (nq = 39: a free flyer at ``root_link``)   (0, 0, −9.81)
+``floating_base``
+``=True``
+``go2``            18     ``front_left_foot``, ``front_right_foot``,          (0, 0, −9.81)
+                          ``rear_left_foot``, ``rear_right_foot``
+                          (= ``FL_foot`` ...; nq = 19, always floating)
 =================  =====  ==================================================  ===============
 
 Every preset takes ``inertia_scale`` (a factor for every link's mass and
 inertia, or ``{link: factor}``; see :func:`robots.from_urdf`).  The planar robots move in the x-y plane, y up, with gravity in the plane
 (along −y) by default; ``load("planar7", gravity=(0, 0, 0))`` turns it off
 (both the pinocchio model and the plants follow ``robot.gravity``).  The iCub
-has its root (``root_link``, the hip) fixed at the origin, as in Sec. V-B; its
-centre of mass is given by the ``com_*`` methods.
+has its root (``root_link``, the hip) fixed at the origin, as in Sec. V-B, or
+free (``floating_base=True``); its centre of mass is given by the ``com_*``
+methods.  The Go2 (Unitree, from example-robot-data 6.0.0) has point feet
+where the iCub has soles.  :func:`icub_standing_configuration` and
+:func:`go2_standing_configuration` give configurations standing on z = 0.
 """
 
 from __future__ import annotations

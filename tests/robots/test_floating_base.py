@@ -18,7 +18,12 @@ import pytest
 
 import robots
 from robots.geometry import BulletWorld
-from robots.presets import GO2_FEET, GO2_FOOT_RADIUS, go2_standing_configuration, icub_standing_configuration
+from robots.presets import (
+    GO2_FEET,
+    GO2_FOOT_RADIUS,
+    go2_standing_configuration,
+    icub_standing_configuration,
+)
 from wbc.errors import InputError, UnknownNameError
 
 FLOATING = ("icub_floating", "go2")
