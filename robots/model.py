@@ -144,6 +144,12 @@ class PinocchioRobot:
         if not fixed_base:
             self._vel[:6] = np.inf
             self._eff[:6] = np.inf
+        # the root link of a fixed base sits on pinocchio's universe: its mass counts in the centre of mass
+        moving = float(pin.computeTotalMass(model))
+        self._m0 = float(model.inertias[0].mass) if fixed_base else 0.0
+        self._m_all = moving + self._m0
+        self._wj = moving / self._m_all if self._m_all > 0 else 1.0
+        self._w0c0 = (self._m0 / self._m_all) * np.array(model.inertias[0].lever) if self._m0 else np.zeros(3)
         self._data_kin = model.createData()  # kinematics and, at the same q, the velocity pass
         self._data_com = model.createData()
         self._data_dyn = model.createData()
@@ -336,12 +342,20 @@ class PinocchioRobot:
         return self._data_com
 
     def com_position(self, q: np.ndarray) -> np.ndarray:
-        """Centre of mass of the whole robot in the world frame, (3,) in m."""
-        return self._com(self._q(q)).com[0].copy()
+        """Centre of mass of the whole robot in the world frame, (3,) in m.
+
+        On a fixed base the root link (pinocchio keeps its inertia on the universe, which its centre-of-mass
+        algorithms leave out) counts too: ``c = (m_j c_j + m_0 c_0) / (m_j + m_0)``, ``c_0`` fixed."""
+        c = self._com(self._q(q)).com[0]
+        if self._m0:
+            return self._wj * c + self._w0c0
+        return c.copy()
 
     def com_jacobian(self, q: np.ndarray) -> np.ndarray:
-        """(3, nv) Jacobian of the centre of mass."""
-        return self._com(self._q(q)).Jcom.copy()
+        """(3, nv) Jacobian of the centre of mass (a fixed root link weighs in, not moving: ``m_j / m`` of
+        the moving bodies' Jacobian)."""
+        J = self._com(self._q(q)).Jcom
+        return self._wj * J if self._m0 else J.copy()
 
     def com_jdot_qd(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """(3,) centre-of-mass acceleration at q̈ = 0, m/s²."""
@@ -353,12 +367,12 @@ class PinocchioRobot:
             # overwrites data.com / acom at the same q: com and Jcom stay valid
             pin.centerOfMass(self.model, data, q, qd, self._zero_v, False)
             self._k_comvel = key
-        return data.acom[0].copy()
+        return self._wj * data.acom[0] if self._m0 else data.acom[0].copy()
 
     @property
     def total_mass(self) -> float:
-        """Total mass, kg."""
-        return float(pin.computeTotalMass(self.model))
+        """Total mass, kg (on a fixed base the root link's included)."""
+        return self._m_all
 
     # ------------------------------------------------------------------ dynamics
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:

@@ -96,10 +96,10 @@ def test_floating_icub_has_the_fixed_icubs_frames_and_limits():
     np.testing.assert_array_equal(free.velocity_limits[6:], fixed.velocity_limits)
     np.testing.assert_array_equal(free.torque_limits[6:], fixed.torque_limits)
     assert np.isinf(free.velocity_limits[:6]).all() and np.isinf(free.torque_limits[:6]).all()
-    # a fixed root's inertia never moves: pinocchio's fixed-root model leaves root_link's mass out
-    root_mass = free.model.inertias[1].mass
-    assert root_mass > 1.0
-    assert free.total_mass == pytest.approx(fixed.total_mass + root_mass, rel=1e-12)
+    # pinocchio's fixed-root model keeps root_link's mass (5.09 kg) on the universe, which its centre-of-mass
+    # algorithms leave out; robots counts it (a fixed root's mass does not move, but it is where it is)
+    assert free.model.inertias[1].mass > 1.0
+    assert free.total_mass == pytest.approx(fixed.total_mass, rel=1e-12)
     # the same robot: with the root at the identity, the same kinematics and joint-space inertia
     qf = 0.1 * np.arange(32) % 0.5
     qfree = np.r_[0, 0, 0, 0, 0, 0, 1, qf]
@@ -107,6 +107,10 @@ def test_floating_icub_has_the_fixed_icubs_frames_and_limits():
         np.testing.assert_allclose(free.frame_position(qfree, f), fixed.frame_position(qf, f), atol=1e-14)
         np.testing.assert_allclose(free.frame_jacobian(qfree, f)[:, 6:], fixed.frame_jacobian(qf, f), atol=1e-14)
     np.testing.assert_allclose(free.mass_matrix(qfree)[6:, 6:], fixed.mass_matrix(qf), atol=1e-12)
+    np.testing.assert_allclose(free.com_position(qfree), fixed.com_position(qf), atol=1e-14)
+    np.testing.assert_allclose(free.com_jacobian(qfree)[:, 6:], fixed.com_jacobian(qf), atol=1e-14)
+    qd = np.r_[np.zeros(6), 0.3 * np.cos(np.arange(32))]
+    np.testing.assert_allclose(free.com_jdot_qd(qfree, qd), fixed.com_jdot_qd(qf, qd[6:]), atol=1e-13)
 
 
 def test_go2_preset():
