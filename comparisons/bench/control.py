@@ -12,7 +12,17 @@ positions, Jacobians, J̇q̇), the tasks, the solve, and the torques of Eq. 14
 placo's ``KinematicsSolver`` (``update_kinematics`` + ``solve``) gets the
 same frames as soft position tasks (weight 1) and the same posture as a soft
 joints task, with its floating base masked; it computes no dynamics, so the
-ratio is conservative for us.  Its state is set the fast way, one assignment
+ratio is conservative for us.
+
+The floating-base iCub (``"robot": "icub_floating"``): standing on both soles
+(two surface contacts) with the left palm on a table (a point contact), the
+right hand reaching (a soft position task), over a posture prior; our full
+torque step — the tasks, the solve, the contact forces and the torques
+``M q̈ + h − J_cᵀ f`` — against placo's ``DynamicsSolver`` with the same
+contacts and tasks (:mod:`comparisons.placo_dynamics`, weights ``1/σ²``; its
+torque cost at its default 1e-3), in the same run: ``step_us`` and
+``placo_dynamics_us``.  States: random joint perturbations of the standing
+posture with velocities that keep the contacts at rest.  Its state is set the fast way, one assignment
 of ``robot.state.q`` (``placo_us``); ``placo_set_joint_us`` is the same step
 with the state set joint by joint (``set_joint`` in a Python loop, 30 % slower
 on the iCub), reported so that both ways of driving placo are on record.
@@ -148,8 +158,77 @@ def sim_speed(robot, seconds: float = 0.5, repeat: int = 3) -> float:
     return float(np.median(speeds))
 
 
+#: The floating-base rows: (label, solver, options, contact formulation).
+FLOATING_SOLVERS: tuple[tuple[str, str, dict[str, Any], str], ...] = (
+    ("bayes", "bayes", {}, "two_stage"),
+    ("qp-daqp", "qp", {"backend": "daqp"}, "two_stage"),
+    ("qp-daqp-joint", "qp", {"backend": "daqp"}, "joint"),
+)
+#: µ of the soles and the palm, the soles' size (m) in the floating-base rows.
+FLOATING_CONTACTS = {"sole_mu": 0.8, "hand_mu": 0.5, "length": 0.16, "width": 0.072}
+
+
+def floating_problem(robot) -> tuple[np.ndarray, list, list, list, list]:
+    """``(q0, our contacts, our tasks, placo contacts, placo tasks)`` of the floating-base rows."""
+    from wbc.contacts import PointContact, SurfaceContact
+
+    q0 = robots.presets.icub_standing_configuration(robot)
+    c = FLOATING_CONTACTS
+    ours = [SurfaceContact(f, mu=c["sole_mu"], length=c["length"], width=c["width"]) for f in ("l_sole", "r_sole")]
+    ours.append(PointContact("l_hand", mu=c["hand_mu"]))
+    theirs = [{"kind": "planar", "frame": f, "length": c["length"], "width": c["width"], "mu": c["sole_mu"]}
+              for f in ("l_sole", "r_sole")]
+    theirs.append({"kind": "point", "frame": "l_hand", "mu": c["hand_mu"]})
+    target = robot.frame_position(q0, "r_hand") + np.array([-0.05, 0.0, 0.05])
+    tasks = [ExpertPDTask(robot, "r_hand", target=target, kp=100.0, cov=1e-3, name="r_hand")]
+    placo_tasks = [{"kind": "position", "frame": "r_hand", "target": target, "kp": 100.0, "weight": 1e3},
+                   {"kind": "posture", "target": q0[7:], "kp": 10.0, "weight": 1.0}]
+    return q0, ours, tasks, theirs, placo_tasks
+
+
+def floating_states(robot, q0: np.ndarray, frames: tuple[str, ...], n: int, seed: int) -> list:
+    """Joint perturbations of ``q0`` (σ 0.02 rad) with velocities (σ 0.1 rad/s) projected so that ``frames`` rest."""
+    rng = np.random.default_rng(seed)
+    lo, hi = robot.position_limits
+    out = []
+    for _ in range(n):
+        q = q0.copy()
+        q[7:] = np.clip(q0[7:] + 0.02 * rng.standard_normal(robot.nv - 6), lo[6:], hi[6:])
+        qd = np.zeros(robot.nv)
+        qd[6:] = 0.1 * rng.standard_normal(robot.nv - 6)
+        J = np.vstack([robot.frame_jacobian(q, f)[:3 if f == "l_hand" else 6] for f in frames])
+        qd -= np.linalg.pinv(J) @ (J @ qd)
+        out.append((q, qd))
+    return out
+
+
+def floating_rows(n_states: int = 200, seed: int = 0) -> list[dict[str, Any]]:
+    """The ``icub_floating`` rows (module docstring)."""
+    from comparisons.placo_dynamics import placo_dynamics_us
+
+    robot = robots.load("icub", floating_base=True)
+    q0, contacts, tasks, placo_contacts, placo_tasks = floating_problem(robot)
+    states = floating_states(robot, q0, ("l_sole", "r_sole", "l_hand"), n_states, seed)
+    try:
+        placo_us = placo_dynamics_us(robot, placo_contacts, placo_tasks, states)
+        placo_err = None
+    except Exception as e:  # reported, not hidden
+        placo_us, placo_err = float("nan"), str(e)
+    rows = []
+    for label, sname, opts, form in FLOATING_SOLVERS:
+        ctrl = WholeBodyController(robot, PosturePrior(q0, kp=10.0, cov=1.0), tasks, make_solver(sname, **opts),
+                                   contacts=contacts, contact_formulation=form, dt=1e-3)
+        us = step_us(lambda q, qd: ctrl.step(q, qd, 0.0), states)
+        row = {"robot": "icub_floating", "solver": label, "limits": True, "contact_formulation": form,
+               "step_us": us, "placo_dynamics_us": placo_us, "ratio_to_placo_dynamics": us / placo_us}
+        if placo_err:
+            row["placo_error"] = placo_err
+        rows.append(row)
+    return rows
+
+
 def run(robot_names=tuple(ROBOT_FRAMES), n_states: int = 200, seed: int = 0, sim_seconds: float = 0.5,
-        sim_repeat: int = 3) -> dict[str, Any]:
+        sim_repeat: int = 3, floating: bool = True) -> dict[str, Any]:
     rows = []
     speed = {}
     for name in robot_names:
@@ -178,6 +257,7 @@ def run(robot_names=tuple(ROBOT_FRAMES), n_states: int = 200, seed: int = 0, sim
                     row["placo_error"] = placo_err
                 rows.append(row)
         speed[name] = sim_speed(robot, sim_seconds, sim_repeat)
+    rows += floating_rows(n_states, seed) if floating else []
     return {"benchmark": "control", "rows": rows, "sim_speed": speed, "n_states": n_states, "kernel": KERNEL,
             "note": "step = kinematics + tasks + solve + torques (Eq. 14); placo = state.q assignment + "
                     "KinematicsSolver update + solve; placo_set_joint = the same with set_joint per joint; "
@@ -188,10 +268,17 @@ def run(robot_names=tuple(ROBOT_FRAMES), n_states: int = 200, seed: int = 0, sim
 def table(result: dict[str, Any]) -> str:
     out = ["| robot | solver | limits | step µs | placo µs | ratio | placo (set_joint) µs | ratio |",
            "|---|---|---|---|---|---|---|---|"]
+    floating = [r for r in result["rows"] if r["robot"] == "icub_floating"]
     for r in result["rows"]:
+        if r["robot"] == "icub_floating":
+            continue
         out.append(f"| {r['robot']} | {r['solver']} | {'on' if r['limits'] else 'off'} | {r['step_us']:.1f} | "
                    f"{r['placo_us']:.1f} | "
                    f"{r['ratio_to_placo']:.2f}× | {r['placo_set_joint_us']:.1f} | {r['ratio_to_placo_set_joint']:.2f}× |")
+    if floating:
+        out += ["", "| robot | solver | contacts | step µs | placo DynamicsSolver µs | ratio |", "|---|---|---|---|---|---|"]
+        out += [f"| {r['robot']} | {r['solver']} | {r['contact_formulation']} | {r['step_us']:.1f} | "
+                f"{r['placo_dynamics_us']:.1f} | {r['ratio_to_placo_dynamics']:.2f}× |" for r in floating]
     out += ["", "| robot | simulated s per wall s (1 kHz pybullet + bayes) |", "|---|---|"]
     out += [f"| {k} | {v:.1f} |" for k, v in result["sim_speed"].items()]
     return "\n".join(out)
@@ -199,7 +286,7 @@ def table(result: dict[str, Any]) -> str:
 
 def main(json_path: str | None = None, quick: bool = False) -> dict[str, Any]:
     if quick:
-        result = run(("planar7", "kuka_iiwa"), n_states=50, sim_seconds=0.2, sim_repeat=1)
+        result = run(("planar7", "kuka_iiwa"), n_states=50, sim_seconds=0.2, sim_repeat=1, floating=False)
     else:
         result = run(tuple(ROBOT_FRAMES))
     print(table(result))
