@@ -1,0 +1,187 @@
+"""A Sec. V-D scenario in which reaching without support *does* topple the iCub (proposal; not wired in).
+
+Why a new scenario.  In :mod:`comparisons.demos.icub_reaching` the centre of
+mass (CoM) never leaves the feet's support polygon (smallest margin 0.64 cm
+inside), so the experiment cannot show balance.  A measurement (``python -m
+comparisons.demos.icub_balance_study --reach-limit``) shows that with the legs
+straight (``HOME_Q``) it cannot be done by moving the objects at all: over
+every posture of torso + right arm within the joint limits (0.05 rad inside),
+the CoM gets at best 0.14 cm *short* of the front edge of the feet (torso
+pitched to its 1.22 rad limit, arm stretched forward); with both arms +1.1 cm.
+The upper body (torso, arms, head: about 15 of 28 kg) cannot carry the CoM
+past toes that reach 9 cm ahead of it.  So this scenario changes one more
+thing than the brief asked, the **stance**:
+
+* ``STANCE``: knees bent by ``KNEE_BEND`` = 0.3 rad and the ankles by the same
+  amount (``knee = ankle_pitch = −0.3``, hips 0): the thighs stay parallel
+  to the trunk, the shanks lean forward, the soles stay flat (checked) and
+  the hip moves 5.9 cm forward over the feet (and 0.9 cm down) — an ordinary
+  "ready" stance at a table (at 0.40 rad: 7.9 cm forward, 1.6 cm down).  The legs hold this stance throughout (they are
+  out of the IK chain, as in :mod:`~comparisons.demos.icub_reaching`), the
+  root stays fixed relative to the feet, so every IK result in ``root_link``
+  coordinates is unchanged: only the leg entries of a posture differ
+  (:func:`with_stance`).  Rule: the *least* multiple of 0.05 rad (from
+  0.30) for which rules 2–4 below succeed, keeping the CoM at home ≥ 2 cm
+  inside the polygon: 0.40 rad (home margin 2.59 cm; 0.45 rad would leave
+  1.78 cm).  A first version of this rule (the largest κ with ≥ 3.5 cm at
+  home, objects ≥ 3 cm out) found no objects at all and was replaced.
+
+Frames.  ``CONTACTS``, ``OBJECTS``, ``TABLE_Z`` are in the fixed-root
+``root_link`` coordinates of :mod:`~comparisons.demos.icub_reaching` (x
+backwards: the robot faces −x; the left hand at −y; z up), which the IK
+uses.  The **world** frame is the sole-level frame: origin on the floor
+midway between the centres of the two sole collision boxes (at ``STANCE``),
+axes parallel to ``root_link`` (the stance keeps the trunk upright).  A point
+maps as ``p_world = p_root + ROOT_IN_WORLD`` (no rotation); the free-base
+model's ``q = [ROOT_IN_WORLD, 0, 0, 0, 1, joints]`` (:func:`free_posture`).
+
+The rule for the objects, the table and the contacts (stated before any
+experiment figure existed; the search that applies it is
+:func:`comparisons.demos.icub_balance_study.choose`):
+
+1. The table is a box whose top is horizontal at ``TABLE_Z``; its near edge
+   ``TABLE_GAP`` = 3 cm ahead of the toes; 0.60 m wide (y), 0.40 m deep, legs
+   to the floor.  Objects rest on it: the marker stands upright and is grasped
+   ``GRASP_HEIGHT["marker"]`` = 12 cm above the top, the ball (r = 4 cm) at its
+   centre, 4 cm, the cake (a 3 cm slice) on top, 3 cm.
+2. Each object keeps its lateral place of the old scenario (y: marker 0.16,
+   ball 0.25, cake 0.08 m: the ball farthest right, the cake nearly ahead).
+   Its forward distance is the *nearest* point on a 1 cm grid (from the table
+   edge outwards) at which the right hand's IK posture (``reach_check``, left
+   arm at home) is reachable (< 1 mm, every joint ≥ ``JOINT_MARGIN`` inside
+   its limits) and puts the CoM ≥ ``OUT_MARGIN`` outside the polygon (a
+   first version asked 1 cm more, for the teacher's end spread, and found
+   no place for the marker and the cake at any κ ≤ 0.40 and table height).
+3. ``TABLE_Z``: the highest top on a 1 cm grid for which rule 2 finds all
+   three objects and all nine pairs pass the checks below (a higher table is
+   the more natural one; a lower one bends the robot more).
+4. Contacts for the left palm on the table top, keeping the old pattern
+   (blue near front-left, green far ahead, red out to the left): green
+   straight ahead of the left sole box, ``CONTACT_REACH`` = 20 cm beyond the
+   table edge; blue 10 cm nearer and 5 cm further left; red 5 cm nearer and
+   10 cm further left (pairwise 11.2, 11.2 and 7.1 cm apart).
+
+Checks (``tests/comparisons/test_icub_balance_scenario.py``): (1) every single
+task and all nine pairs reachable (< 1 mm, ``JOINT_MARGIN``); (2) each
+object's single-arm posture has the CoM ≥ ``OUT_MARGIN`` outside the feet's
+polygon and no static forces on the soles alone (``supporting_forces`` → None,
+soles as :class:`wbc.contacts.SurfaceContact` at the collision boxes); (3)
+each pair's posture with the left palm on the table is statically supported
+by soles + a :class:`~wbc.contacts.PointContact` (μ = 0.5, +z) with the CoM
+≥ ``IN_MARGIN`` inside the hull of soles and hand; (4) the objects and the
+contacts ≥ 10 cm apart, objects above the table top and inside its footprint.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from wbc.robot import RobotModel
+
+from . import icub_reaching as base
+
+#: rad: knee flexion of the stance (knee = ankle_pitch = −KNEE_BEND on both legs, hips 0)
+KNEE_BEND = 0.40
+#: m: the soles' collision boxes, bottom face, in each sole frame (URDF: box centre 1 cm below the
+#: frame, 1 mm thick); x, y as ``icub_reaching.SOLE_BOX``
+SOLE_BOTTOM_Z = -0.0105
+#: m: where the root (``root_link``) is in the world frame at STANCE (p_world = p_root + this)
+ROOT_IN_WORLD = np.array([-0.0589, 0.0, 0.6141])  # = root_in_world(icub), to 0.1 mm (tested)
+
+JOINT_MARGIN = 0.03  # rad: every joint this far inside its limits in the checked postures
+OUT_MARGIN = 0.02  # m: CoM at least this far outside the feet's polygon without support
+IN_MARGIN = 0.01  # m: CoM at least this far inside the hull of the soles and the hand with support
+HAND_MU = 0.5  # the palm on the table
+SOLE_MU = 0.8  # the soles on the floor
+TABLE_GAP = 0.03  # m: table's near edge ahead of the toes
+TABLE_SIZE = (0.40, 0.60)  # m: depth (x), width (y)
+GRASP_HEIGHT = {"marker": 0.12, "ball": 0.04, "cake": 0.03}  # m above the table top
+OBJECT_Y = {"marker": 0.16, "ball": 0.25, "cake": 0.08}  # m, root_link (the old scenario's)
+CONTACT_REACH = 0.20  # m: green's distance ahead of the table edge
+
+#: m, root_link: table top (world: 0.414 m above the floor)
+TABLE_Z = -0.20
+#: m: x (root_link) of the table's near edge, TABLE_GAP ahead of the toes at the stance
+TABLE_EDGE_X = -0.051
+#: left-palm supporting contacts on the table top (m, root_link; ``icub_balance_study.choose``, rounded to 1 mm)
+CONTACTS: dict[str, np.ndarray] = {
+    "blue": np.array([-0.151, -0.125, TABLE_Z]),
+    "green": np.array([-0.251, -0.075, TABLE_Z]),
+    "red": np.array([-0.201, -0.175, TABLE_Z]),
+}
+#: right-hand grasp points (m, root_link), on the table: TABLE_Z + GRASP_HEIGHT
+OBJECTS: dict[str, np.ndarray] = {
+    "marker": np.array([-0.411, 0.16, TABLE_Z + 0.12]),
+    "ball": np.array([-0.311, 0.25, TABLE_Z + 0.04]),
+    "cake": np.array([-0.341, 0.08, TABLE_Z + 0.03]),
+}
+
+
+def stance_legs(robot: RobotModel, kappa: float = KNEE_BEND) -> dict[int, float]:
+    """``{joint index: angle}`` of the stance: knee = ankle_pitch = −κ (rad) on both legs, hips 0."""
+    ix = base.joint_index(robot)
+    out = {}
+    for s in "lr":
+        for j in ("hip_pitch", "hip_roll", "hip_yaw", "ankle_roll"):
+            out[ix[f"{s}_{j}"]] = 0.0
+        out[ix[f"{s}_knee"]] = -kappa
+        out[ix[f"{s}_ankle_pitch"]] = -kappa
+    return out
+
+
+def with_stance(robot: RobotModel, q: np.ndarray, kappa: float = KNEE_BEND) -> np.ndarray:
+    """``q`` (fixed-root) with its leg joints replaced by the stance (the legs are out of the IK chain)."""
+    q = np.array(q, dtype=float)
+    for i, v in stance_legs(robot, kappa).items():
+        q[..., i] = v
+    return q
+
+
+def home(robot: RobotModel, kappa: float = KNEE_BEND) -> np.ndarray:
+    """``icub_reaching.home_posture`` at the stance."""
+    return with_stance(robot, base.home_posture(robot), kappa)
+
+
+def sole_bottom_centres(robot: RobotModel, q: np.ndarray) -> np.ndarray:
+    """(2, 3): the centres of the bottom faces of the left and right sole boxes, in ``root_link`` (m)."""
+    out = []
+    for foot in ("left_foot", "right_foot"):
+        cx, cy, _, _ = base.SOLE_BOX[foot]
+        out.append(robot.frame_position(q, foot) + robot.frame_rotation(q, foot) @ np.array([cx, cy, SOLE_BOTTOM_Z]))
+    return np.array(out)
+
+
+def root_in_world(robot: RobotModel, kappa: float = KNEE_BEND) -> np.ndarray:
+    """The root's position in the world frame (module docstring): minus the soles' midpoint in root_link."""
+    return -sole_bottom_centres(robot, home(robot, kappa)).mean(axis=0)
+
+
+def to_world(p_root: np.ndarray) -> np.ndarray:
+    """``root_link`` point(s) → world (sole-level) frame."""
+    return np.asarray(p_root, dtype=float) + ROOT_IN_WORLD
+
+
+def free_posture(q_fixed: np.ndarray, root: np.ndarray | None = None) -> np.ndarray:
+    """The free-base posture ``[root, quat (0, 0, 0, 1), joints]`` of a fixed-root one (``root``: ROOT_IN_WORLD)."""
+    root = ROOT_IN_WORLD if root is None else np.asarray(root, dtype=float)
+    return np.concatenate([root, [0.0, 0.0, 0.0, 1.0], np.asarray(q_fixed, dtype=float)])
+
+
+#: extra frames of the free-base model: the sole boxes' bottom-face centres (the SurfaceContacts' frames)
+SOLE_FRAMES = {
+    "left_sole_box": ("l_sole", (base.SOLE_BOX["left_foot"][0], base.SOLE_BOX["left_foot"][1], SOLE_BOTTOM_Z)),
+    "right_sole_box": ("r_sole", (base.SOLE_BOX["right_foot"][0], base.SOLE_BOX["right_foot"][1], SOLE_BOTTOM_Z)),
+}
+FREE_FRAMES = {"left_hand": "l_hand", "right_hand": "r_hand", "torso": "chest", "hip": "root_link",
+               "left_foot": "l_sole", "right_foot": "r_sole", **SOLE_FRAMES}
+
+
+def load_free(limits: bool = True):
+    """The free-base iCub (``iCubGazeboV2_7``) with :data:`FREE_FRAMES`; ``limits``: the preset's ICUB_LIMITS."""
+    import icub_models
+
+    import robots
+    from robots.limit_tables import ICUB_LIMITS
+
+    return robots.from_urdf(icub_models.get_model_file("iCubGazeboV2_7"), fixed_base=False, frames=FREE_FRAMES,
+                            name="icub_free", limit_overrides=ICUB_LIMITS if limits else None)

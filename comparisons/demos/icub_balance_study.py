@@ -1,0 +1,331 @@
+"""Study of the Sec. V-D balance scenario (:mod:`comparisons.demos.icub_balance_scenario`): does it show balance?
+
+``python -m comparisons.demos.icub_balance_study`` prints, for the proposed
+constants, the checks per object and per pair (module docstring of the
+scenario); ``--reach-limit`` the farthest the CoM can get past the feet with
+straight legs and with the stance; ``--choose`` re-runs the search that the
+scenario's rule defines; ``--timing`` the fraction of each single-arm
+demonstration at which the CoM leaves the polygon.
+
+All postures come from the existing IK (``icub_reaching.reach_check``, and
+``icub_reaching.demonstrate`` with its torso + arm chain) on the fixed-root
+iCub; the legs are then set to the stance (they are out of the chain) and the
+posture is placed on the floor for the free-base model (soles at z = 0).
+
+Statics.  With ``q̇ = 0`` and ``q̈ = 0`` the equation of motion leaves
+``J_cᵀ f = h(q, 0)`` (gravity); :func:`wbc.contact_forces.supporting_forces`
+returns the least-norm forces inside the cones (or None).  The least load
+the hand must carry is the LP ``min n·f_hand`` over the same set
+(:func:`least_hand_force`).  Units: m, N, rad.
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import linprog, minimize
+
+from wbc.contact_forces import ContactStack, stack_contacts, supporting_forces
+from wbc.contacts import PointContact, SurfaceContact
+from wbc.robot import RobotModel
+
+from . import icub_balance_scenario as sc
+from . import icub_reaching as base
+
+CM = 100.0
+
+
+@dataclass
+class Scene:
+    """The fixed-root iCub (IK), the free-base one (CoM, statics) and the stance they are checked at."""
+
+    robot: RobotModel
+    free: RobotModel
+    kappa: float = sc.KNEE_BEND
+    root: np.ndarray | None = None  # root in the world frame; None: sc.root_in_world(robot, kappa)
+
+    def __post_init__(self) -> None:
+        if self.root is None:
+            self.root = sc.root_in_world(self.robot, self.kappa)
+
+    @classmethod
+    def load(cls, kappa: float = sc.KNEE_BEND) -> Scene:
+        import robots
+
+        return cls(robots.load("icub"), sc.load_free(), kappa)
+
+    def at(self, kappa: float) -> Scene:
+        return Scene(self.robot, self.free, kappa)
+
+
+# ------------------------------------------------------------------ geometry
+def com_margin(S: Scene, q: np.ndarray, extra: tuple = ()) -> float:
+    """Signed distance (m, > 0 inside) of the CoM's ground projection to the polygon of the soles (+ ``extra``
+    world points), for the fixed-root posture ``q`` placed on the floor (the free-base model's CoM: the
+    fixed-root model's ``com_position`` leaves out ``root_link``, 5.09 of 33.06 kg)."""
+    qf = sc.free_posture(q, S.root)
+    return base.polygon_margin(base.support_polygon(S.free, qf, extra), S.free.com_position(qf))
+
+
+def joint_margin(robot: RobotModel, q: np.ndarray) -> float:
+    """Smallest distance (rad) of a joint to its limits."""
+    lo, hi = robot.position_limits
+    return float(min((q - lo).min(), (hi - q).min()))
+
+
+def reach(S: Scene, targets: dict[str, np.ndarray]) -> tuple[np.ndarray, float]:
+    """``icub_reaching.reach_check`` (torso + both arms from home; root_link targets), then the stance."""
+    q, err = base.reach_check(S.robot, targets)
+    return sc.with_stance(S.robot, q, S.kappa), err
+
+
+# ------------------------------------------------------------------ statics
+def sole_contacts() -> list[SurfaceContact]:
+    L, W = 2 * base.SOLE_BOX["left_foot"][2], 2 * base.SOLE_BOX["left_foot"][3]
+    return [SurfaceContact(f, sc.SOLE_MU, name=f, length=L, width=W) for f in sc.SOLE_FRAMES]
+
+
+def hand_contact() -> PointContact:
+    return PointContact("left_hand", sc.HAND_MU, name="left_hand", normal=(0.0, 0.0, 1.0))
+
+
+def _stack(S: Scene, q_fixed: np.ndarray, contacts: list, torque_limits: bool) -> tuple:
+    free, qf = S.free, sc.free_posture(q_fixed, S.root)
+    qd = np.zeros(free.nv)
+    s = stack_contacts(contacts, free, qf, qd, free.torque_limits if torque_limits else None)
+    return s, free.mass_matrix(qf), free.nonlinear_effects(qf, qd)
+
+
+def static_forces(S: Scene, q_fixed: np.ndarray, hand: bool, torque_limits: bool = False
+                  ) -> tuple[np.ndarray | None, ContactStack]:
+    """``supporting_forces(0, M, h, stack)`` at the posture on the floor: soles (+ the left palm)."""
+    contacts = sole_contacts() + ([hand_contact()] if hand else [])
+    s, M, h = _stack(S, q_fixed, contacts, torque_limits)
+    return supporting_forces(np.zeros(S.free.nv), M, h, s), s
+
+
+def least_hand_force(S: Scene, q_fixed: np.ndarray) -> float | None:
+    """The least normal force (N) of the left palm with which soles + palm hold the posture statically."""
+    s, _, h = _stack(S, q_fixed, sole_contacts() + [hand_contact()], False)
+    c = np.zeros(s.nf)
+    c[s.slices[-1]] = s.contacts[-1].normal
+    res = linprog(c, A_ub=s.C, b_ub=s.d, A_eq=s.J[:, :s.nb].T, b_eq=h[:s.nb], bounds=(None, None), method="highs")
+    return float(res.fun) if res.status == 0 else None
+
+
+# ------------------------------------------------------------------ the farthest the CoM can go
+def reach_limit(S: Scene, side_joints: str = "right", margin: float = 0.05,
+                angles: tuple[float, ...] = tuple(range(0, 360, 30))) -> dict[int, float]:
+    """Per ground direction (deg, 0 = +x = backwards, 180 = ahead), the largest CoM excess (m, > 0 outside)
+    past the feet's polygon over the postures of torso + arm(s) within the limits (``margin`` rad inside),
+    the legs at the scene's stance; L-BFGS-B from home and two fixed random starts."""
+    robot = S.robot
+    q0 = sc.home(robot, S.kappa)
+    qf0 = sc.free_posture(q0, S.root)
+    poly = base.support_polygon(S.free, qf0)
+    idx = base.torso_joints(robot) + base.arm_joints(robot, "right")
+    if side_joints == "both":
+        idx += base.arm_joints(robot, "left")
+    idx = np.array(idx)
+    lo, hi = robot.position_limits
+    bounds = list(zip(lo[idx] + margin, hi[idx] - margin))
+    out = {}
+    for ang in angles:
+        d = np.array([np.cos(np.radians(ang)), np.sin(np.radians(ang))])
+
+        def f(x: np.ndarray, d: np.ndarray = d) -> float:
+            qf = qf0.copy()
+            qf[7 + idx] = x
+            return -float(S.free.com_position(qf)[:2] @ d)
+
+        best = np.inf
+        for k in range(3):
+            x0 = q0[idx] + (0.0 if k == 0 else np.random.default_rng(k).uniform(-0.5, 0.5, len(idx)))
+            x0 = np.clip(x0, lo[idx] + margin, hi[idx] - margin)
+            best = min(best, minimize(f, x0, bounds=bounds, method="L-BFGS-B").fun)
+        out[int(ang)] = -best - float((poly @ d).max())
+    return out
+
+
+# ------------------------------------------------------------------ the rule's search
+def single_ok(S: Scene, q: np.ndarray, err: float, need: float) -> bool:
+    """Check 1 (< 1 mm, joint margin) and check 2's CoM part (≥ ``need`` outside) on a single-arm posture."""
+    return err < 1e-3 and joint_margin(S.robot, q) >= sc.JOINT_MARGIN and com_margin(S, q) <= -need
+
+
+def object_point(S: Scene, name: str, table_z: float, x_edge: float, need: float) -> np.ndarray | None:
+    """Rule 2: the nearest grid point (1 cm, from the table edge forwards) for object ``name``."""
+    y, z = sc.OBJECT_Y[name], table_z + sc.GRASP_HEIGHT[name]
+    for k in range(round(sc.TABLE_SIZE[0] * CM)):
+        p = np.array([x_edge - 0.01 * k, y, z])
+        q, err = reach(S, {"right_hand": p})
+        if single_ok(S, q, err, need):
+            return p
+    return None
+
+
+def table_edge(S: Scene) -> float:
+    """x (root_link) of the table's near edge: ``TABLE_GAP`` ahead of the toes at the stance."""
+    toes = float(base.support_polygon(S.robot, sc.home(S.robot, S.kappa))[:, 0].min())
+    return toes - sc.TABLE_GAP
+
+
+def contact_points(S: Scene, table_z: float, x_edge: float) -> dict[str, np.ndarray]:
+    """Rule 4: the contact triangle on the table top (green straight ahead of the left sole box)."""
+    y_green = float(sc.sole_bottom_centres(S.robot, sc.home(S.robot, S.kappa))[0, 1])
+    g = np.array([x_edge - sc.CONTACT_REACH, y_green, table_z])
+    return {"blue": g + [0.10, -0.05, 0.0], "green": g, "red": g + [0.05, -0.10, 0.0]}
+
+
+@dataclass
+class PairCheck:
+    contact: str
+    obj: str
+    ik_error: float  # m
+    joint_margin: float  # rad
+    margin_feet: float  # m, CoM to the soles' polygon (without the hand)
+    margin_hand: float  # m, CoM to the hull of soles + the hand's ground projection
+    hand_force: float | None  # N, the least-norm forces' normal force at the hand (None: no forces)
+    least_hand_force: float | None  # N, the least the hand must carry (LP)
+    supported_in_torque_limits: bool  # the same check with |τ| ≤ the preset's ICUB_LIMITS
+
+
+def check_pair(S: Scene, contact: np.ndarray, obj: np.ndarray, names: tuple[str, str] = ("", "")) -> PairCheck:
+    q, err = reach(S, {"left_hand": contact, "right_hand": obj})
+    hand = sc.free_posture(q, S.root)  # the hand's world position, for the hull
+    hand = S.free.frame_position(hand, "left_hand")
+    f, s = static_forces(S, q, hand=True)
+    ft, _ = static_forces(S, q, hand=True, torque_limits=True)
+    fn = None if f is None else s.normal_forces(f)["left_hand"]
+    return PairCheck(names[0], names[1], err, joint_margin(S.robot, q), com_margin(S, q), com_margin(S, q, (hand,)),
+                     fn, least_hand_force(S, q), ft is not None)
+
+
+def pair_ok(pc: PairCheck) -> bool:
+    """Checks 1 and 3 on one pair."""
+    return (pc.ik_error < 1e-3 and pc.joint_margin >= sc.JOINT_MARGIN and pc.margin_hand >= sc.IN_MARGIN
+            and pc.hand_force is not None)
+
+
+def choose(S: Scene, kappas: tuple[float, ...] = (0.30, 0.35, 0.40, 0.45),
+           z_grid: tuple[float, ...] = tuple(round(-0.05 - 0.01 * k, 2) for k in range(26)), need: float = sc.OUT_MARGIN,
+           verbose: bool = True) -> dict | None:
+    """The scenario's rule: the least knee bend, then the highest table top, for which rule 2 finds all
+    three objects and all nine pairs pass (rule 4's contacts); the home CoM must stay ≥ 2 cm inside.
+    ``need`` (m): how far outside the feet the single-arm postures must put the CoM."""
+    for kappa in kappas:
+        Sk = S.at(kappa)
+        home_m = com_margin(Sk, sc.home(Sk.robot, kappa))
+        if home_m < 0.02:
+            if verbose:
+                print(f"knee bend {kappa:.2f}: home margin {CM * home_m:.2f} cm < 2 cm")
+            break
+        x_edge = table_edge(Sk)
+        for z in z_grid:
+            objs = {n: object_point(Sk, n, float(z), x_edge, need) for n in sc.OBJECT_Y}
+            if any(p is None for p in objs.values()):
+                if verbose:
+                    print(f"knee bend {kappa:.2f}, table top {z:+.2f}: no place for "
+                          f"{[n for n, p in objs.items() if p is None]}")
+                continue
+            cons = contact_points(Sk, float(z), x_edge)
+            bad = [(c, o) for (c, cp), (o, op) in itertools.product(cons.items(), objs.items())
+                   if not pair_ok(check_pair(Sk, cp, op))]
+            if verbose:
+                print(f"knee bend {kappa:.2f}, table top {z:+.2f}: objects "
+                      f"{ {n: p.round(2).tolist() for n, p in objs.items()} }, failing pairs {bad}")
+            if not bad:
+                return {"KNEE_BEND": kappa, "TABLE_Z": float(z), "OBJECTS": objs, "CONTACTS": cons,
+                        "table_edge": x_edge, "home_margin": home_m}
+    return None
+
+
+# ------------------------------------------------------------------ timing along a demonstration
+def demonstrate(robot: RobotModel, side: str, name: str, rng: np.random.Generator, record_dt: float = 0.02,
+                sub_dt: float = 0.004):
+    """``icub_reaching.demonstrate`` on the scenario's targets (its module constants swapped in for the call)."""
+    saved = base.CONTACTS, base.OBJECTS
+    base.CONTACTS, base.OBJECTS = sc.CONTACTS, sc.OBJECTS
+    try:
+        return base.demonstrate(robot, side, name, rng, record_dt=record_dt, sub_dt=sub_dt)
+    finally:
+        base.CONTACTS, base.OBJECTS = saved
+
+
+def leave_fraction(S: Scene, name: str, seed: int = 0) -> tuple[float | None, float, float]:
+    """Along one single-arm demonstration of object ``name`` (``demonstrate``, ``seed``): the fraction of
+    its duration at which the CoM first leaves the feet's polygon (None: never), the final margin (m)
+    and the duration (s)."""
+    t, q, _, _ = demonstrate(S.robot, "right", name, np.random.default_rng(seed))
+    q = sc.with_stance(S.robot, q, S.kappa)
+    m = np.array([com_margin(S, qk) for qk in q])
+    out = np.flatnonzero(m < 0)
+    return (None if not len(out) else float(t[out[0]] / t[-1])), float(m[-1]), float(t[-1])
+
+
+# ------------------------------------------------------------------ report
+def object_rows(S: Scene) -> list[dict]:
+    rows = []
+    for n, p in sc.OBJECTS.items():
+        q, err = reach(S, {"right_hand": p})
+        f, _ = static_forces(S, q, hand=False)
+        rows.append({"object": n, "ik_error_mm": 1e3 * err, "joint_margin_rad": joint_margin(S.robot, q),
+                     "com_margin_feet_cm": CM * com_margin(S, q), "feet_alone_supported": f is not None,
+                     "torso_pitch": q[base.joint_index(S.robot)["torso_pitch"]]})
+    return rows
+
+
+def pair_rows(S: Scene) -> list[PairCheck]:
+    return [check_pair(S, sc.CONTACTS[c], sc.OBJECTS[o], (c, o)) for c, o in itertools.product(sc.CONTACTS, sc.OBJECTS)]
+
+
+def study(args: argparse.Namespace) -> None:
+    S = Scene.load()
+    if args.reach_limit:
+        for kappa in (0.0, sc.KNEE_BEND):
+            Sk = S.at(kappa)
+            for which in ("right", "both"):
+                lim = reach_limit(Sk, which)
+                a = max(lim, key=lim.get)
+                print(f"knee bend {kappa:.2f} rad, torso + {which} arm(s): best CoM excess {CM * lim[a]:+.2f} cm "
+                      f"towards {a} deg (180 = ahead); home margin {CM * com_margin(Sk, sc.home(S.robot, kappa)):.2f} cm")
+    if args.choose:
+        print(choose(S))
+    print(f"stance: knee = ankle_pitch = -{sc.KNEE_BEND} rad; root in world {sc.ROOT_IN_WORLD.round(4)} m; "
+          f"home CoM margin {CM * com_margin(S, sc.home(S.robot)):.2f} cm")
+    print("| object | IK error (mm) | joint margin (rad) | torso pitch (rad) | CoM margin, feet (cm) | feet alone |")
+    print("|---|---|---|---|---|---|")
+    for r in object_rows(S):
+        print(f"| {r['object']} | {r['ik_error_mm']:.3f} | {r['joint_margin_rad']:.3f} | {r['torso_pitch']:.2f} | "
+              f"{r['com_margin_feet_cm']:+.2f} | {'supported' if r['feet_alone_supported'] else 'no forces'} |")
+    print()
+    print("| pair | IK error (mm) | joint margin (rad) | CoM margin, feet (cm) | CoM margin, feet + hand (cm) | "
+          "hand normal force, least-norm (N) | least hand force (N) | within torque limits |")
+    print("|---|---|---|---|---|---|---|---|")
+    for p in pair_rows(S):
+        hf = "none" if p.hand_force is None else f"{p.hand_force:.1f}"
+        lf = "none" if p.least_hand_force is None else f"{p.least_hand_force:.1f}"
+        print(f"| {p.contact}–{p.obj} | {1e3 * p.ik_error:.3f} | {p.joint_margin:.3f} | {CM * p.margin_feet:+.2f} | "
+              f"{CM * p.margin_hand:+.2f} | {hf} | {lf} | {p.supported_in_torque_limits} |")
+    if args.timing:
+        for n in sc.OBJECTS:
+            for seed in range(args.seeds):
+                frac, end, dur = leave_fraction(S, n, seed)
+                print(f"{n} seed {seed}: duration {dur:.2f} s, CoM leaves the feet at "
+                      f"{'never' if frac is None else f'{frac:.2f}'} of it, final margin {CM * end:+.2f} cm")
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
+    ap.add_argument("--reach-limit", action="store_true", help="the farthest the CoM gets past the feet")
+    ap.add_argument("--choose", action="store_true", help="re-run the rule's search")
+    ap.add_argument("--timing", action="store_true", help="when the CoM leaves along the demonstrations")
+    ap.add_argument("--seeds", type=int, default=3)
+    study(ap.parse_args(argv))
+
+
+if __name__ == "__main__":
+    main()
