@@ -6,10 +6,12 @@ inside), so the experiment cannot show balance.  A measurement (``python -m
 comparisons.demos.icub_balance_study --reach-limit``) shows that with the legs
 straight (``HOME_Q``) it cannot be done by moving the objects at all: over
 every posture of torso + right arm within the joint limits (0.05 rad inside),
-the CoM gets at best 0.14 cm *short* of the front edge of the feet (torso
-pitched to its 1.22 rad limit, arm stretched forward); with both arms +1.1 cm.
-The upper body (torso, arms, head: about 15 of 28 kg) cannot carry the CoM
-past toes that reach 9 cm ahead of it.  So this scenario changes one more
+the whole-body CoM (free-base model, 33.06 kg with the 5.09 kg ``root_link``
+that the fixed-root model's ``com_position`` leaves out) stays at least
+2.03 cm inside the front edge of the feet; with both arms it stays 0.27 cm
+inside in its best direction.  The upper body cannot carry the CoM past toes
+that reach 9 cm ahead of it.  At the stance below the same bound is +4.85 cm
+outside (right arm) and +5.91 cm (both arms).  So this scenario changes one more
 thing than the brief asked, the **stance**:
 
 * ``STANCE``: knees bent by ``KNEE_BEND`` = 0.3 rad and the ankles by the same
