@@ -16,7 +16,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from wbc import Gaussian, SoftConstraint
-from wbc.errors import ShapeError
+from wbc.errors import InputError, ShapeError
 from wbc.robot import RobotModel
 
 from .base import ConstraintTask, PriorTask
@@ -27,20 +27,37 @@ __all__ = ["CoMProMPTask", "FrameProMPTask", "JointProMPPrior", "ProMPTask"]
 
 
 class JointProMPPrior(PriorTask):
-    """The joint-space prior from a controller over all ``nv`` joints, ``N(K y + k, Σ_u)`` at ``y = [q, q̇]``."""
+    """The joint-space prior from a controller over all ``nv`` joints, ``N(K y + k, Σ_u)`` at ``y = [q, q̇]``.
 
-    def __init__(self, policy: Policy, name: str = "joint_promp"):
+    On a free-flyer base (``nq = nv + 1``) a controller over the ``nv − 6`` joints alone (a ProMP learned from
+    joint demonstrations) is padded with a prior on the base's six accelerations, ``N(0, base_std² I)``
+    (m/s², rad/s²; default 10: wide, the contacts decide how the base moves):
+    ``N([0, K y_j + k], blockdiag(base_std² I, Σ_u))`` with ``y_j = [q[7:], q̇[6:]]``.
+    """
+
+    def __init__(self, policy: Policy, name: str = "joint_promp", base_std: float = 10.0):
         self.policy = policy
         self.name = name
         self._law = policy_law(policy, f"prior {name!r}")
         self._validated = bool(getattr(policy, "covariance_validated", False))
         self._dims = policy_dims(policy)
+        if not (isinstance(base_std, (int, float, np.integer, np.floating)) and np.isfinite(base_std) and base_std > 0):
+            raise InputError(f"prior {name!r}: base_std must be a positive number, got {base_std!r}")
+        self.base_std = float(base_std)
 
     def prior(self, robot: RobotModel, q: np.ndarray, qd: np.ndarray, t: float) -> Gaussian:
         d = self._dims
-        if d is not None and d != robot.nv:
-            raise ShapeError(f"{self.name}: the joint ProMP has {d} dimensions but the robot has {robot.nv} joints")
-        mean, cov = self._law(t, np.concatenate([q, qd]))
+        nv = robot.nv
+        if d is not None and d == nv - 6 and q.shape[0] == nv + 1:  # a free base: the joints' prior, padded
+            mean_j, cov_j = self._law(t, np.concatenate([q[7:], qd[6:]]))
+            mean = np.concatenate([np.zeros(6), mean_j])
+            cov = np.zeros((nv, nv))
+            cov[:6, :6] = self.base_std**2 * np.eye(6)
+            cov[6:, 6:] = cov_j
+        else:
+            if d is not None and d != nv:
+                raise ShapeError(f"{self.name}: the joint ProMP has {d} dimensions but the robot has {nv} joints")
+            mean, cov = self._law(t, np.concatenate([q, qd]))
         if self._validated:
             return Gaussian.from_validated(mean, cov)
         return Gaussian(mean, cov)

@@ -154,3 +154,27 @@ def test_joint_limits_never_exceed_the_acceleration_limit(planar7):
         JointLimits(dt=1e-3, acceleration=-1.0)
     with pytest.raises(InputError, match="acceleration has 3 entries"):
         JointLimits(dt=1e-3, acceleration=np.ones(3)).limits(planar7, q, np.zeros(7))
+
+
+def test_joint_promp_prior_on_a_free_base_pads_the_base_rows():
+    """A controller over the 32 joints on the floating iCub: the joints' N(K y_j + k, Σ) with y_j = [q[7:], q̇[6:]],
+    the base N(0, base_std² I); the fixed-base shape check still names a wrong size."""
+    from tasks import JointProMPPrior
+
+    robot = robots.load("icub", floating_base=True)
+    rng = np.random.default_rng(0)
+    pol = ConstantPolicy(32, rng)
+    prior = JointProMPPrior(pol, base_std=3.0)
+    q = robots.presets.icub_standing_configuration(robot)
+    qd = 0.1 * rng.standard_normal(robot.nv)
+    g = prior.prior(robot, q, qd, 0.0)
+    K, k, S = pol.gains(0.0)
+    np.testing.assert_allclose(g.mean[6:], K @ np.concatenate([q[7:], qd[6:]]) + k, atol=1e-12)
+    np.testing.assert_array_equal(g.mean[:6], 0.0)
+    np.testing.assert_allclose(g.cov[:6, :6], 9.0 * np.eye(6))
+    np.testing.assert_allclose(g.cov[6:, 6:], S)
+    assert not g.cov[:6, 6:].any()
+    with pytest.raises(ShapeError, match="31 dimensions"):
+        JointProMPPrior(ConstantPolicy(31, rng)).prior(robot, q, qd, 0.0)
+    with pytest.raises(InputError, match="base_std"):
+        JointProMPPrior(pol, base_std=0.0)
