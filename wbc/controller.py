@@ -19,7 +19,6 @@ and tasks only through the small protocols below (``tasks`` implements them).
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -42,6 +41,7 @@ from .contacts import Contact
 from .errors import ConfigError, InfeasibleError, InputError
 from .gaussian import Gaussian
 from .joint_limits import JointLimits
+from .limit_set import LimitSet, without_torque_rows
 from .linalg import spd_inverse
 from .problem import Limits
 from .robot import RobotModel
@@ -147,7 +147,7 @@ class WholeBodyController:
         Highest priority first (the order matters for ``strict``/``hqp`` and
         for the diagnostics of ``bayes``).
     solver : Solver or backend name
-    limits : LimitSource, "robot" (default) or None
+    limits : LimitSource, "robot" (default), a list of them, or None
         Bounds on q̈, for a backend whose ``accepts_limits`` is true (every
         built-in one).  "robot": the robot's own position, velocity and effort
         limits, read from its model (:class:`wbc.joint_limits.JointLimits`
@@ -158,6 +158,8 @@ class WholeBodyController:
         one period under its effort limit — the inequalities win: the bounds
         give way by the least total amount (:func:`wbc.solvers.infeasibility.widen_bounds`)
         and ``result.info["bounds_widened"]`` says by how much (rad/s²).
+        A list (``["robot", wbc.support.SupportPolygonLimits(contacts)]``) is
+        the intersection of its sources (:class:`wbc.limit_set.LimitSet`).
     dt : float, optional
         The control period, s, which the limits need (velocity over one
         period, the position damper's horizon).  ``wbc.loop.run`` sets it from
@@ -202,6 +204,8 @@ class WholeBodyController:
                 raise ConfigError(f"limits must be 'robot' (the robot's own, the default), None (off) or a limit "
                                   f"source such as wbc.joint_limits.JointLimits, got {limits!r}")
             limits = JointLimits()
+        if isinstance(limits, (list, tuple)):
+            limits = LimitSet([JointLimits() if s == "robot" else s for s in limits])
         if limits is not None and not callable(getattr(limits, "limits", None)):
             raise ConfigError(f"limits must have a limits(robot, q, qd) method (e.g. wbc.joint_limits.JointLimits), "
                               f"got {type(limits).__name__}")
@@ -251,9 +255,10 @@ class WholeBodyController:
         self._contact_stage = bool(self._contacts) or self._nb > 0
         # the torque rows of the limits involve the contact forces: the contact stage takes them over
         self._contact_torque = False
-        if self._contact_stage and isinstance(limits, JointLimits) and limits.torque:
-            limits = dataclasses.replace(limits, torque=False)
-            self._contact_torque = True
+        if self._contact_stage:
+            with_rows = limits.sources if isinstance(limits, LimitSet) else (limits,)
+            self._contact_torque = any(isinstance(s, JointLimits) and s.torque for s in with_rows)
+            limits = limits.map(without_torque_rows) if isinstance(limits, LimitSet) else without_torque_rows(limits)
         self._limits = limits
         self._dt: float | None = None
         if dt is not None:

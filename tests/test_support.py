@@ -1,0 +1,99 @@
+"""The support polygon: its hull against scipy's, margins by hand, and the CoM held inside it in closed loop."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.spatial import ConvexHull
+
+import robots
+from robots.presets import icub_standing_configuration
+from tasks import CoMPDTask, PosturePrior
+from wbc.contacts import PointContact, SurfaceContact
+from wbc.controller import WholeBodyController
+from wbc.errors import ConfigError, InputError
+from wbc.loop import Observer, run
+from wbc.support import SupportPolygonLimits, convex_hull, polygon_margin, support_points
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_hull_is_scipys(seed):
+    pts = np.random.default_rng(seed).normal(size=(30, 2))
+    hull = convex_hull(pts)
+    ref = pts[ConvexHull(pts).vertices]
+    assert {tuple(p) for p in hull} == {tuple(p) for p in ref}
+    # counter-clockwise: positive area
+    x, y = hull[:, 0], hull[:, 1]
+    assert 0.5 * np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y) > 0
+
+
+def test_margin_of_a_unit_square():
+    sq = convex_hull(np.array([[0, 0], [1, 0], [1, 1], [0, 1], [0.5, 0.5]]))
+    assert polygon_margin(sq, (0.5, 0.5)) == pytest.approx(0.5)
+    assert polygon_margin(sq, (0.9, 0.5)) == pytest.approx(0.1)
+    assert polygon_margin(sq, (1.3, 0.5)) == pytest.approx(-0.3)
+    assert polygon_margin(sq, (1.3, 1.4)) == pytest.approx(-0.5)
+    with pytest.raises(InputError, match="no area"):
+        polygon_margin(convex_hull(np.array([[0, 0], [1, 1]])), (0, 0))
+
+
+def test_support_points_of_soles_and_a_hand():
+    robot = robots.load("icub", floating_base=True)
+    q = icub_standing_configuration(robot)
+    sole = SurfaceContact("l_sole", mu=1.0, length=0.2, width=0.1)
+    hand = PointContact("l_hand", mu=0.5)
+    pts = support_points([sole, hand], robot, q)
+    assert pts.shape == (5, 2)
+    p = robot.frame_position(q, "l_sole")[:2]
+    np.testing.assert_allclose(np.sort(pts[:4, 0]), np.sort(p[0] + np.array([-0.1, -0.1, 0.1, 0.1])), atol=1e-9)
+    np.testing.assert_allclose(pts[4], robot.frame_position(q, "l_hand")[:2])
+    hand.active = False
+    assert support_points([sole, hand], robot, q).shape == (4, 2)
+
+
+class CoMTrack(Observer):
+    def __init__(self):
+        self.com = []
+
+    def state(self, k, t, q, qd):
+        self.com.append(self.robot.com_position(q))
+
+
+def test_the_com_is_held_inside_the_polygon_while_a_task_pulls_it_out():
+    """A CoM task asks 15 cm sideways, far past the left sole's outer edge; with the support polygon's limit
+    (margin 2 cm) the CoM approaches the edge and stops ≥ 2 cm inside (measured: 2.02 cm at the end, never less);
+    without it, it goes past the edge (13 cm out at 1.18 s, where the force stage finds no support and the run
+    stops on UnsupportedMotionError)."""
+    robot = robots.load("icub", floating_base=True)
+    q0 = icub_standing_configuration(robot)
+    feet = [SurfaceContact(f, mu=1.0, length=0.16, width=0.072) for f in ("l_sole", "r_sole")]
+    target = robot.com_position(q0) + [0.0, 0.15, 0.0]
+    support = SupportPolygonLimits(feet, margin=0.02)
+    edge = None
+    for limits in (["robot", support], "robot"):
+        ctl = WholeBodyController(robot, PosturePrior(q0, kp=10.0), [CoMPDTask(target, kp=20.0, cov=1e-3)], "bayes",
+                                  contacts=feet, limits=limits)
+        obs = CoMTrack()
+        obs.robot = robot
+        with robots.KinematicPlant(robot, dt=2e-3) as plant:
+            out = run(ctl, plant, q0, None, 1.5, mode="acceleration", observers=[obs])
+        hull = support.hull(robot, q0)
+        margins = np.array([polygon_margin(hull, c) for c in obs.com])
+        if edge is None:
+            assert out.ok, out.reason
+            assert margins.min() >= 0.02 - 1e-4, margins.min()
+            assert margins[-1] < 0.021  # it went to the margin, not somewhere short of it
+            edge = margins
+        else:
+            assert margins.min() < 0.015 or not out.ok  # without the limit the task takes it past the margin
+
+
+def test_support_limits_need_a_period_and_a_finite_margin():
+    with pytest.raises(InputError, match="margin"):
+        SupportPolygonLimits([], margin=float("nan"))
+    robot = robots.load("icub", floating_base=True)
+    q = icub_standing_configuration(robot)
+    with pytest.raises(ConfigError, match="period"):
+        SupportPolygonLimits([]).limits(robot, q, np.zeros(robot.nv))
+    lim = SupportPolygonLimits([], dt=1e-3).limits(robot, q, np.zeros(robot.nv))
+    assert lim.empty

@@ -1,0 +1,172 @@
+"""The support polygon of the active contacts, and the centre of mass kept inside it.
+
+The support polygon is the convex hull of the contacts' ground projections
+(x, y in the world): a :class:`~wbc.contacts.SurfaceContact` contributes the
+four corners of its rectangle, a :class:`~wbc.contacts.PointContact` its
+point.  For a robot standing still on flat ground with friction enough, the
+centre of mass above that polygon is the static balance criterion; the force
+stage of :mod:`wbc.contact_forces` is the exact, dynamic one (a motion with
+no admissible forces is refused or moved whatever the polygon says).
+
+:class:`SupportPolygonLimits` is a limit source (the controller's ``limits=``,
+beside :class:`wbc.joint_limits.JointLimits`) that keeps the CoM's ground
+projection ``c`` at least ``margin`` inside every edge ``i`` of the polygon
+(inward unit normal ``n_i``, distance ``d_i = n_iᵀ(c − a_i)``), as a velocity
+damper over the horizon ``h`` — the joint limits' form (docs/solvers.md):
+
+    n_iᵀ (ċ + dt c̈) ≥ −(d_i − margin) / h,    c̈ = J_c q̈ + J̇_c q̇
+
+so that the distance to an edge shrinks at most by the factor ``1 − dt/h``
+per step and the edge is approached, not crossed.  The default horizon is
+the linear inverted pendulum's time constant ``h = 1/ω = √(z/g)`` (``z`` the
+CoM's height above the contacts, ``g`` the gravity's norm), computed every
+step: the constraint on the next step's velocity then reads
+``n_iᵀ(c + ċ'/ω − a_i) ≥ margin``, the capture point ``ξ = c + ċ/ω`` kept
+``margin`` inside — a CoM that can still stop above the polygon.  (A horizon
+of ``10 dt``, the joints' damper, measured: the iCub asked to shift its weight
+15 cm sideways brakes so hard at the edge that no contact force can supply
+the deceleration, and the force stage refuses the step.)  One row ``G q̈ ≤ h`` per
+edge: ``−dt n_iᵀ J_c q̈ ≤ (d_i − margin)/h + n_iᵀ ċ + dt n_iᵀ J̇_c q̇``.  A CoM
+already outside (``d_i < margin``) is pulled back at the damper's rate.
+Units: m, s.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from .contacts import Contact, PointContact, SurfaceContact
+from .errors import ConfigError, InputError
+from .problem import Limits
+from .robot import RobotModel
+
+__all__ = ["SupportPolygonLimits", "convex_hull", "polygon_margin", "support_points"]
+
+
+def support_points(contacts: Sequence[Contact], robot: RobotModel, q: np.ndarray) -> np.ndarray:
+    """(k, 2) ground projections (world x, y) of the active contacts: rectangle corners and points, m."""
+    pts: list[np.ndarray] = []
+    for c in contacts:
+        if not c.active:
+            continue
+        p = robot.frame_position(q, c.frame)
+        if isinstance(c, SurfaceContact):
+            R = robot.frame_rotation(q, c.frame)
+            X, Y = c.length / 2.0, c.width / 2.0
+            for sx, sy in ((1, 1), (-1, 1), (-1, -1), (1, -1)):
+                pts.append((p + R @ np.array([sx * X, sy * Y, 0.0]))[:2])
+        elif isinstance(c, PointContact):
+            pts.append(p[:2])
+        else:
+            raise InputError(f"support polygon: contact {c.name!r} is neither a point nor a surface contact")
+    return np.array(pts).reshape(-1, 2)
+
+
+def convex_hull(points: np.ndarray) -> np.ndarray:
+    """Vertices of the convex hull of 2-D ``points`` (k, 2), counter-clockwise (Andrew's monotone chain);
+    collinear points dropped.  Fewer than three distinct points give the points themselves (a segment or a point)."""
+    pts = sorted(set(map(tuple, np.asarray(points, dtype=float))))
+    if len(pts) < 3:
+        return np.array(pts, dtype=float).reshape(-1, 2)
+
+    def cross(o, a, b) -> float:
+        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+
+    lower: list[tuple] = []
+    for p in pts:
+        while len(lower) >= 2 and cross(lower[-2], lower[-1], p) <= 0:
+            lower.pop()
+        lower.append(p)
+    upper: list[tuple] = []
+    for p in reversed(pts):
+        while len(upper) >= 2 and cross(upper[-2], upper[-1], p) <= 0:
+            upper.pop()
+        upper.append(p)
+    return np.array(lower[:-1] + upper[:-1], dtype=float)
+
+
+def _edges(hull: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(inward unit normals (k, 2), edge start points (k, 2)) of a ccw convex polygon."""
+    a = hull
+    e = np.roll(hull, -1, axis=0) - a
+    L = np.linalg.norm(e, axis=1)
+    n = np.stack([-e[:, 1], e[:, 0]], axis=1) / L[:, None]
+    return n, a
+
+
+def polygon_margin(hull: np.ndarray, p: np.ndarray) -> float:
+    """Signed distance (m) of ``p`` (x, y) to the boundary of the ccw convex polygon ``hull``: > 0 inside."""
+    p = np.asarray(p, dtype=float)[:2]
+    if hull.shape[0] < 3:
+        raise InputError(f"support polygon: {hull.shape[0]} distinct ground points span no area")
+    n, a = _edges(hull)
+    side = np.einsum("ij,ij->i", p - a, n)
+    if (side >= 0).all():
+        return float(side.min())
+    e = np.roll(hull, -1, axis=0) - a
+    s = np.clip(np.einsum("ij,ij->i", p - a, e) / np.einsum("ij,ij->i", e, e), 0.0, 1.0)
+    return -float(np.min(np.linalg.norm(a + s[:, None] * e - p, axis=1)))
+
+
+@dataclass
+class SupportPolygonLimits:
+    """The CoM kept ``margin`` (m) inside the active contacts' support polygon (module docstring).
+
+    ``contacts``: the controller's contacts (their ``active`` flags are read
+    every step); ``dt`` (s) the control period (bound by the controller when
+    None); ``horizon`` (s) the damper's, default the pendulum's ``√(z/g)``
+    (the capture point; module docstring).
+    """
+
+    contacts: Sequence[Contact]
+    margin: float = 0.01
+    dt: float | None = None
+    horizon: float | None = None
+    name: str = "support_polygon"
+    _checked: bool = field(default=False, init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.margin, (int, float, np.integer, np.floating)) and np.isfinite(self.margin)):
+            raise InputError(f"support polygon: margin must be a finite number of metres, got {self.margin!r}")
+        for key in ("dt", "horizon"):
+            v = getattr(self, key)
+            if v is not None and not (isinstance(v, (int, float, np.integer, np.floating)) and np.isfinite(v) and v > 0):
+                raise InputError(f"support polygon: {key} must be a positive number of seconds, got {v!r}")
+        self.contacts = tuple(self.contacts)
+
+    uses_dynamics = False
+
+    def with_period(self, dt: float) -> "SupportPolygonLimits":
+        return self if self.dt is not None else replace(self, dt=dt)
+
+    def hull(self, robot: RobotModel, q: np.ndarray) -> np.ndarray:
+        """The support polygon (ccw vertices, (k, 2), m) of the active contacts at ``q``."""
+        return convex_hull(support_points(self.contacts, robot, q))
+
+    def limits(self, robot: RobotModel, q: np.ndarray, qd: np.ndarray) -> Limits:
+        dt = self.dt
+        if dt is None:
+            raise ConfigError("SupportPolygonLimits without a control period: give dt=..., or let the controller "
+                              "bind its own (wbc.loop.run sets it from the plant)")
+        hull = self.hull(robot, q)
+        n = robot.nv
+        if hull.shape[0] < 3:  # no area to stay in (one foot's edge, a point, nothing): no rows
+            return Limits.from_validated(n, None, None, None, None)
+        normals, a = _edges(hull)
+        com = robot.com_position(q)
+        c = com[:2]
+        J = robot.com_jacobian(q)[:2]
+        horizon = self.horizon
+        if horizon is None:  # the pendulum's time constant: the capture point
+            z = com[2] - np.mean([robot.frame_position(q, k.frame)[2] for k in self.contacts if k.active])
+            g = float(np.linalg.norm(robot.gravity)) if hasattr(robot, "gravity") else 9.81
+            horizon = float(np.sqrt(max(z, 1e-3) / g))
+        cd = J @ qd
+        drift = robot.com_jdot_qd(q, qd)[:2]
+        d = np.einsum("ij,ij->i", c - a, normals)
+        G = -dt * normals @ J
+        h = (d - self.margin) / horizon + normals @ cd + dt * normals @ drift
+        return Limits.from_validated(n, None, None, G, h)
