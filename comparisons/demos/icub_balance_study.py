@@ -246,13 +246,9 @@ def choose(S: Scene, kappas: tuple[float, ...] = (0.30, 0.35, 0.40, 0.45),
 # ------------------------------------------------------------------ timing along a demonstration
 def demonstrate(robot: RobotModel, side: str, name: str, rng: np.random.Generator, record_dt: float = 0.02,
                 sub_dt: float = 0.004):
-    """``icub_reaching.demonstrate`` on the scenario's targets (its module constants swapped in for the call)."""
-    saved = base.CONTACTS, base.OBJECTS
-    base.CONTACTS, base.OBJECTS = sc.CONTACTS, sc.OBJECTS
-    try:
-        return base.demonstrate(robot, side, name, rng, record_dt=record_dt, sub_dt=sub_dt)
-    finally:
-        base.CONTACTS, base.OBJECTS = saved
+    """``icub_reaching.demonstrate`` on the scenario's targets."""
+    targets = sc.CONTACTS if side == "left" else sc.OBJECTS
+    return base.demonstrate(robot, side, name, rng, record_dt=record_dt, sub_dt=sub_dt, targets=targets)
 
 
 def leave_fraction(S: Scene, name: str, seed: int = 0) -> tuple[float | None, float, float]:

@@ -146,18 +146,25 @@ def wobble(rng: np.random.Generator, dim: int = 3) -> Callable[[float], np.ndarr
     return ik_wobble(rng, _sin2, WOBBLE_STD, WOBBLE_BUMPS, WOBBLE_WIDTH, dim)
 
 
-def task_target(side: str, name: str) -> np.ndarray:
+def task_target(side: str, name: str, targets: dict[str, np.ndarray] | None = None) -> np.ndarray:
+    """The target (m, root_link) of task ``name``: from ``targets`` if given, else this module's tables."""
+    if targets is not None:
+        return np.array(targets[name], dtype=float)
     return (CONTACTS if side == "left" else OBJECTS)[name].copy()
 
 
 def demonstrate(robot: RobotModel, side: str, name: str, rng: np.random.Generator, record_dt: float = 0.01,
-                sub_dt: float = 0.002) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """One single-arm demonstration of task ``name`` with the ``side`` hand; ``(t, q, x_hand, end)``."""
+                sub_dt: float = 0.002, targets: dict[str, np.ndarray] | None = None
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """One single-arm demonstration of task ``name`` with the ``side`` hand; ``(t, q, x_hand, end)``.
+
+    ``targets`` (``{name: (3,)}``, root_link) replaces this module's ``CONTACTS``/``OBJECTS`` (another scenario,
+    e.g. :mod:`comparisons.demos.icub_balance_scenario`); the legs stay at home (they are out of the IK)."""
     home = home_posture(robot)
     frame = HAND[side]
     other = "right" if side == "left" else "left"
     active = torso_joints(robot) + arm_joints(robot, side)
-    end = task_target(side, name) + (CONTACT_END_STD if side == "left" else OBJECT_END_STD) * rng.standard_normal(3)
+    end = task_target(side, name, targets) + (CONTACT_END_STD if side == "left" else OBJECT_END_STD) * rng.standard_normal(3)
     duration = DURATION * (1 + rng.uniform(-0.05, 0.05))
     x0 = robot.frame_position(home, frame)
     via = 0.5 * (x0 + end) + np.array([0.0, 0.0, APPROACH_HEIGHT[side]]) + VIA_STD * rng.standard_normal(3)
@@ -179,15 +186,15 @@ def demonstrate(robot: RobotModel, side: str, name: str, rng: np.random.Generato
 
 
 def task_demos(robot: RobotModel, side: str, name: str, n: int, rng: np.random.Generator,
-               record_dt: float = 0.01, sub_dt: float = 0.002) -> DemoSet:
+               record_dt: float = 0.01, sub_dt: float = 0.002, targets: dict[str, np.ndarray] | None = None) -> DemoSet:
     """``n`` single-arm demonstrations of one task: channels ``q`` (rad), ``hand`` (m), ``com`` (m)."""
     ts, qs, xs, cs, ends = [], [], [], [], []
     for _ in range(n):
-        t, q, x, end = demonstrate(robot, side, name, rng, record_dt, sub_dt)
+        t, q, x, end = demonstrate(robot, side, name, rng, record_dt, sub_dt, targets)
         ts.append(t), qs.append(q), xs.append(x), ends.append(end.tolist())
         cs.append(np.array([robot.com_position(qk) for qk in q]))
     return DemoSet(f"{side}-{name}", ts, {"q": qs, "hand": xs, "com": cs},
-                   {"side": side, "task": name, "frame": HAND[side], "target": task_target(side, name).tolist(),
+                   {"side": side, "task": name, "frame": HAND[side], "target": task_target(side, name, targets).tolist(),
                     "ends": ends, "generator": __name__})
 
 
