@@ -237,3 +237,42 @@ def test_bad_limits_in_a_config_file_are_named(tmp_path, text, match):
     p.write_text(text)
     with pytest.raises(ConfigError, match=match):
         load_config(p)
+
+
+def test_config_file_sets_the_contact_formulation(tmp_path):
+    p = tmp_path / "c.toml"
+    p.write_text('[solver]\nname = "qp"\n')
+    assert load_config(p)["contacts"] == {}
+    p.write_text('[solver]\nname = "qp"\n[contacts]\nformulation = "joint"\nforce_std = 500\ntorque_std = 31.6\n')
+    kw = load_config(p)["contacts"]
+    assert kw == {"contact_formulation": "joint", "force_std": 500, "torque_std": 31.6}
+    import robots
+    from robots.presets import icub_standing_configuration
+    from tasks import PosturePrior
+    from wbc.contacts import SurfaceContact
+    from wbc.controller import WholeBodyController
+
+    robot = robots.load("icub", floating_base=True)
+    q = icub_standing_configuration(robot)
+    feet = [SurfaceContact(f, mu=1.0, length=0.16, width=0.072) for f in ("l_sole", "r_sole")]
+    ctl = WholeBodyController(robot, PosturePrior(q), [], load_config(p)["solver"].make(), contacts=feet, dt=1e-3, **kw)
+    assert ctl.contact_formulation == "joint"
+    # the torque cost trades a small downward CoM acceleration for smaller torques (as placo's: 2e-5 of m g)
+    assert sum(ctl.step(q, np.zeros(robot.nv), 0.0).normal_forces.values()) == pytest.approx(robot.total_mass * 9.81,
+                                                                                              rel=1e-4)
+
+
+@pytest.mark.parametrize(
+    "text, match",
+    [
+        ('[contacts]\nformulaton = "joint"\n', "unknown key 'formulaton'"),
+        ('[contacts]\nformulation = "one_qp"\n', "'two_stage' or 'joint'"),
+        ("[contacts]\nforce_std = -1\n", "force_std must be positive"),
+        ('[contacts]\ntorque_std = "big"\n', "torque_std must be a number"),
+    ],
+)
+def test_bad_contacts_in_a_config_file_are_named(tmp_path, text, match):
+    p = tmp_path / "c.toml"
+    p.write_text(text)
+    with pytest.raises(ConfigError, match=match):
+        load_config(p)

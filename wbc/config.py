@@ -14,6 +14,11 @@
     torque = true        # −τ ≤ M q̈ + h ≤ τ
     acceleration = 50.0  # rad/s², optional symmetric bound
 
+    [contacts]           # optional: how contact-consistent torques are computed (docs/contacts.md)
+    formulation = "two_stage"   # or "joint": one QP over (q̈, f), solvers qp and hqp
+    force_std = 1000.0   # N, the joint formulation's force prior
+    torque_std = 31.6    # N·m, the joint formulation's torque cost (omit: none)
+
 Unknown sections, unknown keys and values of the wrong type are rejected with
 a :class:`wbc.errors.ConfigError` that names the key.  Other layers (the
 comparison suite) declare their own sections through ``sections``.
@@ -106,11 +111,40 @@ def limits_config(table: Mapping[str, Any], where: str = "[limits]") -> JointLim
         raise ConfigError(f"{where} {e}") from None
 
 
+#: The keys of a ``[contacts]`` table, their types, and the controller keyword each sets.
+CONTACT_KEYS: dict[str, tuple[tuple[type, ...], str]] = {
+    "formulation": ((str,), "contact_formulation"), "force_std": ((int, float), "force_std"),
+    "torque_std": ((int, float), "torque_std"),
+}
+
+
+def contacts_config(table: Mapping[str, Any], where: str = "[contacts]") -> dict[str, Any]:
+    """Check a ``[contacts]`` table: the :class:`wbc.controller.WholeBodyController` keywords it sets."""
+    if not isinstance(table, Mapping):
+        raise ConfigError(f"{where} must be a table, got {type(table).__name__}")
+    out: dict[str, Any] = {}
+    for key, value in table.items():
+        if key not in CONTACT_KEYS:
+            raise ConfigError(f"{where} unknown key {key!r}; valid keys: {', '.join(CONTACT_KEYS)}")
+        types, kw = CONTACT_KEYS[key]
+        if not isinstance(value, types) or isinstance(value, bool):
+            raise ConfigError(f"{where} {key} must be {'a string' if str in types else 'a number'}, got {value!r}")
+        out[kw] = value
+    formulation = out.get("contact_formulation", "two_stage")
+    if formulation not in ("two_stage", "joint"):
+        raise ConfigError(f"{where} formulation must be 'two_stage' or 'joint', got {formulation!r}")
+    for kw in ("force_std", "torque_std"):
+        if kw in out and not out[kw] > 0:
+            raise ConfigError(f"{where} {kw} must be positive, got {out[kw]!r}")
+    return out
+
+
 def load_config(path: str | Path, sections: Mapping[str, Any] | None = None) -> dict[str, Any]:
     """Read a TOML config; returns ``{"solver": SolverConfig, "limits": ..., <section>: table, ...}``.
 
     ``"limits"`` is :func:`limits_config` of the ``[limits]`` table, or ``"robot"`` (the
-    controller's default, the robot's own limits) when the file has none.
+    controller's default, the robot's own limits) when the file has none; ``"contacts"`` the
+    controller keywords of the ``[contacts]`` table (:func:`contacts_config`; ``{}`` without one).
 
     ``sections`` maps further allowed section names to a validator
     ``callable(table) -> value`` (or None to accept the table as it is).
@@ -124,13 +158,14 @@ def load_config(path: str | Path, sections: Mapping[str, Any] | None = None) -> 
         raise ConfigError(f"config file {p} cannot be read: {e}") from None
     except tomllib.TOMLDecodeError as e:
         raise ConfigError(f"config file {p} is not valid TOML: {e}") from None
-    allowed = {"solver", "limits"} | set(sections or {})
+    allowed = {"solver", "limits", "contacts"} | set(sections or {})
     unknown = sorted(set(raw) - allowed)
     if unknown:
         raise ConfigError(f"config file {p}: unknown section or key {', '.join(map(repr, unknown))}; valid: {', '.join(sorted(allowed))}")
     try:
         out: dict[str, Any] = {"solver": solver_config(raw.get("solver", {})),
-                               "limits": limits_config(raw["limits"]) if "limits" in raw else "robot"}
+                               "limits": limits_config(raw["limits"]) if "limits" in raw else "robot",
+                               "contacts": contacts_config(raw["contacts"]) if "contacts" in raw else {}}
     except ConfigError as e:
         raise ConfigError(f"config file {p}: {e}") from None
     for name, check in (sections or {}).items():
