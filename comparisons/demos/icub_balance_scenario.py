@@ -42,7 +42,12 @@ experiment figure existed; the search that applies it is
 :func:`comparisons.demos.icub_balance_study.choose`):
 
 1. The table is a box whose top is horizontal at ``TABLE_Z``; its near edge
-   ``TABLE_GAP`` = 3 cm ahead of the toes; 0.60 m wide (y), 0.40 m deep, legs
+   ``TABLE_GAP`` ahead of the toes: the nearest on a 1 cm grid from 3 cm at
+   which every robot link at home clears the table by ≥ ``TABLE_CLEARANCE``
+   = 1 cm in pybullet (the first version, 3 cm, had the thighs 6 mm *inside*
+   the table top, measured by ``plant.link_distances`` before any experiment
+   ran: the bent knees carry the thighs forward; 4 cm leaves 4 mm, 5 cm
+   leaves 14 mm); 0.60 m wide (y), 0.40 m deep, legs
    to the floor.  Objects rest on it: the marker stands upright and is grasped
    ``GRASP_HEIGHT["marker"]`` = 12 cm above the top, the ball (r = 4 cm) at its
    centre, 4 cm, the cake (a 3 cm slice) on top, 3 cm.
@@ -95,7 +100,8 @@ OUT_MARGIN = 0.02  # m: CoM at least this far outside the feet's polygon without
 IN_MARGIN = 0.01  # m: CoM at least this far inside the hull of the soles and the hand with support
 HAND_MU = 0.5  # the palm on the table
 SOLE_MU = 0.8  # the soles on the floor
-TABLE_GAP = 0.03  # m: table's near edge ahead of the toes
+TABLE_GAP = 0.05  # m: table's near edge ahead of the toes (rule 1)
+TABLE_CLEARANCE = 0.01  # m: the robot at home at least this far from the table (rule 1)
 TABLE_SIZE = (0.40, 0.60)  # m: depth (x), width (y)
 GRASP_HEIGHT = {"marker": 0.12, "ball": 0.04, "cake": 0.03}  # m above the table top
 OBJECT_Y = {"marker": 0.16, "ball": 0.25, "cake": 0.08}  # m, root_link (the old scenario's)
@@ -104,12 +110,12 @@ CONTACT_REACH = 0.20  # m: green's distance ahead of the table edge
 #: m, root_link: table top (world: 0.414 m above the floor)
 TABLE_Z = -0.20
 #: m: x (root_link) of the table's near edge, TABLE_GAP ahead of the toes at the stance
-TABLE_EDGE_X = -0.051
+TABLE_EDGE_X = -0.071
 #: left-palm supporting contacts on the table top (m, root_link; ``icub_balance_study.choose``, rounded to 1 mm)
 CONTACTS: dict[str, np.ndarray] = {
-    "blue": np.array([-0.151, -0.125, TABLE_Z]),
-    "green": np.array([-0.251, -0.075, TABLE_Z]),
-    "red": np.array([-0.201, -0.175, TABLE_Z]),
+    "blue": np.array([-0.171, -0.125, TABLE_Z]),
+    "green": np.array([-0.271, -0.075, TABLE_Z]),
+    "red": np.array([-0.221, -0.175, TABLE_Z]),
 }
 #: right-hand grasp points (m, root_link), on the table: TABLE_Z + GRASP_HEIGHT
 OBJECTS: dict[str, np.ndarray] = {
@@ -187,3 +193,10 @@ def load_free(limits: bool = True):
 
     return robots.from_urdf(icub_models.get_model_file("iCubGazeboV2_7"), fixed_base=False, frames=FREE_FRAMES,
                             name="icub_free", limit_overrides=ICUB_LIMITS if limits else None)
+
+
+def table_in_world() -> tuple[np.ndarray, tuple[float, float], float]:
+    """``(centre (x, y), (depth, width), top height)`` of the table in the world frame (m), for
+    :meth:`robots.BulletPlant.add_table`."""
+    centre = to_world(np.array([TABLE_EDGE_X - TABLE_SIZE[0] / 2.0, 0.0, TABLE_Z]))
+    return centre[:2], TABLE_SIZE, float(centre[2])

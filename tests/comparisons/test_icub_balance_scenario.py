@@ -95,3 +95,18 @@ def test_straight_legs_cannot_leave_the_feet(S):
     """Why the stance: with straight legs the CoM cannot pass the toes by reaching forward (torso + right arm)."""
     lim = st.reach_limit(S.at(0.0), "right", angles=(180,))
     assert lim[180] < 0.0
+
+
+def test_the_robot_at_home_clears_the_table():
+    """Rule 1's clearance, in pybullet: every link at home ≥ TABLE_CLEARANCE from the table (measured 1.4 cm)."""
+    import robots
+    from robots.plant import Floor
+
+    fixed = robots.load("icub")
+    free = sc.load_free()
+    with robots.BulletPlant(free, dt=1e-3, floor=Floor(friction=sc.SOLE_MU)) as plant:
+        centre, size, height = sc.table_in_world()
+        table = plant.add_table(centre, size, height, friction=sc.HAND_MU)
+        plant.reset(plant.place_on_floor(sc.free_posture(sc.home(fixed)), clearance=0.0))
+        d = plant.link_distances(table, max_distance=0.3)
+    assert min(d.values()) >= sc.TABLE_CLEARANCE, sorted(d.items(), key=lambda kv: kv[1])[:3]
