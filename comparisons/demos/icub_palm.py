@@ -242,16 +242,26 @@ def inscribed_rectangle(poly: np.ndarray) -> tuple[np.ndarray, float, float]:
     return c, 2 * float(hw[0]), 2 * float(hw[1])
 
 
-def face_patch(name: str, face: Face, along: np.ndarray = (1.0, 0.0, 0.0), link: str = HAND_LINK) -> Patch:
-    """The patch of ``face``: frame z = −n (into the hand), x = ``along`` projected on the face."""
+def face_patch(name: str, face: Face, along: np.ndarray = (1.0, 0.0, 0.0), link: str = HAND_LINK,
+               angles: int = 36) -> Patch:
+    """The patch of ``face``: frame z = −n (into the hand); the largest rectangle inscribed in the face's
+    polygon over ``angles`` orientations (every 180°/angles) of its x axis in the face, measured from
+    ``along`` projected on the face (the fingers' direction)."""
     z = -face.n
-    x = np.asarray(along, float) - (np.asarray(along, float) @ z) * z
-    x /= np.linalg.norm(x)
-    y = np.cross(z, x)
-    R = np.column_stack([x, y, z])
+    x0 = np.asarray(along, float) - (np.asarray(along, float) @ z) * z
+    x0 /= np.linalg.norm(x0)
+    y0 = np.cross(z, x0)
     o = face.c * face.n  # a point of the face's plane
-    uv = (face.points - o) @ R[:, :2]
-    c2, L, W = inscribed_rectangle(uv)
+    best = None
+    for k in range(angles):
+        th = np.pi * k / angles
+        x = np.cos(th) * x0 + np.sin(th) * y0
+        R = np.column_stack([x, np.cross(z, x), z])
+        uv = (face.points - o) @ R[:, :2]
+        c2, L, W = inscribed_rectangle(uv)
+        if best is None or L * W > best[2] * best[3]:
+            best = (R, c2, L, W, uv)
+    R, c2, L, W, uv = best
     return Patch(name, link, o + R[:, :2] @ c2, R, L, W, uv - c2, face.area)
 
 
@@ -386,9 +396,75 @@ def reach_flat(robot: RobotModel, targets: dict[str, np.ndarray], flat: str | No
             break
         e = np.concatenate(e_pos)
         J = np.vstack(rows)
-        q[idx] = np.clip(q[idx] + J.T @ np.linalg.solve(J @ J.T + damping * np.eye(len(e)), e),
-                         lo[idx] + margin, hi[idx] - margin)
+        free = np.ones(len(idx), bool)
+        for _ in range(len(idx)):  # joints on their bound that the step pushes outwards leave the step
+            Jf = J[:, free]
+            dq = np.zeros(len(idx))
+            dq[free] = Jf.T @ np.linalg.solve(Jf @ Jf.T + damping * np.eye(len(e)), e)
+            out = ((q[idx] <= lo[idx] + margin + 1e-9) & (dq < 0)) | ((q[idx] >= hi[idx] - margin - 1e-9) & (dq > 0))
+            if not (out & free).any():
+                break
+            free &= ~out
+        q[idx] = np.clip(q[idx] + dq, lo[idx] + margin, hi[idx] - margin)
     return q, err, ang
+
+
+def track_flat(robot: RobotModel, frame: str, q0: np.ndarray, duration: float, x_ref, joints: list[int],
+               up: np.ndarray = (0.0, 0.0, 1.0), q_posture: np.ndarray | None = None, record_dt: float = 0.01,
+               sub_dt: float = 0.002, kx: float = 50.0, kr: float = 20.0, kn: float = 5.0
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """A demonstration that brings ``frame`` along ``x_ref(t)`` and turns it flat (its z onto ``up``) on the way:
+    :func:`comparisons.demos.ik.track` with two more rows (module docstring, "IK variant").
+
+    The frame's normal follows ``n*(t)``, the rotation of its start normal ``n₀`` towards ``up`` by the angle
+    ``s(t/duration) θ₀`` (``s`` the minimum-jerk profile, ``θ₀`` the start angle), so that it starts at rest
+    and arrives flat; rows ``t_iᵀ J_ω`` (``t₁, t₂ ⊥ n``) get ``ṅ* + k_r (n × n*)`` projected, the position rows
+    ``ẋ* + k_x (x* − x)``, the rest the posture ``k_n (q_post − q)`` in the null space; only ``joints`` move.
+    Returns ``(t, q, x, tilt)`` at ``record_dt`` (tilt: the normal's angle to ``up``, rad)."""
+    from .ik import minimum_jerk
+
+    up = np.asarray(up, float) / np.linalg.norm(up)
+    q = np.array(q0, float)
+    post = q.copy() if q_posture is None else np.asarray(q_posture, float)
+    lo, hi = robot.position_limits
+    mask = np.zeros(robot.nv)
+    mask[list(joints)] = 1.0
+    n0 = robot.frame_rotation(q, frame)[:, 2]
+    axis = np.cross(n0, up)
+    th0 = float(np.arctan2(np.linalg.norm(axis), n0 @ up))
+    axis = axis / np.linalg.norm(axis) if np.linalg.norm(axis) > 1e-12 else np.array([1.0, 0.0, 0.0])
+
+    def n_ref(t: float) -> np.ndarray:
+        a = th0 * minimum_jerk(t / duration)
+        return (np.cos(a) * n0 + np.sin(a) * np.cross(axis, n0) + (1 - np.cos(a)) * (axis @ n0) * axis)
+
+    n_rec = int(round(duration / record_dt))
+    sub = max(1, int(round(record_dt / sub_dt)))
+    h = record_dt / sub
+    ts, qs, xs, tilts = [], [], [], []
+    t = 0.0
+    for k in range(n_rec + 1):
+        nz = robot.frame_rotation(q, frame)[:, 2]
+        ts.append(k * record_dt)
+        qs.append(q.copy())
+        xs.append(robot.frame_position(q, frame))
+        tilts.append(float(np.arctan2(np.linalg.norm(np.cross(nz, up)), nz @ up)))
+        if k == n_rec:
+            break
+        for _ in range(sub):
+            J = robot.frame_jacobian(q, frame) * mask
+            nz = robot.frame_rotation(q, frame)[:, 2]
+            t1, t2 = _tangents(nz)
+            w_ref = np.cross(n_ref(t - 1e-4), n_ref(t + 1e-4)) / 2e-4  # the reference normal's angular rate
+            w = w_ref + kr * np.cross(nz, n_ref(t))
+            xd = (x_ref(t + 1e-4) - x_ref(t - 1e-4)) / 2e-4 + kx * (x_ref(t) - robot.frame_position(q, frame))
+            A = np.vstack([J[:3], t1 @ J[3:], t2 @ J[3:]])
+            b = np.concatenate([xd, [t1 @ w, t2 @ w]])
+            Ap = A.T @ np.linalg.inv(A @ A.T + 1e-6 * np.eye(5))
+            qd = Ap @ b + (np.eye(robot.nv) - Ap @ A) @ (kn * (post - q) * mask)
+            q = np.clip(q + h * qd, lo + 1e-3, hi - 1e-3)
+            t += h
+    return np.asarray(ts), np.asarray(qs), np.asarray(xs), np.asarray(tilts)
 
 
 # ------------------------------------------------------------------ candidates
@@ -606,6 +682,8 @@ def table_slab(S: st.Scene, top: float, edge_shift: float = 0.0, full: bool = Fa
 
 
 LEFT_ARM_LINKS = ("l_hand", "l_wrist_1", "l_forearm", "l_elbow_1")
+#: m: how far below the planned top :func:`bullet_hold` probes for the left arm's lowest point (``touch``)
+PROBE_DEPTH = 0.15
 LEG_LINKS = ("l_upper_leg", "r_upper_leg", "l_lower_leg", "r_lower_leg", "l_hip_3", "r_hip_3")
 #: m: the legs' least clearance to the slab that :func:`leg_clear_shift` asks
 LEG_CLEARANCE = 0.005
@@ -657,11 +735,11 @@ def bullet_hold(S: st.Scene, q_fixed: np.ndarray, candidate: str | None = None, 
         q0 = p.place_on_floor(qf, clearance)
         top = float(S.root[2] + sc.TABLE_Z)  # the hand planned at TABLE_Z below the unraised root
         p.reset(q0)
-        if touch:
-            c, hx = table_slab(S, top, edge_shift, full)
+        if touch:  # a probe slab well below: the gap to it (positive) is where the arm's lowest point is
+            c, hx = table_slab(S, top - PROBE_DEPTH, edge_shift, full)
             probe = p.add_box(c, hx, solid=False)
-            d = p.world.link_distances(probe, 0.2)
-            top += min(d.get(k, np.inf) for k in LEFT_ARM_LINKS) - clearance
+            d = p.world.link_distances(probe, 2 * PROBE_DEPTH)
+            top += -PROBE_DEPTH + min(d.get(k, np.inf) for k in LEFT_ARM_LINKS) - clearance
             p.remove_obstacle(probe)
         c, hx = table_slab(S, top, edge_shift, full)
         table = p.add_box(c, hx, solid=True, friction=sc.HAND_MU)
@@ -714,3 +792,127 @@ def static_feedforward(S: st.Scene, q_fixed: np.ndarray, candidate: str) -> np.n
     s, _, h = contact_stack(S, q_fixed, candidate, torque_limits=True)
     ts, f = torque_scale(S, q_fixed, candidate)
     return None if ts is None else joint_torques(S, q_fixed, s, h, f)
+
+
+def hold_pairs(S: st.Scene, candidate: str, pairs: list[tuple[str, str]] | None = None, clip: bool = True,
+               edge_shift: float | None = None) -> list[tuple[str, str, Hold, Statics]]:
+    """:func:`bullet_hold` (the feed-forward of :func:`static_feedforward`, torques saturated when ``clip``)
+    for the pairs (default all nine), the slab's edge moved by :func:`leg_clear_shift`; ``"point"`` with the
+    slab lowered to touch (``touch``)."""
+    pairs = list(itertools.product(sc.CONTACTS, sc.OBJECTS)) if pairs is None else pairs
+    shift = leg_clear_shift(S)[0] if edge_shift is None else edge_shift
+    out = []
+    for c, o in pairs:
+        q, err, tilt = pair_posture(S, candidate, sc.CONTACTS[c], sc.OBJECTS[o])
+        stt = statics(S, candidate, sc.CONTACTS[c], sc.OBJECTS[o], (c, o), q=q)
+        stt.ik_error, stt.tilt = err, tilt
+        ff = static_feedforward(S, q, candidate)
+        h = bullet_hold(S, q, candidate, feedforward=ff, clip=clip, touch=candidate == "point", edge_shift=shift)
+        out.append((c, o, h, stt))
+    return out
+
+
+# ------------------------------------------------------------------ (c) how far out the CoM goes
+def margin_sweep(S: st.Scene, needs: tuple[float, ...] = (0.0, 0.005, 0.01, 0.015, 0.02),
+                 candidates: tuple[str, ...] = ("point", "heel")) -> list[dict]:
+    """Per ``need`` (m, the scenario's OUT_MARGIN: how far outside the feet the single-arm postures put the
+    CoM), the objects placed by the scenario's rule 2 (:func:`comparisons.demos.icub_balance_study.object_point`
+    at the scenario's table) and, per candidate, the nine pairs' least hand force (N) and torque-limit scale
+    (min, max over the pairs; None where a pair's IK fails or no forces exist)."""
+    rows = []
+    for need in needs:
+        objs = {n: st.object_point(S, n, sc.TABLE_Z, sc.TABLE_EDGE_X, need) for n in sc.OBJECT_Y}
+        row: dict = {"need": need, "objects": {n: None if p is None else p.round(3).tolist() for n, p in objs.items()}}
+        if any(p is None for p in objs.values()):
+            rows.append(row)
+            continue
+        for cand in candidates:
+            res = pair_statics(S, cand, objs)
+            ok = [r for r in res if r.ik_error < 1e-3 and r.tilt < 1e-3]
+            lf = [r.least_hand_force for r in ok if r.least_hand_force is not None]
+            ts = [r.torque_scale for r in ok if r.torque_scale is not None]
+            row[cand] = {"pairs_reached": len(ok), "least_hand_force": (min(lf), max(lf)) if lf else None,
+                         "torque_scale": (min(ts), max(ts)) if ts else None,
+                         "in_limits": sum(r.supported_in_limits for r in ok),
+                         "binding": sorted({r.worst[0][0] for r in ok if r.worst})}
+        rows.append(row)
+    return rows
+
+
+# ------------------------------------------------------------------ report
+def _f(x: float | None, fmt: str = ".1f") -> str:
+    return "none" if x is None else format(x, fmt)
+
+
+def print_geometry(S: st.Scene) -> None:
+    faces = [f for f in hull_faces(hand_hull(S.robot)) if f.n @ np.array([0.0, -1.0, 0.0]) >= 0.95]
+    print(f"l_hand hull: {len(hand_hull(S.robot))} vertices; palm-side faces (outward normal within 18 deg of -y): "
+          f"{len(faces)}, largest {1e4 * faces[0].area:.1f} cm2")
+    for k, p in palm_patches(S.robot).items():
+        lv = wrist_levers(S.robot, S.robot.neutral(), np.vstack([p.centre, p.corners()]), -p.frame_R[:, 2])
+        print(f"{k}: frame {p.name} at {np.round(100 * p.centre, 2).tolist()} cm (l_hand), normal into the hand "
+              f"{np.round(p.frame_R[:, 2], 3).tolist()}, rectangle {100 * p.length:.2f} x {100 * p.width:.2f} cm "
+              f"in a face of {1e4 * p.face_area:.1f} cm2; lever of a normal force at the centre / corners (cm): "
+              + ", ".join(f"{j} {100 * v[0]:+.2f} [{100 * v[1:].min():+.2f}, {100 * v[1:].max():+.2f}]"
+                          for j, v in lv.items()))
+    p, _ = fingertip_point(S.robot)
+    lv = wrist_levers(S.robot, S.robot.neutral(), p[None], np.array([1.0, 0.0, 0.0]))
+    print(f"tips: frame left_fingertips at {np.round(100 * p, 2).tolist()} cm; lever of a force along -x (cm): "
+          + ", ".join(f"{j} {100 * v[0]:+.2f}" for j, v in lv.items()))
+
+
+def print_statics(S: st.Scene, candidate: str) -> None:
+    print(f"\n### {candidate}: statics of the nine pairs (torque limits: robots.limit_tables.ICUB_LIMITS)")
+    print("| pair | IK error (mm) | tilt (mrad) | joint margin (rad) | least hand force (N) | torque-limit scale | "
+          "binding joints (tau / limit, N·m) | in limits | supporting_forces hand force (N) | wrist tau/limit there |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for r in pair_statics(S, candidate):
+        worst = ", ".join(f"{j} {t:+.2f}/{m:.2f}" for j, t, m in r.worst[:2])
+        wr = " ".join(f"{j[8:]} {v:+.2f}" for j, v in r.wrist.items())
+        print(f"| {r.contact}–{r.obj} | {1e3 * r.ik_error:.3f} | {1e3 * r.tilt:.2f} | {r.joint_margin:.3f} | "
+              f"{_f(r.least_hand_force)} | {_f(r.torque_scale, '.3f')} | {worst} | {r.supported_in_limits} | "
+              f"{_f(r.hand_force)} | {wr} |")
+
+
+def print_holds(S: st.Scene, candidate: str, clip: bool) -> None:
+    shift, d0 = leg_clear_shift(S)
+    print(f"\n### {candidate}: pybullet hold ({'torques saturated at the limits' if clip else 'no saturation'}; "
+          f"slab edge moved {100 * shift:.1f} cm ahead: the knees were {-1e3 * d0:.1f} mm inside the table top)")
+    print("| pair | links touching the table | hand contact points (cm, l_hand frame: x fingers, y palm normal) | "
+          "table force z (N) | feet z (N) | wrist load from the contacts (N·m) | wrist |u|/limit | joint drift (rad) "
+          "| slip (mm) |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for c, o, h, _ in hold_pairs(S, candidate, clip=clip, edge_shift=shift):
+        pts = "; ".join(f"{n}: " + " ".join(f"({p[0]:.1f},{p[1]:.1f},{p[2]:.1f})" for p in 100 * t.points)
+                        for n, t in h.touches.items())
+        load = " ".join(f"{j[8:]} {v:+.2f}" for j, v in
+                        {j: sum(t.wrist_moment[j] for t in h.touches.values()) for j in WRIST_JOINTS}.items())
+        wr = " ".join(f"{j[8:]} {v:.2f}" for j, v in h.wrist_ratio.items())
+        print(f"| {c}–{o} | {', '.join(h.touches) or 'none'} | {pts} | {h.hand_force:.1f} | {h.feet_force:.1f} | {load} "
+              f"| {wr} | {h.joint_drift:.4f} | {1e3 * h.hand_slip:.1f} |")
+
+
+def study(args: argparse.Namespace) -> None:
+    S = load_scene()
+    print_geometry(S)
+    for cand in args.candidates:
+        print_statics(S, cand)
+        if args.bullet:
+            for clip in (False, True):
+                print_holds(S, cand, clip)
+    if args.sweep:
+        print("\n### (c) OUT_MARGIN sweep")
+        for row in margin_sweep(S):
+            print(row)
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
+    ap.add_argument("--candidates", nargs="+", default=list(CANDIDATES), choices=list(CANDIDATES))
+    ap.add_argument("--bullet", action="store_true", help="also hold each pair in pybullet")
+    ap.add_argument("--sweep", action="store_true", help="(c): the objects re-placed for smaller OUT_MARGIN")
+    study(ap.parse_args(argv))
+
+
+if __name__ == "__main__":
+    main()
