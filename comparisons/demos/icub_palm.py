@@ -296,6 +296,16 @@ def palm_patches(robot: RobotModel) -> dict[str, Patch]:
     wrist pitch joint's lever changes sign (:func:`wrist_levers` at the robot's neutral posture, wrist at 0):
     a force normal to it can pass through the pitch axis, which then needs no torque — the heel of the hand,
     next to the wrist.  (A rule stated before any statics was computed.)"""
+    key = str(robot.urdf_path)
+    if key not in _PATCHES:
+        _PATCHES[key] = _palm_patches(robot)
+    return _PATCHES[key]
+
+
+_PATCHES: dict[str, dict[str, Patch]] = {}  # per URDF: they depend on its mesh and its kinematics only
+
+
+def _palm_patches(robot: RobotModel) -> dict[str, Patch]:
     faces = hull_faces(hand_hull(robot))
     side = [f for f in faces if f.n @ np.array([0.0, -1.0, 0.0]) >= 0.95]
     q0 = robot.neutral()
@@ -438,8 +448,8 @@ def track_flat(robot: RobotModel, frame: str, q0: np.ndarray, duration: float, x
         a = th0 * minimum_jerk(t / duration)
         return (np.cos(a) * n0 + np.sin(a) * np.cross(axis, n0) + (1 - np.cos(a)) * (axis @ n0) * axis)
 
-    n_rec = int(round(duration / record_dt))
-    sub = max(1, int(round(record_dt / sub_dt)))
+    n_rec = round(duration / record_dt)
+    sub = max(1, round(record_dt / sub_dt))
     h = record_dt / sub
     ts, qs, xs, tilts = [], [], [], []
     t = 0.0
@@ -701,7 +711,7 @@ def leg_clear_shift(S: st.Scene, step: float = 0.001, limit: float = 0.05) -> tu
     with robots.BulletPlant(S.free, floor=Floor()) as p:
         p.reset(p.place_on_floor(qf, 1e-3))
         d0 = None
-        for k in range(int(round(limit / step)) + 1):
+        for k in range(round(limit / step) + 1):
             c, hx = table_slab(S, top, k * step, full=True)
             b = p.add_box(c, hx, solid=False)
             d = p.world.link_distances(b, 0.1)
@@ -749,7 +759,7 @@ def bullet_hold(S: st.Scene, q_fixed: np.ndarray, candidate: str | None = None, 
         u = np.zeros(free.nv)
         tl = free.torque_limits
         ix = {n: i for i, n in enumerate(free.joint_names)}
-        n_steps, n_win = int(round(seconds / p.dt)), int(round(window / p.dt))
+        n_steps, n_win = round(seconds / p.dt), round(window / p.dt)
         start = None if frame is None else free.frame_position(q0, frame)
         acc: dict[str, list] = {}
         feet, uw = [], {j: [] for j in WRIST_JOINTS}

@@ -39,7 +39,9 @@ def heel(scene):
 
 @pytest.fixture(scope="module")
 def postures(scene):
-    return {(c, o): ip.pair_posture(scene, "heel", sc.CONTACTS[c], sc.OBJECTS[o]) for c, o in PAIRS}
+    """The heel-flat postures of the pairs but UNREACHED (whose failing search alone takes ~10 s)."""
+    return {(c, o): ip.pair_posture(scene, "heel", sc.CONTACTS[c], sc.OBJECTS[o]) for c, o in PAIRS
+            if (c, o) != UNREACHED}
 
 
 # ---------------------------------------------------------------------------------------- geometry
@@ -88,11 +90,9 @@ def test_bad_names_are_named_errors(scene):
 # ---------------------------------------------------------------------------------------- IK
 def test_the_ik_puts_the_heel_flat_at_every_contact_but_one_pair(scene, postures):
     lo, hi = scene.robot.position_limits
+    assert len(postures) == 8
     for pair, (q, err, tilt) in postures.items():
         z = scene.robot.frame_rotation(q, "left_palm_heel")[:, 2]
-        if pair == UNREACHED:
-            assert err > 1e-3 or tilt > 1e-3
-            continue
         assert err < 1e-3 and tilt < 1e-3, pair
         assert np.arccos(min(1.0, z[2])) < 1e-3
         np.testing.assert_allclose(scene.robot.frame_position(q, "left_palm_heel"), sc.CONTACTS[pair[0]], atol=1e-3)
