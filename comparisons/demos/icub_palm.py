@@ -65,6 +65,19 @@ scenario's height, joints held by the stiff PD of
 200 rad/s) plus, optionally, the feed-forward torques of our statics; after
 1.5 s at 1 kHz the mean over the last 100 ms of each link's contact points
 with the table: the link, the points relative to the wrist axes, the force.
+
+Findings (``python -m comparisons.demos.icub_palm --bullet``, ``--sweep``; the
+table slab moved 1.2 cm ahead, :func:`leg_clear_shift`: the scenario's table top
+cuts 6.2 mm into the knees).  ``point``: torque-limit scale 0.95–1.24; in
+pybullet the hull touches at the fingertips, 14 cm ahead of ``l_hand``, and
+with saturated torques the wrist gives way (0.10–0.37 rad).  ``heel``
+(recommended): 8 of 9 pairs reached (blue–marker needs a joint within 0.03 rad
+of its limit), all 8 held within the limits at scale 0.21–0.26, least hand
+force 28–38 N; in pybullet only the heel face touches and the robot stands at
+saturated torques (drift ≤ 0.02 rad, slip ≤ 1 mm).  ``palm``: held in the
+statics at 0.60–0.93 but in pybullet it rocks onto one corner and the wrist
+gives way.  ``tips``: 0.19–0.25 and stands in pybullet, but on one hull vertex
+of the (in reality tendon-driven) fingers with prosup and yaw saturated.
 """
 
 from __future__ import annotations
