@@ -122,20 +122,22 @@ def test_the_heel_holds_every_reached_pair_within_the_torque_limits(scene, postu
 
 
 def test_the_point_contact_at_l_hand_needs_more_than_the_limits(scene):
-    """The problem as found: 7 of 9 pairs need more than the limits, all more than 0.9 of them."""
+    """The problem as found: with the table's edge 3 cm ahead of the toes 7 of 9 pairs needed more than the limits;
+    at the scenario's 5 cm (contacts 2 cm further out, a longer lever) 3 of 9 do, and every pair needs more
+    than 0.9 of them (measured: 0.91–1.19)."""
     scales = []
     for c, o in PAIRS:
         q, err, _ = ip.pair_posture(scene, "point", sc.CONTACTS[c], sc.OBJECTS[o])
         assert err < 1e-3
         scales.append(ip.torque_scale(scene, q, "point")[0])
-    assert min(scales) > 0.9 and sum(s > 1 for s in scales) >= 7
+    assert min(scales) > 0.9 and sum(s > 1 for s in scales) >= 3
 
 
 # ---------------------------------------------------------------------------------------- pybullet
 def test_in_pybullet_the_table_touches_the_heel_face_and_the_robot_stands_at_saturated_torques(scene, heel, postures):
     q, _, _ = postures[("green", "cake")]
     shift, d0 = ip.leg_clear_shift(scene)
-    assert d0 < 0 < shift  # the scenario's table top cuts into the knees (measured 6.2 mm)
+    assert d0 > 0 and shift == 0  # the scenario's table (edge 5 cm ahead of the toes) clears the knees
     ff = ip.static_feedforward(scene, q, "heel")
     h = ip.bullet_hold(scene, q, "heel", feedforward=ff, clip=True, edge_shift=shift)
     assert set(h.touches) == {"l_hand"}
