@@ -309,3 +309,34 @@ def test_the_joint_qp_tends_to_the_two_stage_one_as_the_force_prior_widens(icub)
     e4 = np.abs(qdd("qp", "joint", 1e4) - ref).max()
     assert 1e-9 < e4 < e3 < 1e-3
     assert 80 < e3 / e4 < 125, (e3, e4)
+
+
+# ---------------------------------------------------------------------- review: torque limits, no active contact
+@pytest.mark.parametrize("solver", ["bayes", "qp"])
+def test_torque_limits_hold_when_no_contact_is_active(solver):
+    """The controller takes the torque rows out of the limits once it has contacts (they are enforced in the force
+    stage, with the forces). With every contact inactive the force stage must still enforce them: the iiwa asked a
+    torque ~19× its effort limit gets ≤ τ_max with an inactive contact, as without contacts."""
+    from tasks import ExpertPDTask
+
+    arm = robots.load("kuka_iiwa")
+    q0 = np.array([0.0, 0.6, 0.0, -1.2, 0.0, 0.9, 0.0])
+    task = ExpertPDTask(arm, "ee", arm.frame_position(q0, "ee") + [0.5, 0.5, 0.5], kp=5000.0, cov=1e-6)
+    u = {}
+    for contacts in ((), [PointContact("ee", mu=0.8, active=False)]):
+        ctl = WholeBodyController(arm, PosturePrior(q0, kp=5.0), [task], solver, contacts=contacts, dt=1e-3)
+        st = ctl.step(q0, np.zeros(arm.nv), 0.0)
+        u[len(contacts)] = st.u
+        assert (np.abs(st.u) <= arm.torque_limits * (1 + 1e-6)).all(), np.abs(st.u).max()
+    assert np.abs(u[0]).max() == pytest.approx(arm.torque_limits.max(), rel=1e-6)  # the limit is active
+
+
+def test_supporting_forces_without_contacts_check_the_torque_limits():
+    """No contact, fixed base: no forces to find, but a q̈ whose torque M q̈ + h is past τ_max is not realised."""
+    arm = robots.load("kuka_iiwa")
+    q = np.zeros(arm.nv)
+    M, h = arm.mass_matrix(q), arm.nonlinear_effects(q, q)
+    s = stack_contacts([], arm, q, q, arm.torque_limits)
+    assert supporting_forces(np.zeros(arm.nv), M, h, s).shape == (0,)
+    big = np.linalg.solve(M, 2 * arm.torque_limits)
+    assert supporting_forces(big, M, h, s) is None

@@ -177,9 +177,11 @@ def supporting_forces(qdd: np.ndarray, M: np.ndarray, h: np.ndarray, s: ContactS
                       backend: QPBackend = DAQP) -> np.ndarray | None:
     """The least forces ``f`` (nf,) realising ``qdd`` (module docstring, stage (a)); None if there are none."""
     nf, nb = s.nf, s.nb
-    if nf == 0:
-        return np.zeros(0) if nb == 0 or _balanced(qdd, M, h, s, np.zeros(0)) else None
     g = M @ qdd + h
+    if nf == 0:  # no forces to find: the motion is realised if the base rows balance and the torques are within
+        tr = _torque_rows(s, g[nb:])
+        torques_ok = tr is None or bool(((tr[1] <= 0.0) & (0.0 <= tr[2])).all())
+        return np.zeros(0) if torques_ok and _balanced(qdd, M, h, s, np.zeros(0)) else None
     E = e = None
     if nb:
         E, e = s.J[:, :nb].T, g[:nb]
