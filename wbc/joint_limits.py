@@ -115,6 +115,7 @@ class JointLimits:
                               "controller its period (WholeBodyController(..., dt=...); wbc.loop.run sets it "
                               "from the plant)")
         n, v, lo, hi, finite, tau, acc = self._constants(robot)
+        q_state = q  # the configuration the dynamics (torque rows) is evaluated at: nq entries
         if q.shape[0] == n + 1:  # a free-flyer base: its 7 coordinates (position, quaternion) are unlimited
             q = np.concatenate([np.zeros(6), q[7:]])
         qdt = qd / dt
@@ -137,8 +138,8 @@ class JointLimits:
             lb, ub = plb, np.maximum(pub, plb)
         G = hvec = None
         if self.torque and tau.shape[0]:
-            M = robot.mass_matrix(q)
-            nle = robot.nonlinear_effects(q, qd)
+            M = robot.mass_matrix(q_state)
+            nle = robot.nonlinear_effects(q_state, qd)
             if finite is not None:
                 M, nle = M[finite], nle[finite]
             G = np.concatenate([M, -M])

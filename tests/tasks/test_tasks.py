@@ -178,3 +178,24 @@ def test_joint_promp_prior_on_a_free_base_pads_the_base_rows():
         JointProMPPrior(ConstantPolicy(31, rng)).prior(robot, q, qd, 0.0)
     with pytest.raises(InputError, match="base_std"):
         JointProMPPrior(pol, base_std=0.0)
+
+
+def test_joint_limits_on_a_free_base():
+    """The floating iCub: the base's six rows unbounded, the joints' bounds those of the fixed iCub at the same joint
+    state, and the torque rows −τ ≤ M_j q̈ + h_j ≤ τ of the actuated rows at the robot's true configuration."""
+    free = robots.load("icub", floating_base=True)
+    fixed = robots.load("icub")
+    q = robots.presets.icub_standing_configuration(free)
+    rng = np.random.default_rng(0)
+    qd = 0.1 * rng.standard_normal(free.nv)
+    lim = JointLimits(dt=1e-3).limits(free, q, qd)
+    assert np.isinf(lim.lb[:6]).all() and np.isinf(lim.ub[:6]).all()
+    ref = JointLimits(dt=1e-3, torque=False).limits(fixed, q[7:], qd[6:])
+    np.testing.assert_allclose(lim.lb[6:], ref.lb, atol=1e-9)
+    np.testing.assert_allclose(lim.ub[6:], ref.ub, atol=1e-9)
+    M, h = free.mass_matrix(q), free.nonlinear_effects(q, qd)
+    tau = free.torque_limits[6:]
+    nj = free.nv - 6
+    np.testing.assert_allclose(lim.G, np.concatenate([M[6:], -M[6:]]), atol=1e-12)
+    np.testing.assert_allclose(lim.h, np.concatenate([tau - h[6:], tau + h[6:]]), atol=1e-9)
+    assert lim.G.shape == (2 * nj, free.nv)
