@@ -340,3 +340,35 @@ def test_supporting_forces_without_contacts_check_the_torque_limits():
     assert supporting_forces(np.zeros(arm.nv), M, h, s).shape == (0,)
     big = np.linalg.solve(M, 2 * arm.torque_limits)
     assert supporting_forces(big, M, h, s) is None
+
+
+# ---------------------------------------------------------------------- review: redundant hard contacts
+@pytest.fixture(scope="module")
+def icub_corners():
+    """The free-base iCub with a frame at each corner of each sole (SOLE's rectangle about l_sole / r_sole)."""
+    import icub_models
+
+    X, Y = SOLE["length"] / 2, SOLE["width"] / 2
+    frames = {f"{side}_{i}": (f"{side[0]}_sole", (sx * X, sy * Y, 0.0))
+              for side in ("left", "right") for i, (sx, sy) in enumerate(((1, 1), (-1, 1), (-1, -1), (1, -1)))}
+    return robots.from_urdf(icub_models.get_model_file("iCubGazeboV2_7"), fixed_base=False,
+                            frames={"left_foot": "l_sole", **frames})
+
+
+@pytest.mark.parametrize("solver, form", [("bayes", "two_stage"), ("qp", "joint"), ("hqp", "joint")])
+def test_soles_as_four_corner_points_carry_the_weight(icub_corners, solver, form):
+    """Each sole as four point contacts at its corners (a common model): 24 contact rows of which 12 are
+    independent. The hard rows are consistent, so the step must succeed in both formulations (the joint one had
+    refused it: a redundant hard task is flagged ill-conditioned although its residual is ~1e-12), and the
+    corners carry m g."""
+    r = icub_corners
+    q = standing(r)
+    corners = [PointContact(f"{side}_{i}", mu=0.8) for side in ("left", "right") for i in range(4)]
+    ctl = WholeBodyController(r, PosturePrior(q, kp=10.0), [CoMPDTask(r.com_position(q), kp=50.0)], solver,
+                              contacts=corners, contact_formulation=form, dt=1e-3, force_std=1e4)
+    st = ctl.step(q, np.zeros(r.nv), 0.0)
+    mg = r.total_mass * 9.81
+    assert sum(st.normal_forces.values()) == pytest.approx(mg, rel=1e-6)
+    assert np.abs(st.u[:6]).max() <= 1e-6 * mg
+    s = st.contact_stack
+    assert (s.C @ st.forces - s.d).max() <= 1e-9 * mg

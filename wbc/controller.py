@@ -46,6 +46,7 @@ from .linalg import spd_inverse
 from .problem import Limits
 from .robot import RobotModel
 from .solvers import Solver, SolveResult, limit_backends, make_solver
+from .solvers.base import hard_residual_tol
 from .solvers.infeasibility import widen_bounds
 from .solvers.limited import DAQP, SAMPLE_FLOOR, mode_under_limits
 from .validation import as_vector
@@ -423,10 +424,12 @@ class WholeBodyController:
         res = self._solver.solve(p, cons, limits=lim)
         x = res.mean
         # Newton's rows and the contacts are physics, not preferences: a residual on them is a motion
-        # no admissible force supports (qp's "limits win" would otherwise move them)
+        # no admissible force supports (qp's "limits win" would otherwise move them).  Judged on the residual, not
+        # the incompatible flag: consistent but redundant hard rows (a sole as four corner points) are flagged
+        # ill-conditioned although met
         nhard = (1 if stack.nb else 0) + len(stack.contacts)
-        for d in res.diagnostics[:nhard]:
-            if d.hard and d.incompatible:
+        for c, d in zip(cons[:nhard], res.diagnostics[:nhard]):
+            if d.hard and d.residual > hard_residual_tol(c, x):
                 raise UnsupportedMotionError(describe_unsupported(stack, robot, q)
                                              + f" ({d.name!r} left with residual {d.residual:.3g})")
         qdd, f = x[:nv], x[nv:]
