@@ -372,3 +372,15 @@ def test_soles_as_four_corner_points_carry_the_weight(icub_corners, solver, form
     assert np.abs(st.u[:6]).max() <= 1e-6 * mg
     s = st.contact_stack
     assert (s.C @ st.forces - s.d).max() <= 1e-9 * mg
+
+
+def test_sampling_with_the_joint_formulation_is_refused(icub):
+    """The joint (q̈, f) step returns the QP's optimum and never drew a sample: sample=True was silently the mean."""
+    q = standing(icub)
+    with pytest.raises(ConfigError, match="sample"):
+        WholeBodyController(icub, PosturePrior(q), [], "qp", contacts=feet(), contact_formulation="joint",
+                            sample=True, rng=0)
+    # two stages sample (the force stage then runs at the sample)
+    ctl = WholeBodyController(icub, PosturePrior(q), [], "qp", contacts=feet(), sample=True, rng=0, dt=1e-3)
+    a, b = (ctl.step(q, np.zeros(icub.nv), 0.0).qdd for _ in range(2))
+    assert np.abs(a - b).max() > 0

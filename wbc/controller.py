@@ -175,7 +175,23 @@ class WholeBodyController:
         mode of docs/solvers.md, with Σ's eigenvalues floored at
         ``1e-12 λ_max`` so that a sample's rounding off the mean's range does
         not make it infeasible): the samples are those of the Gaussian inside
-        the limits and projected onto them outside.
+        the limits and projected onto them outside.  With contacts, only
+        ``contact_formulation="two_stage"`` samples (the force stage then runs
+        at the sample); ``"joint"`` with ``sample=True`` is refused.
+    contacts : sequence of wbc.contacts.Contact, optional
+        Where the robot touches the world (docs/contacts.md): each active
+        contact's kinematic constraint goes to the backend ahead of the tasks
+        (so ``result.diagnostics`` and ``step.constraints`` list the active
+        contacts first), and the torque becomes ``M q̈ + h − J_cᵀ f`` with
+        forces in their cones.  A free-flyer base runs the force stage with or
+        without contacts.  The torque rows of a ``JointLimits`` among the
+        limits move to the force stage (they involve ``f``).
+    contact_formulation : "two_stage" (default) or "joint"
+        :mod:`wbc.contact_forces`: the backend's q̈ then the least forces (any
+        backend), or one QP over ``(q̈, f)`` (``qp``, ``hqp``).
+    force_std, torque_std : float, optional
+        The joint formulation's force prior σ_f (N, default 1000) and torque
+        cost σ_τ (N·m, default none).
 
     The configuration is checked at construction and read-only afterwards
     (``robot``, ``tasks``, ``solver``, … are properties): build a new
@@ -239,6 +255,9 @@ class WholeBodyController:
         if contact_formulation == "joint" and self._solver.name not in JOINT_BACKENDS:
             raise ConfigError(f"contact_formulation='joint' is one QP over (q̈, f): solver must be one of "
                               f"{', '.join(JOINT_BACKENDS)}, got {self._solver.name!r} (use 'two_stage')")
+        if contact_formulation == "joint" and sample and (self._contacts or unactuated_rows(robot)):
+            raise ConfigError("contact_formulation='joint' returns the (q̈, f) QP's optimum and draws no sample: "
+                              "sample=True needs contact_formulation='two_stage'")
         if contact_formulation == "joint" and self._solver.needs_mass_matrix:
             raise ConfigError("contact_formulation='joint' takes no mass-matrix weighting (the variables hold forces)")
         if not (isinstance(force_std, (int, float, np.integer, np.floating)) and math.isfinite(force_std)
