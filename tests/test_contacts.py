@@ -384,3 +384,32 @@ def test_sampling_with_the_joint_formulation_is_refused(icub):
     ctl = WholeBodyController(icub, PosturePrior(q), [], "qp", contacts=feet(), sample=True, rng=0, dt=1e-3)
     a, b = (ctl.step(q, np.zeros(icub.nv), 0.0).qdd for _ in range(2))
     assert np.abs(a - b).max() > 0
+
+
+def test_a_recorded_run_survives_a_contact_switching_on():
+    """A contact that goes on mid-run adds its constraint and diagnostics to the steps; the recorder wants the same
+    channels at every step (it raised 'channels differ from the first step'): an inactive contact's channels hold
+    NaN."""
+    from tasks import ExpertPDTask
+    from wbc.loop import Observer, run
+    from wbc.recorder import Recorder
+
+    arm = robots.load("kuka_iiwa")
+    q0 = np.array([0.0, 0.6, 0.0, -1.2, 0.0, 0.9, 0.0])
+    tool = PointContact("ee", mu=0.8, active=False)
+
+    class Switch(Observer):
+        def state(self, k, t, q, qd):
+            if k == 5:
+                tool.active = True
+
+    task = ExpertPDTask(arm, "ee", arm.frame_position(q0, "ee"), kp=30.0, cov=1e-3)
+    ctl = WholeBodyController(arm, PosturePrior(q0, kp=5.0), [task], "bayes", contacts=[tool])
+    rec = Recorder()
+    with robots.KinematicPlant(arm, dt=1e-3) as plant:
+        out = run(ctl, plant, q0, None, 0.01, sink=rec, observers=[Switch()])
+    assert out.ok, out.reason
+    cond = rec["cond/ee"]
+    assert cond.shape == (10,) and np.isnan(cond[:5]).all() and np.isfinite(cond[5:]).all()
+    assert np.isnan(rec["task_cov/ee"][:5]).all() and (rec["task_cov/ee"][5:] == 0).all()  # hard once on
+    assert np.isfinite(rec["cond/ee_expert"]).all()

@@ -147,14 +147,22 @@ def record_step(sink: Sink, step: ControlStep, q: np.ndarray, qd: np.ndarray, co
     if u_applied is None:
         u_applied = np.full(np.shape(step.u), np.nan)
     diag = step.result.diagnostics
+    cond = {d.name: d.condition_number for d in diag}
+    incompatible = {d.name: float(d.incompatible) for d in diag}
+    residual = {d.name: d.residual for d in diag}
+    task_cov = {c.name: c.cov for c in step.constraints}
+    for c in getattr(controller, "contacts", ()):  # an inactive contact: its channels hold NaN (same channels
+        if c.name not in task_cov:                  # at every step, a contact switched on or off mid-run)
+            task_cov[c.name] = np.full((c.dim, c.dim), np.nan)
+            cond[c.name] = incompatible[c.name] = residual[c.name] = np.nan
     sink.append(
         t=step.t, q=q, qd=qd, qdd=step.qdd, u=step.u, u_applied=u_applied,
         task_error=errors,
-        task_cov={c.name: c.cov for c in step.constraints},
+        task_cov=task_cov,
         prior_cov=step.prior.cov,
-        cond={d.name: d.condition_number for d in diag},
-        incompatible={d.name: float(d.incompatible) for d in diag},
-        residual={d.name: d.residual for d in diag},
+        cond=cond,
+        incompatible=incompatible,
+        residual=residual,
     )
 
 
