@@ -413,3 +413,23 @@ def test_a_recorded_run_survives_a_contact_switching_on():
     assert cond.shape == (10,) and np.isnan(cond[:5]).all() and np.isfinite(cond[5:]).all()
     assert np.isnan(rec["task_cov/ee"][:5]).all() and (rec["task_cov/ee"][5:] == 0).all()  # hard once on
     assert np.isfinite(rec["cond/ee_expert"]).all()
+
+
+def test_a_nested_limit_set_hands_its_torque_rows_to_the_force_stage(icub):
+    """limits=[LimitSet([JointLimits()])] is the same limit as limits=[JointLimits()]: the torque rows leave the
+    backend's limits (they ignore the forces) and the force stage enforces them with the forces."""
+    from wbc.joint_limits import JointLimits
+    from wbc.limit_set import LimitSet
+
+    q = standing(icub)
+    qd = np.zeros(icub.nv)
+    steps = []
+    for limits in ([JointLimits()], [LimitSet([JointLimits()])]):
+        ctl = WholeBodyController(icub, PosturePrior(q, kp=10.0), [CoMPDTask(icub.com_position(q), kp=50.0)], "bayes",
+                                  contacts=feet(), limits=limits, dt=1e-3)
+        assert ctl.limits.limits(icub, q, qd).G is None
+        st = ctl.step(q, qd, 0.0)
+        assert st.contact_stack.tau_max is not None
+        steps.append(st)
+    np.testing.assert_array_equal(steps[0].qdd, steps[1].qdd)
+    np.testing.assert_array_equal(steps[0].forces, steps[1].forces)

@@ -41,7 +41,7 @@ from .contacts import Contact
 from .errors import ConfigError, InfeasibleError, InputError
 from .gaussian import Gaussian
 from .joint_limits import JointLimits
-from .limit_set import LimitSet, without_torque_rows
+from .limit_set import LimitSet, has_torque_rows, without_torque_rows
 from .linalg import spd_inverse
 from .problem import Limits
 from .robot import RobotModel
@@ -276,9 +276,8 @@ class WholeBodyController:
         # the torque rows of the limits involve the contact forces: the contact stage takes them over
         self._contact_torque = False
         if self._contact_stage:
-            with_rows = limits.sources if isinstance(limits, LimitSet) else (limits,)
-            self._contact_torque = any(isinstance(s, JointLimits) and s.torque for s in with_rows)
-            limits = limits.map(without_torque_rows) if isinstance(limits, LimitSet) else without_torque_rows(limits)
+            self._contact_torque = has_torque_rows(limits)
+            limits = without_torque_rows(limits)
         self._limits = limits
         self._dt: float | None = None
         if dt is not None:

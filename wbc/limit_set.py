@@ -65,9 +65,22 @@ class LimitSet:
 
 
 def without_torque_rows(source: Any) -> Any:
-    """``source`` with its torque rows off, when it is a :class:`wbc.joint_limits.JointLimits` with them."""
+    """``source`` with its torque rows off, when it is a :class:`wbc.joint_limits.JointLimits` with them (or a
+    :class:`LimitSet` holding one, at any depth)."""
     from .joint_limits import JointLimits
 
+    if isinstance(source, LimitSet):
+        return source.map(without_torque_rows)
     if isinstance(source, JointLimits) and source.torque:
         return replace(source, torque=False)
     return source
+
+
+def has_torque_rows(source: Any) -> bool:
+    """Whether ``source`` is a :class:`wbc.joint_limits.JointLimits` with torque rows, or a :class:`LimitSet` holding
+    one at any depth."""
+    from .joint_limits import JointLimits
+
+    if isinstance(source, LimitSet):
+        return any(has_torque_rows(s) for s in source.sources)
+    return isinstance(source, JointLimits) and bool(source.torque)
