@@ -6,7 +6,9 @@ observer (:class:`wbc.loop.Observer`) that reads, at every state, the normal
 force the plant reports on a link (:meth:`robots.BulletPlant.contact_forces`)
 and switches a :class:`wbc.contacts.Contact` on when it exceeds ``on_force``
 (N) and off when it falls below ``off_force`` (hysteresis, so that a light
-bouncing touch does not toggle it every step).  The controller's next step
+bouncing touch does not toggle it every step; ``allow_off=False``: never
+off).  The first reading is at the second state (``k = 1``, after a plant
+step): a contact given active goes off there if nothing touches it.  The controller's next step
 then has the contact's kinematic constraint and its forces::
 
     hand = PointContact("left_hand", mu=0.5, active=False)
@@ -39,7 +41,13 @@ class TouchSwitch(Observer):
             raise InputError(f"TouchSwitch needs a plant that reports contact forces (robots.BulletPlant), got "
                              f"{type(plant).__name__}")
         plant.contact_forces()  # the kinematic plant raises InputError here: it simulates no contacts
-        if not (np.isfinite(on_force) and np.isfinite(off_force) and 0 <= off_force <= on_force):
+        if not isinstance(contact, Contact):
+            raise InputError(f"TouchSwitch switches a wbc.contacts.Contact (PointContact, SurfaceContact), got "
+                             f"{type(contact).__name__}")
+        number = (int, float, np.integer, np.floating)
+        if not (isinstance(on_force, number) and isinstance(off_force, number) and not isinstance(on_force, bool)
+                and not isinstance(off_force, bool) and np.isfinite(on_force) and np.isfinite(off_force)
+                and 0 <= off_force <= on_force):
             raise InputError(f"TouchSwitch: need 0 <= off_force <= on_force (N), got {off_force!r}, {on_force!r}")
         self.plant, self.contact, self.on_force, self.off_force = plant, contact, float(on_force), float(off_force)
         self.allow_off = bool(allow_off)
@@ -55,6 +63,6 @@ class TouchSwitch(Observer):
         if not self.contact.active and self.force > self.on_force:
             self.contact.active = True
             self.events.append((t, "on"))
-        elif self.contact.active and self.allow_off and self.force < self.off_force and self.events:
+        elif self.contact.active and self.allow_off and self.force < self.off_force and k > 0:  # k = 0: no reading yet
             self.contact.active = False
             self.events.append((t, "off"))

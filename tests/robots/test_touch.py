@@ -55,3 +55,26 @@ def test_touch_switch_needs_a_plant_with_contact_forces():
     arm = robots.load("kuka_iiwa")
     with robots.KinematicPlant(arm) as plant, pytest.raises(InputError, match="contact forces"):
         TouchSwitch(plant, PointContact("ee", mu=0.5), link="ee")
+
+
+def test_a_contact_that_starts_on_is_switched_off_when_nothing_touches():
+    """The tool's contact given active, the tool in the air: at the first reading (k = 1) the plant reports no
+    force and the switch turns the contact off (it stayed on: only a contact the switch had turned on could go off)."""
+    arm = robots.load("kuka_iiwa")
+    q0 = np.array([0.0, 0.6, 0.0, -1.2, 0.0, 0.9, 0.0])
+    with robots.BulletPlant(arm, dt=1e-3) as plant:
+        tool = PointContact("ee", mu=0.8, active=True)
+        ctl = WholeBodyController(arm, PosturePrior(q0, kp=5.0), [], "bayes", contacts=[tool])
+        switch = TouchSwitch(plant, tool, link="ee")
+        out = run(ctl, plant, q0, None, 0.005, observers=[switch])
+    assert out.ok, out.reason
+    assert switch.events == [(pytest.approx(1e-3), "off")] and not tool.active
+
+
+def test_touch_switch_refuses_bad_arguments_by_name():
+    arm = robots.load("kuka_iiwa")
+    with robots.BulletPlant(arm, dt=1e-3) as plant:
+        with pytest.raises(InputError, match="on_force"):
+            TouchSwitch(plant, PointContact("ee", mu=0.5), link="ee", on_force="2")
+        with pytest.raises(InputError, match="Contact"):
+            TouchSwitch(plant, "ee", link="ee")
