@@ -199,12 +199,22 @@ def test_two_stage_forces_realise_the_commanded_motion(icub):
     tau = M @ st.qdd + h - J.T @ st.forces
     np.testing.assert_allclose(tau, st.u, atol=1e-9)
     assert np.abs(tau[:6]).max() < 1e-7 * icub.total_mass * 9.81
-    # least norm: f = f_p + N z minimises |f| over the base rows' solutions, inside the cones it is the QP's
+    # the least forces: min |f|² s.t. the base rows, the cones and the torque rows, solved here by another QP
+    # solver (quadprog) on the rows written out from the model (the unconstrained least-norm f leaves the cones
+    # here, by 0.75 N: the cones are active, the check is not the pseudo-inverse's)
+    import qpsolvers
+
+    s = st.contact_stack
     Jb = J[:, :6].T
     f_ln = np.linalg.lstsq(Jb, M[:6] @ st.qdd + h[:6], rcond=None)[0]
-    s = st.contact_stack
-    if (s.C @ f_ln - s.d).max() <= 0:
-        np.testing.assert_allclose(st.forces, f_ln, atol=1e-6)
+    assert (s.C @ f_ln - s.d).max() > 0.1
+    tau0 = (M @ st.qdd + h)[6:]
+    Jj = J[:, 6:].T
+    tmax = icub.torque_limits[6:]
+    G = np.vstack([s.C, -Jj, Jj])
+    hv = np.concatenate([s.d, tmax - tau0, tmax + tau0])
+    f_ref = qpsolvers.solve_qp(np.eye(s.nf), np.zeros(s.nf), G, hv, Jb, M[:6] @ st.qdd + h[:6], solver="quadprog")
+    np.testing.assert_allclose(st.forces, f_ref, atol=1e-6 * icub.total_mass * 9.81)
 
 
 def test_a_motion_friction_cannot_carry_moves_to_the_closest_supported_one(icub):
