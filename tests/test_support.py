@@ -97,3 +97,17 @@ def test_support_limits_need_a_period_and_a_finite_margin():
         SupportPolygonLimits([]).limits(robot, q, np.zeros(robot.nv))
     lim = SupportPolygonLimits([], dt=1e-3).limits(robot, q, np.zeros(robot.nv))
     assert lim.empty
+
+
+def test_support_limits_refuse_what_is_not_a_contact_and_a_horizon_below_the_period():
+    """A frame name instead of a contact raised AttributeError at the first step; a horizon below dt makes the
+    damper overshoot (the distance would change sign in one step: factor 1 − dt/h < 0)."""
+    with pytest.raises(InputError, match="Contact"):
+        SupportPolygonLimits(["l_sole"])
+    with pytest.raises(InputError, match="horizon"):
+        SupportPolygonLimits([], dt=1e-2, horizon=5e-3)
+    robot = robots.load("icub", floating_base=True)
+    q = icub_standing_configuration(robot)
+    feet = [SurfaceContact(f, mu=1.0, length=0.16, width=0.072) for f in ("l_sole", "r_sole")]
+    with pytest.raises(InputError, match="horizon"):
+        SupportPolygonLimits(feet, horizon=5e-3).with_period(1e-2).limits(robot, q, np.zeros(robot.nv))

@@ -117,8 +117,10 @@ class SupportPolygonLimits:
 
     ``contacts``: the controller's contacts (their ``active`` flags are read
     every step); ``dt`` (s) the control period (bound by the controller when
-    None); ``horizon`` (s) the damper's, default the pendulum's ``√(z/g)``
-    (the capture point; module docstring).
+    None); ``horizon`` (s) the damper's, ``≥ dt``, default the pendulum's
+    ``√(z/g)`` (the capture point; module docstring), never below ``dt``.
+    Active contacts whose ground points span no area (one point, two, or
+    collinear ones) give no rows: nothing keeps the CoM then.
     """
 
     contacts: Sequence[Contact]
@@ -136,6 +138,15 @@ class SupportPolygonLimits:
             if v is not None and not (isinstance(v, (int, float, np.integer, np.floating)) and np.isfinite(v) and v > 0):
                 raise InputError(f"support polygon: {key} must be a positive number of seconds, got {v!r}")
         self.contacts = tuple(self.contacts)
+        for c in self.contacts:
+            if not isinstance(c, Contact):
+                raise InputError(f"support polygon: contacts must be wbc.contacts.Contact objects, got {type(c).__name__}")
+        self._check_horizon(self.dt)
+
+    def _check_horizon(self, dt: float | None) -> None:
+        if dt is not None and self.horizon is not None and self.horizon < dt:
+            raise InputError(f"support polygon: horizon {self.horizon} s must be ≥ the period dt {dt} s (the damper "
+                             f"shrinks the distance by 1 − dt/h per step)")
 
     uses_dynamics = False
 
@@ -151,6 +162,7 @@ class SupportPolygonLimits:
         if dt is None:
             raise ConfigError("SupportPolygonLimits without a control period: give dt=..., or let the controller "
                               "bind its own (wbc.loop.run sets it from the plant)")
+        self._check_horizon(dt)
         hull = self.hull(robot, q)
         n = robot.nv
         if hull.shape[0] < 3:  # no area to stay in (one foot's edge, a point, nothing): no rows
@@ -163,7 +175,7 @@ class SupportPolygonLimits:
         if horizon is None:  # the pendulum's time constant: the capture point
             z = com[2] - np.mean([robot.frame_position(q, k.frame)[2] for k in self.contacts if k.active])
             g = float(np.linalg.norm(robot.gravity)) if hasattr(robot, "gravity") else 9.81
-            horizon = float(np.sqrt(max(z, 1e-3) / g))
+            horizon = max(float(np.sqrt(max(z, 1e-3) / g)), dt)  # never below the period (a CoM near the contacts)
         cd = J @ qd
         drift = robot.com_jdot_qd(q, qd)[:2]
         d = np.einsum("ij,ij->i", c - a, normals)
