@@ -443,3 +443,27 @@ def test_a_nested_limit_set_hands_its_torque_rows_to_the_force_stage(icub):
         steps.append(st)
     np.testing.assert_array_equal(steps[0].qdd, steps[1].qdd)
     np.testing.assert_array_equal(steps[0].forces, steps[1].forces)
+
+
+def test_the_joint_formulation_widens_the_bounds_as_the_two_stage_one_does_without_contacts():
+    """iiwa joint 0 at 9 rad/s, 0.01 rad before its stop (tests/test_controller.py's case), with a tool contact
+    (not touching yet): the damper asks more than the efforts allow. Without contacts the torque rows win and the
+    bounds give way; the joint (q̈, f) step raised InfeasibleError instead. Now the same rule: bounds widened,
+    efforts within limits."""
+    from tasks import ExpertPDTask
+
+    iiwa = robots.load("kuka_iiwa")
+    lo, hi = iiwa.position_limits
+    q = np.array([0.0, 0.5, 0.0, -1.0, 0.0, 0.8, 0.0])
+    q[0] = hi[0] - 0.01
+    qd = np.zeros(7)
+    qd[0] = 9.0
+    reach = ExpertPDTask(iiwa, "ee", target=iiwa.frame_position(q, "ee"), kp=100.0, cov=1e-4, name="reach")
+    ctl = WholeBodyController(iiwa, PosturePrior(q, kp=10.0, cov=1.0), [reach], "qp", dt=1e-3,
+                              contacts=[PointContact("ee", mu=0.8, active=False)], contact_formulation="joint")
+    st = ctl.step(q, qd, 0.0)
+    assert st.result.info["bounds_widened"] > 0
+    assert np.all(np.abs(st.u) <= iiwa.torque_limits * (1 + 1e-6))
+    assert st.qdd[0] < -100.0  # braking
+    ref = WholeBodyController(iiwa, PosturePrior(q, kp=10.0, cov=1.0), [reach], "qp", dt=1e-3).step(q, qd, 0.0)
+    assert st.qdd[0] == pytest.approx(ref.qdd[0], rel=1e-3)  # as hard as without contacts

@@ -439,7 +439,16 @@ class WholeBodyController:
         robot, nv = self._robot, self._robot.nv
         h = robot.nonlinear_effects(q, qd)
         p, cons, lim = joint_problem(prior, constraints, limits, M, h, stack, self._force_std, self._torque_std)
-        res = self._solver.solve(p, cons, limits=lim)
+        try:
+            res = self._solver.solve(p, cons, limits=lim)
+        except InfeasibleError as e:
+            # as step's: the inequalities (cones, torque rows) win, the bounds on q̈ give way as little as they
+            # must, once (the widening LP sees the limits alone, not the dynamics row: exact on a fixed base)
+            widened = None if e.constraint_set != "bounds + inequalities" else widen_bounds(lim)
+            if widened is None:
+                raise
+            res = self._solver.solve(p, cons, limits=widened[0])
+            res.info["bounds_widened"] = widened[1]
         x = res.mean
         # Newton's rows and the contacts are physics, not preferences: a residual on them is a motion
         # no admissible force supports (qp's "limits win" would otherwise move them).  Judged on the residual, not
