@@ -199,12 +199,22 @@ def test_two_stage_forces_realise_the_commanded_motion(icub):
     tau = M @ st.qdd + h - J.T @ st.forces
     np.testing.assert_allclose(tau, st.u, atol=1e-9)
     assert np.abs(tau[:6]).max() < 1e-7 * icub.total_mass * 9.81
-    # least norm: f = f_p + N z minimises |f| over the base rows' solutions, inside the cones it is the QP's
+    # the least forces: min |f|² s.t. the base rows, the cones and the torque rows, solved here by another QP
+    # solver (quadprog) on the rows written out from the model (the unconstrained least-norm f leaves the cones
+    # here, by 0.75 N: the cones are active, the check is not the pseudo-inverse's)
+    import qpsolvers
+
+    s = st.contact_stack
     Jb = J[:, :6].T
     f_ln = np.linalg.lstsq(Jb, M[:6] @ st.qdd + h[:6], rcond=None)[0]
-    s = st.contact_stack
-    if (s.C @ f_ln - s.d).max() <= 0:
-        np.testing.assert_allclose(st.forces, f_ln, atol=1e-6)
+    assert (s.C @ f_ln - s.d).max() > 0.1
+    tau0 = (M @ st.qdd + h)[6:]
+    Jj = J[:, 6:].T
+    tmax = icub.torque_limits[6:]
+    G = np.vstack([s.C, -Jj, Jj])
+    hv = np.concatenate([s.d, tmax - tau0, tmax + tau0])
+    f_ref = qpsolvers.solve_qp(np.eye(s.nf), np.zeros(s.nf), G, hv, Jb, M[:6] @ st.qdd + h[:6], solver="quadprog")
+    np.testing.assert_allclose(st.forces, f_ref, atol=1e-6 * icub.total_mass * 9.81)
 
 
 def test_a_motion_friction_cannot_carry_moves_to_the_closest_supported_one(icub):
@@ -309,3 +319,151 @@ def test_the_joint_qp_tends_to_the_two_stage_one_as_the_force_prior_widens(icub)
     e4 = np.abs(qdd("qp", "joint", 1e4) - ref).max()
     assert 1e-9 < e4 < e3 < 1e-3
     assert 80 < e3 / e4 < 125, (e3, e4)
+
+
+# ---------------------------------------------------------------------- review: torque limits, no active contact
+@pytest.mark.parametrize("solver", ["bayes", "qp"])
+def test_torque_limits_hold_when_no_contact_is_active(solver):
+    """The controller takes the torque rows out of the limits once it has contacts (they are enforced in the force
+    stage, with the forces). With every contact inactive the force stage must still enforce them: the iiwa asked a
+    torque ~19× its effort limit gets ≤ τ_max with an inactive contact, as without contacts."""
+    from tasks import ExpertPDTask
+
+    arm = robots.load("kuka_iiwa")
+    q0 = np.array([0.0, 0.6, 0.0, -1.2, 0.0, 0.9, 0.0])
+    task = ExpertPDTask(arm, "ee", arm.frame_position(q0, "ee") + [0.5, 0.5, 0.5], kp=5000.0, cov=1e-6)
+    u = {}
+    for contacts in ((), [PointContact("ee", mu=0.8, active=False)]):
+        ctl = WholeBodyController(arm, PosturePrior(q0, kp=5.0), [task], solver, contacts=contacts, dt=1e-3)
+        st = ctl.step(q0, np.zeros(arm.nv), 0.0)
+        u[len(contacts)] = st.u
+        assert (np.abs(st.u) <= arm.torque_limits * (1 + 1e-6)).all(), np.abs(st.u).max()
+    assert np.abs(u[0]).max() == pytest.approx(arm.torque_limits.max(), rel=1e-6)  # the limit is active
+
+
+def test_supporting_forces_without_contacts_check_the_torque_limits():
+    """No contact, fixed base: no forces to find, but a q̈ whose torque M q̈ + h is past τ_max is not realised."""
+    arm = robots.load("kuka_iiwa")
+    q = np.zeros(arm.nv)
+    M, h = arm.mass_matrix(q), arm.nonlinear_effects(q, q)
+    s = stack_contacts([], arm, q, q, arm.torque_limits)
+    assert supporting_forces(np.zeros(arm.nv), M, h, s).shape == (0,)
+    big = np.linalg.solve(M, 2 * arm.torque_limits)
+    assert supporting_forces(big, M, h, s) is None
+
+
+# ---------------------------------------------------------------------- review: redundant hard contacts
+@pytest.fixture(scope="module")
+def icub_corners():
+    """The free-base iCub with a frame at each corner of each sole (SOLE's rectangle about l_sole / r_sole)."""
+    import icub_models
+
+    X, Y = SOLE["length"] / 2, SOLE["width"] / 2
+    frames = {f"{side}_{i}": (f"{side[0]}_sole", (sx * X, sy * Y, 0.0))
+              for side in ("left", "right") for i, (sx, sy) in enumerate(((1, 1), (-1, 1), (-1, -1), (1, -1)))}
+    return robots.from_urdf(icub_models.get_model_file("iCubGazeboV2_7"), fixed_base=False,
+                            frames={"left_foot": "l_sole", **frames})
+
+
+@pytest.mark.parametrize("solver, form", [("bayes", "two_stage"), ("qp", "joint"), ("hqp", "joint")])
+def test_soles_as_four_corner_points_carry_the_weight(icub_corners, solver, form):
+    """Each sole as four point contacts at its corners (a common model): 24 contact rows of which 12 are
+    independent. The hard rows are consistent, so the step must succeed in both formulations (the joint one had
+    refused it: a redundant hard task is flagged ill-conditioned although its residual is ~1e-12), and the
+    corners carry m g."""
+    r = icub_corners
+    q = standing(r)
+    corners = [PointContact(f"{side}_{i}", mu=0.8) for side in ("left", "right") for i in range(4)]
+    ctl = WholeBodyController(r, PosturePrior(q, kp=10.0), [CoMPDTask(r.com_position(q), kp=50.0)], solver,
+                              contacts=corners, contact_formulation=form, dt=1e-3, force_std=1e4)
+    st = ctl.step(q, np.zeros(r.nv), 0.0)
+    mg = r.total_mass * 9.81
+    assert sum(st.normal_forces.values()) == pytest.approx(mg, rel=1e-6)
+    assert np.abs(st.u[:6]).max() <= 1e-6 * mg
+    s = st.contact_stack
+    assert (s.C @ st.forces - s.d).max() <= 1e-9 * mg
+
+
+def test_sampling_with_the_joint_formulation_is_refused(icub):
+    """The joint (q̈, f) step returns the QP's optimum and never drew a sample: sample=True was silently the mean."""
+    q = standing(icub)
+    with pytest.raises(ConfigError, match="sample"):
+        WholeBodyController(icub, PosturePrior(q), [], "qp", contacts=feet(), contact_formulation="joint",
+                            sample=True, rng=0)
+    # two stages sample (the force stage then runs at the sample)
+    ctl = WholeBodyController(icub, PosturePrior(q), [], "qp", contacts=feet(), sample=True, rng=0, dt=1e-3)
+    a, b = (ctl.step(q, np.zeros(icub.nv), 0.0).qdd for _ in range(2))
+    assert np.abs(a - b).max() > 0
+
+
+def test_a_recorded_run_survives_a_contact_switching_on():
+    """A contact that goes on mid-run adds its constraint and diagnostics to the steps; the recorder wants the same
+    channels at every step (it raised 'channels differ from the first step'): an inactive contact's channels hold
+    NaN."""
+    from tasks import ExpertPDTask
+    from wbc.loop import Observer, run
+    from wbc.recorder import Recorder
+
+    arm = robots.load("kuka_iiwa")
+    q0 = np.array([0.0, 0.6, 0.0, -1.2, 0.0, 0.9, 0.0])
+    tool = PointContact("ee", mu=0.8, active=False)
+
+    class Switch(Observer):
+        def state(self, k, t, q, qd):
+            if k == 5:
+                tool.active = True
+
+    task = ExpertPDTask(arm, "ee", arm.frame_position(q0, "ee"), kp=30.0, cov=1e-3)
+    ctl = WholeBodyController(arm, PosturePrior(q0, kp=5.0), [task], "bayes", contacts=[tool])
+    rec = Recorder()
+    with robots.KinematicPlant(arm, dt=1e-3) as plant:
+        out = run(ctl, plant, q0, None, 0.01, sink=rec, observers=[Switch()])
+    assert out.ok, out.reason
+    cond = rec["cond/ee"]
+    assert cond.shape == (10,) and np.isnan(cond[:5]).all() and np.isfinite(cond[5:]).all()
+    assert np.isnan(rec["task_cov/ee"][:5]).all() and (rec["task_cov/ee"][5:] == 0).all()  # hard once on
+    assert np.isfinite(rec["cond/ee_expert"]).all()
+
+
+def test_a_nested_limit_set_hands_its_torque_rows_to_the_force_stage(icub):
+    """limits=[LimitSet([JointLimits()])] is the same limit as limits=[JointLimits()]: the torque rows leave the
+    backend's limits (they ignore the forces) and the force stage enforces them with the forces."""
+    from wbc.joint_limits import JointLimits
+    from wbc.limit_set import LimitSet
+
+    q = standing(icub)
+    qd = np.zeros(icub.nv)
+    steps = []
+    for limits in ([JointLimits()], [LimitSet([JointLimits()])]):
+        ctl = WholeBodyController(icub, PosturePrior(q, kp=10.0), [CoMPDTask(icub.com_position(q), kp=50.0)], "bayes",
+                                  contacts=feet(), limits=limits, dt=1e-3)
+        assert ctl.limits.limits(icub, q, qd).G is None
+        st = ctl.step(q, qd, 0.0)
+        assert st.contact_stack.tau_max is not None
+        steps.append(st)
+    np.testing.assert_array_equal(steps[0].qdd, steps[1].qdd)
+    np.testing.assert_array_equal(steps[0].forces, steps[1].forces)
+
+
+def test_the_joint_formulation_widens_the_bounds_as_the_two_stage_one_does_without_contacts():
+    """iiwa joint 0 at 9 rad/s, 0.01 rad before its stop (tests/test_controller.py's case), with a tool contact
+    (not touching yet): the damper asks more than the efforts allow. Without contacts the torque rows win and the
+    bounds give way; the joint (q̈, f) step raised InfeasibleError instead. Now the same rule: bounds widened,
+    efforts within limits."""
+    from tasks import ExpertPDTask
+
+    iiwa = robots.load("kuka_iiwa")
+    lo, hi = iiwa.position_limits
+    q = np.array([0.0, 0.5, 0.0, -1.0, 0.0, 0.8, 0.0])
+    q[0] = hi[0] - 0.01
+    qd = np.zeros(7)
+    qd[0] = 9.0
+    reach = ExpertPDTask(iiwa, "ee", target=iiwa.frame_position(q, "ee"), kp=100.0, cov=1e-4, name="reach")
+    ctl = WholeBodyController(iiwa, PosturePrior(q, kp=10.0, cov=1.0), [reach], "qp", dt=1e-3,
+                              contacts=[PointContact("ee", mu=0.8, active=False)], contact_formulation="joint")
+    st = ctl.step(q, qd, 0.0)
+    assert st.result.info["bounds_widened"] > 0
+    assert np.all(np.abs(st.u) <= iiwa.torque_limits * (1 + 1e-6))
+    assert st.qdd[0] < -100.0  # braking
+    ref = WholeBodyController(iiwa, PosturePrior(q, kp=10.0, cov=1.0), [reach], "qp", dt=1e-3).step(q, qd, 0.0)
+    assert st.qdd[0] == pytest.approx(ref.qdd[0], rel=1e-3)  # as hard as without contacts

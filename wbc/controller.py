@@ -41,11 +41,12 @@ from .contacts import Contact
 from .errors import ConfigError, InfeasibleError, InputError
 from .gaussian import Gaussian
 from .joint_limits import JointLimits
-from .limit_set import LimitSet, without_torque_rows
+from .limit_set import LimitSet, has_torque_rows, without_torque_rows
 from .linalg import spd_inverse
 from .problem import Limits
 from .robot import RobotModel
 from .solvers import Solver, SolveResult, limit_backends, make_solver
+from .solvers.base import hard_residual_tol
 from .solvers.infeasibility import widen_bounds
 from .solvers.limited import DAQP, SAMPLE_FLOOR, mode_under_limits
 from .validation import as_vector
@@ -174,7 +175,23 @@ class WholeBodyController:
         mode of docs/solvers.md, with Σ's eigenvalues floored at
         ``1e-12 λ_max`` so that a sample's rounding off the mean's range does
         not make it infeasible): the samples are those of the Gaussian inside
-        the limits and projected onto them outside.
+        the limits and projected onto them outside.  With contacts, only
+        ``contact_formulation="two_stage"`` samples (the force stage then runs
+        at the sample); ``"joint"`` with ``sample=True`` is refused.
+    contacts : sequence of wbc.contacts.Contact, optional
+        Where the robot touches the world (docs/contacts.md): each active
+        contact's kinematic constraint goes to the backend ahead of the tasks
+        (so ``result.diagnostics`` and ``step.constraints`` list the active
+        contacts first), and the torque becomes ``M q̈ + h − J_cᵀ f`` with
+        forces in their cones.  A free-flyer base runs the force stage with or
+        without contacts.  The torque rows of a ``JointLimits`` among the
+        limits move to the force stage (they involve ``f``).
+    contact_formulation : "two_stage" (default) or "joint"
+        :mod:`wbc.contact_forces`: the backend's q̈ then the least forces (any
+        backend), or one QP over ``(q̈, f)`` (``qp``, ``hqp``).
+    force_std, torque_std : float, optional
+        The joint formulation's force prior σ_f (N, default 1000) and torque
+        cost σ_τ (N·m, default none).
 
     The configuration is checked at construction and read-only afterwards
     (``robot``, ``tasks``, ``solver``, … are properties): build a new
@@ -238,6 +255,9 @@ class WholeBodyController:
         if contact_formulation == "joint" and self._solver.name not in JOINT_BACKENDS:
             raise ConfigError(f"contact_formulation='joint' is one QP over (q̈, f): solver must be one of "
                               f"{', '.join(JOINT_BACKENDS)}, got {self._solver.name!r} (use 'two_stage')")
+        if contact_formulation == "joint" and sample and (self._contacts or unactuated_rows(robot)):
+            raise ConfigError("contact_formulation='joint' returns the (q̈, f) QP's optimum and draws no sample: "
+                              "sample=True needs contact_formulation='two_stage'")
         if contact_formulation == "joint" and self._solver.needs_mass_matrix:
             raise ConfigError("contact_formulation='joint' takes no mass-matrix weighting (the variables hold forces)")
         if not (isinstance(force_std, (int, float, np.integer, np.floating)) and math.isfinite(force_std)
@@ -256,9 +276,8 @@ class WholeBodyController:
         # the torque rows of the limits involve the contact forces: the contact stage takes them over
         self._contact_torque = False
         if self._contact_stage:
-            with_rows = limits.sources if isinstance(limits, LimitSet) else (limits,)
-            self._contact_torque = any(isinstance(s, JointLimits) and s.torque for s in with_rows)
-            limits = limits.map(without_torque_rows) if isinstance(limits, LimitSet) else without_torque_rows(limits)
+            self._contact_torque = has_torque_rows(limits)
+            limits = without_torque_rows(limits)
         self._limits = limits
         self._dt: float | None = None
         if dt is not None:
@@ -420,13 +439,24 @@ class WholeBodyController:
         robot, nv = self._robot, self._robot.nv
         h = robot.nonlinear_effects(q, qd)
         p, cons, lim = joint_problem(prior, constraints, limits, M, h, stack, self._force_std, self._torque_std)
-        res = self._solver.solve(p, cons, limits=lim)
+        try:
+            res = self._solver.solve(p, cons, limits=lim)
+        except InfeasibleError as e:
+            # as step's: the inequalities (cones, torque rows) win, the bounds on q̈ give way as little as they
+            # must, once (the widening LP sees the limits alone, not the dynamics row: exact on a fixed base)
+            widened = None if e.constraint_set != "bounds + inequalities" else widen_bounds(lim)
+            if widened is None:
+                raise
+            res = self._solver.solve(p, cons, limits=widened[0])
+            res.info["bounds_widened"] = widened[1]
         x = res.mean
         # Newton's rows and the contacts are physics, not preferences: a residual on them is a motion
-        # no admissible force supports (qp's "limits win" would otherwise move them)
+        # no admissible force supports (qp's "limits win" would otherwise move them).  Judged on the residual, not
+        # the incompatible flag: consistent but redundant hard rows (a sole as four corner points) are flagged
+        # ill-conditioned although met
         nhard = (1 if stack.nb else 0) + len(stack.contacts)
-        for d in res.diagnostics[:nhard]:
-            if d.hard and d.incompatible:
+        for c, d in zip(cons[:nhard], res.diagnostics[:nhard]):
+            if d.hard and d.residual > hard_residual_tol(c, x):
                 raise UnsupportedMotionError(describe_unsupported(stack, robot, q)
                                              + f" ({d.name!r} left with residual {d.residual:.3g})")
         qdd, f = x[:nv], x[nv:]
