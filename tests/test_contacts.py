@@ -467,3 +467,49 @@ def test_the_joint_formulation_widens_the_bounds_as_the_two_stage_one_does_witho
     assert st.qdd[0] < -100.0  # braking
     ref = WholeBodyController(iiwa, PosturePrior(q, kp=10.0, cov=1.0), [reach], "qp", dt=1e-3).step(q, qd, 0.0)
     assert st.qdd[0] == pytest.approx(ref.qdd[0], rel=1e-3)  # as hard as without contacts
+
+
+def test_the_torque_objective_keeps_the_most_headroom(icub):
+    """force_objective="torques": the same rows as the least forces, the objective Σ (τ_j/τ_max,j)²; its torques
+    are no worse by that measure than the least forces' (optimality), and it matches quadprog on the same QP."""
+    import quadprog
+
+    from wbc.contact_forces import FORCE_REGULARIZATION, headroom_weights
+
+    q = standing(icub)
+    tasks = [CoMPDTask(icub.com_position(q) + [0.01, 0.02, 0.0], kp=30.0)]
+    steps = {}
+    for obj in ("forces", "torques"):
+        ctl = WholeBodyController(icub, PosturePrior(q, kp=10.0), tasks, "bayes", contacts=feet(), dt=1e-3,
+                                  force_objective=obj)
+        steps[obj] = ctl.step(q, np.zeros(icub.nv), 0.0)
+    a, b = steps["forces"], steps["torques"]
+    assert "support_moved" not in a.result.info and "support_moved" not in b.result.info
+    np.testing.assert_allclose(a.qdd, b.qdd, atol=1e-12)  # the same motion, other forces
+    assert np.abs(a.forces - b.forces).max() > 1.0  # N: the objective matters (two soles: 6 free directions)
+    w = headroom_weights(icub.torque_limits, 6)
+    cost = lambda st: float(np.sum((w * st.u[6:]) ** 2))  # noqa: E731
+    assert cost(b) < cost(a)
+    s = b.contact_stack
+    assert (s.C @ b.forces - s.d).max() <= 1e-9 * icub.total_mass * 9.81
+    # the same QP by quadprog: min ½ fᵀHf + cᵀf, equalities J_bᵀ f = g_b, cones, torque rows
+    M, h = icub.mass_matrix(q), icub.nonlinear_effects(q, np.zeros(icub.nv))
+    g = M @ b.qdd + h
+    JW = s.J[:, 6:] * w
+    H = JW @ JW.T + FORCE_REGULARIZATION * np.eye(s.nf)
+    c = -JW @ (w * g[6:])
+    tm = icub.torque_limits[6:]
+    Jj = s.J[:, 6:]
+    A = np.vstack([s.J[:, :6].T, -s.C, Jj.T, -Jj.T])   # quadprog: Aᵀ... as rows, ≥ b
+    bq = np.concatenate([g[:6], -s.d, g[6:] - tm, -g[6:] - tm])
+    f_ref = quadprog.solve_qp(H, -c, A.T, bq, meq=6)[0]
+    np.testing.assert_allclose(b.forces, f_ref, atol=1e-6 * icub.total_mass * 9.81)
+
+
+def test_force_objective_is_checked(icub):
+    q = standing(icub)
+    with pytest.raises(ConfigError, match="force_objective"):
+        WholeBodyController(icub, PosturePrior(q), [], "bayes", contacts=feet(), force_objective="least")
+    with pytest.raises(ConfigError, match="two-stage"):
+        WholeBodyController(icub, PosturePrior(q), [], "qp", contacts=feet(), contact_formulation="joint",
+                            force_objective="torques")

@@ -18,6 +18,7 @@
     formulation = "two_stage"   # or "joint": one QP over (q̈, f), solvers qp and hqp
     force_std = 1000.0   # N, the joint formulation's force prior
     torque_std = 31.6    # N·m, the joint formulation's torque cost (omit: none)
+    force_objective = "forces"  # or "torques": the two-stage forces with the most headroom
 
 Unknown sections, unknown keys and values of the wrong type are rejected with
 a :class:`wbc.errors.ConfigError` that names the key.  Other layers (the
@@ -114,7 +115,7 @@ def limits_config(table: Mapping[str, Any], where: str = "[limits]") -> JointLim
 #: The keys of a ``[contacts]`` table, their types, and the controller keyword each sets.
 CONTACT_KEYS: dict[str, tuple[tuple[type, ...], str]] = {
     "formulation": ((str,), "contact_formulation"), "force_std": ((int, float), "force_std"),
-    "torque_std": ((int, float), "torque_std"),
+    "torque_std": ((int, float), "torque_std"), "force_objective": ((str,), "force_objective"),
 }
 
 
@@ -133,6 +134,8 @@ def contacts_config(table: Mapping[str, Any], where: str = "[contacts]") -> dict
     formulation = out.get("contact_formulation", "two_stage")
     if formulation not in ("two_stage", "joint"):
         raise ConfigError(f"{where} formulation must be 'two_stage' or 'joint', got {formulation!r}")
+    if out.get("force_objective", "forces") not in ("forces", "torques"):
+        raise ConfigError(f"{where} force_objective must be 'forces' or 'torques', got {out['force_objective']!r}")
     for kw in ("force_std", "torque_std"):
         if kw in out and not out[kw] > 0:
             raise ConfigError(f"{where} {kw} must be positive, got {out[kw]!r}")

@@ -58,6 +58,7 @@ from .solvers.qp_backends import QPBackend, QPData
 __all__ = [
     "FORCE_REGULARIZATION",
     "ContactStack",
+    "headroom_weights",
     "UnsupportedMotionError",
     "closest_supported",
     "joint_problem",
@@ -174,8 +175,13 @@ def _torque_rows(s: ContactStack, tau0: np.ndarray) -> tuple[np.ndarray, np.ndar
 
 
 def supporting_forces(qdd: np.ndarray, M: np.ndarray, h: np.ndarray, s: ContactStack,
-                      backend: QPBackend = DAQP) -> np.ndarray | None:
-    """The least forces ``f`` (nf,) realising ``qdd`` (module docstring, stage (a)); None if there are none."""
+                      backend: QPBackend = DAQP, torque_weights: np.ndarray | None = None) -> np.ndarray | None:
+    """The least forces ``f`` (nf,) realising ``qdd`` (module docstring, stage (a)); None if there are none.
+
+    ``torque_weights`` ``w`` (nv − nb,), 1/(N·m): instead of ``½|f|²``, the forces that leave the least
+    weighted joint torques, ``min ½ Σ_j (w_j τ_j)² + ½ ε |f|²`` with ``τ = M_j q̈ + h_j − J_jᵀ f``
+    (``ε`` = :data:`FORCE_REGULARIZATION`); with ``w = 1/τ_max`` the joints keep the most headroom to their
+    effort limits in the least-squares sense (:func:`headroom_weights`)."""
     nf, nb = s.nf, s.nb
     g = M @ qdd + h
     if nf == 0:  # no forces to find: the motion is realised if the base rows balance and the torques are within
@@ -191,11 +197,27 @@ def supporting_forces(qdd: np.ndarray, M: np.ndarray, h: np.ndarray, s: ContactS
         rows.append(tr[0])
         los.append(tr[1])
         his.append(tr[2])
-    data = QPData(np.eye(nf), np.zeros(nf), E, e, np.concatenate(rows), np.concatenate(los), np.concatenate(his))
+    if torque_weights is None:
+        H, c = np.eye(nf), np.zeros(nf)
+    else:  # ½|W (τ₀ − J_jᵀ f)|² + ½ ε|f|²
+        JW = s.J[:, nb:] * torque_weights
+        H = JW @ JW.T + FORCE_REGULARIZATION * np.eye(nf)
+        c = -JW @ (torque_weights * g[nb:])
+    data = QPData(H, c, E, e, np.concatenate(rows), np.concatenate(los), np.concatenate(his))
     f, _ = backend.solve(data)
     if f is None or not _balanced(qdd, M, h, s, f):
         return None
     return f
+
+
+def headroom_weights(tau_max: np.ndarray, nb: int) -> np.ndarray:
+    """``w_j = 1/τ_max,j`` (1/(N·m)) for the actuated joints with a finite effort limit, 0 for the others
+    (an unlimited joint has no headroom to keep): the weights of :func:`supporting_forces`'s torque objective."""
+    t = np.asarray(tau_max, dtype=float)[nb:]
+    w = np.zeros_like(t)
+    fin = np.isfinite(t) & (t > 0)
+    w[fin] = 1.0 / t[fin]
+    return w
 
 
 def _balanced(qdd: np.ndarray, M: np.ndarray, h: np.ndarray, s: ContactStack, f: np.ndarray) -> bool:

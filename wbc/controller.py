@@ -30,6 +30,7 @@ from .constraints import SoftConstraint
 from .contact_forces import (
     ContactStack,
     UnsupportedMotionError,
+    headroom_weights,
     closest_supported,
     describe_unsupported,
     joint_problem,
@@ -56,6 +57,8 @@ _F64 = np.dtype(np.float64)
 CONTACT_FORMULATIONS = ("two_stage", "joint")
 #: The backends that solve the joint (q̈, f) problem.
 JOINT_BACKENDS = ("qp", "hqp")
+#: How the two-stage formulation chooses among the forces that realise a q̈ (wbc.contact_forces.supporting_forces).
+FORCE_OBJECTIVES = ("forces", "torques")
 #: σ_f of the joint formulation's force prior, N (a weak pull of the forces towards zero).
 DEFAULT_FORCE_STD = 1e3
 
@@ -192,6 +195,12 @@ class WholeBodyController:
     force_std, torque_std : float, optional
         The joint formulation's force prior σ_f (N, default 1000) and torque
         cost σ_τ (N·m, default none).
+    force_objective : "forces" (default) or "torques"
+        Which of the forces that realise the two-stage formulation's ``q̈`` are
+        taken: the least ``|f|²``, or those that leave the joint torques
+        smallest relative to their effort limits, ``Σ (τ_j/τ_max,j)²`` (the
+        most headroom; a palm leaning on a table then loads the weak wrist
+        only as much as it must).
 
     The configuration is checked at construction and read-only afterwards
     (``robot``, ``tasks``, ``solver``, … are properties): build a new
@@ -203,7 +212,8 @@ class WholeBodyController:
                  prior_covariance: str = "task", mass_scale: float = 1.0, sample: bool = False,
                  rng: np.random.Generator | int | None = None, dt: float | None = None,
                  contacts: Sequence[Contact] = (), contact_formulation: str = "two_stage",
-                 force_std: float = DEFAULT_FORCE_STD, torque_std: float | None = None):
+                 force_std: float = DEFAULT_FORCE_STD, torque_std: float | None = None,
+                 force_objective: str = "forces"):
         self._robot = robot
         self._prior_task = prior
         self._tasks = tuple(tasks)
@@ -268,6 +278,15 @@ class WholeBodyController:
                 and torque_std > 0)):
             raise ConfigError(f"torque_std is the joint formulation's torque cost: a positive number of N·m with "
                               f"contact_formulation='joint', got {torque_std!r} with {contact_formulation!r}")
+        if force_objective not in FORCE_OBJECTIVES:
+            raise ConfigError(f"force_objective must be one of {', '.join(FORCE_OBJECTIVES)}, got {force_objective!r}")
+        if force_objective != "forces" and contact_formulation != "two_stage":
+            raise ConfigError("force_objective chooses the forces of the two-stage formulation; the joint one has "
+                              "force_std and torque_std")
+        self._force_objective = force_objective
+        self._torque_weights: np.ndarray | None = None
+        if force_objective == "torques":
+            self._torque_weights = headroom_weights(robot.torque_limits, unactuated_rows(robot))
         self._formulation = contact_formulation
         self._force_std = float(force_std)
         self._torque_std = None if torque_std is None else float(torque_std)
@@ -422,7 +441,7 @@ class WholeBodyController:
         if stack is None:
             return ControlStep(t, qdd, self._torque(q, qd, qdd, M), result, prior, constraints, M, robot, q.copy())
         h = robot.nonlinear_effects(q, qd)
-        f = supporting_forces(qdd, M, h, stack)
+        f = supporting_forces(qdd, M, h, stack, torque_weights=self._torque_weights)
         if f is None:  # stage (a), second QP: the supported q̈ most probable under the backend's Gaussian
             sol = closest_supported(qdd, result.cov, M, h, stack, kw.get("limits"))
             if sol is None:
