@@ -290,9 +290,8 @@ def test_controller_contact_configuration_errors(icub):
         WholeBodyController(icub, prior, [], "bayes", contacts=["left_foot"])
     with pytest.raises(ConfigError, match="force_std"):
         WholeBodyController(icub, prior, [], "qp", contacts=feet(), contact_formulation="joint", force_std=0)
-    ctl = WholeBodyController(icub, prior, [], "bayes", contacts=[SurfaceContact("nowhere", mu=1, **SOLE)], dt=1e-3)
-    with pytest.raises(UnknownNameError, match="nowhere"):
-        ctl.step(q, np.zeros(icub.nv), 0.0)
+    with pytest.raises(UnknownNameError, match="nowhere"):  # at construction, not at the first step
+        WholeBodyController(icub, prior, [], "bayes", contacts=[SurfaceContact("nowhere", mu=1, **SOLE)], dt=1e-3)
 
 
 def test_the_joint_qp_tends_to_the_two_stage_one_as_the_force_prior_widens(icub):

@@ -39,7 +39,7 @@ from .contact_forces import (
     unactuated_rows,
 )
 from .contacts import Contact
-from .errors import ConfigError, InfeasibleError, InputError
+from .errors import ConfigError, InfeasibleError, InputError, UnknownNameError
 from .gaussian import Gaussian
 from .joint_limits import JointLimits
 from .limit_set import LimitSet, has_torque_rows, without_torque_rows
@@ -255,6 +255,8 @@ class WholeBodyController:
             if not isinstance(c, Contact):
                 raise ConfigError(f"contacts must be wbc.contacts.Contact objects (PointContact, SurfaceContact), "
                                   f"got {type(c).__name__}")
+            if c.frame not in robot.frames:  # named here, not at the first step
+                raise UnknownNameError(f"frame of contact {c.name!r}", c.frame, robot.frames)
         cnames = [c.name for c in self._contacts]
         clash = sorted({n for n in cnames if cnames.count(n) > 1 or n in names})
         if clash:

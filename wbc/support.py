@@ -19,7 +19,7 @@ damper over the horizon ``h`` — the joint limits' form (docs/solvers.md):
 so that the distance to an edge shrinks at most by the factor ``1 − dt/h``
 per step and the edge is approached, not crossed.  The default horizon is
 the linear inverted pendulum's time constant ``h = 1/ω = √(z/g)`` (``z`` the
-CoM's height above the contacts, ``g`` the gravity's norm), computed every
+CoM's height above the lowest active contact, ``g`` the gravity's norm), computed every
 step: the constraint on the next step's velocity then reads
 ``n_iᵀ(c + ċ'/ω − a_i) ≥ margin``, the capture point ``ξ = c + ċ/ω`` kept
 ``margin`` inside — a CoM that can still stop above the polygon.  (A horizon
@@ -173,7 +173,8 @@ class SupportPolygonLimits:
         J = robot.com_jacobian(q)[:2]
         horizon = self.horizon
         if horizon is None:  # the pendulum's time constant: the capture point
-            z = com[2] - np.mean([robot.frame_position(q, k.frame)[2] for k in self.contacts if k.active])
+            # the pendulum's length above the ground: the lowest active contact (a palm on a table is higher)
+            z = com[2] - min(robot.frame_position(q, k.frame)[2] for k in self.contacts if k.active)
             g = float(np.linalg.norm(robot.gravity)) if hasattr(robot, "gravity") else 9.81
             horizon = max(float(np.sqrt(max(z, 1e-3) / g)), dt)  # never below the period (a CoM near the contacts)
         cd = J @ qd
