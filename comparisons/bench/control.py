@@ -219,8 +219,10 @@ def floating_rows(n_states: int = 200, seed: int = 0) -> list[dict[str, Any]]:
         ctrl = WholeBodyController(robot, PosturePrior(q0, kp=10.0, cov=1.0), tasks, make_solver(sname, **opts),
                                    contacts=contacts, contact_formulation=form, dt=1e-3)
         us = step_us(lambda q, qd: ctrl.step(q, qd, 0.0), states)
+        # placo_us: for these rows the peer is placo's DynamicsSolver (the torque-level one), the same figure
         row = {"robot": "icub_floating", "solver": label, "limits": True, "contact_formulation": form,
-               "step_us": us, "placo_dynamics_us": placo_us, "ratio_to_placo_dynamics": us / placo_us}
+               "step_us": us, "placo_dynamics_us": placo_us, "ratio_to_placo_dynamics": us / placo_us,
+               "placo_us": placo_us, "ratio_to_placo": us / placo_us}
         if placo_err:
             row["placo_error"] = placo_err
         rows.append(row)
