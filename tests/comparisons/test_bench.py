@@ -61,3 +61,16 @@ def test_robots_bench_reports_every_metric():
     keys = {"kinematics_us", "cached_us", "crba_us", "nle_us", "distance_us", "link_distances_us",
             "sim_speed_raw", "sim_speed_computed_torque", "sim_speed_kinematic"}
     assert keys <= set(res["planar7"]) and all(v > 0 for v in res["planar7"].values())
+
+
+def test_the_floating_icub_rows_have_our_step_and_placos_dynamics_solver_in_the_same_run():
+    pytest.importorskip("placo")
+    from comparisons.bench.control import FLOATING_SOLVERS, floating_rows
+
+    rows = floating_rows(n_states=3)
+    assert [r["solver"] for r in rows] == [label for label, *_ in FLOATING_SOLVERS]
+    for r in rows:
+        assert r["robot"] == "icub_floating" and "placo_error" not in r
+        assert r["step_us"] > 0 and r["placo_dynamics_us"] > 0
+        assert r["ratio_to_placo_dynamics"] == pytest.approx(r["step_us"] / r["placo_dynamics_us"])
+    json.dumps(rows)
