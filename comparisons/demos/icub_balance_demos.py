@@ -326,3 +326,59 @@ def task_demos(robot: RobotModel, side: str, name: str, n: int, rng: np.random.G
             "coords": "hand, com: world (sole level, icub_balance_scenario.to_world); target, ends: root_link",
             "scenario": sc.__name__, "knee_bend": sc.KNEE_BEND, "noise": bool(noise), "generator": __name__}
     return DemoSet(f"{side}-{name}", ts, channels, meta)
+
+
+# ------------------------------------------------------------------ figures
+def summary(robot: RobotModel, n: int = 10, seed: int = 0, record_dt: float = 0.01, sub_dt: float = 0.002,
+            noise: bool = True) -> list[dict]:
+    """Per task, ``n`` demonstrations and their figures: generation time (s), durations (s), the largest end
+    error to the drawn end (m), the heel's height above the table and its normal's tilt (deg) at the end, the
+    end speed (m/s, last interval) and the least joint margin (rad)."""
+    import time
+
+    lo, hi = robot.position_limits
+    rows = []
+    for k, (side, name) in enumerate([*(("left", c) for c in sc.CONTACTS), *(("right", o) for o in sc.OBJECTS)]):
+        t0 = time.perf_counter()
+        d = task_demos(robot, side, name, n, np.random.default_rng(seed + k), record_dt, sub_dt, noise=noise)
+        row = {"task": d.name, "seconds": time.perf_counter() - t0,
+               "duration": (min(d.meta["durations"]), max(d.meta["durations"]))}
+        x_end = np.array([x[-1] for x in d.channels["hand"]])
+        row["end_error"] = float(np.linalg.norm(x_end - np.array(d.meta["ends_world"]), axis=1).max())
+        row["target_spread"] = float(np.linalg.norm(np.array(d.meta["ends"]) - np.array(d.meta["target"]), axis=1).max())
+        row["end_speed"] = float(max(np.linalg.norm(x[-1] - x[-2]) / (t[-1] - t[-2])
+                                     for t, x in zip(d.times, d.channels["hand"])))
+        row["joint_margin"] = float(min(np.minimum(q - lo, hi - q).min() for q in d.channels["q"]))
+        if side == "left":
+            top = float(sc.to_world(np.array([0.0, 0.0, sc.TABLE_Z]))[2])
+            row["height"] = float(np.abs(x_end[:, 2] - top).max())
+            row["tilt_deg"] = float(max(np.degrees(_tilt(nz[-1])) for nz in d.channels["normal"]))
+        rows.append(row)
+    return rows
+
+
+def main(argv: list[str] | None = None) -> None:
+    import argparse
+
+    from .icub_palm import load_fixed
+
+    ap = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
+    ap.add_argument("--n", type=int, default=10)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--record-dt", type=float, default=0.01)
+    ap.add_argument("--sub-dt", type=float, default=0.002)
+    ap.add_argument("--no-noise", action="store_true", help="the tracked trajectories without measurement noise")
+    a = ap.parse_args(argv)
+    rows = summary(load_fixed(), a.n, a.seed, a.record_dt, a.sub_dt, not a.no_noise)
+    print("| task | time (s) | durations (s) | end error (mm) | end spread (mm) | end speed (cm/s) | "
+          "heel height (mm) | tilt (deg) | joint margin (rad) |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        print(f"| {r['task']} | {r['seconds']:.1f} | {r['duration'][0]:.2f}–{r['duration'][1]:.2f} | "
+              f"{1e3 * r['end_error']:.2f} | {1e3 * r['target_spread']:.1f} | {100 * r['end_speed']:.2f} | "
+              + (f"{1e3 * r['height']:.2f} | {r['tilt_deg']:.3f}" if "height" in r else "– | –")
+              + f" | {r['joint_margin']:.3f} |")
+
+
+if __name__ == "__main__":
+    main()
