@@ -47,7 +47,13 @@ through the table.  A draw of (via point, wobble) whose reference dips below
 ``TABLE_Z`` anywhere on a 201-point phase grid is drawn again (at most
 ``MAX_REDRAWS`` times, :class:`~wbc.errors.InputError` after that); the near-end
 approach is from above when the via point's bend plus the wobble is upward,
-which most draws are (bend 6 cm ± 2 cm against a wobble of about 2 cm).
+which most draws are (bend 6 cm ± 2 cm against a wobble of about 2 cm): 2–3 % of the draws are redrawn
+(300 demonstrations per contact, seed 0).
+
+Figures (``python -m comparisons.demos.icub_balance_demos [--no-noise]``, 10 per task, 10 ms / 2 ms): without
+noise every left demonstration ends within 0.01 mm of its drawn end, the normal within 0.002° of vertical,
+at 0.2–0.4 cm/s, every joint ≥ ``TRACK_MARGIN`` inside its limits; the right ones within 0.01 mm.  About
+1.5 s of CPU per left and 0.5 s per right demonstration.
 
 World coordinates: ``p_world = p_root + ROOT_IN_WORLD`` (no rotation,
 :func:`comparisons.demos.icub_balance_scenario.to_world`); the CoM is the
