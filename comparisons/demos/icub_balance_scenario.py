@@ -175,28 +175,82 @@ def free_posture(q_fixed: np.ndarray, root: np.ndarray | None = None) -> np.ndar
     return np.concatenate([root, [0.0, 0.0, 0.0, 1.0], np.asarray(q_fixed, dtype=float)])
 
 
+#: the right hand's grasp frame (module docstring, "The right hand's grasp frame"): its link and origin (m, link
+#: coordinates; :func:`grasp_point` to 0.1 mm, tested), axes those of the link
+GRASP_FRAME = "right_grasp"
+GRASP_LINK = "r_hand"
+GRASP_IN_HAND = np.array([-0.0763, -0.0113, 0.0306])
+#: the grasp frame's z in ``r_hand`` coordinates: the palm face's normal *into* the hand (:func:`grasp_point`,
+#: to 1e-4, tested); the IK turns it onto the world's +z (the palm faces down, rule 2)
+GRASP_Z_IN_HAND = np.array([0.1169, 0.9906, 0.0711])
+
+
+def grasp_rotation() -> np.ndarray:
+    """(3, 3): the grasp frame's axes (columns x, y, z) in ``r_hand`` coordinates: z = GRASP_Z_IN_HAND
+    (normalised), x = the fingers' direction (``r_hand`` −x) projected on the palm's plane, y = z × x."""
+    z = GRASP_Z_IN_HAND / np.linalg.norm(GRASP_Z_IN_HAND)
+    fingers = np.array([-1.0, 0.0, 0.0])
+    x = fingers - (fingers @ z) * z
+    x /= np.linalg.norm(x)
+    return np.column_stack([x, np.cross(z, x), z])
+
+#: the links of the right arm and hand (the clearance check of rule 2)
+RIGHT_ARM_LINKS = ("r_shoulder_1", "r_shoulder_2", "r_shoulder_3", "r_upper_arm", "r_elbow_1", "r_forearm",
+                   "r_wrist_1", "r_hand")
+
+#: the fixed-root model's frames (``robots.load("icub")``'s, and the grasp frame)
+FIXED_FRAMES = {"left_hand": "l_hand", "right_hand": "r_hand", "torso": "chest", "hip": "root_link",
+                "left_foot": "l_sole", "right_foot": "r_sole",
+                GRASP_FRAME: (GRASP_LINK, tuple(float(x) for x in GRASP_IN_HAND), grasp_rotation())}
 #: extra frames of the free-base model: the sole boxes' bottom-face centres (the SurfaceContacts' frames)
 SOLE_FRAMES = {
     "left_sole_box": ("l_sole", (base.SOLE_BOX["left_foot"][0], base.SOLE_BOX["left_foot"][1], SOLE_BOTTOM_Z)),
     "right_sole_box": ("r_sole", (base.SOLE_BOX["right_foot"][0], base.SOLE_BOX["right_foot"][1], SOLE_BOTTOM_Z)),
 }
-FREE_FRAMES = {"left_hand": "l_hand", "right_hand": "r_hand", "torso": "chest", "hip": "root_link",
-               "left_foot": "l_sole", "right_foot": "r_sole", **SOLE_FRAMES}
+FREE_FRAMES = {**FIXED_FRAMES, **SOLE_FRAMES}
 
 
-def load_free(limits: bool = True):
-    """The free-base iCub (``iCubGazeboV2_7``) with :data:`FREE_FRAMES`; ``limits``: the preset's ICUB_LIMITS."""
+def grasp_point(robot: RobotModel) -> tuple[np.ndarray, np.ndarray]:
+    """The grasp frame's origin (3,) and z axis (3,) in ``r_hand`` coordinates (m), by the rule of the module
+    docstring: the centre of the largest rectangle inscribed in the largest face of ``r_hand``'s collision hull
+    whose outward normal is within 18° of the link's −y (the palm side; the fingers along −x), its length along
+    the fingers' direction projected on the face (:func:`comparisons.demos.icub_palm.face_patch`); z the
+    face's normal into the hand."""
+    from . import icub_palm as ip  # icub_palm imports this module
+
+    faces = ip.hull_faces(ip.hand_hull(robot, GRASP_LINK))
+    palm = ip.face_near(faces, np.array([0.0, -1.0, 0.0]))
+    return ip.face_patch(GRASP_FRAME, palm, along=(-1.0, 0.0, 0.0), link=GRASP_LINK).centre, -palm.n
+
+
+def _icub(fixed_base: bool, frames: dict, limits: bool) -> RobotModel:
     import icub_models
 
     import robots
     from robots.limit_tables import ICUB_LIMITS
 
-    return robots.from_urdf(icub_models.get_model_file("iCubGazeboV2_7"), fixed_base=False, frames=FREE_FRAMES,
-                            name="icub_free", limit_overrides=ICUB_LIMITS if limits else None)
+    path = icub_models.get_model_file("iCubGazeboV2_7")
+    share = path.parents[3] if len(path.parents) > 3 else path.parent  # as robots.presets.icub (the meshes)
+    return robots.from_urdf(path, fixed_base=fixed_base, frames=frames, name="icub" if fixed_base else "icub_free",
+                            package_dirs=[share], limit_overrides=ICUB_LIMITS if limits else None)
 
 
-def table_in_world() -> tuple[np.ndarray, tuple[float, float], float]:
+def load_fixed(limits: bool = True, extra: dict | None = None) -> RobotModel:
+    """The fixed-root iCub of ``robots.load("icub")`` with :data:`FIXED_FRAMES` (+ ``extra`` frames): the IK's."""
+    return _icub(True, {**FIXED_FRAMES, **(extra or {})}, limits)
+
+
+def load_free(limits: bool = True, extra: dict | None = None) -> RobotModel:
+    """The free-base iCub (``iCubGazeboV2_7``) with :data:`FREE_FRAMES` (+ ``extra``); ``limits``: the preset's
+    ICUB_LIMITS."""
+    return _icub(False, {**FREE_FRAMES, **(extra or {})}, limits)
+
+
+def table_in_world(table_z: float | None = None, edge_x: float | None = None
+                   ) -> tuple[np.ndarray, tuple[float, float], float]:
     """``(centre (x, y), (depth, width), top height)`` of the table in the world frame (m), for
-    :meth:`robots.BulletPlant.add_table`."""
-    centre = to_world(np.array([TABLE_EDGE_X - TABLE_SIZE[0] / 2.0, 0.0, TABLE_Z]))
+    :meth:`robots.BulletPlant.add_table`; ``table_z``, ``edge_x`` (root_link): TABLE_Z, TABLE_EDGE_X by default."""
+    z = TABLE_Z if table_z is None else table_z
+    x = TABLE_EDGE_X if edge_x is None else edge_x
+    centre = to_world(np.array([x - TABLE_SIZE[0] / 2.0, 0.0, z]))
     return centre[:2], TABLE_SIZE, float(centre[2])

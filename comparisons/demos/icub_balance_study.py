@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import argparse
 import itertools
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.optimize import linprog, minimize
@@ -46,19 +46,47 @@ class Scene:
     free: RobotModel
     kappa: float = sc.KNEE_BEND
     root: np.ndarray | None = None  # root in the world frame; None: sc.root_in_world(robot, kappa)
+    probes: dict = field(default_factory=dict)  # {(table z, edge x): TableProbe}, opened on first use
 
     def __post_init__(self) -> None:
         if self.root is None:
             self.root = sc.root_in_world(self.robot, self.kappa)
 
     @classmethod
-    def load(cls, kappa: float = sc.KNEE_BEND) -> Scene:
-        import robots
+    def load(cls, kappa: float = sc.KNEE_BEND, heel: bool = False) -> Scene:
+        """Both models with the grasp frame (``sc.load_fixed``/``sc.load_free``); ``heel``: also the left hand's
+        contact frames of :func:`comparisons.demos.icub_palm.contact_frames` (``left_palm_heel``, ...)."""
+        extra = None
+        if heel:
+            from . import icub_palm as ip
 
-        return cls(robots.load("icub"), sc.load_free(), kappa)
+            extra = ip.contact_frames(sc.load_fixed())
+        return cls(sc.load_fixed(extra=extra), sc.load_free(extra=extra), kappa)
 
     def at(self, kappa: float) -> Scene:
         return Scene(self.robot, self.free, kappa)
+
+
+class TableProbe:
+    """The free iCub in pybullet (DIRECT) with the scenario's table (``sc.table_in_world``), for distances."""
+
+    def __init__(self, free: RobotModel, table_z: float, edge_x: float, root: np.ndarray):
+        import robots
+        from robots.plant import Floor
+
+        self.plant = robots.BulletPlant(free, dt=1e-3, floor=Floor(friction=sc.SOLE_MU))
+        centre = np.asarray(root, float) + [edge_x - sc.TABLE_SIZE[0] / 2.0, 0.0, table_z]  # as sc.table_in_world
+        centre, size, height = centre[:2], sc.TABLE_SIZE, float(centre[2])
+        self.table = self.plant.add_table(centre, size, height, friction=sc.HAND_MU)
+
+    def distances(self, q_free: np.ndarray, max_distance: float = 0.3) -> dict[str, float]:
+        """``{link: signed distance (m)}`` to the table of the links within ``max_distance``, at ``q_free``
+        placed on the floor (as test_icub_balance_scenario's clearance test)."""
+        self.plant.reset(self.plant.place_on_floor(q_free, clearance=0.0))
+        return self.plant.link_distances(self.table, max_distance=max_distance)
+
+    def close(self) -> None:
+        self.plant.close()
 
 
 # ------------------------------------------------------------------ geometry
@@ -70,6 +98,17 @@ def com_margin(S: Scene, q: np.ndarray, extra: tuple = ()) -> float:
     return base.polygon_margin(base.support_polygon(S.free, qf, extra), S.free.com_position(qf))
 
 
+def right_clearance(S: Scene, q: np.ndarray, table_z: float = sc.TABLE_Z, edge_x: float = sc.TABLE_EDGE_X) -> float:
+    """The least distance (m; negative: inside) of a right arm/hand link (``sc.RIGHT_ARM_LINKS``) to the table
+    (top at ``table_z``, near edge at ``edge_x``, root_link) in pybullet, the fixed-root posture ``q`` on the
+    floor."""
+    key = (round(table_z, 4), round(edge_x, 4))
+    if key not in S.probes:
+        S.probes[key] = TableProbe(S.free, *key, S.root)
+    d = S.probes[key].distances(sc.free_posture(q, S.root))
+    return float(min((d.get(n, np.inf) for n in sc.RIGHT_ARM_LINKS), default=np.inf))
+
+
 def joint_margin(robot: RobotModel, q: np.ndarray) -> float:
     """Smallest distance (rad) of a joint to its limits."""
     lo, hi = robot.position_limits
@@ -77,9 +116,61 @@ def joint_margin(robot: RobotModel, q: np.ndarray) -> float:
 
 
 def reach(S: Scene, targets: dict[str, np.ndarray]) -> tuple[np.ndarray, float]:
-    """``icub_reaching.reach_check`` (torso + both arms from home; root_link targets), then the stance."""
+    """The scenario's IK, then the stance: :func:`reach_flat` with the grasp frame turned flat (palm down) when
+    it is a target, else ``icub_reaching.reach_check`` (torso + both arms from home; root_link targets).
+    The error (m or rad) is the largest of the position errors and the grasp frame's tilt."""
+    if sc.GRASP_FRAME in targets:
+        q, err, tilt = reach_flat(S.robot, targets, (sc.GRASP_FRAME,))
+        return sc.with_stance(S.robot, q, S.kappa), max(err, tilt)
     q, err = base.reach_check(S.robot, targets)
     return sc.with_stance(S.robot, q, S.kappa), err
+
+
+def reach_flat(robot: RobotModel, targets: dict[str, np.ndarray], flats: tuple[str, ...], iters: int = 1500,
+               q0: np.ndarray | None = None, damping: float = 1e-4, tol: float = 1e-6,
+               margin: float = sc.JOINT_MARGIN + 0.005) -> tuple[np.ndarray, float, float]:
+    """:func:`comparisons.demos.icub_palm.reach_flat` with several frames turned flat: damped least squares
+    from home (``q0``) over torso + both arms on the targets' position rows and, per frame ``c`` in ``flats``,
+    the two rows ``t_iᵀ J_ω`` that turn its z axis ``z_c`` onto the world's +z (error ``e = z_c × e_z``
+    scaled to the angle, projected on ``t₁, t₂ ⊥ z_c``; the rotation about ``z_c`` stays free).  Joints are
+    kept ``margin`` (rad) inside their limits; a joint on its bound that the step pushes outwards leaves the
+    step.  Returns ``(q, largest position error (m), largest tilt (rad))``."""
+    from .icub_palm import _tangents
+
+    up = np.array([0.0, 0.0, 1.0])
+    idx = base.torso_joints(robot) + base.arm_joints(robot, "left") + base.arm_joints(robot, "right")
+    lo, hi = robot.position_limits
+    q = base.home_posture(robot) if q0 is None else np.array(q0, float)
+    err = ang = np.inf
+    for _ in range(iters):
+        e_pos = [np.asarray(x, float) - robot.frame_position(q, f) for f, x in targets.items()]
+        rows = [robot.frame_jacobian(q, f)[:3][:, idx] for f in targets]
+        err, ang = float(max(np.linalg.norm(e) for e in e_pos)), 0.0
+        for c in flats:
+            z = robot.frame_rotation(q, c)[:, 2]
+            w = np.cross(z, up)
+            a = float(np.arctan2(np.linalg.norm(w), z @ up))
+            ang = max(ang, a)
+            t1, t2 = _tangents(z)
+            Jw = robot.frame_jacobian(q, c)[3:][:, idx]
+            scale = a / np.linalg.norm(w) if np.linalg.norm(w) > 1e-12 else 1.0
+            e_pos.append(np.array([t1 @ w, t2 @ w]) * scale)
+            rows.append(np.vstack([t1 @ Jw, t2 @ Jw]))
+        if err < tol and ang < tol:
+            break
+        e, J = np.concatenate(e_pos), np.vstack(rows)
+        free = np.ones(len(idx), bool)
+        dq = np.zeros(len(idx))
+        for _ in range(len(idx)):
+            Jf = J[:, free]
+            dq = np.zeros(len(idx))
+            dq[free] = Jf.T @ np.linalg.solve(Jf @ Jf.T + damping * np.eye(len(e)), e)
+            out = ((q[idx] <= lo[idx] + margin + 1e-9) & (dq < 0)) | ((q[idx] >= hi[idx] - margin - 1e-9) & (dq > 0))
+            if not (out & free).any():
+                break
+            free &= ~out
+        q[idx] = np.clip(q[idx] + dq, lo[idx] + margin, hi[idx] - margin)
+    return q, err, ang
 
 
 # ------------------------------------------------------------------ statics
@@ -151,18 +242,22 @@ def reach_limit(S: Scene, side_joints: str = "right", margin: float = 0.05,
 
 
 # ------------------------------------------------------------------ the rule's search
-def single_ok(S: Scene, q: np.ndarray, err: float, need: float) -> bool:
-    """Check 1 (< 1 mm, joint margin) and check 2's CoM part (≥ ``need`` outside) on a single-arm posture."""
-    return err < 1e-3 and joint_margin(S.robot, q) >= sc.JOINT_MARGIN and com_margin(S, q) <= -need
+def single_ok(S: Scene, q: np.ndarray, err: float, need: float, table: tuple[float, float] | None = None) -> bool:
+    """Check 1 (< 1 mm, joint margin), check 2's CoM part (≥ ``need`` outside) and, given the ``table`` (top z,
+    near edge x; root_link), rule 2's right arm ≥ ``sc.TABLE_CLEARANCE`` from it (pybullet, checked last)."""
+    return (err < 1e-3 and joint_margin(S.robot, q) >= sc.JOINT_MARGIN and com_margin(S, q) <= -need
+            and (table is None or right_clearance(S, q, *table) >= sc.TABLE_CLEARANCE))
 
 
-def object_point(S: Scene, name: str, table_z: float, x_edge: float, need: float) -> np.ndarray | None:
-    """Rule 2: the nearest grid point (1 cm, from the table edge forwards) for object ``name``."""
+def object_point(S: Scene, name: str, table_z: float, x_edge: float, need: float, clearance: bool = True
+                 ) -> np.ndarray | None:
+    """Rule 2: the nearest grid point (1 cm, from the table edge forwards) for object ``name`` (the grasp
+    frame there; ``clearance``: with the right arm's clearance check)."""
     y, z = sc.OBJECT_Y[name], table_z + sc.GRASP_HEIGHT[name]
     for k in range(round(sc.TABLE_SIZE[0] * CM)):
         p = np.array([x_edge - 0.01 * k, y, z])
-        q, err = reach(S, {"right_hand": p})
-        if single_ok(S, q, err, need):
+        q, err = reach(S, {sc.GRASP_FRAME: p})
+        if single_ok(S, q, err, need, (table_z, x_edge) if clearance else None):
             return p
     return None
 
@@ -194,7 +289,7 @@ class PairCheck:
 
 
 def check_pair(S: Scene, contact: np.ndarray, obj: np.ndarray, names: tuple[str, str] = ("", "")) -> PairCheck:
-    q, err = reach(S, {"left_hand": contact, "right_hand": obj})
+    q, err = reach(S, {"left_hand": contact, sc.GRASP_FRAME: obj})
     hand = sc.free_posture(q, S.root)  # the hand's world position, for the hull
     hand = S.free.frame_position(hand, "left_hand")
     f, s = static_forces(S, q, hand=True)
@@ -212,10 +307,12 @@ def pair_ok(pc: PairCheck) -> bool:
 
 def choose(S: Scene, kappas: tuple[float, ...] = (0.30, 0.35, 0.40, 0.45),
            z_grid: tuple[float, ...] = tuple(round(-0.05 - 0.01 * k, 2) for k in range(26)), need: float = sc.OUT_MARGIN,
-           verbose: bool = True) -> dict | None:
+           verbose: bool = True, heel: bool = True) -> dict | None:
     """The scenario's rule: the least knee bend, then the highest table top, for which rule 2 finds all
     three objects and all nine pairs pass (rule 4's contacts); the home CoM must stay ≥ 2 cm inside.
-    ``need`` (m): how far outside the feet the single-arm postures must put the CoM."""
+    ``need`` (m): how far outside the feet the single-arm postures must put the CoM.  ``heel``: the pairs
+    with the left heel flat (:func:`heel_ok`; the scene needs ``Scene.load(heel=True)``), else the point
+    contact at ``l_hand`` (:func:`pair_ok`, the first version)."""
     for kappa in kappas:
         Sk = S.at(kappa)
         home_m = com_margin(Sk, sc.home(Sk.robot, kappa))
@@ -233,7 +330,8 @@ def choose(S: Scene, kappas: tuple[float, ...] = (0.30, 0.35, 0.40, 0.45),
                 continue
             cons = contact_points(Sk, float(z), x_edge)
             bad = [(c, o) for (c, cp), (o, op) in itertools.product(cons.items(), objs.items())
-                   if not pair_ok(check_pair(Sk, cp, op))]
+                   if not (heel_ok(heel_check(Sk, cp, op, table=(float(z), x_edge))) if heel
+                           else pair_ok(check_pair(Sk, cp, op)))]
             if verbose:
                 print(f"knee bend {kappa:.2f}, table top {z:+.2f}: objects "
                       f"{ {n: p.round(2).tolist() for n, p in objs.items()} }, failing pairs {bad}")
@@ -241,6 +339,72 @@ def choose(S: Scene, kappas: tuple[float, ...] = (0.30, 0.35, 0.40, 0.45),
                 return {"KNEE_BEND": kappa, "TABLE_Z": float(z), "OBJECTS": objs, "CONTACTS": cons,
                         "table_edge": x_edge, "home_margin": home_m}
     return None
+
+
+# ------------------------------------------------------------------ the pairs with the left heel flat
+HEEL_FRAME = "left_palm_heel"  # comparisons.demos.icub_palm's recommended left contact (the heel of the palm)
+
+
+@dataclass
+class HeelCheck:
+    """One pair with the left heel flat on the table (``Scene.load(heel=True)``; m, rad, N)."""
+
+    contact: str
+    obj: str
+    ik_error: float  # m or rad: the largest position error and tilt of the two flat frames
+    joint_margin: float  # rad
+    margin_hand: float  # m, CoM to the hull of the soles + the heel frame's ground projection
+    right_clearance: float  # m, right arm/hand to the table (pybullet)
+    worst_torque: float | None  # max |τ_j| / τ_max,j at the headroom forces (None: no forces within the limits)
+    worst_joint: str
+    hand_force: float | None  # N, the heel's normal force at those forces
+
+
+def heel_posture(S: Scene, contact: np.ndarray, obj: np.ndarray) -> tuple[np.ndarray, float]:
+    """Heel flat at ``contact``, the grasp frame flat (palm down) at ``obj``: :func:`reach_flat` from home, and
+    when that leaves more than 1 mm or 1 mrad again from the heel-alone posture (as icub_palm.pair_posture)."""
+    targets, flats = {HEEL_FRAME: contact, sc.GRASP_FRAME: obj}, (HEEL_FRAME, sc.GRASP_FRAME)
+    q, err, ang = reach_flat(S.robot, targets, flats)
+    if max(err, ang) > 1e-3:
+        q1, _, _ = reach_flat(S.robot, {HEEL_FRAME: contact}, (HEEL_FRAME,))
+        q2, e2, a2 = reach_flat(S.robot, targets, flats, q0=q1)
+        if max(e2, a2) < max(err, ang):
+            q, err, ang = q2, e2, a2
+    return sc.with_stance(S.robot, q, S.kappa), max(err, ang)
+
+
+def heel_check(S: Scene, contact: np.ndarray, obj: np.ndarray, names: tuple[str, str] = ("", ""),
+               table: tuple[float, float] = (sc.TABLE_Z, sc.TABLE_EDGE_X)) -> HeelCheck:
+    """The pair's checks with the heel as :func:`comparisons.demos.icub_palm.hand_contact` (a SurfaceContact):
+    ``supporting_forces`` with ``|τ| ≤ τ_max`` and the "torques" objective (``headroom_weights``)."""
+    from wbc.contact_forces import headroom_weights
+
+    from . import icub_palm as ip
+
+    q, err = heel_posture(S, contact, obj)
+    s, M, h = ip.contact_stack(S, q, "heel", True)
+    f = supporting_forces(np.zeros(S.free.nv), M, h, s, torque_weights=headroom_weights(S.free.torque_limits, s.nb))
+    heel = S.free.frame_position(sc.free_posture(q, S.root), HEEL_FRAME)
+    worst, joint, fn = None, "", None
+    if f is not None:
+        r = np.abs(ip.joint_torques(S, q, s, h, f)) / s.tau_max
+        k = int(np.argmax(r))
+        worst, joint, fn = float(r[k]), S.free.joint_names[s.nb + k], float(f[s.slices[-1]][2])
+    return HeelCheck(names[0], names[1], err, joint_margin(S.robot, q), com_margin(S, q, (heel,)),
+                     right_clearance(S, q, *table), worst, joint, fn)
+
+
+def heel_ok(hc: HeelCheck) -> bool:
+    """Checks 1 and 3 with the heel: reached (< 1 mm / 1 mrad, JOINT_MARGIN), supported within the torque
+    limits, the CoM ≥ IN_MARGIN inside soles + heel, the right arm clear of the table."""
+    return (hc.ik_error < 1e-3 and hc.joint_margin >= sc.JOINT_MARGIN and hc.worst_torque is not None
+            and hc.worst_torque <= 1.0 and hc.margin_hand >= sc.IN_MARGIN and hc.right_clearance >= sc.TABLE_CLEARANCE)
+
+
+def heel_rows(S: Scene, contacts: dict | None = None, objects: dict | None = None) -> list[HeelCheck]:
+    contacts = sc.CONTACTS if contacts is None else contacts
+    objects = sc.OBJECTS if objects is None else objects
+    return [heel_check(S, contacts[c], objects[o], (c, o)) for c, o in itertools.product(contacts, objects)]
 
 
 # ------------------------------------------------------------------ timing along a demonstration
@@ -266,10 +430,11 @@ def leave_fraction(S: Scene, name: str, seed: int = 0) -> tuple[float | None, fl
 def object_rows(S: Scene) -> list[dict]:
     rows = []
     for n, p in sc.OBJECTS.items():
-        q, err = reach(S, {"right_hand": p})
+        q, err = reach(S, {sc.GRASP_FRAME: p})
         f, _ = static_forces(S, q, hand=False)
         rows.append({"object": n, "ik_error_mm": 1e3 * err, "joint_margin_rad": joint_margin(S.robot, q),
                      "com_margin_feet_cm": CM * com_margin(S, q), "feet_alone_supported": f is not None,
+                     "right_clearance_cm": CM * right_clearance(S, q),
                      "torso_pitch": q[base.joint_index(S.robot)["torso_pitch"]]})
     return rows
 
