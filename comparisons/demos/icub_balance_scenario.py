@@ -77,6 +77,45 @@ each pair's posture with the left palm on the table is statically supported
 by soles + a :class:`~wbc.contacts.PointContact` (μ = 0.5, +z) with the CoM
 ≥ ``IN_MARGIN`` inside the hull of soles and hand; (4) the objects and the
 contacts ≥ 10 cm apart, objects above the table top and inside its footprint.
+
+The right hand's grasp frame (second version of the rules; the first placed
+the objects for ``r_hand``, the wrist, and at the ball and the cake the
+hand's hull then reached 2.1 and 6.4 cm into the table, pybullet distances).
+``right_grasp`` (:data:`GRASP_FRAME`, :func:`grasp_point`): on ``r_hand``,
+origin the centre of the largest rectangle inscribed in the largest face of
+the hand's collision hull whose outward normal is within 18° of the link's
+−y (the palm, as :mod:`~comparisons.demos.icub_palm` finds it for the left
+hand; the fingers along −x), 7.6 cm along the fingers from the wrist: the
+palm's centre; z the face's normal *into* the hand.  The whole hull lies on
+the hand's side of that face.  Rule changes that its measurements forced:
+
+* **The palm faces down at the grasp** (the IK turns the grasp frame's z
+  onto +z, :func:`comparisons.demos.icub_balance_study.reach_flat`; rotation
+  about the vertical free).  With positions only the hand keeps about its
+  home orientation and at every grid point of rule 2 the fingers were 1.7–2.6
+  cm (ball) and 3.0–4.1 cm (cake) inside the table.  Palm down, the hand's
+  lowest point is the grasp point: it clears the top by the grasp height.
+* **Rule 2 asks one more check**: at the single-arm posture no link of the
+  right arm and hand (:data:`RIGHT_ARM_LINKS`) is closer than
+  ``TABLE_CLEARANCE`` = 1 cm to the table (pybullet, the robot on the floor).
+* **Rule 3 checks the pairs with the left heel of the palm flat**
+  (:mod:`~comparisons.demos.icub_palm`'s recommendation, a SurfaceContact;
+  :func:`comparisons.demos.icub_balance_study.heel_ok`): reached (< 1 mm and
+  1 mrad, ``JOINT_MARGIN``), supported within the torque limits with the
+  "torques" force objective (``supporting_forces(..., torque_weights=
+  headroom_weights(τ_max))``), the CoM ≥ ``IN_MARGIN`` inside soles + heel,
+  the right arm ≥ 1 cm from the table.
+RESULT_PLACEHOLDER
+
+Timing (stated before any combined measurement).  The CoM leaves the feet
+late in a right-hand demonstration, and the left hand reaches the table only
+at the end of its own (touch: its frame within :data:`TOUCH_TOL` = 5 mm of
+its end point).  Rule: **the teacher waits until the left hand is on the
+table**: the right-hand demonstration starts :data:`RIGHT_DELAY` =
+1.05 · ``icub_reaching.DURATION`` = 2.1 s after the left one, the longest left
+duration (``demonstrate`` draws 2 s ± 5 %), so every touch precedes the right
+hand's start; from the touch on the heel stays where it touched.
+TIMING_PLACEHOLDER
 """
 
 from __future__ import annotations
@@ -105,24 +144,36 @@ TABLE_CLEARANCE = 0.01  # m: the robot at home at least this far from the table 
 TABLE_SIZE = (0.40, 0.60)  # m: depth (x), width (y)
 GRASP_HEIGHT = {"marker": 0.12, "ball": 0.04, "cake": 0.03}  # m above the table top
 OBJECT_Y = {"marker": 0.16, "ball": 0.25, "cake": 0.08}  # m, root_link (the old scenario's)
-CONTACT_REACH = 0.20  # m: green's distance ahead of the table edge
+CONTACT_REACH = 0.23  # m: green's distance ahead of the table edge (rule 4, second version: the least from 0.20)
+TOUCH_TOL = 0.005  # m: the left hand has touched when its contact frame is this close to its end point
 
-#: m, root_link: table top (world: 0.414 m above the floor)
-TABLE_Z = -0.20
+#: m, root_link: table top (world: 0.374 m above the floor)
+TABLE_Z = -0.24
 #: m: x (root_link) of the table's near edge, TABLE_GAP ahead of the toes at the stance
 TABLE_EDGE_X = -0.071
 #: left-palm supporting contacts on the table top (m, root_link; ``icub_balance_study.choose``, rounded to 1 mm)
 CONTACTS: dict[str, np.ndarray] = {
-    "blue": np.array([-0.171, -0.125, TABLE_Z]),
-    "green": np.array([-0.271, -0.075, TABLE_Z]),
-    "red": np.array([-0.221, -0.175, TABLE_Z]),
+    "blue": np.array([-0.201, -0.125, TABLE_Z]),
+    "green": np.array([-0.301, -0.075, TABLE_Z]),
+    "red": np.array([-0.251, -0.175, TABLE_Z]),
 }
-#: right-hand grasp points (m, root_link), on the table: TABLE_Z + GRASP_HEIGHT
+#: the grasp frame's points (m, root_link), on the table: TABLE_Z + GRASP_HEIGHT (rule 2, the grasp frame)
 OBJECTS: dict[str, np.ndarray] = {
-    "marker": np.array([-0.411, 0.16, TABLE_Z + 0.12]),
-    "ball": np.array([-0.311, 0.25, TABLE_Z + 0.04]),
-    "cake": np.array([-0.341, 0.08, TABLE_Z + 0.03]),
+    "marker": np.array([-0.461, 0.16, TABLE_Z + 0.12]),
+    "ball": np.array([-0.331, 0.25, TABLE_Z + 0.04]),
+    "cake": np.array([-0.401, 0.08, TABLE_Z + 0.03]),
 }
+
+
+def right_delay(duration: float = base.DURATION) -> float:
+    """s: when the right-hand demonstration starts after the left one (module docstring, "Timing"): the teacher
+    waits until the left hand is on the table, the longest left demonstration (``icub_reaching.demonstrate``
+    draws ``duration·(1 ± 0.05)``), ``1.05 · duration``."""
+    return 1.05 * duration
+
+
+#: s: :func:`right_delay` at the demonstrations' nominal duration
+RIGHT_DELAY = 1.05 * base.DURATION
 
 
 def stance_legs(robot: RobotModel, kappa: float = KNEE_BEND) -> dict[int, float]:

@@ -268,10 +268,12 @@ def table_edge(S: Scene) -> float:
     return toes - sc.TABLE_GAP
 
 
-def contact_points(S: Scene, table_z: float, x_edge: float) -> dict[str, np.ndarray]:
-    """Rule 4: the contact triangle on the table top (green straight ahead of the left sole box)."""
+def contact_points(S: Scene, table_z: float, x_edge: float, reach: float = sc.CONTACT_REACH
+                   ) -> dict[str, np.ndarray]:
+    """Rule 4: the contact triangle on the table top (green straight ahead of the left sole box, ``reach``
+    beyond the table edge)."""
     y_green = float(sc.sole_bottom_centres(S.robot, sc.home(S.robot, S.kappa))[0, 1])
-    g = np.array([x_edge - sc.CONTACT_REACH, y_green, table_z])
+    g = np.array([x_edge - reach, y_green, table_z])
     return {"blue": g + [0.10, -0.05, 0.0], "green": g, "red": g + [0.05, -0.10, 0.0]}
 
 
@@ -307,12 +309,14 @@ def pair_ok(pc: PairCheck) -> bool:
 
 def choose(S: Scene, kappas: tuple[float, ...] = (0.30, 0.35, 0.40, 0.45),
            z_grid: tuple[float, ...] = tuple(round(-0.05 - 0.01 * k, 2) for k in range(26)), need: float = sc.OUT_MARGIN,
-           verbose: bool = True, heel: bool = True) -> dict | None:
+           verbose: bool = True, heel: bool = True,
+           reaches: tuple[float, ...] = tuple(round(0.20 + 0.01 * k, 2) for k in range(6))) -> dict | None:
     """The scenario's rule: the least knee bend, then the highest table top, for which rule 2 finds all
     three objects and all nine pairs pass (rule 4's contacts); the home CoM must stay ≥ 2 cm inside.
     ``need`` (m): how far outside the feet the single-arm postures must put the CoM.  ``heel``: the pairs
     with the left heel flat (:func:`heel_ok`; the scene needs ``Scene.load(heel=True)``), else the point
-    contact at ``l_hand`` (:func:`pair_ok`, the first version)."""
+    contact at ``l_hand`` (:func:`pair_ok`, the first version).  ``reaches`` (m): rule 4's CONTACT_REACH, the
+    least on this grid for which the nine pairs pass (second version; the first had 0.20 only)."""
     for kappa in kappas:
         Sk = S.at(kappa)
         home_m = com_margin(Sk, sc.home(Sk.robot, kappa))
@@ -328,16 +332,17 @@ def choose(S: Scene, kappas: tuple[float, ...] = (0.30, 0.35, 0.40, 0.45),
                     print(f"knee bend {kappa:.2f}, table top {z:+.2f}: no place for "
                           f"{[n for n, p in objs.items() if p is None]}")
                 continue
-            cons = contact_points(Sk, float(z), x_edge)
-            bad = [(c, o) for (c, cp), (o, op) in itertools.product(cons.items(), objs.items())
-                   if not (heel_ok(heel_check(Sk, cp, op, table=(float(z), x_edge))) if heel
-                           else pair_ok(check_pair(Sk, cp, op)))]
-            if verbose:
-                print(f"knee bend {kappa:.2f}, table top {z:+.2f}: objects "
-                      f"{ {n: p.round(2).tolist() for n, p in objs.items()} }, failing pairs {bad}")
-            if not bad:
-                return {"KNEE_BEND": kappa, "TABLE_Z": float(z), "OBJECTS": objs, "CONTACTS": cons,
-                        "table_edge": x_edge, "home_margin": home_m}
+            for reach in reaches:
+                cons = contact_points(Sk, float(z), x_edge, reach)
+                bad = [(c, o) for (c, cp), (o, op) in itertools.product(cons.items(), objs.items())
+                       if not (heel_ok(heel_check(Sk, cp, op, table=(float(z), x_edge))) if heel
+                               else pair_ok(check_pair(Sk, cp, op)))]
+                if verbose:
+                    print(f"knee bend {kappa:.2f}, table top {z:+.2f}, contact reach {reach:.2f}: objects "
+                          f"{ {n: p.round(3).tolist() for n, p in objs.items()} }, failing pairs {bad}", flush=True)
+                if not bad:
+                    return {"KNEE_BEND": kappa, "TABLE_Z": float(z), "CONTACT_REACH": reach, "OBJECTS": objs,
+                            "CONTACTS": cons, "table_edge": x_edge, "home_margin": home_m}
     return None
 
 
@@ -408,11 +413,34 @@ def heel_rows(S: Scene, contacts: dict | None = None, objects: dict | None = Non
 
 
 # ------------------------------------------------------------------ timing along a demonstration
+class _FrameView:
+    """``robot`` with its hand frames renamed for :func:`icub_reaching.demonstrate` (which tracks
+    ``left_hand``/``right_hand``): ``rename`` maps those names to the scenario's frames."""
+
+    def __init__(self, robot: RobotModel, rename: dict[str, str]):
+        self._robot, self._rename = robot, rename
+
+    def __getattr__(self, name: str):
+        return getattr(self._robot, name)
+
+    def frame_position(self, q: np.ndarray, frame: str) -> np.ndarray:
+        return self._robot.frame_position(q, self._rename.get(frame, frame))
+
+    def frame_jacobian(self, q: np.ndarray, frame: str) -> np.ndarray:
+        return self._robot.frame_jacobian(q, self._rename.get(frame, frame))
+
+
 def demonstrate(robot: RobotModel, side: str, name: str, rng: np.random.Generator, record_dt: float = 0.02,
                 sub_dt: float = 0.004):
-    """``icub_reaching.demonstrate`` on the scenario's targets."""
+    """``icub_reaching.demonstrate`` on the scenario's targets, the right hand's grasp frame (and, when the
+    robot has it, the left heel frame) standing for the hand frames; positions only (the demonstrations do
+    not turn the palms flat)."""
     targets = sc.CONTACTS if side == "left" else sc.OBJECTS
-    return base.demonstrate(robot, side, name, rng, record_dt=record_dt, sub_dt=sub_dt, targets=targets)
+    rename = {"right_hand": sc.GRASP_FRAME}
+    if HEEL_FRAME in robot.frames:
+        rename["left_hand"] = HEEL_FRAME
+    return base.demonstrate(_FrameView(robot, rename), side, name, rng, record_dt=record_dt, sub_dt=sub_dt,
+                            targets=targets)
 
 
 def leave_fraction(S: Scene, name: str, seed: int = 0) -> tuple[float | None, float, float]:
@@ -424,6 +452,54 @@ def leave_fraction(S: Scene, name: str, seed: int = 0) -> tuple[float | None, fl
     m = np.array([com_margin(S, qk) for qk in q])
     out = np.flatnonzero(m < 0)
     return (None if not len(out) else float(t[out[0]] / t[-1])), float(m[-1]), float(t[-1])
+
+
+def touch_time(S: Scene, contact: str, seed: int = 0) -> tuple[float, float, np.ndarray]:
+    """Along one left demonstration of ``contact`` (the heel frame when the scene has it): ``(touch time (s),
+    duration (s), the heel frame's end point (3,))``; touch = the first sample within ``sc.TOUCH_TOL`` of the
+    demonstration's end point."""
+    t, _, x, _ = demonstrate(S.robot, "left", contact, np.random.default_rng(seed))
+    k = int(np.flatnonzero(np.linalg.norm(x - x[-1], axis=1) <= sc.TOUCH_TOL)[0])
+    return float(t[k]), float(t[-1]), x[-1]
+
+
+@dataclass
+class Timing:
+    """One pair of demonstrations (same seed) under the scenario's timing (s, m)."""
+
+    contact: str
+    obj: str
+    seed: int
+    touch: float  # s, the left heel's touch (left demonstration starts at 0)
+    leave: float | None  # s, the CoM first outside the feet's polygon (right starts at right_delay); None: never
+    min_margin_after_touch: float  # m, CoM to the polygon of feet + heel from the touch on (the pair IK)
+    worst_ik: float  # m or rad, the pair IK's largest error along the samples
+
+
+def pair_timing(S: Scene, contact: str, obj: str, seed: int = 0, every: int = 5) -> Timing:
+    """The right demonstration of ``obj`` started ``sc.right_delay()`` after the left one of ``contact`` (both
+    drawn with ``seed``).  ``leave``: when the single-arm right demonstration's CoM first leaves the feet.
+    From the touch on the heel stays at its end point: at every ``every``-th sample of the right hand's path
+    the pair IK (heel flat there, the grasp frame at the hand's point; :func:`reach_flat` warm-started from
+    the previous sample) gives the posture whose CoM is checked against the feet + heel polygon."""
+    touch, _, heel_end = touch_time(S, contact, seed)
+    t, q, x, _ = demonstrate(S.robot, "right", obj, np.random.default_rng(seed))
+    delay = sc.right_delay()
+    qs = sc.with_stance(S.robot, q, S.kappa)
+    m = np.array([com_margin(S, qk) for qk in qs])
+    out = np.flatnonzero(m < 0)
+    leave = None if not len(out) else float(delay + t[out[0]])
+    q0, worst, margins = None, 0.0, []
+    for k in list(range(0, len(t), every)) + [len(t) - 1]:
+        if delay + t[k] < touch:
+            continue
+        qk, err, ang = reach_flat(S.robot, {HEEL_FRAME: heel_end, sc.GRASP_FRAME: x[k]}, (HEEL_FRAME,), q0=q0,
+                                  iters=400 if q0 is not None else 1500)
+        q0, worst = qk, max(worst, err, ang)
+        qk = sc.with_stance(S.robot, qk, S.kappa)
+        heel = S.free.frame_position(sc.free_posture(qk, S.root), HEEL_FRAME)
+        margins.append(com_margin(S, qk, (heel,)))
+    return Timing(contact, obj, seed, touch, leave, float(min(margins)), worst)
 
 
 # ------------------------------------------------------------------ report

@@ -1,4 +1,5 @@
-"""The proposed Sec. V-D balance scenario (comparisons.demos.icub_balance_scenario): checks 1–4 of its docstring."""
+"""The proposed Sec. V-D balance scenario (comparisons.demos.icub_balance_scenario): checks 1–4 of its docstring,
+the right hand's grasp frame, rule 2's placement and the timing of the two arms."""
 
 import itertools
 
@@ -11,12 +12,37 @@ from comparisons.demos import icub_balance_study as st
 
 @pytest.fixture(scope="module")
 def S():
-    return st.Scene.load()
+    return st.Scene.load(heel=True)
 
 
 @pytest.fixture(scope="module")
-def pairs(S):
-    return st.pair_rows(S)
+def heel_pairs(S):
+    return st.heel_rows(S)
+
+
+def test_the_grasp_frame_is_the_palm_centre(S):
+    """right_grasp as the rule defines it from r_hand's collision hull; the whole hull on the hand's side of it."""
+    from comparisons.demos import icub_palm as ip
+
+    c, z = sc.grasp_point(S.robot)
+    np.testing.assert_allclose(c, sc.GRASP_IN_HAND, atol=1e-4)
+    np.testing.assert_allclose(z, sc.GRASP_Z_IN_HAND, atol=1e-4)
+    R = sc.grasp_rotation()
+    np.testing.assert_allclose(R.T @ R, np.eye(3), atol=1e-12)
+    v = ip.hand_hull(S.robot, sc.GRASP_LINK)
+    assert ((v - c) @ R[:, 2]).min() > -1e-3  # nothing of the hand below the palm when it faces down
+    q = sc.home(S.robot)
+    for robot, qq in ((S.robot, q), (S.free, sc.free_posture(q))):  # both models carry the frame
+        p = robot.frame_position(qq, "right_hand") + robot.frame_rotation(qq, "right_hand") @ sc.GRASP_IN_HAND
+        np.testing.assert_allclose(robot.frame_position(qq, sc.GRASP_FRAME), p, atol=1e-9)
+
+
+def test_objects_placed_by_rule_2(S):
+    """Each object at the nearest grid point (from the table edge) that passes rule 2 with the grasp frame."""
+    for name, p in sc.OBJECTS.items():
+        found = st.object_point(S, name, sc.TABLE_Z, sc.TABLE_EDGE_X, sc.OUT_MARGIN)
+        assert found is not None, name
+        np.testing.assert_allclose(found, p, atol=1e-3)
 
 
 def test_stance_and_world_frame(S):
@@ -32,11 +58,13 @@ def test_stance_and_world_frame(S):
 
 
 def test_single_reaches_leave_the_feet(S):
-    """Checks 1–2: each object reachable (< 1 mm, joints ≥ JOINT_MARGIN inside), the CoM ≥ OUT_MARGIN outside
-    the feet's polygon, and no static forces on the soles alone."""
+    """Checks 1–2: each object reachable by the grasp frame palm down (< 1 mm, < 1 mrad, joints ≥ JOINT_MARGIN
+    inside), the right arm ≥ 1 cm from the table, the CoM ≥ OUT_MARGIN outside the feet's polygon, and no
+    static forces on the soles alone."""
     for name, p in sc.OBJECTS.items():
-        q, err = st.reach(S, {"right_hand": p})
+        q, err = st.reach(S, {sc.GRASP_FRAME: p})
         assert err < 1e-3, name
+        assert st.right_clearance(S, q) >= sc.TABLE_CLEARANCE, name
         assert st.joint_margin(S.robot, q) >= sc.JOINT_MARGIN, name
         assert st.com_margin(S, q) <= -sc.OUT_MARGIN, name
         f, _ = st.static_forces(S, q, hand=False)
@@ -57,19 +85,19 @@ def test_single_contacts_with_joint_margin(S):
         assert st.joint_margin(S.robot, q) >= sc.JOINT_MARGIN, name
 
 
-def test_pairs_supported_by_the_hand(pairs):
-    """Checks 1 and 3: all nine pairs reachable; soles + palm (μ = 0.5, +z) hold the posture statically."""
-    assert len(pairs) == 9
-    for p in pairs:
-        assert p.ik_error < 1e-3 and p.joint_margin >= sc.JOINT_MARGIN, p
-        assert p.margin_feet < 0 < sc.IN_MARGIN <= p.margin_hand, p
-        assert p.hand_force is not None and p.hand_force > 0, p
-        assert 0 < p.least_hand_force <= p.hand_force + 1e-6, p
+def test_pairs_supported_by_the_heel(heel_pairs):
+    """Checks 1 and 3 (second version): all nine pairs reached with the left heel and the right palm flat; soles
+    + heel (SurfaceContact) hold the posture within the torque limits (the "torques" force objective), the CoM
+    ≥ IN_MARGIN inside soles + heel, the right arm clear of the table."""
+    assert len(heel_pairs) == 9
+    for p in heel_pairs:
+        assert st.heel_ok(p), p
+        assert p.hand_force > 0, p
 
 
 def test_static_forces_balance_gravity(S):
     """The forces returned balance the weight: the normal forces sum to m g (no acceleration)."""
-    q, _ = st.reach(S, {"left_hand": sc.CONTACTS["green"], "right_hand": sc.OBJECTS["cake"]})
+    q, _ = st.reach(S, {"left_hand": sc.CONTACTS["green"], sc.GRASP_FRAME: sc.OBJECTS["cake"]})
     f, s = st.static_forces(S, q, hand=True)
     assert sum(s.normal_forces(f).values()) == pytest.approx(S.free.total_mass * 9.81, rel=1e-6)
 
@@ -110,3 +138,13 @@ def test_the_robot_at_home_clears_the_table():
         plant.reset(plant.place_on_floor(sc.free_posture(sc.home(fixed)), clearance=0.0))
         d = plant.link_distances(table, max_distance=0.3)
     assert min(d.values()) >= sc.TABLE_CLEARANCE, sorted(d.items(), key=lambda kv: kv[1])[:3]
+
+
+def test_the_left_heel_touches_before_the_com_leaves(S):
+    """The timing rule (RIGHT_DELAY): along fixed-seed demonstrations the CoM leaves the feet only after the left
+    heel has touched, and from the touch on it stays inside the polygon of feet + heel (pair IK along the path)."""
+    for c, o, seed in (("blue", "marker", 0), ("red", "cake", 1)):
+        tm = st.pair_timing(S, c, o, seed, every=10)
+        assert tm.worst_ik < 1e-3, tm
+        assert tm.leave is not None and tm.leave > tm.touch, tm
+        assert tm.min_margin_after_touch > 0.0, tm
