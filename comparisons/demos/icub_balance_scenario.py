@@ -68,7 +68,8 @@ experiment figure existed; the search that applies it is
    table edge; blue 10 cm nearer and 5 cm further left; red 5 cm nearer and
    10 cm further left (pairwise 11.2, 11.2 and 7.1 cm apart).
 
-Checks (``tests/comparisons/test_icub_balance_scenario.py``): (1) every single
+Checks (``tests/comparisons/test_icub_balance_scenario.py``; (3) in its
+second version below, with the heel): (1) every single
 task and all nine pairs reachable (< 1 mm, ``JOINT_MARGIN``); (2) each
 object's single-arm posture has the CoM ≥ ``OUT_MARGIN`` outside the feet's
 polygon and no static forces on the soles alone (``supporting_forces`` → None,
@@ -105,7 +106,25 @@ the hand's side of that face.  Rule changes that its measurements forced:
   "torques" force objective (``supporting_forces(..., torque_weights=
   headroom_weights(τ_max))``), the CoM ≥ ``IN_MARGIN`` inside soles + heel,
   the right arm ≥ 1 cm from the table.
-RESULT_PLACEHOLDER
+* **Rule 4's CONTACT_REACH is searched** (second version): the least on a
+  1 cm grid from 20 cm for which the nine pairs pass, inside rule 3.  Forced
+  by the measurement: at κ = 0.40 rule 2 finds all three objects for the first
+  time at the table top −0.24 (−0.20 to −0.23: no place for the marker, whose
+  CoM stays inside the feet up to the far edge), and there blue–marker and
+  blue–cake stay 18.7 and 22.1 mm short with 0.20 (8.0 / 41 mm at 0.21,
+  1.6 / 4.5 mm at 0.22): the blue contact, 10 cm nearer than green, is too
+  near for a right hand that reaches 33–46 cm beyond the edge.  At 0.23 all
+  nine pass (the flat-palm blue–marker problem of icub_palm is gone with it).
+  Lower tops at 0.20 (−0.25, −0.26) fail the same two pairs; κ = 0.30 finds
+  the marker at no top down to −0.30; κ = 0.35 only at −0.29 and −0.30, where
+  the heel does not reach the table flat (green–ball 17 mm short at 0.20,
+  52 mm at 0.25).
+  Result (``python -m comparisons.demos.icub_balance_study --choose``):
+  κ = 0.40, ``TABLE_Z`` = −0.24 (0.374 m above the floor), ``CONTACT_REACH``
+  = 0.23; objects 39 (marker, the table's far edge), 26 (ball) and 33 cm
+  (cake) beyond the table edge, CoM 2.05–2.16 cm outside the feet; the nine
+  heel pairs at 0.25–0.28 of the torque limits (r_wrist_pitch, l_elbow), heel
+  normal force 91–126 N, CoM 2.6–6.4 cm inside soles + heel.
 
 Timing (stated before any combined measurement).  The CoM leaves the feet
 late in a right-hand demonstration, and the left hand reaches the table only
@@ -115,7 +134,13 @@ table**: the right-hand demonstration starts :data:`RIGHT_DELAY` =
 1.05 · ``icub_reaching.DURATION`` = 2.1 s after the left one, the longest left
 duration (``demonstrate`` draws 2 s ± 5 %), so every touch precedes the right
 hand's start; from the touch on the heel stays where it touched.
-TIMING_PLACEHOLDER
+Measured (``--timing``, seeds 0–2, 9 pairs): the CoM leaves the feet at
+0.59–0.74 of the right demonstration (3.24–3.58 s on the joint clock), the
+heel touches at 1.80–1.96 s: 1.44–1.70 s before; from the touch on the
+CoM stays 3.7–6.3 cm inside the polygon of feet + heel (pair IK along the
+right hand's path, heel flat at its end point, errors ≤ 2 mm).  The
+demonstrations track positions only (the palms are not turned flat on the
+way) and end 1.2–2.2 cm outside the feet (the teacher's end spread).
 """
 
 from __future__ import annotations

@@ -520,7 +520,7 @@ def pair_rows(S: Scene) -> list[PairCheck]:
 
 
 def study(args: argparse.Namespace) -> None:
-    S = Scene.load()
+    S = Scene.load(heel=True)
     if args.reach_limit:
         for kappa in (0.0, sc.KNEE_BEND):
             Sk = S.at(kappa)
@@ -530,16 +530,28 @@ def study(args: argparse.Namespace) -> None:
                 print(f"knee bend {kappa:.2f} rad, torso + {which} arm(s): best CoM excess {CM * lim[a]:+.2f} cm "
                       f"towards {a} deg (180 = ahead); home margin {CM * com_margin(Sk, sc.home(S.robot, kappa)):.2f} cm")
     if args.choose:
-        print(choose(S))
+        print(choose(S))  # from κ = 0.30 and the top −0.05: ~15 min
     print(f"stance: knee = ankle_pitch = -{sc.KNEE_BEND} rad; root in world {sc.ROOT_IN_WORLD.round(4)} m; "
           f"home CoM margin {CM * com_margin(S, sc.home(S.robot)):.2f} cm")
-    print("| object | IK error (mm) | joint margin (rad) | torso pitch (rad) | CoM margin, feet (cm) | feet alone |")
-    print("|---|---|---|---|---|---|")
+    print("| object | IK error (mm) | joint margin (rad) | torso pitch (rad) | CoM margin, feet (cm) | feet alone | "
+          "right arm to table (cm) |")
+    print("|---|---|---|---|---|---|---|")
     for r in object_rows(S):
         print(f"| {r['object']} | {r['ik_error_mm']:.3f} | {r['joint_margin_rad']:.3f} | {r['torso_pitch']:.2f} | "
-              f"{r['com_margin_feet_cm']:+.2f} | {'supported' if r['feet_alone_supported'] else 'no forces'} |")
+              f"{r['com_margin_feet_cm']:+.2f} | {'supported' if r['feet_alone_supported'] else 'no forces'} | "
+              f"{r['right_clearance_cm']:+.2f} |")
     print()
-    print("| pair | IK error (mm) | joint margin (rad) | CoM margin, feet (cm) | CoM margin, feet + hand (cm) | "
+    print("| pair, left heel flat | IK error (mm or mrad) | joint margin (rad) | CoM margin, feet + heel (cm) | "
+          "right arm to table (cm) | worst |tau|/limit (torques objective) | heel normal force (N) | passes |")
+    print("|---|---|---|---|---|---|---|---|")
+    for p in heel_rows(S):
+        wt = "none" if p.worst_torque is None else f"{p.worst_torque:.3f} {p.worst_joint}"
+        hf = "none" if p.hand_force is None else f"{p.hand_force:.1f}"
+        print(f"| {p.contact}–{p.obj} | {1e3 * p.ik_error:.3f} | {p.joint_margin:.3f} | {CM * p.margin_hand:+.2f} | "
+              f"{CM * p.right_clearance:+.2f} | {wt} | {hf} | {heel_ok(p)} |")
+    print()
+    print("| pair, point at l_hand (first version) | IK error (mm) | joint margin (rad) | CoM margin, feet (cm) | "
+          "CoM margin, feet + hand (cm) | "
           "hand normal force, least-norm (N) | least hand force (N) | within torque limits |")
     print("|---|---|---|---|---|---|---|---|")
     for p in pair_rows(S):
@@ -553,6 +565,16 @@ def study(args: argparse.Namespace) -> None:
                 frac, end, dur = leave_fraction(S, n, seed)
                 print(f"{n} seed {seed}: duration {dur:.2f} s, CoM leaves the feet at "
                       f"{'never' if frac is None else f'{frac:.2f}'} of it, final margin {CM * end:+.2f} cm")
+        print(f"\nright demonstrations start {sc.RIGHT_DELAY:.2f} s after the left ones")
+        print("| pair | seed | heel touches (s) | CoM leaves the feet (s) | least CoM margin, feet + heel, from the "
+              "touch on (cm) | worst pair IK error |")
+        print("|---|---|---|---|---|---|")
+        for c, o in itertools.product(sc.CONTACTS, sc.OBJECTS):
+            for seed in range(args.seeds):
+                tm = pair_timing(S, c, o, seed)
+                lv = "never" if tm.leave is None else f"{tm.leave:.2f}"
+                print(f"| {c}–{o} | {seed} | {tm.touch:.2f} | {lv} | {CM * tm.min_margin_after_touch:+.2f} | "
+                      f"{tm.worst_ik:.1e} |")
 
 
 def main(argv: list[str] | None = None) -> None:
