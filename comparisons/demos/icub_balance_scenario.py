@@ -54,7 +54,8 @@ experiment figure existed; the search that applies it is
 2. Each object keeps its lateral place of the old scenario (y: marker 0.16,
    ball 0.25, cake 0.08 m: the ball farthest right, the cake nearly ahead).
    Its forward distance is the *nearest* point on a 1 cm grid (from the table
-   edge outwards) at which the right hand's IK posture (``reach_check``, left
+   edge outwards) at which the right hand's IK posture (the grasp frame palm
+   down since the second version, below; first ``reach_check`` on ``r_hand``; left
    arm at home) is reachable (< 1 mm, every joint ≥ ``JOINT_MARGIN`` inside
    its limits) and puts the CoM ≥ ``OUT_MARGIN`` outside the polygon (a
    first version asked 1 cm more, for the teacher's end spread, and found
@@ -96,6 +97,8 @@ the hand's side of that face.  Rule changes that its measurements forced:
   home orientation and at every grid point of rule 2 the fingers were 1.7–2.6
   cm (ball) and 3.0–4.1 cm (cake) inside the table.  Palm down, the hand's
   lowest point is the grasp point: it clears the top by the grasp height.
+  (The palm's centre *at* the grasp point — the ball's centre — is a point
+  to reach, not a hand closed around the object.)
 * **Rule 2 asks one more check**: at the single-arm posture no link of the
   right arm and hand (:data:`RIGHT_ARM_LINKS`) is closer than
   ``TABLE_CLEARANCE`` = 1 cm to the table (pybullet, the robot on the floor).

@@ -66,6 +66,12 @@ class Scene:
     def at(self, kappa: float) -> Scene:
         return Scene(self.robot, self.free, kappa)
 
+    def close_probes(self) -> None:
+        """Close the pybullet connections of :func:`right_clearance`."""
+        for p in self.probes.values():
+            p.close()
+        self.probes.clear()
+
 
 class TableProbe:
     """The free iCub in pybullet (DIRECT) with the scenario's table (``sc.table_in_world``), for distances."""
@@ -326,6 +332,7 @@ def choose(S: Scene, kappas: tuple[float, ...] = (0.30, 0.35, 0.40, 0.45),
             break
         x_edge = table_edge(Sk)
         for z in z_grid:
+            Sk.close_probes()  # one table per top
             objs = {n: object_point(Sk, n, float(z), x_edge, need) for n in sc.OBJECT_Y}
             if any(p is None for p in objs.values()):
                 if verbose:
