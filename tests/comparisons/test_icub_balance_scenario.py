@@ -78,7 +78,8 @@ def test_single_contacts_reachable(S):
 
 
 @pytest.mark.xfail(strict=True, reason="measured: the single left reach (right arm at home) rolls the torso to its "
-                   "0.52 rad limit for blue and red (margin 1 mrad), green 0.021 rad; the rule checked pairs only")
+                   "0.52 rad limit for blue and red (margin 1 mrad), green 0.013 rad (0.021 before CONTACT_REACH 0.23); "
+                   "the rule checks pairs only")
 def test_single_contacts_with_joint_margin(S):
     for name, p in sc.CONTACTS.items():
         q, _ = st.reach(S, {"left_hand": p})
