@@ -120,8 +120,9 @@ the hand's side of that face.  Rule changes that its measurements forced:
   nine pass (the flat-palm blue–marker problem of icub_palm is gone with it).
   Lower tops at 0.20 (−0.25, −0.26) fail the same two pairs; κ = 0.30 finds
   the marker at no top down to −0.30; κ = 0.35 only at −0.29 and −0.30, where
-  the heel does not reach the table flat (green–ball 17 mm short at 0.20,
-  52 mm at 0.25).
+  no CONTACT_REACH in 0.20–0.25 passes (at −0.29 all nine pairs fail: the
+  heel does not reach the table flat, green–ball 17 mm short at 0.20, 52 mm
+  at 0.25).
   Result (``python -m comparisons.demos.icub_balance_study --choose``):
   κ = 0.40, ``TABLE_Z`` = −0.24 (0.374 m above the floor), ``CONTACT_REACH``
   = 0.23; objects 39 (marker, the table's far edge), 26 (ball) and 33 cm
