@@ -120,7 +120,7 @@ the hand's side of that face.  Rule changes that its measurements forced:
   nine pass (the flat-palm blue–marker problem of icub_palm is gone with it).
   Lower tops at 0.20 (−0.25, −0.26) fail the same two pairs; κ = 0.30 finds
   the marker at no top down to −0.30; κ = 0.35 only at −0.29 and −0.30, where
-  no CONTACT_REACH in 0.20–0.25 passes (at −0.29 all nine pairs fail: the
+  no CONTACT_REACH in 0.20–0.25 passes (at both all nine pairs fail: the
   heel does not reach the table flat, green–ball 17 mm short at 0.20, 52 mm
   at 0.25).
   Result (``python -m comparisons.demos.icub_balance_study --choose``):
