@@ -78,6 +78,11 @@ saturated torques (drift ≤ 0.02 rad, slip ≤ 1 mm).  ``palm``: held in the
 statics at 0.60–0.93 but in pybullet it rocks onto one corner and the wrist
 gives way.  ``tips``: 0.19–0.25 and stands in pybullet, but on one hull vertex
 of the (in reality tendon-driven) fingers with prosup and yaw saturated.
+
+The figures above were measured on the scenario as it was before the grasp study re-placed the table, the
+contacts and the objects for the right hand's grasp frame (tests/comparisons/test_icub_palm.py pins those
+constants, ``STUDIED``); the re-placed scenario's pairs are checked with the heel, within the torque limits
+under the headroom force objective, by tests/comparisons/test_icub_balance_scenario.py.
 """
 
 from __future__ import annotations

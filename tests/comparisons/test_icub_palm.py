@@ -21,7 +21,29 @@ from comparisons.demos import icub_palm as ip
 from wbc.contacts import SurfaceContact
 from wbc.errors import UnknownNameError
 
-PAIRS = list(itertools.product(sc.CONTACTS, sc.OBJECTS))
+#: The scenario this study measured (icub_balance_scenario before the grasp study re-placed the table, the
+#: contacts and the objects for the right hand's grasp frame: table top 0.04 m higher, contacts 3 cm nearer,
+#: objects for the wrist frame ``right_hand``). The study's figures are those of this scenario; the re-placed
+#: one is checked with the heel by tests/comparisons/test_icub_balance_scenario.py.
+STUDIED = {
+    "TABLE_Z": -0.20, "TABLE_EDGE_X": -0.071, "CONTACT_REACH": 0.20,
+    "CONTACTS": {"blue": np.array([-0.171, -0.125, -0.20]), "green": np.array([-0.271, -0.075, -0.20]),
+                 "red": np.array([-0.221, -0.175, -0.20])},
+    "OBJECTS": {"marker": np.array([-0.411, 0.16, -0.08]), "ball": np.array([-0.311, 0.25, -0.16]),
+                "cake": np.array([-0.341, 0.08, -0.17])},
+}
+
+
+@pytest.fixture(scope="module", autouse=True)
+def studied_scenario():
+    """The scenario module's constants as this study measured them, for this module's tests."""
+    with pytest.MonkeyPatch.context() as mp:
+        for key, value in STUDIED.items():
+            mp.setattr(sc, key, value)
+        yield
+
+
+PAIRS = list(itertools.product(STUDIED["CONTACTS"], STUDIED["OBJECTS"]))
 #: the one pair whose heel-flat posture needs a joint closer than JOINT_MARGIN to its limit (measured: reached
 #: with 1 mrad of margin, 8 mm / 2.3 mrad short with 0.03 rad)
 UNREACHED = ("blue", "marker")
