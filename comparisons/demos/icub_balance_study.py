@@ -34,6 +34,7 @@ from wbc.robot import RobotModel
 
 from . import icub_balance_scenario as sc
 from . import icub_reaching as base
+from .ik import bounded_dls_step
 
 CM = 100.0
 
@@ -165,16 +166,7 @@ def reach_flat(robot: RobotModel, targets: dict[str, np.ndarray], flats: tuple[s
         if err < tol and ang < tol:
             break
         e, J = np.concatenate(e_pos), np.vstack(rows)
-        free = np.ones(len(idx), bool)
-        dq = np.zeros(len(idx))
-        for _ in range(len(idx)):
-            Jf = J[:, free]
-            dq = np.zeros(len(idx))
-            dq[free] = Jf.T @ np.linalg.solve(Jf @ Jf.T + damping * np.eye(len(e)), e)
-            out = ((q[idx] <= lo[idx] + margin + 1e-9) & (dq < 0)) | ((q[idx] >= hi[idx] - margin - 1e-9) & (dq > 0))
-            if not (out & free).any():
-                break
-            free &= ~out
+        dq = bounded_dls_step(J, e, q[idx], lo[idx], hi[idx], margin, damping)
         q[idx] = np.clip(q[idx] + dq, lo[idx] + margin, hi[idx] - margin)
     return q, err, ang
 

@@ -105,6 +105,7 @@ from wbc.robot import RobotModel
 from . import icub_balance_scenario as sc
 from . import icub_balance_study as st
 from . import icub_reaching as base
+from .ik import bounded_dls_step
 
 CM = 100.0
 HAND_LINK = "l_hand"
@@ -422,17 +423,8 @@ def reach_flat(robot: RobotModel, targets: dict[str, np.ndarray], flat: str | No
             rows.append(np.vstack([t1 @ Jw, t2 @ Jw]))
         if err < tol and ang < tol:
             break
-        e = np.concatenate(e_pos)
-        J = np.vstack(rows)
-        free = np.ones(len(idx), bool)
-        for _ in range(len(idx)):  # joints on their bound that the step pushes outwards leave the step
-            Jf = J[:, free]
-            dq = np.zeros(len(idx))
-            dq[free] = Jf.T @ np.linalg.solve(Jf @ Jf.T + damping * np.eye(len(e)), e)
-            out = ((q[idx] <= lo[idx] + margin + 1e-9) & (dq < 0)) | ((q[idx] >= hi[idx] - margin - 1e-9) & (dq > 0))
-            if not (out & free).any():
-                break
-            free &= ~out
+        e, J = np.concatenate(e_pos), np.vstack(rows)
+        dq = bounded_dls_step(J, e, q[idx], lo[idx], hi[idx], margin, damping)
         q[idx] = np.clip(q[idx] + dq, lo[idx] + margin, hi[idx] - margin)
     return q, err, ang
 

@@ -104,3 +104,23 @@ def wobble(rng: np.random.Generator, envelope: Callable[[float], float], std: fl
         return envelope(tau) * (g @ c)
 
     return f
+
+
+def bounded_dls_step(J: np.ndarray, e: np.ndarray, q: np.ndarray, lo: np.ndarray, hi: np.ndarray, margin: float,
+                     damping: float) -> np.ndarray:
+    """One damped least-squares IK step ``dq = J_fᵀ (J_f J_fᵀ + damping I)⁻¹ e`` over the free joints, with
+    joints on their bound (``margin`` rad inside ``[lo, hi]``) that the step pushes outwards taken out and the
+    rest solved again (an active set, at most one pass per joint); ``J`` (m, k), ``e`` (m,), ``q``/``lo``/``hi``
+    (k,) of the joints in the step."""
+    k = q.shape[0]
+    free = np.ones(k, bool)
+    dq = np.zeros(k)
+    for _ in range(k):
+        Jf = J[:, free]
+        dq = np.zeros(k)
+        dq[free] = Jf.T @ np.linalg.solve(Jf @ Jf.T + damping * np.eye(e.shape[0]), e)
+        out = ((q <= lo + margin + 1e-9) & (dq < 0)) | ((q >= hi - margin - 1e-9) & (dq > 0))
+        if not (out & free).any():
+            break
+        free &= ~out
+    return dq
