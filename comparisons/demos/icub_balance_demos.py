@@ -68,6 +68,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from wbc.contacts import tangent_basis
 from wbc.errors import InputError, UnknownNameError
 from wbc.robot import RobotModel
 
@@ -97,14 +98,6 @@ def _names(table: dict[str, np.ndarray], name: str, what: str) -> np.ndarray:
 def _rotate(v: np.ndarray, axis: np.ndarray, angle: float) -> np.ndarray:
     """Rodrigues: ``v`` rotated by ``angle`` (rad) about the unit ``axis``."""
     return np.cos(angle) * v + np.sin(angle) * np.cross(axis, v) + (1 - np.cos(angle)) * (axis @ v) * axis
-
-
-def _tangents(z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Two unit vectors orthogonal to the unit ``z`` and to each other."""
-    a = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    t1 = a - (a @ z) * z
-    t1 /= np.linalg.norm(t1)
-    return t1, np.cross(z, t1)
 
 
 def _tilt(n: np.ndarray, up: np.ndarray = UP) -> float:
@@ -189,7 +182,7 @@ def track_flat_ramped(robot: RobotModel, frame: str, q0: np.ndarray, duration: f
         for _ in range(sub):
             J = robot.frame_jacobian(q, frame)
             nz = robot.frame_rotation(q, frame)[:, 2]
-            t1, t2 = _tangents(nz)
+            t1, t2 = tangent_basis(nz)
             w = np.cross(n_ref(t - 1e-4), n_ref(t + 1e-4)) / 2e-4 + kr * np.cross(nz, n_ref(t))
             xd = (x_ref(t + 1e-4) - x_ref(t - 1e-4)) / 2e-4 + kx * (x_ref(t) - robot.frame_position(q, frame))
             A = np.vstack([J[:3], t1 @ J[3:], t2 @ J[3:]])

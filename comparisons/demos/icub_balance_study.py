@@ -34,7 +34,6 @@ from wbc.robot import RobotModel
 
 from . import icub_balance_scenario as sc
 from . import icub_reaching as base
-from .ik import bounded_dls_step
 
 CM = 100.0
 
@@ -136,39 +135,10 @@ def reach(S: Scene, targets: dict[str, np.ndarray]) -> tuple[np.ndarray, float]:
 def reach_flat(robot: RobotModel, targets: dict[str, np.ndarray], flats: tuple[str, ...], iters: int = 1500,
                q0: np.ndarray | None = None, damping: float = 1e-4, tol: float = 1e-6,
                margin: float = sc.JOINT_MARGIN + 0.005) -> tuple[np.ndarray, float, float]:
-    """:func:`comparisons.demos.icub_palm.reach_flat` with several frames turned flat: damped least squares
-    from home (``q0``) over torso + both arms on the targets' position rows and, per frame ``c`` in ``flats``,
-    the two rows ``t_iᵀ J_ω`` that turn its z axis ``z_c`` onto the world's +z (error ``e = z_c × e_z``
-    scaled to the angle, projected on ``t₁, t₂ ⊥ z_c``; the rotation about ``z_c`` stays free).  Joints are
-    kept ``margin`` (rad) inside their limits; a joint on its bound that the step pushes outwards leaves the
-    step.  Returns ``(q, largest position error (m), largest tilt (rad))``."""
-    from .icub_palm import _tangents
+    """:func:`comparisons.demos.icub_palm.reach_flat` with the frames ``flats`` turned flat (onto the world's +z)."""
+    from .icub_palm import reach_flat as _reach_flat
 
-    up = np.array([0.0, 0.0, 1.0])
-    idx = base.torso_joints(robot) + base.arm_joints(robot, "left") + base.arm_joints(robot, "right")
-    lo, hi = robot.position_limits
-    q = base.home_posture(robot) if q0 is None else np.array(q0, float)
-    err = ang = np.inf
-    for _ in range(iters):
-        e_pos = [np.asarray(x, float) - robot.frame_position(q, f) for f, x in targets.items()]
-        rows = [robot.frame_jacobian(q, f)[:3][:, idx] for f in targets]
-        err, ang = float(max(np.linalg.norm(e) for e in e_pos)), 0.0
-        for c in flats:
-            z = robot.frame_rotation(q, c)[:, 2]
-            w = np.cross(z, up)
-            a = float(np.arctan2(np.linalg.norm(w), z @ up))
-            ang = max(ang, a)
-            t1, t2 = _tangents(z)
-            Jw = robot.frame_jacobian(q, c)[3:][:, idx]
-            scale = a / np.linalg.norm(w) if np.linalg.norm(w) > 1e-12 else 1.0
-            e_pos.append(np.array([t1 @ w, t2 @ w]) * scale)
-            rows.append(np.vstack([t1 @ Jw, t2 @ Jw]))
-        if err < tol and ang < tol:
-            break
-        e, J = np.concatenate(e_pos), np.vstack(rows)
-        dq = bounded_dls_step(J, e, q[idx], lo[idx], hi[idx], margin, damping)
-        q[idx] = np.clip(q[idx] + dq, lo[idx] + margin, hi[idx] - margin)
-    return q, err, ang
+    return _reach_flat(robot, targets, tuple(flats), iters, q0=q0, damping=damping, tol=tol, margin=margin)
 
 
 # ------------------------------------------------------------------ statics

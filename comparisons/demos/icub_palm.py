@@ -98,7 +98,7 @@ from scipy.optimize import linprog, minimize
 from scipy.spatial import ConvexHull
 
 from wbc.contact_forces import stack_contacts, supporting_forces
-from wbc.contacts import PointContact, SurfaceContact
+from wbc.contacts import PointContact, SurfaceContact, tangent_basis
 from wbc.errors import InputError, UnknownNameError
 from wbc.robot import RobotModel
 
@@ -385,23 +385,20 @@ def load_free(fixed: RobotModel | None = None, limits: bool = True):
 
 
 # ------------------------------------------------------------------ the IK variant
-def _tangents(z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    a = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    t1 = a - (a @ z) * z
-    t1 /= np.linalg.norm(t1)
-    return t1, np.cross(z, t1)
-
-
-def reach_flat(robot: RobotModel, targets: dict[str, np.ndarray], flat: str | None, iters: int = 1500,
-               up: np.ndarray = (0.0, 0.0, 1.0), q0: np.ndarray | None = None, damping: float = 1e-4,
-               tol: float = 1e-6, margin: float = sc.JOINT_MARGIN + 0.005) -> tuple[np.ndarray, float, float]:
+def reach_flat(robot: RobotModel, targets: dict[str, np.ndarray], flat: str | tuple[str, ...] | None,
+               iters: int = 1500, up: np.ndarray = (0.0, 0.0, 1.0), q0: np.ndarray | None = None,
+               damping: float = 1e-4, tol: float = 1e-6, margin: float = sc.JOINT_MARGIN + 0.005
+               ) -> tuple[np.ndarray, float, float]:
     """Damped least squares from home (``q0``) over torso + both arms (module docstring, "IK variant").
 
-    ``targets``: ``{frame: position (3,)}`` (root_link, m); ``flat``: the frame whose z axis is turned onto
-    ``up`` (None: positions only).  Returns ``(q, position error (m, the largest), angle of the flat frame's z
-    to up (rad))``; joints are kept ``margin`` (rad) inside their limits (clipped after each step; the
-    scenario's checks ask :data:`~comparisons.demos.icub_balance_scenario.JOINT_MARGIN`).
+    ``targets``: ``{frame: position (3,)}`` (root_link, m); ``flat``: the frame (or frames) whose z axis is
+    turned onto ``up`` (None: positions only): per frame the two rows ``t_iᵀ J_ω`` with ``t₁, t₂ ⊥ z``, the
+    error ``z × up`` scaled to the angle; the rotation about ``z`` stays free.  Returns ``(q, position error
+    (m, the largest), the largest angle of a flat frame's z to up (rad))``; joints are kept ``margin`` (rad)
+    inside their limits (a joint on its bound that the step pushes outwards leaves the step; clipped after
+    each step; the scenario's checks ask :data:`~comparisons.demos.icub_balance_scenario.JOINT_MARGIN`).
     """
+    flats = () if flat is None else ((flat,) if isinstance(flat, str) else tuple(flat))
     up = np.asarray(up, float) / np.linalg.norm(up)
     idx = base.torso_joints(robot) + base.arm_joints(robot, "left") + base.arm_joints(robot, "right")
     lo, hi = robot.position_limits
@@ -412,13 +409,14 @@ def reach_flat(robot: RobotModel, targets: dict[str, np.ndarray], flat: str | No
         rows = [robot.frame_jacobian(q, f)[:3][:, idx] for f in targets]
         err = float(max(np.linalg.norm(e) for e in e_pos))
         ang = 0.0
-        if flat is not None:
-            z = robot.frame_rotation(q, flat)[:, 2]
+        for c in flats:
+            z = robot.frame_rotation(q, c)[:, 2]
             w = np.cross(z, up)  # rotate by w (|w| = sin of the angle) to bring z onto up
-            ang = float(np.arctan2(np.linalg.norm(w), z @ up))
-            t1, t2 = _tangents(z)
-            Jw = robot.frame_jacobian(q, flat)[3:][:, idx]
-            scale = ang / max(np.linalg.norm(w), 1e-12) if np.linalg.norm(w) > 1e-12 else 1.0
+            a = float(np.arctan2(np.linalg.norm(w), z @ up))
+            ang = max(ang, a)
+            t1, t2 = tangent_basis(z)
+            Jw = robot.frame_jacobian(q, c)[3:][:, idx]
+            scale = a / np.linalg.norm(w) if np.linalg.norm(w) > 1e-12 else 1.0
             e_pos.append(np.array([t1 @ w, t2 @ w]) * scale)
             rows.append(np.vstack([t1 @ Jw, t2 @ Jw]))
         if err < tol and ang < tol:
@@ -474,7 +472,7 @@ def track_flat(robot: RobotModel, frame: str, q0: np.ndarray, duration: float, x
         for _ in range(sub):
             J = robot.frame_jacobian(q, frame) * mask
             nz = robot.frame_rotation(q, frame)[:, 2]
-            t1, t2 = _tangents(nz)
+            t1, t2 = tangent_basis(nz)
             w_ref = np.cross(n_ref(t - 1e-4), n_ref(t + 1e-4)) / 2e-4  # the reference normal's angular rate
             w = w_ref + kr * np.cross(nz, n_ref(t))
             xd = (x_ref(t + 1e-4) - x_ref(t - 1e-4)) / 2e-4 + kx * (x_ref(t) - robot.frame_position(q, frame))
