@@ -53,6 +53,7 @@ from .gaussian import Gaussian
 from .linalg import range_root
 from .problem import Limits
 from .robot import RobotModel
+from .solvers.limited import DAQP, RANGE_RCOND  # the limited cascade's: the same factor, the same solver
 from .solvers.qp_backends import QPBackend, QPData
 
 __all__ = [
@@ -68,12 +69,8 @@ __all__ = [
 
 #: ε of stage (a)'s second QP, N⁻²: the force term only chooses among the forces of one q̈.
 FORCE_REGULARIZATION = 1e-8
-#: Eigenvalues of Σ at or below this fraction of the largest are fixed directions (as the limited cascade).
-RANGE_RCOND = 1e-14
 #: Relative residual of the unactuated rows under which forces count as realising a q̈.
 BALANCE_RTOL = 1e-7
-#: daqp for the force QPs (stateless).
-DAQP = QPBackend("daqp")
 
 
 class UnsupportedMotionError(InfeasibleError):

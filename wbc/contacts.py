@@ -58,7 +58,6 @@ N·m, m.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -256,8 +255,3 @@ class SurfaceContact(Contact):
 
     def normal_force(self, f: np.ndarray, R: np.ndarray) -> float:
         return float(R[:, 2] @ f[:3])
-
-
-def active_contacts(contacts: Sequence[Contact]) -> list[Contact]:
-    """The contacts that take part in this step."""
-    return [c for c in contacts if c.active]
