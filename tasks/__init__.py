@@ -10,7 +10,7 @@ A learned controller enters through the :class:`Policy` protocol.
 """
 
 from .base import ConstraintTask, PriorTask, Task
-from .coordinates import AXES, CoMCoordinates, Coordinates, FrameCoordinates
+from .coordinates import AXES, CoMCoordinates, Coordinates, FrameAxisCoordinates, FrameCoordinates, StackedCoordinates
 from .expert import CoMPDTask, ExpertPDTask, FunctionTask, PDTask
 from .limits import JointLimits
 from .policy import Policy
@@ -19,6 +19,6 @@ from .promp_tasks import CoMProMPTask, FrameProMPTask, JointProMPPrior, ProMPTas
 
 __all__ = [
     "AXES", "CoMCoordinates", "CoMPDTask", "CoMProMPTask", "ConstraintTask", "Coordinates", "ExpertPDTask",
-    "FrameCoordinates", "FrameProMPTask", "FunctionTask", "JointLimits", "JointProMPPrior", "PDTask", "Policy",
-    "PosturePrior", "PostureTask", "PriorTask", "ProMPTask", "Task",
+    "FrameAxisCoordinates", "FrameCoordinates", "FrameProMPTask", "FunctionTask", "JointLimits", "JointProMPPrior", "PDTask", "Policy",
+    "PosturePrior", "PostureTask", "PriorTask", "ProMPTask", "StackedCoordinates", "Task",
 ]

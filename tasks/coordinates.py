@@ -10,7 +10,9 @@ the last two being what turns a commanded ``ẍ`` into the constraint
 new kind of coordinate is one small subclass with :meth:`Coordinates.terms`.
 
 * :class:`FrameCoordinates`: rows of a frame's position (world-aligned);
-* :class:`CoMCoordinates`: rows of the centre of mass.
+* :class:`CoMCoordinates`: rows of the centre of mass;
+* :class:`FrameAxisCoordinates`: one axis of a frame, a unit vector in the world;
+* :class:`StackedCoordinates`: several of these, one on top of the other.
 """
 
 from __future__ import annotations
@@ -24,7 +26,8 @@ import numpy as np
 from wbc.errors import InputError, UnknownNameError
 from wbc.robot import RobotModel
 
-__all__ = ["AXES", "CoMCoordinates", "Coordinates", "FrameCoordinates", "select_rows"]
+__all__ = ["AXES", "CoMCoordinates", "Coordinates", "FrameAxisCoordinates", "FrameCoordinates", "StackedCoordinates",
+           "select_rows"]
 
 #: Names of the six rows of a frame Jacobian (linear first, world-aligned).
 AXES = ("x", "y", "z", "wx", "wy", "wz")
@@ -129,3 +132,62 @@ class CoMCoordinates(Coordinates):
 
     def position(self, robot: RobotModel, q: np.ndarray) -> np.ndarray:
         return robot.com_position(q)[self._sel]
+
+
+def _skew(v: np.ndarray) -> np.ndarray:
+    """``[v]×``: ``[v]× w = v × w``."""
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+class FrameAxisCoordinates(Coordinates):
+    """One axis of a frame as a vector in the world: ``a = R e_k`` (3 coordinates, unit norm).
+
+    With the frame's angular velocity ``ω = J_ω q̇`` (world-aligned rows 3–5 of its Jacobian),
+    ``ȧ = ω × a = −[a]× J_ω q̇``, so ``J = −[a]× J_ω``, and ``ä = ω̇ × a + ω × (ω × a)``
+    with ``ω̇ = J_ω q̈ + (J̇ q̇)_ω``: the drift ``J̇ q̇ = −[a]× (J̇ q̇)_ω + ω × (ω × a)``.
+    A Gaussian over ``a`` (a ProMP of a palm's normal, say) ignores ``|a| = 1``: fine for
+    the few-degree spreads of demonstrations, not for distributions over the whole sphere.
+    ``axis``: ``"x"``, ``"y"`` or ``"z"``; units 1, 1/s, 1/s².
+    """
+
+    dim = 3
+
+    def __init__(self, robot: RobotModel, frame: str, axis: str = "z"):
+        if frame not in robot.frames:
+            raise UnknownNameError("frame", frame, robot.frames)
+        if axis not in ("x", "y", "z"):
+            raise UnknownNameError("axis", axis, ["x", "y", "z"])
+        self.frame, self.axis = frame, "xyz".index(axis)
+        self.label = f"the {axis} axis of frame {frame!r}"
+
+    def terms(self, robot: RobotModel, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        fs = getattr(robot, "frame_state", None)
+        J, acc = (robot.frame_jacobian(q, self.frame), robot.frame_jdot_qd(q, qd, self.frame)) if fs is None \
+            else fs(q, qd, self.frame)[1:]
+        a = robot.frame_rotation(q, self.frame)[:, self.axis]
+        Jw = J[3:]
+        w = Jw @ qd
+        return a, -_skew(a) @ Jw, np.cross(acc[3:], a) + np.cross(w, np.cross(w, a))
+
+    def position(self, robot: RobotModel, q: np.ndarray) -> np.ndarray:
+        return robot.frame_rotation(q, self.frame)[:, self.axis].copy()
+
+
+class StackedCoordinates(Coordinates):
+    """Several coordinates one on top of the other (a hand's position and its palm's normal, say):
+    ``x``, ``J`` and ``J̇ q̇`` are the parts' stacked in the order given."""
+
+    def __init__(self, parts: Sequence[Coordinates]):
+        parts = list(parts)
+        if not parts or not all(isinstance(c, Coordinates) for c in parts):
+            raise InputError(f"StackedCoordinates takes a non-empty list of Coordinates, got {parts!r}")
+        self.parts = parts
+        self.dim = int(sum(c.dim for c in parts))
+        self.label = " + ".join(c.label for c in parts)
+
+    def terms(self, robot: RobotModel, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        xs, Js, ds = zip(*(c.terms(robot, q, qd) for c in self.parts))
+        return np.concatenate(xs), np.vstack(Js), np.concatenate(ds)
+
+    def position(self, robot: RobotModel, q: np.ndarray) -> np.ndarray:
+        return np.concatenate([c.position(robot, q) for c in self.parts])

@@ -4,8 +4,17 @@ import numpy as np
 import pytest
 
 import robots
-from tasks import (CoMCoordinates, CoMPDTask, CoMProMPTask, Coordinates, ExpertPDTask, FrameCoordinates,
-                   FrameProMPTask, PDTask, ProMPTask)
+from tasks import (
+    CoMCoordinates,
+    CoMPDTask,
+    CoMProMPTask,
+    Coordinates,
+    ExpertPDTask,
+    FrameCoordinates,
+    FrameProMPTask,
+    PDTask,
+    ProMPTask,
+)
 from wbc.errors import InputError
 from wbc.promp import ProMP
 
@@ -113,3 +122,57 @@ def test_coordinates_refuse_what_they_cannot_give(two_arm):
     x, J, drift = c.terms(two_arm, np.zeros(two_arm.nv), np.ones(two_arm.nv))
     assert x.shape == (2,) and J.shape == (2, two_arm.nv) and drift.shape == (2,)
     np.testing.assert_array_equal(J, two_arm.frame_jacobian(np.zeros(two_arm.nv), "hip")[[0, 2]])
+
+
+@pytest.mark.parametrize("axis", ["x", "z"])
+def test_frame_axis_coordinates_match_finite_differences(iiwa, axis):
+    """``a = R e_k``: unit norm, ``ȧ = J q̇`` and ``ä = J q̈ + J̇ q̇`` along q + s q̇ + s²/2 q̈ (central
+    differences, h = 1e-4: truncation ~1e-8 against asserted 1e-5)."""
+    from tasks import FrameAxisCoordinates
+
+    rng = np.random.default_rng(3)
+    c = FrameAxisCoordinates(iiwa, "ee", axis)
+    for _ in range(3):
+        q, qd, qdd = iiwa.random_configuration(rng), rng.standard_normal(iiwa.nv), rng.standard_normal(iiwa.nv)
+        a, J, drift = c.terms(iiwa, q, qd)
+        assert abs(np.linalg.norm(a) - 1.0) < 1e-12
+        np.testing.assert_allclose(a, c.position(iiwa, q))
+        h = 1e-5
+        first = (c.position(iiwa, q + h * qd) - c.position(iiwa, q - h * qd)) / (2 * h)
+        np.testing.assert_allclose(J @ qd, first, atol=1e-6)
+        np.testing.assert_allclose(J @ qdd + drift, second_derivative(lambda x: c.position(iiwa, x), q, qd, qdd),
+                                   atol=1e-5)
+
+
+def test_frame_axis_coordinates_on_a_floating_base():
+    """The same on the floating-base Go2 along the manifold path q ⊕ (s q̇ + s²/2 q̈)."""
+    from tasks import FrameAxisCoordinates
+
+    go2 = robots.load("go2")
+    rng = np.random.default_rng(4)
+    frame = go2.frames[-1]
+    c = FrameAxisCoordinates(go2, frame, "z")
+    q = go2.random_configuration(rng) if hasattr(go2, "random_configuration") else go2.neutral_configuration()
+    qd, qdd = rng.standard_normal(go2.nv), rng.standard_normal(go2.nv)
+    _, J, drift = c.terms(go2, q, qd)
+    g = lambda s: c.position(go2, go2.integrate(q, s * qd + 0.5 * s * s * qdd))
+    h = 1e-4
+    np.testing.assert_allclose(J @ qd, (g(h) - g(-h)) / (2 * h), atol=1e-6)
+    np.testing.assert_allclose(J @ qdd + drift, (g(h) - 2 * g(0.0) + g(-h)) / h**2, atol=1e-4)
+
+
+def test_stacked_coordinates_stack_their_parts(iiwa):
+    from tasks import FrameAxisCoordinates, StackedCoordinates
+
+    rng = np.random.default_rng(5)
+    p, n = FrameCoordinates(iiwa, "ee"), FrameAxisCoordinates(iiwa, "ee")
+    s = StackedCoordinates([p, n])
+    q, qd = iiwa.random_configuration(rng), rng.standard_normal(iiwa.nv)
+    x, J, d = s.terms(iiwa, q, qd)
+    assert s.dim == 6 and x.shape == (6,) and J.shape == (6, iiwa.nv)
+    for got, part in zip((x, J, d), zip(p.terms(iiwa, q, qd), n.terms(iiwa, q, qd))):
+        np.testing.assert_allclose(got, np.concatenate(part) if got.ndim == 1 else np.vstack(part))
+    with pytest.raises(InputError, match="StackedCoordinates"):
+        StackedCoordinates([])
+    with pytest.raises(Exception, match="axis"):
+        FrameAxisCoordinates(iiwa, "ee", "w")
