@@ -262,12 +262,16 @@ def demonstrate_left(robot: RobotModel, name: str, rng: np.random.Generator, rec
 
 def demonstrate_right(robot: RobotModel, name: str, rng: np.random.Generator, record_dt: float = 0.01,
                       sub_dt: float = 0.002, targets: dict[str, np.ndarray] | None = None, frame: str = "right_hand",
-                      noise: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """One right-arm demonstration to object ``name`` with ``frame``: ``(t, q, x, end)`` in ``root_link``.
+                      noise: bool = True, palm_down: bool = False
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """One right-arm demonstration to object ``name`` with ``frame``: ``(t, q, x, n, end)`` in ``root_link``
+    (``n``: the frame's z axis, unit).
 
-    As :func:`comparisons.demos.icub_reaching.demonstrate` for the right hand (position only, its constants),
-    but from ``home`` at the stance, with the scenario's ``OBJECTS`` (or ``targets``) and any frame of the
-    right arm."""
+    As :func:`comparisons.demos.icub_reaching.demonstrate` for the right hand (its constants), but from
+    ``home`` at the stance, with the scenario's ``OBJECTS`` (or ``targets``) and any frame of the right arm.
+    Position only, or with ``palm_down`` the frame's z turned onto +z as the left heel's
+    (:func:`track_flat_ramped`, :data:`TRACK_MARGIN`): the grasp frame ``right_grasp`` palm down, as the
+    scenario's rule 2 placed the objects for."""
     _check_frame(robot, frame)
     table = sc.OBJECTS if targets is None else targets
     obj = _names(table, name, "object")
@@ -278,22 +282,71 @@ def demonstrate_right(robot: RobotModel, name: str, rng: np.random.Generator, re
     via = 0.5 * (x0 + end) + np.array([0.0, 0.0, base.APPROACH_HEIGHT["right"]]) + base.VIA_STD * rng.standard_normal(3)
     active = base.torso_joints(robot) + base.arm_joints(robot, "right")
     post = _posture(robot, "right", rng)
-    path = via_path(x0, via, end, duration, rng.uniform(-0.2, 0.2))
+    a = rng.uniform(-0.2, 0.2)
+    path = via_path(x0, via, end, duration, a)
     wob = base.wobble(rng)
-    t, q, x = track(base._ChainView(robot, active), frame, home, duration,
-                    lambda s: path(s) + wob(min(max(s / duration, 0.0), 1.0)), q_posture=post,
-                    record_dt=record_dt, sub_dt=sub_dt, posture_ramp=base.POSTURE_RAMP * duration)
+
+    def x_ref(s: float) -> np.ndarray:
+        return path(s) + wob(min(max(s / duration, 0.0), 1.0))
+
+    if palm_down:
+        t, q, x, n = track_flat_ramped(robot, frame, home, duration, x_ref, active, q_posture=post,
+                                       phase=lambda s: warp(min(max(s / duration, 0.0), 1.0), a),
+                                       record_dt=record_dt, sub_dt=sub_dt, posture_ramp=base.POSTURE_RAMP * duration,
+                                       margin=TRACK_MARGIN)
+    else:
+        t, q, x = track(base._ChainView(robot, active), frame, home, duration, x_ref, q_posture=post,
+                        record_dt=record_dt, sub_dt=sub_dt, posture_ramp=base.POSTURE_RAMP * duration)
+        n = np.array([robot.frame_rotation(qk, frame)[:, 2] for qk in q])
     q = _noisy_q(robot, q, rng, noise)
     if noise:
         x = x + base.NOISE_X * rng.standard_normal(x.shape)
-    x[0] = x0
-    return t, q, x, end
+        n = n + base.NOISE_Q * rng.standard_normal(n.shape)
+        n /= np.linalg.norm(n, axis=1, keepdims=True)
+    x[0], n[0] = x0, robot.frame_rotation(home, frame)[:, 2]
+    return t, q, x, n, end
+
+
+def _on_timeline(t: np.ndarray, chans: dict[str, np.ndarray], start: float, horizon: float | None,
+                 rng: np.random.Generator, noise: bool) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """A demonstration placed on a longer recording: ``start`` s at rest before it (its first sample
+    repeated), and at rest after it up to ``horizon`` s (its last sample repeated), on the same sampling
+    interval; the repeated samples carry fresh measurement noise when ``noise`` (``NOISE_Q`` on q and
+    the normal, renormalised; ``NOISE_X`` on the hand), as a recording of a resting arm would.  The very
+    first sample stays exact (every demonstration starts at rest at home)."""
+    dt = float(t[1] - t[0])
+    n0 = round(start / dt)
+    n1 = 0 if horizon is None else max(0, round((horizon - start) / dt) + 1 - len(t))
+    if n0 == 0 and n1 == 0:
+        return t, chans
+    if n0 < 0:
+        raise InputError(f"task_demos: start must be >= 0 s, got {start!r}")
+    scale = {"q": base.NOISE_Q, "hand": base.NOISE_X, "normal": base.NOISE_Q}
+    out = {}
+    for key, v in chans.items():
+        pre, post = np.repeat(v[:1], n0, axis=0), np.repeat(v[-1:], n1, axis=0)
+        if noise:
+            pre = pre + scale[key] * rng.standard_normal(pre.shape)
+            post = post + scale[key] * rng.standard_normal(post.shape)
+            if key == "normal":
+                pre /= np.linalg.norm(pre, axis=1, keepdims=True)
+                post /= np.linalg.norm(post, axis=1, keepdims=True)
+        w = np.concatenate([pre, v, post])
+        w[0] = v[0]
+        out[key] = w
+    return dt * np.arange(n0 + len(t) + n1), out
 
 
 def task_demos(robot: RobotModel, side: str, name: str, n: int, rng: np.random.Generator, record_dt: float = 0.01,
                sub_dt: float = 0.002, targets: dict[str, np.ndarray] | None = None, frame: str | None = None,
-               noise: bool = True) -> DemoSet:
+               noise: bool = True, palm_down: bool = False, start: float = 0.0, horizon: float | None = None
+               ) -> DemoSet:
     """``n`` single-arm demonstrations of one task as a :class:`~comparisons.demos.format.DemoSet`.
+
+    ``palm_down`` (right only): the frame's z turned onto +z (:func:`demonstrate_right`); ``start`` (s):
+    the arm rests that long before it moves (the right hand waits for the left one on the table,
+    :data:`~comparisons.demos.icub_balance_scenario.RIGHT_DELAY`), ``horizon`` (s): the recording goes on,
+    the arm at rest, until then (:func:`_on_timeline`).  The CoM is computed after the padding.
 
     Channels: ``q`` (T, nq) rad, legs at the stance; ``hand`` (T, 3) m, the task frame's position in the world
     (sole-level) frame; ``normal`` (T, 3), left only, the heel frame's z axis (world = root_link axes);
@@ -311,17 +364,17 @@ def task_demos(robot: RobotModel, side: str, name: str, n: int, rng: np.random.G
     for _ in range(n):
         if side == "left":
             t, q, x, nz, end = demonstrate_left(robot, name, rng, record_dt, sub_dt, targets, frame, noise)
-            ns.append(nz)
         else:
-            t, q, x, end = demonstrate_right(robot, name, rng, record_dt, sub_dt, targets, frame, noise)
-        ts.append(t), qs.append(q), xs.append(sc.to_world(x)), ends.append(end)
-        cs.append(sc.to_world(np.array([robot.com_position(qk) for qk in q])))
-    channels = {"q": qs, "hand": xs, "com": cs}
-    if side == "left":
-        channels["normal"] = ns
+            t, q, x, nz, end = demonstrate_right(robot, name, rng, record_dt, sub_dt, targets, frame, noise,
+                                                 palm_down)
+        t, ch = _on_timeline(t, {"q": q, "hand": x, "normal": nz}, start, horizon, rng, noise)
+        ts.append(t), qs.append(ch["q"]), xs.append(sc.to_world(ch["hand"])), ns.append(ch["normal"]), ends.append(end)
+        cs.append(sc.to_world(np.array([robot.com_position(qk) for qk in ch["q"]])))
+    channels = {"q": qs, "hand": xs, "com": cs, "normal": ns}
     meta = {"side": side, "task": name, "frame": frame, "target": target.tolist(),
             "target_world": sc.to_world(target).tolist(), "ends": [e.tolist() for e in ends],
             "ends_world": [sc.to_world(e).tolist() for e in ends], "durations": [float(t[-1]) for t in ts],
+            "start": float(start), "palm_down": bool(palm_down),
             "coords": "hand, com: world (sole level, icub_balance_scenario.to_world); target, ends: root_link",
             "scenario": sc.__name__, "knee_bend": sc.KNEE_BEND, "noise": bool(noise), "generator": __name__}
     return DemoSet(f"{side}-{name}", ts, channels, meta)

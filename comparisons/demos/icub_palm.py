@@ -357,15 +357,15 @@ def contact_frames(robot: RobotModel) -> dict[str, tuple]:
 
 # ------------------------------------------------------------------ robots with the contact frames
 def load_fixed(limits: bool = True):
-    """The fixed-root iCub of :func:`robots.load` (``"icub"``) with :func:`contact_frames` added."""
+    """The fixed-root iCub of :func:`robots.load` (``"icub"``) with :func:`contact_frames` and the right hand's
+    grasp frame (:data:`~comparisons.demos.icub_balance_scenario.FIXED_FRAMES`) added."""
     import icub_models
 
     import robots
     from robots.limit_tables import ICUB_LIMITS
 
     plain = robots.load("icub")
-    frames = {"left_hand": "l_hand", "right_hand": "r_hand", "torso": "chest", "hip": "root_link",
-              "left_foot": "l_sole", "right_foot": "r_sole", **contact_frames(plain)}
+    frames = {**sc.FIXED_FRAMES, **contact_frames(plain)}  # the standard frames, the right grasp frame
     return robots.from_urdf(icub_models.get_model_file("iCubGazeboV2_7"), name="icub", frames=frames,
                             package_dirs=plain.package_dirs, limit_overrides=ICUB_LIMITS if limits else None)
 

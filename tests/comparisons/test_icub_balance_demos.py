@@ -98,12 +98,41 @@ def test_every_demo_starts_at_rest_at_home_and_stays_inside_the_joint_limits(rob
 
 def test_right_demos_reach_their_object(robot, right_sets):
     for o, d in right_sets.items():
-        assert set(d.channels) == {"q", "hand", "com"}
+        assert set(d.channels) == {"q", "hand", "normal", "com"}
         assert d.meta["frame"] == "right_hand"
         for x, end in zip(d.channels["hand"], d.meta["ends_world"]):
             assert np.linalg.norm(x[-1] - np.array(end)) < 0.01, o  # measured < 2 mm (0.5 mm noise)
         ends = np.array(d.meta["ends"])
         assert np.linalg.norm(ends - sc.OBJECTS[o], axis=1).max() < 0.05  # the teacher's spread, 1 cm per axis
+
+
+def test_right_demos_palm_down_on_the_common_timeline(robot):
+    """The grasp frame palm down (its z within 1° of +z at the end) and the arm at rest for ``start`` s
+    before it moves and until ``horizon`` after; the very first sample is home, exactly."""
+    start, horizon = 0.4, 3.0
+    d = bd.task_demos(robot, "right", "ball", 2, np.random.default_rng(40), REC, SUB, frame=sc.GRASP_FRAME,
+                      palm_down=True, start=start, horizon=horizon)
+    assert d.meta["palm_down"] and d.meta["start"] == start
+    x0 = sc.to_world(robot.frame_position(sc.home(robot), sc.GRASP_FRAME))
+    for t, q, x, n, end in zip(d.times, d.channels["q"], d.channels["hand"], d.channels["normal"],
+                               d.meta["ends_world"]):
+        assert t[-1] == pytest.approx(horizon) and np.allclose(np.diff(t), REC)
+        assert len(q) == len(x) == len(n) == len(t)
+        np.testing.assert_allclose(q[0], sc.home(robot), atol=0)
+        rest = t < start - 1e-9
+        assert np.abs(x[rest] - x0).max() < 5 * base.NOISE_X  # at rest, with measurement noise only
+        assert _tilt_deg(n[-1]) < 1.0
+        assert np.linalg.norm(x[-1] - np.array(end)) < 0.01
+        np.testing.assert_allclose(np.linalg.norm(n, axis=1), 1.0, atol=1e-12)
+    # the same draw without the timeline: the movement itself is unchanged, shifted by start
+    e = bd.task_demos(robot, "right", "ball", 2, np.random.default_rng(40), REC, SUB, frame=sc.GRASP_FRAME,
+                      palm_down=True, noise=False)
+    f = bd.task_demos(robot, "right", "ball", 2, np.random.default_rng(40), REC, SUB, frame=sc.GRASP_FRAME,
+                      palm_down=True, noise=False, start=start, horizon=horizon)
+    k = round(start / REC)
+    np.testing.assert_allclose(f.channels["hand"][0][k:k + len(e.times[0])], e.channels["hand"][0], atol=1e-12)
+    with pytest.raises(InputError, match="start"):
+        bd.task_demos(robot, "right", "ball", 1, np.random.default_rng(0), REC, SUB, start=-0.1)
 
 
 def test_a_promp_of_five_demos_ends_at_the_contact(left_sets):
