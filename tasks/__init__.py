@@ -10,7 +10,14 @@ A learned controller enters through the :class:`Policy` protocol.
 """
 
 from .base import ConstraintTask, PriorTask, Task
-from .coordinates import AXES, CoMCoordinates, Coordinates, FrameAxisCoordinates, FrameCoordinates, StackedCoordinates
+from .coordinates import (
+    AXES,
+    CoMCoordinates,
+    Coordinates,
+    FrameAxisCoordinates,
+    FrameCoordinates,
+    StackedCoordinates,
+)
 from .expert import CoMPDTask, ExpertPDTask, FunctionTask, PDTask
 from .limits import JointLimits
 from .policy import Policy

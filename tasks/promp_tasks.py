@@ -66,16 +66,37 @@ class JointProMPPrior(PriorTask):
 class ProMPTask(ConstraintTask):
     """A controller on coordinates, as ``A = J``, ``b = μ_ẍ − J̇ q̇``, ``Σ = Σ_ẍ`` (Eq. 5)."""
 
-    def __init__(self, coordinates: Coordinates, policy: Policy, name: str = "promp"):
+    def __init__(self, coordinates: Coordinates, policy: Policy, name: str = "promp", start: float = 0.0,
+                 end: float | None = None):
         self.coordinates = coordinates
         self.policy = policy
         self.name = name
         what = f"task {name!r} on {coordinates.label}"
+        if not (isinstance(start, (int, float, np.integer, np.floating)) and not isinstance(start, bool)
+                and np.isfinite(start)):
+            raise InputError(f"{what}: start must be a finite time in seconds, got {start!r}")
+        #: s: when the task starts: before it the task is inactive (:meth:`constraint` returns None) and from
+        #: it on its policy runs on its own clock ``t − start`` (a primitive that begins later in the run)
+        self.start = float(start)
+        if end is not None and not (isinstance(end, (int, float, np.integer, np.floating)) and not isinstance(end, bool)
+                                    and end > self.start):
+            raise InputError(f"{what}: end must be a time in seconds after start ({self.start}), got {end!r}")
+        #: s: when the task ends (None: never): from it on the task is inactive again (a primitive that hands over)
+        self.end = None if end is None else float(end)
         check_policy_dims(policy, coordinates.dim, what)
         self._law = policy_law(policy, what)
         self._validated = bool(getattr(policy, "covariance_validated", False))
 
-    def constraint(self, robot: RobotModel, q: np.ndarray, qd: np.ndarray, t: float) -> SoftConstraint:
+    @property
+    def dim(self) -> int:
+        """The task's number of rows (its coordinates')."""
+        return self.coordinates.dim
+
+    def constraint(self, robot: RobotModel, q: np.ndarray, qd: np.ndarray, t: float) -> SoftConstraint | None:
+        """The soft constraint at ``(q, q̇, t)``, or None outside ``[start, end)`` (the controller leaves it out)."""
+        if t < self.start or (self.end is not None and t >= self.end):
+            return None
+        t = t - self.start
         x, J, drift = self.coordinates.terms(robot, q, qd)
         mean, cov = self._law(t, np.concatenate([x, J @ qd]))
         if self._validated:
@@ -84,10 +105,11 @@ class ProMPTask(ConstraintTask):
 
     def error(self, robot: RobotModel, q: np.ndarray, qd: np.ndarray, t: float) -> np.ndarray | None:
         """``x − μ_x(t)`` (m) against the mean of the policy's ProMP (``policy.promp``, if it has one),
-        ``t`` clipped to the ProMP's duration."""
+        ``t − start`` clipped to the ProMP's duration; None before the task's start."""
         promp = getattr(self.policy, "promp", None)
-        if promp is None:
+        if promp is None or t < self.start:
             return None
+        t = t - self.start
         d = self.coordinates.dim
         return self.coordinates.position(robot, q) - promp.mean(min(max(t, 0.0), promp.duration))[:d]
 
@@ -97,12 +119,13 @@ class FrameProMPTask(ProMPTask):
     by default."""
 
     def __init__(self, robot: RobotModel, frame: str, policy: Policy, coords: str | Sequence[int] = "xyz",
-                 name: str | None = None):
-        super().__init__(FrameCoordinates(robot, frame, coords), policy, name or f"{frame}_promp")
+                 name: str | None = None, start: float = 0.0):
+        super().__init__(FrameCoordinates(robot, frame, coords), policy, name or f"{frame}_promp", start)
 
 
 class CoMProMPTask(ProMPTask):
     """A :class:`ProMPTask` on the centre of mass (coordinates among x, y, z)."""
 
-    def __init__(self, policy: Policy, coords: str | Sequence[int] = (0, 1, 2), name: str = "com_promp"):
-        super().__init__(CoMCoordinates(coords), policy, name)
+    def __init__(self, policy: Policy, coords: str | Sequence[int] = (0, 1, 2), name: str = "com_promp",
+                 start: float = 0.0):
+        super().__init__(CoMCoordinates(coords), policy, name, start)

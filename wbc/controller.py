@@ -30,9 +30,9 @@ from .constraints import SoftConstraint
 from .contact_forces import (
     ContactStack,
     UnsupportedMotionError,
-    headroom_weights,
     closest_supported,
     describe_unsupported,
+    headroom_weights,
     joint_problem,
     stack_contacts,
     supporting_forces,
@@ -408,7 +408,8 @@ class WholeBodyController:
         M = robot.mass_matrix(q) if self._mass_in_step else None
         if self._prior_covariance == "mass":
             prior = Gaussian.from_validated(prior.mean, self._mass_scale * spd_inverse(M, "the mass matrix M(q)"))
-        constraints = [task.constraint(robot, q, qd, t) for task in self._tasks]
+        # a task that is not active at t (a ProMP task before its start) returns None: it takes no part
+        constraints = [c for c in (task.constraint(robot, q, qd, t) for task in self._tasks) if c is not None]
         stack = None
         if self._contact_stage:
             stack = stack_contacts(self._contacts, robot, q, qd,

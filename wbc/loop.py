@@ -151,9 +151,12 @@ def record_step(sink: Sink, step: ControlStep, q: np.ndarray, qd: np.ndarray, co
     incompatible = {d.name: float(d.incompatible) for d in diag}
     residual = {d.name: d.residual for d in diag}
     task_cov = {c.name: c.cov for c in step.constraints}
-    for c in getattr(controller, "contacts", ()):  # an inactive contact: its channels hold NaN (same channels
-        if c.name not in task_cov:                  # at every step, a contact switched on or off mid-run)
-            task_cov[c.name] = np.full((c.dim, c.dim), np.nan)
+    # an inactive contact or task: its channels hold NaN (the same channels at every step, a contact switched
+    # on or off mid-run, a task that starts later; a task without ``dim`` has no channel until it is active)
+    for c in (*getattr(controller, "contacts", ()), *getattr(controller, "tasks", ())):
+        dim = getattr(c, "dim", None)
+        if c.name not in task_cov and isinstance(dim, (int, np.integer)):
+            task_cov[c.name] = np.full((dim, dim), np.nan)
             cond[c.name] = incompatible[c.name] = residual[c.name] = np.nan
     sink.append(
         t=step.t, q=q, qd=qd, qdd=step.qdd, u=step.u, u_applied=u_applied,

@@ -176,3 +176,59 @@ def test_stacked_coordinates_stack_their_parts(iiwa):
         StackedCoordinates([])
     with pytest.raises(Exception, match="axis"):
         FrameAxisCoordinates(iiwa, "ee", "w")
+
+
+class TimedPolicy:
+    """ẍ ~ N(t·1, 0.1 I): a policy whose output shows the clock it was asked at."""
+
+    n_dims = 3
+
+    def gains(self, t):
+        return np.zeros((3, 6)), np.full(3, float(t)), 0.1 * np.eye(3)
+
+
+def test_a_task_that_starts_later_is_absent_before_and_on_its_own_clock_after(iiwa):
+    """``start``: before it the task emits nothing and the controller's step is the one without it; from it
+    on the policy sees ``t − start``; its error is None before and measured on the same clock after."""
+    from tasks import PosturePrior
+    from wbc.controller import WholeBodyController
+
+    rng = np.random.default_rng(6)
+    q, qd = iiwa.random_configuration(rng), rng.standard_normal(iiwa.nv)
+    late = ProMPTask(FrameCoordinates(iiwa, "ee"), TimedPolicy(), name="late", start=0.5)
+    assert late.dim == 3
+    assert late.constraint(iiwa, q, qd, 0.49) is None and late.error(iiwa, q, qd, 0.2) is None
+    c = late.constraint(iiwa, q, qd, 0.8)
+    *_, drift = FrameCoordinates(iiwa, "ee").terms(iiwa, q, qd)
+    np.testing.assert_allclose(c.b, np.full(3, 0.3) - drift, atol=1e-12)  # the policy at 0.8 − 0.5
+    prior = PosturePrior(q, kp=10.0, cov=1.0)
+    with_late = WholeBodyController(iiwa, prior, [late], "bayes", limits=None)
+    without = WholeBodyController(iiwa, prior, [], "bayes", limits=None)
+    a, b = with_late.step(q, qd, 0.2), without.step(q, qd, 0.2)
+    np.testing.assert_allclose(a.qdd, b.qdd, atol=0)
+    assert [c.name for c in a.constraints] == []
+    assert [c.name for c in with_late.step(q, qd, 0.6).constraints] == ["late"]
+    with pytest.raises(InputError, match="start"):
+        ProMPTask(FrameCoordinates(iiwa, "ee"), TimedPolicy(), start=float("nan"))
+    # end: active on [start, end)
+    window = ProMPTask(FrameCoordinates(iiwa, "ee"), TimedPolicy(), name="window", start=0.5, end=1.0)
+    assert window.constraint(iiwa, q, qd, 0.99) is not None and window.constraint(iiwa, q, qd, 1.0) is None
+    with pytest.raises(InputError, match="end"):
+        ProMPTask(FrameCoordinates(iiwa, "ee"), TimedPolicy(), start=0.5, end=0.5)
+
+
+def test_a_late_task_is_recorded_as_nan_until_it_starts(iiwa):
+    import robots
+    from tasks import PosturePrior
+    from wbc.controller import WholeBodyController
+    from wbc.loop import run
+    from wbc.recorder import Recorder
+
+    q0 = iiwa.neutral_configuration() if hasattr(iiwa, "neutral_configuration") else np.zeros(iiwa.nq)
+    late = ProMPTask(FrameCoordinates(iiwa, "ee"), TimedPolicy(), name="late", start=0.01)
+    ctl = WholeBodyController(iiwa, PosturePrior(q0, kp=10.0, cov=1.0), [late], "bayes", limits=None)
+    rec = Recorder()
+    run(ctl, robots.KinematicPlant(iiwa, dt=0.005), q0, None, 0.02, sink=rec, mode="acceleration")
+    cov = rec["task_cov/late"]  # the same channel at every step: NaN before the start, the task's after
+    assert cov.shape == (len(rec), 3, 3)
+    assert np.isnan(cov[0]).all() and np.isfinite(cov[-1]).all()
