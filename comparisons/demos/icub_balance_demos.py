@@ -205,11 +205,42 @@ def _posture(robot: RobotModel, side: str, rng: np.random.Generator) -> np.ndarr
 
 
 def _noisy_q(robot: RobotModel, q: np.ndarray, rng: np.random.Generator, noise: bool) -> np.ndarray:
+    """Measurement noise on the joints (``NOISE_Q``); a whole-body recording's base (its first 7 columns) is
+    kept as tracked; the first sample is home, exactly."""
     lo, hi = robot.position_limits
+    j = slice(7, None) if q.shape[1] == robot.nq + 7 else slice(None)
     if noise:
-        q = np.clip(q + base.NOISE_Q * rng.standard_normal(q.shape), lo, hi)
-    q[0] = sc.home(robot)  # every demonstration starts at rest at home
+        q[:, j] = np.clip(q[:, j] + base.NOISE_Q * rng.standard_normal(q[:, j].shape), lo, hi)
+    q[0, j] = sc.home(robot)  # every demonstration starts at rest at home
     return q
+
+
+#: whether the whole-body teacher holds the CoM back (level 2 of track_balanced) for each arm
+HOLD_COM = {"left": True, "right": True}
+#: the whole-body teacher moves these joints besides the active arm and the torso (the legs; the base follows)
+LEG_PREFIXES = ("l_hip", "l_knee", "l_ankle", "r_hip", "r_knee", "r_ankle")
+
+
+def _track_whole(free: RobotModel, robot: RobotModel, frame: str, side: str, home: np.ndarray, duration: float,
+                 x_ref: Callable[[float], np.ndarray], post: np.ndarray, phase: Callable[[float], float],
+                 record_dt: float, sub_dt: float, com_end: np.ndarray | None = None
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The whole-body teacher (:func:`comparisons.demos.icub_balance_whole.track_balanced`): the same
+    reference, in the world; returns ``(t, q_free (T, nq), x (root_link coordinates: world − ROOT_IN_WORLD), n)``."""
+    from .icub_balance_whole import track_balanced
+
+    movable = np.zeros(free.nv, bool)
+    movable[:6] = True
+    for i in [*base.torso_joints(robot), *base.arm_joints(robot, side)]:
+        movable[6 + i] = True
+    for i, name in enumerate(free.joint_names[6:]):
+        if name.startswith(LEG_PREFIXES):
+            movable[6 + i] = True
+    t, q, x, n = track_balanced(free, frame, sc.free_posture(home), duration, lambda s: sc.to_world(x_ref(s)),
+                                movable, q_posture=sc.free_posture(post), phase=phase, record_dt=record_dt,
+                                sub_dt=sub_dt, posture_ramp=base.POSTURE_RAMP * duration, margin=TRACK_MARGIN,
+                                hold_com=HOLD_COM[side], com_end=com_end)
+    return t, q, x - sc.ROOT_IN_WORLD, n
 
 
 def _check_frame(robot: RobotModel, frame: str) -> None:
@@ -219,7 +250,8 @@ def _check_frame(robot: RobotModel, frame: str) -> None:
 
 def demonstrate_left(robot: RobotModel, name: str, rng: np.random.Generator, record_dt: float = 0.01,
                      sub_dt: float = 0.002, targets: dict[str, np.ndarray] | None = None, frame: str = HEEL,
-                     noise: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+                     noise: bool = True, whole_body: RobotModel | None = None, com_end: np.ndarray | None = None
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """One left-arm demonstration to contact ``name``: ``(t, q, x, n, end)`` in ``root_link`` (module docstring).
 
     ``robot``: the fixed-root iCub with ``frame`` (:func:`comparisons.demos.icub_palm.load_fixed`);
@@ -248,9 +280,14 @@ def demonstrate_left(robot: RobotModel, name: str, rng: np.random.Generator, rec
             break
     else:
         raise InputError(f"contact {name!r}: no approach from above in {MAX_REDRAWS} draws (is it above home?)")
-    t, q, x, n = track_flat_ramped(robot, frame, home, duration, x_ref, active, q_posture=post,
-                                   phase=lambda s: warp(min(max(s / duration, 0.0), 1.0), a), record_dt=record_dt,
-                                   sub_dt=sub_dt, posture_ramp=base.POSTURE_RAMP * duration, margin=TRACK_MARGIN)
+    phase = lambda s: warp(min(max(s / duration, 0.0), 1.0), a)
+    if whole_body is not None:
+        t, q, x, n = _track_whole(whole_body, robot, frame, "left", home, duration, x_ref, post, phase, record_dt,
+                                  sub_dt, com_end)
+    else:
+        t, q, x, n = track_flat_ramped(robot, frame, home, duration, x_ref, active, q_posture=post, phase=phase,
+                                       record_dt=record_dt, sub_dt=sub_dt, posture_ramp=base.POSTURE_RAMP * duration,
+                                       margin=TRACK_MARGIN)
     q = _noisy_q(robot, q, rng, noise)
     if noise:
         x = x + base.NOISE_X * rng.standard_normal(x.shape)
@@ -262,7 +299,8 @@ def demonstrate_left(robot: RobotModel, name: str, rng: np.random.Generator, rec
 
 def demonstrate_right(robot: RobotModel, name: str, rng: np.random.Generator, record_dt: float = 0.01,
                       sub_dt: float = 0.002, targets: dict[str, np.ndarray] | None = None, frame: str = "right_hand",
-                      noise: bool = True, palm_down: bool = False
+                      noise: bool = True, palm_down: bool = False, whole_body: RobotModel | None = None,
+                      com_end: np.ndarray | None = None
                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """One right-arm demonstration to object ``name`` with ``frame``: ``(t, q, x, n, end)`` in ``root_link``
     (``n``: the frame's z axis, unit).
@@ -289,7 +327,12 @@ def demonstrate_right(robot: RobotModel, name: str, rng: np.random.Generator, re
     def x_ref(s: float) -> np.ndarray:
         return path(s) + wob(min(max(s / duration, 0.0), 1.0))
 
-    if palm_down:
+    if whole_body is not None:
+        if not palm_down:
+            raise InputError("demonstrate_right: the whole-body teacher turns the frame palm down (palm_down=True)")
+        t, q, x, n = _track_whole(whole_body, robot, frame, "right", home, duration, x_ref, post,
+                                  lambda s: warp(min(max(s / duration, 0.0), 1.0), a), record_dt, sub_dt, com_end)
+    elif palm_down:
         t, q, x, n = track_flat_ramped(robot, frame, home, duration, x_ref, active, q_posture=post,
                                        phase=lambda s: warp(min(max(s / duration, 0.0), 1.0), a),
                                        record_dt=record_dt, sub_dt=sub_dt, posture_ramp=base.POSTURE_RAMP * duration,
@@ -339,14 +382,19 @@ def _on_timeline(t: np.ndarray, chans: dict[str, np.ndarray], start: float, hori
 
 def task_demos(robot: RobotModel, side: str, name: str, n: int, rng: np.random.Generator, record_dt: float = 0.01,
                sub_dt: float = 0.002, targets: dict[str, np.ndarray] | None = None, frame: str | None = None,
-               noise: bool = True, palm_down: bool = False, start: float = 0.0, horizon: float | None = None
-               ) -> DemoSet:
+               noise: bool = True, palm_down: bool = False, start: float = 0.0, horizon: float | None = None,
+               whole_body: RobotModel | None = None, com_end: np.ndarray | None = None) -> DemoSet:
     """``n`` single-arm demonstrations of one task as a :class:`~comparisons.demos.format.DemoSet`.
 
     ``palm_down`` (right only): the frame's z turned onto +z (:func:`demonstrate_right`); ``start`` (s):
     the arm rests that long before it moves (the right hand waits for the left one on the table,
     :data:`~comparisons.demos.icub_balance_scenario.RIGHT_DELAY`), ``horizon`` (s): the recording goes on,
     the arm at rest, until then (:func:`_on_timeline`).  The CoM is computed after the padding.
+    ``whole_body`` (the free-base model with the same frames): the whole-body teacher
+    (:func:`_track_whole`: the soles fixed, the legs moving, the CoM held back as far as the hand lets
+    it); ``q`` is then the 32 joints and the channel ``base`` (T, 7) the root's pose (position, quaternion
+    x y z w), the CoM the free model's; ``com_end`` (world x, y): where that teacher moves the CoM by
+    the end (default: held where it is at home; :func:`comparisons.demos.icub_balance_whole.track_balanced`).
 
     Channels: ``q`` (T, nq) rad, legs at the stance; ``hand`` (T, 3) m, the task frame's position in the world
     (sole-level) frame; ``normal`` (T, 3), left only, the heel frame's z axis (world = root_link axes);
@@ -360,21 +408,31 @@ def task_demos(robot: RobotModel, side: str, name: str, n: int, rng: np.random.G
     frame = (HEEL if side == "left" else "right_hand") if frame is None else frame
     table = (sc.CONTACTS if side == "left" else sc.OBJECTS) if targets is None else targets
     target = _names(table, name, "contact" if side == "left" else "object")
-    ts, qs, xs, ns, cs, ends = [], [], [], [], [], []
+    ts, qs, xs, ns, cs, ends, bases = [], [], [], [], [], [], []
     for _ in range(n):
         if side == "left":
-            t, q, x, nz, end = demonstrate_left(robot, name, rng, record_dt, sub_dt, targets, frame, noise)
+            t, q, x, nz, end = demonstrate_left(robot, name, rng, record_dt, sub_dt, targets, frame, noise,
+                                                whole_body, com_end)
         else:
             t, q, x, nz, end = demonstrate_right(robot, name, rng, record_dt, sub_dt, targets, frame, noise,
-                                                 palm_down)
+                                                 palm_down, whole_body, com_end)
         t, ch = _on_timeline(t, {"q": q, "hand": x, "normal": nz}, start, horizon, rng, noise)
-        ts.append(t), qs.append(ch["q"]), xs.append(sc.to_world(ch["hand"])), ns.append(ch["normal"]), ends.append(end)
-        cs.append(sc.to_world(np.array([robot.com_position(qk) for qk in ch["q"]])))
+        ts.append(t), xs.append(sc.to_world(ch["hand"])), ns.append(ch["normal"]), ends.append(end)
+        if whole_body is None:
+            qs.append(ch["q"])
+            cs.append(sc.to_world(np.array([robot.com_position(qk) for qk in ch["q"]])))
+        else:
+            qs.append(ch["q"][:, 7:])
+            bases.append(ch["q"][:, :7])
+            cs.append(np.array([whole_body.com_position(qk) for qk in ch["q"]]))
     channels = {"q": qs, "hand": xs, "com": cs, "normal": ns}
+    if whole_body is not None:
+        channels["base"] = bases
     meta = {"side": side, "task": name, "frame": frame, "target": target.tolist(),
             "target_world": sc.to_world(target).tolist(), "ends": [e.tolist() for e in ends],
             "ends_world": [sc.to_world(e).tolist() for e in ends], "durations": [float(t[-1]) for t in ts],
             "start": float(start), "palm_down": bool(palm_down),
+            "whole_body": whole_body is not None,
             "coords": "hand, com: world (sole level, icub_balance_scenario.to_world); target, ends: root_link",
             "scenario": sc.__name__, "knee_bend": sc.KNEE_BEND, "noise": bool(noise), "generator": __name__}
     return DemoSet(f"{side}-{name}", ts, channels, meta)
