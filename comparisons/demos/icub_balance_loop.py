@@ -25,8 +25,9 @@ What this runs (``python -m comparisons.demos.icub_balance_loop CONTACT OBJECT [
 
 Figures of a run (:class:`Outcome`): completed / why not, the hands' final errors to their targets (cm), the
 touch time, the smallest CoM margin in the support polygon of the *active* contacts (cm), the largest heel
-normal force (N), whether it fell: the root dropped ``FALL_DROP`` or tilted ``FALL_TILT``, or the controller
-stopped because no contact forces could support the motion (the CoM outside the support: the robot tips).  Timing on the development machine
+normal force (N), whether it fell: a link other than the feet (``FEET_LINKS``) touched the floor, or the
+controller stopped because no contact forces could support the motion (the CoM outside the support: the robot
+tips).  Timing on the development machine
 (2-core Xeon @ 2.0 GHz): ≈ 20 s of demonstrations (5 + 5), 45 s of controller tables, 25–35 s per 4.5 s run.
 """
 
@@ -52,17 +53,24 @@ from .icub_balance_study import (
 
 #: s: the demonstrations' common timeline: the right hand's start, its longest duration, 0.3 s at rest
 HORIZON = sc.RIGHT_DELAY + 1.05 * base.DURATION + 0.3
-#: basis functions of the hand ProMPs over HORIZON (icub-contacts' 20 per 2 s), and of the joint prior
+#: basis functions of the hand ProMPs and of the joint prior over HORIZON (icub-contacts' 20 per 2 s; a first
+#: prototype gave the joint prior 15, to save memory, and its right arm wandered: docs/experiments.md)
 N_BASIS = round(20 * HORIZON / base.DURATION)
-JOINT_N_BASIS = 15
+JOINT_N_BASIS = N_BASIS
+#: s: the joint prior's controller grid (coarser than the hands': its tables are (HORIZON/dt) × 64 × 1440)
+JOINT_POLICY_DT = 0.01
 #: s: the ProMP controllers' grid (looked up at the nearest step by the 1 kHz loop)
 POLICY_DT = 0.005
-SHRINKAGE = 0.5
+SHRINKAGE = 0.5  # icub-contacts' ρ towards the diagonal
+SHRINK_TARGET = "diagonal"
+#: prototype options (docs/experiments.md): the left task with the CoM's ground projection (8 rows), and a time
+#: at which it hands over (None: never); both off in the design
+LEFT_COM = False
+LEFT_END: float | None = None
 #: N: the heel's touch switch
 TOUCH_ON = 2.0
-#: a fall: the root this far below its start (m), or its z axis this far from vertical (rad)
-FALL_DROP = 0.10
-FALL_TILT = 0.5
+#: the links that stand on the floor; any other link touching it is a fall
+FEET_LINKS = ("l_foot", "r_foot")
 SUPPORT_MARGIN = 0.01
 
 
@@ -74,8 +82,12 @@ def heel_contact(fixed: RobotModel) -> SurfaceContact:
     return SurfaceContact(bd.HEEL, sc.HAND_MU, name="left_heel", length=p.length, width=p.width, active=False)
 
 
-def _pose_rows(d) -> list[np.ndarray]:
-    """Per demonstration (T, 6): the task frame's position (world) and its z axis."""
+def _pose_rows(d, com: bool = False) -> list[np.ndarray]:
+    """Per demonstration (T, 6): the task frame's position (world) and its z axis; with ``com`` (T, 8): and
+    the CoM's ground projection (world x, y)."""
+    if com:
+        return [np.hstack([x, n, c[:, :2]]) for x, n, c in zip(d.channels["hand"], d.channels["normal"],
+                                                                d.channels["com"])]
     return [np.hstack([x, n]) for x, n in zip(d.channels["hand"], d.channels["normal"])]
 
 
@@ -90,22 +102,66 @@ class Learned:
     demo_com_margin_cm: dict[str, list[float]] = field(default_factory=dict)
 
 
-def learn(fixed: RobotModel, free: RobotModel, contact: str, obj: str, n: int, rng: np.random.Generator,
-          record_dt: float = 0.01, ik_dt: float = 0.002) -> Learned:
-    """Demonstrate both tasks (``n`` each, module docstring), fit the ProMPs, build their controllers."""
+def demonstrate(fixed: RobotModel, free: RobotModel, side: str, name: str, n: int, rng: np.random.Generator,
+                record_dt: float = 0.01, ik_dt: float = 0.002, whole_body: bool = True,
+                objects: dict[str, np.ndarray] | None = None, com_end: np.ndarray | None = None):
+    """``n`` demonstrations of one task on the common timeline (module docstring): the left heel to contact
+    ``name``, or the right grasp frame palm down to object ``name`` (``objects``: root_link coordinates,
+    default the scenario's), starting at RIGHT_DELAY.  ``whole_body``: by the whole-body teacher
+    (:mod:`comparisons.demos.icub_balance_whole`; the right one takes the CoM to ``com_end``, default
+    :func:`right_com_end`), else with the legs held."""
+    wb = free if whole_body else None
+    if side == "left":
+        return bd.task_demos(fixed, "left", name, n, rng, record_dt, ik_dt, horizon=HORIZON, whole_body=wb)
+    if wb is not None and com_end is None:
+        com_end = right_com_end(fixed, free, name, objects)
+    return bd.task_demos(fixed, "right", name, n, rng, record_dt, ik_dt, targets=objects, frame=sc.GRASP_FRAME,
+                         palm_down=True, start=sc.RIGHT_DELAY, horizon=HORIZON, whole_body=wb, com_end=com_end)
+
+
+def right_com_end(fixed: RobotModel, free: RobotModel, name: str, objects: dict[str, np.ndarray] | None = None
+                  ) -> np.ndarray:
+    """Where the whole-body teacher takes the CoM by the end of a right reach: the CoM of the most balanced
+    posture at the object's nominal place (:func:`comparisons.demos.icub_balance_whole.best_margin`)."""
+    from .icub_balance_whole import best_margin
+
+    q0 = sc.free_posture(sc.home(fixed))
+    target = sc.to_world((sc.OBJECTS if objects is None else objects)[name])
+    return best_margin(free, q0, {sc.GRASP_FRAME: target}, (sc.GRASP_FRAME,), q_home=q0).com
+
+
+def learn_from(fixed: RobotModel, free: RobotModel, dl, dr) -> Learned:
+    """The two hand ProMPs, the joint prior of the pair's demonstrations (``dl``, ``dr``: DemoSets of
+    :func:`demonstrate`) and their controllers (module docstring)."""
     from comparisons.experiments.common import fit_promp, policy
 
-    dl = bd.task_demos(fixed, "left", contact, n, rng, record_dt, ik_dt, horizon=HORIZON)
-    dr = bd.task_demos(fixed, "right", obj, n, rng, record_dt, ik_dt, frame=sc.GRASP_FRAME, palm_down=True,
-                       start=sc.RIGHT_DELAY, horizon=HORIZON)
-    pl = fit_promp(dl.times, _pose_rows(dl), N_BASIS, SHRINKAGE)
-    pr = fit_promp(dr.times, _pose_rows(dr), N_BASIS, SHRINKAGE)
-    pj = fit_promp(dl.times + dr.times, dl.channels["q"] + dr.channels["q"], JOINT_N_BASIS, SHRINKAGE)
-    feet = convex_hull(support_points(sole_contacts(), free, sc.free_posture(sc.home(fixed))))
-    margins = {d.meta["side"]: [100 * min(polygon_margin(feet, c) for c in cs) for cs in d.channels["com"]]
-               for d in (dl, dr)}
-    return Learned(policy(pl, POLICY_DT, True), policy(pr, POLICY_DT, True), policy(pj, POLICY_DT, True),
+    record_dt = float(dl.times[0][1] - dl.times[0][0])
+    pl = fit_promp(dl.times, _pose_rows(dl, LEFT_COM), N_BASIS, SHRINKAGE, SHRINK_TARGET)
+    # the right primitive over its own movement (the samples from RIGHT_DELAY on, re-zeroed): the task starts
+    # at RIGHT_DELAY (ProMPTask(start=)), and before it is absent rather than a tight hold at home
+    k0 = round(sc.RIGHT_DELAY / record_dt)
+    pr = fit_promp([t[k0:] - t[k0] for t in dr.times], [r[k0:] for r in _pose_rows(dr)],
+                   round(20 * (HORIZON - sc.RIGHT_DELAY) / base.DURATION), SHRINKAGE, SHRINK_TARGET)
+    pj = fit_promp(dl.times + dr.times, dl.channels["q"] + dr.channels["q"], JOINT_N_BASIS, SHRINKAGE, SHRINK_TARGET)
+    margins = {d.meta["side"]: feet_margins(free, fixed, d) for d in (dl, dr)}
+    return Learned(policy(pl, POLICY_DT, True), policy(pr, POLICY_DT, True), policy(pj, JOINT_POLICY_DT, True),
                    {"left": np.array(dl.meta["target_world"]), "right": np.array(dr.meta["target_world"])}, margins)
+
+
+def feet_margins(free: RobotModel, fixed: RobotModel, d) -> list[float]:
+    """Per demonstration of ``d``: the smallest margin (cm, > 0 inside) of its CoM in the feet's polygon at home."""
+    feet = convex_hull(support_points(sole_contacts(), free, sc.free_posture(sc.home(fixed))))
+    return [100 * min(polygon_margin(feet, c) for c in cs) for cs in d.channels["com"]]
+
+
+def learn(fixed: RobotModel, free: RobotModel, contact: str, obj: str, n: int, rng: np.random.Generator,
+          record_dt: float = 0.01, ik_dt: float = 0.002, whole_body: tuple[str, ...] = (),
+          objects: dict[str, np.ndarray] | None = None) -> Learned:
+    """Demonstrate both tasks (``n`` each, :func:`demonstrate`; ``whole_body``: the sides demonstrated by the
+    whole-body teacher) and :func:`learn_from` them."""
+    dl = demonstrate(fixed, free, "left", contact, n, rng, record_dt, ik_dt, "left" in whole_body, objects)
+    dr = demonstrate(fixed, free, "right", obj, n, rng, record_dt, ik_dt, "right" in whole_body, objects)
+    return learn_from(fixed, free, dl, dr)
 
 
 @dataclass
@@ -122,18 +178,24 @@ class Outcome:
     hand_normal_force_n: float
     fell: bool
     com_track: np.ndarray  # (k, 2) m, every 10 ms
+    hand_track: np.ndarray  # (k, 6) m, every 10 ms: the heel frame's and the grasp frame's positions
+    floor_touch: tuple[float, str] | None = None  # (t, link): the first link other than the feet on the floor
+    q_track: np.ndarray | None = None  # (k, nq), (k, nv): the state every 10 ms
+    qd_track: np.ndarray | None = None
 
     def summary(self) -> dict[str, Any]:
-        return {k: v for k, v in self.__dict__.items() if k != "com_track"}
+        return {k: v for k, v in self.__dict__.items() if not k.endswith("_track")}
 
 
 def reproduce(fixed: RobotModel, free: RobotModel, learned: Learned, prior: str = "joint", support: bool = True,
-              polygon: bool = True, solver: str = "bayes", duration: float = HORIZON) -> Outcome:
+              polygon: bool = True, solver: Any = "bayes", duration: float = HORIZON, dt: float = 1e-3,
+              limits: bool = True) -> Outcome:
     """Run the combination in pybullet (module docstring) and measure it."""
     import robots
     from robots.geometry import Floor
     from robots.touch import TouchSwitch
     from tasks import (
+        CoMCoordinates,
         FrameAxisCoordinates,
         FrameCoordinates,
         JointProMPPrior,
@@ -162,15 +224,24 @@ def reproduce(fixed: RobotModel, free: RobotModel, learned: Learned, prior: str 
         raise UnknownNameError("prior", prior, ["joint", "posture"])
     hand = heel_contact(fixed)
     contacts = sole_contacts() + ([hand] if support else [])
-    limits: Any = ["robot", SupportPolygonLimits(contacts, margin=SUPPORT_MARGIN)] if polygon else "robot"
-    tasks = [ProMPTask(pose(bd.HEEL), learned.left, name="left"), ProMPTask(pose(sc.GRASP_FRAME), learned.right,
-                                                                            name="right")]
+    robot_limits = ["robot"] if limits else []
+    polygon_limits = [SupportPolygonLimits(contacts, margin=SUPPORT_MARGIN)] if polygon else []
+    limit_list: Any = (robot_limits + polygon_limits) or None
+    left = pose(bd.HEEL)
+    if LEFT_COM:
+        left = StackedCoordinates([left, CoMCoordinates((0, 1))])
+    tasks = [ProMPTask(left, learned.left, name="left", end=LEFT_END),
+             ProMPTask(pose(sc.GRASP_FRAME), learned.right, name="right", start=sc.RIGHT_DELAY)]
     ctl = WholeBodyController(free, prior_task, tasks, solver, contacts=contacts, force_objective="torques",
-                              limits=limits)
+                              limits=limit_list)
 
     class Watch(Observer):
+        """Every step: the CoM's margin in the active contacts' polygon, the heel's planned normal force, and
+        whether a link other than the feet touches the floor (a fall); every 10 ms the CoM and the hands."""
+
         def __init__(self) -> None:
-            self.margin, self.force, self.com = np.inf, 0.0, []
+            self.margin, self.force, self.com, self.hands, self.floor_touch = np.inf, 0.0, [], [], None
+            self.qs, self.qds = [], []
 
         def step(self, k: int, step: Any, q: np.ndarray, qd: np.ndarray) -> None:
             c = free.com_position(q)
@@ -178,11 +249,21 @@ def reproduce(fixed: RobotModel, free: RobotModel, learned: Learned, prior: str 
             self.margin = min(self.margin, polygon_margin(poly, c))
             self.force = max(self.force, float(step.normal_forces.get("left_heel", 0.0)))
             if k % 10 == 0:
+                self.qs.append(q.copy())
+                self.qds.append(qd.copy())
                 self.com.append(c[:2])
+                self.hands.append(np.concatenate([free.frame_position(q, bd.HEEL),
+                                                  free.frame_position(q, sc.GRASP_FRAME)]))
+                if self.floor_touch is None:
+                    for link, lc in plant.contact_forces().items():
+                        if link not in FEET_LINKS and any(p.other == floor for p in lc.points):
+                            self.floor_touch = (float(step.t), link)
+                            break
 
     watch = Watch()
-    with blas_threads(1), robots.BulletPlant(free, dt=1e-3, floor=Floor(friction=sc.SOLE_MU)) as plant:
+    with blas_threads(1), robots.BulletPlant(free, dt=dt, floor=Floor(friction=sc.SOLE_MU)) as plant:
         q0 = plant.place_on_floor(q_home, clearance=0.0)
+        floor = plant.world.floor_id
         centre, size, top = sc.table_in_world()
         plant.add_table(centre, size, top, friction=sc.HAND_MU)
         observers: list[Any] = [watch]
@@ -192,15 +273,13 @@ def reproduce(fixed: RobotModel, free: RobotModel, learned: Learned, prior: str 
             observers.append(switch)
         out = run(ctl, plant, q0, None, duration, observers=observers, on_violation="record")
         q = plant.q.copy()
-    drop = float(q0[2] - q[2])
-    z = free.frame_rotation(q, "hip")[:, 2]  # root_link
-    fell = (drop > FALL_DROP or float(np.arccos(np.clip(z[2], -1.0, 1.0))) > FALL_TILT
-            or "UnsupportedMotionError" in out.reason)
+    fell = watch.floor_touch is not None or "UnsupportedMotionError" in out.reason
     return Outcome(bool(out.ok and not fell), out.reason, float(out.t_end),
                    100 * float(np.linalg.norm(free.frame_position(q, bd.HEEL) - learned.targets["left"])),
                    100 * float(np.linalg.norm(free.frame_position(q, sc.GRASP_FRAME) - learned.targets["right"])),
                    None if switch is None or not switch.events else float(switch.events[0][0]),
-                   100 * float(watch.margin), watch.force, fell, np.array(watch.com))
+                   100 * float(watch.margin), watch.force, fell, np.array(watch.com), np.array(watch.hands),
+                   watch.floor_touch, np.array(watch.qs), np.array(watch.qds))
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -214,10 +293,19 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--prior", choices=["joint", "posture"], default="joint")
     ap.add_argument("--no-support", action="store_true", help="no hand contact (the ablation)")
     ap.add_argument("--no-polygon", action="store_true", help="no support-polygon limit on the CoM")
+    ap.add_argument("--whole-body", default="", help="sides demonstrated with the legs: left, right, left,right")
+    ap.add_argument("--objects", default=None, help="a JSON file {object: [x, y, z] world} replacing OBJECTS")
     a = ap.parse_args(argv)
     fixed = load_fixed()
     free = load_free(fixed)
-    learned = learn(fixed, free, a.contact, a.object, a.demos, np.random.default_rng(a.seed))
+    objects = None
+    if a.objects:
+        import json
+
+        with open(a.objects) as fh:
+            objects = {k: np.asarray(v, float) - sc.ROOT_IN_WORLD for k, v in json.load(fh).items()}
+    learned = learn(fixed, free, a.contact, a.object, a.demos, np.random.default_rng(a.seed),
+                    whole_body=tuple(x for x in a.whole_body.split(",") if x), objects=objects)
     for side, m in learned.demo_com_margin_cm.items():
         print(f"{side} demonstrations: smallest CoM margin in the feet's polygon {min(m):.2f} … {max(m):.2f} cm")
     out = reproduce(fixed, free, learned, a.prior, not a.no_support, not a.no_polygon)

@@ -80,20 +80,35 @@ def test_overrides_are_converted_to_the_field_types(sleepy):
 
 
 def test_a_nested_record_and_an_optional_field_are_checked_too():
-    from comparisons.experiments.icub_contacts import PriorStd
+    """Settings.replace on a record with a nested frozen dataclass and an optional number (as a [experiment]
+    table would give them)."""
+    from dataclasses import dataclass
 
-    plan = plan_experiment("icub-contacts", smoke=True, overrides={"prior_std": {"held": 0.2, "free": 50},
-                                                                   "ablation_prior_free": None})
-    assert plan.settings.prior_std == PriorStd(0.2, 50.0) and plan.settings.ablation_prior_free is None
-    assert plan.settings.as_dict()["prior_std"] == {"held": 0.2, "free": 50.0}
+    from comparisons.settings import Settings
+
+    @dataclass(frozen=True)
+    class PriorStd:
+        held: float = 0.1
+        free: float = 100.0
+
+    @dataclass(frozen=True)
+    class Nested(Settings):
+        prior_std: PriorStd = PriorStd()
+        ablation_prior_free: float | None = 10.0
+        positive = ("ablation_prior_free",)
+
+    base = Nested(trials=1)
+    s = base.replace({"prior_std": {"held": 0.2, "free": 50}, "ablation_prior_free": None})
+    assert s.prior_std == PriorStd(0.2, 50.0) and s.ablation_prior_free is None
+    assert s.as_dict()["prior_std"] == {"held": 0.2, "free": 50.0}
     with pytest.raises(ConfigError, match=r"prior_std must have the keys free, held; missing: free"):
-        plan_experiment("icub-contacts", overrides={"prior_std": {"held": 0.2}})
+        base.replace({"prior_std": {"held": 0.2}})
     with pytest.raises(ConfigError, match=r"prior_std.free must be a number, got 'x'"):
-        plan_experiment("icub-contacts", overrides={"prior_std": {"held": 0.2, "free": "x"}})
+        base.replace({"prior_std": {"held": 0.2, "free": "x"}})
     with pytest.raises(ConfigError, match=r"ablation_prior_free must be a number \(or none\), got 'x'"):
-        plan_experiment("icub-contacts", overrides={"ablation_prior_free": "x"})
+        base.replace({"ablation_prior_free": "x"})
     with pytest.raises(ConfigError, match="ablation_prior_free must be positive, got -1.0"):
-        plan_experiment("icub-contacts", overrides={"ablation_prior_free": -1})
+        base.replace({"ablation_prior_free": -1})
 
 
 def test_the_json_settings_are_the_records_fields_and_the_smoke_record_differs_where_it_should():

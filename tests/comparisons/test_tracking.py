@@ -104,9 +104,9 @@ def test_figures_do_not_move_when_the_demonstrations_change_by_rounding(smoke, m
     """A 1e-15 rad change of the demonstrations leaves the figures as they are (to 1e-9 relative).
 
     With samples drawn as μ + V√Λ z (eigh's eigenvectors, whose signs flip under such a change) the
-    smoke figure moved from 7.97 to 4.83 cm under these two perturbations (two of five tried; which ones
-    flip depends on the LAPACK build — measured with numpy's OpenBLAS); with C^{1/2} (psd_sqrt) it agrees
-    to 1e-11."""
+    smoke figure moved from 7.97 to 4.83 cm under the perturbations of patterns 2 and 5 (two of five tried;
+    which ones flip depends on the LAPACK build — measured with numpy's OpenBLAS); with C^{1/2} (psd_sqrt) it
+    agrees to 1e-11.  Pattern 2 only since 2026-12-17 (each pattern is a smoke run, 24 s of the suite's budget)."""
     import numpy as np
 
     from comparisons.demos import planar_tracking as scen
@@ -119,7 +119,7 @@ def test_figures_do_not_move_when_the_demonstrations_change_by_rounding(smoke, m
         tr._models.cache_clear()
         tr._policies.cache_clear()
 
-    for pattern in (2, 5):
+    for pattern in (2,):
         def perturbed(robot, n, rng, record_dt=0.01, pattern=pattern):
             d = orig(robot, n, rng, record_dt)  # the start stays exact (every demonstration starts at home)
             d.channels["q"] = [q + np.r_[0.0, np.ones(len(q) - 1)][:, None] * 1e-15

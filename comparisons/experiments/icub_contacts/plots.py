@@ -1,4 +1,4 @@
-"""The figures: final errors beside Table II, the CoM against the support polygon, the priority profiles."""
+"""The figures: the CoM's track against the support polygons (with and without the hand), the robot at the end."""
 
 from __future__ import annotations
 
@@ -8,90 +8,93 @@ from typing import Any
 
 import numpy as np
 
-from ...demos import icub_reaching as scen
+from ...demos import icub_balance_loop as loop
+from ...demos import icub_balance_scenario as sc
 from ...experiment import pyplot
-from .scenario import COMBOS, CONTACTS, OBJECTS, PAPER, ICubContactsSettings, combo_key, icub
+from .scenario import ICubContactsSettings
+
+#: the links drawn as a stick figure (chains from the root), by the model's frames
+CHAINS = (("hip", "torso"), ("torso", "left_hand"), ("torso", "right_hand"), ("hip", "left_foot"),
+          ("hip", "right_foot"))
+
+
+def _polygon(free: Any, q: np.ndarray, heel: bool) -> np.ndarray:
+    from wbc.support import convex_hull, support_points
+
+    contacts = loop.sole_contacts()
+    if heel:
+        from .trial import models
+
+        h = loop.heel_contact(models()[0])
+        h.active = True
+        contacts.append(h)
+    p = convex_hull(support_points(contacts, free, q))
+    return np.vstack([p, p[:1]])
 
 
 def plots(figures: Mapping[str, Any], trials: Sequence[dict[str, Any]], settings: ICubContactsSettings,
           out: Path) -> list[str]:
-    """``icub-contacts-errors.png`` (Table II beside the paper's), ``-com.png`` (the CoM's ground path
-    against the polygons), ``-priority.png`` (the priority profiles of the first trial)."""
+    """``icub-contacts-com.png`` (per combination of the first trial: the CoM's ground track with the hand's
+    contact and without it, the feet's polygon and the polygon with the heel) and ``icub-contacts-end.png``
+    (the robot at the end of each combination, a side view of its links)."""
+    from .trial import models
+
+    tr = next((t for t in trials if t.get("paths")), None)
+    if tr is None:
+        return []
     plt = pyplot()
-
+    _, free = models()
+    keys = list(tr["paths"])
+    cols = min(3, len(keys))
+    rows = -(-len(keys) // cols)
     files = []
-    keys = [combo_key(*x) for x in COMBOS]
-    x = np.arange(len(keys))
-    cases = [(case, label, col) for case, label, col in
-             (("ours", "posture prior", "tab:blue"), ("joint_prior", "joint ProMP prior", "tab:purple"))
-             if case in figures["combos"][keys[0]]]
-    w = 0.8 / len(cases)
-    fig, axes = plt.subplots(1, 2, figsize=(14, 4), sharey=True)
-    for j, (ax, side) in enumerate(zip(axes, ("left", "right"))):
-        for i, (case, label, col) in enumerate(cases):
-            m = [figures["combos"][k][case][f"{side}_error_cm"]["mean"] for k in keys]
-            s = [figures["combos"][k][case][f"{side}_error_cm"]["std"] for k in keys]
-            ax.bar(x + (i - (len(cases) - 1) / 2) * w, m, w, yerr=s, color=col, label=label, capsize=2)
-        pm = [PAPER[c][2 * j] for c in COMBOS]
-        ps = [PAPER[c][2 * j + 1] for c in COMBOS]
-        ax.errorbar(x, pm, yerr=ps, fmt="k_", ms=16, mew=2, capsize=3, label="paper (Table II)")
-        ax.set_xticks(x, [k.replace("-", "\n") for k in keys])
-        ax.set_title(f"{side} task ({'supporting contact' if side == 'left' else 'reaching'})")
-        ax.legend(fontsize=8)
-    axes[0].set_ylabel("final task error [cm]")
-    fig.suptitle("icub-contacts: all nine combinations from single-arm demonstrations (mean ± std)")
-    fig.tight_layout()
-    fig.savefig(out / "icub-contacts-errors.png", dpi=100)
-    plt.close(fig)
-    files.append("icub-contacts-errors.png")
-
-    tr = next((t for t in trials if "paths" in t), None)
-    if tr is not None:
-        robot = icub()
-        home = scen.home_posture(robot)
-        feet = scen.support_polygon(robot, home)
-        fig, ax = plt.subplots(figsize=(6, 6))
-        poly = np.vstack([feet, feet[:1]])
-        ax.plot(-poly[:, 0], -poly[:, 1], "k-", label="feet support polygon")
-        cols = {"blue": "tab:blue", "green": "tab:green", "red": "tab:red"}
-        for contact in CONTACTS:
-            p = scen.CONTACTS[contact]
-            ax.plot(-p[0], -p[1], "s", color=cols[contact], ms=9)
-            supp = scen.support_polygon(robot, home, [p])
-            sp = np.vstack([supp, supp[:1]])
-            ax.plot(-sp[:, 0], -sp[:, 1], "--", color=cols[contact], lw=0.8)
-        for obj, mk in zip(OBJECTS, ("^", "o", "*")):
-            p = scen.OBJECTS[obj]
-            ax.plot(-p[0], -p[1], mk, color="k", ms=9, label=obj)
-        for contact, obj in COMBOS:
-            com = np.asarray(tr["paths"][combo_key(contact, obj)]["com"])
-            ax.plot(-com[:, 0], -com[:, 1], color=cols[contact], lw=1)
-            ax.plot(-com[-1, 0], -com[-1, 1], ".", color=cols[contact])
-        ax.set_xlabel("forward [m] (−x of root_link)")
-        ax.set_ylabel("left [m] (−y)")
+    fig, axes = plt.subplots(rows, cols, figsize=(4.5 * cols, 4 * rows), squeeze=False)
+    for ax, k in zip(axes.flat, keys):
+        p = tr["paths"][k]
+        q_end = np.asarray(p["q_end"])
+        feet, both = _polygon(free, q_end, False), _polygon(free, q_end, True)
+        ax.plot(feet[:, 0], feet[:, 1], "k-", lw=1, label="feet")
+        ax.plot(both[:, 0], both[:, 1], "k--", lw=1, label="feet + heel")
+        com = np.asarray(p["com"])
+        ax.plot(com[:, 0], com[:, 1], "tab:blue", label="CoM, with the hand")
+        if "com_no_support" in p:
+            c2 = np.asarray(p["com_no_support"])
+            ax.plot(c2[:, 0], c2[:, 1], "tab:red", label="CoM, no hand contact")
+        ax.set_title(k)
         ax.set_aspect("equal")
-        ax.set_title("CoM ground projection (9 combinations), feet polygon,\ncontacts (squares; dashed: polygon with the contact)")
-        ax.legend(fontsize=8, loc="lower left")
-        fig.tight_layout()
-        fig.savefig(out / "icub-contacts-com.png", dpi=100)
-        plt.close(fig)
-        files.append("icub-contacts-com.png")
-        profs = [(case, label, tr["profiles"][case]) for case, label in
-                 (("ours", "posture prior"), ("joint_prior", "joint ProMP prior"))
-                 if case in tr.get("profiles", {}) and tr["profiles"][case]["t"]]
-        if profs:
-            fig, axes = plt.subplots(1, len(profs), figsize=(6 * len(profs), 3.5), sharey=True, squeeze=False)
-            for ax, (case, label, p) in zip(axes[0], profs):
-                ax.semilogy(p["t"], p["left"], color="tab:blue", label="left contact: tr Σx")
-                ax.semilogy(p["t"], p["right"], color="tab:orange", label="right reach: tr Σx")
-                ax.semilogy(p["t"], p["prior_left"], ":", color="tab:blue", label="prior at left hand: tr J Σq Jᵀ")
-                ax.semilogy(p["t"], p["prior_right"], ":", color="tab:orange", label="prior at right hand")
-                ax.set_xlabel("t [s]")
-                ax.set_title(f"{label}: priority profile ({combo_key(*COMBOS[-1])}, first trial)", fontsize=10)
-                ax.legend(fontsize=8)
-            axes[0][0].set_ylabel("variance [(m/s²)²]")
-            fig.tight_layout()
-            fig.savefig(out / "icub-contacts-priority.png", dpi=100)
-            plt.close(fig)
-            files.append("icub-contacts-priority.png")
+        ax.invert_xaxis()  # the robot faces −x: forward is to the right
+        ax.set_xlabel("x [m] (forward →)")
+    axes.flat[0].legend(fontsize=7)
+    for ax in list(axes.flat)[len(keys):]:
+        ax.axis("off")
+    fig.suptitle("the CoM against the support polygon")
+    fig.tight_layout()
+    fig.savefig(out / "icub-contacts-com.png", dpi=100)
+    plt.close(fig)
+    files.append("icub-contacts-com.png")
+
+    fig, axes = plt.subplots(rows, cols, figsize=(4 * cols, 4 * rows), squeeze=False)
+    centre, size, top = sc.table_in_world()
+    for ax, k in zip(axes.flat, keys):
+        q = np.asarray(tr["paths"][k]["q_end"])
+        pts = {f: free.frame_position(q, f) for f in ("hip", "torso", "left_hand", "right_hand", "left_foot",
+                                                       "right_foot", loop.bd.HEEL, sc.GRASP_FRAME)}
+        for a, b in CHAINS:
+            ax.plot([pts[a][0], pts[b][0]], [pts[a][2], pts[b][2]], "k-o", ms=3)
+        ax.plot([centre[0] - size[0] / 2, centre[0] + size[0] / 2], [top, top], color="tab:brown", lw=4,
+                label="table top")
+        ax.plot(*pts[loop.bd.HEEL][[0, 2]], "bs", label="heel")
+        ax.plot(*pts[sc.GRASP_FRAME][[0, 2]], "r^", label="grasp frame")
+        ax.axhline(0.0, color="0.5", lw=1)
+        ax.set_aspect("equal")
+        ax.invert_xaxis()
+        ax.set_title(k)
+    axes.flat[0].legend(fontsize=7)
+    for ax in list(axes.flat)[len(keys):]:
+        ax.axis("off")
+    fig.suptitle("the robot at the end (side view)")
+    fig.tight_layout()
+    fig.savefig(out / "icub-contacts-end.png", dpi=100)
+    plt.close(fig)
+    files.append("icub-contacts-end.png")
     return files

@@ -1,23 +1,18 @@
-"""The scenario's fixed parts: the nine combinations, the paper's Table II, the robot, the posture prior, the settings."""
+"""The fixed parts of Sec. V-D on the floating base: the nine combinations, the paper's Table II, the settings."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
-from functools import lru_cache
-from typing import Any
 
 import numpy as np
 
-import robots
-from tasks import PosturePrior
+from ...demos import icub_balance_scenario as sc
+from ...demos.icub_balance_whole import OBJECTS_WORLD
+from ...settings import Settings
 
-from ...demos import icub_reaching as scen
-from ...settings import PlantKind, Settings, ShrinkageTarget
-
-CONTACTS = tuple(scen.CONTACTS)   # blue, green, red
-OBJECTS = tuple(scen.OBJECTS)     # marker, ball, cake
+CONTACTS = tuple(sc.CONTACTS)   # blue, green, red: the left heel's places on the table
+OBJECTS = tuple(OBJECTS_WORLD)  # marker, ball, cake: the right grasp frame's (rule 2, third version)
 COMBOS = tuple((c, o) for c in CONTACTS for o in OBJECTS)
-SIDES = ("left", "right")
 #: Table II of the paper: (left mean, left std, right mean, right std), cm
 PAPER = {
     ("blue", "marker"): (2.38, 0.91, 3.09, 1.22), ("blue", "ball"): (2.34, 0.96, 3.18, 1.10),
@@ -36,62 +31,41 @@ def combo_key(contact: str, obj: str) -> str:
 KEYS = tuple(combo_key(*c) for c in COMBOS)
 
 
-@dataclass(frozen=True)
-class PriorStd:
-    """The posture prior's standard deviations, rad/s²: legs and neck ``held``, torso and arms ``free``."""
-
-    held: float = 0.1
-    free: float = 100.0
+def objects_root() -> dict[str, np.ndarray]:
+    """The objects in the demonstrations' root_link coordinates (world − ROOT_IN_WORLD)."""
+    return {k: v - sc.ROOT_IN_WORLD for k, v in OBJECTS_WORLD.items()}
 
 
 @dataclass(frozen=True)
 class ICubContactsSettings(Settings):
-    """``icub-contacts``: ``trials`` reproductions of the nine combinations, each from ``demos`` freshly drawn
-    single-arm demonstrations per task (recorded every ``record_dt`` s from an IK loop at ``ik_dt`` s);
-    hand ProMPs with ``n_basis`` basis functions, the joint ProMP prior with ``joint_n_basis``, Σ_w shrunk
-    by ``shrinkage`` towards ``shrinkage_target``; ``plant`` at ``dt`` s, robust tracking if ``robust``,
-    a path point every ``record_every`` steps; posture prior PD ``prior_kp`` (1/s²) with ``prior_std``;
-    the cases ``strict``, ``alone``, ``joint_prior`` and the order ones if their flag is set;
-    ``ablation_prior_free`` (rad/s², None: off): σ_free of the ``tight_prior`` case."""
+    """``icub-contacts``: ``trials`` demonstration sets; per set and task ``demos`` single-arm demonstrations
+    (recorded every ``record_dt`` s from the whole-body teacher's IK at ``ik_dt`` s); the combinations
+    ``combos`` (None: all nine) reproduced with the hand contact (``ours``) and, if ``no_support``, without it
+    (the ablation); the support-polygon limit on the CoM if ``support_polygon``; pybullet at ``dt`` s."""
 
-    plant: PlantKind = "kinematic"
-    robust: bool = True
-    shrinkage: float = 0.5
-    shrinkage_target: ShrinkageTarget = "diagonal"
-    prior_kp: float = 10.0
-    prior_std: PriorStd = PriorStd()
-    strict_case: bool = True
-    alone_case: bool = True
-    ablation_prior_free: float | None = 10.0
-    joint_prior_case: bool = True
-    order_case: bool = True
     demos: int = 10
-    n_basis: int = 20
-    joint_n_basis: int = 20
-    dt: float = 0.005
     record_dt: float = 0.01
     ik_dt: float = 0.002
-    record_every: int = 10
+    dt: float = 0.001
+    no_support: bool = True
+    support_polygon: bool = True
+    combos: tuple[str, ...] | None = None
 
-    positive = ("ablation_prior_free", "demos", "n_basis", "joint_n_basis", "dt", "record_dt", "ik_dt",
-                "record_every")
+    positive = ("demos", "record_dt", "ik_dt", "dt")
+
+    def chosen(self) -> tuple[tuple[str, str], ...]:
+        """The combinations this run reproduces."""
+        if self.combos is None:
+            return COMBOS
+        known = {combo_key(*c): c for c in COMBOS}
+        from wbc.errors import UnknownNameError
+
+        for k in self.combos:
+            if k not in known:
+                raise UnknownNameError("combination", k, list(known))
+        return tuple(known[k] for k in self.combos)
 
 
-FULL = ICubContactsSettings(trials=10)
-SMOKE = replace(FULL, trials=1, demos=5, joint_n_basis=8, dt=0.01, record_dt=0.02, ik_dt=0.005, record_every=5,
-                order_case=False)
-
-
-@lru_cache(maxsize=1)
-def icub() -> Any:
-    """The iCub, root fixed (loaded once per process)."""
-    return robots.load("icub")
-
-
-def posture_prior(robot: Any, settings: ICubContactsSettings, free: float | None = None) -> PosturePrior:
-    """PD towards the home posture (``prior_kp``), σ ``prior_std.held`` on legs and neck and ``free``
-    (default ``prior_std.free``) on the torso and both arms, rad/s²."""
-    free = settings.prior_std.free if free is None else free
-    std = np.full(robot.nv, settings.prior_std.held)
-    std[scen.torso_joints(robot) + scen.arm_joints(robot, "left") + scen.arm_joints(robot, "right")] = free
-    return PosturePrior(scen.home_posture(robot), kp=settings.prior_kp, cov=np.diag(std**2), name="posture")
+FULL = ICubContactsSettings(trials=5)
+#: a check that the pieces run, not figures: one combination, three demonstrations per task
+SMOKE = replace(FULL, trials=1, demos=3, record_dt=0.02, ik_dt=0.005, combos=("green-ball",))
