@@ -154,19 +154,47 @@ def track_flat_ramped(robot: RobotModel, frame: str, q0: np.ndarray, duration: f
     lo, hi = robot.position_limits
     mask = np.zeros(robot.nv)
     mask[list(joints)] = 1.0
-    n0 = robot.frame_rotation(q, frame)[:, 2]
+    n_ref = normal_reference(robot.frame_rotation(q, frame)[:, 2], up, phase)
+    post_at = posture_ramp_of(q_start, post_end, posture_ramp)
+
+    def advance(q: np.ndarray, t: float, h: float) -> np.ndarray:
+        J = robot.frame_jacobian(q, frame)
+        nz = robot.frame_rotation(q, frame)[:, 2]
+        t1, t2 = tangent_basis(nz)
+        w = np.cross(n_ref(t - 1e-4), n_ref(t + 1e-4)) / 2e-4 + kr * np.cross(nz, n_ref(t))
+        xd = (x_ref(t + 1e-4) - x_ref(t - 1e-4)) / 2e-4 + kx * (x_ref(t) - robot.frame_position(q, frame))
+        A = np.vstack([J[:3], t1 @ J[3:], t2 @ J[3:]])
+        b = np.concatenate([xd, [t1 @ w, t2 @ w]])
+        qd = _limited_rate(A, b, kn * (post_at(t) - q), q, mask, lo + margin, hi - margin)
+        return np.clip(q + h * qd, lo + margin, hi - margin)
+
+    return record_loop(robot, frame, q, duration, record_dt, sub_dt, advance)
+
+
+def normal_reference(n0: np.ndarray, up: np.ndarray, phase: Callable[[float], float]
+                     ) -> Callable[[float], np.ndarray]:
+    """``n*(t) = Rot(n₀ × up, s(phase(t)) θ₀) n₀``: the unit ``n0`` turned onto ``up`` along the minimum-jerk
+    profile ``s`` of ``phase`` (θ₀ the angle between them; any axis when they are parallel)."""
     axis = np.cross(n0, up)
     th0 = _tilt(n0, up)
     axis = axis / np.linalg.norm(axis) if np.linalg.norm(axis) > 1e-12 else np.array([1.0, 0.0, 0.0])
+    return lambda t: _rotate(n0, axis, th0 * float(minimum_jerk(phase(t))))
 
-    def n_ref(t: float) -> np.ndarray:
-        return _rotate(n0, axis, th0 * float(minimum_jerk(phase(t))))
 
-    def post_at(t: float) -> np.ndarray:
-        if posture_ramp <= 0.0:
-            return post_end
-        return q_start + minimum_jerk(t / posture_ramp) * (post_end - q_start)
+def posture_ramp_of(q_start: np.ndarray, q_end: np.ndarray, ramp: float) -> Callable[[float], np.ndarray]:
+    """``q_post(t) = q_start + s(t / ramp) (q_end − q_start)`` (``s`` minimum jerk); ``ramp`` ≤ 0: ``q_end``."""
+    if ramp <= 0.0:
+        return lambda t: q_end
+    return lambda t: q_start + minimum_jerk(t / ramp) * (q_end - q_start)
 
+
+def record_loop(robot: RobotModel, frame: str, q0: np.ndarray, duration: float, record_dt: float, sub_dt: float,
+                advance: Callable[[np.ndarray, float, float], np.ndarray]
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """A resolved-rate tracker's time loop: ``q ← advance(q, t, h)`` at sub-steps ``h ≈ sub_dt`` (a whole
+    number of them per ``record_dt``), ``(t, q, x, n)`` recorded every ``record_dt`` s over ``duration``
+    (``x``, ``n``: ``frame``'s position and z axis)."""
+    q = np.array(q0, float)
     n_rec = round(duration / record_dt)
     sub = max(1, round(record_dt / sub_dt))
     h = record_dt / sub
@@ -180,15 +208,7 @@ def track_flat_ramped(robot: RobotModel, frame: str, q0: np.ndarray, duration: f
         if k == n_rec:
             break
         for _ in range(sub):
-            J = robot.frame_jacobian(q, frame)
-            nz = robot.frame_rotation(q, frame)[:, 2]
-            t1, t2 = tangent_basis(nz)
-            w = np.cross(n_ref(t - 1e-4), n_ref(t + 1e-4)) / 2e-4 + kr * np.cross(nz, n_ref(t))
-            xd = (x_ref(t + 1e-4) - x_ref(t - 1e-4)) / 2e-4 + kx * (x_ref(t) - robot.frame_position(q, frame))
-            A = np.vstack([J[:3], t1 @ J[3:], t2 @ J[3:]])
-            b = np.concatenate([xd, [t1 @ w, t2 @ w]])
-            qd = _limited_rate(A, b, kn * (post_at(t) - q), q, mask, lo + margin, hi - margin)
-            q = np.clip(q + h * qd, lo + margin, hi - margin)
+            q = advance(q, t, h)
             t += h
     return np.asarray(ts), np.asarray(qs), np.asarray(xs), np.asarray(ns)
 

@@ -255,7 +255,7 @@ def track_balanced(free: RobotModel, frame: str, q0: np.ndarray, duration: float
     ``q_posture`` over ``posture_ramp`` s, gain ``k_n``).  ``movable`` (bool, nv): the columns of levels 1–3
     (the base, the legs, the torso, the active arm); the other joints (the idle arm, the neck) follow the
     posture only.  ``x_ref``: world coordinates.  Returns ``(t, q (nq), x, n)`` at ``record_dt``."""
-    from .icub_balance_demos import _rotate, _tilt
+    from .icub_balance_demos import normal_reference, posture_ramp_of, record_loop
     from .ik import minimum_jerk
 
     q = np.array(q0, float)
@@ -268,63 +268,42 @@ def track_balanced(free: RobotModel, frame: str, q0: np.ndarray, duration: float
     idle[:6] = False
     soles = {f: (free.frame_position(q, f), free.frame_rotation(q, f)) for f in sc.SOLE_FRAMES}
     c0 = free.com_position(q)[:2]
-    n0 = free.frame_rotation(q, frame)[:, 2]
-    axis = np.cross(n0, UP)
-    th0 = _tilt(n0, UP)
-    axis = axis / np.linalg.norm(axis) if np.linalg.norm(axis) > 1e-12 else np.array([1.0, 0.0, 0.0])
-
-    def n_ref(t: float) -> np.ndarray:
-        return _rotate(n0, axis, th0 * float(minimum_jerk(phase(t))))
-
-    def post_at(t: float) -> np.ndarray:
-        if posture_ramp <= 0.0:
-            return post_end
-        return q0 + minimum_jerk(t / posture_ramp) * (post_end - q0)
+    n_ref = normal_reference(free.frame_rotation(q, frame)[:, 2], UP, phase)
+    post_at = posture_ramp_of(np.asarray(q0, float), post_end, posture_ramp)
 
     c_end = c0 if com_end is None else np.asarray(com_end, float)[:2]
 
     def c_at(t: float) -> np.ndarray:
         return c0 + float(minimum_jerk(phase(t))) * (c_end - c0)
 
-    n_rec = round(duration / record_dt)
-    sub = max(1, round(record_dt / sub_dt))
-    h = record_dt / sub
-    ts, qs, xs, ns = [], [], [], []
-    t = 0.0
-    for k in range(n_rec + 1):
-        ts.append(k * record_dt)
-        qs.append(q.copy())
-        xs.append(free.frame_position(q, frame))
-        ns.append(free.frame_rotation(q, frame)[:, 2])
-        if k == n_rec:
-            break
-        for _ in range(sub):
-            rows, bs = [], []
-            for f, (p0, R0) in soles.items():
-                rows.append(free.frame_jacobian(q, f))
-                bs.append(kx * np.concatenate([p0 - free.frame_position(q, f), _log3(R0 @ free.frame_rotation(q, f).T)]))
-            J = free.frame_jacobian(q, frame)
-            nz = free.frame_rotation(q, frame)[:, 2]
-            t1, t2 = tangent_basis(nz)
-            w = np.cross(n_ref(t - 1e-4), n_ref(t + 1e-4)) / 2e-4 + kr * np.cross(nz, n_ref(t))
-            xd = (x_ref(t + 1e-4) - x_ref(t - 1e-4)) / 2e-4 + kx * (x_ref(t) - free.frame_position(q, frame))
-            rows += [J[:3], np.vstack([t1 @ J[3:], t2 @ J[3:]])]
-            bs += [xd, np.array([t1 @ w, t2 @ w])]
-            c_ref = c_at(t)
-            c_dot = (c_at(t + 1e-4) - c_at(t - 1e-4)) / 2e-4
-            A2, b2 = free.com_jacobian(q)[:2], c_dot + (KC if kc is None else kc) * (c_ref - free.com_position(q)[:2])
-            target = post_at(t)
-            post = np.concatenate([np.zeros(6), kn * (target[7:] - q[7:])])
-            levels = [(np.vstack(rows), np.concatenate(bs))] + ([(A2, b2)] if hold_com else [])
-            qd = hierarchy_rate(levels, post, movable, q[7:], lo, hi)
-            qd[idle] = post[idle]
-            fast = float(np.abs(qd).max())
-            if fast > MAX_RATE:  # near a singularity the damped inverse asks too much: slow down, keep the direction
-                qd *= MAX_RATE / fast
-            q = free.integrate(q, h * qd)
-            q[7:] = np.clip(q[7:], lo, hi)
-            t += h
-    return np.asarray(ts), np.asarray(qs), np.asarray(xs), np.asarray(ns)
+    def advance(q: np.ndarray, t: float, h: float) -> np.ndarray:
+        rows, bs = [], []
+        for f, (p0, R0) in soles.items():
+            rows.append(free.frame_jacobian(q, f))
+            bs.append(kx * np.concatenate([p0 - free.frame_position(q, f), _log3(R0 @ free.frame_rotation(q, f).T)]))
+        J = free.frame_jacobian(q, frame)
+        nz = free.frame_rotation(q, frame)[:, 2]
+        t1, t2 = tangent_basis(nz)
+        w = np.cross(n_ref(t - 1e-4), n_ref(t + 1e-4)) / 2e-4 + kr * np.cross(nz, n_ref(t))
+        xd = (x_ref(t + 1e-4) - x_ref(t - 1e-4)) / 2e-4 + kx * (x_ref(t) - free.frame_position(q, frame))
+        rows += [J[:3], np.vstack([t1 @ J[3:], t2 @ J[3:]])]
+        bs += [xd, np.array([t1 @ w, t2 @ w])]
+        c_ref = c_at(t)
+        c_dot = (c_at(t + 1e-4) - c_at(t - 1e-4)) / 2e-4
+        A2, b2 = free.com_jacobian(q)[:2], c_dot + (KC if kc is None else kc) * (c_ref - free.com_position(q)[:2])
+        target = post_at(t)
+        post = np.concatenate([np.zeros(6), kn * (target[7:] - q[7:])])
+        levels = [(np.vstack(rows), np.concatenate(bs))] + ([(A2, b2)] if hold_com else [])
+        qd = hierarchy_rate(levels, post, movable, q[7:], lo, hi)
+        qd[idle] = post[idle]
+        fast = float(np.abs(qd).max())
+        if fast > MAX_RATE:  # near a singularity the damped inverse asks too much: slow down, keep the direction
+            qd *= MAX_RATE / fast
+        q = free.integrate(q, h * qd)
+        q[7:] = np.clip(q[7:], lo, hi)
+        return q
+
+    return record_loop(free, frame, q, duration, record_dt, sub_dt, advance)
 
 
 # ------------------------------------------------------------------ the objects, third version of rule 2

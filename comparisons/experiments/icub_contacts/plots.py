@@ -32,6 +32,18 @@ def _polygon(free: Any, q: np.ndarray, heel: bool) -> np.ndarray:
     return np.vstack([p, p[:1]])
 
 
+def _finish(plt: Any, fig: Any, axes: Any, used: int, title: str, out: Path, name: str) -> str:
+    """One legend, the unused panels off, the title; saved as ``out/name``."""
+    axes.flat[0].legend(fontsize=7)
+    for ax in list(axes.flat)[used:]:
+        ax.axis("off")
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(out / name, dpi=100)
+    plt.close(fig)
+    return name
+
+
 def plots(figures: Mapping[str, Any], trials: Sequence[dict[str, Any]], settings: ICubContactsSettings,
           out: Path) -> list[str]:
     """``icub-contacts-com.png`` (per combination of the first trial: the CoM's ground track with the hand's
@@ -64,14 +76,8 @@ def plots(figures: Mapping[str, Any], trials: Sequence[dict[str, Any]], settings
         ax.set_aspect("equal")
         ax.invert_xaxis()  # the robot faces −x: forward is to the right
         ax.set_xlabel("x [m] (forward →)")
-    axes.flat[0].legend(fontsize=7)
-    for ax in list(axes.flat)[len(keys):]:
-        ax.axis("off")
-    fig.suptitle("the CoM against the support polygon")
-    fig.tight_layout()
-    fig.savefig(out / "icub-contacts-com.png", dpi=100)
-    plt.close(fig)
-    files.append("icub-contacts-com.png")
+    files.append(_finish(plt, fig, axes, len(keys), "the CoM against the support polygon", out,
+                         "icub-contacts-com.png"))
 
     fig, axes = plt.subplots(rows, cols, figsize=(4 * cols, 4 * rows), squeeze=False)
     centre, size, top = sc.table_in_world()
@@ -89,12 +95,6 @@ def plots(figures: Mapping[str, Any], trials: Sequence[dict[str, Any]], settings
         ax.set_aspect("equal")
         ax.invert_xaxis()
         ax.set_title(k)
-    axes.flat[0].legend(fontsize=7)
-    for ax in list(axes.flat)[len(keys):]:
-        ax.axis("off")
-    fig.suptitle("the robot at the end (side view)")
-    fig.tight_layout()
-    fig.savefig(out / "icub-contacts-end.png", dpi=100)
-    plt.close(fig)
-    files.append("icub-contacts-end.png")
+    files.append(_finish(plt, fig, axes, len(keys), "the robot at the end (side view)", out,
+                         "icub-contacts-end.png"))
     return files
