@@ -237,6 +237,20 @@ def _noisy_q(robot: RobotModel, q: np.ndarray, rng: np.random.Generator, noise: 
 
 #: whether the whole-body teacher holds the CoM back (level 2 of track_balanced) for each arm
 HOLD_COM = {"left": True, "right": True}
+def _measured(robot: RobotModel, frame: str, home: np.ndarray, q: np.ndarray, x: np.ndarray, n: np.ndarray,
+              rng: np.random.Generator, noise: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The recording of a tracked demonstration: measurement noise on the joints (:func:`_noisy_q`), the
+    frame's position (``NOISE_X``) and its normal (``NOISE_Q`` per component, renormalised) when ``noise``; the
+    first sample exact, at home."""
+    q = _noisy_q(robot, q, rng, noise)
+    if noise:
+        x = x + base.NOISE_X * rng.standard_normal(x.shape)
+        n = n + base.NOISE_Q * rng.standard_normal(n.shape)
+        n /= np.linalg.norm(n, axis=1, keepdims=True)
+    x[0], n[0] = robot.frame_position(home, frame), robot.frame_rotation(home, frame)[:, 2]
+    return q, x, n
+
+
 #: the whole-body teacher moves these joints besides the active arm and the torso (the legs; the base follows)
 LEG_PREFIXES = ("l_hip", "l_knee", "l_ankle", "r_hip", "r_knee", "r_ankle")
 
@@ -308,12 +322,7 @@ def demonstrate_left(robot: RobotModel, name: str, rng: np.random.Generator, rec
         t, q, x, n = track_flat_ramped(robot, frame, home, duration, x_ref, active, q_posture=post, phase=phase,
                                        record_dt=record_dt, sub_dt=sub_dt, posture_ramp=base.POSTURE_RAMP * duration,
                                        margin=TRACK_MARGIN)
-    q = _noisy_q(robot, q, rng, noise)
-    if noise:
-        x = x + base.NOISE_X * rng.standard_normal(x.shape)
-        n = n + base.NOISE_Q * rng.standard_normal(n.shape)
-        n /= np.linalg.norm(n, axis=1, keepdims=True)
-    x[0], n[0] = x0, robot.frame_rotation(home, frame)[:, 2]
+    q, x, n = _measured(robot, frame, home, q, x, n, rng, noise)
     return t, q, x, n, end
 
 
@@ -361,12 +370,7 @@ def demonstrate_right(robot: RobotModel, name: str, rng: np.random.Generator, re
         t, q, x = track(base._ChainView(robot, active), frame, home, duration, x_ref, q_posture=post,
                         record_dt=record_dt, sub_dt=sub_dt, posture_ramp=base.POSTURE_RAMP * duration)
         n = np.array([robot.frame_rotation(qk, frame)[:, 2] for qk in q])
-    q = _noisy_q(robot, q, rng, noise)
-    if noise:
-        x = x + base.NOISE_X * rng.standard_normal(x.shape)
-        n = n + base.NOISE_Q * rng.standard_normal(n.shape)
-        n /= np.linalg.norm(n, axis=1, keepdims=True)
-    x[0], n[0] = x0, robot.frame_rotation(home, frame)[:, 2]
+    q, x, n = _measured(robot, frame, home, q, x, n, rng, noise)
     return t, q, x, n, end
 
 

@@ -1,21 +1,25 @@
-"""One Sec. V-D combination reproduced in closed loop on the floating-base iCub (prototype of the experiment).
+"""One Sec. V-D combination reproduced in closed loop on the floating-base iCub: the experiment's pieces.
 
-What this runs (``python -m comparisons.demos.icub_balance_loop CONTACT OBJECT [--demos N] [--prior joint|posture]
-[--no-support] [--no-polygon]``): the floating-base iCub standing on pybullet's floor (μ = ``SOLE_MU``) at
-1 kHz under torque control, the scenario's table in front of it
-(:mod:`comparisons.demos.icub_balance_scenario`), and
+``comparisons.experiments.icub_contacts`` runs every combination with these functions; from the command line
+one combination: ``python -m comparisons.demos.icub_balance_loop CONTACT OBJECT [--demos N] [--seed S]
+[--prior joint|posture] [--no-support] [--no-polygon] [--whole-body left,right] [--objects third|FILE]``
+(icub-contacts' design: ``--whole-body left,right --objects third``).  What it runs: the floating-base iCub
+standing on pybullet's floor (μ = ``SOLE_MU``) at 1 kHz under torque control, the scenario's table in front
+of it (:mod:`comparisons.demos.icub_balance_scenario`), and
 
-* **demonstrations**, one arm at a time (:func:`comparisons.demos.icub_balance_demos.task_demos`): the left
-  heel of the palm flat onto the table at ``CONTACT`` (0 to ≈ 2 s, then at rest), the right hand's grasp frame
-  palm down to ``OBJECT``, starting ``RIGHT_DELAY`` = 2.1 s after the left (the teacher waits until the left
-  hand is on the table), all on one timeline of ``HORIZON`` s;
-* **ProMPs** (:func:`comparisons.experiments.common.fit_promp`, ρ = 0.5 towards the diagonal): per hand one
-  6-D ProMP over the task frame's position and its z axis (the palm's normal,
-  :class:`tasks.FrameAxisCoordinates`), ``N_BASIS`` basis functions over the horizon (the 20 per 2 s of
-  icub-contacts); the joint-space prior a ProMP over the 32 joints from every demonstration of both tasks
-  (``JOINT_N_BASIS``), padded with σ = 10 on the base (:class:`tasks.JointProMPPrior`) — the paper's kind —
-  or, with ``prior="posture"``, icub-contacts' posture prior (σ 0.1 held / 100 free, rad/s²);
-  controllers at ``POLICY_DT`` with robust tracking (Eq. 10–12);
+* **demonstrations**, one arm at a time (:func:`demonstrate`): the left heel of the palm flat onto the table
+  at ``CONTACT`` (0 to ≈ 2 s, then at rest), the right hand's grasp frame palm down to ``OBJECT``, starting
+  ``RIGHT_DELAY`` = 2.1 s after the left (the teacher waits until the left hand is on the table), on one
+  timeline of ``HORIZON`` s; by the whole-body teacher (:mod:`comparisons.demos.icub_balance_whole`) for the
+  sides in ``--whole-body``, else with the legs held;
+* **ProMPs** (:func:`learn_from`; :func:`comparisons.experiments.common.fit_promp`, ρ = 0.5 towards the
+  diagonal): per hand one 6-D ProMP over the task frame's position and its z axis (the palm's normal,
+  :class:`tasks.FrameAxisCoordinates`), 20 basis functions per 2 s (icub-contacts' rule), the right one over
+  its own movement (the task starts at ``RIGHT_DELAY``, :class:`tasks.ProMPTask` ``start=``); the joint-space
+  prior a ProMP over the 32 joints from the demonstrations of both tasks (``JOINT_N_BASIS``, the same rule),
+  padded with σ = 10 on the base (:class:`tasks.JointProMPPrior`) — the paper's kind — or, with
+  ``prior="posture"``, a posture prior (σ 0.1 held / 100 free, rad/s²); controllers at ``POLICY_DT``
+  (the joint prior's at ``JOINT_POLICY_DT``) with robust tracking (Eq. 10–12);
 * **contacts**: both soles (:class:`wbc.contacts.SurfaceContact`, the sole boxes) hard from the start, the
   left heel a SurfaceContact of the heel patch (μ = ``HAND_MU``) switched on by
   :class:`robots.touch.TouchSwitch` when pybullet reports ≥ 2 N on ``l_hand`` (``support=False``: no hand
@@ -24,11 +28,11 @@ What this runs (``python -m comparisons.demos.icub_balance_loop CONTACT OBJECT [
   over the active contacts.
 
 Figures of a run (:class:`Outcome`): completed / why not, the hands' final errors to their targets (cm), the
-touch time, the smallest CoM margin in the support polygon of the *active* contacts (cm), the largest heel
-normal force (N), whether it fell: a link other than the feet (``FEET_LINKS``) touched the floor, or the
+touch time, the smallest CoM margin in the support polygon of the *active* contacts (cm), the largest planned
+heel normal force (N), whether it fell: a link other than the feet (``FEET_LINKS``) touched the floor, or the
 controller stopped because no contact forces could support the motion (the CoM outside the support: the robot
-tips).  Timing on the development machine
-(2-core Xeon @ 2.0 GHz): ≈ 20 s of demonstrations (5 + 5), 45 s of controller tables, 25–35 s per 4.5 s run.
+tips).  Timing (2-core Intel Xeon @ 2.00 GHz, icub-contacts at full size, ``timing.trial_s``): 773–809 s per
+trial of 60 demonstrations and 18 runs of 4.5 s, two trials in parallel.
 """
 
 from __future__ import annotations
@@ -63,10 +67,6 @@ JOINT_POLICY_DT = 0.01
 POLICY_DT = 0.005
 SHRINKAGE = 0.5  # icub-contacts' ρ towards the diagonal
 SHRINK_TARGET = "diagonal"
-#: prototype options (docs/experiments.md): the left task with the CoM's ground projection (8 rows), and a time
-#: at which it hands over (None: never); both off in the design
-LEFT_COM = False
-LEFT_END: float | None = None
 #: N: the heel's touch switch
 TOUCH_ON = 2.0
 #: the links that stand on the floor; any other link touching it is a fall
@@ -82,12 +82,8 @@ def heel_contact(fixed: RobotModel) -> SurfaceContact:
     return SurfaceContact(bd.HEEL, sc.HAND_MU, name="left_heel", length=p.length, width=p.width, active=False)
 
 
-def _pose_rows(d, com: bool = False) -> list[np.ndarray]:
-    """Per demonstration (T, 6): the task frame's position (world) and its z axis; with ``com`` (T, 8): and
-    the CoM's ground projection (world x, y)."""
-    if com:
-        return [np.hstack([x, n, c[:, :2]]) for x, n, c in zip(d.channels["hand"], d.channels["normal"],
-                                                                d.channels["com"])]
+def _pose_rows(d) -> list[np.ndarray]:
+    """Per demonstration (T, 6): the task frame's position (world) and its z axis."""
     return [np.hstack([x, n]) for x, n in zip(d.channels["hand"], d.channels["normal"])]
 
 
@@ -136,7 +132,7 @@ def learn_from(fixed: RobotModel, free: RobotModel, dl, dr) -> Learned:
     from comparisons.experiments.common import fit_promp, policy
 
     record_dt = float(dl.times[0][1] - dl.times[0][0])
-    pl = fit_promp(dl.times, _pose_rows(dl, LEFT_COM), N_BASIS, SHRINKAGE, SHRINK_TARGET)
+    pl = fit_promp(dl.times, _pose_rows(dl), N_BASIS, SHRINKAGE, SHRINK_TARGET)
     # the right primitive over its own movement (the samples from RIGHT_DELAY on, re-zeroed): the task starts
     # at RIGHT_DELAY (ProMPTask(start=)), and before it is absent rather than a tight hold at home
     k0 = round(sc.RIGHT_DELAY / record_dt)
@@ -195,7 +191,6 @@ def reproduce(fixed: RobotModel, free: RobotModel, learned: Learned, prior: str 
     from robots.geometry import Floor
     from robots.touch import TouchSwitch
     from tasks import (
-        CoMCoordinates,
         FrameAxisCoordinates,
         FrameCoordinates,
         JointProMPPrior,
@@ -227,10 +222,7 @@ def reproduce(fixed: RobotModel, free: RobotModel, learned: Learned, prior: str 
     robot_limits = ["robot"] if limits else []
     polygon_limits = [SupportPolygonLimits(contacts, margin=SUPPORT_MARGIN)] if polygon else []
     limit_list: Any = (robot_limits + polygon_limits) or None
-    left = pose(bd.HEEL)
-    if LEFT_COM:
-        left = StackedCoordinates([left, CoMCoordinates((0, 1))])
-    tasks = [ProMPTask(left, learned.left, name="left", end=LEFT_END),
+    tasks = [ProMPTask(pose(bd.HEEL), learned.left, name="left"),
              ProMPTask(pose(sc.GRASP_FRAME), learned.right, name="right", start=sc.RIGHT_DELAY)]
     ctl = WholeBodyController(free, prior_task, tasks, solver, contacts=contacts, force_objective="torques",
                               limits=limit_list)
@@ -294,12 +286,18 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--no-support", action="store_true", help="no hand contact (the ablation)")
     ap.add_argument("--no-polygon", action="store_true", help="no support-polygon limit on the CoM")
     ap.add_argument("--whole-body", default="", help="sides demonstrated with the legs: left, right, left,right")
-    ap.add_argument("--objects", default=None, help="a JSON file {object: [x, y, z] world} replacing OBJECTS")
+    ap.add_argument("--objects", default=None,
+                    help='"third": the objects of rule 2, third version (icub-contacts\'); or a JSON file '
+                         '{object: [x, y, z] world}; default the scenario\'s second-version OBJECTS')
     a = ap.parse_args(argv)
     fixed = load_fixed()
     free = load_free(fixed)
     objects = None
-    if a.objects:
+    if a.objects == "third":
+        from .icub_balance_whole import OBJECTS_WORLD
+
+        objects = {k: v - sc.ROOT_IN_WORLD for k, v in OBJECTS_WORLD.items()}
+    elif a.objects:
         import json
 
         with open(a.objects) as fh:

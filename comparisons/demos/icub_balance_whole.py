@@ -232,7 +232,7 @@ def pair_statics(free: RobotModel, q0: np.ndarray, contact: np.ndarray, obj: np.
     margin = polygon_margin(convex_hull(support_points(contacts, free, r.q)), free.com_position(r.q))
     if f is None:
         return PairStatics(r, margin, None, "", None)
-    tau = (h - s.J.T @ f)[s.nb:]
+    tau = s.generalized_torque(np.zeros(free.nv), f, M, h)[s.nb:]  # at rest: h − J_cᵀ f
     ratio = np.abs(tau) / s.tau_max
     k = int(np.argmax(ratio))
     return PairStatics(r, margin, float(ratio[k]), free.joint_names[s.nb + k], float(f[s.slices[-1]][2]))
@@ -343,7 +343,8 @@ def place_object(free: RobotModel, q0: np.ndarray, name: str, probe, first: floa
 
 
 def main(argv: list[str] | None = None) -> None:
-    """Place the three objects (rule 2, third version) and check the nine pairs with the legs free."""
+    """Place the three objects (rule 2, third version) and check the nine pairs with the legs free; ``--why``:
+    the measurements that asked for the third version."""
     import argparse
     import itertools
 
@@ -353,10 +354,27 @@ def main(argv: list[str] | None = None) -> None:
     from .icub_palm import load_fixed, load_free
 
     ap = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
-    ap.parse_args(argv)
+    ap.add_argument("--why", action="store_true",
+                    help="only the two measurements that asked for the third version: the legs-held heel postures' "
+                         "CoM margins, and the second version's objects reached with the legs free")
+    a = ap.parse_args(argv)
     fixed = load_fixed()
     free = load_free(fixed)
     q0 = sc.free_posture(sc.home(fixed))
+    if a.why:
+        from .icub_palm import reach_flat
+
+        feet = feet_polygon(free, q0)
+        print("| contact | CoM margin in the feet, heel flat, legs held (cm) |\n|---|---|")
+        for c, p in sc.CONTACTS.items():
+            q, _, _ = reach_flat(fixed, {bd.HEEL: p}, bd.HEEL, q0=sc.home(fixed))
+            q = sc.free_posture(sc.with_stance(fixed, q))
+            print(f"| {c} | {100 * polygon_margin(feet, free.com_position(q)):+.2f} |")
+        print("\n| object (second version) | best CoM margin in the feet, legs free (cm) |\n|---|---|")
+        for o, p in sc.OBJECTS.items():
+            r = best_margin(free, q0, {sc.GRASP_FRAME: sc.to_world(p)}, (sc.GRASP_FRAME,), q_home=q0)
+            print(f"| {o} | {100 * r.margin:+.2f} |")
+        return
     probe = TableProbe(free, sc.TABLE_Z, sc.TABLE_EDGE_X, Scene(fixed, free).root)
     print("| object | offset (m) | best CoM margin (cm) | right-arm clearance (cm) |\n|---|---|---|---|")
     objects = {}

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -163,3 +164,33 @@ def plant_mode(kind: str) -> str:
 def settings_key(settings: Any, keys: Sequence[str]) -> tuple:
     """``((key, value), ...)`` of the settings ``keys``: a cache key of what a model is built from."""
     return tuple((k, getattr(settings, k)) for k in keys)
+
+
+#: the two-sided 95 % quantile of the standard normal
+Z95 = 1.959963984540054
+
+
+def wilson(k: int, n: int, z: float = Z95) -> list[float] | None:
+    """The Wilson score interval of a proportion ``k / n`` (None for n = 0)."""
+    if n == 0:
+        return None
+    p = k / n
+    den = 1 + z * z / n
+    centre = (p + z * z / (2 * n)) / den
+    half = z / den * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n))
+    return [max(0.0, centre - half), min(1.0, centre + half)]
+
+
+def t_interval(values: Sequence[float]) -> dict[str, Any]:
+    """``{"mean", "ci95", "n"}``: the mean and its 95 % Student-t interval (None for fewer than 2 values)."""
+    from scipy.stats import t as student
+
+    a = np.asarray([v for v in values if v is not None and math.isfinite(v)], dtype=float)
+    n = int(a.size)
+    if n == 0:
+        return {"mean": None, "ci95": None, "n": 0}
+    m = float(a.mean())
+    if n < 2:
+        return {"mean": m, "ci95": None, "n": n}
+    half = float(student.ppf(0.975, n - 1) * a.std(ddof=1) / math.sqrt(n))
+    return {"mean": m, "ci95": [m - half, m + half], "n": n}

@@ -99,7 +99,7 @@ from ..demos import iiwa_library as scen
 from ..experiment import Experiment, pyplot
 from ..peers import register_peers
 from ..settings import Settings
-from .common import fit_promp, make_plant, plant_mode, policy, robot_limits
+from .common import fit_promp, make_plant, plant_mode, policy, robot_limits, t_interval, wilson
 
 OBJECT = "bottle"
 #: The controllers; ``expert_integral`` (the expert with an integral term) is not in the default set.
@@ -111,7 +111,6 @@ UNITS = {"push": "N", "sensor_noise": "rad (σ of q)", "delay": "steps (ms)", "i
          "torque_limit": "fraction of the effort limit"}
 #: The limits of the health record reported per cell (saturation is recorded, not a violation).
 CHECKS = ("position", "velocity", "torque", "plant_velocity_cap")
-Z95 = 1.959963984540054
 #: Final-error tolerances (cm) at which every cell's success rate is also reported: the 2 cm rule sits on the
 #: primitive's nominal errors (docs/experiments.md, "robustness"), so the reader sees how much it decides.
 TOLERANCES_CM = (1.0, 2.0, 5.0)
@@ -374,33 +373,6 @@ def run_case(kind: str, backend: str, fault: str, magnitude: float, draw: Draw, 
         release = draw.onset * duration + s.push_duration
         out["recovery_s"] = recovery_time(trace.t, trace.e, release, s.recovery_cm / 100)
     return out
-
-
-# ------------------------------------------------------------------ statistics
-def wilson(k: int, n: int, z: float = Z95) -> list[float] | None:
-    """The Wilson score interval of a proportion ``k / n`` (None for n = 0)."""
-    if n == 0:
-        return None
-    p = k / n
-    den = 1 + z * z / n
-    centre = (p + z * z / (2 * n)) / den
-    half = z / den * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n))
-    return [max(0.0, centre - half), min(1.0, centre + half)]
-
-
-def t_interval(values: Sequence[float]) -> dict[str, Any]:
-    """``{"mean", "ci95", "n"}``: the mean and its 95 % Student-t interval (None for fewer than 2 values)."""
-    from scipy.stats import t as student
-
-    a = np.asarray([v for v in values if v is not None and math.isfinite(v)], dtype=float)
-    n = int(a.size)
-    if n == 0:
-        return {"mean": None, "ci95": None, "n": 0}
-    m = float(a.mean())
-    if n < 2:
-        return {"mean": m, "ci95": None, "n": n}
-    half = float(student.ppf(0.975, n - 1) * a.std(ddof=1) / math.sqrt(n))
-    return {"mean": m, "ci95": [m - half, m + half], "n": n}
 
 
 def magnitude_key(m: float) -> str:

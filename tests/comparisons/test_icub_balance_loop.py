@@ -1,5 +1,5 @@
-"""The closed-loop prototype's fixed parts (comparisons/demos/icub_balance_loop.py); a run takes about a minute
-and a half, so it is not run here (docs/experiments.md gives its figures and the command)."""
+"""The closed-loop pieces' fixed parts (comparisons/demos/icub_balance_loop.py); a run is tested through
+icub-contacts' smoke run (tests/comparisons/test_icub_contacts.py)."""
 
 from __future__ import annotations
 
@@ -15,7 +15,6 @@ from wbc.errors import UnknownNameError
 def test_the_timeline_holds_both_demonstrations():
     """The right hand starts at RIGHT_DELAY and its longest demonstration (+5 %) ends inside the horizon."""
     assert sc.RIGHT_DELAY + 1.05 * base.DURATION < lp.HORIZON
-    assert lp.N_BASIS == round(20 * lp.HORIZON / base.DURATION)
 
 
 def test_the_heel_contact_starts_off_and_the_soles_on():

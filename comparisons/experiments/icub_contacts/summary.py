@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from ..robustness import t_interval, wilson
+from ..common import t_interval, wilson
 from .scenario import ICubContactsSettings, combo_key
 
 #: the figures of a run that are summarised as a mean with its t interval

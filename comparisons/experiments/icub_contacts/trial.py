@@ -47,7 +47,7 @@ def _trial(index: int, seed: int, settings: ICubContactsSettings, solver: Solver
     need = {("left", c) for c, _ in combos} | {("right", o) for _, o in combos}
     demos = {}
     for side, names in (("left", CONTACTS), ("right", OBJECTS)):
-        for name in names:  # every task drawn in the same order whatever is chosen (the same seed, the same data)
+        for name in names:  # in a fixed order; only the chosen tasks draw, so a subset's data differ from the full run's
             d = loop.demonstrate(fixed, free, side, name, settings.demos, rng, settings.record_dt, settings.ik_dt,
                                  objects=objects) if (side, name) in need else None
             demos[(side, name)] = d
