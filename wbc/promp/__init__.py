@@ -11,7 +11,8 @@ from .io import ProMPLibrary, load_library, load_promp, save_library, save_promp
 from .mixture import ProMPMixture
 from .promp import PriorWarning, ProMP, ViaPoint
 from .robust import RobustController
+from .selection import Selection, cross_validate, log_likelihood
 
 __all__ = ["GaussianBasis", "GainReport", "PriorWarning", "ProMP", "ProMPController", "ProMPLibrary", "ProMPMixture",
-           "RobustController", "Stabilisation", "ViaPoint", "discrete_plant", "load_library", "load_promp",
-           "save_library", "save_promp"]
+           "RobustController", "Selection", "Stabilisation", "ViaPoint", "discrete_plant", "load_library", "load_promp",
+           "save_library", "save_promp", "cross_validate", "log_likelihood"]

@@ -1,0 +1,185 @@
+"""Choosing a ProMP's free settings from its training demonstrations alone: held-out likelihood over folds.
+
+A ProMP's basis count ``n`` and the regularisation of its weight covariance
+(``shrinkage`` ρ towards a ``shrinkage_target``, the prior ``prior_strength``
+κ) are free choices that change what a controller built on it does
+(docs/protocol.md).  The rule fixed in advance is the one of model
+selection: fit on part of the demonstrations, score the rest by their
+likelihood under the fit, and keep the setting with the best mean score.
+
+The score of a held-out demonstration ``Y`` (``T × d`` positions) is the log
+density of its positions at ``k`` phases ``z_1 … z_k`` under the ProMP
+(Eq. 1–2) plus an observation noise,
+
+    vec(Y_k) ~ N( (I_d ⊗ Φ_k) μ_w,  (I_d ⊗ Φ_k) Σ_w (I_d ⊗ Φ_k)ᵀ + diag(σ²_j) ⊗ I_k ),
+
+``Φ_k`` the ``k × n`` basis at those phases, ``vec`` dimension-major as the
+weights are.  The noise ``σ²_j`` is what the basis cannot represent: the mean
+squared residual of the *training* demonstrations' least-squares weight fits
+per dimension (with a floor of ``(1e-6 s_j)²``, ``s_j`` the dimension's data
+scale), so the held-out data set nothing.  Without it the density of a
+trajectory would be singular (rank ``Σ_w ≤ d n < d k``).  ``k`` phases evenly
+spread over the demonstration's own samples (phase ``(t − t_0)/(t_end −
+t_0)``, as :meth:`~wbc.promp.ProMP.fit` maps them): the score is a density of
+``d k`` numbers, comparable between settings because every setting is scored
+on the same points.
+
+Folds: ``K`` folds, demonstration ``i`` in fold ``i mod K`` (the demonstrations
+are exchangeable draws, so the order is as good as any shuffle, and the
+folds do not depend on a seed); the default ``K = N`` is leave-one-out.
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from ..errors import ConfigError, InputError, ShapeError
+from .basis import GaussianBasis
+from .promp import PriorWarning, ProMP, data_scale, demo_weights
+
+__all__ = ["Selection", "cross_validate", "log_likelihood", "residual_variance"]
+
+#: Phases at which a held-out demonstration is scored.
+N_POINTS = 50
+#: Relative floor of the observation noise's standard deviation.
+NOISE_FLOOR = 1e-6
+
+
+def residual_variance(times: Sequence[ArrayLike], demos: Sequence[ArrayLike], basis: GaussianBasis,
+                      ridge: float = 1e-8) -> np.ndarray:
+    """Per-dimension mean squared residual of the demonstrations' weight fits, ``(d,)`` in units².
+
+    Each demonstration is fitted as :meth:`ProMP.fit` fits it (phase map,
+    ``W_i = (ΦᵀΦ + ridge·T_i·I)⁻¹ Φᵀ Y_i``); the residual ``Y_i − Φ W_i`` is
+    pooled over all samples of all demonstrations.  Floored at
+    ``(NOISE_FLOOR · s_j)²``.
+    """
+    W, _, stacked = demo_weights(times, demos, basis, ridge)
+    d, n = stacked.shape[1], basis.n_basis
+    sse, count = np.zeros(d), 0
+    for i, (t_i, y_i) in enumerate(zip(times, demos)):
+        t_i = np.asarray(t_i, dtype=float)
+        y_i = np.asarray(y_i, dtype=float).reshape(t_i.shape[0], -1)
+        Phi = basis((t_i - t_i[0]) / (t_i[-1] - t_i[0]), 0)[0]
+        r = y_i - Phi @ W[i].reshape(d, n).T
+        sse += (r * r).sum(axis=0)
+        count += t_i.shape[0]
+    floor = (NOISE_FLOOR * data_scale(stacked)) ** 2
+    return np.maximum(sse / count, floor)
+
+
+def _score_points(t: np.ndarray, k: int) -> np.ndarray:
+    """Indices of ``k`` samples evenly spread over a demonstration of ``len(t)`` samples (all if fewer)."""
+    if t.shape[0] <= k:
+        return np.arange(t.shape[0])
+    return np.unique(np.round(np.linspace(0, t.shape[0] - 1, k)).astype(int))
+
+
+def log_likelihood(promp: ProMP, t: ArrayLike, y: ArrayLike, noise_var: ArrayLike, n_points: int = N_POINTS) -> float:
+    """Log density (nats) of one demonstration's positions under ``promp`` plus observation noise.
+
+    ``t`` ``(T,)`` s, strictly increasing, mapped to the phase ``(t − t_0)/(t_end − t_0)``;
+    ``y`` ``(T, d)`` (or ``(T,)`` for ``d = 1``); ``noise_var`` ``(d,)`` or a scalar, the variance
+    σ²_j of each dimension's observation noise (> 0).  Scored at ``n_points`` evenly spread samples
+    (the module docstring gives the density).
+    """
+    tt = np.asarray(t, dtype=float)
+    yy = np.asarray(y, dtype=float)
+    if yy.ndim == 1:
+        yy = yy[:, None]
+    d, n = promp.n_dims, promp.basis.n_basis
+    if tt.ndim != 1 or yy.ndim != 2 or yy.shape != (tt.shape[0], d):
+        raise ShapeError(f"log_likelihood: need t (T,) and y (T, {d}), got {tt.shape} and {yy.shape}")
+    if tt.shape[0] < 2 or not (np.diff(tt) > 0).all():
+        raise InputError("log_likelihood: t needs at least two strictly increasing samples")
+    if not (np.isfinite(tt).all() and np.isfinite(yy).all()):
+        raise InputError("log_likelihood: the demonstration holds NaN or inf")
+    nv = np.broadcast_to(np.asarray(noise_var, dtype=float), (d,))
+    if not (np.isfinite(nv).all() and (nv > 0).all()):
+        raise InputError(f"log_likelihood: noise_var must be finite and > 0 per dimension, got {noise_var!r}")
+    if int(n_points) < 2:
+        raise ConfigError(f"n_points must be >= 2, got {n_points!r}")
+    idx = _score_points(tt, int(n_points))
+    k = idx.shape[0]
+    Phi = promp.basis((tt[idx] - tt[0]) / (tt[-1] - tt[0]), 0)[0]  # (k, n)
+    H = np.kron(np.eye(d), Phi)  # (d k, d n), dimension-major like w
+    mean = H @ promp.mean_w
+    C = H @ promp.cov_w @ H.T + np.diag(np.repeat(nv, k))
+    L = np.linalg.cholesky(0.5 * (C + C.T))
+    r = np.linalg.solve(L, yy[idx].T.reshape(-1) - mean)
+    return float(-0.5 * (r @ r) - np.log(np.diag(L)).sum() - 0.5 * d * k * np.log(2.0 * np.pi))
+
+
+@dataclass(frozen=True)
+class Selection:
+    """The outcome of :func:`cross_validate`.
+
+    ``best``: the keyword settings with the highest mean held-out score;
+    ``scores``: per candidate (in the order given) the mean held-out log
+    likelihood per demonstration (nats) and its per-demonstration values;
+    ``rule``: one sentence that says how ``best`` was chosen, for reports.
+    """
+
+    best: dict[str, Any]
+    scores: list[tuple[dict[str, Any], float, np.ndarray]]
+    folds: int
+    rule: str = field(repr=False)
+
+    def table(self) -> list[dict[str, Any]]:
+        """One row per candidate: its settings, ``mean``, ``sem`` (standard error over demonstrations)."""
+        rows = []
+        for cand, mean, per in self.scores:
+            sem = float(per.std(ddof=1) / np.sqrt(per.size)) if per.size > 1 else float("nan")
+            rows.append({**cand, "mean": mean, "sem": sem})
+        return rows
+
+
+def cross_validate(times: Sequence[ArrayLike], demos: Sequence[ArrayLike], candidates: Sequence[Mapping[str, Any]],
+                   folds: int | None = None, n_points: int = N_POINTS,
+                   fit: Callable[..., ProMP] = ProMP.fit) -> Selection:
+    """Pick the ProMP settings whose fits give the held-out demonstrations the highest likelihood.
+
+    ``candidates``: keyword sets of ``fit`` (``ProMP.fit``: ``n_basis``,
+    ``shrinkage``, ``shrinkage_target``, ``prior_strength``, …).  For each
+    candidate and fold, ``fit(train_times, train_demos, **candidate)``, the
+    noise of :func:`residual_variance` from the training fold, and
+    :func:`log_likelihood` of every held-out demonstration.  The best
+    candidate has the highest mean over all ``N`` held-out scores; a tie goes
+    to the earlier candidate (list the simpler settings first).
+    """
+    N = len(demos)
+    if len(times) != N:
+        raise ShapeError(f"got {len(times)} time arrays but {N} demonstrations")
+    if N < 3:
+        raise InputError(f"cross-validation needs at least 3 demonstrations (2 to fit, 1 to score), got {N}")
+    K = N if folds is None else int(folds)
+    if not 2 <= K <= N:
+        raise ConfigError(f"folds must be in [2, {N}] for {N} demonstrations, got {folds!r}")
+    if not candidates:
+        raise InputError("cross_validate: no candidate settings")
+    scores = []
+    for cand in candidates:
+        cand = dict(cand)
+        per = np.empty(N)
+        for f in range(K):
+            test = [i for i in range(N) if i % K == f]
+            train = [i for i in range(N) if i % K != f]
+            tr_t, tr_y = [times[i] for i in train], [demos[i] for i in train]
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", PriorWarning)  # few training demonstrations: expected
+                p = fit(tr_t, tr_y, **cand)
+            noise = residual_variance(tr_t, tr_y, p.basis, float(cand.get("ridge", 1e-8)))
+            for i in test:
+                per[i] = log_likelihood(p, times[i], demos[i], noise, n_points)
+        scores.append((cand, float(per.mean()), per))
+    best = max(range(len(scores)), key=lambda j: (scores[j][1], -j))
+    rule = (f"highest mean held-out log-likelihood over {K} folds of {N} demonstrations "
+            f"({'leave-one-out' if K == N else f'{K}-fold'}), {len(candidates)} candidates, "
+            f"scored at {n_points} phases with the training folds' residual noise")
+    return Selection(dict(scores[best][0]), scores, K, rule)
