@@ -106,3 +106,4 @@ def test_bad_input_is_named():
         log_likelihood(p, times[0], demos[0], 0.0)
     with pytest.raises(ShapeError):
         log_likelihood(p, times[0], demos[0][:, :1], 1e-4)
+

@@ -40,6 +40,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ..errors import ConfigError, InputError, ShapeError
+from ..linalg import psd_sqrt
 from .basis import GaussianBasis
 from .promp import PriorWarning, ProMP, data_scale, demo_weights
 
@@ -108,12 +109,20 @@ def log_likelihood(promp: ProMP, t: ArrayLike, y: ArrayLike, noise_var: ArrayLik
     idx = _score_points(tt, int(n_points))
     k = idx.shape[0]
     Phi = promp.basis((tt[idx] - tt[0]) / (tt[-1] - tt[0]), 0)[0]  # (k, n)
-    H = np.kron(np.eye(d), Phi)  # (d k, d n), dimension-major like w
-    mean = H @ promp.mean_w
-    C = H @ promp.cov_w @ H.T + np.diag(np.repeat(nv, k))
-    L = np.linalg.cholesky(0.5 * (C + C.T))
-    r = np.linalg.solve(L, yy[idx].T.reshape(-1) - mean)
-    return float(-0.5 * (r @ r) - np.log(np.diag(L)).sum() - 0.5 * d * k * np.log(2.0 * np.pi))
+    # C = D + H Σ_w Hᵀ with D = diag(σ²_j) ⊗ I_k and H = I_d ⊗ Φ; with S = Σ_w^{1/2} (exists for a singular
+    # Σ_w too), the determinant lemma and Woodbury give logdet C = logdet D + logdet M and
+    # rᵀC⁻¹r = rᵀD⁻¹r − uᵀM⁻¹u, M = I + S (Hᵀ D⁻¹ H) S, u = S Hᵀ D⁻¹ r: a (d n)-sized factorisation
+    # instead of a (d k)-sized one, and Hᵀ D⁻¹ H = blockdiag_j(ΦᵀΦ / σ²_j).
+    r = yy[idx] - Phi @ promp.mean_w.reshape(d, n).T  # (k, d)
+    Dinv_r = r / nv  # (k, d)
+    S = psd_sqrt(np.asarray(promp.cov_w))
+    G = np.kron(np.diag(1.0 / nv), Phi.T @ Phi)  # Hᵀ D⁻¹ H
+    u = S @ (Phi.T @ Dinv_r).T.reshape(-1)
+    L = np.linalg.cholesky(np.eye(d * n) + S @ G @ S)
+    v = np.linalg.solve(L, u)
+    quad = float((r * Dinv_r).sum() - v @ v)
+    logdet = k * float(np.log(nv).sum()) + 2.0 * float(np.log(np.diag(L)).sum())
+    return -0.5 * (quad + logdet + d * k * np.log(2.0 * np.pi))
 
 
 @dataclass(frozen=True)
