@@ -8,14 +8,18 @@ The scenario, fixed before anything was measured:
   uniformly from a 25 cm × 25 cm square (x–y) around its object, at the
   object's height.  Like a teacher who cares only about the goal, the path in
   between is loose: it bends through a via region over the middle of the
-  table (``VIA_MEAN``, σ = 5 cm per axis).
+  table (``VIA_MEAN``, σ = 3 cm per axis, ``VIA_STD``).
 * The obstacle ("the size of a cat's head", a sphere of radius 7 cm) is
   placed at ``VIA_MEAN``, where every library primitive's mean reproduction
-  passes: it was not there when the library was taught.
+  passes: it was not there when the library was taught.  (So "before" avoids
+  in none of the reproductions by construction: issue 13 asks for an
+  obstacle placed from the task instead.)
 * The avoidance primitive is demonstrated without any of the objects: from
-  home, over the obstacle (via 13 cm above its top, σ = 1 cm), then to end
-  points spread over a wide box beyond the obstacle (so its variance is
-  large at the end).  A demonstration that comes closer than 3 cm to the
+  home, under and in front of the obstacle (via ``AVOID_VIA`` at
+  (0.40, 0, 0.34) m, 25 cm below the sphere's bottom and 15 cm nearer the
+  robot than its centre, σ = 1 cm), then to end points spread over a wide
+  box beyond the obstacle (so its variance is large at the end).  A
+  demonstration that comes closer than 6 cm (``AVOID_MARGIN``) to the
   obstacle is discarded and drawn again (the teacher kept clear of the cat).
 
 Independent sources of variation per demonstration (docs/promp.md: one source
