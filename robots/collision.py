@@ -43,8 +43,10 @@ pairs closer than a margin at a configuration, :meth:`CollisionScene.without` re
 
 from __future__ import annotations
 
+import copy
 import math
 import warnings
+import weakref
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Union
@@ -67,6 +69,8 @@ _GJK_VARIANT = coal.GJKVariant.NesterovAcceleration
 #: GJK's tolerance (m): coal's default 1e-6 left distances that differ by ~1e-7 between nearby configurations,
 #: enough to spoil a finite-difference check of the Jacobian (measured).
 _GJK_TOLERANCE = 1e-9
+#: robot → its collision GeometryModel with hulls (:meth:`CollisionScene._robot_geometry`)
+_GEOMETRY: "weakref.WeakKeyDictionary[PinocchioRobot, pin.GeometryModel]" = weakref.WeakKeyDictionary()
 
 
 def _point(x: object, name: str) -> np.ndarray:
@@ -308,7 +312,15 @@ class CollisionScene:
     # ------------------------------------------------------------------ building
     @staticmethod
     def _robot_geometry(robot: PinocchioRobot) -> pin.GeometryModel:
-        """pinocchio's collision GeometryModel of ``robot``, meshes as convex hulls (module docstring)."""
+        """pinocchio's collision GeometryModel of ``robot``, meshes as convex hulls (module docstring): a copy
+        of one built once per robot (the hulls, about 0.3 s for the iiwa, are shared)."""
+        template = _GEOMETRY.get(robot)
+        if template is None:
+            template = _GEOMETRY[robot] = CollisionScene._build_robot_geometry(robot)
+        return copy.copy(template)
+
+    @staticmethod
+    def _build_robot_geometry(robot: PinocchioRobot) -> pin.GeometryModel:
         missing = _urdf.missing_collision_meshes(robot.urdf_path, robot.package_dirs)
         if missing:
             raise FileFormatError(robot.urdf_path, "collision meshes not found: " + "; ".join(
@@ -425,9 +437,11 @@ class CollisionScene:
         """Every pair's signed distance at ``q`` (and, with ``jacobians``, ``J_d``; with ``qd`` also ``ḋ``): a :class:`Distances`.  ``q`` is validated (shape, finiteness)."""
         robot = self.robot
         q = robot._q(q)
+        robot._finite(q, "q")
         model, data, gm, gd = self._model, self._data, self._gm, self._gdata
         if qd is not None:
             qd = robot._qd(qd)
+            robot._finite(qd, "qd")
         pin.forwardKinematics(model, data, q)
         pin.updateGeometryPlacements(model, data, gm, gd)
         P = len(self._rows)
