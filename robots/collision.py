@@ -511,4 +511,4 @@ def _convex_hull(mesh: coal.BVHModelBase, name: str) -> coal.ConvexBase:
             pts.append(np.array(mesh.vertices(k), dtype=float))
     if len(pts) < 4:
         raise FileFormatError(name, f"collision mesh has {len(pts)} vertices, too few for a hull")
-    return coal.Convex.convexHull(pts, True, "")
+    return coal.Convex.convexHull(pts, True, "Qt")
