@@ -12,8 +12,8 @@ from robots.collision import Box, Capsule, CollisionScene, Sphere
 from robots.geometry import BulletWorld
 from wbc.errors import InputError, NonFiniteError, UnknownNameError
 
-#: pybullet keeps a collision margin around convex hulls: its distances came out 0.9–1.1 mm below coal's on the
-#: iiwa (measured), so 2 mm.
+#: pybullet keeps a collision margin around convex hulls: its distances came out 0.26–1.00 mm below coal's on the
+#: iiwa (measured, 420 pairs), so 2 mm; witness points measured within 1.4 mm, normals within 0.12°.
 TOL = 2e-3
 BALL = Sphere((0.45, 0.1, 0.65), 0.1)
 BOX = Box((0.3, -0.35, 0.5), (0.08, 0.05, 0.2))
