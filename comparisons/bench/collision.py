@@ -43,8 +43,9 @@ def ten_pair_scene(robot: robots.PinocchioRobot) -> CollisionScene:
     return CollisionScene(robot, {"ball": Sphere(ball, 0.08)}, pairs=[*((a, "ball") for a in links), *SELF_PAIRS])
 
 
-def collision_figures(n_states: int = 50, seed: int = 0) -> dict[str, Any]:
-    """The figures of the module docstring (µs), for ``n_states`` random states."""
+def collision_figures(n_states: int = 50, seed: int = 0, min_calls: int = 30) -> dict[str, Any]:
+    """The figures of the module docstring (µs), for ``n_states`` random states (each timer makes at least
+    ``min_calls`` calls, :func:`~comparisons.bench.timer.median_us`)."""
     robot = robots.load("kuka_iiwa")
     scene = ten_pair_scene(robot)
     rng = np.random.default_rng(seed)
@@ -58,13 +59,18 @@ def collision_figures(n_states: int = 50, seed: int = 0) -> dict[str, Any]:
         return WholeBodyController(robot, PosturePrior(Q_NOMINAL, kp=5.0, cov=1.0), [ee], "qp", limits=lim, dt=1e-3)
 
     with_c, without = controller(True), controller(False)
+    min_time = 0.05 if min_calls >= 30 else 0.0
+
+    def us(fn) -> float:
+        return median_us(fn, states, min_calls=min_calls, min_time=min_time)
+
     rows = [limits.limits(robot, q, qd).G.shape[0] for q, qd in states]
     return {
         "robot": "kuka_iiwa",
         "pairs": len(scene),
         "rows_min": int(min(rows)),
-        "distances_us": median_us(lambda q, qd: scene.distances(q, qd), states),
-        "limits_us": median_us(lambda q, qd: limits.limits(robot, q, qd), states),
-        "step_us": median_us(lambda q, qd: with_c.step(q, qd, 0.0), states),
-        "step_without_us": median_us(lambda q, qd: without.step(q, qd, 0.0), states),
+        "distances_us": us(lambda q, qd: scene.distances(q, qd)),
+        "limits_us": us(lambda q, qd: limits.limits(robot, q, qd)),
+        "step_us": us(lambda q, qd: with_c.step(q, qd, 0.0)),
+        "step_without_us": us(lambda q, qd: without.step(q, qd, 0.0)),
     }
