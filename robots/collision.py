@@ -358,9 +358,8 @@ class CollisionScene:
             req.gjk_variant = _GJK_VARIANT
             req.gjk_tolerance = _GJK_TOLERANCE
         self._rows = rows
-        # pinocchio may store a pair as (min, max): keep which side is ours
-        self._swapped = np.array([gm.collisionPairs[k].first != ia for k, (ia, ib) in enumerate(rows)], dtype=bool)
-        self._any_swapped = bool(self._swapped.any())
+        if any(gm.collisionPairs[k].first != ia for k, (ia, _) in enumerate(rows)):  # pinocchio keeps the order
+            raise RuntimeError("pinocchio reordered a collision pair: the witness points would be swapped")
         P = len(rows)
         self._ja = np.array([self._geoms[ia].joint for ia, _ in rows], dtype=int)
         self._jb = np.array([self._geoms[ib].joint for _, ib in rows], dtype=int)
@@ -434,7 +433,8 @@ class CollisionScene:
 
     # ------------------------------------------------------------------ the queries
     def distances(self, q: np.ndarray, qd: np.ndarray | None = None, *, jacobians: bool = True) -> Distances:
-        """Every pair's signed distance at ``q`` (and, with ``jacobians``, ``J_d``; with ``qd`` also ``ḋ``): a :class:`Distances`.  ``q`` is validated (shape, finiteness)."""
+        """Every pair's signed distance at ``q``, with ``jacobians`` also ``J_d`` and, given ``qd``, ``ḋ``: a
+        :class:`Distances`.  ``q`` and ``qd`` are validated (shape, finiteness)."""
         robot = self.robot
         q = robot._q(q)
         robot._finite(q, "q")
@@ -453,12 +453,7 @@ class CollisionScene:
         normal = np.array([r.normal for r in res]).reshape(P, 3)
         p1 = np.array([r.getNearestPoint1() for r in res]).reshape(P, 3)
         p2 = np.array([r.getNearestPoint2() for r in res]).reshape(P, 3)
-        swapped = self._swapped
-        if self._any_swapped:
-            pa, pb = np.where(swapped[:, None], p2, p1), np.where(swapped[:, None], p1, p2)
-            normal[swapped] *= -1.0
-        else:
-            pa, pb = p1, p2
+        pa, pb = p1, p2  # coal's first object is the pair's a, its normal points from a to b
         normal = _unit_normals(normal, pa, pb)
         if not jacobians:
             return Distances(self._pair_tuple, dist, pa, pb, normal)

@@ -209,3 +209,18 @@ def test_bad_input_gives_named_errors(iiwa):
     s = CollisionScene(iiwa, [BALL])
     with pytest.raises(NonFiniteError):
         s.distances(np.full(7, np.nan))
+
+
+def test_a_pair_named_the_other_way_round_swaps_the_witness_points_and_flips_the_normal(iiwa):
+    """The scene answers in the order the pair was named (``a`` first, the normal from ``a`` to ``b``)."""
+    forward = CollisionScene(iiwa, {"ball": BALL},
+                             pairs=[("lbr_iiwa_link_7", "ball"), ("lbr_iiwa_link_2", "lbr_iiwa_link_6")])
+    backward = CollisionScene(iiwa, {"ball": BALL},
+                              pairs=[("ball", "lbr_iiwa_link_7"), ("lbr_iiwa_link_6", "lbr_iiwa_link_2")])
+    q = iiwa.random_configuration(np.random.default_rng(5))
+    f, b = forward.distances(q), backward.distances(q)
+    np.testing.assert_allclose(b.distance, f.distance, atol=1e-9)
+    np.testing.assert_allclose(b.point_a, f.point_b, atol=1e-9)
+    np.testing.assert_allclose(b.point_b, f.point_a, atol=1e-9)
+    np.testing.assert_allclose(b.normal, -f.normal, atol=1e-9)
+    np.testing.assert_allclose(b.jacobian, f.jacobian, atol=1e-9)  # the distance is symmetric, so is its gradient
