@@ -55,7 +55,7 @@ import coal
 import numpy as np
 import pinocchio as pin
 
-from wbc.errors import FileFormatError, InputError, NonFiniteError, UnknownNameError
+from wbc.errors import FileFormatError, InputError, NonFiniteError, UnknownNameError, WbcError
 from wbc.validation import as_vector
 
 from . import urdf as _urdf
@@ -359,7 +359,7 @@ class CollisionScene:
             req.gjk_tolerance = _GJK_TOLERANCE
         self._rows = rows
         if any(gm.collisionPairs[k].first != ia for k, (ia, _) in enumerate(rows)):  # pinocchio keeps the order
-            raise RuntimeError("pinocchio reordered a collision pair: the witness points would be swapped")
+            raise WbcError("pinocchio reordered a collision pair: the witness points would be swapped")
         P = len(rows)
         self._ja = np.array([self._geoms[ia].joint for ia, _ in rows], dtype=int)
         self._jb = np.array([self._geoms[ib].joint for _, ib in rows], dtype=int)
