@@ -446,13 +446,15 @@ class CollisionScene:
         pin.updateGeometryPlacements(model, data, gm, gd)
         P = len(self._rows)
         pin.computeDistances(gm, gd)
-        # read by index into tuples: iterating pinocchio's result vector, or writing each item into numpy rows,
-        # costs several times more (measured)
+        # read by index, into one array: iterating pinocchio's result vector, writing each item into numpy rows,
+        # or one np.array per quantity cost more (measured)
         res = list(map(gd.distanceResults.__getitem__, range(P)))
         dist = np.array([r.min_distance for r in res]).reshape(P)
-        normal = np.array([r.normal for r in res]).reshape(P, 3)
-        p1 = np.array([r.getNearestPoint1() for r in res]).reshape(P, 3)
-        p2 = np.array([r.getNearestPoint2() for r in res]).reshape(P, 3)
+        vecs = []
+        for r in res:
+            vecs += (r.normal, r.getNearestPoint1(), r.getNearestPoint2())
+        V = np.array(vecs).reshape(P, 3, 3)
+        normal, p1, p2 = V[:, 0], V[:, 1], V[:, 2]
         pa, pb = p1, p2  # coal's first object is the pair's a, its normal points from a to b
         normal = _unit_normals(normal, pa, pb)
         if not jacobians:
@@ -462,7 +464,8 @@ class CollisionScene:
         Jl, Ja = J[:3], J[3:]
         # n·v(p) = nᵀ v_O + (p × n)ᵀ ω for a body point p
         nl = normal @ Jl
-        rows = self._sb * (nl + _cross(pb, normal) @ Ja) - self._sa * (nl + _cross(pa, normal) @ Ja)
+        r = _cross(np.concatenate((pb, pa)), np.concatenate((normal, normal))) @ Ja  # one call for both sides
+        rows = self._sb * (nl + r[:P]) - self._sa * (nl + r[P:])
         return Distances(self._pair_tuple, dist, pa, pb, normal, rows, None if qd is None else rows @ qd)
 
 
@@ -477,22 +480,26 @@ def _nonnegative(x: object, name: str) -> float:
 
 
 def _unit_normals(n: np.ndarray, pa: np.ndarray, pb: np.ndarray) -> np.ndarray:
-    """coal's normals (from ``a`` to ``b``) made unit; where coal gave none (the shapes touch exactly), the
+    """coal's normals (unit, from ``a`` to ``b``); where coal gave none (the shapes touch exactly), the
     direction between the witness points."""
-    norm = np.sqrt(np.einsum("ij,ij->i", n, n))
-    bad = norm < 0.5
+    norm2 = np.einsum("ij,ij->i", n, n)
+    bad = norm2 < 0.25
     if bad.any():
+        n = n.copy()
         n[bad] = pb[bad] - pa[bad]
-        norm = np.sqrt(np.einsum("ij,ij->i", n, n))
+        norm = np.sqrt(np.einsum("ij,ij->i", n[bad], n[bad]))
         norm[norm == 0.0] = 1.0
-    return n / norm[:, None]
+        n[bad] /= norm[:, None]
+    return n
+
+
+_YZX = np.array([1, 2, 0])
+_ZXY = np.array([2, 0, 1])
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Row-wise ``a × b`` of (P, 3) arrays (``np.cross`` costs ~50× more at these sizes, measured)."""
-    a0, a1, a2 = a[:, 0], a[:, 1], a[:, 2]
-    b0, b1, b2 = b[:, 0], b[:, 1], b[:, 2]
-    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=1)
+    return a[:, _YZX] * b[:, _ZXY] - a[:, _ZXY] * b[:, _YZX]
 
 
 def _convex_hull(mesh: coal.BVHModelBase, name: str) -> coal.ConvexBase:
