@@ -35,8 +35,11 @@ that enters the zone at approach speed ``v`` is asked at once for ``(v − (d_ac
 demand at all while ``v ≤ (d_act − d_safe)/h``.  So for a robot that can decelerate by ``braking`` (m/s²)
 along a normal, the default horizon is ``h = max(2 dt, √((d_act − d_safe)/braking))``, and approach speeds up
 to ``(d_act − d_safe)/h`` enter the zone without a jump (defaults: ``d_act − d_safe`` = 0.1 m, ``braking`` =
-10 m/s², ``h`` = 0.1 s, 1 m/s).  Where the rows and the joints' limits cannot both be met, the controller lets
-the joints' state bounds give way first (``wbc.controller``), as it does for torque rows.
+10 m/s², ``h`` = 0.1 s, 1 m/s).  The rows are inequalities beside the torque rows of the joint limits: where
+they cannot hold together with the joints' state bounds (velocity, position dampers), the controller widens
+those bounds (``wbc.controller``, ``widen_bounds``); where they cannot hold with the torque limits — a pair
+approaching faster than the robot can brake — the step raises :class:`wbc.errors.InfeasibleError`, which the
+horizon rule above is there to avoid.
 
 The soft task (:class:`CollisionAvoidanceTask`): for backends that take no limits, or as a preference beside
 the hard rows.  Each pair is one row of ``A q̈ ≈ b`` with ``A = J_d`` and a repulsive spring-damper on the
