@@ -289,6 +289,7 @@ class CollisionScene:
         for p in exclude:
             a, b = self._pair_names(p, "exclude")
             excluded.add(frozenset((a, b)))
+        self._explicit = pairs is not None
         if pairs is not None:
             chosen = [self._pair_names(p, "pairs") for p in pairs]
         else:
@@ -305,8 +306,6 @@ class CollisionScene:
                 continue
             seen.add(key)
             self._pairs.append((a, b))
-        self._settings = dict(links=None if links is None else tuple(links), self_collision=self_collision,
-                              exclude_adjacent=exclude_adjacent)
         self._build_pairs()
 
     # ------------------------------------------------------------------ building
@@ -345,12 +344,16 @@ class CollisionScene:
         rows: list[tuple[int, int]] = []  # (geometry a, geometry b) per row
         self._row_names: list[tuple[str, str]] = []
         for a, b in self._pairs:
+            before = len(rows)
             for ia in self._members(a):
                 for ib in self._members(b):
                     if self._geoms[ia].joint == self._geoms[ib].joint:
                         continue  # cannot move relative to each other (two obstacles, one link's parts)
                     rows.append((ia, ib))
                     self._row_names.append((a, b))
+            if self._explicit and len(rows) == before:
+                raise InputError(f"pair ({a!r}, {b!r}): both sit on the same joint (an obstacle and a link fixed "
+                                 "to the world, or two parts of one body): their distance never changes")
         for ia, ib in rows:
             gm.addCollisionPair(pin.CollisionPair(ia, ib))
         self._gdata = pin.GeometryData(gm)
@@ -361,11 +364,8 @@ class CollisionScene:
         if any(gm.collisionPairs[k].first != ia for k, (ia, _) in enumerate(rows)):  # pinocchio keeps the order
             raise WbcError("pinocchio reordered a collision pair: the witness points would be swapped")
         P = len(rows)
-        self._ja = np.array([self._geoms[ia].joint for ia, _ in rows], dtype=int)
-        self._jb = np.array([self._geoms[ib].joint for _, ib in rows], dtype=int)
         self._sa = np.array([self._geoms[ia].support for ia, _ in rows]).reshape(P, self.robot.nv)
         self._sb = np.array([self._geoms[ib].support for _, ib in rows]).reshape(P, self.robot.nv)
-        self._joints = sorted({int(j) for j in np.concatenate([self._ja, self._jb]) if j > 0})
         self._pair_tuple = tuple(self._row_names)
 
     def _members(self, name: str) -> list[int]:

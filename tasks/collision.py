@@ -192,6 +192,8 @@ class CollisionAvoidanceTask(ConstraintTask):
         std = _metres(std, "std (m/s²)", positive=True)
         self.std = std
         n = len(scene.distances(scene.robot.neutral(), jacobians=False).distance)
+        if n == 0:
+            raise InputError(f"CollisionAvoidanceTask {self.name!r}: the scene has no pairs")
         self._cov = std * std * np.eye(n)
 
     def constraint(self, robot: RobotModel, q: np.ndarray, qd: np.ndarray, t: float) -> SoftConstraint:

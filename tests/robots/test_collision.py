@@ -204,6 +204,8 @@ def test_bad_input_gives_named_errors(iiwa):
         CollisionScene(iiwa, [(0.5, 0.0, 0.5)])
     with pytest.raises(InputError, match="itself"):
         CollisionScene(iiwa, pairs=[("lbr_iiwa_link_3", "lbr_iiwa_link_3")])
+    with pytest.raises(InputError, match="same joint"):
+        CollisionScene(iiwa, [BALL], pairs=[("lbr_iiwa_link_0", "obstacle_0")])
     with pytest.raises(InputError, match="margin"):
         CollisionScene(iiwa).in_contact(margin=-1.0)
     s = CollisionScene(iiwa, [BALL])

@@ -162,3 +162,5 @@ def test_bad_input_gives_named_errors(iiwa, crossing):
         CollisionAvoidanceTask(scene, std=0.0)
     with pytest.raises(InputError, match="kp"):
         CollisionAvoidanceTask(scene, kp=-1.0)
+    with pytest.raises(InputError, match="no pairs"):
+        CollisionAvoidanceTask(CollisionScene(iiwa))
