@@ -6,6 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pybullet as pb
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import robots
 from robots.collision import Box, Capsule, CollisionScene, Sphere
@@ -226,3 +228,15 @@ def test_a_pair_named_the_other_way_round_swaps_the_witness_points_and_flips_the
     np.testing.assert_allclose(b.point_b, f.point_a, atol=1e-9)
     np.testing.assert_allclose(b.normal, -f.normal, atol=1e-9)
     np.testing.assert_allclose(b.jacobian, f.jacobian, atol=1e-9)  # the distance is symmetric, so is its gradient
+
+
+@settings(max_examples=25, deadline=None)
+@given(center=st.tuples(*(st.floats(-0.8, 0.8),) * 2, st.floats(0.0, 1.4)),
+       r1=st.floats(0.01, 0.2), r2=st.floats(0.01, 0.2))
+def test_growing_a_sphere_moves_every_separated_distance_by_the_radius(iiwa, center, r1, r2):
+    """``d(link, sphere(c, r)) = dist(link, c) − r`` for a separated pair: the same centre with two radii."""
+    q = np.array([0.3, 0.5, -0.2, -1.0, 0.4, 0.9, 0.0])
+    d1 = CollisionScene(iiwa, [Sphere(center, r1)]).distances(q, jacobians=False).distance
+    d2 = CollisionScene(iiwa, [Sphere(center, r2)]).distances(q, jacobians=False).distance
+    ok = (d1 > 1e-3) & (d2 > 1e-3)
+    np.testing.assert_allclose(d1[ok] - d2[ok], r2 - r1, atol=1e-7)
