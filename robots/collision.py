@@ -8,7 +8,7 @@ it gives, through coal (GJK/EPA):
 * the signed distance ``d`` (m; negative = penetration depth),
 * the witness points ``p_a`` on ``a`` and ``p_b`` on ``b`` (world frame, m) and the unit normal ``n̂``
   from ``a`` to ``b``, with ``p_b − p_a = d n̂``,
-* the distance Jacobian ``J_d = ∂d/∂q`` (1/m·m = dimensionless per rad, one row per pair, ``(P, nv)``)::
+* the distance Jacobian ``J_d = ∂d/∂q`` (m/rad for a revolute joint, one row per pair, ``(P, nv)``)::
 
       ḋ = n̂ᵀ (v(p_b) − v(p_a)) = n̂ᵀ (J_{p_b} − J_{p_a}) q̇ = J_d q̇
 
