@@ -1,7 +1,7 @@
 """Hand-written controllers as tasks (Sec. V-B: "an expert designed two feedback controllers").
 
 * :class:`PDTask`: a PD attractor on any :class:`~tasks.coordinates.Coordinates`,
-  ``ẍ_des = ẍ* + K_d (ẋ* − ẋ) + K_p (x* − x)``, with its own covariance
+  ``ẍ_des = ẍ* + K_d (ẋ* − ẋ) + K_p (x* ⊖ x)`` (on SO(3) ``x* ⊖ x = log(R* Rᵀ)``), with its own covariance
   (constant, or a function of time for a time-varying priority) and an
   optional integral term ``K_i ∫ (x* − x) dt`` (off by default) for a model
   that is wrong;
@@ -33,12 +33,19 @@ from wbc.robot import RobotModel
 from wbc.validation import as_covariance, as_float_array, as_vector
 
 from .base import ConstraintTask
-from .coordinates import CoMCoordinates, Coordinates, FrameCoordinates
+from .coordinates import (
+    CoMCoordinates,
+    Coordinates,
+    FrameCoordinates,
+    FrameOrientationCoordinates,
+    FramePoseCoordinates,
+)
 
 __all__ = ["CoMPDTask", "ExpertPDTask", "FunctionTask", "PDTask"]
 
 CovarianceSpec = ArrayLike | Callable[[float], ArrayLike]
 TargetSpec = ArrayLike | Callable[[float], ArrayLike]
+_UNSET: Any = object()
 
 
 def _gain(value: ArrayLike, dim: int, name: str) -> np.ndarray:
@@ -73,6 +80,18 @@ def _apply(K: np.ndarray, e: np.ndarray) -> np.ndarray:
     return K * e if K.ndim == 1 else K @ e
 
 
+def _check_integral_bound(k: np.ndarray, kp: np.ndarray, kd: np.ndarray, name: str) -> None:
+    """An integral gain ``k`` (d,) keeps ``s³ + kd s² + kp s + ki`` stable (Routh–Hurwitz), with diagonal gains."""
+    if not (np.array_equal(kp, np.diag(np.diag(kp))) and np.array_equal(kd, np.diag(np.diag(kd)))):
+        raise InputError(f"{name}: an integral term needs diagonal kp and kd")
+    bound = np.diag(kp) * np.diag(kd)
+    bad = np.flatnonzero(k >= bound)
+    if bad.size:
+        raise InputError(
+            f"{name} ki = {k[bad].tolist()} makes the loop s³ + kd s² + kp s + ki unstable on coordinates "
+            f"{bad.tolist()}: it needs ki < kp·kd = {bound[bad].tolist()} (Routh–Hurwitz)")
+
+
 class _Timed:
     """A value that is either constant or a function of time.
 
@@ -99,14 +118,32 @@ class _Timed:
 
 
 class PDTask(ConstraintTask):
-    """A PD attractor on coordinates with its own covariance, as ``A = J``, ``b = ẍ_des − J̇ q̇`` (Eq. 5).
+    """A PD attractor on coordinates with its own covariance, as ``A = J``, ``b = ẍ_des − J̇ q̇`` (Eq. 5),
+
+        ẍ_des = ẍ* + K_d (ẋ* − ẋ) + K_p (x* ⊖ x),      ẋ = J q̇,
+
+    with ``x* ⊖ x = x* − x`` on vector coordinates.  On an orientation
+    (:class:`~tasks.coordinates.FrameOrientationCoordinates`; the angular rows of a pose) ``ẋ = ω``
+    is the world-frame angular velocity (rad/s) and the law is the PD on SO(3)
+
+        ω̇_des = ω̇* + K_d (ω* − ω) + K_p log(R* Rᵀ),
+
+    ``log(R* Rᵀ)`` the rotation vector (rad, world axes) that turns ``R`` into ``R*`` along the
+    shortest geodesic (:func:`wbc.so3.log`).  With scalar gains and a constant target,
+    ``V = ½ k_p θ² + ½ |ω|²`` (``θ = |log(R* Rᵀ)| < π``) decreases as ``V̇ = −k_d |ω|²``
+    (``d/dt ½θ² = −log(R* Rᵀ)ᵀ ω`` because ``J_l(φ)⁻¹ φ = φ``), so the orientation converges to
+    ``R*`` from anywhere but the set θ = π, where the error's direction flips; it is the law of
+    placo's and TSID's orientation tasks.  The pose rows are ``[position; orientation]``.
 
     Parameters
     ----------
     coordinates : Coordinates
         Where ``x``, ``J`` and ``J̇ q̇`` come from (``d`` coordinates).
     target : (d,) or callable t -> (d,)
-        Desired position x* (m).
+        Desired position x* (m), in the form the coordinates take
+        (:meth:`~tasks.coordinates.Coordinates.check_target`: a rotation matrix, a quaternion
+        ``(x, y, z, w)`` or a 4×4 pose for an orientation; a 4×4 pose, ``[p, quaternion]`` or
+        ``(p, R)`` for a pose), or a function of time returning one.
     kp, kd : scalar, (d,) or (d, d)
         Gains in 1/s² and 1/s (``kd`` defaults to critical damping, ``2 √kp``
         per coordinate); read-only properties afterwards, validated again when
@@ -132,7 +169,9 @@ class PDTask(ConstraintTask):
         coordinate (``z`` clipped; default unlimited).
 
     Constant targets and covariances are copied when the task is built (and
-    returned read-only): for a target that moves, pass a function of time.
+    returned read-only): for a target that moves, pass a function of time, or
+    change it between steps with :meth:`set_target` (``task.target = x`` is the
+    same as ``task.set_target(x)``).
     """
 
     def __init__(self, coordinates: Coordinates, target: TargetSpec, kp: ArrayLike = 100.0, kd: ArrayLike | None = None,
@@ -145,12 +184,78 @@ class PDTask(ConstraintTask):
         self.kp = kp
         self.kd = 2.0 * np.sqrt(np.diag(self.kp)) if kd is None else kd
         self._set_integral(ki, integral_max)
-        self.target = _Timed(target, lambda v: as_vector(v, f"task {name!r} target", d))
-        self.target_velocity = _Timed(np.zeros(d) if target_velocity is None else target_velocity,
-                                      lambda v: as_vector(v, f"task {name!r} target velocity", d))
-        self.target_acceleration = _Timed(np.zeros(d) if target_acceleration is None else target_acceleration,
-                                          lambda v: as_vector(v, f"task {name!r} target acceleration", d))
+        self._target = self._timed_target(target)
+        self._target_velocity = self._timed_vector(np.zeros(d) if target_velocity is None else target_velocity,
+                                                   "target velocity")
+        self._target_acceleration = self._timed_vector(np.zeros(d) if target_acceleration is None
+                                                       else target_acceleration, "target acceleration")
         self._cov = _Timed(cov, lambda v: as_covariance(v, f"task {name!r} cov", d))
+
+    def _timed_target(self, spec: TargetSpec) -> _Timed:
+        what = f"task {self.name!r} target"
+        return _Timed(spec, lambda v: self.coordinates.check_target(v, what))
+
+    def _timed_vector(self, spec: TargetSpec, kind: str) -> _Timed:
+        what, d = f"task {self.name!r} {kind}", self.coordinates.dim
+        return _Timed(spec, lambda v: as_vector(v, what, d))
+
+    def set_target(self, target: TargetSpec = _UNSET, *, velocity: TargetSpec | None = None,
+                   acceleration: TargetSpec | None = None, kp: ArrayLike | None = None, kd: ArrayLike | None = None,
+                   cov: CovarianceSpec | None = None) -> None:
+        """Change the target (x*, or a function of time), and any of ``velocity`` (ẋ*), ``acceleration``
+        (ẍ*), ``kp``, ``kd`` and ``cov``, between control steps; what is not given stays as it was (a new
+        ``kp`` keeps the old ``kd``: pass both for critical damping).  Everything is validated as in the
+        constructor, and all of it before anything changes: a bad value raises and leaves the task as it
+        was (a function of time is checked at every call, as in the constructor).  The integrated error of an integral term is kept (it estimates a model error, not the target).
+        """
+        d = self.coordinates.dim
+        new_target = None if target is _UNSET else self._timed_target(target)
+        new_v = None if velocity is None else self._timed_vector(velocity, "target velocity")
+        new_a = None if acceleration is None else self._timed_vector(acceleration, "target acceleration")
+        new_cov = None if cov is None else _Timed(cov, lambda v: as_covariance(v, f"task {self.name!r} cov", d))
+        Kp = self._kp_matrix if kp is None else _gain(kp, d, f"{self.name} kp")
+        Kd = self._kd_matrix if kd is None else _gain(kd, d, f"{self.name} kd")
+        if self._ki is not None:
+            _check_integral_bound(self._ki, Kp, Kd, self.name)
+        if kp is not None:
+            self.kp = Kp
+        if kd is not None:
+            self.kd = Kd
+        if new_target is not None:
+            self._target = new_target
+        if new_v is not None:
+            self._target_velocity = new_v
+        if new_a is not None:
+            self._target_acceleration = new_a
+        if new_cov is not None:
+            self._cov = new_cov
+
+    @property
+    def target(self) -> _Timed:
+        """x* as a function of time (``task.target(t)``); ``task.target = x`` is ``task.set_target(x)``."""
+        return self._target
+
+    @target.setter
+    def target(self, value: TargetSpec) -> None:
+        self.set_target(value)
+
+    @property
+    def target_velocity(self) -> _Timed:
+        """ẋ* as a function of time; assigning is ``set_target(velocity=...)``."""
+        return self._target_velocity
+
+    @target_velocity.setter
+    def target_velocity(self, value: TargetSpec) -> None:
+        self.set_target(velocity=value)
+
+    @property
+    def target_acceleration(self) -> _Timed:
+        """ẍ* as a function of time; assigning is ``set_target(acceleration=...)``."""
+        return self._target_acceleration
+
+    @target_acceleration.setter
+    def target_acceleration(self, value: TargetSpec) -> None:
+        self.set_target(acceleration=value)
 
     @property
     def kp(self) -> np.ndarray:
@@ -183,15 +288,7 @@ class PDTask(ConstraintTask):
         if np.isnan(lim).any() or (lim <= 0).any():
             raise InputError(f"{self.name} integral_max must be > 0 (m/s²), got {lim.tolist()}")
         if k.any():
-            kp, kd = self._kp_matrix, self._kd_matrix
-            if not (np.array_equal(kp, np.diag(np.diag(kp))) and np.array_equal(kd, np.diag(np.diag(kd)))):
-                raise InputError(f"{self.name}: an integral term needs diagonal kp and kd")
-            bound = np.diag(kp) * np.diag(kd)
-            bad = np.flatnonzero(k >= bound)
-            if bad.size:
-                raise InputError(
-                    f"{self.name} ki = {k[bad].tolist()} makes the loop s³ + kd s² + kp s + ki unstable on coordinates "
-                    f"{bad.tolist()}: it needs ki < kp·kd = {bound[bad].tolist()} (Routh–Hurwitz)")
+            _check_integral_bound(k, self._kp_matrix, self._kd_matrix, self.name)
         self._ki = k if k.any() else None
         with np.errstate(divide="ignore"):
             self._z_max = np.where(k > 0, lim / np.where(k > 0, k, 1.0), np.inf)
@@ -223,33 +320,50 @@ class PDTask(ConstraintTask):
         return self._ki * self._z
 
     def desired_acceleration(self, t: float, x: np.ndarray, xd: np.ndarray) -> np.ndarray:
-        """``ẍ_des = ẍ* + K_d (ẋ* − ẋ) + K_p (x* − x)`` at time ``t`` (s), position ``x`` (m), velocity ``ẋ`` (m/s)."""
-        return (self.target_acceleration(t) + _apply(self._kp, self.target(t) - x)
-                + _apply(self._kd, self.target_velocity(t) - xd))
+        """``ẍ_des = ẍ* + K_d (ẋ* − ẋ) + K_p (x* ⊖ x)`` at time ``t`` (s), position ``x`` (m), velocity ``ẋ`` (m/s)."""
+        return (self._target_acceleration(t) + _apply(self._kp, self.coordinates.difference(self._target(t), x))
+                + _apply(self._kd, self._target_velocity(t) - xd))
 
     def constraint(self, robot: RobotModel, q: np.ndarray, qd: np.ndarray, t: float) -> SoftConstraint:
         x, J, drift = self.coordinates.terms(robot, q, qd)
         a = self.desired_acceleration(t, x, J.dot(qd))
         if self._ki is not None:
-            a = a + self._integral_term(t, self.target(t) - x)
+            a = a + self._integral_term(t, self.coordinates.difference(self._target(t), x))
         # the covariance is validated by _Timed (once, or at every call if time-varying)
         return SoftConstraint.from_validated(J, a - drift, self._cov(t), self.name)
 
     def error(self, robot: RobotModel, q: np.ndarray, qd: np.ndarray, t: float) -> np.ndarray:
-        """``x − x*`` (m)."""
-        return self.coordinates.position(robot, q) - self.target(t)
+        """``x − x*`` (m), ``−(x* ⊖ x)`` in general (on SO(3) ``−log(R* Rᵀ)``, rad: its norm is the angle)."""
+        return -self.coordinates.difference(self._target(t), self.coordinates.position(robot, q))
 
 
 class ExpertPDTask(PDTask):
-    """A :class:`PDTask` on coordinates ``coords`` (among x, y, z) of ``frame``; named ``<frame>_expert``
-    by default."""
+    """A :class:`PDTask` on a frame; named ``<frame>_expert`` by default.
+
+    ``coords``: position rows among x, y, z (``"xyz"``, ``"xz"``, ``(0, 2)``:
+    :class:`~tasks.coordinates.FrameCoordinates`), ``"orientation"`` (3 rows, the PD on SO(3):
+    :class:`~tasks.coordinates.FrameOrientationCoordinates`; the target a rotation matrix, a quaternion
+    ``(x, y, z, w)`` or a 4×4 pose) or ``"pose"`` (6 rows, position then orientation:
+    :class:`~tasks.coordinates.FramePoseCoordinates`; the target a 4×4 pose, an ``SE3``,
+    ``[x, y, z, qx, qy, qz, qw]`` or ``(p, R)``).  Gains, covariance, target velocity and
+    acceleration have the task's ``d`` = 3 or 6 rows (angular ones in rad/s, rad/s², (rad/s²)²).
+    ``relative_to``: the frame's position, orientation or pose in that frame of the robot (one hand in
+    the other's frame), both moving.
+    """
 
     def __init__(self, robot: RobotModel, frame: str, target: TargetSpec, kp: ArrayLike = 100.0,
                  kd: ArrayLike | None = None, cov: CovarianceSpec = 1e-3, coords: str | Sequence[int] = "xyz",
                  name: str | None = None, target_velocity: TargetSpec | None = None,
                  target_acceleration: TargetSpec | None = None, *, ki: ArrayLike = 0.0,
-                 integral_max: ArrayLike = np.inf):
-        super().__init__(FrameCoordinates(robot, frame, coords), target, kp, kd, cov, name or f"{frame}_expert",
+                 integral_max: ArrayLike = np.inf, relative_to: str | None = None):
+        coordinates: Coordinates
+        if isinstance(coords, str) and coords == "pose":
+            coordinates = FramePoseCoordinates(robot, frame, relative_to)
+        elif isinstance(coords, str) and coords == "orientation":
+            coordinates = FrameOrientationCoordinates(robot, frame, relative_to)
+        else:
+            coordinates = FrameCoordinates(robot, frame, coords, relative_to)
+        super().__init__(coordinates, target, kp, kd, cov, name or f"{frame}_expert",
                          target_velocity, target_acceleration, ki=ki, integral_max=integral_max)
 
 
