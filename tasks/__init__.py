@@ -1,7 +1,9 @@
 """The task library: each task turns robot state and time into a prior or soft constraints.
 
 * priors: :class:`JointProMPPrior`, :class:`PosturePrior`
-* constraints over coordinates (:class:`FrameCoordinates`, :class:`CoMCoordinates`):
+* constraints over coordinates (:class:`FrameCoordinates`, :class:`FrameOrientationCoordinates`,
+  :class:`FramePoseCoordinates`, :class:`FrameRotationVectorCoordinates`, :class:`FrameGazeCoordinates`,
+  :class:`CoMCoordinates`, ...):
   :class:`PDTask` (:class:`ExpertPDTask`, :class:`CoMPDTask`) and :class:`ProMPTask`
   (:class:`FrameProMPTask`, :class:`CoMProMPTask`); :class:`PostureTask`, :class:`FunctionTask`
 * limits for the QP backends: :class:`JointLimits`
@@ -16,6 +18,10 @@ from .coordinates import (
     Coordinates,
     FrameAxisCoordinates,
     FrameCoordinates,
+    FrameGazeCoordinates,
+    FrameOrientationCoordinates,
+    FramePoseCoordinates,
+    FrameRotationVectorCoordinates,
     StackedCoordinates,
 )
 from .expert import CoMPDTask, ExpertPDTask, FunctionTask, PDTask
@@ -26,6 +32,7 @@ from .promp_tasks import CoMProMPTask, FrameProMPTask, JointProMPPrior, ProMPTas
 
 __all__ = [
     "AXES", "CoMCoordinates", "CoMPDTask", "CoMProMPTask", "ConstraintTask", "Coordinates", "ExpertPDTask",
-    "FrameAxisCoordinates", "FrameCoordinates", "FrameProMPTask", "FunctionTask", "JointLimits", "JointProMPPrior", "PDTask", "Policy",
+    "FrameAxisCoordinates", "FrameCoordinates", "FrameGazeCoordinates", "FrameOrientationCoordinates",
+    "FramePoseCoordinates", "FrameRotationVectorCoordinates", "FrameProMPTask", "FunctionTask", "JointLimits", "JointProMPPrior", "PDTask", "Policy",
     "PosturePrior", "PostureTask", "PriorTask", "ProMPTask", "StackedCoordinates", "Task",
 ]

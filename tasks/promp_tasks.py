@@ -83,6 +83,9 @@ class ProMPTask(ConstraintTask):
             raise InputError(f"{what}: end must be a time in seconds after start ({self.start}), got {end!r}")
         #: s: when the task ends (None: never): from it on the task is inactive again (a primitive that hands over)
         self.end = None if end is None else float(end)
+        if not getattr(coordinates, "vector", True):
+            raise InputError(f"{what}: a policy needs vector coordinates (y = [x, ẋ]); for an orientation use "
+                             "FrameRotationVectorCoordinates (the tangent space at a reference, docs/promp.md)")
         check_policy_dims(policy, coordinates.dim, what)
         self._law = policy_law(policy, what)
         self._validated = bool(getattr(policy, "covariance_validated", False))
