@@ -14,3 +14,12 @@ def test_custom_task_example_trades_the_two_tasks_by_accuracy():
     assert loose["reach_error_cm"] < 0.5
     assert precise["elbow_drop_cm"] < loose["elbow_drop_cm"]
     assert precise["reach_error_cm"] > loose["reach_error_cm"]
+
+
+def test_reach_pose_example_turns_the_tool_half_a_turn_and_reaches():
+    """From 180° away (the log at π) the pose task converges; measured at 1.5 s: 0.04 cm and 0.3° (bayes)."""
+    import reach_pose
+
+    res = reach_pose.main(["--duration", "1.5"])
+    assert abs(res["start_angle_deg"] - 180.0) < 1e-3
+    assert res["position_error_cm"] < 0.2 and res["angle_error_deg"] < 1.0

@@ -25,6 +25,7 @@ two rotation vectors ``±π n`` are the same rotation; either may be returned.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable
 
 import numpy as np
@@ -50,34 +51,42 @@ def skew(v: ArrayLike) -> np.ndarray:
 
 def exp(phi: ArrayLike) -> np.ndarray:
     """``exp([φ]×)``, (3, 3): Rodrigues, ``I + sin θ/θ [φ]× + (1 − cos θ)/θ² [φ]×²``."""
-    phi = np.asarray(phi, dtype=float)
-    t2 = float(phi @ phi)
-    K = skew(phi)
+    x, y, z = np.asarray(phi, dtype=float).reshape(3).tolist()  # scalar arithmetic: ~10× faster than numpy's
+    t2 = x * x + y * y + z * z
     if t2 < _SMALL**2:  # Taylor series, error below θ⁸/9! ~ 3e-14 at θ = 0.1
         a = 1.0 - t2 / 6.0 * (1.0 - t2 / 20.0 * (1.0 - t2 / 42.0))
         b = 0.5 * (1.0 - t2 / 12.0 * (1.0 - t2 / 30.0 * (1.0 - t2 / 56.0)))
     else:
-        t = np.sqrt(t2)
-        a, b = np.sin(t) / t, (1.0 - np.cos(t)) / t2
-    return np.eye(3) + a * K + b * (K @ K)
+        t = math.sqrt(t2)
+        a, b = math.sin(t) / t, (1.0 - math.cos(t)) / t2
+    # I + a K + b K², K² = φφᵀ − θ² I
+    return np.array([
+        [1.0 + b * (x * x - t2), b * x * y - a * z, b * x * z + a * y],
+        [b * x * y + a * z, 1.0 + b * (y * y - t2), b * y * z - a * x],
+        [b * x * z - a * y, b * y * z + a * x, 1.0 + b * (z * z - t2)],
+    ])
 
 
 def log(R: ArrayLike) -> np.ndarray:
     """The rotation vector ``φ`` (3,) with ``exp(φ) = R``, ``|φ| ∈ [0, π]`` (rad); exact near and at π."""
-    R = np.asarray(R, dtype=float)
-    w = 0.5 * np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])  # sin θ n
-    s, c = float(np.linalg.norm(w)), 0.5 * (np.trace(R) - 1.0)
-    theta = float(np.arctan2(s, c))
-    if s < 1e-300:  # the identity
-        return w
-    if np.pi - theta > _NEAR_PI:
-        return theta / s * w
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = np.asarray(R, dtype=float).tolist()
+    wx, wy, wz = 0.5 * (r21 - r12), 0.5 * (r02 - r20), 0.5 * (r10 - r01)  # sin θ n
+    s, c = math.sqrt(wx * wx + wy * wy + wz * wz), 0.5 * (r00 + r11 + r22 - 1.0)
+    theta = math.atan2(s, c)
+    if s < 1e-300:  # the identity (or exactly π, handled below)
+        if c > 0:
+            return np.array([wx, wy, wz])
+    elif math.pi - theta > _NEAR_PI:
+        f = theta / s
+        return np.array([f * wx, f * wy, f * wz])
     # near π: n nᵀ = ((R + Rᵀ)/2 − cos θ I) / (1 − cos θ); the largest column is the best conditioned
-    B = (0.5 * (R + R.T) - np.cos(theta) * np.eye(3)) / (1.0 - np.cos(theta))
+    ct = math.cos(theta)
+    B = (0.5 * (np.array([[r00, r01, r02], [r10, r11, r12], [r20, r21, r22]]) + np.array(
+        [[r00, r10, r20], [r01, r11, r21], [r02, r12, r22]])) - ct * np.eye(3)) / (1.0 - ct)
     k = int(np.argmax(np.diag(B)))
-    n = B[:, k] / np.sqrt(max(B[k, k], 1e-300))
+    n = B[:, k] / math.sqrt(max(B[k, k], 1e-300))
     n /= np.linalg.norm(n)
-    if n @ w < 0:  # the skew part carries the sign (sin θ n); at exactly π either sign is right
+    if n @ np.array([wx, wy, wz]) < 0:  # the skew part carries the sign (sin θ n); at exactly π either is right
         n = -n
     return theta * n
 

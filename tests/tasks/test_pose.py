@@ -283,3 +283,29 @@ def test_pd_on_a_generic_coordinate_keeps_the_vector_arithmetic_bit_for_bit():
     x, J, drift = c.terms(robot, q, qd)
     b = 7.0 * (np.array([0.1, 0.2, 0.0]) - x) + 3.0 * (0.0 - J @ qd) - drift
     np.testing.assert_array_equal(task.constraint(robot, q, qd, 0.0).b, b)
+
+
+def test_a_pose_pd_task_converges_on_the_iiwa_from_random_starts():
+    """Closed loop (controller, bayes, kinematic plant at 5 ms): to a random reachable pose (the forward
+    kinematics of a random configuration) from a random start 0.6–1.2 m and 1–2.5 rad away, with a weak
+    posture prior.  The robot's limits are off here (the loop only records where the arm passes them): the
+    law's convergence is what is tested, and the limited solve costs ~20× more per step.  Measured after 3 s
+    on these four seeds: below 2e-5 m and 2.2e-5 rad; asserted 1e-3 m and 1e-2 rad.  (With the limits on,
+    six seeds from the same generator: five reach below 2e-5 m, one stops 6.2 cm short at a joint limit.)"""
+    from tasks import PosturePrior
+    from wbc.controller import WholeBodyController
+    from wbc.loop import run
+
+    robot = load("kuka_iiwa")
+    rng = np.random.default_rng(18)
+    for _ in range(4):
+        q_goal, q0 = robot.random_configuration(rng, margin=0.4), robot.random_configuration(rng, margin=0.4)
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = robot.frame_rotation(q_goal, "ee"), robot.frame_position(q_goal, "ee")
+        task = ExpertPDTask(robot, "ee", T, kp=25.0, coords="pose", cov=1e-4, name="pose")
+        ctl = WholeBodyController(robot, PosturePrior(q0, kp=1.0, cov=10.0), [task], "bayes", limits=None)
+        out = run(ctl, robots.KinematicPlant(robot, dt=0.005), q0, None, 3.0, mode="acceleration",
+                  on_violation="record")
+        assert out.steps == 600
+        e = task.error(robot, out.q, out.qd, 3.0)
+        assert np.linalg.norm(e[:3]) < 1e-3 and np.linalg.norm(e[3:]) < 1e-2, e
