@@ -98,8 +98,8 @@ def _c_coefficients(t2: float, t: float) -> tuple[float, float]:
         dc = 2.0 / 720.0 + 4.0 * t2 / 30240.0 + 6.0 * t2 * t2 / 1209600.0
         return c, dc
     h = 0.5 * t
-    g = h / np.tan(h)                           # (θ/2) cot(θ/2)
-    dg = 0.5 / np.tan(h) - 0.25 * t / np.sin(h) ** 2
+    g = h / math.tan(h)                         # (θ/2) cot(θ/2)
+    dg = 0.5 / math.tan(h) - 0.25 * t / math.sin(h) ** 2
     c = (1.0 - g) / t2
     return c, (-dg / t2 - 2.0 * (1.0 - g) / (t2 * t)) / t
 
@@ -123,20 +123,25 @@ def left_jacobian_inverse(phi: ArrayLike) -> np.ndarray:
     phi = np.asarray(phi, dtype=float)
     t2 = float(phi @ phi)
     _check_below_2pi(t2)
-    K = skew(phi)
-    c, _ = _c_coefficients(t2, np.sqrt(t2))
-    return np.eye(3) - 0.5 * K + c * (K @ K)
+    c, _ = _c_coefficients(t2, math.sqrt(t2))
+    out = c * np.outer(phi, phi) - 0.5 * skew(phi)  # [φ]×² = φφᵀ − θ² I
+    out[np.diag_indices(3)] += 1.0 - c * t2
+    return out
 
 
 def left_jacobian_inverse_dot(phi: ArrayLike, phi_dot: ArrayLike) -> np.ndarray:
     """``d/dt J_l(φ)⁻¹`` along ``φ̇`` (3, 3), in 1/s:
-    ``−½[φ̇]× + (c'(θ)/θ)(φᵀφ̇)[φ]×² + c(θ)([φ̇]×[φ]× + [φ]×[φ̇]×)``."""
+    ``−½[φ̇]× + (c'(θ)/θ)(φᵀφ̇)[φ]×² + c(θ)([φ̇]×[φ]× + [φ]×[φ̇]×)``, evaluated with
+    ``[a]×[b]× = b aᵀ − (a·b) I``."""
     phi, phi_dot = np.asarray(phi, dtype=float), np.asarray(phi_dot, dtype=float)
     t2 = float(phi @ phi)
     _check_below_2pi(t2)
-    K, Kd = skew(phi), skew(phi_dot)
-    c, dc = _c_coefficients(t2, np.sqrt(t2))
-    return -0.5 * Kd + dc * float(phi @ phi_dot) * (K @ K) + c * (Kd @ K + K @ Kd)
+    c, dc = _c_coefficients(t2, math.sqrt(t2))
+    pd = float(phi @ phi_dot)
+    P = np.outer(phi, phi_dot)
+    out = (dc * pd) * np.outer(phi, phi) + c * (P + P.T) - 0.5 * skew(phi_dot)
+    out[np.diag_indices(3)] -= dc * pd * t2 + 2.0 * c * pd
+    return out
 
 
 def _check_below_2pi(t2: float) -> None:
