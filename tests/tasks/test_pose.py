@@ -309,3 +309,59 @@ def test_a_pose_pd_task_converges_on_the_iiwa_from_random_starts():
         assert out.steps == 600
         e = task.error(robot, out.q, out.qd, 3.0)
         assert np.linalg.norm(e[:3]) < 1e-3 and np.linalg.norm(e[3:]) < 1e-2, e
+
+
+def test_a_controller_step_after_set_target_equals_one_built_with_the_new_target():
+    """A live target change: the step of a controller whose pose task was retargeted equals, bit for bit,
+    the step of a controller built with the new target."""
+    from tasks import PosturePrior
+    from wbc.controller import WholeBodyController
+
+    robot = load("kuka_iiwa")
+    rng = np.random.default_rng(19)
+    q, qd, _ = random_state(robot, rng)
+    T0, T1 = np.eye(4), np.eye(4)
+    T0[:3, 3], T1[:3, :3], T1[:3, 3] = [0.5, 0.0, 0.5], so3.exp([0.0, 2.0, 0.5]), [0.4, 0.3, 0.3]
+    prior = PosturePrior(q, kp=1.0, cov=10.0)
+    task = ExpertPDTask(robot, "ee", T0, coords="pose", name="pose")
+    live = WholeBodyController(robot, prior, [task], "bayes", limits=None)
+    live.step(q, qd, 0.0)
+    task.set_target(T1, kp=30.0)
+    built = WholeBodyController(robot, prior, [ExpertPDTask(robot, "ee", T1, kp=30.0, kd=20.0, coords="pose",
+                                                            name="pose")], "bayes", limits=None)
+    np.testing.assert_array_equal(live.step(q, qd, 0.01).qdd, built.step(q, qd, 0.01).qdd)
+
+
+def _kinematic_pd_rollout(robot, task, q0, duration=3.0, dt=0.005):
+    from tasks import PosturePrior
+    from wbc.controller import WholeBodyController
+    from wbc.loop import run
+
+    ctl = WholeBodyController(robot, PosturePrior(q0, kp=1.0, cov=10.0), [task], "bayes", limits=None)
+    out = run(ctl, robots.KinematicPlant(robot, dt=dt), q0, None, duration, mode="acceleration",
+              on_violation="record")
+    return out.q, out.qd
+
+
+def test_a_gaze_task_points_the_axis_at_the_point_and_a_relative_pose_task_holds_the_hands():
+    """Closed loop (kinematic, 3 s): the iiwa's tool z axis turns to a point 1 rad off its line of sight
+    (|a − u| from 0.96 to 6e-6, measured); the two-arm robot brings its left hand to a pose in the right
+    hand's frame while both hands move (from 4.1 m and 2.9 rad to 2e-5 m and 2e-5 rad).  Asserted: 1e-3."""
+    iiwa = load("kuka_iiwa")
+    q0 = np.array([0.0, 0.4, 0.0, -1.4, 0.0, 1.0, 0.0])
+    R, p = iiwa.frame_rotation(q0, "ee"), iiwa.frame_position(q0, "ee")
+    point = p + 0.5 * (so3.exp(1.0 * R[:, 0]) @ R[:, 2])   # 1 rad from the z axis
+    gaze = PDTask(FrameGazeCoordinates(iiwa, "ee", point, "z"), np.zeros(3), kp=25.0, cov=1e-4, name="gaze")
+    assert np.linalg.norm(gaze.error(iiwa, q0, np.zeros(7), 0.0)) > 0.9
+    q, qd = _kinematic_pd_rollout(iiwa, gaze, q0)
+    assert np.linalg.norm(gaze.error(iiwa, q, qd, 3.0)) < 1e-3
+
+    two = load("planar_two_arm")
+    rng = np.random.default_rng(20)
+    q0, qg = two.random_configuration(rng, margin=0.5), two.random_configuration(rng, margin=0.5)
+    T = FramePoseCoordinates(two, "left_ee", relative_to="right_ee").position(two, qg)
+    hold = ExpertPDTask(two, "left_ee", T, kp=25.0, coords="pose", cov=1e-4, relative_to="right_ee",
+                        name="hold")
+    q, qd = _kinematic_pd_rollout(two, hold, q0)
+    e = hold.error(two, q, qd, 3.0)
+    assert np.linalg.norm(e[:3]) < 1e-3 and np.linalg.norm(e[3:]) < 1e-3, e
