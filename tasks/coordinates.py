@@ -433,7 +433,8 @@ class FrameGazeCoordinates(Coordinates):
         d = self.point - p
         r = float(np.linalg.norm(d))
         if r < 1e-9:
-            raise InputError(f"{self.label}: the frame is at the point (distance {r:.3g} m), the direction is undefined")
+            raise InputError(f"{self.label}: the frame is at the point (distance {r:.3g} m), "
+                             "the direction is undefined")
         return d / r, r
 
     def terms(self, robot: RobotModel, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -206,7 +206,8 @@ class PDTask(ConstraintTask):
         (ẍ*), ``kp``, ``kd`` and ``cov``, between control steps; what is not given stays as it was (a new
         ``kp`` keeps the old ``kd``: pass both for critical damping).  Everything is validated as in the
         constructor, and all of it before anything changes: a bad value raises and leaves the task as it
-        was (a function of time is checked at every call, as in the constructor).  The integrated error of an integral term is kept (it estimates a model error, not the target).
+        was (a function of time is checked at every call, as in the constructor).  The integrated error of an
+        integral term is kept (it estimates a model error, not the target).
         """
         d = self.coordinates.dim
         new_target = None if target is _UNSET else self._timed_target(target)

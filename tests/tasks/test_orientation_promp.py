@@ -55,8 +55,9 @@ def test_the_chart_at_the_mean_holds_the_demonstrations_where_one_at_the_identit
 
 def reproduce(seed=1, n_rollouts=120, dt=0.02, noise=True):
     """Demonstrations, the ProMP over their rotation vectors at the Karcher mean, and ``n_rollouts`` closed
-    loops on the iiwa through :class:`ProMPTask` (``noise``: draw ``ẍ`` from the policy, else take its mean); per checked time ``t``: the demonstrated and reproduced
-    Karcher means and RMS geodesic spreads, and the chart covariances (reproduced, the ProMP's)."""
+    loops on the iiwa through :class:`ProMPTask` (``noise``: draw ``ẍ`` from the policy, else take its mean);
+    per checked time ``t``: the demonstrated and reproduced Karcher means and RMS geodesic spreads, and the
+    chart covariances (reproduced, the ProMP's)."""
     robot = robots.load("kuka_iiwa")
     rng = np.random.default_rng(seed)
     t, demos = demonstrations(robot, rng)
