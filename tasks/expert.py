@@ -133,7 +133,7 @@ class PDTask(ConstraintTask):
     ``V = ½ k_p θ² + ½ |ω|²`` (``θ = |log(R* Rᵀ)| < π``) decreases as ``V̇ = −k_d |ω|²``
     (``d/dt ½θ² = −log(R* Rᵀ)ᵀ ω`` because ``J_l(φ)⁻¹ φ = φ``), so the orientation converges to
     ``R*`` from anywhere but the set θ = π, where the error's direction flips; it is the law of
-    placo's and TSID's orientation tasks.  The pose rows are ``[position; orientation]``.
+    placo's dynamics ``OrientationTask``.  The pose rows are ``[position; orientation]``.
 
     Parameters
     ----------

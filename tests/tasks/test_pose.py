@@ -365,3 +365,22 @@ def test_a_gaze_task_points_the_axis_at_the_point_and_a_relative_pose_task_holds
     q, qd = _kinematic_pd_rollout(two, hold, q0)
     e = hold.error(two, q, qd, 3.0)
     assert np.linalg.norm(e[:3]) < 1e-3 and np.linalg.norm(e[3:]) < 1e-3, e
+
+
+def test_the_orientation_rows_are_those_of_placos_dynamics_orientation_task_on_our_model():
+    """An independent formation of placo's orientation rows (comparisons.placo_dynamics.task_rows, with
+    ``pin.log3``): the same A and b, on the floating iCub with a target 3 rad away."""
+    from comparisons.placo_dynamics import check_tasks, task_rows
+
+    robot = load("icub_floating")
+    rng = np.random.default_rng(21)
+    q, qd, _ = random_state(robot, rng)
+    Rstar = so3.exp(3.0 * np.array([0.48, 0.6, 0.64])) @ robot.frame_rotation(q, "r_hand")
+    w, dw = np.array([0.3, 0.0, -0.2]), np.array([0.0, 1.0, 2.0])
+    (spec,) = check_tasks(robot, [{"kind": "orientation", "frame": "r_hand", "target": Rstar, "kp": 40.0, "kd": 7.0,
+                                   "velocity": w, "acceleration": dw}])
+    A, b = task_rows(robot, q, qd, spec)
+    c = ExpertPDTask(robot, "r_hand", Rstar, kp=40.0, kd=7.0, coords="orientation", target_velocity=w,
+                     target_acceleration=dw).constraint(robot, q, qd, 0.0)
+    np.testing.assert_allclose(c.A, A, atol=1e-14)
+    np.testing.assert_allclose(c.b, b, atol=1e-10)
