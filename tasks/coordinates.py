@@ -94,11 +94,12 @@ class Coordinates(ABC):
 
     @abstractmethod
     def terms(self, robot: RobotModel, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(x, J, J̇ q̇)`` at ``(q, q̇)``: ``(d,)`` in m, ``(d, nv)``, ``(d,)`` in m/s²."""
+        """``(x, J, J̇ q̇)`` at ``(q, q̇)``: ``(d,)`` in m, ``(d, nv)``, ``(d,)`` in m/s² (``x`` a rotation
+        (3, 3) or a pose (4, 4) when ``vector`` is False; its velocity rows in rad/s)."""
 
     @abstractmethod
     def position(self, robot: RobotModel, q: np.ndarray) -> np.ndarray:
-        """``x`` at ``q``, ``(d,)`` in m."""
+        """``x`` at ``q``, ``(d,)`` in m (or the rotation, the pose, when ``vector`` is False)."""
 
     #: ``x`` is a (d,) vector and ``x* − x`` its error; False for a rotation or a pose (then only a PD
     #: task takes the coordinates: a Gaussian over them needs a vector, :class:`FrameRotationVectorCoordinates`).
