@@ -144,13 +144,13 @@ def relative_frame_terms(robot: RobotModel, q: np.ndarray, qd: np.ndarray, frame
     d = pf - pb
     vf, wf, vb, wb = Jf[:3] @ qd, Jf[3:] @ qd, Jb[:3] @ qd, Jb[3:] @ qd
     dd = vf - vb
-    u = dd - np.cross(wb, d)
+    u = dd - so3.cross(wb, d)
     J = np.empty_like(Jf)
     J[:3] = Rb.T @ (Jf[:3] - Jb[:3] + so3.skew(d) @ Jb[3:])
     J[3:] = Rb.T @ (Jf[3:] - Jb[3:])
     drift = np.concatenate([
-        Rb.T @ (af[:3] - ab[:3] - np.cross(ab[3:], d) - np.cross(wb, dd) - np.cross(wb, u)),
-        Rb.T @ (af[3:] - ab[3:] - np.cross(wb, wf - wb)),
+        Rb.T @ (af[:3] - ab[:3] - so3.cross(ab[3:], d) - so3.cross(wb, dd) - so3.cross(wb, u)),
+        Rb.T @ (af[3:] - ab[3:] - so3.cross(wb, wf - wb)),
     ])
     return Rb.T @ d, Rb.T @ Rf, J, drift
 
@@ -447,7 +447,7 @@ class FrameGazeCoordinates(Coordinates):
         w = Jw @ qd
         dd = -(Jv @ qd)
         ud = P @ dd / r
-        drift_a = np.cross(acc[3:], a) + np.cross(w, np.cross(w, a))
+        drift_a = so3.cross(acc[3:], a) + so3.cross(w, so3.cross(w, a))
         drift_u = -P @ acc[:3] / r - (2.0 * ud * (u @ dd) + u * (ud @ dd)) / r
         return a - u, -_skew(a) @ Jw + P @ Jv / r, drift_a - drift_u
 

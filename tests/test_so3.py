@@ -128,3 +128,10 @@ def test_the_karcher_mean_zeroes_the_mean_log_and_is_invariant_to_a_common_rotat
     G = so3.exp(_unit(rng))
     np.testing.assert_allclose(so3.karcher_mean([G @ R for R in Rs]), G @ Rm, atol=1e-10)
     assert np.linalg.norm(so3.log(so3.chordal_mean(Rs) @ Rm.T)) < 0.05
+
+
+def test_cross_is_numpys_cross_bit_for_bit():
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        a, b = rng.standard_normal(3), rng.standard_normal(3)
+        np.testing.assert_array_equal(so3.cross(a, b), np.cross(a, b))
