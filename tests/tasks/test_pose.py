@@ -384,3 +384,18 @@ def test_the_orientation_rows_are_those_of_placos_dynamics_orientation_task_on_o
                      target_acceleration=dw).constraint(robot, q, qd, 0.0)
     np.testing.assert_allclose(c.A, A, atol=1e-14)
     np.testing.assert_allclose(c.b, b, atol=1e-10)
+
+
+def test_the_integral_term_of_a_pose_task_integrates_the_so3_error():
+    """``z += Δt (x* ⊖ x)``: on a pose, the position error and ``log(R* Rᵀ)``."""
+    robot = load("kuka_iiwa")
+    rng = np.random.default_rng(22)
+    q, qd, _ = random_state(robot, rng)
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = so3.exp([0.5, -1.0, 2.0]), [0.4, 0.1, 0.6]
+    task = ExpertPDTask(robot, "ee", T, coords="pose", kp=100.0, kd=20.0, ki=50.0)
+    task.constraint(robot, q, qd, 0.0)
+    task.constraint(robot, q, qd, 0.01)
+    e = -task.error(robot, q, qd, 0.01)
+    np.testing.assert_allclose(task.integral, 0.01 * e, atol=1e-15)
+    np.testing.assert_allclose(e[3:], so3.log(T[:3, :3] @ robot.frame_rotation(q, "ee").T))
