@@ -23,3 +23,13 @@ def test_reach_pose_example_turns_the_tool_half_a_turn_and_reaches():
     res = reach_pose.main(["--duration", "1.5"])
     assert abs(res["start_angle_deg"] - 180.0) < 1e-3
     assert res["position_error_cm"] < 0.2 and res["angle_error_deg"] < 1.0
+
+
+def test_dual_arm_example_holds_one_hand_in_the_others_frame_while_that_one_reaches():
+    """Kinematic plant, 1 s (the example's default is pybullet, 2 s: 0.001 cm and 0.022 cm measured).
+    Measured here: the hold from 5.0 cm to 0.066 cm, the reach 0.108 cm from its point."""
+    import dual_arm_hold
+
+    res = dual_arm_hold.main(["--duration", "1.0", "--plant", "kinematic"])
+    assert abs(res["hold_start_cm"] - 5.0) < 1e-6
+    assert res["hold_position_cm"] < 0.3 and res["hold_angle_deg"] < 0.5 and res["reach_cm"] < 0.5
