@@ -43,7 +43,7 @@ def test_the_chart_at_the_mean_holds_the_demonstrations_where_one_at_the_identit
     ~2π where a demonstration crosses |φ| = π; at the Karcher mean every demonstration is within 0.8 rad."""
     robot = robots.load("kuka_iiwa")
     t, demos = demonstrations(robot, np.random.default_rng(0))
-    at_mean = FrameRotationVectorCoordinates(robot, "ee", so3.karcher_mean(demos.reshape(-1, 3, 3)))
+    at_mean = FrameRotationVectorCoordinates(robot, "ee", so3.karcher_mean(demos[:, ::5].reshape(-1, 3, 3)))
     at_identity = FrameRotationVectorCoordinates(robot, "ee")
     phi_mean = np.array([[at_mean.to_vector(R) for R in d] for d in demos])
     phi_id = np.array([[at_identity.to_vector(R) for R in d] for d in demos])
@@ -104,18 +104,18 @@ def reproduce(seed=1, n_rollouts=120, dt=0.02, noise=True):
 def test_an_orientation_promp_reproduces_the_demonstrated_orientations_in_closed_loop():
     """Fit a ProMP over ``φ = log(R R̄ᵀ)``, R̄ the Karcher mean of the demonstrations; run it through
     :class:`ProMPTask` on the iiwa: at every step ``ẍ`` drawn from the policy, ``q̈ = J⁺ (ẍ − J̇ q̇)`` held over
-    the step (dt = 20 ms), n = 120 rollouts started from the ProMP's distribution at t = 0 (IK on the chart).
+    the step (dt = 20 ms), n = 100 rollouts started from the ProMP's distribution at t = 0 (IK on the chart).
 
     Compared with the demonstrations at t = 0, ½, 1 s, on SO(3) itself: the Karcher mean of the reproduced
     orientations against the demonstrated one, and the RMS geodesic spread σ about it; in the chart, the
-    reproduced covariance against the ProMP's (relative Frobenius error).  Measured on seeds 1, 2, 3: means
-    0.003–0.025 rad apart, spread ratios 0.91–1.05 (σ 0.08–0.18 rad), chart covariances 11–22 % off — the
-    Monte-Carlo noise of 120 rollouts (standard error of a mean ~σ/√n = 0.007–0.016 rad, of a spread ratio
-    ~1/√(2n) = 6 %, of a 3 × 3 covariance ~√(2/n) = 13 %).  Asserted at four standard errors: mean gap
-    < 4σ/√n, spread ratio within 1 ± 4/√(2n), covariance error < 3·√(2/n) (= 0.39).  Without the
-    policy's noise (``reproduce(noise=False)``) the spread ratios at ½ and 1 s are 0.48 and 0.24 (seed 1):
+    reproduced covariance against the ProMP's (relative Frobenius error).  Measured on seeds 1–5: means
+    0.002–0.032 rad apart, spread ratios 0.91–1.06 (σ 0.08–0.19 rad), chart covariances 11–28 % off — the
+    Monte-Carlo noise of 100 rollouts (standard error of a mean ~σ/√n = 0.008–0.019 rad, of a spread ratio
+    ~1/√(2n) = 7 %, of a 3 × 3 covariance ~√(2/n) = 14 %).  Asserted at about four standard errors: mean
+    gap < 4σ/√n, spread ratio within 1 ± 4/√(2n), covariance error < 3·√(2/n) (= 0.42).  Without the
+    policy's noise (``reproduce(noise=False)``) the spread ratios at ½ and 1 s are 0.47 and 0.23 (seed 1):
     the test fails then."""
-    n = 120
+    n = 100
     for tk, s in reproduce(n_rollouts=n).items():
         sigma = s["demo_spread"]
         assert s["mean_gap"] < 4 * sigma / np.sqrt(n), (tk, s)

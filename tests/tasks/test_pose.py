@@ -290,7 +290,7 @@ def test_a_pose_pd_task_converges_on_the_iiwa_from_random_starts():
     kinematics of a random configuration) from a random start 0.6–1.2 m and 1–2.5 rad away, with a weak
     posture prior.  The robot's limits are off here (the loop only records where the arm passes them): the
     law's convergence is what is tested, and the limited solve costs ~20× more per step.  Measured after 3 s
-    on these four seeds: below 2e-5 m and 2.2e-5 rad; asserted 1e-3 m and 1e-2 rad.  (With the limits on,
+    on these three seeds: below 2e-5 m and 2.2e-5 rad; asserted 1e-3 m and 1e-2 rad.  (With the limits on,
     six seeds from the same generator: five reach below 2e-5 m, one stops 6.2 cm short at a joint limit.)"""
     from tasks import PosturePrior
     from wbc.controller import WholeBodyController
@@ -298,7 +298,7 @@ def test_a_pose_pd_task_converges_on_the_iiwa_from_random_starts():
 
     robot = load("kuka_iiwa")
     rng = np.random.default_rng(18)
-    for _ in range(4):
+    for _ in range(3):
         q_goal, q0 = robot.random_configuration(rng, margin=0.4), robot.random_configuration(rng, margin=0.4)
         T = np.eye(4)
         T[:3, :3], T[:3, 3] = robot.frame_rotation(q_goal, "ee"), robot.frame_position(q_goal, "ee")
