@@ -1,0 +1,291 @@
+"""The velocity-level mode (wbc.ik, tasks.ik): differential IK over every backend.
+
+References computed another way: the textbook damped least-squares step written out with numpy; the
+error's first-order contraction ``1 − α`` per step; finite differences of a frame's position along
+``q ⊕ ε v`` (the integration and the Jacobian agree on what a velocity is, on the free-flyer iCub);
+``pin.integrate`` called directly; runs that break the limits when the limits are off.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import robots
+from robots.presets import icub_standing_configuration
+from tasks import ExpertPDTask
+from tasks.ik import FrameVelocityTask, PostureVelocityPrior, velocity_task
+from wbc import make_solver
+from wbc.errors import ConfigError, InputError, NonFiniteError, ShapeError
+from wbc.ik import DifferentialIK, VelocityLimits, integrate, run_ik, solve_ik
+
+BACKENDS = ("bayes", "qp", "strict", "damped", "hqp")
+
+
+@pytest.fixture(scope="module")
+def iiwa():
+    return robots.load("kuka_iiwa")
+
+
+@pytest.fixture(scope="module")
+def planar():
+    return robots.load("planar7")
+
+
+@pytest.fixture(scope="module")
+def icub():
+    return robots.load("icub", floating_base=True)
+
+
+def _tip(robot):
+    return {"kuka_iiwa": "ee", "planar7": "ee"}.get(robot.name, robot.frames[-1])
+
+
+def _reachable(robot, frame, seed):
+    """A start and a target position that another configuration inside the limits reaches."""
+    rng = np.random.default_rng(seed)
+    q0 = robot.random_configuration(rng, margin=0.3)
+    q1 = robot.random_configuration(rng, margin=0.3)
+    return q0, robot.frame_position(q1, frame)
+
+
+# ------------------------------------------------------------------ one step against the textbook formula
+@pytest.mark.parametrize("lam", [1e-4, 1e-1])
+def test_one_damped_step_is_the_damped_least_squares_velocity(iiwa, lam):
+    """One task, ``damped`` (Σv = I, Σx = λI), zero prior mean, limits off:
+    ``v = Jᵀ (J Jᵀ + λI)⁻¹ α (x* − x)/dt`` — the Bayesian update of ``N(0, I)`` by ``J v ~ N(b, λI)``."""
+    rng = np.random.default_rng(3)
+    frame, dt, alpha = "ee", 0.02, 0.7
+    for _ in range(3):
+        q = iiwa.random_configuration(rng)
+        target = iiwa.frame_position(q, frame) + rng.normal(scale=0.05, size=3)
+        task = FrameVelocityTask(iiwa, frame, target, gain=alpha)
+        v = solve_ik(iiwa, q, [task], dt, make_solver("damped", lam=lam), limits=None)
+        J = iiwa.frame_jacobian(q, frame)[:3]
+        e = target - iiwa.frame_position(q, frame)
+        ref = J.T @ np.linalg.solve(J @ J.T + lam * np.eye(3), alpha * e / dt)
+        np.testing.assert_allclose(v, ref, rtol=1e-9, atol=1e-12 * np.abs(ref).max())
+
+
+def test_one_damped_step_with_a_posture_prior_moves_from_its_mean(iiwa):
+    """With a prior mean ``μ = β (q* − q)/dt``: ``v = μ + Jᵀ (J Jᵀ + λI)⁻¹ (b − J μ)``."""
+    rng = np.random.default_rng(4)
+    frame, dt, lam = "ee", 0.01, 1e-2
+    q, qstar = iiwa.random_configuration(rng), iiwa.random_configuration(rng)
+    target = iiwa.frame_position(q, frame) + np.array([0.02, -0.01, 0.03])
+    prior = PostureVelocityPrior(qstar, gain=0.2)
+    v = solve_ik(iiwa, q, [FrameVelocityTask(iiwa, frame, target)], dt, make_solver("damped", lam=lam),
+                 prior=prior, limits=None)
+    J = iiwa.frame_jacobian(q, frame)[:3]
+    mu = 0.2 * (qstar - q) / dt
+    b = (target - iiwa.frame_position(q, frame)) / dt
+    ref = mu + J.T @ np.linalg.solve(J @ J.T + lam * np.eye(3), b - J @ mu)
+    np.testing.assert_allclose(v, ref, rtol=1e-9, atol=1e-12 * np.abs(ref).max())
+
+
+def test_inactive_limits_leave_the_damped_step_unchanged(iiwa):
+    """Far from every limit (a 1 mm step of 0.1 s), the limited cascade returns the unlimited mean."""
+    q = np.zeros(iiwa.nq) + 0.3
+    target = iiwa.frame_position(q, "ee") + 1e-3
+    task = FrameVelocityTask(iiwa, "ee", target, gain=1.0)
+    free = solve_ik(iiwa, q, [task], 0.1, "damped", limits=None)
+    limited = solve_ik(iiwa, q, [task], 0.1, "damped")
+    np.testing.assert_allclose(limited, free, rtol=1e-9, atol=1e-12)
+
+
+def test_the_error_contracts_by_one_minus_the_gain_per_step(iiwa):
+    """An exact solve removes a fraction α of the error per step, to first order: the ratio of the errors
+    after and before one step is ``1 − α + O(|e|)``.  Checked as that: the deviation from ``1 − α`` shrinks
+    tenfold with a tenfold smaller error (measured 0.10000 for α = 0.3 and 0.8 at 1 mm → 0.1 mm, tolerance
+    0.095–0.105), and at 10 µm it is below 1e-4 (measured 8e-6 and 6e-5)."""
+    q = np.full(iiwa.nq, 0.4)
+    direction = np.array([1.0, -0.5, 0.5])
+
+    def deviation(alpha, size):
+        task = FrameVelocityTask(iiwa, "ee", iiwa.frame_position(q, "ee") + size * direction, gain=alpha, cov=1e-10)
+        ik = DifferentialIK(iiwa, [task], "qp")
+        e0 = np.linalg.norm(task.error(iiwa, q, 0.0))
+        e1 = np.linalg.norm(task.error(iiwa, ik.integrate(q, ik.step(q, 0.01).v, 0.01), 0.0))
+        return e1 / e0 - (1 - alpha)
+
+    for alpha in (0.3, 0.8):
+        assert 0.095 < deviation(alpha, 1e-4) / deviation(alpha, 1e-3) < 0.105
+        assert abs(deviation(alpha, 1e-5)) < 1e-4
+
+
+def test_a_pd_task_in_first_order_form_gives_the_same_step(iiwa):
+    """velocity_task(ExpertPDTask) keeps the coordinates, target and name: the same step as a FrameVelocityTask."""
+    q = np.full(iiwa.nq, 0.2)
+    target = iiwa.frame_position(q, "ee")[[0, 2]] + 0.01
+    pd = ExpertPDTask(iiwa, "ee", target, coords="xz")
+    a = solve_ik(iiwa, q, [velocity_task(pd, gain=0.5)], 0.01, "bayes")
+    b = solve_ik(iiwa, q, [FrameVelocityTask(iiwa, "ee", target, gain=0.5, coords="xz", name="ee_expert")],
+                 0.01, "bayes")
+    np.testing.assert_array_equal(a, b)
+    assert velocity_task(pd).name == "ee_expert"
+
+
+# ------------------------------------------------------------------ convergence, every backend
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("robot_name", ["kuka_iiwa", "planar7"])
+def test_a_position_task_converges_under_every_backend(robot_name, backend, iiwa, planar):
+    """Integrated kinematically at 100 Hz for 1 s with the robot's limits on, the tip reaches a target that
+    a configuration inside the limits reaches, to 1e-6 m (tolerance set after seeing 1e-9 m or better
+    on every backend; λ = 1e-6 for ``damped``), and no limit is broken on the way."""
+    robot = {"kuka_iiwa": iiwa, "planar7": planar}[robot_name]
+    frame = _tip(robot)
+    coords = "xyz" if robot_name == "kuka_iiwa" else "xy"
+    q0, target = _reachable(robot, frame, seed=11)
+    target = target[:3] if coords == "xyz" else target[:2]
+    solver = make_solver("damped", lam=1e-6) if backend == "damped" else make_solver(backend)
+    ik = DifferentialIK(robot, [FrameVelocityTask(robot, frame, target, gain=0.5, coords=coords)], solver)
+    run = run_ik(ik, q0, 0.01, 1.0)
+    assert run.ok, run.reason
+    assert run.steps == 100 and run.q.shape == (101, robot.nq)
+    err = np.linalg.norm(run.errors[ik.tasks[0].name], axis=1)
+    assert err[0] > 0.05
+    assert err[-1] < 1e-6
+
+
+# ------------------------------------------------------------------ limits
+def _limit_breaking_run(planar, backend, limits):
+    """planar7: a posture prior pulling every joint 1 rad past its upper limit, in a few steps, beside a
+    reachable tip task: unlimited, the null space carries the joints past their limits at high speed."""
+    lo, hi = planar.position_limits
+    prior = PostureVelocityPrior(hi + 1.0, gain=0.5, cov=1.0)
+    q0, target = _reachable(planar, "ee", seed=5)
+    task = FrameVelocityTask(planar, "ee", target[:2], gain=0.5, coords="xy")
+    solver = make_solver("damped", lam=1e-6) if backend == "damped" else make_solver(backend)
+    ik = DifferentialIK(planar, [task], solver, prior=prior, limits=limits)
+    return run_ik(ik, q0, 0.01, 0.5)
+
+
+def test_without_limits_the_limit_test_run_breaks_them(planar):
+    run = _limit_breaking_run(planar, "qp", None)
+    assert not run.ok
+    assert run.worst_position_excess > 0.5 and run.worst_speed_ratio > 2
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_position_and_speed_limits_hold_along_the_run_under_every_backend(planar, backend):
+    """The same run with the robot's limits on: no reached position past a bound (beyond 1e-9 rad), no
+    commanded speed past its limit (beyond 1e-9 relative), and the limits were active: some joint ends within
+    1e-3 rad of a bound (γ = 0.5 halves the distance at each step), some step ran a joint at its top speed,
+    and the tip task is still met to 1e-4 m (measured 3e-6 m, 4e-8 m with ``strict``; λ = 1e-6 for ``damped``:
+    its default 1e-2 (m/s)² leaves 3 cm against the posture's pull)."""
+    run = _limit_breaking_run(planar, backend, "robot")
+    assert run.ok, run.reason
+    assert run.worst_position_excess <= 1e-9 and run.worst_speed_ratio <= 1 + 1e-9
+    lo, hi = planar.position_limits
+    assert (run.q.min(axis=0) >= lo - 1e-9).all() and (run.q.max(axis=0) <= hi + 1e-9).all()
+    assert (np.abs(run.v) <= planar.velocity_limits * (1 + 1e-9)).all()
+    assert np.minimum(run.q[-1] - lo, hi - run.q[-1]).min() < 1e-3
+    assert run.worst_speed_ratio > 1 - 1e-9
+    assert np.linalg.norm(run.errors["ee_ik"][-1]) < 1e-4
+
+
+def test_the_position_bound_halves_the_distance_to_the_limit(planar):
+    """One joint 0.1 rad below its upper limit, driven up hard: after one step it is 0.05 rad below (γ = 0.5)."""
+    lo, hi = planar.position_limits
+    q = 0.5 * (lo + hi)
+    q[2] = hi[2] - 0.1
+    lim = VelocityLimits(velocity=False).velocity_limits(planar, q, 0.01)
+    assert lim.ub[2] == pytest.approx(0.5 * 0.1 / 0.01)
+    assert lim.lb[2] == pytest.approx(0.5 * (lo[2] - q[2]) / 0.01)
+
+
+def test_outside_its_range_a_joint_is_pulled_back_no_faster_than_its_speed_limit(planar):
+    lo, hi = planar.position_limits
+    q = 0.5 * (lo + hi)
+    q[0] = hi[0] + 10.0
+    lim = VelocityLimits().velocity_limits(planar, q, 0.01)
+    vmax = planar.velocity_limits[0]
+    assert lim.lb[0] == -vmax and lim.ub[0] == -vmax
+
+
+# ------------------------------------------------------------------ floating base
+def test_on_the_free_flyer_icub_the_integration_and_the_jacobian_agree(icub):
+    """``(x(q ⊕ ε v) − x(q ⊖ ε v)) / 2ε = J v`` for a hand, with ``⊕`` what the loop integrates with:
+    a task's Jacobian and the integration mean the same velocity (pinocchio's base twist in the base frame)."""
+    rng = np.random.default_rng(2)
+    q = icub.random_configuration(rng)
+    v = rng.normal(size=icub.nv)
+    eps = 1e-6
+    for frame in ("l_hand", "r_sole"):
+        fd = (icub.frame_position(integrate(icub, q, v, eps), frame)
+              - icub.frame_position(integrate(icub, q, -v, eps), frame)) / (2 * eps)
+        np.testing.assert_allclose(fd, icub.frame_jacobian(q, frame)[:3] @ v, atol=1e-7)
+
+
+def test_the_free_flyer_icub_reaches_with_its_hand_through_pin_integrate(icub):
+    """A hand task alone on the floating iCub (the base free to move), 100 steps: every step is
+    ``pin.integrate(model, q, dt v)`` to rounding, the base quaternion stays unit to 1e-12, the base
+    moves, and the hand reaches its target (a 10 cm move) to 1e-6 m."""
+    q0 = icub_standing_configuration(icub)
+    target = icub.frame_position(q0, "l_hand") + np.array([0.05, 0.05, 0.07])
+    ik = DifferentialIK(icub, [FrameVelocityTask(icub, "l_hand", target, gain=0.5)], "qp")
+    steps = []
+    run = run_ik(ik, q0, 0.01, 1.0, observer=lambda k, s: steps.append(s))
+    assert run.ok, run.reason
+    assert run.q.shape == (101, icub.nv + 1)
+    for k in (0, 1, 50, 99):
+        np.testing.assert_allclose(run.q[k + 1], pin.integrate(icub.model, run.q[k], 0.01 * run.v[k]),
+                                   rtol=0, atol=1e-14)
+    np.testing.assert_allclose(np.linalg.norm(run.q[:, 3:7], axis=1), 1.0, atol=1e-12)
+    assert np.linalg.norm(run.q[-1, :3] - q0[:3]) > 1e-3 or np.abs(run.q[-1, 3:6]).max() > 1e-3
+    assert np.linalg.norm(run.errors["l_hand_ik"][-1]) < 1e-6
+    assert len(steps) == 100
+
+
+def test_a_posture_prior_on_the_free_flyer_uses_the_manifold_difference(icub):
+    rng = np.random.default_rng(8)
+    q, qstar = icub.random_configuration(rng), icub.random_configuration(rng)
+    g = PostureVelocityPrior(qstar, gain=1.0).velocity_prior(icub, q, 0.0, 0.5)
+    np.testing.assert_allclose(icub.difference(icub.integrate(q, 0.5 * g.mean), qstar), 0.0, atol=1e-9)
+
+
+# ------------------------------------------------------------------ bad input
+@pytest.mark.parametrize("dt", [0.0, -0.01, math.nan, math.inf, True, "0.01"])
+def test_a_bad_period_is_refused_by_name(iiwa, dt):
+    ik = DifferentialIK(iiwa, [FrameVelocityTask(iiwa, "ee", [0.3, 0.0, 0.8])])
+    with pytest.raises(InputError, match="dt must be"):
+        ik.step(np.zeros(7), dt)
+    with pytest.raises(InputError, match="dt must be"):
+        run_ik(ik, np.zeros(7), dt, 1.0)
+    with pytest.raises(InputError, match="dt must be"):
+        integrate(iiwa, np.zeros(7), np.zeros(7), dt)
+
+
+def test_a_bad_state_is_refused_by_name(iiwa):
+    ik = DifferentialIK(iiwa, [FrameVelocityTask(iiwa, "ee", [0.3, 0.0, 0.8])])
+    q = np.zeros(7)
+    q[3] = np.nan
+    with pytest.raises(NonFiniteError, match="q holds NaN"):
+        ik.step(q, 0.01)
+    with pytest.raises(NonFiniteError, match="q0 holds NaN"):
+        run_ik(ik, q, 0.01, 1.0)
+    with pytest.raises(ShapeError, match="q must have 7"):
+        ik.step(np.zeros(6), 0.01)
+    with pytest.raises(InputError, match="t must be"):
+        ik.step(np.zeros(7), 0.01, t=math.nan)
+    with pytest.raises(InputError, match="duration"):
+        run_ik(ik, np.zeros(7), 0.01, -1.0)
+
+
+def test_bad_configuration_is_refused_by_name(iiwa):
+    pd = ExpertPDTask(iiwa, "ee", [0.3, 0.0, 0.8])
+    with pytest.raises(ConfigError, match="velocity_task"):
+        DifferentialIK(iiwa, [pd])
+    with pytest.raises(ConfigError, match="gain"):
+        FrameVelocityTask(iiwa, "ee", [0.3, 0.0, 0.8], gain=0.0)
+    with pytest.raises(ConfigError, match="gain"):
+        VelocityLimits(gain=1.5)
+    with pytest.raises(ConfigError, match="unique"):
+        DifferentialIK(iiwa, [FrameVelocityTask(iiwa, "ee", [0.3, 0, 0.8])] * 2)
+    with pytest.raises(ConfigError, match="limits"):
+        DifferentialIK(iiwa, [], limits="joint")
+    with pytest.raises(InputError, match="target has 3 entries"):
+        PostureVelocityPrior(np.zeros(3)).velocity_prior(iiwa, np.zeros(7), 0.0, 0.01)
