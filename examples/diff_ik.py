@@ -7,7 +7,11 @@ velocity command for a position-controlled robot, as pink and mink do.  The
 tip first reaches the circle's start (α = 0.2 per step), then follows the
 circle with its feed-forward velocity, over a posture prior that keeps the
 elbow near its start; the robot's position and speed limits are bounds on
-``v`` (``--no-limits`` turns them off).
+``v`` (``--no-limits`` turns them off; on this path none is reached).  On
+the circle the tip lags its target by ``|ẍ*| dt² / (2α)``: each step holds
+the target's velocity at its start, the target's curvature adds
+``½ |ẍ*| dt²`` of error per step, and a fraction α of the error is removed
+per step (0.30 mm at the defaults; a quarter of that at half the step).
 
 Run:  .venv/bin/python examples/diff_ik.py [--solver qp] [--dt 0.01] [--duration 4] [--no-limits]
 """

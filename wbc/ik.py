@@ -116,6 +116,7 @@ class VelocityLimits:
     velocity: bool = True
     gain: float = 0.5
     name: str = "velocity_limits"
+    _cache: tuple | None = field(default=None, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         g = self.gain
@@ -123,22 +124,33 @@ class VelocityLimits:
             raise ConfigError(f"VelocityLimits: gain must be a number in (0, 1] (a fraction of the distance to "
                               f"a position limit per step), got {g!r}")
 
+    def _constants(self, robot: RobotModel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(v_max, lo, hi)`` as float arrays, read once per robot."""
+        c = self._cache
+        if c is not None and c[0] is robot:
+            return c[1]
+        lo, hi = (np.asarray(a, dtype=float) for a in robot.position_limits)
+        const = (np.asarray(robot.velocity_limits, dtype=float), lo, hi)
+        object.__setattr__(self, "_cache", (robot, const))
+        return const
+
     def velocity_limits(self, robot: RobotModel, q: np.ndarray, dt: float) -> Limits:
         """``lb ≤ v ≤ ub`` at ``q`` for a step of ``dt`` s (rad/s)."""
         n = robot.nv
+        vmax, lo, hi = self._constants(robot)
         if self.velocity:
-            vmax = np.asarray(robot.velocity_limits, dtype=float)
-            lb, ub = -vmax, vmax.copy()
+            lb, ub = -vmax, vmax
         else:
             lb, ub = np.full(n, -np.inf), np.full(n, np.inf)
         if self.position:
-            lo, hi = (np.asarray(a, dtype=float) for a in robot.position_limits)
             qj = _joint_coordinates(robot, q)
             c = self.gain / dt
-            with np.errstate(invalid="ignore"):  # inf − inf cannot occur: q is finite
-                plb = np.minimum(np.maximum(c * (lo - qj), lb), ub)
-                pub = np.maximum(np.minimum(c * (hi - qj), ub), lb)
+            # q is finite: an infinite limit gives an infinite bound, never NaN
+            plb = np.minimum(np.maximum(c * (lo - qj), lb), ub)
+            pub = np.maximum(np.minimum(c * (hi - qj), ub), lb)
             lb, ub = plb, np.maximum(pub, plb)
+        elif self.velocity:
+            ub = ub.copy()
         return Limits.from_validated(n, lb, ub, None, None)
 
 
