@@ -133,8 +133,10 @@ def test_a_pd_task_in_first_order_form_gives_the_same_step(iiwa):
 @pytest.mark.parametrize("robot_name", ["kuka_iiwa", "planar7"])
 def test_a_position_task_converges_under_every_backend(robot_name, backend, iiwa, planar):
     """Integrated kinematically at 100 Hz for 1 s with the robot's limits on, the tip reaches a target that
-    a configuration inside the limits reaches, to 1e-6 m (tolerance set after seeing 1e-9 m or better
-    on every backend; λ = 1e-6 for ``damped``), and no limit is broken on the way."""
+    a configuration inside the limits reaches (0.8 m away on the iiwa, 5.4 m on planar7) to 1e-9 m
+    (tolerance set after seeing 1.3e-15 m or better on every backend; λ = 1e-6 for ``damped``), below
+    0.1 mm within 35 steps (measured 24 and 29), with the speed limits active on the way (the first
+    steps ask for more) and no limit broken."""
     robot = {"kuka_iiwa": iiwa, "planar7": planar}[robot_name]
     frame = _tip(robot)
     coords = "xyz" if robot_name == "kuka_iiwa" else "xy"
@@ -146,8 +148,10 @@ def test_a_position_task_converges_under_every_backend(robot_name, backend, iiwa
     assert run.ok, run.reason
     assert run.steps == 100 and run.q.shape == (101, robot.nq)
     err = np.linalg.norm(run.errors[ik.tasks[0].name], axis=1)
-    assert err[0] > 0.05
-    assert err[-1] < 1e-6
+    assert err[0] > 0.5
+    assert err[-1] < 1e-9
+    assert np.argmax(err < 1e-4) <= 35
+    assert run.worst_speed_ratio > 1 - 1e-9
 
 
 # ------------------------------------------------------------------ limits
@@ -240,6 +244,33 @@ def test_the_free_flyer_icub_reaches_with_its_hand_through_pin_integrate(icub):
     assert len(steps) == 100
 
 
+def test_on_the_free_flyer_icub_a_base_speed_bound_keeps_the_hard_soles_in_place(icub):
+    """Both soles as hard position tasks (``cov=0``) and a right-hand task (14 cm away, α = 0.3: a first
+    step of 4 m/s) over a posture prior, ``bayes``, 100 steps.  The joints' speed limits cut that demand, and
+    the free base, which the robot leaves unlimited, takes up the rest: its first step turns it at 43 rad/s
+    and the soles, held to first order only, slide 1 cm (asserted > 5 mm: the reason for ``base_speed``).
+    With ``VelocityLimits(base_speed=2)`` they slide at most 0.3 mm (asserted < 1 mm).  Both runs end with
+    the soles back to 1e-8 m (measured 2e-9 and 1e-10 m) and the hand on its target to 1e-5 m (1.4e-7 m)."""
+    q0 = icub_standing_configuration(icub)
+    tasks = [FrameVelocityTask(icub, s, icub.frame_position(q0, s), cov=0, name=s) for s in ("l_sole", "r_sole")]
+    tasks.append(FrameVelocityTask(icub, "r_hand", icub.frame_position(q0, "r_hand") + [0.1, 0.0, 0.1], gain=0.3))
+    slide = {}
+    for base_speed in (None, 2.0):
+        ik = DifferentialIK(icub, tasks, "bayes", prior=PostureVelocityPrior(q0, 0.05),
+                            limits=VelocityLimits(base_speed=base_speed))
+        run = run_ik(ik, q0, 0.01, 1.0)
+        assert run.ok, run.reason
+        slide[base_speed] = max(np.linalg.norm(run.errors[s], axis=1).max() for s in ("l_sole", "r_sole"))
+        for sole in ("l_sole", "r_sole"):
+            assert np.linalg.norm(run.errors[sole][-1]) < 1e-8
+        assert np.linalg.norm(run.errors["r_hand_ik"][0]) > 0.1
+        assert np.linalg.norm(run.errors["r_hand_ik"][-1]) < 1e-5
+        if base_speed is not None:
+            assert np.abs(run.v[:, :6]).max() <= base_speed * (1 + 1e-9)
+    assert slide[None] > 5e-3
+    assert slide[2.0] < 1e-3
+
+
 def test_a_posture_prior_on_the_free_flyer_uses_the_manifold_difference(icub):
     rng = np.random.default_rng(8)
     q, qstar = icub.random_configuration(rng), icub.random_configuration(rng)
@@ -283,6 +314,10 @@ def test_bad_configuration_is_refused_by_name(iiwa):
         FrameVelocityTask(iiwa, "ee", [0.3, 0.0, 0.8], gain=0.0)
     with pytest.raises(ConfigError, match="gain"):
         VelocityLimits(gain=1.5)
+    with pytest.raises(ConfigError, match="base_speed"):
+        VelocityLimits(base_speed=-1.0)
+    with pytest.raises(ConfigError, match="free-flyer"):
+        VelocityLimits(base_speed=1.0).velocity_limits(iiwa, np.zeros(7), 0.01)
     with pytest.raises(ConfigError, match="unique"):
         DifferentialIK(iiwa, [FrameVelocityTask(iiwa, "ee", [0.3, 0, 0.8])] * 2)
     with pytest.raises(ConfigError, match="limits"):

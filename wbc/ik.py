@@ -110,11 +110,15 @@ class VelocityLimits:
 
     ``gain`` γ ∈ (0, 1]: the fraction of the distance to a position limit one step may use
     (default 0.5: the distance at least halves per step when the tasks push into the limit).
+    ``base_speed``: a bound on each of a free-flyer base's six velocity rows (m/s, rad/s), which the
+    robot leaves unlimited; default None (unlimited).  Without it the base takes up whatever the
+    joints' speed limits cut from a demand (docs/ik.md, "Floating bases").
     """
 
     position: bool = True
     velocity: bool = True
     gain: float = 0.5
+    base_speed: float | None = None
     name: str = "velocity_limits"
     _cache: tuple | None = field(default=None, init=False, repr=False, compare=False)
 
@@ -123,6 +127,11 @@ class VelocityLimits:
         if isinstance(g, bool) or not (isinstance(g, (int, float, np.integer, np.floating)) and 0 < g <= 1):
             raise ConfigError(f"VelocityLimits: gain must be a number in (0, 1] (a fraction of the distance to "
                               f"a position limit per step), got {g!r}")
+        b = self.base_speed
+        if b is not None and (isinstance(b, bool) or not (isinstance(b, (int, float, np.integer, np.floating))
+                                                          and b > 0 and math.isfinite(b))):
+            raise ConfigError(f"VelocityLimits: base_speed must be a positive, finite number (m/s, rad/s) or None, "
+                              f"got {b!r}")
 
     def _constants(self, robot: RobotModel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(v_max, lo, hi)`` as float arrays, read once per robot."""
@@ -130,7 +139,13 @@ class VelocityLimits:
         if c is not None and c[0] is robot:
             return c[1]
         lo, hi = (np.asarray(a, dtype=float) for a in robot.position_limits)
-        const = (np.asarray(robot.velocity_limits, dtype=float), lo, hi)
+        vmax = np.array(robot.velocity_limits, dtype=float)
+        if self.base_speed is not None:
+            if robot.nq != robot.nv + 1:
+                raise ConfigError(f"VelocityLimits: base_speed bounds a free-flyer base; robot {robot.name!r} has "
+                                  f"nq = {robot.nq}, nv = {robot.nv}")
+            vmax[:6] = self.base_speed
+        const = (vmax, lo, hi)
         object.__setattr__(self, "_cache", (robot, const))
         return const
 
