@@ -13,6 +13,8 @@ import math
 import numpy as np
 import pinocchio as pin
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import robots
 from robots.presets import icub_standing_configuration
@@ -324,3 +326,27 @@ def test_bad_configuration_is_refused_by_name(iiwa):
         DifferentialIK(iiwa, [], limits="joint")
     with pytest.raises(InputError, match="target has 3 entries"):
         PostureVelocityPrior(np.zeros(3)).velocity_prior(iiwa, np.zeros(7), 0.0, 0.01)
+
+
+# ------------------------------------------------------------------ property: the bounds hold on random problems
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+@settings(max_examples=15)
+@given(seed=st.integers(0, 2**32 - 1), dt=st.floats(1e-3, 0.1), gain=st.floats(0.05, 1.0),
+       inside=st.booleans())
+def test_every_backends_velocity_meets_the_bounds_on_random_problems(planar, backend, seed, dt, gain, inside):
+    """Random state (inside the limits, or anywhere within 0.5 rad past them), random target (often out of
+    reach), random step and gains, a posture prior pulling elsewhere: ``v`` meets ``lb ≤ v ≤ ub`` to the
+    QP's rounding (1e-6 relative), and from a state inside the limits ``q + dt v`` is inside them too."""
+    rng = np.random.default_rng(seed)
+    lo, hi = planar.position_limits
+    q = rng.uniform(lo, hi) if inside else rng.uniform(lo - 0.5, hi + 0.5)
+    target = rng.uniform(-8, 8, 2)
+    prior = PostureVelocityPrior(rng.uniform(lo - 1, hi + 1), gain=float(rng.uniform(0, 1)))
+    ik = DifferentialIK(planar, [FrameVelocityTask(planar, "ee", target, gain=gain, coords="xy")], backend, prior=prior)
+    step = ik.step(q, dt)
+    assert step.limits.satisfied_by(step.v, rtol=1e-6), step.limits.violation(step.v)
+    if inside:
+        q1 = ik.integrate(q, step.v, dt)
+        assert (q1 >= lo - 1e-9).all() and (q1 <= hi + 1e-9).all()

@@ -338,9 +338,10 @@ class IKRollout:
     worst_speed_ratio: float = 0.0
 
 
-#: How far past a position bound (rad or m) and a speed bound (relative) still counts as at it: a QP solver's rounding.
+#: How far past a position bound (rad or m) and a speed bound (relative, as wbc.health.Tolerances) still counts as
+#: at it: a QP solver's rounding (the integration is exact, the plant's 1e-4 rad of wbc.health is not needed).
 POSITION_TOL = 1e-9
-SPEED_RTOL = 1e-9
+SPEED_RTOL = 1e-6
 
 
 def _task_errors(ik: DifferentialIK, q: np.ndarray, t: float) -> dict[str, np.ndarray]:
