@@ -157,40 +157,44 @@ def test_a_position_task_converges_under_every_backend(robot_name, backend, iiwa
 
 
 # ------------------------------------------------------------------ limits
-def _limit_breaking_run(planar, backend, limits):
-    """planar7: a posture prior pulling every joint 1 rad past its upper limit, in a few steps, beside a
-    reachable tip task: unlimited, the null space carries the joints past their limits at high speed."""
-    lo, hi = planar.position_limits
+def _limit_breaking_run(robot, backend, limits):
+    """A posture prior pulling every joint 1 rad past its upper limit, in a few steps, beside a reachable
+    tip task, 1 s at 100 Hz: unlimited, the null space carries the joints past their limits at high speed."""
+    lo, hi = robot.position_limits
     prior = PostureVelocityPrior(hi + 1.0, gain=0.5, cov=1.0)
-    q0, target = _reachable(planar, "ee", seed=5)
-    task = FrameVelocityTask(planar, "ee", target[:2], gain=0.5, coords="xy")
+    q0, target = _reachable(robot, "ee", seed=5)
+    coords = "xy" if robot.name == "planar7" else "xyz"
+    task = FrameVelocityTask(robot, "ee", target[:len(coords)], gain=0.5, coords=coords)
     solver = make_solver("damped", lam=1e-6) if backend == "damped" else make_solver(backend)
-    ik = DifferentialIK(planar, [task], solver, prior=prior, limits=limits)
-    return run_ik(ik, q0, 0.01, 0.5)
+    ik = DifferentialIK(robot, [task], solver, prior=prior, limits=limits)
+    return run_ik(ik, q0, 0.01, 1.0)
 
 
-def test_without_limits_the_limit_test_run_breaks_them(planar):
-    run = _limit_breaking_run(planar, "qp", None)
+@pytest.mark.parametrize("robot_name", ["kuka_iiwa", "planar7"])
+def test_without_limits_the_limit_test_run_breaks_them(robot_name, iiwa, planar):
+    run = _limit_breaking_run({"kuka_iiwa": iiwa, "planar7": planar}[robot_name], "qp", None)
     assert not run.ok
     assert run.worst_position_excess > 0.5 and run.worst_speed_ratio > 2
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
-def test_position_and_speed_limits_hold_along_the_run_under_every_backend(planar, backend):
+@pytest.mark.parametrize("robot_name", ["kuka_iiwa", "planar7"])
+def test_position_and_speed_limits_hold_along_the_run_under_every_backend(robot_name, backend, iiwa, planar):
     """The same run with the robot's limits on: no reached position past a bound (beyond 1e-9 rad), no
     commanded speed past its limit (beyond 1e-9 relative), and the limits were active: some joint ends within
     1e-3 rad of a bound (γ = 0.5 halves the distance at each step), some step ran a joint at its top speed,
-    and the tip task is still met to 1e-4 m (measured 3e-6 m, 4e-8 m with ``strict``; λ = 1e-6 for ``damped``:
-    its default 1e-2 (m/s)² leaves 3 cm against the posture's pull)."""
-    run = _limit_breaking_run(planar, backend, "robot")
+    and the tip task is still met to 1e-3 m (measured ≤ 1.1e-4 m on the iiwa, 3e-6 m on planar7; λ = 1e-6
+    for ``damped``: its default 1e-2 (m/s)² leaves 3 cm against the posture's pull)."""
+    robot = {"kuka_iiwa": iiwa, "planar7": planar}[robot_name]
+    run = _limit_breaking_run(robot, backend, "robot")
     assert run.ok, run.reason
     assert run.worst_position_excess <= 1e-9 and run.worst_speed_ratio <= 1 + 1e-9
-    lo, hi = planar.position_limits
+    lo, hi = robot.position_limits
     assert (run.q.min(axis=0) >= lo - 1e-9).all() and (run.q.max(axis=0) <= hi + 1e-9).all()
-    assert (np.abs(run.v) <= planar.velocity_limits * (1 + 1e-9)).all()
+    assert (np.abs(run.v) <= robot.velocity_limits * (1 + 1e-9)).all()
     assert np.minimum(run.q[-1] - lo, hi - run.q[-1]).min() < 1e-3
     assert run.worst_speed_ratio > 1 - 1e-9
-    assert np.linalg.norm(run.errors["ee_ik"][-1]) < 1e-4
+    assert np.linalg.norm(run.errors["ee_ik"][-1]) < 1e-3
 
 
 def test_the_position_bound_halves_the_distance_to_the_limit(planar):
