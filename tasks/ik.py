@@ -11,8 +11,12 @@ exact, unlimited solve the error shrinks by ``1 − α`` per step to first order
 
 * :class:`VelocityTask` on any :class:`~tasks.coordinates.Coordinates`;
   :class:`FrameVelocityTask`, :class:`CoMVelocityTask`;
-* :func:`velocity_task`: the same from an acceleration-level :class:`~tasks.expert.PDTask`
-  (its coordinates, target and target velocity; ``ExpertPDTask``, ``CoMPDTask``);
+* :class:`ProMPVelocityTask`: a ProMP's mean ``μ_x(t)``, ``μ_ẋ(t)`` as the target and its velocity, and by
+  default the ProMP's velocity covariance ``Σ_ẋẋ(t)`` as the task's (the demonstrations' spread sets the
+  priority, as Sec. III does at the acceleration level);
+* :func:`velocity_task`: the same from an acceleration-level task: a :class:`~tasks.expert.PDTask`
+  (its coordinates, target and target velocity; ``ExpertPDTask``, ``CoMPDTask``) or a
+  :class:`~tasks.promp_tasks.ProMPTask` whose policy has a ``promp`` (its coordinates, ProMP, start, end);
 * :class:`PostureVelocityPrior`: ``N(β (q* ⊖ q)/dt, Σ)`` as the prior over ``v``.
 """
 
@@ -31,8 +35,10 @@ from wbc.validation import as_covariance, as_vector
 
 from .coordinates import CoMCoordinates, Coordinates, FrameCoordinates
 from .expert import PDTask
+from .promp_tasks import ProMPTask
 
-__all__ = ["CoMVelocityTask", "FrameVelocityTask", "PostureVelocityPrior", "VelocityTask", "velocity_task"]
+__all__ = ["CoMVelocityTask", "FrameVelocityTask", "PostureVelocityPrior", "ProMPVelocityTask", "VelocityTask",
+           "velocity_task"]
 
 TargetSpec = ArrayLike | Callable[[float], ArrayLike]
 
@@ -109,13 +115,83 @@ class CoMVelocityTask(VelocityTask):
         super().__init__(CoMCoordinates(coords), target, gain, cov, name, target_velocity)
 
 
-def velocity_task(task: PDTask, gain: float = 1.0, cov: ArrayLike = 1e-6) -> VelocityTask:
-    """The first-order form of an acceleration-level PD task: the same coordinates, target ``x*(t)``,
-    target velocity and name; the PD's gains (1/s², 1/s) and covariance ((m/s²)²) have no first-order
-    meaning and are replaced by ``gain`` α and ``cov`` ((m/s)²)."""
-    if not isinstance(task, PDTask):
-        raise ConfigError(f"velocity_task takes a tasks.PDTask (ExpertPDTask, CoMPDTask), got {type(task).__name__}")
-    return VelocityTask(task.coordinates, task.target, gain, cov, task.name, task.target_velocity)
+class ProMPVelocityTask:
+    """``J v ≈ μ_ẋ(τ) + α (μ_x(τ) − x)/dt`` with ``τ = t − start`` and ``μ_y = [μ_x, μ_ẋ]`` the ProMP's mean (Eq. 2).
+
+    ``promp``: a :class:`wbc.promp.ProMP` (or anything with ``mean(t)``, ``cov(t)``, ``duration``) over the
+    ``d`` coordinates; ``cov``: ``"promp"`` (default) for its velocity marginal ``Σ_ẋẋ(τ)`` ((m/s)², the
+    lower-right block of ``Σ_y(τ)``), or a fixed covariance.  Inactive (None) before ``start`` and from
+    ``end`` on; after the ProMP's duration it holds the last mean position (``μ_ẋ`` taken as 0).
+    """
+
+    def __init__(self, coordinates: Coordinates, promp: Any, gain: float = 1.0, cov: ArrayLike | str = "promp",
+                 name: str = "promp_ik", start: float = 0.0, end: float | None = None):
+        for attr in ("mean", "cov", "duration"):
+            if not hasattr(promp, attr):
+                raise ConfigError(f"task {name!r}: promp must have mean(t), cov(t) and duration (a wbc.promp.ProMP), "
+                                  f"got {type(promp).__name__}")
+        d = coordinates.dim
+        if np.shape(promp.mean(0.0)) != (2 * d,):
+            raise InputError(f"task {name!r}: the ProMP has {np.shape(promp.mean(0.0))[0] // 2} dimensions, "
+                             f"{coordinates.label} has {d}")
+        self.coordinates, self.promp, self.name = coordinates, promp, name
+        self.gain = _fraction(gain, f"task {name!r} gain")
+        self.start = float(start)
+        self.end = None if end is None else float(end)
+        self._cov = None
+        if not (isinstance(cov, str) and cov == "promp"):
+            self._cov = np.array(as_covariance(cov, f"task {name!r} cov", d))
+            self._cov.flags.writeable = False
+
+    @property
+    def dim(self) -> int:
+        return self.coordinates.dim
+
+    def _active(self, t: float) -> bool:
+        return t >= self.start and (self.end is None or t < self.end)
+
+    def velocity_constraint(self, robot: RobotModel, q: np.ndarray, t: float, dt: float) -> SoftConstraint | None:
+        if not self._active(t):
+            return None
+        d, tau = self.dim, t - self.start
+        past = tau > self.promp.duration
+        tau = min(tau, self.promp.duration)
+        y = self.promp.mean(tau)
+        x, J, _ = self.coordinates.terms(robot, q, np.zeros(robot.nv))
+        b = (self.gain / dt) * (y[:d] - x)
+        if not past:
+            b = b + y[d:]
+        cov = self._cov if self._cov is not None else self.promp.cov(tau)[d:, d:]
+        return SoftConstraint(J, b, cov, self.name)
+
+    def error(self, robot: RobotModel, q: np.ndarray, t: float) -> np.ndarray | None:
+        """``x − μ_x(t − start)`` (m); None when inactive."""
+        if not self._active(t):
+            return None
+        return self.coordinates.position(robot, q) - self.promp.mean(min(t - self.start, self.promp.duration))[:self.dim]
+
+
+def velocity_task(task: PDTask | ProMPTask, gain: float = 1.0, cov: ArrayLike | None = None) -> VelocityTask | ProMPVelocityTask:
+    """The first-order form of an acceleration-level task.
+
+    A :class:`~tasks.expert.PDTask`: the same coordinates, target ``x*(t)``, target velocity and name; the
+    PD's gains (1/s², 1/s) and covariance ((m/s²)²) have no first-order meaning and are replaced by
+    ``gain`` α and ``cov`` ((m/s)², default 1e-6).  A :class:`~tasks.promp_tasks.ProMPTask` whose policy
+    has a ``promp``: a :class:`ProMPVelocityTask` with its coordinates, ProMP, start, end and name
+    (``cov`` default: the ProMP's velocity covariance).
+    """
+    if isinstance(task, PDTask):
+        return VelocityTask(task.coordinates, task.target, gain, 1e-6 if cov is None else cov, task.name,
+                            task.target_velocity)
+    if isinstance(task, ProMPTask):
+        promp = getattr(task.policy, "promp", None)
+        if promp is None:
+            raise ConfigError(f"velocity_task: the policy of task {task.name!r} ({type(task.policy).__name__}) has "
+                              "no promp: a first-order form needs the ProMP's mean and covariance")
+        return ProMPVelocityTask(task.coordinates, promp, gain, "promp" if cov is None else cov, task.name,
+                                 task.start, task.end)
+    raise ConfigError(f"velocity_task takes a tasks.PDTask (ExpertPDTask, CoMPDTask) or a tasks.ProMPTask, "
+                      f"got {type(task).__name__}")
 
 
 class PostureVelocityPrior:

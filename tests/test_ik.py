@@ -19,7 +19,7 @@ from hypothesis import strategies as st
 import robots
 from robots.presets import icub_standing_configuration
 from tasks import ExpertPDTask
-from tasks.ik import FrameVelocityTask, PostureVelocityPrior, velocity_task
+from tasks.ik import FrameVelocityTask, PostureVelocityPrior, ProMPVelocityTask, velocity_task
 from wbc import make_solver
 from wbc.errors import ConfigError, InputError, NonFiniteError, ShapeError
 from wbc.ik import DifferentialIK, VelocityLimits, integrate, run_ik, solve_ik
@@ -354,3 +354,43 @@ def test_every_backends_velocity_meets_the_bounds_on_random_problems(planar, bac
     if inside:
         q1 = ik.integrate(q, step.v, dt)
         assert (q1 >= lo - 1e-9).all() and (q1 <= hi + 1e-9).all()
+
+
+# ------------------------------------------------------------------ ProMP tasks in first-order form
+def _line_promp(robot, q0, rng, n_demos=8):
+    """A ProMP over the iiwa tip's position: straight 15 cm moves in 1 s with a smooth-step profile, the end
+    point spread by 1 cm between demonstrations."""
+    from wbc.promp import ProMP
+
+    x0 = robot.frame_position(q0, "ee")
+    times = [np.linspace(0, 1, 101)] * n_demos
+    s = 3 * times[0] ** 2 - 2 * times[0] ** 3
+    demos = [x0 + np.outer(s, np.array([0.0, 0.1, -0.1]) + rng.normal(scale=0.01, size=3)) for _ in range(n_demos)]
+    return ProMP.fit(times, demos, n_basis=8)
+
+
+def test_a_promp_task_in_first_order_form_follows_the_primitives_mean(iiwa):
+    """``velocity_task(FrameProMPTask)``: one step's constraint is ``b = μ_ẋ(t) + α (μ_x(t) − x)/dt`` and
+    ``Σ = Σ_ẋẋ(t)`` (checked against the ProMP directly), and a 1.2 s run from the primitive's start follows its
+    mean to 1 mm (measured 0.35 mm, at the start: the fitted mean's offset from the demonstrations' common
+    start point) and ends on its final mean to 0.1 mm (measured 4e-8 m).  Inactive (None) before its start."""
+    from tasks import FrameProMPTask
+
+    rng = np.random.default_rng(0)
+    q0 = np.array([0.0, 0.4, 0.0, -1.4, 0.0, 1.0, 0.0])
+    promp = _line_promp(iiwa, q0, rng)
+    pd = FrameProMPTask(iiwa, "ee", promp.controller(0.01), name="line")
+    task = velocity_task(pd, gain=0.5)
+    assert task.name == "line" and velocity_task(pd).gain == 1.0
+    q = q0 + 0.01
+    c = task.velocity_constraint(iiwa, q, 0.3, 0.01)
+    y, S = promp.mean(0.3), promp.cov(0.3)
+    np.testing.assert_allclose(c.b, y[3:] + 0.5 * (y[:3] - iiwa.frame_position(q, "ee")) / 0.01, rtol=1e-12)
+    np.testing.assert_allclose(c.cov, S[3:, 3:], rtol=1e-12)
+    np.testing.assert_allclose(c.A, iiwa.frame_jacobian(q, "ee")[:3], rtol=1e-12)
+    run = run_ik(DifferentialIK(iiwa, [task], "bayes", prior=PostureVelocityPrior(q0, 0.05)), q0, 0.01, 1.2)
+    assert run.ok, run.reason
+    err = np.linalg.norm(run.errors["line"], axis=1)
+    assert err.max() < 1e-3 and err[-1] < 1e-4
+    late = ProMPVelocityTask(task.coordinates, promp, start=0.5, name="late")
+    assert late.velocity_constraint(iiwa, q0, 0.4, 0.01) is None and late.error(iiwa, q0, 0.4) is None
