@@ -394,3 +394,17 @@ def test_a_promp_task_in_first_order_form_follows_the_primitives_mean(iiwa):
     assert err.max() < 1e-3 and err[-1] < 1e-4
     late = ProMPVelocityTask(task.coordinates, promp, start=0.5, name="late")
     assert late.velocity_constraint(iiwa, q0, 0.4, 0.01) is None and late.error(iiwa, q0, 0.4) is None
+
+
+def test_a_task_that_starts_later_has_nan_errors_before_it_and_the_run_keeps_its_rows_aligned(iiwa):
+    rng = np.random.default_rng(1)
+    q0 = np.array([0.0, 0.4, 0.0, -1.4, 0.0, 1.0, 0.0])
+    promp = _line_promp(iiwa, q0, rng)
+    late = ProMPVelocityTask(FrameVelocityTask(iiwa, "ee", [0, 0, 0]).coordinates, promp, start=0.2, name="late")
+    run = run_ik(DifferentialIK(iiwa, [late], "qp"), q0, 0.01, 0.5)
+    e = run.errors["late"]
+    assert e.shape == (51, 3)
+    assert np.isnan(e[:20]).all() and np.isfinite(e[20:]).all()
+    np.testing.assert_array_equal(run.q[:21], np.broadcast_to(q0, (21, 7)))  # nothing moves before the start
+    with pytest.raises(InputError, match="t0"):
+        run_ik(DifferentialIK(iiwa, [late], "qp"), q0, 0.01, 0.5, t0=math.nan)

@@ -322,7 +322,7 @@ def solve_ik(robot: RobotModel, q: np.ndarray, tasks: Sequence[VelocityTaskSourc
 @dataclass
 class IKRollout:
     """A kinematic run: ``t`` (N+1,) s, ``q`` (N+1, nq), ``v`` (N, nv) rad/s, ``errors`` {task: (N+1, d)} for
-    the tasks with ``error(robot, q, t)``; ``ok`` False when a step failed (``reason``: which and why) or when
+    the tasks with ``error(robot, q, t)`` (NaN rows where a task was inactive); ``ok`` False when a step failed (``reason``: which and why) or when
     a commanded speed or a reached position broke the robot's limits (``reason``: the first; the run goes
     on); ``worst_position_excess`` (rad or m beyond a bound, 0 within) and ``worst_speed_ratio``
     (``max |v_i| / v_max,i``)."""
@@ -344,14 +344,24 @@ POSITION_TOL = 1e-9
 SPEED_RTOL = 1e-6
 
 
-def _task_errors(ik: DifferentialIK, q: np.ndarray, t: float) -> dict[str, np.ndarray]:
-    out = {}
+def _task_errors(ik: DifferentialIK, q: np.ndarray, t: float) -> dict[str, np.ndarray | None]:
+    """``{task name: error or None}`` for the tasks with ``error(robot, q, t)`` (None: inactive at ``t``)."""
+    out: dict[str, np.ndarray | None] = {}
     for task in ik.tasks:
         err = getattr(task, "error", None)
-        e = err(ik.robot, q, t) if err is not None else None
-        if e is not None:
-            out[task.name] = np.asarray(e, dtype=float)
+        if err is not None:
+            e = err(ik.robot, q, t)
+            out[task.name] = None if e is None else np.asarray(e, dtype=float)
     return out
+
+
+def _stack_errors(rows: list[np.ndarray | None]) -> np.ndarray | None:
+    """One task's errors over a run, NaN rows where it was inactive (None if it never was active)."""
+    first = next((r for r in rows if r is not None), None)
+    if first is None:
+        return None
+    blank = np.full(first.shape, np.nan)
+    return np.asarray([blank if r is None else r for r in rows])
 
 
 def run_ik(ik: DifferentialIK, q0: np.ndarray, dt: float, duration: float, t0: float = 0.0,
@@ -368,13 +378,15 @@ def run_ik(ik: DifferentialIK, q0: np.ndarray, dt: float, duration: float, t0: f
     if isinstance(duration, bool) or not (isinstance(duration, (int, float, np.integer, np.floating))
                                           and math.isfinite(duration) and duration >= 0):
         raise InputError(f"duration must be a finite number of seconds >= 0, got {duration!r}")
+    if isinstance(t0, bool) or not (isinstance(t0, (int, float, np.integer, np.floating)) and math.isfinite(t0)):
+        raise InputError(f"t0 must be a finite time in seconds, got {t0!r}")
     robot = ik.robot
     q = np.array(as_vector(q0, "q0", robot.nq))
     n = int(round(duration / dt))
     vmax = np.asarray(robot.velocity_limits, dtype=float)
     lo, hi = (np.asarray(a, dtype=float) for a in robot.position_limits)
     qs, vs, ts = [q], [], [t0]
-    errors: dict[str, list[np.ndarray]] = {k: [e] for k, e in _task_errors(ik, q, t0).items()}
+    errors: dict[str, list[np.ndarray | None]] = {name: [e] for name, e in _task_errors(ik, q, t0).items()}
     ok, reason, worst_pos, worst_speed = True, "completed", 0.0, 0.0
 
     def breach(what: str, i: int, value: float, limit: float, t: float) -> None:
@@ -393,7 +405,6 @@ def run_ik(ik: DifferentialIK, q0: np.ndarray, dt: float, duration: float, t0: f
             breach("the position", i, float(qj[i]), float(lo[i] if qj[i] < lo[i] else hi[i]), t)
 
     check_position(q, t0)
-    k = 0
     for k in range(n):
         t = t0 + k * dt
         try:
@@ -418,7 +429,7 @@ def run_ik(ik: DifferentialIK, q0: np.ndarray, dt: float, duration: float, t0: f
         ts.append(t0 + (k + 1) * dt)
         check_position(q, ts[-1])
         for name, e in _task_errors(ik, q, ts[-1]).items():
-            errors.setdefault(name, []).append(e)
-    return IKRollout(len(vs), np.asarray(ts), np.asarray(qs),
-                     np.asarray(vs).reshape(len(vs), robot.nv), {k_: np.asarray(e) for k_, e in errors.items()},
-                     ok, reason, worst_pos, worst_speed)
+            errors[name].append(e)
+    stacked = {name: _stack_errors(rows) for name, rows in errors.items()}
+    return IKRollout(len(vs), np.asarray(ts), np.asarray(qs), np.asarray(vs).reshape(len(vs), robot.nv),
+                     {name: e for name, e in stacked.items() if e is not None}, ok, reason, worst_pos, worst_speed)
