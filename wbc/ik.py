@@ -20,7 +20,8 @@ sets ``Σv = I``) and a zero prior mean, one step is damped least squares,
 
     v = Jᵀ (J Jᵀ + λ I)⁻¹ b,    b = α (x* − x)/dt,
 
-λ in (m/s)² (pink's and mink's damping on ``Δq = dt v`` is ``λ dt²``).
+λ the ratio of the task's covariance to the prior's (the same number as a damping on ``Δq = dt v``: that
+cost, ``|J Δq − α e|² + λ |Δq|²``, is this one times ``dt²``).
 
 Limits are bounds on ``v`` (:class:`VelocityLimits`), given to every backend
 (all built-in ones accept limits: the QP backends as QP bounds, the cascades
