@@ -116,7 +116,7 @@ class CoMVelocityTask(VelocityTask):
 
 
 class ProMPVelocityTask:
-    """``J v ≈ μ_ẋ(τ) + α (μ_x(τ) − x)/dt`` with ``τ = t − start`` and ``μ_y = [μ_x, μ_ẋ]`` the ProMP's mean (Eq. 2).
+    """``J v ≈ μ_ẋ(τ) + α (μ_x(τ) − x)/dt``, ``τ = t − start``, ``μ_y = [μ_x, μ_ẋ]`` the ProMP's mean (Eq. 2).
 
     ``promp``: a :class:`wbc.promp.ProMP` (or anything with ``mean(t)``, ``cov(t)``, ``duration``) over the
     ``d`` coordinates; ``cov``: ``"promp"`` (default) for its velocity marginal ``Σ_ẋẋ(τ)`` ((m/s)², the
@@ -168,10 +168,12 @@ class ProMPVelocityTask:
         """``x − μ_x(t − start)`` (m); None when inactive."""
         if not self._active(t):
             return None
-        return self.coordinates.position(robot, q) - self.promp.mean(min(t - self.start, self.promp.duration))[:self.dim]
+        tau = min(t - self.start, self.promp.duration)
+        return self.coordinates.position(robot, q) - self.promp.mean(tau)[:self.dim]
 
 
-def velocity_task(task: PDTask | ProMPTask, gain: float = 1.0, cov: ArrayLike | None = None) -> VelocityTask | ProMPVelocityTask:
+def velocity_task(task: PDTask | ProMPTask, gain: float = 1.0,
+                  cov: ArrayLike | None = None) -> VelocityTask | ProMPVelocityTask:
     """The first-order form of an acceleration-level task.
 
     A :class:`~tasks.expert.PDTask`: the same coordinates, target ``x*(t)``, target velocity and name; the

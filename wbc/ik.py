@@ -250,8 +250,8 @@ class DifferentialIK:
             raise ConfigError(f"task names must be unique; repeated: {', '.join(dup)}")
         self._prior = _ZeroVelocityPrior() if prior is None else prior
         if not callable(getattr(self._prior, "velocity_prior", None)):
-            raise ConfigError(f"prior must have a velocity_prior(robot, q, t, dt) method (tasks.ik.PostureVelocityPrior), "
-                              f"got {type(prior).__name__}")
+            raise ConfigError(f"prior must have a velocity_prior(robot, q, t, dt) method "
+                              f"(tasks.ik.PostureVelocityPrior), got {type(prior).__name__}")
         if isinstance(limits, str):
             if limits != "robot":
                 raise ConfigError(f"limits must be 'robot', None or a VelocityLimits, got {limits!r}")
@@ -323,9 +323,9 @@ def solve_ik(robot: RobotModel, q: np.ndarray, tasks: Sequence[VelocityTaskSourc
 @dataclass
 class IKRollout:
     """A kinematic run: ``t`` (N+1,) s, ``q`` (N+1, nq), ``v`` (N, nv) rad/s, ``errors`` {task: (N+1, d)} for
-    the tasks with ``error(robot, q, t)`` (NaN rows where a task was inactive); ``ok`` False when a step failed (``reason``: which and why) or when
-    a commanded speed or a reached position broke the robot's limits (``reason``: the first; the run goes
-    on); ``worst_position_excess`` (rad or m beyond a bound, 0 within) and ``worst_speed_ratio``
+    the tasks with ``error(robot, q, t)`` (NaN rows where a task was inactive); ``ok`` False when a step
+    failed (``reason``: which and why) or when a commanded speed or a reached position broke the robot's
+    limits (``reason``: the first; the run goes on); ``worst_position_excess`` (rad or m beyond a bound, 0 within) and ``worst_speed_ratio``
     (``max |v_i| / v_max,i``)."""
 
     steps: int
