@@ -116,7 +116,8 @@ class CoMVelocityTask(VelocityTask):
 
 
 class ProMPVelocityTask:
-    """``J v ≈ μ_ẋ(τ) + α (μ_x(τ) − x)/dt``, ``τ = t − start``, ``μ_y = [μ_x, μ_ẋ]`` the ProMP's mean (Eq. 2).
+    """``J v ≈ μ_ẋ(τ) + α (μ_x(τ) − x)/dt``, ``τ = t − start``, ``μ_y = [μ_x, μ_ẋ]`` the ProMP's mean
+    (Eq. 2).
 
     ``promp``: a :class:`wbc.promp.ProMP` (or anything with ``mean(t)``, ``cov(t)``, ``duration``) over the
     ``d`` coordinates; ``cov``: ``"promp"`` (default) for its velocity marginal ``Σ_ẋẋ(τ)`` ((m/s)², the

@@ -325,8 +325,8 @@ class IKRollout:
     """A kinematic run: ``t`` (N+1,) s, ``q`` (N+1, nq), ``v`` (N, nv) rad/s, ``errors`` {task: (N+1, d)} for
     the tasks with ``error(robot, q, t)`` (NaN rows where a task was inactive); ``ok`` False when a step
     failed (``reason``: which and why) or when a commanded speed or a reached position broke the robot's
-    limits (``reason``: the first; the run goes on); ``worst_position_excess`` (rad or m beyond a bound, 0 within) and ``worst_speed_ratio``
-    (``max |v_i| / v_max,i``)."""
+    limits (``reason``: the first; the run goes on); ``worst_position_excess`` (rad or m beyond a bound,
+    0 within) and ``worst_speed_ratio`` (``max |v_i| / v_max,i``)."""
 
     steps: int
     t: np.ndarray
