@@ -8,6 +8,8 @@
     wbc compare --list               the experiments
     wbc demo                         the solvers side by side on a small problem
     wbc bench [solvers|promp|robots|control] [--json FILE] [--overwrite] [--quick]
+    wbc fit FILE --out PRIMITIVE [--n-basis N] [--shrinkage R] ...   a ProMP from your demonstrations
+    wbc show PRIMITIVE [--out PNG] [--demos FILE]                    its mean and ±2σ bands
 """
 
 from __future__ import annotations
@@ -125,6 +127,9 @@ def build_parser() -> argparse.ArgumentParser:
                    "(default: a new results/bench-WHAT/<date-time>/bench-WHAT.json)")
     b.add_argument("--overwrite", action="store_true", help="allow --json to replace an earlier file")
     b.add_argument("--quick", action="store_true", help="fewer sizes, shorter timing")
+    from .userdata_cli import add_commands
+
+    add_commands(sub)  # wbc fit, wbc show
     return p
 
 
@@ -132,6 +137,10 @@ def _output_problem(args: argparse.Namespace) -> str | None:
     """``--out`` and ``--json`` of ``wbc compare`` and ``wbc bench``, checked before anything else is imported."""
     from .outdir import file_problem, out_problem
 
+    if args.command in ("fit", "show"):
+        from .userdata_cli import output_problem
+
+        return output_problem(args)
     if args.command == "bench" and args.json is not None:
         return file_problem(args.json, args.overwrite)
     if args.command != "compare" or args.list or args.experiment is None:
@@ -176,6 +185,10 @@ def _main(args: argparse.Namespace) -> int:
             return _bench(args)
         if args.command == "compare":
             return _compare(args)
+        if args.command in ("fit", "show"):
+            from .userdata_cli import run_command
+
+            return run_command(args)
     except WbcError as e:
         print(f"wbc: error: {e}", file=sys.stderr)
         return 1

@@ -6,6 +6,7 @@
     r = robots.load("planar7")          # "planar_two_arm", "kuka_iiwa", "icub", "go2"
     r = robots.load("icub", floating_base=True)   # free flyer: nq = nv + 1 = 39
     r = robots.from_urdf("my.urdf", frames={"tool": ("link_6", (0, 0, 0.1))})
+    r = robots.from_mjcf("arm.xml")     # a MuJoCo model, for robots.KinematicPlant (docs/userdata.md)
     plant = robots.BulletPlant(r)       # or robots.KinematicPlant(r)
     plant.reset(q0)
     q, qd = plant.step_torque(u)        # plant.step_acceleration(qdd)
@@ -22,9 +23,9 @@ from wbc.errors import UnknownNameError
 
 from . import faults
 from .faults import with_faults
-from .loading import from_urdf
+from .loading import from_mjcf, from_urdf
 from .model import PinocchioRobot
-from .presets import PRESETS
+from .presets import PRESETS, example_robot_data_file, example_robot_data_share
 from .plant import BulletPlant, KinematicPlant, Plant
 
 __all__ = [
@@ -33,7 +34,10 @@ __all__ = [
     "KinematicPlant",
     "PinocchioRobot",
     "Plant",
+    "example_robot_data_file",
+    "example_robot_data_share",
     "faults",
+    "from_mjcf",
     "from_urdf",
     "load",
     "with_faults",

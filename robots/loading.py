@@ -1,13 +1,21 @@
-"""A robot from its URDF: the one constructor every robot goes through (the presets too)."""
+"""A robot from its description: :func:`from_urdf` (the one constructor every preset goes through) and
+:func:`from_mjcf` (a MuJoCo MJCF model, kinematic plant only; docs/userdata.md)."""
 
 from __future__ import annotations
 
 import os
 from collections.abc import Mapping, Sequence
 
-from .model import FrameSpec, PinocchioRobot, apply_limit_overrides, build_model, inertia_scale_map
+from pathlib import Path
 
-__all__ = ["from_urdf"]
+import numpy as np
+import pinocchio as pin
+
+from wbc.errors import FileFormatError
+
+from .model import FrameSpec, PinocchioRobot, _captured_stderr, apply_limit_overrides, build_model, inertia_scale_map
+
+__all__ = ["from_mjcf", "from_urdf"]
 
 
 def _not_one(scale: object) -> bool:
@@ -68,3 +76,84 @@ def from_urdf(
         info=info,
         inertia_scale=scale,
     )
+
+
+def from_mjcf(
+    path: str | os.PathLike,
+    *,
+    frames: Mapping[str, FrameSpec] | None = None,
+    fixed_base: bool = True,
+    name: str | None = None,
+    gravity: Sequence[float] = (0.0, 0.0, -9.81),
+    info: str = "",
+    limit_overrides: Mapping[str, Mapping[str, float]] | None = None,
+) -> PinocchioRobot:
+    """A robot from a MuJoCo MJCF file, through pinocchio's MJCF parser (``pinocchio.buildModelFromMJCF``).
+
+    The same :class:`PinocchioRobot` as :func:`from_urdf` gives — frames (every
+    ``<body>`` and ``<site>`` is one; ``frames`` adds more), Jacobians, ``M``,
+    ``h`` — for :class:`robots.KinematicPlant` (exact integration of q̈) and
+    the controller.  Not for :class:`robots.BulletPlant`: pybullet reads only
+    a subset of MJCF and gives no joint order to match, so a pybullet plant of
+    an MJCF robot raises :class:`FileFormatError` (convert the model to a URDF
+    for torque control in pybullet).
+
+    What pinocchio 3.8 reads (docs/userdata.md, checked by tests/robots/test_mjcf.py
+    against the same arm as a URDF): hinge and slide joints, ``range`` in the
+    units of ``<compiler angle=...>`` (MuJoCo's default is degrees), bodies'
+    ``<inertial>`` and, without one, the inertia of their geoms from ``mass``
+    or ``density`` (default 1000 kg/m³) — but only of geoms that collide:
+    a geom with ``contype="0" conaffinity="0"`` counts as visual and adds no
+    mass (MuJoCo counts it).  Velocity and effort limits are not read
+    (unlimited; give them with ``limit_overrides``, ``{joint: {"effort": N·m,
+    "velocity": rad/s}}``).  A ball or free joint inside the tree, or several
+    joints in one body, make a multi-DoF joint that this robot model refuses
+    (:class:`~wbc.errors.InputError` naming it); ``fixed_base=False`` puts a
+    free flyer at the root.
+
+    Refused with :class:`FileFormatError` naming the file: a file pinocchio
+    cannot parse (with its message), and a joint that moves no mass (a
+    massless subtree: ``M(q)`` would be singular) — the usual cause is a
+    model whose geoms are all visual-only.
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise FileFormatError(p, "no such MJCF file")
+    args = () if fixed_base else (pin.JointModelFreeFlyer(),)
+    with _captured_stderr() as err:
+        try:
+            model = pin.buildModelFromMJCF(str(p), *args)
+        except (ValueError, RuntimeError, OSError) as e:
+            failure: Exception | None = e
+        else:
+            failure = None
+    if failure is not None:
+        detail = " ".join(line.strip() for line in err["text"].splitlines() if line.strip())
+        raise FileFormatError(p, f"pinocchio cannot load it as MJCF: {failure}"
+                                 + (f" [parser: {detail}]" if detail else "")) from None
+    if model.nv == 0:
+        raise FileFormatError(p, "the MJCF model has no joint that moves: nothing to control")
+    _check_moving_mass(model, p)
+    if limit_overrides:
+        apply_limit_overrides(model, limit_overrides, p)
+    return PinocchioRobot(
+        model,
+        name or model.name or p.stem,
+        urdf_path=p,
+        fixed_base=fixed_base,
+        frames=frames,
+        gravity=gravity,
+        info=info or f"MJCF {p.name} (pinocchio {pin.__version__})",
+    )
+
+
+def _check_moving_mass(model: pin.Model, path: Path) -> None:
+    """Every joint must move some mass (its subtree's): :class:`FileFormatError` naming those that do not."""
+    massless = []
+    for j in range(1, model.njoints):
+        if sum(model.inertias[k].mass for k in model.subtrees[j]) <= 0.0:
+            massless.append(model.names[j])
+    if massless:
+        raise FileFormatError(path, f"joint(s) {massless} move no mass, so M(q) is singular; pinocchio reads a "
+                                    f"body's mass from its <inertial>, or from geoms that collide (a geom with "
+                                    f'contype="0" conaffinity="0" counts as visual and adds none)')

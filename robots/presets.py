@@ -142,6 +142,23 @@ def example_robot_data_share() -> Path:
     return share
 
 
+def example_robot_data_file(relative: str) -> Path:
+    """A file of example-robot-data by its path under ``robots/``, e.g.
+    ``"ur_description/urdf/ur5_robot.urdf"`` or ``"panda_description/urdf/panda.urdf"``.
+
+    Give :func:`example_robot_data_share` as ``package_dirs`` to
+    :func:`robots.from_urdf` so that its ``package://`` meshes resolve for
+    pybullet.  A path that is not there raises :class:`FileFormatError`
+    listing the robots' directories.
+    """
+    robots_dir = example_robot_data_share() / "example-robot-data" / "robots"
+    path = robots_dir / relative
+    if not path.is_file():
+        found = sorted(d.name for d in robots_dir.iterdir() if d.is_dir())
+        raise FileFormatError(path, f"not in example-robot-data; its robots/ holds {found}")
+    return path
+
+
 #: Go2's feet, clear names for the URDF's foot links (the centre of each rounded foot).
 GO2_FEET = {
     "front_left_foot": "FL_foot",

@@ -77,6 +77,9 @@ def parse(path: str | os.PathLike) -> ET.Element:
     except ET.ParseError as e:
         raise FileFormatError(p, f"not a valid XML/URDF file: {e}") from None
     if root.tag != "robot":
+        if root.tag == "mujoco":
+            raise FileFormatError(p, "is an MJCF model (<mujoco>), not a URDF: robots.from_mjcf reads it, for "
+                                     "robots.KinematicPlant; pybullet's plants need a URDF")
         raise FileFormatError(p, f"the root element is <{root.tag}>, a URDF needs <robot>")
     return root
 

@@ -12,7 +12,9 @@ Version 1, an ``.npz`` archive with the common header of :mod:`wbc.npzfile`
 ``<p>/duration``            float > 0, nominal duration in seconds
 ``<p>/mean_w``              (d n,) float64, the weight mean of Eq. 1
 ``<p>/cov_w``               (d n, d n) float64, the weight covariance of Eq. 1
-``<p>/info``                JSON text (an object): provenance (demonstrations, prior, via-points)
+``<p>/info``                JSON text (an object): provenance (demonstrations, prior, via-points);
+                            its optional key ``dim_names`` (a list of ``d`` distinct
+                            non-empty strings) names the dimensions (``ProMP.dim_names``)
 ==========================  ====================================================
 
 ``<p>`` is ``promp`` for a single primitive and ``p<i>`` for the ``i``-th of a

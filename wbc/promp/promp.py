@@ -121,6 +121,22 @@ def demo_weights(times: Sequence[ArrayLike], demos: Sequence[ArrayLike], basis: 
     return np.asarray(weights), durations, np.concatenate(values)
 
 
+def check_dim_names(names: object, n_dims: int, what: str) -> tuple[str, ...]:
+    """``names`` as a tuple of ``n_dims`` distinct non-empty strings; :class:`InputError` naming ``what`` otherwise."""
+    if isinstance(names, str) or not isinstance(names, Sequence):
+        raise InputError(f"{what}: dim_names must be a list of {n_dims} strings, got {names!r}")
+    names = tuple(names)
+    if len(names) != n_dims:
+        raise InputError(f"{what}: dim_names has {len(names)} names for {n_dims} dimensions: {list(names)}")
+    for name in names:
+        if not isinstance(name, str) or not name.strip():
+            raise InputError(f"{what}: every dimension name must be a non-empty string, got {name!r}")
+    if len(set(names)) != len(names):
+        repeated = sorted({n for n in names if names.count(n) > 1})
+        raise InputError(f"{what}: dimension names repeat: {repeated}")
+    return names
+
+
 def data_scale(stacked: np.ndarray) -> np.ndarray:
     """Per-dimension scale of the data for the prior: the std over all samples (or max |y|, or 1)."""
     s = stacked.std(axis=0)
@@ -155,6 +171,8 @@ class ProMP:
     cov_w : (d n, d n) symmetric PSD array
     info : dict, optional
         Provenance (number of demonstrations, prior used); saved with the ProMP.
+        ``info["dim_names"]``, if present, names the ``d`` dimensions
+        (:attr:`dim_names`); it must be ``d`` distinct non-empty strings.
     """
 
     def __init__(self, basis: GaussianBasis, n_dims: int, duration: float, mean_w: ArrayLike,
@@ -175,13 +193,24 @@ class ProMP:
         self.mean_w.flags.writeable = False
         self.cov_w.flags.writeable = False
         self.info = dict(info or {})
+        if "dim_names" in self.info:
+            self.info["dim_names"] = list(check_dim_names(self.info["dim_names"], self.n_dims, "ProMP info"))
+
+    @property
+    def dim_names(self) -> tuple[str, ...]:
+        """The names of the ``d`` position dimensions (``info["dim_names"]``; default ``x0 … x{d-1}``).
+
+        Conditioning and retiming keep them; :meth:`save` stores them in the ``info`` entry.
+        """
+        names = self.info.get("dim_names")
+        return tuple(names) if names is not None else tuple(f"x{j}" for j in range(self.n_dims))
 
     # ------------------------------------------------------------------ learning
     @classmethod
     def fit(cls, times: Sequence[ArrayLike], demos: Sequence[ArrayLike], n_basis: int = 15, *,
             width: float = 1.0, ridge: float = 1e-8, prior_scale: float = 0.01,
             prior_strength: float = 1.0, duration: float | None = None, shrinkage: float = 0.0,
-            shrinkage_target: str = "blocks") -> "ProMP":
+            shrinkage_target: str = "blocks", dim_names: Sequence[str] | None = None) -> "ProMP":
         """Learn a ProMP from demonstrations (Eq. 1).
 
         Parameters
@@ -228,6 +257,9 @@ class ProMP:
             (also damps the correlations between neighbouring weights of one
             dimension, which carry the dips of the variance, so a tight point
             of the demonstrations widens; docs/promp.md).
+        dim_names : list of d strings, optional
+            Names of the dimensions (e.g. ``["x", "y", "z"]``), kept as
+            :attr:`dim_names` and saved with the ProMP.
         """
         basis = GaussianBasis(int(n_basis), float(width))
         if not (prior_scale > 0 and np.isfinite(prior_scale)):
@@ -263,6 +295,8 @@ class ProMP:
         info = {"n_demos": N, "prior_std": prior_std.tolist(), "prior_strength": float(prior_strength),
                 "ridge": float(ridge), "demo_durations": durations, "shrinkage": float(shrinkage),
                 "shrinkage_target": shrinkage_target}
+        if dim_names is not None:
+            info["dim_names"] = list(check_dim_names(dim_names, d, "ProMP.fit"))
         T = float(np.mean(durations)) if duration is None else float(duration)
         if not (np.isfinite(T) and T > 0):
             raise ConfigError(f"duration must be a positive finite number of seconds, got {duration!r}")
