@@ -198,9 +198,13 @@ def save_csv(demos: DemoSet, path: str | os.PathLike, channel: str | None = None
     for label, t, x in zip(labels, demos.times, demos.channels[channel]):
         lines += [",".join([str(label), repr(float(ti)), *(repr(float(v)) for v in row)]) for ti, row in zip(t, x)]
     p = Path(path)
-    tmp = p.with_name(f".{p.name}.tmp")
-    tmp.write_text("\n".join(lines) + "\n", encoding="utf-8")
-    os.replace(tmp, p)
+    tmp = p.with_name(f".{p.name}.{os.getpid()}.tmp")
+    try:
+        tmp.write_text("\n".join(lines) + "\n", encoding="utf-8")
+        os.replace(tmp, p)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
     return p
 
 

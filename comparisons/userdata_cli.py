@@ -6,7 +6,7 @@ so that ``wbc --help`` does not load numpy).
     wbc fit FILE --out PRIMITIVE [--n-basis N] [--width W] [--ridge R] [--shrinkage RHO]
             [--shrinkage-target blocks|diagonal] [--prior-scale S] [--prior-strength K]
             [--channel NAME] [--dims a,b,c] [--overwrite]
-    wbc show PRIMITIVE [--out PNG] [--demos FILE] [--overwrite]
+    wbc show PRIMITIVE [--out PNG] [--demos FILE [--channel NAME]] [--overwrite]
 """
 
 from __future__ import annotations
@@ -49,6 +49,7 @@ def add_commands(sub: Any) -> None:
     s.add_argument("--out", metavar="PNG", help="the figure (default: PRIMITIVE with .png; a new file)")
     s.add_argument("--overwrite", action="store_true", help="allow --out to replace an existing file")
     s.add_argument("--demos", metavar="FILE", help="draw these demonstrations (.csv or .npz) over the bands")
+    s.add_argument("--channel", help="the --demos .npz file's channel (default: its only one)")
 
 
 def output_problem(args: Any) -> str | None:
@@ -84,7 +85,7 @@ def run_command(args: Any) -> int:
         p = ProMP.load(args.primitive)
         demos = None
         if args.demos:
-            demos = movement(load_demo_file(args.demos), dims=list(p.dim_names) if _named(p) else None)
+            demos = movement(load_demo_file(args.demos), args.channel, dims=list(p.dim_names) if _named(p) else None)
         out = plot_promp(p, show_path(args), demos=demos)
         print(summary(p))
         print(f"wrote {out}")

@@ -7,6 +7,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from comparisons.cli import main
 from comparisons.demos import DemoSet, load_demos, save_demos
@@ -62,6 +64,31 @@ def test_csv_round_trip_is_exact_and_keeps_names_and_labels(tmp_path):
     assert len(back) == len(demos)
     for t0, t1, x0, x1 in zip(demos.times, back.times, demos.channels["x"], back.channels["x"]):
         assert np.array_equal(t0, t1) and np.array_equal(x0, x1)  # repr of a float64 reads back to its bits
+
+
+_label = st.text(st.characters(whitelist_categories=("L", "N"), whitelist_characters="-_."), min_size=1, max_size=6)
+_name = st.text(st.characters(whitelist_categories=("L",)), min_size=1, max_size=5).filter(lambda n: n not in ("t", "demo"))
+_float = st.floats(allow_nan=False, allow_infinity=False, width=64)
+
+
+@settings(max_examples=25, deadline=None)
+@given(labels=st.lists(_label, min_size=1, max_size=4, unique=True), names=st.lists(_name, min_size=1, max_size=3,
+       unique=True), data=st.data())
+def test_any_demo_set_survives_a_csv_round_trip_bit_for_bit(tmp_path_factory, labels, names, data):
+    """Random labels, dimension names, lengths, times and values (any finite float64)."""
+    times, values = [], []
+    for _ in labels:
+        n = data.draw(st.integers(1, 5))
+        steps = data.draw(st.lists(st.floats(1e-6, 10.0), min_size=n, max_size=n))
+        times.append(np.cumsum(steps) - steps[0])
+        values.append(np.array(data.draw(st.lists(st.lists(_float, min_size=len(names), max_size=len(names)),
+                                                  min_size=n, max_size=n))))
+    demos = DemoSet("h", times, {"x": values}, {"dim_names": {"x": names}, "demo_labels": labels})
+    path = save_csv(demos, tmp_path_factory.mktemp("csv") / "h.csv")
+    back = load_csv(path)
+    assert back.meta["demo_labels"] == labels and back.meta["dim_names"]["x"] == names
+    for a, b in zip(demos.times + demos.channels["x"], back.times + back.channels["x"]):
+        assert np.array_equal(a, b)
 
 
 def test_csv_to_npz_to_csv_gives_the_same_file(tmp_path):
