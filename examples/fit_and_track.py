@@ -110,6 +110,7 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
     ap.add_argument("--write-data", type=Path, metavar="CSV", help="write the generated demonstrations here and stop")
     ap.add_argument("--n-basis", type=int, default=12)
     ap.add_argument("--plant", choices=("kinematic", "bullet"), default="kinematic")
+    ap.add_argument("--dt", type=float, help="control period, s (default 2 ms on the kinematic plant, 1 ms on pybullet)")
     ap.add_argument("--solver", default="bayes")
     ap.add_argument("--from-rest", action="store_true", help="start at rest at Q0, not at the ProMP's start state")
     args = ap.parse_args(argv)
@@ -121,7 +122,7 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
         return {}
     promp = fit_file(args.csv, FitOptions(n_basis=args.n_basis))
     q0, qd0 = (Q0, None) if args.from_rest else start_state(robot, "ee", promp, Q0)
-    dt = 1e-3 if args.plant == "bullet" else 2e-3
+    dt = args.dt if args.dt is not None else (1e-3 if args.plant == "bullet" else 2e-3)
     reach = FrameProMPTask(robot, "ee", RobustController(promp.controller(dt)), name="reach")
     ctrl = WholeBodyController(robot, PosturePrior(q0, kp=4.0, cov=1.0), [reach], args.solver)
     rec = Recorder()

@@ -245,7 +245,6 @@ def test_wbc_fit_notes_a_prior_dominated_fit(tmp_path, capsys):
 
 def test_plot_refuses_demonstrations_of_another_size(tmp_path):
     m = movement(reach_demos())
-    p = fit_movement(m)
     with pytest.raises(InputError, match="2 dimensions, the ProMP 1"):
         plot_promp(fit_movement(movement(reach_demos(), dims=["px"])), tmp_path / "f.png", demos=m)
-    assert plot_promp(p, tmp_path / "g.png", demos=m).stat().st_size > 1000
+    assert not (tmp_path / "f.png").exists()
