@@ -82,7 +82,6 @@ def from_mjcf(
     path: str | os.PathLike,
     *,
     frames: Mapping[str, FrameSpec] | None = None,
-    fixed_base: bool = True,
     name: str | None = None,
     gravity: Sequence[float] = (0.0, 0.0, -9.81),
     info: str = "",
@@ -108,8 +107,12 @@ def from_mjcf(
     (unlimited; give them with ``limit_overrides``, ``{joint: {"effort": N·m,
     "velocity": rad/s}}``).  A ball or free joint inside the tree, or several
     joints in one body, make a multi-DoF joint that this robot model refuses
-    (:class:`~wbc.errors.InputError` naming it); ``fixed_base=False`` puts a
-    free flyer at the root.
+    (:class:`~wbc.errors.InputError` naming it).  The base floats when the
+    root body has a ``<freejoint/>`` (alone in that body), MuJoCo's own way
+    of saying so: pinocchio 3.8's MJCF parser ignores a root joint passed to
+    it, so there is no ``fixed_base`` switch here; the robot then has
+    ``fixed_base = False`` and the free-flyer conventions of
+    :mod:`robots.model`.
 
     Refused with :class:`FileFormatError` naming the file: a file pinocchio
     cannot parse (with its message), and a joint that moves no mass (a
@@ -119,10 +122,9 @@ def from_mjcf(
     p = Path(path)
     if not p.is_file():
         raise FileFormatError(p, "no such MJCF file")
-    args = () if fixed_base else (pin.JointModelFreeFlyer(),)
     with _captured_stderr() as err:
         try:
-            model = pin.buildModelFromMJCF(str(p), *args)
+            model = pin.buildModelFromMJCF(str(p))
         except (ValueError, RuntimeError, OSError) as e:
             failure: Exception | None = e
         else:
@@ -136,11 +138,12 @@ def from_mjcf(
     _check_moving_mass(model, p)
     if limit_overrides:
         apply_limit_overrides(model, limit_overrides, p)
+    floating = model.njoints > 1 and model.joints[1].shortname() == "JointModelFreeFlyer"
     return PinocchioRobot(
         model,
         name or model.name or p.stem,
         urdf_path=p,
-        fixed_base=fixed_base,
+        fixed_base=not floating,
         frames=frames,
         gravity=gravity,
         info=info or f"MJCF {p.name} (pinocchio {pin.__version__})",

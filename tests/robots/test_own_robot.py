@@ -181,3 +181,21 @@ def test_bad_mjcf_files_are_named(tmp_path):
         '<joint name="j2" type="hinge" axis="0 1 0" range="-2 2"/>', '<joint name="j2" type="ball"/>'))
     with pytest.raises(InputError, match="joint 'j2' .* has 3 DoF"):
         robots.from_mjcf(ball)
+
+
+def test_an_mjcf_arm_on_a_free_base_and_with_limit_overrides(tmp_path):
+    """A ``<freejoint/>`` in the root body makes the base float (nq = nv + 1, the free-flyer conventions);
+    ``limit_overrides`` gives the effort and velocity limits that pinocchio does not read from MJCF."""
+    text = ARM_MJCF.format(angle="radian", lo="-2", hi="2", geom="").replace(
+        '<joint name="j1" type="hinge" axis="0 0 1" range="-2 2"/>', '<freejoint name="root"/>')
+    p = tmp_path / "free.xml"
+    p.write_text(text)
+    r = robots.from_mjcf(p, limit_overrides={"j2": {"effort": 12.0, "velocity": 3.0}})
+    assert not r.fixed_base and (r.nq, r.nv) == (9, 8) and r.joint_names[6:] == ("j2", "j3")
+    assert r.torque_limits[6] == 12.0 and r.velocity_limits[6] == 3.0
+    assert np.isinf(r.torque_limits[7]) and np.isinf(r.velocity_limits[:6]).all()
+    q = r.neutral()
+    q[:3] = (0.2, -0.1, 0.3)  # the base moved: every frame moves with it
+    fixed = robots.from_mjcf(mjcf(tmp_path))
+    assert fixed.fixed_base
+    assert np.allclose(r.frame_position(q, "tip"), fixed.frame_position(np.zeros(3), "tip") + (0.2, -0.1, 0.3))
