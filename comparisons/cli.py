@@ -8,7 +8,7 @@
     wbc compare --list               the experiments
     wbc demo                         the solvers side by side on a small problem
     wbc bench [solvers|promp|robots|control] [--json FILE] [--overwrite] [--quick]
-    wbc fit FILE --out PRIMITIVE [--n-basis N] [--shrinkage R] ...   a ProMP from your demonstrations
+    wbc fit FILE --out PRIMITIVE [--select | --n-basis N ...] ...    a ProMP from your demonstrations
     wbc show PRIMITIVE [--out PNG] [--demos FILE]                    its mean and ±2σ bands
 """
 

@@ -54,7 +54,7 @@ from wbc.promp import PriorWarning, ProMP
 from .demos.format import DemoSet, load_demos
 
 __all__ = ["CSV_DEMO", "CSV_TIME", "FitOptions", "Movement", "dim_names", "fit_file", "fit_movement", "load_csv",
-           "load_demo_file", "movement", "plot_promp", "save_csv", "summary"]
+           "load_demo_file", "movement", "plot_promp", "save_csv", "select_options", "summary"]
 
 #: The CSV column that labels each row's demonstration.
 CSV_DEMO = "demo"
@@ -325,6 +325,22 @@ def fit_movement(m: Movement, options: FitOptions = FitOptions()) -> ProMP:
     p.info["source"] = m.source
     p.info["demo_labels"] = list(m.labels)
     return p
+
+
+def select_options(m: Movement, options: FitOptions = FitOptions()) -> tuple[FitOptions, Any]:
+    """``options`` with ``n_basis``, ``shrinkage`` and ``shrinkage_target`` chosen by rule P1 of
+    docs/protocol.md (:func:`comparisons.experiments.protocol.choose_promp_settings`: the highest mean
+    held-out log-likelihood of the demonstrations, leave-one-out for up to ten, 5-fold above, over the
+    rule's grid), the other options kept in every candidate.  Returns the options and the
+    :class:`wbc.promp.selection.Selection` (its ``rule`` says how).  Needs at least 3 demonstrations."""
+    from .experiments.protocol import choose_promp_settings, p1_grid
+
+    fixed = {"width": options.width, "ridge": options.ridge, "prior_scale": options.prior_scale,
+             "prior_strength": options.prior_strength}
+    sel = choose_promp_settings(m.times, m.values, [{**c, **fixed} for c in p1_grid()])
+    best = sel.best
+    return FitOptions(best["n_basis"], options.width, options.ridge, options.prior_scale, options.prior_strength,
+                      best["shrinkage"], best["shrinkage_target"]), sel
 
 
 def fit_file(path: str | os.PathLike, options: FitOptions = FitOptions(), *, channel: str | None = None,

@@ -3,8 +3,8 @@ so that ``wbc --help`` does not load numpy).
 
 ::
 
-    wbc fit FILE --out PRIMITIVE [--n-basis N] [--width W] [--ridge R] [--shrinkage RHO]
-            [--shrinkage-target blocks|diagonal] [--prior-scale S] [--prior-strength K]
+    wbc fit FILE --out PRIMITIVE [--select | --n-basis N --shrinkage RHO --shrinkage-target T] [--width W] [--ridge R]
+            [--prior-scale S] [--prior-strength K]
             [--channel NAME] [--dims a,b,c] [--overwrite]
     wbc show PRIMITIVE [--out PNG] [--demos FILE [--channel NAME]] [--overwrite]
 """
@@ -29,14 +29,16 @@ def add_commands(sub: Any) -> None:
     f.add_argument("file", metavar="FILE", help="the demonstrations: .csv or .npz")
     f.add_argument("--out", metavar="PRIMITIVE", required=True, help="where to write the ProMP (.npz, a new file)")
     f.add_argument("--overwrite", action="store_true", help="allow --out to replace an existing file")
-    f.add_argument("--n-basis", type=_at_least(2), default=defaults.n_basis,
-                   help=f"basis functions per dimension (default {defaults.n_basis})")
+    f.add_argument("--select", action="store_true",
+                   help="choose --n-basis, --shrinkage and --shrinkage-target by held-out likelihood (rule P1 of "
+                        "docs/protocol.md; about 10 s for 10 demonstrations of 3 dimensions)")
+    f.add_argument("--n-basis", type=_at_least(2), help=f"basis functions per dimension (default {defaults.n_basis})")
     f.add_argument("--width", type=float, default=defaults.width, help="basis width in centre spacings (default 1)")
     f.add_argument("--ridge", type=float, default=defaults.ridge,
                    help=f"per-demonstration least-squares regularisation (default {defaults.ridge:g})")
-    f.add_argument("--shrinkage", type=float, default=defaults.shrinkage,
+    f.add_argument("--shrinkage", type=float,
                    help=f"ρ in [0, 1] of Σ_w towards --shrinkage-target (default {defaults.shrinkage})")
-    f.add_argument("--shrinkage-target", choices=("blocks", "diagonal"), default=defaults.shrinkage_target,
+    f.add_argument("--shrinkage-target", choices=("blocks", "diagonal"),
                    help="each dimension's own block of Σ_w (default), or its diagonal")
     f.add_argument("--prior-scale", type=float, default=defaults.prior_scale,
                    help=f"prior σ of Σ_w per dimension, times the dimension's std (default {defaults.prior_scale})")
@@ -67,14 +69,32 @@ def run_command(args: Any) -> int:
     """Run ``wbc fit`` or ``wbc show`` (errors of :mod:`wbc.errors` are reported by the caller)."""
     from wbc.promp import ProMP
 
-    from .userdata import FitOptions, fit_movement, load_demo_file, movement, plot_promp, quiet_prior_warning, summary
+    from wbc.errors import ConfigError
+
+    from .userdata import (FitOptions, fit_movement, load_demo_file, movement, plot_promp, quiet_prior_warning,
+                           select_options, summary)
 
     if args.command == "fit":
-        options = FitOptions(args.n_basis, args.width, args.ridge, args.prior_scale, args.prior_strength,
-                             args.shrinkage, args.shrinkage_target)
+        chosen = {"n_basis": args.n_basis, "shrinkage": args.shrinkage, "shrinkage_target": args.shrinkage_target}
+        given = [f"--{k.replace('_', '-')}" for k, v in chosen.items() if v is not None]
+        if args.select and given:
+            raise ConfigError(f"--select chooses --n-basis, --shrinkage and --shrinkage-target; drop {', '.join(given)}")
+        d = FitOptions()
+        options = FitOptions(d.n_basis if args.n_basis is None else args.n_basis, args.width, args.ridge,
+                             args.prior_scale, args.prior_strength,
+                             d.shrinkage if args.shrinkage is None else args.shrinkage,
+                             args.shrinkage_target or d.shrinkage_target)
         dims = [d.strip() for d in args.dims.split(",")] if args.dims else None
         m = movement(load_demo_file(args.file), args.channel, dims)
+        selection = None
+        if args.select:
+            options, selection = select_options(m, options)
+            print(f"chosen by rule P1 (docs/protocol.md): n_basis {options.n_basis}, shrinkage {options.shrinkage} "
+                  f"towards {options.shrinkage_target}; {selection.rule}")
         p, notes = quiet_prior_warning(fit_movement, m, options)
+        if selection is not None:
+            p.info["selection"] = {"rule": selection.rule, "best": selection.best,
+                                   "mean_heldout_loglik": max(sc for _, sc, _ in selection.scores)}
         for note in notes:
             print(f"wbc: note: {note}", file=sys.stderr)
         p.save(args.out)

@@ -248,3 +248,23 @@ def test_plot_refuses_demonstrations_of_another_size(tmp_path):
     with pytest.raises(InputError, match="2 dimensions, the ProMP 1"):
         plot_promp(fit_movement(movement(reach_demos(), dims=["px"])), tmp_path / "f.png", demos=m)
     assert not (tmp_path / "f.png").exists()
+
+
+def test_wbc_fit_select_chooses_by_rule_p1_and_records_it(tmp_path, capsys):
+    """``--select`` = ``choose_promp_settings`` (rule P1, leave-one-out here) on the same demonstrations, the
+    other options in every candidate; the choice and its rule are printed and kept in the primitive's info."""
+    from comparisons.experiments.protocol import choose_promp_settings, p1_grid
+
+    demos = reach_demos(n=4, seed=2)
+    csv_path = save_csv(demos, tmp_path / "d.csv")
+    out = tmp_path / "p.npz"
+    assert main(["fit", str(csv_path), "--out", str(out), "--select", "--ridge", "1e-6"]) == 0
+    m = movement(demos)
+    sel = choose_promp_settings(m.times, m.values, [{**c, "width": 1.0, "ridge": 1e-6, "prior_scale": 0.01,
+                                                     "prior_strength": 1.0} for c in p1_grid()])
+    p = ProMP.load(out)
+    assert p.basis.n_basis == sel.best["n_basis"] and p.info["shrinkage"] == sel.best["shrinkage"]
+    assert p.info["ridge"] == 1e-6 and p.info["selection"]["rule"] == sel.rule
+    assert "chosen by rule P1" in capsys.readouterr().out
+    assert main(["fit", str(csv_path), "--out", str(tmp_path / "q.npz"), "--select", "--shrinkage", "0.2"]) == 1
+    assert "--select chooses" in capsys.readouterr().err
