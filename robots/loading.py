@@ -5,10 +5,8 @@ from __future__ import annotations
 
 import os
 from collections.abc import Mapping, Sequence
-
 from pathlib import Path
 
-import numpy as np
 import pinocchio as pin
 
 from wbc.errors import FileFormatError
@@ -97,7 +95,7 @@ def from_mjcf(
     an MJCF robot raises :class:`FileFormatError` (convert the model to a URDF
     for torque control in pybullet).
 
-    What pinocchio 3.8 reads (docs/userdata.md, checked by tests/robots/test_mjcf.py
+    What pinocchio 3.8 reads (docs/userdata.md, checked by tests/robots/test_own_robot.py
     against the same arm as a URDF): hinge and slide joints, ``range`` in the
     units of ``<compiler angle=...>`` (MuJoCo's default is degrees), bodies'
     ``<inertial>`` and, without one, the inertia of their geoms from ``mass``

@@ -42,6 +42,8 @@ def test_without_names_the_default_is_x0_to_xd_and_the_file_is_unchanged():
     (["x", "x", "z"], r"repeat: \['x'\]"),
     (["x", "", "z"], "non-empty string"),
     ("xyz", "must be a list of 3 strings"),
+    (3, "must be a list of 3 strings"),
+    ([1, 2, 3], "non-empty string, got 1"),
 ])
 def test_bad_names_are_refused(names, match):
     with pytest.raises(InputError, match=match):
@@ -57,3 +59,8 @@ def test_a_file_with_bad_names_is_refused_naming_the_entry(tmp_path):
     npzfile.write(tmp_path / "bad.npz", npzfile.Header("wbc.promp", 1, "promp"), entries)
     with pytest.raises(FileFormatError, match="promp: ProMP info: dim_names has 2 names for 3 dimensions"):
         ProMP.load(tmp_path / "bad.npz")
+
+
+def test_names_may_come_as_a_numpy_array_of_text():
+    p = ProMP.fit(*demos(d=2), n_basis=5, dim_names=np.array(["a", "b"]))
+    assert p.dim_names == ("a", "b") and all(type(n) is str for n in p.dim_names)

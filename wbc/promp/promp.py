@@ -123,9 +123,9 @@ def demo_weights(times: Sequence[ArrayLike], demos: Sequence[ArrayLike], basis: 
 
 def check_dim_names(names: object, n_dims: int, what: str) -> tuple[str, ...]:
     """``names`` as a tuple of ``n_dims`` distinct non-empty strings; :class:`InputError` naming ``what`` otherwise."""
-    if isinstance(names, str) or not isinstance(names, Sequence):
+    if isinstance(names, (str, bytes)) or not hasattr(names, "__iter__"):
         raise InputError(f"{what}: dim_names must be a list of {n_dims} strings, got {names!r}")
-    names = tuple(names)
+    names = tuple(str(n) if isinstance(n, np.str_) else n for n in names)
     if len(names) != n_dims:
         raise InputError(f"{what}: dim_names has {len(names)} names for {n_dims} dimensions: {list(names)}")
     for name in names:
