@@ -125,6 +125,9 @@ def load_csv(path: str | os.PathLike, *, name: str | None = None, channel: str =
     repeated = sorted({h for h in header if header.count(h) > 1})
     if repeated:
         raise FileFormatError(p, f"line {head_line} (the header) names a column twice: {repeated}")
+    if len(header) == 1 and any(sep in header[0] for sep in ";\t"):
+        raise FileFormatError(p, f"line {head_line} (the header) is one column {header[0]!r}: the columns must be "
+                                 f"separated by commas, e.g. {example!r}")
     for required, what in ((CSV_DEMO, "which demonstration a row belongs to"), (CSV_TIME, "time in seconds")):
         if required not in header:
             raise FileFormatError(p, f"line {head_line} (the header) has no column {required!r} ({what}); "

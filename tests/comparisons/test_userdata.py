@@ -138,6 +138,7 @@ def test_npz_without_names_gets_channel_index_names_and_dims_select_columns(tmp_
     ("demo,t,x\n0,0.0,1\n0,0.0,2\n", "line 3, column 't': t = 0.0 s is not after"),
     ("demo,t,x\n0,0.0,1\n1,0.0,1\n0,0.1,2\n", "line 4: demonstration '0' appears again after '1'"),
     ("demo,t,x\n,0.0,1\n", "line 2, column 'demo': empty"),
+    ("demo;t;x\n0;0.0;1\n", "one column 'demo;t;x': the columns must be separated by commas"),
 ])
 def test_a_bad_csv_is_refused_naming_the_line_and_column(tmp_path, text, match):
     p = write(tmp_path, text)
