@@ -38,3 +38,40 @@ def choose_promp_settings(times: Sequence[np.ndarray], demos: Sequence[np.ndarra
     N = len(demos)
     return cross_validate(times, demos, p1_grid() if candidates is None else candidates,
                           folds=None if N <= 10 else 5)
+
+
+def _library_adaptation_sets(demo_seed: int = 7, demos: int = 10) -> dict[str, tuple[list, list]]:
+    """library-adaptation's training demonstrations, drawn as the experiment draws them (same seed, same order)."""
+    import robots
+    from comparisons.demos import iiwa_library as scen
+
+    robot = robots.load("kuka_iiwa")
+    rng = np.random.default_rng(demo_seed)
+    sets: dict[str, tuple[list, list]] = {}
+    for obj in ("bottle", "peg", "button"):
+        d = scen.library_demos(robot, obj, demos, rng)
+        sets[f"{obj}/joint"] = (d.times, d.channels["q"])
+        sets[f"{obj}/ee"] = (d.times, d.channels["ee"])
+    av = scen.avoidance_demos(robot, demos, rng)
+    sets["avoid/joint"] = (av.times, av.channels["q"])
+    return sets
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m comparisons.experiments.protocol``: what rule P1 chooses for library-adaptation's primitives
+    (training demonstrations only), beside the setting its figures use today (15, 0.5, diagonal)."""
+    from wbc.blas import blas_threads
+
+    with blas_threads(1):
+        for name, (t, y) in _library_adaptation_sets().items():
+            sel = choose_promp_settings(t, y)
+            rows = {(r["n_basis"], r["shrinkage"], r["shrinkage_target"]): r for r in sel.table()}
+            b = rows[(sel.best["n_basis"], sel.best["shrinkage"], sel.best["shrinkage_target"])]
+            today = rows[(15, 0.5, "diagonal")]
+            print(f"{name}: P1 chose {sel.best} ({b['mean']:.1f} ± {b['sem']:.1f} nats); "
+                  f"today's (15, 0.5, diagonal) {today['mean']:.1f} ± {today['sem']:.1f}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
