@@ -4,6 +4,7 @@
 
     wbc compare EXPERIMENT [--solver NAME] [--config FILE] [--trials N] [--seed S] [--smoke]
                            [--out DIR] [--json FILE] [--overwrite] [--workers N]
+                           [--seeds N] [--executor process|ray] [--address ADDR]
     wbc compare all [...]            every experiment
     wbc compare --list               the experiments
     wbc demo                         the solvers side by side on a small problem
@@ -58,7 +59,7 @@ def _compare(args: argparse.Namespace) -> int:
 
     from .outdir import new_run_dir
     from .peers import register_peers
-    from .runner import execute, plan_experiment
+    from .runner import check_executor, execute, plan_experiment, plan_seeds
 
     out = Path(args.out) if args.out is not None else None  # checked and created by main
     json_path = Path(args.json) if args.json is not None else None
@@ -72,13 +73,19 @@ def _compare(args: argparse.Namespace) -> int:
     if args.solver:
         solver = solver_config({"name": args.solver, **(solver.options if solver and solver.name == args.solver else {})})
     seed = args.seed if args.seed is not None else (seed if seed is not None else 0)  # --seed wins over the file
-    plans = [plan_experiment(name, solver=solver, overrides=overrides, trials=args.trials, seed=seed, smoke=args.smoke)
-             for name in names]  # every setting of every experiment checked before the first trial
+    if args.seeds is None:
+        plans = [plan_experiment(name, solver=solver, overrides=overrides, trials=args.trials, seed=seed,
+                                 smoke=args.smoke) for name in names]  # every setting checked before the first trial
+    else:
+        plans = [plan_seeds(name, args.seeds, solver=solver, overrides=overrides, trials=args.trials, seed=seed,
+                            smoke=args.smoke) for name in names]
+    check_executor(args.executor, args.address)
     if out is None:
         out = new_run_dir(args.experiment)
     for plan in plans:
         try:
-            r = execute(plan, out=out, json_path=json_path, workers=args.workers)
+            r = execute(plan, out=out, json_path=json_path, workers=args.workers, executor=args.executor,
+                        address=args.address)
         except KeyboardInterrupt:
             print(f"wbc: {plan.name} stopped; its finished trials are in {out / (plan.name + '.incomplete.json')}",
                   file=sys.stderr)
@@ -118,6 +125,12 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--json", metavar="FILE", help="also write the JSON here (a new file)")
     c.add_argument("--overwrite", action="store_true", help="allow --out and --json to replace earlier results")
     c.add_argument("--workers", type=_at_least(1), help="trials in parallel processes (>= 1; default: all cores)")
+    c.add_argument("--seeds", type=_at_least(1), help="N independent demonstration sets, figures as mean and 95 %% "
+                   "interval over them (>= 1; docs/experiments.md, 'Seeds and clusters')")
+    c.add_argument("--executor", choices=["process", "ray"], default="process",
+                   help="where trials run: local processes (default) or Ray tasks (needs the ray extra)")
+    c.add_argument("--address", metavar="ADDR", help="with --executor ray: join the Ray cluster at ADDR "
+                   "(HOST:PORT or 'auto') instead of starting a local Ray")
     sub.add_parser("demo", help="the solver backends side by side on a small problem")
     b = sub.add_parser("bench", help="benchmarks (median µs, ratios to a peer measured in the same run)")
     b.add_argument("what", nargs="?", default="solvers", choices=["solvers", "promp", "robots", "control"])

@@ -31,6 +31,11 @@ class Experiment(ABC):
     default_solver: ClassVar[SolverConfig] = SolverConfig("bayes")
     #: The runs that do not enforce the robot's limits even with ``limits = true``, and why ("" for none).
     unlimited_runs: ClassVar[str] = ""
+    #: The setting that ``--seeds N`` drives (:mod:`comparisons.seeds`): a field that seeds the demonstration
+    #: set (``"demo_seed"``: N runs, one per demonstration set), ``"trials"`` when every trial draws its own
+    #: set (N trials), or None: ``--seeds`` is refused, with ``seeds_refusal`` saying why.
+    seeds_by: ClassVar[str | None] = None
+    seeds_refusal: ClassVar[str] = ""
 
     @abstractmethod
     def settings(self, smoke: bool) -> Settings:

@@ -1,10 +1,13 @@
-"""Run an experiment: seeded trials (serial or in processes), then JSON, Markdown, PNG.
+"""Run an experiment: seeded trials (serial, in processes or on Ray), then JSON, Markdown, PNG.
 
 Same seed, same numbers: each trial gets its own seed from
 ``numpy.random.SeedSequence(seed).spawn``, trials are collected in index
 order, and wall-clock figures go under the top-level ``timing`` key and the
 settings under ``settings``, so that everything else in the JSON is
-reproducible to the bit whatever ``--workers`` is.
+reproducible to the bit whatever ``--workers`` is and whichever executor
+(``process`` or ``ray``, :mod:`comparisons.cluster`) runs the trials.
+With ``seeds`` (:func:`plan_seeds`), N demonstration sets are run and their
+figures combined into intervals (:mod:`comparisons.seeds`).
 
 A run keeps what it computed (docs/experiments.md, "Where results go"):
 
@@ -30,12 +33,12 @@ import platform
 import signal
 import sys
 import time
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
 from importlib import metadata
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
@@ -48,6 +51,10 @@ from .experiment import Experiment
 from .outdir import prepare_file, prepare_out, write_atomic
 from .peers import register_peers
 from .settings import Settings
+
+#: Where trials run: this process or a pool of processes (``process``), or Ray tasks (``ray``).
+Executor = Literal["process", "ray"]
+EXECUTORS: tuple[str, ...] = ("process", "ray")
 
 
 class Interrupted(KeyboardInterrupt):
@@ -113,6 +120,67 @@ def plan_experiment(name: str, *, solver: SolverConfig | None = None, overrides:
     return Plan(name, settings, solver, seed, smoke, tuple(trial_seeds(seed, exp.n_trials(settings))))
 
 
+@dataclass(frozen=True)
+class SeedsPlan:
+    """A run with ``--seeds n``: ``n`` independent demonstration sets (:mod:`comparisons.seeds`).
+
+    ``by`` is the setting that ``--seeds`` drives (:attr:`Experiment.seeds_by`): with ``"trials"`` one group,
+    the plan of ``n`` trials (a trial is a demonstration set); with a demonstration-seed field, ``n`` groups,
+    the plan of seed ``k`` with that field set to its value and its own trial seeds.
+    """
+
+    name: str
+    by: str
+    n: int
+    groups: tuple[Plan, ...]
+
+    @property
+    def experiment(self) -> Experiment:
+        return registry.get(self.name)
+
+
+def plan_seeds(name: str, seeds: int, *, solver: SolverConfig | None = None,
+               overrides: Mapping[str, Any] | None = None, trials: int | None = None, seed: int = 0,
+               smoke: bool = False) -> SeedsPlan:
+    """Check a run of ``name`` on ``seeds`` demonstration sets before it starts (``ConfigError`` naming what is
+    wrong, or the experiment that cannot take ``--seeds``)."""
+    from . import seeds as sd
+
+    n = _count(seeds, "seeds", 1)
+    exp = registry.get(name)
+    by = exp.seeds_by
+    if by is None:
+        raise ConfigError(f"experiment {name!r} cannot take --seeds: {exp.seeds_refusal or 'it has no demonstration seed'}")
+    if by == "trials":
+        if trials is not None or (overrides and "trials" in overrides):
+            raise ConfigError(f"experiment {name!r}: every trial draws its own demonstration set, so --seeds N is "
+                              f"its number of trials; give --seeds or --trials ([experiment] trials), not both")
+        plan = plan_experiment(name, solver=solver, overrides=overrides, trials=n, seed=seed, smoke=smoke)
+        if len(plan.seeds) != plan.settings.trials:
+            raise ConfigError(f"experiment {name!r} runs {len(plan.seeds)} trials for trials = "
+                              f"{plan.settings.trials}: its trials are not demonstration sets one to one")
+        return SeedsPlan(name, by, n, (plan,))
+    base = plan_experiment(name, solver=solver, overrides=overrides, trials=trials, seed=seed, smoke=smoke)
+    if by not in {f for f in base.settings.as_dict()}:
+        raise ConfigError(f"experiment {name!r}: its demonstration seed {by!r} is not one of its settings")
+    values = sd.demo_seeds(base.seed, n, getattr(base.settings, by))
+    groups = [base]
+    for k in range(1, n):
+        settings = base.settings.replace({by: values[k]}, "--seeds", experiment=name)
+        groups.append(Plan(name, settings, base.solver, base.seed, smoke,
+                           tuple(sd.group_trial_seeds(base.seed, k, exp.n_trials(settings)))))
+    return SeedsPlan(name, by, n, tuple(groups))
+
+
+def check_executor(executor: str, address: str | None) -> tuple[Executor, str | None]:
+    """``(executor, address)`` checked: a known executor, an address only with Ray (``ConfigError``)."""
+    if executor not in EXECUTORS:
+        raise ConfigError(f"unknown executor {executor!r}; valid: {', '.join(EXECUTORS)}")
+    if address is not None and executor != "ray":
+        raise ConfigError("--address names a Ray cluster: it needs --executor ray")
+    return executor, address  # type: ignore[return-value]
+
+
 def _worker_init() -> None:
     """In each worker process: Ctrl-C is the parent's to handle, SIGTERM ends the worker, peers are known."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
@@ -120,13 +188,19 @@ def _worker_init() -> None:
     register_peers()
 
 
-def _run_trial(args: tuple[str, int, int, Settings, SolverConfig]) -> tuple[int, dict[str, Any], float]:
-    name, index, seed, settings, solver = args
+#: One trial to run: ``(key, experiment name, index, seed, settings, solver)``; the key is the trial's index,
+#: or ``(seed number, index)`` in a run with ``--seeds``.
+Job = tuple[Any, str, int, int, Settings, SolverConfig]
+
+
+def _run_trial(job: Job) -> tuple[Any, dict[str, Any], float]:
+    """``(key, trial, seconds)`` of one job; the same function in this process, a pool's worker or a Ray task."""
+    key, name, index, seed, settings, solver = job
     exp = registry.get(name)
     t0 = time.perf_counter()
     with blas_threads(1):  # small matrices: a second BLAS thread only spin-waits (wbc.blas)
         out = exp.trial(index, seed, settings, solver)
-    return index, out, time.perf_counter() - t0
+    return key, out, time.perf_counter() - t0
 
 
 class Progress:
@@ -164,14 +238,37 @@ def _settings_json(plan: Plan) -> dict[str, Any]:
             "trial_seeds": list(plan.seeds), "smoke": plan.smoke, "versions": versions()}
 
 
+def _seeds_settings_json(plan: SeedsPlan) -> dict[str, Any]:
+    """Seed 0's settings (the run's own), and what ``--seeds`` varied: ``seeds = {n, by, values}``."""
+    out = _settings_json(plan.groups[0])
+    if plan.by == "trials":
+        out["seeds"] = {"n": plan.n, "by": "trials", "values": list(plan.groups[0].seeds)}
+    else:
+        del out["trial_seeds"]  # each seed's are in its entry
+        out["seeds"] = {"n": plan.n, "by": plan.by, "values": [getattr(p.settings, plan.by) for p in plan.groups]}
+    return out
+
+
 def _dumps(x: Any, indent: int | None = 2) -> str:
     return json.dumps(x, indent=indent, default=_jsonable)
 
 
-def _trials(plan: Plan, workers: int) -> Iterator[tuple[int, dict[str, Any], float]]:
-    """``(index, trial, seconds)`` as the trials finish: in this process, or in a pool that is terminated
-    (its workers killed) however the caller stops iterating — done, interrupted, or failed."""
-    jobs = [(plan.name, i, s, plan.settings, plan.solver) for i, s in enumerate(plan.seeds)]
+def _jobs(plan: Plan, group: int | None = None) -> list[Job]:
+    """The plan's trials as jobs, keyed by index (or by ``(group, index)``)."""
+    return [(i if group is None else (group, i), plan.name, i, s, plan.settings, plan.solver)
+            for i, s in enumerate(plan.seeds)]
+
+
+def _trials(jobs: Sequence[Job], workers: int, executor: Executor = "process",
+            address: str | None = None) -> Iterator[tuple[Any, dict[str, Any], float]]:
+    """``(key, trial, seconds)`` as the trials finish: in this process, in a pool that is terminated (its
+    workers killed) however the caller stops iterating — done, interrupted, or failed —, or as Ray tasks
+    (:mod:`comparisons.cluster`), cancelled the same way."""
+    if executor == "ray":
+        from .cluster import ray_trials
+
+        yield from ray_trials(_run_trial, jobs, workers, address)
+        return
     if workers <= 1 or len(jobs) <= 1:
         for job in jobs:
             yield _run_trial(job)
@@ -192,37 +289,70 @@ def _stopped(e: BaseException) -> str:
     return f"failed: {type(e).__name__}: {e}"
 
 
-def execute(plan: Plan, *, out: Path | None = None, json_path: Path | None = None, workers: int | None = None,
-            progress: bool | None = None) -> dict[str, Any]:
-    """Run a checked plan (see the module docstring for what is written when); returns the result dict."""
-    exp = plan.experiment
-    workers = (os.cpu_count() or 1) if workers is None else _count(workers, "workers", 1)
-    n = len(plan.seeds)
-    settings_json = _settings_json(plan)
-    partial = out / f"{plan.name}.incomplete.json" if out is not None else None
-    done: dict[int, dict[str, Any]] = {}
-    trial_time = [0.0] * n
+def _run_jobs(name: str, jobs: Sequence[Job], *, workers: int, executor: Executor, address: str | None,
+              partial: Path | None, settings_json: dict[str, Any], progress: bool | None
+              ) -> tuple[dict[Any, dict[str, Any]], dict[Any, float]]:
+    """Every job's trial and seconds by key; ``partial`` (if given) rewritten after each finished trial, and
+    with why the run stopped if it does (the exception is raised again)."""
+    done: dict[Any, dict[str, Any]] = {}
+    seconds: dict[Any, float] = {}
+    n = len(jobs)
+    order = {job[0]: i for i, job in enumerate(jobs)}
 
     def save_progress(status: str) -> None:
         if partial is not None:
-            write_atomic(partial, _dumps({"experiment": plan.name, "incomplete": True, "status": status,
+            keys = sorted(done, key=order.__getitem__)
+            write_atomic(partial, _dumps({"experiment": name, "incomplete": True, "status": status,
                                           "trials_done": len(done), "trials_total": n, "settings": settings_json,
-                                          "trials": {str(i): done[i] for i in sorted(done)}}, indent=None))
+                                          "trials": {_key_text(k): done[k] for k in keys}}, indent=None))
 
-    t0 = time.perf_counter()
-    bar = Progress(n, plan.name, progress)
+    bar = Progress(n, name, progress)
     save_progress("running")
-    running = _trials(plan, workers)
+    running = _trials(jobs, workers, executor, address)
     try:
-        for i, r, dt in running:
-            done[i], trial_time[i] = r, dt
+        for key, r, dt in running:
+            done[key], seconds[key] = r, dt
             bar.update()
             save_progress("running")
     except BaseException as e:
         running.close()  # the workers first: a stop takes effect at once
         save_progress(_stopped(e))
         raise
+    return done, seconds
+
+
+def _key_text(key: Any) -> str:
+    return "/".join(map(str, key)) if isinstance(key, tuple) else str(key)
+
+
+def _with_limits(exp: Experiment, settings: Settings, report: str) -> str:
+    title, _, rest = report.partition("\n")
+    return f"{title}\n\n{exp.limits_statement(settings)}\n{rest}"
+
+
+def execute(plan: Plan | SeedsPlan, *, out: Path | None = None, json_path: Path | None = None,
+            workers: int | None = None, progress: bool | None = None, executor: Executor = "process",
+            address: str | None = None) -> dict[str, Any]:
+    """Run a checked plan (see the module docstring for what is written when); returns the result dict.
+
+    ``executor``: ``"process"`` (this process, or a pool of ``workers`` processes) or ``"ray"`` (Ray tasks on
+    a local Ray of ``workers`` CPUs, or on the cluster at ``address``: :mod:`comparisons.cluster`); the
+    JSON is the same to the bit whichever runs the trials, timing aside.
+    """
+    exp = plan.experiment
+    workers = (os.cpu_count() or 1) if workers is None else _count(workers, "workers", 1)
+    executor, address = check_executor(executor, address)
+    if isinstance(plan, SeedsPlan):
+        return _execute_seeds(plan, exp, out=out, json_path=json_path, workers=workers, progress=progress,
+                              executor=executor, address=address)
+    n = len(plan.seeds)
+    settings_json = _settings_json(plan)
+    partial = out / f"{plan.name}.incomplete.json" if out is not None else None
+    t0 = time.perf_counter()
+    done, seconds = _run_jobs(plan.name, _jobs(plan), workers=workers, executor=executor, address=address,
+                              partial=partial, settings_json=settings_json, progress=progress)
     trials_out = [done[i] for i in range(n)]
+    trial_time = [seconds[i] for i in range(n)]
     figures = exp.summarize(trials_out, plan.settings)
     wall = time.perf_counter() - t0
     result: dict[str, Any] = {
@@ -231,13 +361,11 @@ def execute(plan: Plan, *, out: Path | None = None, json_path: Path | None = Non
         "figures": figures,
         "trials": trials_out,
         "settings": settings_json,
-        "timing": {"wall_s": wall, "trial_s": trial_time, "workers": workers},
+        "timing": _timing(wall, trial_time, workers, executor, address),
     }
-    report = exp.report(figures, plan.settings, plan.solver)
-    title, _, rest = report.partition("\n")
-    report = f"{title}\n\n{exp.limits_statement(plan.settings)}\n{rest}"
+    report = _with_limits(exp, plan.settings, exp.report(figures, plan.settings, plan.solver))
     if out is not None:
-        _write_results(exp, plan, result, report, out)
+        _write_results(exp, plan.name, plan.settings, result, report, out)
         partial.unlink()
     if json_path is not None:
         write_atomic(json_path, _dumps(result))
@@ -245,12 +373,84 @@ def execute(plan: Plan, *, out: Path | None = None, json_path: Path | None = Non
     return result
 
 
-def _write_results(exp: Experiment, plan: Plan, result: dict[str, Any], report: str, out: Path) -> None:
-    """PNG figures, the Markdown report, then the JSON, each renamed into ``out`` once complete."""
-    staging = out / f".{plan.name}.staging-{os.getpid()}"
+def _timing(wall: float, trial_time: list[Any], workers: int, executor: Executor, address: str | None
+            ) -> dict[str, Any]:
+    """The run's wall-clock figures and where it ran (the one part of the JSON that differs run to run)."""
+    timing: dict[str, Any] = {"wall_s": wall, "trial_s": trial_time, "workers": workers}
+    if executor != "process":
+        timing["executor"] = executor
+        timing["address"] = address
+    return timing
+
+
+def _execute_seeds(plan: SeedsPlan, exp: Experiment, *, out: Path | None, json_path: Path | None, workers: int,
+                   progress: bool | None, executor: Executor, address: str | None) -> dict[str, Any]:
+    """Run every seed's trials in one pool (or on Ray), then each seed's figures and their aggregate."""
+    from . import seeds as sd
+
+    settings_json = _seeds_settings_json(plan)
+    partial = out / f"{plan.name}.incomplete.json" if out is not None else None
+    jobs = [job for g, p in enumerate(plan.groups) for job in _jobs(p, g)]
+    t0 = time.perf_counter()
+    done, seconds = _run_jobs(plan.name, jobs, workers=workers, executor=executor, address=address,
+                              partial=partial, settings_json=settings_json, progress=progress)
+    groups = [[done[(g, i)] for i in range(len(p.seeds))] for g, p in enumerate(plan.groups)]
+    trial_time = [[seconds[(g, i)] for i in range(len(p.seeds))] for g, p in enumerate(plan.groups)]
+    entries: list[dict[str, Any]] = []
+    if plan.by == "trials":  # one group; a trial is a demonstration set
+        (p,) = plan.groups
+        for k, (s, t) in enumerate(zip(p.seeds, groups[0])):
+            entries.append({"seed": k, "trial_seed": s, "figures": exp.summarize([t], p.settings), "trials": [t]})
+        pooled = exp.summarize(groups[0], p.settings)
+        shown, shown_trials, shown_settings = pooled, groups[0], p.settings
+        which = f"The experiment's own report of all {plan.n} demonstration sets together"
+    else:
+        for k, (p, ts) in enumerate(zip(plan.groups, groups)):
+            entries.append({"seed": k, plan.by: getattr(p.settings, plan.by), "trial_seeds": list(p.seeds),
+                            "figures": exp.summarize(ts, p.settings), "trials": ts})
+        pooled = None
+        p0 = plan.groups[0]
+        shown, shown_trials, shown_settings = entries[0]["figures"], groups[0], p0.settings
+        which = (f"The experiment's own report of seed 0 ({plan.by} = {getattr(p0.settings, plan.by)}, the "
+                 "run without --seeds)")
+    figures = sd.aggregate([e["figures"] for e in entries])
+    wall = time.perf_counter() - t0
+    result: dict[str, Any] = {
+        "experiment": plan.name,
+        "section": exp.section,
+        "figures": figures,
+        "seeds": entries,
+        **({"pooled": pooled} if pooled is not None else {}),
+        "settings": settings_json,
+        "timing": _timing(wall, trial_time, workers, executor, address),
+    }
+    own = exp.report(shown, shown_settings, plan.groups[0].solver)
+    report = "\n".join([
+        f"# {plan.name} (Sec. {exp.section}): {plan.n} demonstration seeds", "",
+        exp.limits_statement(plan.groups[0].settings), "",
+        sd.describe(plan.by, plan.n, plan.groups[0].seed), "",
+        *sd.table(figures), "",
+        f"## {which}", "",
+        "\n".join("#" + line if line.startswith("#") else line for line in own.splitlines())])
+    if out is not None:
+        _write_results(exp, plan.name, plan.groups[0].settings, result, report, out,
+                       plots=(shown, shown_trials, shown_settings))
+        partial.unlink()
+    if json_path is not None:
+        write_atomic(json_path, _dumps(result))
+    result["report"] = report
+    return result
+
+
+def _write_results(exp: Experiment, name: str, settings: Settings, result: dict[str, Any], report: str, out: Path,
+                   plots: tuple[Any, Any, Settings] | None = None) -> None:
+    """PNG figures (of ``plots`` = (figures, trials, settings), default the result's), the Markdown report,
+    then the JSON, each renamed into ``out`` once complete."""
+    staging = out / f".{name}.staging-{os.getpid()}"
     staging.mkdir(exist_ok=True)
+    figures, trials, plot_settings = plots if plots is not None else (result["figures"], result["trials"], settings)
     try:
-        files = exp.plots(result["figures"], result["trials"], plan.settings, staging)
+        files = exp.plots(figures, trials, plot_settings, staging)
         for f in files:
             os.replace(staging / f, out / f)
     finally:
@@ -258,26 +458,33 @@ def _write_results(exp: Experiment, plan: Plan, result: dict[str, Any], report: 
             leftover.unlink()
         staging.rmdir()
     result["figures_files"] = files
-    write_atomic(out / f"{plan.name}.md", report + "\n")
-    write_atomic(out / f"{plan.name}.json", _dumps(result))
+    write_atomic(out / f"{name}.md", report + "\n")
+    write_atomic(out / f"{name}.json", _dumps(result))
 
 
 def run_experiment(name: str, *, solver: SolverConfig | None = None, overrides: Mapping[str, Any] | None = None,
                    trials: int | None = None, seed: int = 0, smoke: bool = False, out: str | Path | None = None,
                    json_path: str | Path | None = None, workers: int | None = None,
-                   progress: bool | None = None, overwrite: bool = False) -> dict[str, Any]:
+                   progress: bool | None = None, overwrite: bool = False, seeds: int | None = None,
+                   executor: Executor = "process", address: str | None = None) -> dict[str, Any]:
     """Run ``name``; returns the result dict written to JSON.
 
-    Everything is checked before the first trial (:func:`plan_experiment`); ``out``
-    must be absent or empty and ``json_path`` absent, unless ``overwrite``
-    (:mod:`comparisons.outdir`).
+    Everything is checked before the first trial (:func:`plan_experiment`, or :func:`plan_seeds` with
+    ``seeds``); ``out`` must be absent or empty and ``json_path`` absent, unless ``overwrite``
+    (:mod:`comparisons.outdir`).  ``executor``, ``address``: see :func:`execute`.
     """
-    plan = plan_experiment(name, solver=solver, overrides=overrides, trials=trials, seed=seed, smoke=smoke)
+    plan: Plan | SeedsPlan
+    if seeds is None:
+        plan = plan_experiment(name, solver=solver, overrides=overrides, trials=trials, seed=seed, smoke=smoke)
+    else:
+        plan = plan_seeds(name, seeds, solver=solver, overrides=overrides, trials=trials, seed=seed, smoke=smoke)
     if workers is not None:
         _count(workers, "workers", 1)
+    check_executor(executor, address)
     out_dir = prepare_out(out, overwrite) if out is not None else None
     json_file = prepare_file(json_path, overwrite) if json_path is not None else None
-    return execute(plan, out=out_dir, json_path=json_file, workers=workers, progress=progress)
+    return execute(plan, out=out_dir, json_path=json_file, workers=workers, progress=progress, executor=executor,
+                   address=address)
 
 
 def _jsonable(x: Any) -> Any:

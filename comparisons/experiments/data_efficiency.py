@@ -136,6 +136,7 @@ class DataEfficiency(Experiment):
     name = "data-efficiency"
     section = "V-C, Fig. 6-7"
     summary = "two-arm planar robot: per-end-effector primitives (prioritized) vs one primitive per task combination"
+    seeds_by = "trials"
 
     def settings(self, smoke: bool) -> DataEfficiencySettings:
         return SMOKE if smoke else FULL

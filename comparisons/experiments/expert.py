@@ -167,6 +167,7 @@ class Expert(Experiment):
     name = "expert"
     section = "V-B, Fig. 4-5"
     summary = "two-arm planar robot and iCub: learned hip movement + expert PD attractors on the end-effectors"
+    seeds_by = "trials"
 
     def settings(self, smoke: bool) -> ExpertSettings:
         return SMOKE if smoke else FULL

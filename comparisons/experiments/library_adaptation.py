@@ -119,6 +119,7 @@ class LibraryAdaptation(Experiment):
     name = "library-adaptation"
     section = "V-E, Table III"
     summary = "iiwa: adapt a 3-primitive library to an obstacle by prioritizing an avoidance primitive"
+    seeds_by = "demo_seed"
 
     def settings(self, smoke: bool) -> LibrarySettings:
         return SMOKE if smoke else FULL

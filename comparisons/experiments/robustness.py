@@ -434,6 +434,7 @@ class Robustness(Experiment):
     name = "robustness"
     section = "issue 11"
     summary = "iiwa: success rate of every backend under pushes, noise, delay, model error and weak actuators"
+    seeds_by = "demo_seed"
 
     def settings(self, smoke: bool) -> RobustnessSettings:
         return SMOKE if smoke else FULL

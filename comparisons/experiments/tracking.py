@@ -164,6 +164,7 @@ class Tracking(Experiment):
     name = "tracking"
     section = "V-A, Fig. 2–3"
     summary = "planar 7-link arm: joint + task-space ProMPs combined; reproduction, via-points at 0.66 s, robust vs plain"
+    seeds_by = "demo_seed"
 
     def settings(self, smoke: bool) -> TrackingSettings:
         return SMOKE if smoke else FULL

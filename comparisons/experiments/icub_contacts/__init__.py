@@ -61,6 +61,7 @@ class ICubContacts(Experiment):
     name = "icub-contacts"
     section = "V-D, Table II"
     summary = "floating iCub in pybullet: left-hand supporting contact + right-hand reach beyond the feet, nine combinations"
+    seeds_by = "trials"
 
     def settings(self, smoke: bool) -> ICubContactsSettings:
         return SMOKE if smoke else FULL

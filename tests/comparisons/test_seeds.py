@@ -1,0 +1,129 @@
+"""``--seeds N`` and ``--executor ray``: seeds derived from the run's seed alone, seed 0 the run without
+``--seeds``, intervals over the seeds, the same JSON whatever runs the trials."""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy import stats
+
+from comparisons import registry, seeds
+from comparisons.cli import main
+from comparisons.runner import plan_seeds, run_experiment
+from wbc.errors import ConfigError
+
+
+@pytest.fixture
+def seedy(monkeypatch):
+    for name, cls in (("seedy", "Seedy"), ("seedy-trials", "SeedyTrials"), ("unseeded", "Unseeded")):
+        monkeypatch.setitem(registry.EXPERIMENTS, name, ("tests.comparisons.seedy", cls))
+    return "seedy"
+
+
+def without_timing(result: dict) -> str:
+    return json.dumps({k: v for k, v in result.items() if k not in ("timing", "report")}, sort_keys=True)
+
+
+def test_seed_0_is_the_run_without_seeds_and_its_figures_are_the_experiments_own(seedy):
+    plain = run_experiment("seedy", seed=3, workers=1)
+    multi = run_experiment("seedy", seeds=3, seed=3, workers=1)
+    s0 = multi["seeds"][0]
+    assert s0["trials"] == plain["trials"] and s0["figures"] == plain["figures"]
+    assert s0["demo_seed"] == 7 and s0["trial_seeds"] == plain["settings"]["trial_seeds"]
+    per_seed = [s["figures"]["value"]["mean"] for s in multi["seeds"]]
+    assert len(set(per_seed)) == 3  # three demonstration sets, three different figures
+    assert multi["figures"]["value"]["mean"] == pytest.approx(np.mean(per_seed), rel=1e-15)
+    assert multi["figures"]["value"]["reproductions"] == 3 * 4  # 3 trials + the extra one, per seed
+
+
+def test_seeds_of_an_experiment_whose_trials_are_demonstration_sets_are_its_trials(seedy):
+    by_trials = run_experiment("seedy-trials", trials=4, workers=1)
+    by_seeds = run_experiment("seedy-trials", seeds=4, workers=1)
+    assert [s["trials"][0] for s in by_seeds["seeds"]] == by_trials["trials"]
+    assert by_seeds["pooled"] == by_trials["figures"]
+    assert by_seeds["settings"]["seeds"] == {"n": 4, "by": "trials", "values": by_trials["settings"]["trial_seeds"]}
+    with pytest.raises(ConfigError, match="'seedy-trials'.*--seeds or --trials"):
+        plan_seeds("seedy-trials", 2, trials=3)
+
+
+def test_the_seeds_are_a_prefix_distinct_and_drawn_apart_from_the_trial_seeds(seedy):
+    five, three = plan_seeds("seedy", 5, seed=11), plan_seeds("seedy", 3, seed=11)
+    assert five.groups[:3] == three.groups
+    demo = [g.settings.demo_seed for g in five.groups]
+    assert len(set(demo)) == 5 and demo[0] == 7
+    trial = [s for g in five.groups for s in g.seeds]
+    assert len(set(trial)) == len(trial)  # no seed reuses another's trial seeds
+    assert plan_seeds("seedy", 3, seed=12).groups[1:] != three.groups[1:]  # they follow --seed
+
+
+def test_the_json_of_a_seeds_run_is_the_same_with_one_worker_or_three(seedy):
+    assert (without_timing(run_experiment("seedy", seeds=3, workers=1))
+            == without_timing(run_experiment("seedy", seeds=3, workers=3)))
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.floats(-1e3, 1e3, allow_nan=False), min_size=2, max_size=8))
+def test_a_figure_over_seeds_is_the_mean_with_the_student_t_interval(values):
+    agg = seeds.aggregate([{"case": {"x": v, "s": {"mean": v, "std": 1.0, "n": 3}}} for v in values])
+    for d in (agg["case"]["x"], agg["case"]["s"]):
+        m = float(np.mean(values))
+        sem = float(np.std(values, ddof=1)) / math.sqrt(len(values))
+        assert d["n"] == len(values) and d["mean"] == pytest.approx(m, abs=1e-9)
+        if sem == 0:
+            assert d["ci95"][0] == pytest.approx(m) and d["ci95"][1] == pytest.approx(m)
+        else:
+            lo, hi = stats.t.interval(0.95, len(values) - 1, loc=m, scale=sem)
+            assert d["ci95"] == pytest.approx([lo, hi], rel=1e-9, abs=1e-9)
+    assert agg["case"]["s"]["reproductions"] == 3 * len(values)
+
+
+def test_missing_and_non_finite_figures_are_not_counted_and_paths_are_left_per_seed():
+    agg = seeds.aggregate([{"x": 1.0, "path": [[0, 1]] * 20, "tag": "a"},
+                           {"x": float("nan"), "path": [[0, 2]] * 20, "tag": "a"},
+                           {"path": [[0, 3]] * 20, "tag": "a"}, {"x": 3.0, "tag": "a"}])
+    assert agg["x"]["n"] == 2 and agg["x"]["mean"] == 2.0 and "path" not in agg and agg["tag"] == "a"
+    assert seeds.aggregate([{"x": 1.0}])["x"]["ci95"] is None  # one seed has no interval
+
+
+def test_an_experiment_that_cannot_take_seeds_and_an_address_without_ray_are_refused(seedy, capsys):
+    with pytest.raises(ConfigError, match="'unseeded' cannot take --seeds: its demonstrations are fixed files"):
+        plan_seeds("unseeded", 2)
+    with pytest.raises(ConfigError, match="--address .* needs --executor ray"):
+        run_experiment("seedy", address="127.0.0.1:6379")
+    with pytest.raises(SystemExit):
+        main(["compare", "seedy", "--seeds", "0"])
+    assert "--seeds: must be an integer >= 1, got 0" in capsys.readouterr().err
+
+
+def test_the_command_line_runs_seeds_and_writes_the_intervals(seedy, tmp_path, capsys):
+    assert main(["compare", "seedy", "--seeds", "2", "--workers", "1", "--out", str(tmp_path)]) == 0
+    out = json.loads((tmp_path / "seedy.json").read_text())
+    assert set(out["figures"]["value"]) >= {"mean", "ci95", "n"} and out["figures"]["value"]["n"] == 2
+    assert "2 demonstration seeds" in (tmp_path / "seedy.md").read_text()
+
+
+def test_a_missing_ray_is_a_clear_error(monkeypatch):
+    from comparisons.cluster import import_ray
+
+    monkeypatch.setitem(sys.modules, "ray", None)  # import ray now raises ImportError
+    with pytest.raises(ConfigError, match=r"needs the ray package.*pip install -e \"\.\[ray\]\""):
+        import_ray()
+
+
+def test_a_local_ray_gives_the_json_of_the_process_pool_to_the_bit():
+    """data-efficiency at smoke size with one demonstration count (its cheapest run, a trial a few seconds),
+    two demonstration seeds: once in a pool of two processes, once as tasks of a local Ray of two CPUs."""
+    ray = pytest.importorskip("ray")
+    kw = dict(seeds=2, smoke=True, overrides={"demos": [1]}, workers=2, progress=False)
+    pool = run_experiment("data-efficiency", **kw)
+    on_ray = run_experiment("data-efficiency", executor="ray", **kw)
+    assert not ray.is_initialized()  # the run's own Ray is shut down
+    assert on_ray["timing"]["executor"] == "ray"
+    assert without_timing(on_ray) == without_timing(pool)
+    assert pool["seeds"][0]["figures"] != pool["seeds"][1]["figures"]
