@@ -117,10 +117,13 @@ def test_a_missing_ray_is_a_clear_error(monkeypatch):
 
 
 def test_a_local_ray_gives_the_json_of_the_process_pool_to_the_bit():
-    """data-efficiency at smoke size with one demonstration count (its cheapest run, a trial a few seconds),
-    two demonstration seeds: once in a pool of two processes, once as tasks of a local Ray of two CPUs."""
+    """data-efficiency at smoke size with one demonstration count and a 40 ms period for the demonstrations'
+    IK and the reproductions (the cheapest experiment: 3 s a trial here against 6.5 s at the smoke size's
+    20 ms, with sane figures, ours −0.0097 m² against the smoke size's −0.0074), two demonstration seeds:
+    once in a pool of two processes, once as tasks of a local Ray of two CPUs started and stopped by the run."""
     ray = pytest.importorskip("ray")
-    kw = dict(seeds=2, smoke=True, overrides={"demos": [1]}, workers=2, progress=False)
+    coarse = {"demos": [1], "dt": 0.04, "record_dt": 0.04, "ik_dt": 0.04}
+    kw = dict(seeds=2, smoke=True, overrides=coarse, workers=2, progress=False)
     pool = run_experiment("data-efficiency", **kw)
     on_ray = run_experiment("data-efficiency", executor="ray", **kw)
     assert not ray.is_initialized()  # the run's own Ray is shut down
