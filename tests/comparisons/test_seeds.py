@@ -130,3 +130,16 @@ def test_a_local_ray_gives_the_json_of_the_process_pool_to_the_bit():
     assert on_ray["timing"]["executor"] == "ray"
     assert without_timing(on_ray) == without_timing(pool)
     assert pool["seeds"][0]["figures"] != pool["seeds"][1]["figures"]
+
+
+def test_every_experiment_plans_its_seeds_on_the_setting_it_names():
+    for name in registry.available():
+        plan = plan_seeds(name, 3, smoke=True)
+        exp = registry.get(name)
+        assert plan.by == exp.seeds_by
+        if plan.by == "trials":
+            assert len(plan.groups) == 1 and len(plan.groups[0].seeds) == 3
+        else:
+            values = [getattr(g.settings, plan.by) for g in plan.groups]
+            assert len(set(values)) == 3 and values[0] == getattr(exp.settings(True), plan.by)
+            assert all(g.settings.replace({plan.by: values[0]}) == plan.groups[0].settings for g in plan.groups)
