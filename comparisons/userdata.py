@@ -48,7 +48,7 @@ from typing import Any
 
 import numpy as np
 
-from wbc.errors import FileFormatError, InputError, UnknownNameError
+from wbc.errors import FileFormatError, InputError, UnknownNameError, reading_file
 from wbc.promp import PriorWarning, ProMP
 
 from .demos.format import DemoSet, load_demos
@@ -97,14 +97,8 @@ def load_csv(path: str | os.PathLike, *, name: str | None = None, channel: str =
     """
     p = Path(path)
     try:
-        with open(p, newline="", encoding="utf-8-sig") as f:
+        with reading_file(p), open(p, newline="", encoding="utf-8-sig") as f:
             lines = list(enumerate(csv.reader(f), start=1))
-    except FileNotFoundError:
-        raise FileFormatError(p, "no such file") from None
-    except IsADirectoryError:
-        raise FileFormatError(p, "is a directory, not a file") from None
-    except PermissionError:
-        raise FileFormatError(p, "permission denied") from None
     except UnicodeDecodeError as e:
         raise FileFormatError(p, f"is not a UTF-8 text file (a CSV is text): {e.reason} at byte {e.start}") from None
     except csv.Error as e:

@@ -22,7 +22,8 @@ Hierarchy::
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+import contextlib
+from collections.abc import Iterable, Iterator
 
 
 class WbcError(Exception):
@@ -85,3 +86,19 @@ class FileFormatError(WbcError, ValueError):
         self.path = str(path)
         self.problem = problem
         super().__init__(f"{self.path}: {problem}")
+
+
+@contextlib.contextmanager
+def reading_file(path: object) -> Iterator[None]:
+    """Opening ``path`` inside this block: the operating system's refusals become :class:`FileFormatError`
+    naming the file (no such file, a directory, permission denied, any other ``OSError``)."""
+    try:
+        yield
+    except FileNotFoundError:
+        raise FileFormatError(path, "no such file") from None
+    except IsADirectoryError:
+        raise FileFormatError(path, "is a directory, not a file") from None
+    except PermissionError:
+        raise FileFormatError(path, "permission denied") from None
+    except OSError as e:
+        raise FileFormatError(path, f"cannot be read: {e.strerror or e}") from e

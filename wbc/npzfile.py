@@ -48,7 +48,7 @@ from typing import Any
 import numpy as np
 from numpy.lib import format as npy
 
-from .errors import FileFormatError, InputError
+from .errors import FileFormatError, InputError, reading_file
 
 #: The entries of the common header, in the order they are written.
 HEADER_ENTRIES = ("format", "version", "kind")
@@ -142,17 +142,8 @@ def _fsync_directory(directory: Path) -> None:
 def open_archive(path: str | os.PathLike) -> "Archive":
     """Every entry of the ``.npz`` archive at ``path``, unchecked header (see :func:`read`)."""
     p = _as_path(path)
-    try:
-        with open(p, "rb") as f:
-            raw = f.read()
-    except FileNotFoundError:
-        raise FileFormatError(p, "no such file") from None
-    except IsADirectoryError:
-        raise FileFormatError(p, "is a directory, not a file") from None
-    except PermissionError:
-        raise FileFormatError(p, "permission denied") from None
-    except OSError as e:
-        raise FileFormatError(p, f"cannot be read: {e.strerror or e}") from e
+    with reading_file(p), open(p, "rb") as f:
+        raw = f.read()
     try:
         zf = zipfile.ZipFile(io.BytesIO(raw))
     except zipfile.BadZipFile as e:
