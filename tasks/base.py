@@ -20,15 +20,34 @@ from abc import ABC, abstractmethod
 import numpy as np
 
 from wbc import Gaussian, SoftConstraint
+from wbc.errors import UnknownNameError
 from wbc.robot import RobotModel
 
 __all__ = ["ConstraintTask", "PriorTask", "Task"]
+
+
+def _frames(coordinates: object) -> list[str]:
+    """The robot frames that coordinates read: their ``frame``, and their ``parts``' (stacked coordinates)."""
+    frame = getattr(coordinates, "frame", None)
+    out = [frame] if isinstance(frame, str) else []
+    for part in getattr(coordinates, "parts", ()):
+        out += _frames(part)
+    return out
 
 
 class Task(ABC):
     """Common to all tasks: a name (what the solver's diagnostics and the recordings call it)."""
 
     name: str
+
+    def check_robot(self, robot: RobotModel) -> None:
+        """Raise if the task cannot run on ``robot``; the controller calls it when the task joins
+        (construction, ``add_task``, ``replace_task``, ``set_prior``), so a misfit is named there and
+        not at a later step.  The default checks that the frames of the task's ``coordinates`` (if it has
+        any) are the robot's (:class:`UnknownNameError`)."""
+        for frame in _frames(getattr(self, "coordinates", None)):
+            if frame not in robot.frames:
+                raise UnknownNameError(f"frame of task {self.name!r}", frame, robot.frames)
 
 
 class PriorTask(Task):

@@ -78,6 +78,27 @@ class LimitSource(Protocol):
     def limits(self, robot: RobotModel, q: np.ndarray, qd: np.ndarray) -> Limits: ...
 
 
+def _check_task(task: Any, robot: RobotModel, what: str) -> None:
+    """The constraint-task protocol (a string ``name``, ``constraint(robot, q, qd, t)``), and the task's own
+    ``check_robot(robot)`` when it has one (optional: a task that knows its frames or joints says whether
+    they exist on ``robot``)."""
+    if not callable(getattr(task, "constraint", None)) or not isinstance(getattr(task, "name", None), str):
+        raise ConfigError(f"{what} must have a name and a constraint(robot, q, qd, t) method "
+                          f"(a tasks.ConstraintTask; the name a string), got {type(task).__name__}")
+    check = getattr(task, "check_robot", None)
+    if callable(check):
+        check(robot)
+
+
+def _checked_prior(prior: Any, robot: RobotModel) -> Any:
+    if not callable(getattr(prior, "prior", None)):
+        raise ConfigError(f"prior must have a prior(robot, q, qd, t) method (a tasks.PriorTask), got {type(prior).__name__}")
+    check = getattr(prior, "check_robot", None)
+    if callable(check):
+        check(robot)
+    return prior
+
+
 @dataclass(eq=False)
 class ControlStep:
     """What one control step produced.
@@ -203,8 +224,12 @@ class WholeBodyController:
         only as much as it must).
 
     The configuration is checked at construction and read-only afterwards
-    (``robot``, ``tasks``, ``solver``, … are properties): build a new
-    controller to change it.
+    (``robot``, ``tasks``, ``solver``, … are properties), except the tasks
+    and the prior: :meth:`add_task`, :meth:`remove_task`,
+    :meth:`replace_task`, :meth:`move_task` and :meth:`set_prior` change them
+    between steps, with the construction's checks (docs/solvers.md, "Live
+    changes").  A task's own target changes through the task
+    (``set_target``); a contact is switched by its ``active`` flag.
     """
 
     def __init__(self, robot: RobotModel, prior: PriorSource, tasks: Sequence[ConstraintSource],
@@ -215,17 +240,13 @@ class WholeBodyController:
                  force_std: float = DEFAULT_FORCE_STD, torque_std: float | None = None,
                  force_objective: str = "forces"):
         self._robot = robot
-        self._prior_task = prior
-        self._tasks = tuple(tasks)
         self._solver = make_solver(solver) if isinstance(solver, str) else solver
         if not isinstance(self._solver, Solver):
             raise ConfigError(f"solver must be a backend name or a wbc Solver, got {type(solver).__name__}")
-        if not callable(getattr(prior, "prior", None)):
-            raise ConfigError(f"prior must have a prior(robot, q, qd, t) method (a tasks.PriorTask), got {type(prior).__name__}")
-        for i, task in enumerate(self._tasks):
-            if not callable(getattr(task, "constraint", None)) or not hasattr(task, "name"):
-                raise ConfigError(f"task {i} must have a name and a constraint(robot, q, qd, t) method "
-                                  f"(a tasks.ConstraintTask), got {type(task).__name__}")
+        self._prior_task = _checked_prior(prior, robot)
+        tasks = tuple(tasks)
+        for i, task in enumerate(tasks):
+            _check_task(task, robot, f"task {i}")
         if isinstance(limits, str):
             if limits != "robot":
                 raise ConfigError(f"limits must be 'robot' (the robot's own, the default), None (off) or a limit "
@@ -246,10 +267,6 @@ class WholeBodyController:
         if not (isinstance(mass_scale, (int, float, np.integer, np.floating)) and np.isfinite(mass_scale)
                 and mass_scale > 0):
             raise ConfigError(f"mass_scale must be a positive number, got {mass_scale!r}")
-        names = [t.name for t in self._tasks]
-        dup = sorted({n for n in names if names.count(n) > 1})
-        if dup:
-            raise ConfigError(f"task names must be unique; repeated: {', '.join(dup)}")
         self._contacts = tuple(contacts)
         for c in self._contacts:
             if not isinstance(c, Contact):
@@ -258,9 +275,10 @@ class WholeBodyController:
             if c.frame not in robot.frames:  # named here, not at the first step
                 raise UnknownNameError(f"frame of contact {c.name!r}", c.frame, robot.frames)
         cnames = [c.name for c in self._contacts]
-        clash = sorted({n for n in cnames if cnames.count(n) > 1 or n in names})
+        clash = sorted({n for n in cnames if cnames.count(n) > 1})
         if clash:
-            raise ConfigError(f"contact names must be unique and differ from the task names; repeated: {', '.join(clash)}")
+            raise ConfigError(f"contact names must be unique; repeated: {', '.join(clash)}")
+        self._set_tasks(tasks)
         if contact_formulation not in CONTACT_FORMULATIONS:
             raise ConfigError(f"contact_formulation must be one of {', '.join(CONTACT_FORMULATIONS)}, "
                               f"got {contact_formulation!r}")
@@ -318,7 +336,8 @@ class WholeBodyController:
         self._qshape, self._vshape = (robot.nq,), (robot.nv,)
 
     # The configuration is fixed at construction, where it is checked and the step's
-    # choices are made from it: build a new controller to change it.
+    # choices are made from it; only the task list (and the prior) change afterwards, through the
+    # methods of "Live changes" below, which check a change with the construction's rules.
     @property
     def robot(self) -> RobotModel:
         return self._robot
@@ -335,6 +354,93 @@ class WholeBodyController:
     @property
     def solver(self) -> Solver:
         return self._solver
+
+    # ------------------------------------------------------------------ live changes
+    # Between two steps the controller can gain, lose and swap tasks, and change its prior
+    # (docs/solvers.md, "Live changes").  Each change is checked as at construction — the task's
+    # protocol, its fit to the robot (check_robot), the names unique among tasks and contacts —
+    # and builds the new task tuple whole, so a refused change leaves the controller as it was.
+    # The step itself reads only that tuple: a step without changes costs what it did.
+
+    def task(self, name: str) -> ConstraintSource:
+        """The constraint task called ``name`` (:class:`UnknownNameError` listing the names if none is)."""
+        return self._tasks[self._index_of(name)]
+
+    def add_task(self, task: ConstraintSource, index: int | None = None) -> None:
+        """Add ``task`` at priority position ``index`` (0: the highest; default None: the lowest, last).
+
+        ``index`` counts like ``list.insert`` over :attr:`tasks`, ``0 … len(tasks)`` (negative from
+        the end).  Refused (:class:`ConfigError`) if its name is taken by a task or a contact, if it
+        lacks the task protocol or, through its ``check_robot``, if it does not fit the robot
+        (:class:`UnknownNameError` for a frame the robot does not have)."""
+        _check_task(task, self._robot, "the new task")
+        tasks = list(self._tasks)
+        n = len(tasks)
+        if index is None:
+            index = n
+        elif not (isinstance(index, (int, np.integer)) and not isinstance(index, bool) and -n <= index <= n):
+            raise ConfigError(f"add_task: index must be an integer priority position in {-n}..{n} "
+                              f"(0 the highest, {n} after the last), got {index!r}")
+        tasks.insert(int(index), task)
+        self._set_tasks(tasks)
+
+    def remove_task(self, task: str | ConstraintSource) -> ConstraintSource:
+        """Remove a task, given by name or as the object itself; returns it.
+
+        :class:`UnknownNameError` (listing the names) if the controller has no such task."""
+        i = self._index_of(task)
+        tasks = list(self._tasks)
+        removed = tasks.pop(i)
+        self._set_tasks(tasks)
+        return removed
+
+    def replace_task(self, old: str | ConstraintSource, new: ConstraintSource) -> ConstraintSource:
+        """Put ``new`` in the place (priority) of ``old`` (a name or the object); returns ``old``.
+
+        Checked as :meth:`add_task` (``new`` may take ``old``'s name)."""
+        i = self._index_of(old)
+        _check_task(new, self._robot, "the new task")
+        tasks = list(self._tasks)
+        replaced, tasks[i] = tasks[i], new
+        self._set_tasks(tasks)
+        return replaced
+
+    def move_task(self, task: str | ConstraintSource, index: int) -> None:
+        """Move a task to priority position ``index`` (0: the highest; negative from the end)."""
+        i = self._index_of(task)
+        tasks = list(self._tasks)
+        n = len(tasks)
+        if not (isinstance(index, (int, np.integer)) and not isinstance(index, bool) and -n <= index < n):
+            raise ConfigError(f"move_task: index must be an integer priority position in {-n}..{n - 1}, got {index!r}")
+        tasks.insert(int(index) % n, tasks.pop(i))
+        self._set_tasks(tasks)
+
+    def set_prior(self, prior: PriorSource) -> PriorSource:
+        """Replace the prior task (checked as at construction); returns the previous one."""
+        old, self._prior_task = self._prior_task, _checked_prior(prior, self._robot)
+        return old
+
+    def _index_of(self, task: str | ConstraintSource) -> int:
+        names = [t.name for t in self._tasks]
+        if isinstance(task, str):
+            if task in names:
+                return names.index(task)
+            raise UnknownNameError("task", task, names)
+        for i, t in enumerate(self._tasks):
+            if t is task:
+                return i
+        raise UnknownNameError("task", getattr(task, "name", repr(task)), names)
+
+    def _set_tasks(self, tasks: Sequence[ConstraintSource]) -> None:
+        """Check the names of a whole task list (unique, none a contact's) and make it the controller's."""
+        names = [t.name for t in tasks]
+        dup = sorted({n for n in names if names.count(n) > 1})
+        if dup:
+            raise ConfigError(f"task names must be unique; repeated: {', '.join(dup)}")
+        clash = sorted({c.name for c in self._contacts} & set(names))
+        if clash:
+            raise ConfigError(f"contact names must differ from the task names; repeated: {', '.join(clash)}")
+        self._tasks = tuple(tasks)
 
     @property
     def limits(self) -> LimitSource | None:
