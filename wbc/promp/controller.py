@@ -226,6 +226,7 @@ class ProMPController:
         dt = float(dt)
         if not (np.isfinite(dt) and 0 < dt <= promp.duration):
             raise ConfigError(f"dt must be in (0, duration={promp.duration:.6g}] s, got {dt!r}")
+        self._options = {"position_weight": position_weight, "stabilisation": stabilisation, "rcond": rcond}
         if position_weight is None:
             position_weight = min(1.0, dt / (2.0 * (promp.duration / 4.0)))
         if not (np.isfinite(position_weight) and position_weight > 0):
@@ -306,6 +307,17 @@ class ProMPController:
         for arr in (self.K, self.K_exact, self.k, self.Sigma_u, self.ref_mean, self.ref_cov, self.mean_acc, self.times,
                     self.regression_scale):
             arr.flags.writeable = False
+
+    def with_promp(self, promp: ProMP) -> ProMPController:
+        """The controller of another ProMP over the same dimensions (a conditioned one) with this one's
+        options: ``promp.controller(dt, **options)`` with the ``dt``, ``position_weight`` (its default,
+        if it was defaulted, recomputed from the new duration), ``stabilisation`` and ``rcond`` given here.
+        The gain tables are computed afresh over the whole grid (module docstring: they follow the
+        closed loop's moments from ``t = 0``), so the result is the controller built from scratch."""
+        if promp.n_dims != self.n_dims:
+            raise ConfigError(f"with_promp: the controller is over {self.n_dims} dimensions, the ProMP over "
+                              f"{promp.n_dims}")
+        return ProMPController(promp, self.dt, **self._options)
 
     def reproduction_error(self, reference: ProMP | None = None) -> dict[str, float]:
         """Worst-case reproduction error of the exact propagation over the grid.

@@ -89,6 +89,7 @@ class RobustController:
         self.controller = controller
         self.alpha, self.beta = float(alpha), float(beta)
         self.normalised = bool(normalised)
+        self.rcond = float(rcond)
         # Per grid step: a whitening factor L_k with L_kᵀ Σ_k L_k = I on the kept
         # eigen-directions, and log det(2π Σ_k), so γ costs one small mat-vec.
         w, V = eigh_floored(controller.promp.cov(controller.times[:-1]), rcond)
@@ -97,6 +98,13 @@ class RobustController:
         self._logdet = np.log(2 * np.pi * w).sum(axis=1)        # (N,)
         self._mean = controller.ref_mean[:-1]
         self._acc = controller.mean_acc
+
+    def with_promp(self, promp) -> RobustController:
+        """Robust tracking with this one's ``alpha``, ``beta``, ``K_sc``, ``normalised`` and ``rcond`` around
+        the controller of another ProMP (:meth:`ProMPController.with_promp`): what wrapping
+        ``promp.controller(dt, ...)`` from scratch gives."""
+        return RobustController(self.controller.with_promp(promp), alpha=self.alpha, beta=self.beta, K_sc=self.K_sc,
+                                normalised=self.normalised, rcond=self.rcond)
 
     @property
     def promp(self):
