@@ -8,7 +8,7 @@
   coordinates of a frame (an end effector, the hip), :class:`CoMProMPTask` on
   the centre of mass.
 
-Live changes (docs/solvers.md, "Live changes"): :meth:`ProMPTask.condition` conditions the running
+Live changes (docs/loop.md, "Live changes"): :meth:`ProMPTask.condition` conditions the running
 primitive on a via-point (Eq. 1 conditioned, :meth:`wbc.promp.ProMP.condition`) and rebuilds its
 controller's gains (Eq. 3) through the policy's ``with_promp``; :meth:`ProMPTask.set_target` is the
 via-point at the primitive's end; ``cov_scale`` scales ``Σ_ẍ`` (the task's precision).  The prior

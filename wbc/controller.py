@@ -227,7 +227,7 @@ class WholeBodyController:
     (``robot``, ``tasks``, ``solver``, … are properties), except the tasks
     and the prior: :meth:`add_task`, :meth:`remove_task`,
     :meth:`replace_task`, :meth:`move_task` and :meth:`set_prior` change them
-    between steps, with the construction's checks (docs/solvers.md, "Live
+    between steps, with the construction's checks (docs/loop.md, "Live
     changes").  A task's own target changes through the task
     (``set_target``); a contact is switched by its ``active`` flag.
     """
@@ -357,7 +357,7 @@ class WholeBodyController:
 
     # ------------------------------------------------------------------ live changes
     # Between two steps the controller can gain, lose and swap tasks, and change its prior
-    # (docs/solvers.md, "Live changes").  Each change is checked as at construction — the task's
+    # (docs/loop.md, "Live changes").  Each change is checked as at construction — the task's
     # protocol, its fit to the robot (check_robot), the names unique among tasks and contacts —
     # and builds the new task tuple whole, so a refused change leaves the controller as it was.
     # The step itself reads only that tuple: a step without changes costs what it did.
