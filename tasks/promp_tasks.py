@@ -31,10 +31,10 @@ from .base import ConstraintTask, PriorTask
 from .coordinates import CoMCoordinates, Coordinates, FrameCoordinates
 from .policy import Policy, check_policy_dims, policy_dims, policy_law
 
-__all__ = ["CoMProMPTask", "FrameProMPTask", "JointProMPPrior", "ProMPTask", "ViaPoint"]
+__all__ = ["CoMProMPTask", "FrameProMPTask", "JointProMPPrior", "ProMPTask", "TaskViaPoint"]
 
 
-class ViaPoint(NamedTuple):
+class TaskViaPoint(NamedTuple):
     """A via-point of a running primitive: ``y_t[dims] ~ N(y, cov)`` at run time ``t`` (s); ``dims`` indexes
     the state ``[x, ẋ]`` (None: the positions); ``target`` marks the one :meth:`_Conditioned.set_target` set."""
 
@@ -70,7 +70,7 @@ class _Conditioned:
         self._law = law
         self._validated = bool(getattr(policy, "covariance_validated", False))
         self._dims = policy_dims(policy)
-        self._via: tuple[ViaPoint, ...] = ()
+        self._via: tuple[TaskViaPoint, ...] = ()
 
     @property
     def policy(self) -> Policy:
@@ -83,7 +83,7 @@ class _Conditioned:
         self._set_policy(policy, getattr(self, "dim", None))
 
     @property
-    def via_points(self) -> tuple[ViaPoint, ...]:
+    def via_points(self) -> tuple[TaskViaPoint, ...]:
         """The via-points the running policy is conditioned on, in the order given (run time)."""
         return self._via
 
@@ -123,7 +123,7 @@ class _Conditioned:
                              f"RobustController have both)")
         return promp
 
-    def _via_point(self, t: float, y: ArrayLike, cov: ArrayLike, dims: Sequence[int] | None, target: bool) -> ViaPoint:
+    def _via_point(self, t: float, y: ArrayLike, cov: ArrayLike, dims: Sequence[int] | None, target: bool) -> TaskViaPoint:
         promp = self._promp_or_raise()
         end = self.start + promp.duration
         if not (_is_number(t) and self.start <= t <= end):
@@ -131,9 +131,9 @@ class _Conditioned:
                              f"[{self.start:.6g}, {end:.6g}] s (run time), got {t!r}")
         dims = None if dims is None else tuple(int(i) for i in np.atleast_1d(np.asarray(dims)))
         vp = promp.via_point(float(t) - self.start, y, cov, dims)  # checks y, cov, dims (named)
-        return ViaPoint(float(t), vp.value, vp.cov, dims, target)
+        return TaskViaPoint(float(t), vp.value, vp.cov, dims, target)
 
-    def _rebuild(self, via: tuple[ViaPoint, ...]) -> None:
+    def _rebuild(self, via: tuple[TaskViaPoint, ...]) -> None:
         base = self._base_policy
         if via:
             promp = self._promp_or_raise()

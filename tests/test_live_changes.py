@@ -173,3 +173,67 @@ def test_a_step_without_changes_checks_nothing_again(iiwa, promp, monkeypatch):
     assert calls == []
     ctl.remove_task("elbow")
     assert calls == []  # removing checks the names only
+
+
+def _ops():
+    from hypothesis import strategies as st
+
+    names = st.sampled_from(["ee", "elbow", "wrist", "ee_promp"])
+    return st.lists(st.tuples(st.sampled_from(["add", "remove", "replace", "move"]), names, st.integers(-4, 4)),
+                    min_size=1, max_size=8)
+
+
+def test_any_sequence_of_changes_steps_as_a_controller_built_with_the_resulting_list(iiwa, promp):
+    """Random sequences of add/remove/replace/move against a plain list as the model: the controller keeps
+    the model's order (an invalid change is refused and changes nothing), and its step equals, bit for bit,
+    the step of a controller built from scratch with the resulting list."""
+    from hypothesis import given, settings
+
+    q, qd = Q0 + 0.1, np.linspace(-0.5, 0.5, 7)
+
+    @settings(max_examples=40, deadline=None)
+    @given(_ops())
+    def check(ops):
+        live = WholeBodyController(iiwa, PosturePrior(Q0), [], "bayes", dt=DT)
+        pool, model = make_tasks(iiwa, promp), []
+        for op, name, index in ops:
+            try:
+                if op == "add":
+                    live.add_task(pool[name], index)
+                elif op == "remove":
+                    live.remove_task(name)
+                elif op == "replace":
+                    live.replace_task(model[index % len(model)] if model else name, pool[name])
+                else:
+                    live.move_task(name, index)
+            except (ConfigError, UnknownNameError):
+                ok = False
+            else:
+                ok = True
+            expect, n = list(model), len(model)
+            if op == "add":
+                valid = name not in model and -n <= index <= n
+                if valid:
+                    expect.insert(index, name)
+            elif op == "remove":
+                valid = name in model
+                if valid:
+                    expect.remove(name)
+            elif op == "replace":
+                valid = n > 0 and (name not in model or model[index % n] == name)
+                if valid:
+                    expect[index % n] = name
+            else:
+                valid = name in model and -n <= index < n
+                if valid:
+                    expect.insert(index % n, expect.pop(expect.index(name)))
+            assert ok == valid, (op, name, index, model)
+            model = expect
+            assert [t.name for t in live.tasks] == model
+        fresh = WholeBodyController(iiwa, PosturePrior(Q0), [make_tasks(iiwa, promp)[n] for n in model], "bayes",
+                                    dt=DT)
+        a, b = live.step(q, qd, 0.05), fresh.step(q, qd, 0.05)
+        np.testing.assert_array_equal(a.qdd, b.qdd)
+        np.testing.assert_array_equal(a.u, b.u)
+
+    check()
