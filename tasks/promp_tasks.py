@@ -31,7 +31,7 @@ from .base import ConstraintTask, PriorTask
 from .coordinates import CoMCoordinates, Coordinates, FrameCoordinates
 from .policy import Policy, check_policy_dims, policy_dims, policy_law
 
-__all__ = ["CoMProMPTask", "FrameProMPTask", "JointProMPPrior", "ProMPTask", "TaskViaPoint"]
+__all__ = ["CoMProMPTask", "FrameProMPTask", "JointProMPPrior", "PreparedPolicy", "ProMPTask", "TaskViaPoint"]
 
 
 class TaskViaPoint(NamedTuple):
@@ -43,6 +43,18 @@ class TaskViaPoint(NamedTuple):
     cov: Any
     dims: tuple[int, ...] | None
     target: bool = False
+
+
+class PreparedPolicy(NamedTuple):
+    """A conditioned policy ready to run (:meth:`_Conditioned.prepare`): made for ``task`` when its policy
+    as given was ``base`` and its via-points ``after``, to run with ``via``."""
+
+    task: Any
+    base: Any
+    after: tuple[TaskViaPoint, ...]
+    via: tuple[TaskViaPoint, ...]
+    policy: Any
+    law: Any
 
 
 def _is_number(v: object) -> bool:
@@ -87,6 +99,26 @@ class _Conditioned:
         """The via-points the running policy is conditioned on, in the order given (run time)."""
         return self._via
 
+    def prepare(self, t: float, y: ArrayLike, cov: ArrayLike = 0.0, dims: Sequence[int] | None = None, *,
+                target: bool = False) -> PreparedPolicy:
+        """What :meth:`condition` (``target=False``) or :meth:`set_target` (``target=True``, ``t`` given)
+        would install, computed without installing it: the gain tables are rebuilt here, so a real-time
+        loop can call this outside the loop (another thread) and :meth:`install` the result between two
+        steps, which costs an assignment.  Reads the task, never changes it."""
+        via = (tuple(v for v in self._via if not v.target) if target else self._via) \
+            + (self._via_point(t, y, cov, dims, target),)
+        return self._prepared(via)
+
+    def install(self, prepared: PreparedPolicy) -> None:
+        """Run the policy that :meth:`prepare` built; refused (:class:`InputError`) if the task's via-points
+        changed since it was prepared (it would drop that change) or it was prepared for another task."""
+        if prepared.task is not self or prepared.base is not self._base_policy or prepared.after is not self._via:
+            raise InputError(f"{self._what}: this prepared policy was made for "
+                             f"{'another task' if prepared.task is not self else 'an earlier state of the task'}; "
+                             f"prepare it again")
+        self._policy, self._law, self._via = prepared.policy, prepared.law, prepared.via
+        self._validated = bool(getattr(prepared.policy, "covariance_validated", False))
+
     def condition(self, t: float, y: ArrayLike, cov: ArrayLike = 0.0, dims: Sequence[int] | None = None) -> None:
         """Condition the running primitive on ``y_t[dims] ~ N(y, cov)`` at run time ``t`` (s; the
         primitive's own clock is ``t − start``), and recompute its controller's gains.
@@ -99,7 +131,7 @@ class _Conditioned:
         construction.  The mean moves before ``t`` too, at the present included: the robot, on the old
         mean, is then off the new one by that shift, which the gains (or robust tracking, Eq. 10–12)
         take up.  Refused (nothing changes) for a time outside the primitive's run or bad values."""
-        self._rebuild(self._via + (self._via_point(t, y, cov, dims, False),))
+        self.install(self.prepare(t, y, cov, dims))
 
     def set_target(self, target: ArrayLike, cov: ArrayLike = 0.0, *, t: float | None = None) -> None:
         """The primitive's goal: its positions at run time ``t`` (default: its end, ``start + duration``)
@@ -107,12 +139,11 @@ class _Conditioned:
         ``set_target`` replaces the first instead of adding to it (other via-points stay)."""
         promp = self._promp_or_raise()
         t = self.start + promp.duration if t is None else t
-        kept = tuple(v for v in self._via if not v.target)
-        self._rebuild(kept + (self._via_point(t, target, cov, None, True),))
+        self.install(self.prepare(t, target, cov, None, target=True))
 
     def clear_via_points(self) -> None:
         """Back to the policy given at construction (or last assigned)."""
-        self._rebuild(())
+        self.install(self._prepared(()))
 
     def _promp_or_raise(self) -> Any:
         base = self._base_policy
@@ -133,17 +164,15 @@ class _Conditioned:
         vp = promp.via_point(float(t) - self.start, y, cov, dims)  # checks y, cov, dims (named)
         return TaskViaPoint(float(t), vp.value, vp.cov, dims, target)
 
-    def _rebuild(self, via: tuple[TaskViaPoint, ...]) -> None:
+    def _prepared(self, via: tuple[TaskViaPoint, ...]) -> PreparedPolicy:
         base = self._base_policy
         if via:
             promp = self._promp_or_raise()
             conditioned = promp.condition_on([promp.via_point(v.t - self.start, v.y, v.cov, v.dims) for v in via])
             policy = base.with_promp(conditioned)
-            law = policy_law(policy, self._what)
         else:
-            policy, law = base, policy_law(base, self._what)
-        self._policy, self._law, self._via = policy, law, via
-        self._validated = bool(getattr(policy, "covariance_validated", False))
+            policy = base
+        return PreparedPolicy(self, base, self._via, via, policy, policy_law(policy, self._what))
 
 
 class JointProMPPrior(_Conditioned, PriorTask):

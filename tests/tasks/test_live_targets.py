@@ -289,3 +289,25 @@ def test_bad_conditioning_is_refused_by_name_and_changes_nothing(iiwa, reach):
         promp.controller(COARSE).with_promp(ProMP.fit([np.linspace(0, 1, 20)] * 10,
                                                       [np.random.default_rng(i).standard_normal((20, 7))
                                                        for i in range(10)], n_basis=3))
+
+
+def test_a_policy_prepared_off_the_loop_installs_as_condition_would(iiwa, reach):
+    """prepare() builds what condition()/set_target() install, without touching the task; install() then
+    costs an assignment.  A prepared policy made stale by a change in between is refused."""
+    x0, promp = reach
+    task = FrameProMPTask(iiwa, "ee", promp.controller(COARSE), name="ee")
+    q, qd = states(iiwa, 1)[0]
+    before = task.constraint(iiwa, q, qd, 0.5)
+    prepared = task.prepare(1.0, x0 + SHIFT, 1e-6, target=True)
+    assert task.via_points == ()
+    assert_same_constraint(task.constraint(iiwa, q, qd, 0.5), before)  # nothing changed yet
+    task.install(prepared)
+    twin = FrameProMPTask(iiwa, "ee", promp.controller(COARSE), name="ee")
+    twin.set_target(x0 + SHIFT, 1e-6)
+    assert_same_constraint(task.constraint(iiwa, q, qd, 0.5), twin.constraint(iiwa, q, qd, 0.5))
+    stale = task.prepare(0.5, x0, 1e-4)
+    task.condition(0.3, x0, 1e-4)
+    with pytest.raises(InputError, match="an earlier state of the task; prepare it again"):
+        task.install(stale)
+    with pytest.raises(InputError, match="another task"):
+        twin.install(task.prepare(0.5, x0, 1e-4))
