@@ -241,6 +241,9 @@ class ProMPTask(_Conditioned, ConstraintTask):
             raise InputError(f"{what}: end must be a time in seconds after start ({self.start}), got {end!r}")
         #: s: when the task ends (None: never): from it on the task is inactive again (a primitive that hands over)
         self.end = None if end is None else float(end)
+        if not getattr(coordinates, "vector", True):
+            raise InputError(f"{what}: a policy needs vector coordinates (y = [x, ẋ]); for an orientation use "
+                             "FrameRotationVectorCoordinates (the tangent space at a reference, docs/promp.md)")
         self._set_policy(policy, coordinates.dim)
         self._cov_scale = 1.0
         self.set_cov_scale(cov_scale)
