@@ -16,6 +16,7 @@ EXPERIMENTS: dict[str, tuple[str, str]] = {
     "data-efficiency": ("comparisons.experiments.data_efficiency", "DataEfficiency"),
     "icub-contacts": ("comparisons.experiments.icub_contacts", "ICubContacts"),
     "robustness": ("comparisons.experiments.robustness", "Robustness"),
+    "human-demos": ("comparisons.experiments.human_demos", "HumanDemos"),
 }
 DEFAULT = "library-adaptation"
 
