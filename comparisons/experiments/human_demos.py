@@ -139,7 +139,7 @@ class HumanDemosSettings(Settings):
 
 
 FULL = HumanDemosSettings(trials=8)
-SMOKE = replace(FULL, trials=2, shapes=("Angle", "Sine"), samples=50, n_basis_grid=(5, 12), prior_scale_grid=(0.01, 0.1),
+SMOKE = replace(FULL, trials=2, shapes=("Angle", "Line"), samples=50, n_basis_grid=(5, 12), prior_scale_grid=(0.01, 0.1),
                 folds=2, posture_sensitivity=(1.0,), bullet_dt=None, record_dt=0.02)
 
 

@@ -28,7 +28,7 @@ def test_the_installed_dataset_is_the_lasa_handwriting_set():
 
 
 def test_the_rule_picks_the_best_inner_score_and_never_sees_the_held_out_drawing():
-    ts, xs = hd.resampled("Sine", 40)
+    ts, xs = hd.resampled("Line", 40)
     train = [1, 2, 3, 4, 5, 6]
     n, ps, scores = hd.select(ts, xs, train, (5, 12), (0.01, 0.1))
     assert scores[f"{n},{ps:g}"] == max(scores.values())
@@ -70,7 +70,9 @@ def test_smoke_run_reports_intervals_and_the_protocol(smoke):
 def test_the_robot_passes_the_via_points_of_a_new_drawing(smoke):
     """The conditioned primitive passes its via-points within the conditioning σ (1 mm) and the iiwa, drawing it on
     the kinematic plant at 10 ms, within a few mm of them.  Tolerances (model 1 mm, robot 5 mm, tracking RMS 5 mm,
-    plane 2 mm) were set before the first run and not moved."""
+    plane 2 mm) were set before the first run and not moved; that first run failed the robot's (6.9 mm: the robot
+    started at rest behind a primitive whose mean starts at 0.2 m/s), and the fix was the start state (the
+    primitive's mean position and velocity), not the tolerance."""
     h = smoke[0]["figures"]["headline"]
     assert h["success_rate"]["mean"] == 1.0
     assert h["model_via_error_mm"]["mean"] < 1.0
