@@ -8,7 +8,7 @@ Nothing about their variability is authored here.  One trial is one shape
 it, each of the first ``folds`` of its 7 demonstrations (all 7 at full size)
 is held out once (leave-one-out, the outer fold):
 
-1. **Protocol (fixed before any figure was seen).**  The free choices of
+1. **Protocol (fixed before any held-out figure was seen).**  The free choices of
    :meth:`wbc.promp.ProMP.fit` — the number of basis functions ``n_basis`` in
    ``n_basis_grid`` and the regularisation ``prior_scale`` (the width of the
    isotropic prior Σ_0 on the weights, in units of the data's std; κ = 1
@@ -18,7 +18,9 @@ is held out once (leave-one-out, the outer fold):
    observation noise from :func:`~wbc.promp.likelihood.residual_variance` of
    the five) over the six inner folds; ties go to the earlier pair (fewer
    basis functions, then the smaller prior).  Every demonstration is resampled
-   to ``samples`` points uniformly in time before anything is fitted.
+   to ``samples`` points uniformly in time before anything is fitted.  (The
+   grids were widened once, after the rule chose the corner of narrower ones
+   from the inner scores of the first shape: docs/experiments.md.)
 2. **Held-out log-likelihood** of the held-out demonstration under the ProMP
    refitted on the six with the chosen pair, in nats per sample point (the
    positions in dataset units), beside the same with the library's defaults
@@ -35,8 +37,8 @@ is held out once (leave-one-out, the outer fold):
    the unconditioned mean (paired).
 4. **The robot draws it.**  The KUKA iiwa starts at the conditioned mean's
    state at t = 0 (an IK solution for its position, ``q̇ = J⁺ ẋ`` for its
-   velocity: the controller's contract starts from the primitive's state); the configured solver ("ours", Bayesian by
-   default) combines, highest priority first, a PD task holding the end
+   velocity: the controller's contract starts from the primitive's state);
+   the configured solver ("ours", Bayesian by default) combines, highest priority first, a PD task holding the end
    effector's x on the plane (``depth_kp``, σ_ẍ = ``depth_std``), the
    conditioned ProMP's controller on the end effector's (y, z)
    (``FrameProMPTask``, robust tracking Eq. 10–12 with the library's
@@ -46,6 +48,10 @@ is held out once (leave-one-out, the outer fold):
    to each via-point at its time (mm), its tracking error against the
    conditioned primitive's mean (RMS and max over time, mm, in the plane) and
    how far it leaves the plane (max, mm).
+5. **Cross-checks on the first fold of each shape:** the same drawing on
+   pybullet under torque control at ``bullet_dt`` (None: skipped), and with
+   each posture width of ``posture_sensitivity`` (how much the figures
+   depend on that choice).
 
 Intervals: every headline figure is ``{"mean", "ci95", "n"}``, a Student-t
 interval over *shapes* (each shape's mean over its folds is one value: the
@@ -94,11 +100,13 @@ IK_SEED = np.array([0.0, 0.6, 0.0, -1.2, 0.0, 0.9, 0.0])
 @dataclass(frozen=True)
 class HumanDemosSettings(Settings):
     """``human-demos``: the first ``trials`` shapes of ``shapes``; each demonstration resampled to ``samples``
-    points; the candidate ``n_basis_grid`` × ``prior_scale_grid``; the first ``folds`` demonstrations of each shape
-    (≤ 7) held out once each (a choice, a held-out likelihood, a conditioned primitive and a robot rollout each); the drawing scaled by ``scale`` m per dataset unit and centred at
-    ``centre`` (m) in the vertical plane x = centre[0]; via-points at ``via_phases`` with σ ``via_std_mm`` (mm);
-    the plane held by a PD task (``depth_kp`` 1/s², σ_ẍ ``depth_std`` m/s²), the posture prior
-    (``posture_kp`` 1/s², σ ``posture_std`` rad/s²); ``plant`` at ``dt`` s, a path point every ``record_dt`` s."""
+    points; the candidates ``n_basis_grid`` × ``prior_scale_grid``; the first ``folds`` demonstrations of each
+    shape (≤ 7) held out once each (a choice, a held-out likelihood, a conditioned primitive and a robot rollout
+    each); the drawing scaled by ``scale`` m per dataset unit and centred at ``centre`` (m) in the vertical plane
+    x = centre[0]; via-points at ``via_phases`` with σ ``via_std_mm`` (mm); the plane held by a PD task
+    (``depth_kp`` 1/s², σ_ẍ ``depth_std`` m/s²), the posture prior (``posture_kp`` 1/s², σ ``posture_std``
+    rad/s²; ``posture_sensitivity``: the other widths of the cross-check); ``plant`` at ``dt`` s (the
+    cross-check on pybullet at ``bullet_dt`` s, None: none), a path point every ``record_dt`` s."""
 
     shapes: tuple[str, ...] = SINGLE_PATTERN
     samples: int = 100
@@ -139,7 +147,8 @@ class HumanDemosSettings(Settings):
 
 
 FULL = HumanDemosSettings(trials=8)
-SMOKE = replace(FULL, trials=2, shapes=("Angle", "Line"), samples=50, n_basis_grid=(5, 12), prior_scale_grid=(0.01, 0.1),
+SMOKE = replace(FULL, trials=2, shapes=("Angle", "Line"), samples=50, n_basis_grid=(5, 12),
+                prior_scale_grid=(0.01, 0.1),
                 folds=2, posture_sensitivity=(1.0,), bullet_dt=None, record_dt=0.02)
 
 
@@ -270,9 +279,10 @@ def _scored(run: Mapping[str, Any], cond: ProMP, vias: Sequence[np.ndarray], set
             "off_plane_max_mm": float(1000 * np.abs(ee[:, 0] - settings.centre[0]).max())}
 
 
-def shape_trial(name: str, settings: HumanDemosSettings, solver: SolverConfig, keep_path: bool = True) -> dict[str, Any]:
-    """Every outer fold of shape ``name``: the protocol's choice, the held-out likelihoods, the conditioned
-    primitive and (for the first ``folds``) the robot's drawing."""
+def shape_trial(name: str, settings: HumanDemosSettings, solver: SolverConfig,
+                keep_path: bool = True) -> dict[str, Any]:
+    """The first ``folds`` outer folds of shape ``name``: each one's choice by the protocol, held-out likelihoods,
+    conditioned primitive and robot drawing; the cross-checks on the first fold (its path kept if ``keep_path``)."""
     ts, xs = resampled(name, settings.samples)
     offset, s = placement(xs, settings)
     ys = [offset + s * x for x in xs]                       # the drawings in the robot's plane, m
@@ -398,12 +408,14 @@ class HumanDemos(Experiment):
              f"`{lasa.PACKAGE}=={lasa.VERSION}`; terms: {lasa.TERMS}. Recorded from a person on a tablet: 7 drawings "
              f"per shape; here {len(shapes)} shapes ({', '.join(shapes)}), each drawing resampled to "
              f"{settings.samples} points.", "",
-             "## Protocol (fixed before any figure was seen)", "",
+             "## Protocol (fixed before any held-out figure was seen)", "",
              f"Free choices of `ProMP.fit`: `n_basis` ∈ {list(settings.n_basis_grid)}, `prior_scale` ∈ "
              f"{list(settings.prior_scale_grid)} (the isotropic weight prior, κ = 1; no shrinkage). Rule: for each "
              "held-out drawing (leave-one-out over the 7), the pair with the highest mean leave-one-out "
              "log-likelihood over the 6 training drawings alone (inner folds; observation noise from the training "
-             "fits' residuals); ties to the earlier pair. The held-out drawing is never seen by the choice.", "",
+             "fits' residuals); ties to the earlier pair. The held-out drawing is never seen by the choice. (The grids "
+             "were widened once, after the rule chose the corner of narrower ones, 5–30 and 0.01–0.3, from the "
+             "inner scores of the first shape.)", "",
              "Chosen (pair: folds): " + ", ".join(f"({k}): {v}" for k, v in figures["chosen_counts"].items()) + ".", "",
              "Fixed without a search (the library's defaults or the scenario): via-points at phases "
              f"{list(settings.via_phases)} of the held-out drawing with σ = {settings.via_std_mm} mm; the plane "
@@ -452,7 +464,8 @@ class HumanDemos(Experiment):
         for label, d in ((f"kinematic, dt = {settings.dt} s (the headline run)", ff["kinematic"]),
                          (f"pybullet, dt = {settings.bullet_dt} s", ff["bullet"])):
             if d["tracking_rms_mm"]["n"] or d["tracking_rms_mm"]["failed"]:
-                L.append(f"| {label} | {_cell(d['tracking_rms_mm'])} | {_cell(d['via_error_mm'])} | {d['tracking_rms_mm']['failed']} |")
+                L.append(f"| {label} | {_cell(d['tracking_rms_mm'])} | {_cell(d['via_error_mm'])} | "
+                         f"{d['tracking_rms_mm']['failed']} |")
         for w, d in figures["posture_sensitivity"].items():
             mark = " (the setting)" if float(w) == settings.posture_std else ""
             L.append(f"| posture prior σ = {w} rad/s²{mark} | {_cell(d['tracking_rms_mm'])} | "
