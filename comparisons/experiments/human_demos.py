@@ -8,28 +8,26 @@ Nothing about their variability is authored here.  One trial is one shape
 it, each of the first ``folds`` of its 7 demonstrations (all 7 at full size)
 is held out once (leave-one-out, the outer fold):
 
-1. **Protocol (fixed before any held-out figure was seen).**  The free choices of
-   :meth:`wbc.promp.ProMP.fit` — the number of basis functions ``n_basis`` in
-   ``n_basis_grid`` and the regularisation ``prior_scale`` (the width of the
-   isotropic prior Σ_0 on the weights, in units of the data's std; κ = 1
-   pseudo-demonstration) in ``prior_scale_grid`` — are chosen per outer fold
-   on the six training demonstrations alone: the pair with the highest mean
-   leave-one-out log-likelihood (:func:`wbc.promp.likelihood.log_likelihood`,
-   observation noise from :func:`~wbc.promp.likelihood.residual_variance` of
-   the five) over the six inner folds; ties go to the earlier pair (fewer
-   basis functions, then the smaller prior).  Every demonstration is resampled
-   to ``samples`` points uniformly in time before anything is fitted.  (The
-   grids were widened once, after the rule chose the corner of narrower ones
-   from the inner scores of the first shape: docs/experiments.md.)
+1. **Protocol: rule P1 of docs/protocol.md.**  The free choices of
+   :meth:`wbc.promp.ProMP.fit` — ``n_basis`` in ``n_basis_grid`` and the
+   shrinkage ρ of Σ_w (``shrinkage_grid``) towards a target of
+   ``target_grid`` (prior_scale 0.01 and κ = 1 are the library's, untuned) —
+   are chosen per outer fold on the six training demonstrations alone by
+   :func:`wbc.promp.selection.cross_validate`: the candidate with the highest
+   mean leave-one-out log-likelihood over them (observation noise from the
+   training fits' residuals), ties to the earlier (simpler) candidate.  Every
+   demonstration is resampled to ``samples`` points uniformly in time before
+   anything is fitted.
 2. **Held-out log-likelihood** of the held-out demonstration under the ProMP
-   refitted on the six with the chosen pair, in nats per sample point (the
-   positions in dataset units), beside the same with the library's defaults
-   (``n_basis`` 15, ``prior_scale`` 0.01): paired per fold.
+   refitted on the six with the chosen setting, in nats per scored point
+   (``wbc.promp.selection.N_POINTS`` phases, positions in dataset units),
+   beside the same with the library's defaults (15 basis functions, no
+   shrinkage): paired per fold.
 3. **Conditioning (Eq. 3's Gaussian conditioning, ``ProMP.condition``).**  The
    shape is placed in the robot's workspace: scaled by ``scale`` m per dataset
    unit, centred (bounding box of the 7 drawings) at ``centre`` in the
    vertical plane x = ``centre[0]`` (dataset x → world y, dataset y → world
-   z).  The ProMP (same pair, fitted in metres) is conditioned on the held-out
+   z).  The ProMP (same setting, fitted in metres) is conditioned on the held-out
    drawing's positions at the phases ``via_phases`` (σ = ``via_std_mm``): a
    new person's version of the shape, given at two points.  Reported: the
    conditioned mean's distance to the via-points (the model's), and how well
@@ -75,13 +73,13 @@ from tasks import ExpertPDTask, FrameProMPTask, PosturePrior
 from wbc.config import SolverConfig
 from wbc.controller import WholeBodyController
 from wbc.errors import ConfigError
-from wbc.promp import GaussianBasis, PriorWarning, ProMP
-from wbc.promp.likelihood import log_likelihood, residual_variance
+from wbc.promp import PriorWarning, ProMP
+from wbc.promp.selection import N_POINTS, cross_validate, log_likelihood, residual_variance
 
 from ..demos import lasa
 from ..demos.ik import bounded_dls_step
 from ..experiment import Experiment, pyplot
-from ..settings import PlantKind, Settings
+from ..settings import PlantKind, Settings, ShrinkageTarget
 from .common import policy, reproduce, robot_limits, t_interval, wilson
 
 #: The 26 single-pattern motions of the dataset, sorted (the Multi_Models_* motions are left out); the
@@ -89,10 +87,9 @@ from .common import policy, reproduce, robot_limits, t_interval, wilson
 SINGLE_PATTERN = ("Angle", "BendedLine", "CShape", "DoubleBendedLine", "GShape", "JShape", "JShape_2", "Khamesh",
                   "LShape", "Leaf_1", "Leaf_2", "Line", "NShape", "PShape", "RShape", "Saeghe", "Sharpc", "Sine",
                   "Snake", "Spoon", "Sshape", "Trapezoid", "WShape", "Worm", "Zshape", "heee")
-#: The library's defaults of ``ProMP.fit``, the comparison row of the held-out likelihood.
-DEFAULT_N_BASIS, DEFAULT_PRIOR_SCALE = 15, 0.01
-#: The ridge of the per-demonstration least squares (``ProMP.fit``'s default).
-RIDGE = 1e-8
+#: The library's defaults of ``ProMP.fit`` (15 basis functions, no shrinkage), the comparison row of the
+#: held-out likelihood.
+DEFAULT_SETTING: dict[str, Any] = {"n_basis": 15, "shrinkage": 0.0}
 #: A raised posture of the iiwa whose end effector is near the drawing plane's centre (m); the IK starts here.
 IK_SEED = np.array([0.0, 0.6, 0.0, -1.2, 0.0, 0.9, 0.0])
 
@@ -100,7 +97,8 @@ IK_SEED = np.array([0.0, 0.6, 0.0, -1.2, 0.0, 0.9, 0.0])
 @dataclass(frozen=True)
 class HumanDemosSettings(Settings):
     """``human-demos``: the first ``trials`` shapes of ``shapes``; each demonstration resampled to ``samples``
-    points; the candidates ``n_basis_grid`` × ``prior_scale_grid``; the first ``folds`` demonstrations of each
+    points; the candidates ``n_basis_grid`` × ``shrinkage_grid`` × ``target_grid``; the first ``folds``
+    demonstrations of each
     shape (≤ 7) held out once each (a choice, a held-out likelihood, a conditioned primitive and a robot rollout
     each); the drawing scaled by ``scale`` m per dataset unit and centred at ``centre`` (m) in the vertical plane
     x = centre[0]; via-points at ``via_phases`` with σ ``via_std_mm`` (mm); the plane held by a PD task
@@ -110,8 +108,9 @@ class HumanDemosSettings(Settings):
 
     shapes: tuple[str, ...] = SINGLE_PATTERN
     samples: int = 100
-    n_basis_grid: tuple[int, ...] = (8, 12, 16, 24, 32, 40, 50)
-    prior_scale_grid: tuple[float, ...] = (0.1, 0.3, 1.0, 3.0)
+    n_basis_grid: tuple[int, ...] = (5, 10, 15, 20, 25)
+    shrinkage_grid: tuple[float, ...] = (0.0, 0.25, 0.5, 0.75, 0.9)
+    target_grid: tuple[ShrinkageTarget, ...] = ("diagonal", "blocks")
     folds: int = 7
     scale: float = 0.006
     centre: tuple[float, ...] = (0.55, 0.0, 0.55)
@@ -127,7 +126,7 @@ class HumanDemosSettings(Settings):
     bullet_dt: float | None = 0.002
     record_dt: float = 0.01
 
-    positive = ("samples", "n_basis_grid", "prior_scale_grid", "folds", "scale", "via_phases", "via_std_mm",
+    positive = ("samples", "n_basis_grid", "folds", "scale", "via_phases", "via_std_mm",
                 "depth_kp", "depth_std", "posture_kp", "posture_std", "posture_sensitivity", "dt", "bullet_dt",
                 "record_dt")
 
@@ -144,11 +143,13 @@ class HumanDemosSettings(Settings):
             raise ConfigError(f"via_phases must lie strictly inside (0, 1), got {list(self.via_phases)}")
         if min(self.n_basis_grid) < 2:
             raise ConfigError(f"n_basis_grid entries must be at least 2, got {list(self.n_basis_grid)}")
+        if not all(0.0 <= r <= 1.0 for r in self.shrinkage_grid):
+            raise ConfigError(f"shrinkage_grid entries must lie in [0, 1], got {list(self.shrinkage_grid)}")
 
 
 FULL = HumanDemosSettings(trials=8)
-SMOKE = replace(FULL, trials=2, shapes=("Angle", "Line"), samples=50, n_basis_grid=(5, 12),
-                prior_scale_grid=(0.01, 0.1),
+SMOKE = replace(FULL, trials=2, shapes=("Angle", "Line"), samples=50, n_basis_grid=(5, 10),
+                shrinkage_grid=(0.0, 0.5), target_grid=("diagonal",),
                 folds=2, posture_sensitivity=(1.0,), bullet_dt=None, record_dt=0.02)
 
 
@@ -165,46 +166,53 @@ def resampled(name: str, samples: int) -> tuple[list[np.ndarray], list[np.ndarra
     return ts, xs
 
 
-def fit(times: Sequence[np.ndarray], demos: Sequence[np.ndarray], n_basis: int, prior_scale: float) -> ProMP:
-    """``ProMP.fit`` with the experiment's free choices (κ = 1, no shrinkage, ridge ``RIDGE``); the warning
-    for fewer than five demonstrations (the smoke size's inner folds) kept quiet."""
+def candidates(settings: "HumanDemosSettings") -> list[dict[str, Any]]:
+    """The P1 grid of docs/protocol.md, simple first: ``n_basis`` outermost, then ρ, then the target (ρ = 0 once:
+    its target changes nothing)."""
+    out: list[dict[str, Any]] = []
+    for n in settings.n_basis_grid:
+        for rho in settings.shrinkage_grid:
+            for target in (settings.target_grid if rho > 0 else settings.target_grid[:1]):
+                out.append({"n_basis": int(n), "shrinkage": float(rho), "shrinkage_target": target})
+    return out
+
+
+def fit(times: Sequence[np.ndarray], demos: Sequence[np.ndarray], setting: Mapping[str, Any]) -> ProMP:
+    """``ProMP.fit`` with a candidate ``setting`` (prior_scale 0.01, κ = 1, ridge 1e-8: the library's, untuned);
+    the warning for fewer than five demonstrations (the smoke size) kept quiet."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", PriorWarning)
-        return ProMP.fit(times, demos, n_basis=n_basis, prior_scale=prior_scale, ridge=RIDGE)
-
-
-def noise(times: Sequence[np.ndarray], demos: Sequence[np.ndarray], train: Sequence[int], n_basis: int) -> np.ndarray:
-    """The observation noise σ² (d,) of the model fitted on ``train``: its own fits' residuals (it does not depend
-    on ``prior_scale``)."""
-    return residual_variance([times[i] for i in train], [demos[i] for i in train], GaussianBasis(n_basis), RIDGE)
+        return ProMP.fit(times, demos, **setting)
 
 
 def held_out_score(times: Sequence[np.ndarray], demos: Sequence[np.ndarray], train: Sequence[int], test: int,
-                   n_basis: int, prior_scale: float, noise_var: np.ndarray | None = None) -> float:
-    """Log-likelihood (nats per sample point) of demonstration ``test`` under the ProMP fitted on ``train``,
-    with the observation noise of the training demonstrations' own fits (:func:`noise`, or ``noise_var``)."""
-    p = fit([times[i] for i in train], [demos[i] for i in train], n_basis, prior_scale)
-    s2 = noise(times, demos, train, n_basis) if noise_var is None else noise_var
-    return log_likelihood(p, times[test], demos[test], s2) / times[test].shape[0]
+                   setting: Mapping[str, Any]) -> float:
+    """Log-likelihood (nats per scored point) of demonstration ``test`` under the ProMP fitted on ``train``
+    (``wbc.promp.selection.log_likelihood`` at its ``N_POINTS`` phases, the training fits' residual noise)."""
+    tt, xx = [times[i] for i in train], [demos[i] for i in train]
+    p = fit(tt, xx, setting)
+    noise = residual_variance(tt, xx, p.basis, float(setting.get("ridge", 1e-8)))
+    return log_likelihood(p, times[test], demos[test], noise) / min(N_POINTS, times[test].shape[0])
 
 
 def select(times: Sequence[np.ndarray], demos: Sequence[np.ndarray], train: Sequence[int],
-           n_basis_grid: Sequence[int], prior_scale_grid: Sequence[float]) -> tuple[int, float, dict[str, float]]:
-    """The protocol's rule: the ``(n_basis, prior_scale)`` of the grids with the highest mean leave-one-out
-    log-likelihood over the demonstrations ``train`` alone (ties: the earlier pair in grid order).  Returns the
-    pair and every candidate's score (``"n,ps" → nats per point``)."""
-    scores: dict[str, float] = {}
-    best: tuple[float, int, float] | None = None
-    for n in n_basis_grid:
-        inner = {k: [j for j in train if j != k] for k in train}
-        s2 = {k: noise(times, demos, inner[k], n) for k in train}
-        for ps in prior_scale_grid:
-            s = float(np.mean([held_out_score(times, demos, inner[k], k, n, ps, s2[k]) for k in train]))
-            scores[f"{n},{ps:g}"] = s
-            if best is None or s > best[0]:
-                best = (s, int(n), float(ps))
-    assert best is not None
-    return best[1], best[2], scores
+           grid: Sequence[Mapping[str, Any]]) -> tuple[dict[str, Any], dict[str, float], str]:
+    """P1 of docs/protocol.md on the demonstrations ``train`` alone: ``wbc.promp.selection.cross_validate``
+    (leave-one-out, the highest mean held-out log-likelihood, ties to the earlier candidate).  Returns the
+    chosen setting, every candidate's score (nats per scored point, keyed by :func:`label`) and the rule."""
+    sel = cross_validate([times[i] for i in train], [demos[i] for i in train], list(grid), fit=_quiet_fit)
+    k = min(N_POINTS, min(times[i].shape[0] for i in train))
+    return dict(sel.best), {label(c): m / k for c, m, _ in sel.scores}, sel.rule
+
+
+def _quiet_fit(times: Sequence[np.ndarray], demos: Sequence[np.ndarray], **setting: Any) -> ProMP:
+    return fit(times, demos, setting)
+
+
+def label(setting: Mapping[str, Any]) -> str:
+    """``"n=32 ρ=0.5 diagonal"``: a candidate as the report prints it."""
+    rho = setting.get("shrinkage", 0.0)
+    return f"n={setting['n_basis']} ρ={rho:g}" + (f" {setting.get('shrinkage_target', 'blocks')}" if rho else "")
 
 
 # ----------------------------------------------------------------------------- the robot
@@ -287,22 +295,23 @@ def shape_trial(name: str, settings: HumanDemosSettings, solver: SolverConfig,
     offset, s = placement(xs, settings)
     ys = [offset + s * x for x in xs]                       # the drawings in the robot's plane, m
     n_demo = len(ts)
+    settings_grid = candidates(settings)
     folds = []
     for i in range(settings.folds):
         train = [j for j in range(n_demo) if j != i]
-        n_b, ps, scores = select(ts, xs, train, settings.n_basis_grid, settings.prior_scale_grid)
+        chosen, scores, rule = select(ts, xs, train, settings_grid)
         f: dict[str, Any] = {
-            "held_out": i, "n_basis": n_b, "prior_scale": ps, "inner_scores": scores,
-            "ll_chosen": held_out_score(ts, xs, train, i, n_b, ps),
-            "ll_default": held_out_score(ts, xs, train, i, DEFAULT_N_BASIS, DEFAULT_PRIOR_SCALE),
+            "held_out": i, "chosen": chosen, "label": label(chosen), "inner_scores": scores, "rule": rule,
+            "ll_chosen": held_out_score(ts, xs, train, i, chosen),
+            "ll_default": held_out_score(ts, xs, train, i, DEFAULT_SETTING),
         }
-        p = fit([ts[j] for j in train], [ys[j] for j in train], n_b, ps)
+        p = fit([ts[j] for j in train], [ys[j] for j in train], chosen)
         vias = [_at(ts[i], ys[i], ph) for ph in settings.via_phases]
         cond = p.condition_on([p.via_point(ph * p.duration, v, (settings.via_std_mm / 1000) ** 2)
                                for ph, v in zip(settings.via_phases, vias)])
-        grid = np.linspace(0.0, 1.0, 101)
-        held = np.array([_at(ts[i], ys[i], g) for g in grid])
-        mu_c, mu_u = cond.mean(grid * cond.duration)[:, :2], p.mean(grid * p.duration)[:, :2]
+        phases = np.linspace(0.0, 1.0, 101)
+        held = np.array([_at(ts[i], ys[i], g) for g in phases])
+        mu_c, mu_u = cond.mean(phases * cond.duration)[:, :2], p.mean(phases * p.duration)[:, :2]
         f["model_via_error_mm"] = [float(1000 * np.linalg.norm(cond.mean(ph * cond.duration)[:2] - v))
                                    for ph, v in zip(settings.via_phases, vias)]
         f["prediction_rms_mm"] = {"conditioned": float(1000 * np.sqrt(np.mean(np.sum((mu_c - held) ** 2, 1)))),
@@ -346,7 +355,7 @@ class HumanDemos(Experiment):
             good = [r for r in runs if r["ok"]]
             per_shape[tr["shape"]] = {
                 "duration_s": tr["duration_s"],
-                "chosen": [[f["n_basis"], f["prior_scale"]] for f in F],
+                "chosen": [f["label"] for f in F],
                 "ll_chosen": float(np.mean([f["ll_chosen"] for f in F])),
                 "ll_default": float(np.mean([f["ll_default"] for f in F])),
                 "model_via_error_mm": float(np.mean([e for f in F for e in f["model_via_error_mm"]])),
@@ -377,7 +386,7 @@ class HumanDemos(Experiment):
 
         n_runs = sum(s["rollouts"] for s in S)
         n_ok = n_runs - sum(s["failed"] for s in S)
-        choices = [tuple(c) for s in S for c in s["chosen"]]
+        choices = [c for s in S for c in s["chosen"]]
         return {
             "headline": {
                 "held_out_ll_per_point": over("ll_chosen"),
@@ -396,7 +405,8 @@ class HumanDemos(Experiment):
             "first_fold": {"kinematic": {k: first(["main"], k) for k in ("tracking_rms_mm", "via_error_mm")},
                            "bullet": {k: first(["bullet"], k) for k in ("tracking_rms_mm", "via_error_mm")}},
             "posture_sensitivity": sensitivity,
-            "chosen_counts": {f"{n},{ps:g}": choices.count((n, ps)) for n, ps in sorted(set(choices))},
+            "chosen_counts": {c: choices.count(c) for c in sorted(set(choices))},
+            "rule": trials[0]["folds"][0]["rule"] if trials else "",
             "shapes": per_shape,
         }
 
@@ -409,14 +419,15 @@ class HumanDemos(Experiment):
              f"per shape; here {len(shapes)} shapes ({', '.join(shapes)}), each drawing resampled to "
              f"{settings.samples} points.", "",
              "## Protocol (fixed before any held-out figure was seen)", "",
-             f"Free choices of `ProMP.fit`: `n_basis` ∈ {list(settings.n_basis_grid)}, `prior_scale` ∈ "
-             f"{list(settings.prior_scale_grid)} (the isotropic weight prior, κ = 1; no shrinkage). Rule: for each "
-             "held-out drawing (leave-one-out over the 7), the pair with the highest mean leave-one-out "
-             "log-likelihood over the 6 training drawings alone (inner folds; observation noise from the training "
-             "fits' residuals); ties to the earlier pair. The held-out drawing is never seen by the choice. (The grids "
-             "were widened once, after the rule chose the corner of narrower ones, 5–30 and 0.01–0.3, from the "
-             "inner scores of the first shape.)", "",
-             "Chosen (pair: folds): " + ", ".join(f"({k}): {v}" for k, v in figures["chosen_counts"].items()) + ".", "",
+             f"Rule P1 of docs/protocol.md. Free choices of `ProMP.fit`: `n_basis` ∈ {list(settings.n_basis_grid)}, "
+             f"shrinkage ρ ∈ {list(settings.shrinkage_grid)} towards {' or '.join(settings.target_grid)} "
+             "(prior_scale 0.01 and κ = 1 untuned, as the protocol says). Rule: for each held-out drawing "
+             "(leave-one-out over the 7), the setting with the highest mean leave-one-out log-likelihood over the 6 "
+             "training drawings alone (inner folds; observation noise from the training fits' residuals); ties to "
+             "the earlier candidate. The held-out drawing is never seen by the choice.", "",
+             f"`wbc.promp.selection.cross_validate` per outer fold: {figures['rule']}.", "",
+             "Chosen (setting: folds): " + ", ".join(f"{k}: {v}" for k, v in figures["chosen_counts"].items()) + ".",
+             "",
              "Fixed without a search (the library's defaults or the scenario): via-points at phases "
              f"{list(settings.via_phases)} of the held-out drawing with σ = {settings.via_std_mm} mm; the plane "
              f"task kp = {settings.depth_kp} 1/s², σ_ẍ = {settings.depth_std} m/s²; posture prior kp = "
@@ -428,7 +439,7 @@ class HumanDemos(Experiment):
              "the success rate is a Wilson interval over all rollouts.", "",
              "| figure | mean | 95 % interval | n |", "|---|---|---|---|"]
         rows = [("held-out log-likelihood, nats per point (protocol's choice)", "held_out_ll_per_point", 3),
-                ("held-out log-likelihood, nats per point (library defaults 15, 0.01)",
+                ("held-out log-likelihood, nats per point (library defaults: 15 basis, no shrinkage)",
                  "held_out_ll_per_point_defaults", 3),
                 ("paired gain of the protocol over the defaults, nats per point", "held_out_ll_gain_over_defaults", 3),
                 ("conditioned primitive: distance to the via-points, mm", "model_via_error_mm", 3),

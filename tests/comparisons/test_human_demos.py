@@ -60,15 +60,17 @@ def test_the_drawing_is_placed_in_the_plane_at_the_stated_scale():
 def test_the_rule_picks_the_best_inner_score_and_never_sees_the_held_out_drawing():
     ts, xs = hd.resampled("Line", 40)
     train = [1, 2, 3, 4, 5, 6]
-    n, ps, scores = hd.select(ts, xs, train, (5, 12), (0.01, 0.1))
-    assert scores[f"{n},{ps:g}"] == max(scores.values())
+    grid = hd.candidates(hd.SMOKE)
+    assert [hd.label(c) for c in grid] == ["n=5 ρ=0", "n=5 ρ=0.5 diagonal", "n=10 ρ=0", "n=10 ρ=0.5 diagonal"]
+    chosen, scores, rule = hd.select(ts, xs, train, grid)
+    assert scores[hd.label(chosen)] == max(scores.values()) and "leave-one-out" in rule
     # changing the held-out drawing (index 0) changes nothing in the choice
     xs2 = [x.copy() for x in xs]
     xs2[0] = xs2[0] + 100.0
-    assert hd.select(ts, xs2, train, (5, 12), (0.01, 0.1))[2] == scores
+    assert hd.select(ts, xs2, train, grid)[1] == scores
     # the score is the mean of the leave-one-out likelihoods over the training drawings alone
-    loo = [hd.held_out_score(ts, xs, [j for j in train if j != k], k, n, ps) for k in train]
-    assert scores[f"{n},{ps:g}"] == pytest.approx(np.mean(loo), rel=1e-12)
+    loo = [hd.held_out_score(ts, xs, [j for j in train if j != k], k, chosen) for k in train]
+    assert scores[hd.label(chosen)] == pytest.approx(np.mean(loo), rel=1e-12)
 
 
 def test_settings_refuse_more_shapes_or_folds_than_there_are():
