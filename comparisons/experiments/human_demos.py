@@ -482,9 +482,11 @@ class HumanDemos(Experiment):
             L.append(f"| posture prior σ = {w} rad/s²{mark} | {_cell(d['tracking_rms_mm'])} | "
                      f"{_cell(d['via_error_mm'])} | {d['tracking_rms_mm'].get('failed', 0)} |")
         L += ["", "The posture prior's σ was 1 rad/s² in the first design; one probe rollout (Angle, first fold, "
-              "the protocol's 40 basis functions) left 97 mm of tracking error with it, because the likelihood-chosen "
-              "primitive's Σ_u is wide and the Bayesian combination then follows the posture; σ = 10 rad/s² was "
-              "adopted after that probe, and the table above keeps the first value beside it.", "",
+              "40 basis functions chosen by the first version's own grid) left 97 mm of tracking error with it, "
+              "because that primitive's Σ_u is wide and the Bayesian combination then follows the posture; "
+              "σ = 10 rad/s² was adopted after that probe (a change after a measurement: docs/experiments.md), and "
+              "the table above keeps the first value beside it. P2 of docs/protocol.md (K^SC on validation goals) "
+              "is not applied here: this experiment has no validation set; K^SC is the library's duration rule.", "",
               "The paper has no experiment on recorded human data; nothing to set beside these figures."]
         return "\n".join(L)
 
