@@ -148,7 +148,9 @@ class HumanDemosSettings(Settings):
 
 
 FULL = HumanDemosSettings(trials=8)
-SMOKE = replace(FULL, trials=2, shapes=("Angle", "Line"), samples=50, n_basis_grid=(5, 10),
+#: The smoke size: two short shapes first, the others after them (``--trials`` / ``--seeds`` may ask for more).
+SMOKE = replace(FULL, trials=2, shapes=("Angle", "Line", *(s for s in SINGLE_PATTERN if s not in ("Angle", "Line"))),
+                samples=50, n_basis_grid=(5, 10),
                 shrinkage_grid=(0.0, 0.5), target_grid=("diagonal",),
                 folds=2, posture_sensitivity=(1.0,), bullet_dt=None, record_dt=0.02)
 

@@ -75,7 +75,7 @@ def test_the_rule_picks_the_best_inner_score_and_never_sees_the_held_out_drawing
 
 def test_settings_refuse_more_shapes_or_folds_than_there_are():
     with pytest.raises(ConfigError, match="trials"):
-        hd.SMOKE.replace({"trials": 3})
+        hd.SMOKE.replace({"trials": 27})
     with pytest.raises(ConfigError, match="folds"):
         hd.SMOKE.replace({"folds": 8})
 
