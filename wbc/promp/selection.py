@@ -75,6 +75,14 @@ def residual_variance(times: Sequence[ArrayLike], demos: Sequence[ArrayLike], ba
     return np.maximum(sse / count, floor)
 
 
+def _factor(cov: np.ndarray) -> np.ndarray:
+    """A factor ``S`` with ``S Sᵀ = cov``: Cholesky, or the principal root where ``cov`` is singular."""
+    try:
+        return np.linalg.cholesky(cov)
+    except np.linalg.LinAlgError:
+        return psd_sqrt(cov)
+
+
 def _score_points(t: np.ndarray, k: int) -> np.ndarray:
     """Indices of ``k`` samples evenly spread over a demonstration of ``len(t)`` samples (all if fewer)."""
     if t.shape[0] <= k:
@@ -109,16 +117,16 @@ def log_likelihood(promp: ProMP, t: ArrayLike, y: ArrayLike, noise_var: ArrayLik
     idx = _score_points(tt, int(n_points))
     k = idx.shape[0]
     Phi = promp.basis((tt[idx] - tt[0]) / (tt[-1] - tt[0]), 0)[0]  # (k, n)
-    # C = D + H Σ_w Hᵀ with D = diag(σ²_j) ⊗ I_k and H = I_d ⊗ Φ; with S = Σ_w^{1/2} (exists for a singular
-    # Σ_w too), the determinant lemma and Woodbury give logdet C = logdet D + logdet M and
-    # rᵀC⁻¹r = rᵀD⁻¹r − uᵀM⁻¹u, M = I + S (Hᵀ D⁻¹ H) S, u = S Hᵀ D⁻¹ r: a (d n)-sized factorisation
+    # C = D + H Σ_w Hᵀ with D = diag(σ²_j) ⊗ I_k and H = I_d ⊗ Φ; with any factor Σ_w = S Sᵀ, the
+    # determinant lemma and Woodbury give logdet C = logdet D + logdet M and
+    # rᵀC⁻¹r = rᵀD⁻¹r − uᵀM⁻¹u, M = I + Sᵀ (Hᵀ D⁻¹ H) S, u = Sᵀ Hᵀ D⁻¹ r: a (d n)-sized factorisation
     # instead of a (d k)-sized one, and Hᵀ D⁻¹ H = blockdiag_j(ΦᵀΦ / σ²_j).
     r = yy[idx] - Phi @ promp.mean_w.reshape(d, n).T  # (k, d)
     Dinv_r = r / nv  # (k, d)
-    S = psd_sqrt(np.asarray(promp.cov_w))
+    S = _factor(np.asarray(promp.cov_w))
     G = np.kron(np.diag(1.0 / nv), Phi.T @ Phi)  # Hᵀ D⁻¹ H
-    u = S @ (Phi.T @ Dinv_r).T.reshape(-1)
-    L = np.linalg.cholesky(np.eye(d * n) + S @ G @ S)
+    u = S.T @ (Phi.T @ Dinv_r).T.reshape(-1)
+    L = np.linalg.cholesky(np.eye(d * n) + S.T @ G @ S)
     v = np.linalg.solve(L, u)
     quad = float((r * Dinv_r).sum() - v @ v)
     logdet = k * float(np.log(nv).sum()) + 2.0 * float(np.log(np.diag(L)).sum())
