@@ -31,6 +31,13 @@ state three times.  A frame that placo's URDF does not have
 (an offset frame of ours) is given to placo as its parent link.  Also the
 simulated seconds per wall second of the 1 kHz pybullet loop with the
 ``bayes`` controller.  Medians over random states near a nominal posture.
+
+The full pose with collisions (``"robot": "iiwa_pose_collision"``): the iiwa's ``ee`` pose (6 rows,
+``coords="pose"``) over a posture prior, with a distance constraint on 10 pairs (the seven moving links
+against a sphere, three self pairs; :func:`comparisons.bench.collision.pose_collision_rows`), ``qp`` and
+``bayes``, against placo's ``DynamicsSolver`` with the same frame task, joints task and pairs (its
+``AvoidSelfCollisionsConstraint``; the sphere a fixed link of its URDF) in the same run: ``step_us`` and
+``placo_us``.  Not in ``--quick``.
 """
 
 from __future__ import annotations
@@ -51,6 +58,7 @@ from wbc.loop import run as run_loop
 from wbc.solvers import make_solver
 from wbc.solvers.bayes import KERNEL
 
+from .collision import pose_collision_rows
 from .timer import median_us
 
 ROBOT_FRAMES: dict[str, tuple[tuple[str, str], ...]] = {
@@ -230,7 +238,7 @@ def floating_rows(n_states: int = 200, seed: int = 0) -> list[dict[str, Any]]:
 
 
 def run(robot_names=tuple(ROBOT_FRAMES), n_states: int = 200, seed: int = 0, sim_seconds: float = 0.5,
-        sim_repeat: int = 3, floating: bool = True) -> dict[str, Any]:
+        sim_repeat: int = 3, floating: bool = True, pose_collision: bool = True) -> dict[str, Any]:
     rows = []
     speed = {}
     for name in robot_names:
@@ -260,6 +268,7 @@ def run(robot_names=tuple(ROBOT_FRAMES), n_states: int = 200, seed: int = 0, sim
                 rows.append(row)
         speed[name] = sim_speed(robot, sim_seconds, sim_repeat)
     rows += floating_rows(n_states, seed) if floating else []
+    rows += pose_collision_rows(n_states, seed) if pose_collision else []
     return {"benchmark": "control", "rows": rows, "sim_speed": speed, "n_states": n_states, "kernel": KERNEL,
             "note": "step = kinematics + tasks + solve + torques (Eq. 14); placo = state.q assignment + "
                     "KinematicsSolver update + solve; placo_set_joint = the same with set_joint per joint; "
@@ -271,8 +280,9 @@ def table(result: dict[str, Any]) -> str:
     out = ["| robot | solver | limits | step µs | placo µs | ratio | placo (set_joint) µs | ratio |",
            "|---|---|---|---|---|---|---|---|"]
     floating = [r for r in result["rows"] if r["robot"] == "icub_floating"]
+    pose = [r for r in result["rows"] if r["robot"] == "iiwa_pose_collision"]
     for r in result["rows"]:
-        if r["robot"] == "icub_floating":
+        if r["robot"] in ("icub_floating", "iiwa_pose_collision"):
             continue
         out.append(f"| {r['robot']} | {r['solver']} | {'on' if r['limits'] else 'off'} | {r['step_us']:.1f} | "
                    f"{r['placo_us']:.1f} | "
@@ -281,6 +291,11 @@ def table(result: dict[str, Any]) -> str:
         out += ["", "| robot | solver | contacts | step µs | placo DynamicsSolver µs | ratio |", "|---|---|---|---|---|---|"]
         out += [f"| {r['robot']} | {r['solver']} | {r['contact_formulation']} | {r['step_us']:.1f} | "
                 f"{r['placo_dynamics_us']:.1f} | {r['ratio_to_placo_dynamics']:.2f}× |" for r in floating]
+    if pose:
+        out += ["", "| robot | solver | collision pairs | step µs | placo DynamicsSolver µs | ratio |",
+                "|---|---|---|---|---|---|"]
+        out += [f"| {r['robot']} | {r['solver']} | {r['pairs']} | {r['step_us']:.1f} | {r['placo_us']:.1f} | "
+                f"{r['ratio_to_placo']:.2f}× |" for r in pose]
     out += ["", "| robot | simulated s per wall s (1 kHz pybullet + bayes) |", "|---|---|"]
     out += [f"| {k} | {v:.1f} |" for k, v in result["sim_speed"].items()]
     return "\n".join(out)
@@ -288,7 +303,8 @@ def table(result: dict[str, Any]) -> str:
 
 def main(json_path: str | None = None, quick: bool = False) -> dict[str, Any]:
     if quick:
-        result = run(("planar7", "kuka_iiwa"), n_states=50, sim_seconds=0.2, sim_repeat=1, floating=False)
+        result = run(("planar7", "kuka_iiwa"), n_states=50, sim_seconds=0.2, sim_repeat=1, floating=False,
+                     pose_collision=False)
     else:
         result = run(tuple(ROBOT_FRAMES))
     print(table(result))

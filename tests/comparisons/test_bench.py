@@ -1,7 +1,9 @@
 """The benchmarks beside the command line: one timer with one semantics, every bench's figures."""
 
 import json
+import math
 
+import numpy as np
 import pytest
 
 from comparisons.bench import BENCHES
@@ -74,3 +76,55 @@ def test_the_floating_icub_rows_have_our_step_and_placos_dynamics_solver_in_the_
         assert r["step_us"] > 0 and r["placo_dynamics_us"] > 0
         assert r["ratio_to_placo_dynamics"] == pytest.approx(r["step_us"] / r["placo_dynamics_us"])
     json.dumps(rows)
+
+
+def test_the_pose_collision_row_has_our_step_and_placos_in_the_same_run():
+    pytest.importorskip("placo")
+    from comparisons.bench.collision import POSE_COLLISION_SOLVERS, pose_collision_rows
+    from wbc.blas import blas_threads
+
+    with blas_threads(1):  # as the command line runs it (wbc.blas)
+        rows = pose_collision_rows(n_states=3, repeat=1)
+    assert [r["solver"] for r in rows] == [label for label, *_ in POSE_COLLISION_SOLVERS]
+    for r in rows:
+        assert r["robot"] == "iiwa_pose_collision" and r["pairs"] == 10 and "placo_error" not in r
+        assert {"robot", "solver", "step_us", "placo_us", "ratio_to_placo"} <= set(r)
+        assert 0 < r["step_us"] < math.inf and 0 < r["placo_us"] < math.inf
+        assert r["ratio_to_placo"] == pytest.approx(r["step_us"] / r["placo_us"])
+    assert len({r["placo_us"] for r in rows}) == 1  # one placo figure, measured once in the run
+    json.dumps(rows)
+
+
+def test_placo_in_the_pose_collision_row_sees_our_ten_distances_and_solves_our_problem_where_no_row_binds():
+    """placo's ``distances()`` are ours (same hulls, same pairs: agree to 1e-15 when measured, 1e-9 asked),
+    and where none of our 10 collision rows binds its q̈ is our ``qp`` q̈: the same pose task, prior, gains
+    and weights.  Tolerance 1e-3 relative, set after measuring ≤ 2.5e-4 on 30 states (the remainder is
+    placo's torque cost 1e-3 and its regularisation).  Where a row binds the two dampers differ
+    (docs/peers.md), so those states are only counted."""
+    pytest.importorskip("placo")
+    import robots
+    from comparisons.bench.collision import (POSE_COLLISION, pose_collision_controller, pose_collision_states,
+                                             placo_pose_collision, ten_pair_scene)
+    from tasks.collision import CollisionLimits
+
+    robot = robots.load("kuka_iiwa")
+    scene = ten_pair_scene(robot)
+    step, pr = placo_pose_collision(robot, scene)
+    ours = pose_collision_controller(robot, "qp", scene)
+    p = POSE_COLLISION
+    rows = CollisionLimits(scene, d_safe=p["d_safe"], activation=p["activation"], horizon=p["horizon"], dt=1e-3)
+    names = [g.name.rsplit("_", 1)[0] for g in pr.collision_model.geometryObjects]
+    compared = 0
+    for q, qd in pose_collision_states(12, seed=1):
+        res = step(q, qd)
+        assert res.success
+        theirs = {(names[d.objA], names[d.objB]): d.min_distance for d in pr.distances()}
+        d = scene.distances(q)
+        assert set(theirs) == set(d.pairs)
+        np.testing.assert_allclose([theirs[pair] for pair in d.pairs], d.distance, atol=1e-9)
+        qdd = ours.step(q, qd, 0.0).qdd
+        lim = rows.limits(robot, q, qd)
+        if (lim.h - lim.G @ qdd).min() > 1.0:
+            compared += 1
+            np.testing.assert_allclose(np.asarray(res.qdd)[6:], qdd, atol=1e-3 * np.abs(qdd).max())
+    assert compared >= 8
