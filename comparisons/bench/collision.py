@@ -50,8 +50,7 @@ def collision_figures(n_states: int = 50, seed: int = 0, min_calls: int = 30) ->
     ``min_calls`` calls, :func:`~comparisons.bench.timer.median_us`)."""
     robot = robots.load("kuka_iiwa")
     scene = ten_pair_scene(robot)
-    rng = np.random.default_rng(seed)
-    states = [(Q_NOMINAL + 0.1 * rng.normal(size=7), 0.3 * rng.normal(size=7)) for _ in range(n_states)]
+    states = pose_collision_states(n_states, seed)
     limits = CollisionLimits(scene, d_safe=0.0, activation=2.0, dt=1e-3)
     target = robot.frame_position(Q_NOMINAL, "ee") + np.array([0.0, 0.3, 0.0])
 
