@@ -7,6 +7,9 @@
                            [--seeds N] [--executor process|ray] [--address ADDR]
     wbc compare all [...]            every experiment
     wbc compare --list               the experiments
+    wbc compare EXPERIMENT --view    ... then trial 0's rollouts replayed in the browser (meshcat)
+    wbc view RECORDING [...] [--robot NAME] [--html FILE] [--open] [--no-wait]
+                                     a saved rollout replayed in the browser, with a time slider
     wbc demo                         the solvers side by side on a small problem
     wbc bench [solvers|promp|robots|control] [--json FILE] [--overwrite] [--quick]
     wbc fit FILE --out PRIMITIVE [--select | --n-basis N ...] ...    a ProMP from your demonstrations
@@ -94,6 +97,18 @@ def _compare(args: argparse.Namespace) -> int:
             raise
         print(r["report"])
         print(f"\n[{plan.name}: {r['timing']['wall_s']:.1f} s wall; results in {out}/]\n")
+    if args.view:
+        from .viewing import view_trial
+
+        view_trial(plans[0], r["trials"][0], out, html=args.html, open=args.open)
+    return 0
+
+
+def _view(args: argparse.Namespace) -> int:
+    from .viewing import view_files
+
+    view_files(args.recordings, robot=args.robot, html=args.html, open=args.open, wait=not args.no_wait,
+               zmq_url=args.zmq_url)
     return 0
 
 
@@ -133,6 +148,18 @@ def build_parser() -> argparse.ArgumentParser:
                    help="where trials run: local processes (default) or Ray tasks (needs the ray extra)")
     c.add_argument("--address", metavar="ADDR", help="with --executor ray: join the Ray cluster at ADDR "
                    "(HOST:PORT or 'auto') instead of starting a local Ray")
+    c.add_argument("--view", action="store_true", help="when done, rerun trial 0 in this process, save its "
+                   "rollouts under OUT/rollouts/ and replay them in the browser (meshcat; docs/viewer.md)")
+    c.add_argument("--html", metavar="FILE", help="with --view: also write the replay as a standalone HTML page")
+    c.add_argument("--open", action="store_true", help="with --view: open the page in the default browser")
+    v = sub.add_parser("view", help="replay saved rollouts in the browser (meshcat), with a time slider")
+    v.add_argument("recordings", nargs="+", metavar="RECORDING",
+                   help="wbc.recording files with channels t and q (or directories of them)")
+    v.add_argument("--robot", help="the preset robot of recordings saved without a scene (robots.load name)")
+    v.add_argument("--html", metavar="FILE", help="also write a standalone HTML page that replays without a server")
+    v.add_argument("--open", action="store_true", help="open the page in the default browser")
+    v.add_argument("--no-wait", action="store_true", help="return at once instead of serving until Ctrl-C")
+    v.add_argument("--zmq-url", help="a running meshcat-server (tcp://127.0.0.1:6000) instead of a new one")
     sub.add_parser("demo", help="the solver backends side by side on a small problem")
     b = sub.add_parser("bench", help="benchmarks (median µs, ratios to a peer measured in the same run)")
     b.add_argument("what", nargs="?", default="solvers", choices=["solvers", "promp", "robots", "control"])
@@ -158,6 +185,10 @@ def _output_problem(args: argparse.Namespace) -> str | None:
         return file_problem(args.json, args.overwrite)
     if args.command != "compare" or args.list or args.experiment is None:
         return None
+    if args.view and args.experiment == "all":
+        return "--view replays one experiment's trial: give one experiment, not 'all'"
+    if (args.html is not None or args.open) and not args.view:
+        return "--html and --open go with --view"
     if args.json is not None and args.experiment == "all":
         return "--json names one file: give one experiment (with 'all', each JSON goes into --out)"
     if args.out is not None and (problem := out_problem(args.out, args.overwrite)):
@@ -202,6 +233,8 @@ def _main(args: argparse.Namespace) -> int:
             from .userdata_cli import run_command
 
             return run_command(args)
+        if args.command == "view":
+            return _view(args)
     except WbcError as e:
         print(f"wbc: error: {e}", file=sys.stderr)
         return 1

@@ -18,15 +18,22 @@ with them the explosion is cut at the limits (``strict`` then has the
 semantics of ``hqp`` with the limits above every task).
 
 Run:  .venv/bin/python examples/custom_task.py [--duration 2.0] [--solver bayes] [--no-limits]
+      [--view] [--html FILE]
+
+``--view`` replays the run in the browser when it ends (meshcat: the URL is
+printed; Ctrl-C ends it); ``--html FILE`` writes the replay as a standalone
+page instead (docs/viewer.md).
 """
 
 from __future__ import annotations
 
 import argparse
+from contextlib import nullcontext
 
 import numpy as np
 
 import robots
+from robots.scene import capture
 from tasks import ExpertPDTask, FunctionTask, PosturePrior
 from wbc.controller import WholeBodyController
 from wbc.loop import run
@@ -52,6 +59,8 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
     ap.add_argument("--solver", default="bayes")
     ap.add_argument("--elbow-sigma", type=float, default=1.0)
     ap.add_argument("--no-limits", action="store_true", help="do not enforce the robot's limits")
+    ap.add_argument("--view", action="store_true", help="replay the run in the browser (meshcat) when it ends")
+    ap.add_argument("--html", metavar="FILE", help="write the replay as a standalone HTML page (no waiting)")
     args = ap.parse_args(argv)
 
     robot = robots.load("kuka_iiwa")
@@ -62,8 +71,12 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
     ctrl = WholeBodyController(robot, PosturePrior(q0, kp=4.0, cov=1.0), [reach, elbow], args.solver,
                                limits=None if args.no_limits else "robot")
     rec = Recorder()
-    with robots.BulletPlant(robot, dt=1e-3) as plant:
+    with robots.BulletPlant(robot, dt=1e-3) as plant, (capture() if args.view or args.html else nullcontext([])) as runs:
         out = run(ctrl, plant, q0, None, args.duration, rec)
+    if runs:  # the viewer is imported only here: the example never needs it headless
+        from robots.viewer import view
+
+        view([runs[0].replay()], html=args.html, wait=args.view)
     if not out.ok:
         raise SystemExit(out.reason)
     data = rec.arrays()

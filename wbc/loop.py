@@ -48,11 +48,19 @@ exception (a ``TypeError``, a ``KeyError`` … a defect in the calling code,
 not a fault of the rollout) propagates unchanged, with a note of the step
 it was raised at; the sink keeps the steps before it.  So does any
 exception an observer raises.
+
+Watchers.  Inside ``with watching(factory):`` every run calls
+``factory(controller, plant)`` once, before the plant is reset, and adds the
+observer it returns (or nothing, for None) after the run's own: a way to
+watch runs that other code starts (``robots.scene.capture`` records the
+experiments' rollouts for the viewer this way) without changing that code.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
+from contextvars import ContextVar
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -124,6 +132,24 @@ class Observer:
 
     def end(self, rollout: RolloutResult) -> None:
         """Once, when the run has ended, completed or stopped by a fault."""
+
+
+#: The factories of the enclosing :func:`watching` blocks, outermost first.
+_WATCHERS: ContextVar[tuple[Callable[[WholeBodyController, Plant], Observer | None], ...]] = ContextVar(
+    "wbc_loop_watchers", default=())
+
+
+@contextmanager
+def watching(factory: Callable[[WholeBodyController, Plant], Observer | None]) -> Iterator[None]:
+    """Within the block, every :func:`run` adds ``factory(controller, plant)`` to its observers (None: none);
+    blocks nest.  See the module docstring, "Watchers"."""
+    if not callable(factory):
+        raise InputError(f"watching needs a callable factory(controller, plant), got {factory!r}")
+    token = _WATCHERS.set((*_WATCHERS.get(), factory))
+    try:
+        yield
+    finally:
+        _WATCHERS.reset(token)
 
 
 def task_errors(controller: WholeBodyController, q: np.ndarray, qd: np.ndarray, t: float) -> dict[str, np.ndarray]:
@@ -209,6 +235,9 @@ def run(controller: WholeBodyController, plant: Plant, q0: Any, qd0: Any | None,
             and np.isfinite(duration) and duration >= 0):
         raise InputError(f"duration must be a finite number of seconds >= 0, got {duration!r}")
     torque = mode == "torque"
+    watchers = [o for f in _WATCHERS.get() if (o := f(controller, plant)) is not None]
+    if watchers:
+        observers = (*observers, *watchers)
     on_state, on_step, on_end = (_overridden(observers, h) for h in ("state", "step", "end"))
     plant.reset(q0, qd0, t0)
     monitor = HealthMonitor(controller.robot, _plant_reports(plant), torque, on_violation, tolerances)
