@@ -107,7 +107,7 @@ def capture_trial(plan: Plan, out: Path, index: int = 0) -> tuple[list[Path], di
 
 
 def view_trial(plan: Plan, stored: dict[str, Any] | None, out: Path, *, html: str | None = None,
-               open: bool = False, wait: bool = True, out_fn: Any = print) -> list[Path]:
+               open: bool = False, wait: bool = True, zmq_url: str | None = None, out_fn: Any = print) -> list[Path]:
     """``wbc compare EXPERIMENT --view``: see the module docstring.  Returns the saved rollout files."""
     from robots.viewer import view
 
@@ -120,5 +120,5 @@ def view_trial(plan: Plan, stored: dict[str, Any] | None, out: Path, *, html: st
         out_fn(f"wbc compare --view: trial 0 of {plan.name} ran no control loop (wbc.loop.run): nothing to show")
         return files
     out_fn(f"wbc compare --view: {len(files)} rollouts saved in {out / 'rollouts'}/")
-    view(load_replays(files), open=open, html=html, wait=wait, out=out_fn)
+    view(load_replays(files), zmq_url=zmq_url, open=open, html=html, wait=wait, out=out_fn)
     return files

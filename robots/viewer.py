@@ -61,10 +61,14 @@ FPS = 50.0
 
 def _meshcat() -> Any:
     """meshcat and its submodules, imported on first use; a clear error if it is missing."""
+    import warnings
+
     try:
-        import meshcat
-        import meshcat.animation
-        import meshcat.geometry
+        with warnings.catch_warnings():  # meshcat 0.3.2 imports zmq.eventloop.ioloop, deprecated by pyzmq
+            warnings.simplefilter("ignore", DeprecationWarning)
+            import meshcat
+            import meshcat.animation
+            import meshcat.geometry
     except ImportError as e:
         raise WbcError(f"the viewer needs meshcat (pip install meshcat==0.3.2, a dependency of placo): {e}") from e
     return meshcat
@@ -139,6 +143,12 @@ class Viewer:
     def static_html(self) -> str:
         """The scene as one standalone HTML page (the server's copy: objects, transforms, the animation)."""
         return self._vis.static_html()
+
+    def clear(self) -> None:
+        """Remove every replay, the scene and the animation (the server and the page stay)."""
+        self._vis.delete()
+        self._robots.clear()
+        self._scene = None
 
     def close(self) -> None:
         """Stop the server this viewer started (idempotent) and close the connection."""

@@ -1,0 +1,126 @@
+"""The meshcat viewer, headless: a real server on localhost, the scene and the frames read back from it.
+
+One server for the module (starting one costs 1–5 s on a loaded machine); it
+must start — a server that cannot is a failure with the reason, not a skip —
+and it must be gone when the module ends.  What the server holds is read back
+through its standalone page (``static_html``: every command it keeps, as
+msgpack in base64), so the tests check what a browser would be sent.
+"""
+
+from __future__ import annotations
+
+import base64
+import re
+
+import numpy as np
+import pytest
+
+import robots
+from robots.scene import Replay, Scene, save_replay
+from wbc.errors import InputError
+
+
+@pytest.fixture(scope="module")
+def viewer():
+    from robots.viewer import Viewer
+
+    try:
+        v = Viewer()
+    except Exception as e:  # noqa: BLE001 - say why, do not skip
+        pytest.fail(f"the meshcat server did not start on localhost: {type(e).__name__}: {e}")
+    proc = v.server_process
+    assert proc is not None and proc.poll() is None
+    yield v
+    v.close()
+    assert proc.poll() is not None, "the meshcat server outlived Viewer.close()"
+
+
+def commands(html: str) -> list[dict]:
+    import umsgpack
+
+    blobs = re.findall(r'fetch\("data:application/octet-binary;base64,([A-Za-z0-9+/=]*)"\)', html)
+    return [umsgpack.unpackb(base64.b64decode(b)) for b in blobs]
+
+
+def _quat_matrix(x, y, z, w):
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+
+
+def test_the_iiwa_replay_reaches_the_server_with_its_obstacle_and_its_frames(viewer, tmp_path):
+    """The animation's keys put link 7's mesh where the robot model puts link 7, at the recorded times.
+
+    Independent paths: the viewer's own pinocchio model and geometry placements against
+    PinocchioRobot's frame queries on the robot built for the plant; 1e-9 m / 1e-9."""
+    robot = robots.load("kuka_iiwa")
+    with robots.BulletPlant(robot) as plant:
+        plant.world.add_sphere([0.55, 0.2, 0.5], 0.08)
+        scene = Scene.of(robot, plant)
+    viewer.clear()
+    rng = np.random.default_rng(7)
+    t = np.array([0.0, 0.013, 0.4, 1.25])
+    q = rng.uniform(-1.5, 1.5, (4, 7))
+    label = viewer.add(Replay(t, q, scene, "iiwa"))
+    keys = viewer.animate()
+    assert label == "iiwa" and keys == 4
+    cmds = commands(viewer.static_html())
+
+    sphere = [c for c in cmds if c["type"] == "set_object" and c["path"].startswith("/meshcat/scene/sphere_")]
+    assert len(sphere) == 1 and sphere[0]["object"]["geometries"][0]["radius"] == pytest.approx(0.08)
+    placed = [c for c in cmds if c["type"] == "set_transform" and c["path"] == sphere[0]["path"]]
+    assert np.reshape(placed[0]["matrix"], (4, 4)).T[:3, 3] == pytest.approx([0.55, 0.2, 0.5], abs=1e-6)
+
+    meshes = [c["path"] for c in cmds if c["type"] == "set_object" and "/rollouts/iiwa/visuals/" in c["path"]]
+    assert len(meshes) == 8  # base and 7 links, from the URDF's meshes
+    (anim,) = [c for c in cmds if c["type"] == "set_animation"]
+    clips = {a["path"]: a["clip"] for a in anim["animations"]}
+    link7 = [p for p in clips if "/visuals/lbr_iiwa_link_7" in p]
+    assert len(link7) == 1
+    tracks = {tr["name"]: tr["keys"] for tr in clips[link7[0]]["tracks"]}
+    fps = clips[link7[0]]["fps"]
+    assert [k["time"] / fps for k in tracks[".position"]] == pytest.approx(t)
+    for k in range(len(t)):
+        p = np.array(tracks[".position"][k]["value"])
+        R = _quat_matrix(*tracks[".quaternion"][k]["value"])
+        # the URDF's visual of link 7 sits at the link's origin, unrotated
+        assert p == pytest.approx(robot.frame_position(q[k], "lbr_iiwa_link_7"), abs=1e-9)
+        assert R == pytest.approx(robot.frame_rotation(q[k], "lbr_iiwa_link_7"), abs=1e-9)
+
+
+def test_several_rollouts_are_nodes_the_first_shown_the_others_hidden(viewer):
+    planar = robots.load("planar7")
+    scene = Scene.of(planar)
+    viewer.clear()
+    t = np.linspace(0.0, 1.0, 5)
+    for i, name in enumerate(("before", "after")):
+        viewer.add(Replay(t, np.outer(t, np.full(7, 0.2 * (i + 1))), scene, name))
+    with pytest.raises(InputError, match="already"):
+        viewer.add(Replay(t, np.zeros((5, 7)), scene, "after"))
+    viewer.animate()
+    cmds = commands(viewer.static_html())
+    visible = {c["path"]: c["value"] for c in cmds if c["type"] == "set_property" and c["property"] == "visible"}
+    assert visible["/meshcat/rollouts/before"] is True and visible["/meshcat/rollouts/after"] is False
+    (anim,) = [c for c in cmds if c["type"] == "set_animation"]
+    tips = {a["path"]: a["clip"] for a in anim["animations"] if a["path"].endswith("/visuals/link_7_0")}
+    assert set(tips) == {"/meshcat/rollouts/before/visuals/link_7_0", "/meshcat/rollouts/after/visuals/link_7_0"}
+    # the two arms end apart: the last key differs by what q differs
+    ends = [np.array(c["tracks"][0]["keys"][-1]["value"]) for c in tips.values()]
+    assert np.linalg.norm(ends[0] - ends[1]) > 0.1
+
+
+def test_wbc_view_writes_a_standalone_page_through_a_running_server(viewer, tmp_path, capsys):
+    """``wbc view FILE --html PAGE --no-wait --zmq-url URL``: the page holds the replay (its label)."""
+    from comparisons.cli import main
+
+    planar = robots.load("planar7")
+    t = np.linspace(0.0, 0.5, 6)
+    save_replay(tmp_path / "r.npz", Replay(t, np.outer(t, np.ones(7)), Scene.of(planar), "from-cli"))
+    page = tmp_path / "page.html"
+    assert main(["view", str(tmp_path / "r.npz"), "--html", str(page), "--no-wait",
+                 "--zmq-url", viewer.zmq_url]) == 0
+    assert "6 frames" in capsys.readouterr().out
+    paths = {c.get("path") for c in commands(page.read_text())}
+    assert "/meshcat/rollouts/from-cli/visuals/link_7_0" in paths
+    assert main(["view", str(tmp_path / "missing.npz"), "--no-wait", "--zmq-url", viewer.zmq_url]) == 1
+    assert "missing.npz: no such file" in capsys.readouterr().err
