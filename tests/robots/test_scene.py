@@ -187,3 +187,35 @@ def test_a_replay_refuses_columns_that_do_not_fit_its_robot(planar):
         Replay(np.arange(3.0), np.zeros((3, 6)), scene)
     with pytest.raises(InputError, match="strictly increasing"):
         Replay(np.array([0.0, 0.0]), np.zeros((2, 7)), scene)
+
+
+
+def test_meshcat_is_imported_only_inside_the_viewer_functions_and_never_by_the_engine():
+    """Read from the source (ast): no module imports meshcat (or pinocchio.visualize) at its top level,
+    and only robots/viewer.py imports it at all; so ``import robots``, the scene, the command line and
+    every headless run never need it."""
+    import ast
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[2]
+
+    def viewer_imports(tree):
+        for node in ast.walk(tree):
+            names = ([a.name for a in node.names] if isinstance(node, ast.Import)
+                     else [node.module or ""] if isinstance(node, ast.ImportFrom) else [])
+            if any(n.split(".")[0] == "meshcat" or n.startswith("pinocchio.visualize") for n in names):
+                yield node
+
+    where = {}
+    for pkg in ("wbc", "robots", "tasks", "comparisons"):
+        for path in sorted((root / pkg).rglob("*.py")):
+            text = path.read_text()
+            if "meshcat" not in text and "visualize" not in text:  # no import of either: nothing to parse
+                continue
+            tree = ast.parse(text, str(path))
+            found = list(viewer_imports(tree))
+            top = [n for n in found if n in tree.body]
+            assert not top, f"{path.relative_to(root)} imports meshcat at its top level (line {top[0].lineno})"
+            if found:
+                where[str(path.relative_to(root))] = len(found)
+    assert set(where) == {"robots/viewer.py"}, where
