@@ -9,7 +9,7 @@ every :func:`wbc.loop.run` it makes.  A trial is a pure function of its
 index, seed, settings and solver (:class:`comparisons.experiment.Experiment`),
 so the rerun makes the same rollouts as the run did: its figures are
 compared with those the run stored for trial 0, and a difference is
-reported.  Each rollout is saved as ``OUT/rollouts/<experiment>-trial0-<k>-<solver>.npz``
+reported.  Each rollout is saved as ``OUT/rollouts/<experiment>-trial0-<k>-<solver>-<prior>.npz``
 (a ``wbc.recording`` with its scene: ``wbc view`` replays it later) and all
 of them are shown as one animation, the first visible, the others in the
 scene tree to tick on.  The cost is one more trial.

@@ -378,7 +378,8 @@ class ReplayCapture(Observer):
 def capture(period: float = FRAME_PERIOD) -> Iterator[list[ReplayCapture]]:
     """Within the block, every :func:`wbc.loop.run` whose robot is a :class:`PinocchioRobot` is captured:
     yields the list that gains one :class:`ReplayCapture` per run (``.replay()`` after the run ends),
-    labelled ``<k>-<solver name>`` (``000-bayes``, ``001-damped``, ... in the order the runs started).
+    labelled ``<k>-<solver>-<prior task>`` (``000-bayes-posture``, ``001-damped-avoid_joint``, ... ``k`` in
+    the order the runs started).
 
     ``period`` s: the spacing of the kept states (default :data:`FRAME_PERIOD`, 50 per second).
     """
@@ -391,7 +392,9 @@ def capture(period: float = FRAME_PERIOD) -> Iterator[list[ReplayCapture]]:
         if not isinstance(robot, PinocchioRobot):
             return None
         solver = getattr(getattr(controller, "solver", None), "name", "run")
-        cap = ReplayCapture(Scene.of(robot, plant), period, f"{len(captured):03d}-{solver}")
+        prior = getattr(getattr(controller, "prior_task", None), "name", None)
+        label = f"{len(captured):03d}-{solver}" + (f"-{prior}" if isinstance(prior, str) and prior else "")
+        cap = ReplayCapture(Scene.of(robot, plant), period, label.replace("/", "_"))
         captured.append(cap)
         return cap
 

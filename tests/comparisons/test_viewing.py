@@ -24,7 +24,7 @@ def test_the_rerun_of_trial_0_makes_the_rollouts_the_run_made(rolling, tmp_path)
     plan = plan_experiment(rolling, trials=1)
     files, result = capture_trial(plan, tmp_path / "out")
     assert result == stored
-    assert [f.name for f in files] == ["rolling-trial0-000-bayes.npz", "rolling-trial0-001-damped.npz"]
+    assert [f.name for f in files] == ["rolling-trial0-000-bayes-posture.npz", "rolling-trial0-001-damped-posture.npz"]
     for f, end in zip(files, stored["ends"]):
         replay = load_replay(f)
         assert np.array_equal(replay.q[-1], end)

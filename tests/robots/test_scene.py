@@ -121,7 +121,7 @@ def test_capture_keeps_the_states_of_a_run_at_its_period_first_and_last_included
     (cap,) = runs
     replay = cap.replay()
     data = rec.arrays()
-    assert replay.label == "000-bayes" and cap.result is out
+    assert replay.label == "000-bayes-posture" and cap.result is out
     assert replay.t[0] == 0.0 and replay.t[-1] == pytest.approx(out.t_end)
     assert np.array_equal(replay.q[-1], out.q)
     assert np.diff(replay.t)[:-1] == pytest.approx(0.02)          # every 4th step of 5 ms
