@@ -60,6 +60,15 @@ def test_the_scene_holds_each_obstacle_where_pybullet_has_it():
     assert scene.robot.preset == "kuka_iiwa"
 
 
+def test_the_scene_is_found_behind_a_faulty_plant_and_a_kinematic_plant_without_geometry_has_none(planar):
+    with robots.KinematicPlant(planar) as plant:
+        assert Scene.of(planar, plant).shapes == ()  # no geometry query yet: no pybullet world, no obstacle
+        plant.add_sphere([1.0, 2.0, 0.0], 0.2)
+        faulty = robots.with_faults(plant, robots.faults.Delay(steps=2))
+        (sphere,) = Scene.of(planar, faulty).shapes
+    assert sphere.position == pytest.approx((1.0, 2.0, 0.0), abs=1e-6)
+
+
 def test_a_loose_box_is_placed_by_its_link_frame_not_its_centre_of_mass():
     """A box with mass whose pybullet inertial frame is its centre: the shape sits where it was created."""
     robot = robots.load("kuka_iiwa")
