@@ -20,9 +20,10 @@ semantics of ``hqp`` with the limits above every task).
 Run:  .venv/bin/python examples/custom_task.py [--duration 2.0] [--solver bayes] [--no-limits]
       [--view] [--html FILE]
 
-``--view`` replays the run in the browser when it ends (meshcat: the URL is
-printed; Ctrl-C ends it); ``--html FILE`` writes the replay as a standalone
-page instead (docs/viewer.md).
+``--view`` shows the run live in the browser (meshcat: open the printed URL;
+the run starts when the page is open and is paced to real time), then
+replays it with a time slider until Ctrl-C; ``--html FILE`` writes the replay as a standalone page
+(docs/viewer.md).
 """
 
 from __future__ import annotations
@@ -59,7 +60,7 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
     ap.add_argument("--solver", default="bayes")
     ap.add_argument("--elbow-sigma", type=float, default=1.0)
     ap.add_argument("--no-limits", action="store_true", help="do not enforce the robot's limits")
-    ap.add_argument("--view", action="store_true", help="replay the run in the browser (meshcat) when it ends")
+    ap.add_argument("--view", action="store_true", help="show the run live in the browser (meshcat), then replay it")
     ap.add_argument("--html", metavar="FILE", help="write the replay as a standalone HTML page (no waiting)")
     args = ap.parse_args(argv)
 
@@ -71,12 +72,26 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
     ctrl = WholeBodyController(robot, PosturePrior(q0, kp=4.0, cov=1.0), [reach, elbow], args.solver,
                                limits=None if args.no_limits else "robot")
     rec = Recorder()
-    with robots.BulletPlant(robot, dt=1e-3) as plant, (capture() if args.view or args.html else nullcontext([])) as runs:
+    viewer = None
+    if args.view:  # the viewer is imported only here: the example never needs it headless
+        from robots.viewer import Viewer, live
+
+        viewer = Viewer()
+        print(f"open {viewer.url}: the run starts when the page is open")
+        viewer.wait_for_browser()
+    with (robots.BulletPlant(robot, dt=1e-3) as plant,
+          live(viewer) if viewer is not None else nullcontext(),   # shown as it runs, paced to real time
+          capture() if args.html else nullcontext([]) as runs):
         out = run(ctrl, plant, q0, None, args.duration, rec)
-    if runs:  # the viewer is imported only here: the example never needs it headless
+    if args.html:
         from robots.viewer import view
 
-        view([runs[0].replay()], html=args.html, wait=args.view)
+        view([runs[0].replay()], html=args.html, wait=False)
+    if viewer is not None:
+        with viewer:
+            viewer.animate()  # then the replay: Open Controls -> Animations has the time slider
+            print("replaying; Ctrl-C ends")
+            viewer.serve()
     if not out.ok:
         raise SystemExit(out.reason)
     data = rec.arrays()

@@ -43,17 +43,22 @@ loader puts the meshes and primitives into meshcat).
 from __future__ import annotations
 
 import contextlib
+import math
 import subprocess
-from pathlib import Path
-from collections.abc import Sequence
+import time
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from wbc.errors import InputError, WbcError
 
-from .scene import Replay, Scene
+from wbc.loop import Observer, RolloutResult, watching
+
+from .model import PinocchioRobot
+from .scene import FRAME_PERIOD, Replay, ReplayCapture, Scene
 
 #: frames per second of the animation's clock (key times are ``t · FPS``; only the keys' times matter)
 FPS = 50.0
@@ -143,6 +148,18 @@ class Viewer:
     def static_html(self) -> str:
         """The scene as one standalone HTML page (the server's copy: objects, transforms, the animation)."""
         return self._vis.static_html()
+
+    def wait_for_browser(self) -> None:
+        """Block until a browser has the page open (meshcat's ``wait``)."""
+        self._vis.wait()
+
+    def serve(self) -> None:
+        """Block until Ctrl-C (or until the server this viewer started stops); the page stays live."""
+        try:
+            while self.server_process is None or self.server_process.poll() is None:
+                time.sleep(0.5)
+        except KeyboardInterrupt:
+            pass
 
     def clear(self) -> None:
         """Remove every replay, the scene and the animation (the server and the page stay)."""
@@ -276,6 +293,64 @@ def _quiet_warnings():
         yield
 
 
+class LiveView(ReplayCapture):
+    """Shows a run as it happens (see :func:`live`): the states a :class:`~robots.scene.ReplayCapture`
+    keeps are pushed to the viewer as they come; with ``realtime``, the loop waits so that simulated
+    time never runs ahead of the wall clock.  At the end, the whole run becomes the robot's replay
+    (``viewer.animate()`` then plays it back with the time slider)."""
+
+    def __init__(self, viewer: "Viewer", scene: Scene, period: float, label: str, realtime: bool):
+        super().__init__(scene, period, label)
+        self.viewer, self.realtime = viewer, realtime
+        self._clock: tuple[float, float] | None = None  # (wall, simulated) at the first state
+        self.pushed = 0
+
+    def state(self, k: int, t: float, q: np.ndarray, qd: np.ndarray) -> None:
+        kept = len(self.t)
+        super().state(k, t, q, qd)
+        if len(self.t) == kept:
+            return
+        if self._clock is None:
+            self.viewer.add(Replay(np.array([t]), np.array([q]), self.scene, self.label), visible=True)
+            self._clock = (time.perf_counter(), float(t))
+        elif self.realtime:
+            ahead = (float(t) - self._clock[1]) - (time.perf_counter() - self._clock[0])
+            if ahead > 0:
+                time.sleep(ahead)
+        self.viewer.show(self.label, q)
+        self.pushed += 1
+
+    def end(self, rollout: RolloutResult) -> None:
+        super().end(rollout)
+        if self._clock is not None:
+            self.viewer.show(self.label, self.q[-1])
+            self.viewer._robots[self.label].replay = self.replay()
+
+
+@contextlib.contextmanager
+def live(viewer: "Viewer", period: float = FRAME_PERIOD, realtime: bool = True) -> Iterator[list[LiveView]]:
+    """Within the block, every :func:`wbc.loop.run` (of a :class:`~robots.model.PinocchioRobot`) is shown
+    in ``viewer`` as it runs, one state every ``period`` s of simulated time, paced to the wall clock
+    when ``realtime``; yields the list of :class:`LiveView` (one per run, labelled as
+    :func:`robots.scene.capture` labels them, prefixed ``live-``).  Each push is one ``set_transform``
+    per visual geometry (a zmq round trip each: about 1 ms for the iiwa's 8)."""
+    if not (isinstance(period, (int, float)) and math.isfinite(period) and period > 0):
+        raise InputError(f"period must be a finite number of seconds > 0, got {period!r}")
+    views: list[LiveView] = []
+
+    def factory(controller: Any, plant: Any) -> Observer | None:
+        robot = getattr(controller, "robot", None)
+        if not isinstance(robot, PinocchioRobot):
+            return None
+        solver = getattr(getattr(controller, "solver", None), "name", "run")
+        view = LiveView(viewer, Scene.of(robot, plant), period, f"live-{len(views):03d}-{solver}", realtime)
+        views.append(view)
+        return view
+
+    with watching(factory):
+        yield views
+
+
 def view(replays: Sequence[Replay], *, zmq_url: str | None = None, open: bool = False,
          html: str | None = None, wait: bool = True, out: Any = print) -> str:
     """Show ``replays`` as one animation: prints the URL, then waits for Ctrl-C (``wait``) or returns.
@@ -300,9 +375,5 @@ def view(replays: Sequence[Replay], *, zmq_url: str | None = None, open: bool = 
             out(f"wbc view: wrote {html} (a standalone page: open it in a browser, no server needed)")
         if wait:
             out("wbc view: serving until Ctrl-C")
-            try:
-                while v.server_process is None or v.server_process.poll() is None:
-                    time.sleep(0.5)
-            except KeyboardInterrupt:
-                pass
+            v.serve()
     return url

@@ -29,13 +29,15 @@ class Rolling(Experiment):
 
     def trial(self, index, seed, settings, solver):
         robot = robots.load("planar7", gravity=(0.0, 0.0, 0.0))
-        goal = np.random.default_rng(seed).uniform(-0.5, 0.5, robot.nq)
+        goal = np.random.default_rng(seed).uniform(-0.2, 0.2, robot.nq)
         ends = []
         for name in (solver.name, "damped"):
-            ctl = WholeBodyController(robot, PosturePrior(goal, kp=30.0, cov=1.0), [], name, limits=None)
+            ctl = WholeBodyController(robot, PosturePrior(goal, kp=5.0, cov=1.0), [], name, limits=None)
             with robots.KinematicPlant(robot, dt=0.005) as plant:
                 plant.add_sphere([2.0, 1.0, 0.0], 0.25)
                 out = run(ctl, plant, np.zeros(robot.nq), None, settings.duration, mode="acceleration")
+            if not out.ok:
+                raise RuntimeError(out.reason)
             ends.append(out.q.tolist())
         return {"index": index, "ends": ends}
 

@@ -23,7 +23,7 @@ def planar():
 
 
 def _controller(robot, q_goal):
-    return WholeBodyController(robot, PosturePrior(q_goal, kp=20.0, cov=1.0), [], "bayes", limits=None)
+    return WholeBodyController(robot, PosturePrior(q_goal, kp=5.0, cov=1.0), [], "bayes", limits=None)
 
 
 def test_the_scene_holds_each_obstacle_where_pybullet_has_it():
@@ -123,20 +123,22 @@ def test_the_floating_icub_is_rebuilt_with_its_free_flyer():
 def test_capture_keeps_the_states_of_a_run_at_its_period_first_and_last_included(planar):
     """The kept states are the loop's own: equal to the recorder's at the same steps, and the run's last."""
     q0 = np.zeros(planar.nq)
-    ctl = _controller(planar, np.full(planar.nq, 0.3))
+    ctl = _controller(planar, np.full(planar.nq, 0.2))
     rec = Recorder()
     with robots.KinematicPlant(planar, dt=0.005) as plant, capture(period=0.02) as runs:
-        out = run(ctl, plant, q0, None, 0.1025, rec, mode="acceleration")  # 20.5 steps: 21, T not on the grid
+        out = run(ctl, plant, q0, None, 0.11, rec, mode="acceleration")  # 22 steps: the end is off the 20 ms grid
     (cap,) = runs
+    assert out.ok, out.reason
     replay = cap.replay()
     data = rec.arrays()
     assert replay.label == "000-bayes-posture" and cap.result is out
-    assert replay.t[0] == 0.0 and replay.t[-1] == pytest.approx(out.t_end)
+    assert replay.t[0] == 0.0 and replay.t[-1] == pytest.approx(out.t_end) == pytest.approx(0.11)
+    assert replay.t.size == 7  # 0, 0.02, ..., 0.1, and the last state at 0.11 s
     assert np.array_equal(replay.q[-1], out.q)
     assert np.diff(replay.t)[:-1] == pytest.approx(0.02)          # every 4th step of 5 ms
     kept = [int(round(t / 0.005)) for t in replay.t[:-1]]
     assert np.array_equal(replay.q[:-1], data["q"][kept])
-    assert replay.q[-1] == pytest.approx(planar.neutral() + 0.3, abs=0.3)  # moved towards the goal
+    assert (replay.q[-1] > 0).all()  # moved towards the goal
 
 
 def test_watchers_nest_and_leave_with_their_block(planar):

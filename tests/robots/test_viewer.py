@@ -124,3 +124,34 @@ def test_wbc_view_writes_a_standalone_page_through_a_running_server(viewer, tmp_
     assert "/meshcat/rollouts/from-cli/visuals/link_7_0" in paths
     assert main(["view", str(tmp_path / "missing.npz"), "--no-wait", "--zmq-url", viewer.zmq_url]) == 1
     assert "missing.npz: no such file" in capsys.readouterr().err
+
+
+def test_a_live_run_is_pushed_as_it_goes_paced_to_real_time_and_then_replayable(viewer):
+    """live(): the server holds the last state's pose; the run took at least its simulated time (a lower
+    bound, safe on a loaded machine); afterwards the whole run is the robot's replay."""
+    import time
+
+    from robots.viewer import live
+    from tasks import PosturePrior
+    from wbc.controller import WholeBodyController
+    from wbc.loop import run
+
+    viewer.clear()
+    planar = robots.load("planar7", gravity=(0.0, 0.0, 0.0))
+    ctl = WholeBodyController(planar, PosturePrior(np.full(7, 0.2), kp=5.0, cov=1.0), [], "bayes", limits=None)
+    with robots.KinematicPlant(planar, dt=0.005) as plant, live(viewer, period=0.02) as views:
+        t0 = time.perf_counter()
+        out = run(ctl, plant, np.zeros(7), None, 0.3, mode="acceleration")
+        wall = time.perf_counter() - t0
+    (lv,) = views
+    assert out.ok, out.reason
+    assert wall >= 0.3 - 0.021  # the last push is at most one period before the end
+    assert lv.pushed == len(lv.t) == 16  # t = 0, 0.02, ..., 0.3
+    cmds = commands(viewer.static_html())
+    tip = "/meshcat/rollouts/live-000-bayes/visuals/link_7_0"
+    last = [c for c in cmds if c["type"] == "set_transform" and c["path"] == tip][-1]
+    T = np.reshape(last["matrix"], (4, 4)).T
+    robot = viewer._robots["live-000-bayes"]
+    assert T == pytest.approx(robot.transforms(out.q)[-1][1], abs=1e-12)  # the last state, not the first
+    assert np.abs(T - robot.transforms(np.zeros(7))[-1][1]).max() > 1e-3
+    assert viewer.animate() == 16
