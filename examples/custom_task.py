@@ -20,9 +20,9 @@ semantics of ``hqp`` with the limits above every task).
 Run:  .venv/bin/python examples/custom_task.py [--duration 2.0] [--solver bayes] [--no-limits]
       [--view] [--html FILE]
 
-``--view`` shows the run live in the browser (meshcat: open the printed URL;
-the run starts when the page is open and is paced to real time), then
-replays it with a time slider until Ctrl-C; ``--html FILE`` writes the replay as a standalone page
+``--view`` shows the run live in the browser (meshcat: open the printed URL,
+press Enter; the run is paced to real time), then replays it with a time
+slider until Ctrl-C; ``--html FILE`` writes the replay as a standalone page
 (docs/viewer.md).
 """
 
@@ -77,8 +77,7 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
         from robots.viewer import Viewer, live
 
         viewer = Viewer()
-        print(f"open {viewer.url}: the run starts when the page is open")
-        viewer.wait_for_browser()
+        input(f"open {viewer.url} in a browser, then press Enter to start the run ")
     with (robots.BulletPlant(robot, dt=1e-3) as plant,
           live(viewer) if viewer is not None else nullcontext(),   # shown as it runs, paced to real time
           capture() if args.html else nullcontext([]) as runs):

@@ -149,10 +149,6 @@ class Viewer:
         """The scene as one standalone HTML page (the server's copy: objects, transforms, the animation)."""
         return self._vis.static_html()
 
-    def wait_for_browser(self) -> None:
-        """Block until a browser has the page open (meshcat's ``wait``)."""
-        self._vis.wait()
-
     def serve(self) -> None:
         """Block until Ctrl-C (or until the server this viewer started stops); the page stays live."""
         try:

@@ -155,3 +155,76 @@ def test_a_live_run_is_pushed_as_it_goes_paced_to_real_time_and_then_replayable(
     assert T == pytest.approx(robot.transforms(out.q)[-1][1], abs=1e-12)  # the last state, not the first
     assert np.abs(T - robot.transforms(np.zeros(7))[-1][1]).max() > 1e-3
     assert viewer.animate() == 16
+
+
+class Browser:
+    """A websocket client in a thread, standing in for the page: it keeps every message the server sends."""
+
+    def __init__(self, page_url: str):
+        import asyncio
+        import threading
+
+        from tornado.websocket import websocket_connect
+
+        self.messages: list[dict] = []
+        connected = threading.Event()
+        url = page_url.replace("http://", "ws://").split("/static")[0] + "/"
+        self._loop = asyncio.new_event_loop()
+        self._conn = None
+
+        async def listen():
+            import umsgpack
+
+            self._conn = await websocket_connect(url)
+            connected.set()
+            while (msg := await self._conn.read_message()) is not None:  # None: closed
+                self.messages.append(umsgpack.unpackb(msg))
+
+        self._thread = threading.Thread(target=self._loop.run_until_complete, args=(listen(),), daemon=True)
+        self._thread.start()
+        assert connected.wait(20), f"no websocket connection to {url}"
+
+    def close(self) -> None:
+        self._loop.call_soon_threadsafe(self._conn.close)
+        self._thread.join(10)
+        self._loop.close()
+
+
+def test_a_page_that_is_open_receives_every_live_state_as_it_comes(viewer):
+    """What a browser gets: the robot's meshes, then one set_transform per kept state for each geometry,
+    the last at the run's last state."""
+    import time
+
+    from robots.viewer import live
+    from tasks import PosturePrior
+    from wbc.controller import WholeBodyController
+    from wbc.loop import run
+
+    viewer.clear()
+    browser = Browser(viewer.url)
+    try:
+        deadline = time.monotonic() + 20  # the page is connected once it receives what the server is sent
+        while not any(m.get("path") == "/meshcat/probe" for m in browser.messages):
+            assert time.monotonic() < deadline, "the websocket client never received a message"
+            viewer._vis["probe"].set_property("visible", False)
+            time.sleep(0.1)
+        planar = robots.load("planar7", gravity=(0.0, 0.0, 0.0))
+        ctl = WholeBodyController(planar, PosturePrior(np.full(7, -0.2), kp=5.0, cov=1.0), [], "bayes",
+                                  limits=None)
+        with robots.KinematicPlant(planar, dt=0.01) as plant, live(viewer, period=0.05, realtime=False) as views:
+            out = run(ctl, plant, np.zeros(7), None, 0.2, mode="acceleration")
+        assert out.ok, out.reason
+        tip = "/meshcat/rollouts/live-000-bayes/visuals/link_7_0"
+        deadline = time.monotonic() + 10
+        while time.monotonic() < deadline:
+            moves = [m for m in browser.messages if m.get("type") == "set_transform" and m.get("path") == tip]
+            if len(moves) >= 1 + views[0].pushed + 1:  # add() places it, each kept state, end() once more
+                break
+            time.sleep(0.05)
+    finally:
+        browser.close()
+    assert any(m.get("type") == "set_object" and m.get("path") == tip for m in browser.messages)
+    assert views[0].pushed == len(views[0].t) >= 5  # t = 0, 0.05, ..., 0.2 (and the end if off that grid)
+    assert len(moves) >= 1 + views[0].pushed + 1  # (run after the other tests, the page got one more: 8)
+    T = np.reshape(moves[-1]["matrix"], (4, 4)).T
+    assert T == pytest.approx(viewer._robots["live-000-bayes"].transforms(out.q)[-1][1], abs=1e-12)
