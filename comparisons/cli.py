@@ -187,6 +187,8 @@ def _output_problem(args: argparse.Namespace) -> str | None:
         return None
     if args.view and args.experiment == "all":
         return "--view replays one experiment's trial: give one experiment, not 'all'"
+    if args.view and args.seeds is not None:
+        return "--view replays trial 0 of a plain run: leave out --seeds (then trial 0 is seed 0's)"
     if (args.html is not None or args.open) and not args.view:
         return "--html and --open go with --view"
     if args.json is not None and args.experiment == "all":

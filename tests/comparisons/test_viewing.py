@@ -50,5 +50,7 @@ def test_view_trial_says_when_the_rerun_differs_and_shows_it(rolling, tmp_path):
 def test_view_goes_with_one_experiment_and_html_with_view(capsys):
     assert main(["compare", "all", "--view"]) == 1
     assert "--view replays one experiment's trial" in capsys.readouterr().err
+    assert main(["compare", "tracking", "--view", "--seeds", "2"]) == 1
+    assert "leave out --seeds" in capsys.readouterr().err
     assert main(["compare", "tracking", "--html", "x.html"]) == 1
     assert "--html and --open go with --view" in capsys.readouterr().err
