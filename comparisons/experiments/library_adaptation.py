@@ -39,7 +39,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 from functools import lru_cache
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
@@ -53,6 +53,7 @@ from ..demos import iiwa_library as scen
 from ..experiment import Experiment, fmt_ms, mean_std, pyplot
 from ..settings import PlantKind, Settings, ShrinkageTarget
 from .common import fit_promp, policy, reproduce, robot_limits, settings_key
+from .protocol import choose_promp_settings
 
 OBJECTS = ("bottle", "peg", "button")
 PAPER = {
@@ -62,7 +63,7 @@ PAPER = {
     "after_err": {"bottle": (0.48, 0.23), "peg": (0.67, 0.23), "button": (0.45, 0.51)},
     "standard_err": {"bottle": (12.83, 4.57), "peg": (3.21, 1.45), "button": (2.12, 1.53)},
 }
-MODEL_KEYS = ("demo_seed", "demos", "n_basis", "shrinkage", "shrinkage_target", "posture_ramp")
+MODEL_KEYS = ("demo_seed", "demos", "n_basis", "shrinkage", "shrinkage_target", "posture_ramp", "promp_rule")
 
 
 @lru_cache(maxsize=4)
@@ -71,15 +72,25 @@ def _models(key: tuple) -> dict[str, Any]:
     s = dict(key)
     robot = robots.load("kuka_iiwa")
     rng = np.random.default_rng(s["demo_seed"])
-    out: dict[str, Any] = {"robot": robot, "library": {}}
+    out: dict[str, Any] = {"robot": robot, "library": {}, "chosen": {}}
+
+    def fit(name: str, times: Sequence[np.ndarray], values: Sequence[np.ndarray]) -> Any:
+        if s["promp_rule"] == "p1":  # docs/protocol.md, rule P1: on these training demonstrations only
+            sel = choose_promp_settings(times, values)
+            score = next(mean for cand, mean, _ in sel.scores if cand == sel.best)
+            out["chosen"][name] = {**sel.best, "held_out_nats": score, "rule": sel.rule}
+            b = sel.best
+            return fit_promp(times, values, b["n_basis"], b["shrinkage"], b["shrinkage_target"])
+        out["chosen"][name] = {"n_basis": s["n_basis"], "shrinkage": s["shrinkage"],
+                               "shrinkage_target": s["shrinkage_target"], "rule": "fixed in the settings"}
+        return fit_promp(times, values, s["n_basis"], s["shrinkage"], s["shrinkage_target"])
+
     for obj in OBJECTS:
         demos = scen.library_demos(robot, obj, s["demos"], rng, posture_ramp=s["posture_ramp"])
-        out["library"][obj] = {
-            "joint": fit_promp(demos.times, demos.channels["q"], s["n_basis"], s["shrinkage"], s["shrinkage_target"]),
-            "ee": fit_promp(demos.times, demos.channels["ee"], s["n_basis"], s["shrinkage"], s["shrinkage_target"]),
-        }
+        out["library"][obj] = {"joint": fit(f"{obj}/joint", demos.times, demos.channels["q"]),
+                               "ee": fit(f"{obj}/ee", demos.times, demos.channels["ee"])}
     av = scen.avoidance_demos(robot, s["demos"], rng, posture_ramp=s["posture_ramp"])
-    out["avoid"] = fit_promp(av.times, av.channels["q"], s["n_basis"], s["shrinkage"], s["shrinkage_target"])
+    out["avoid"] = fit("avoid/joint", av.times, av.channels["q"])
     return out
 
 
@@ -90,7 +101,9 @@ class LibrarySettings(Settings):
     towards ``shrinkage_target``; ``plant`` at ``dt`` s, robust tracking (Eq. 10–12) if ``robust``;
     ``lambdas``: the damped least-squares sweep; ``goal_std`` (m): the conditioning σ on the goal; a path
     point every ``record_every`` steps; ``posture_ramp``: see :mod:`comparisons.demos.iiwa_library`;
-    ``ablation_*``: the two ablation cases."""
+    ``ablation_*``: the two ablation cases; ``promp_rule``: ``"fixed"`` fits every primitive with ``n_basis``,
+    ``shrinkage`` and ``shrinkage_target``, ``"p1"`` chooses them per primitive by rule P1 of docs/protocol.md
+    (held-out likelihood over the training demonstrations; the blocks ablation is then skipped)."""
 
     demos: int = 10
     n_basis: int = 15
@@ -106,6 +119,7 @@ class LibrarySettings(Settings):
     posture_ramp: bool = True
     ablation_stiff_sc: bool = True
     ablation_blocks: bool = True
+    promp_rule: Literal["fixed", "p1"] = "fixed"
 
     positive = ("demos", "n_basis", "dt", "lambdas", "goal_std", "record_every")
 
@@ -168,7 +182,7 @@ class LibraryAdaptation(Experiment):
             stiff = JointProMPPrior(policy(m["avoid"], dt, robust, (100.0, 20.0)), name="avoid_joint")
             ee_stiff = FrameProMPTask(robot, "ee", policy(ee_cond, dt, robust, (100.0, 20.0)), coords="xyz", name="ee")
             _, cases["after_stiff_sc"] = run(stiff, ours, task=ee_stiff)
-        if settings.ablation_blocks:
+        if settings.ablation_blocks and settings.promp_rule == "fixed":
             other = "blocks" if settings.shrinkage_target == "diagonal" else "diagonal"
             mb = _models(settings_key(replace(settings, shrinkage_target=other), MODEL_KEYS))
             eb = mb["library"][obj]["ee"]
@@ -179,7 +193,7 @@ class LibraryAdaptation(Experiment):
         cases["standard"] = {}
         for lam in settings.lambdas:
             _, cases["standard"][repr(float(lam))] = run(avoid_prior, make_solver("damped", lam=float(lam)))
-        out = {"object": obj, "goal": goal.tolist(), "cases": cases}
+        out = {"object": obj, "goal": goal.tolist(), "cases": cases, "promp_settings": m["chosen"]}
         if index % settings.trials == 0:  # paths and the priority profile of the first reproduction
             out["paths"] = {"before": r_before.frames["ee"].tolist(), "after": r_after.frames["ee"].tolist()}
             out["profile"] = profile
@@ -217,6 +231,8 @@ class LibraryAdaptation(Experiment):
                 "standard_sweep": {lam: v for lam, v in sweep.items()},
             }
             figs[obj]["before"]["ee_error_cm"] = mean_std([t["cases"]["before"]["ee_error_cm"] for t in ts])
+        if trials and "promp_settings" in trials[0]:
+            figs["promp_settings"] = trials[0]["promp_settings"]
         return figs
 
     def report(self, figures: Mapping[str, Any], settings: LibrarySettings, solver: SolverConfig) -> str:
@@ -240,6 +256,7 @@ class LibraryAdaptation(Experiment):
                 paper = PAPER.get(case, {}).get(o)
                 cells.append(f"{figures[o][case]['avoidance_rate']:.1f}" + (f" | {paper:.1f}" if paper is not None else " | –"))
             lines.append(f"| {label} | " + " | ".join(c.replace(" | ", " (") + (")" if "(" not in c else ")") for c in cells) + " |")
+        lines += self._protocol(figures.get("promp_settings"))
         lines += ["", "## Final end-effector error, cm (mean ± std; paper in brackets)", "",
                   "| case | " + " | ".join(objs) + " |", "|---|" + "---|" * len(objs)]
         for case, label, pk in [("after", "After adaptation", "after_err"), ("standard", "Std. approaches", "standard_err"),
@@ -276,6 +293,18 @@ class LibraryAdaptation(Experiment):
             lines += ["", f"Rollouts stopped by a fault (counted as not avoided): {failed}"]
         lines += ["", "## Against the paper", ""] + self._discussion(figures, objs)
         return "\n".join(lines)
+
+    @staticmethod
+    def _protocol(chosen: Mapping[str, Any] | None) -> list[str]:
+        """The ProMP settings each primitive was fitted with, and the rule that set them (docs/protocol.md)."""
+        if not chosen:
+            return []
+        lines = ["", "## Protocol: each primitive's ProMP settings", "",
+                 "| primitive | basis functions | shrinkage ρ | target | rule |", "|---|---|---|---|---|"]
+        for name, c in chosen.items():
+            rule = c["rule"] + (f"; held-out {c['held_out_nats']:.1f} nats" if "held_out_nats" in c else "")
+            lines.append(f"| {name} | {c['n_basis']} | {c['shrinkage']:g} | {c['shrinkage_target']} | {rule} |")
+        return lines
 
     @staticmethod
     def _discussion(figures: Mapping[str, Any], objs: Sequence[str]) -> list[str]:

@@ -65,3 +65,30 @@ def test_same_seed_same_numbers_serial_and_parallel(tmp_path):
     b = run_experiment("library-adaptation", smoke=True, workers=2, seed=3, overrides={"lambdas": [0.01]})
     assert json.dumps(a["figures"], sort_keys=True) == json.dumps(b["figures"], sort_keys=True)
     assert a["settings"]["trial_seeds"] == b["settings"]["trial_seeds"]
+
+
+def test_rule_p1_fits_each_primitive_with_its_chosen_settings_and_the_report_shows_them(monkeypatch):
+    """``promp_rule="p1"``: every primitive is fitted with what the rule chose on its own training demonstrations
+    (here a two-candidate grid stands in for P1's 45, to keep the test short), and the report prints them."""
+    from dataclasses import replace
+
+    from comparisons.experiments import library_adaptation as la
+    from comparisons.experiments.common import settings_key
+    from wbc.promp.selection import cross_validate
+
+    grid = [{"n_basis": 5, "shrinkage": 0.0, "shrinkage_target": "diagonal"},
+            {"n_basis": 8, "shrinkage": 0.5, "shrinkage_target": "diagonal"}]
+    monkeypatch.setattr(la, "choose_promp_settings", lambda t, y: cross_validate(t, y, grid))
+    la._models.cache_clear()
+    try:
+        m = la._models(settings_key(replace(la.SMOKE, demos=3, promp_rule="p1"), la.MODEL_KEYS))
+    finally:
+        la._models.cache_clear()
+    assert set(m["chosen"]) == {f"{o}/{k}" for o in la.OBJECTS for k in ("joint", "ee")} | {"avoid/joint"}
+    fitted = {f"{o}/{k}": m["library"][o][k] for o in la.OBJECTS for k in ("joint", "ee")} | {"avoid/joint": m["avoid"]}
+    for name, c in m["chosen"].items():
+        assert fitted[name].basis.n_basis == c["n_basis"] and "leave-one-out" in c["rule"]
+        assert fitted[name].info["shrinkage"] == c["shrinkage"]
+    assert len({c["n_basis"] for c in m["chosen"].values()}) >= 1
+    text = "\n".join(la.LibraryAdaptation._protocol(m["chosen"]))
+    assert "## Protocol" in text and all(f"| {name} |" in text for name in m["chosen"])
