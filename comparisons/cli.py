@@ -58,7 +58,7 @@ def _compare(args: argparse.Namespace) -> int:
     if args.list or args.experiment is None:
         for name in registry.available():
             exp = registry.get(name)
-            print(f"{name:<20} Sec. {exp.section:<18} {exp.summary}")
+            print(f"{name:<20} {exp.section:<28} {exp.summary}")
         return 0
     from wbc.config import solver_config
 

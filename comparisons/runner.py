@@ -426,7 +426,7 @@ def _execute_seeds(plan: SeedsPlan, exp: Experiment, *, out: Path | None, json_p
     }
     own = exp.report(shown, shown_settings, plan.groups[0].solver)
     report = "\n".join([
-        f"# {plan.name} (Sec. {exp.section}): {plan.n} demonstration seeds", "",
+        f"# {plan.name} ({exp.section}): {plan.n} demonstration seeds", "",
         exp.limits_statement(plan.groups[0].settings), "",
         sd.describe(plan.by, plan.n, plan.groups[0].seed), "",
         *sd.table(figures), "",

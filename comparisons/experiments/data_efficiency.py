@@ -134,7 +134,7 @@ SMOKE = replace(FULL, trials=1, demos=(1, 2), dt=0.02, record_dt=0.02, ik_dt=0.0
 
 class DataEfficiency(Experiment):
     name = "data-efficiency"
-    section = "V-C, Fig. 6-7"
+    section = "Sec. V-C, Fig. 6–7"
     summary = "two-arm planar robot: per-end-effector primitives (prioritized) vs one primitive per task combination"
     seeds_by = "trials"
 

@@ -165,7 +165,7 @@ SMOKE = replace(FULL, trials=1, hip_demos=6, n_basis=10, dt=0.005, plant="kinema
 
 class Expert(Experiment):
     name = "expert"
-    section = "V-B, Fig. 4-5"
+    section = "Sec. V-B, Fig. 4–5"
     summary = "two-arm planar robot and iCub: learned hip movement + expert PD attractors on the end-effectors"
     seeds_by = "trials"
 

@@ -131,7 +131,7 @@ SMOKE = replace(FULL, trials=1, dt=0.005, plant="kinematic", lambdas=(1e-2, 1.0)
 
 class LibraryAdaptation(Experiment):
     name = "library-adaptation"
-    section = "V-E, Table III"
+    section = "Sec. V-E, Table III"
     summary = "iiwa: adapt a 3-primitive library to an obstacle by prioritizing an avoidance primitive"
     seeds_by = "demo_seed"
 

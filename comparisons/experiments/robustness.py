@@ -432,7 +432,7 @@ def _cell_label(fault: str, key: str) -> str:
 
 class Robustness(Experiment):
     name = "robustness"
-    section = "issue 11"
+    section = "not in the paper (issue 11)"
     summary = "iiwa: success rate of every backend under pushes, noise, delay, model error and weak actuators"
     seeds_by = "demo_seed"
 

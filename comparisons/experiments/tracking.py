@@ -162,7 +162,7 @@ SMOKE = replace(FULL, trials=6, dt=0.005, plant="kinematic", lambdas=(1e-2,))
 
 class Tracking(Experiment):
     name = "tracking"
-    section = "V-A, Fig. 2–3"
+    section = "Sec. V-A, Fig. 2–3"
     summary = "planar 7-link arm: joint + task-space ProMPs combined; reproduction, via-points at 0.66 s, robust vs plain"
     seeds_by = "demo_seed"
 

@@ -59,7 +59,7 @@ __all__ = ["COMBOS", "CONTACTS", "FULL", "KEYS", "OBJECTS", "PAPER", "SMOKE", "I
 
 class ICubContacts(Experiment):
     name = "icub-contacts"
-    section = "V-D, Table II"
+    section = "Sec. V-D, Table II"
     summary = "floating iCub in pybullet: left-hand supporting contact + right-hand reach beyond the feet, nine combinations"
     seeds_by = "trials"
 
