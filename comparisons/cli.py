@@ -4,7 +4,7 @@
 
     wbc compare EXPERIMENT [--solver NAME] [--config FILE] [--trials N] [--seed S] [--smoke]
                            [--out DIR] [--json FILE] [--overwrite] [--workers N]
-                           [--seeds N] [--executor process|ray] [--address ADDR]
+                           [--seeds N] [--executor process|ray] [--address ADDR] [--robot NAME]
     wbc compare all [...]            every experiment
     wbc compare --list               the experiments
     wbc demo                         the solvers side by side on a small problem
@@ -75,6 +75,8 @@ def _compare(args: argparse.Namespace) -> int:
     if args.solver:
         solver = solver_config({"name": args.solver, **(solver.options if solver and solver.name == args.solver else {})})
     seed = args.seed if args.seed is not None else (seed if seed is not None else 0)  # --seed wins over the file
+    if args.robot is not None:
+        overrides = {**overrides, "robot": _check_robot(args.robot, names)}  # --robot wins over the file
     if args.seeds is None:
         plans = [plan_experiment(name, solver=solver, overrides=overrides, trials=args.trials, seed=seed,
                                  smoke=args.smoke) for name in names]  # every setting checked before the first trial
@@ -95,6 +97,26 @@ def _compare(args: argparse.Namespace) -> int:
         print(r["report"])
         print(f"\n[{plan.name}: {r['timing']['wall_s']:.1f} s wall; results in {out}/]\n")
     return 0
+
+
+def _check_robot(robot: str, names: list[str]) -> str:
+    """``--robot``: every experiment in ``names`` takes ``robot`` (``ConfigError`` naming the one that does not
+    and the robots it, or the experiments that take ``--robot``, support)."""
+    from wbc.errors import ConfigError
+
+    from . import registry
+
+    for name in names:
+        arms = registry.get(name).arms
+        if not arms:
+            takers = [f"{n} ({', '.join(registry.get(n).arms)})" for n in registry.available() if registry.get(n).arms]
+            raise ConfigError(f"experiment {name!r} does not take --robot: it runs on its own robot only (its "
+                              f"demonstrations and scenario are that robot's); --robot is taken by: "
+                              f"{'; '.join(takers) or 'none'}")
+        if robot not in arms:
+            raise ConfigError(f"experiment {name!r} does not know robot {robot!r}; it takes --robot "
+                              f"{', '.join(arms)}")
+    return robot
 
 
 def _at_least(minimum: int) -> Any:
@@ -133,6 +155,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="where trials run: local processes (default) or Ray tasks (needs the ray extra)")
     c.add_argument("--address", metavar="ADDR", help="with --executor ray: join the Ray cluster at ADDR "
                    "(HOST:PORT or 'auto') instead of starting a local Ray")
+    c.add_argument("--robot", metavar="NAME", help="run on another arm (robustness: kuka_iiwa, ur5, panda; "
+                   "docs/userdata.md); wins over [experiment] robot")
     sub.add_parser("demo", help="the solver backends side by side on a small problem")
     b = sub.add_parser("bench", help="benchmarks (median µs, ratios to a peer measured in the same run)")
     b.add_argument("what", nargs="?", default="solvers", choices=["solvers", "promp", "robots", "control"])

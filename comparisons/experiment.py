@@ -36,6 +36,9 @@ class Experiment(ABC):
     #: set (N trials), or None: ``--seeds`` is refused, with ``seeds_refusal`` saying why.
     seeds_by: ClassVar[str | None] = None
     seeds_refusal: ClassVar[str] = ""
+    #: The ``--robot`` values the experiment takes (:data:`comparisons.arms.ARMS` names, its ``robot`` setting);
+    #: empty: it runs on its own robot only (its demonstrations and scenario are that robot's).
+    arms: ClassVar[tuple[str, ...]] = ()
 
     @abstractmethod
     def settings(self, smoke: bool) -> Settings:

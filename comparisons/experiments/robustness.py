@@ -1,4 +1,4 @@
-"""``robustness``: success rate of every backend under faults, on the KUKA iiwa (issue 11).
+"""``robustness``: success rate of every backend under faults, on the KUKA iiwa (issue 11) or another arm.
 
 The iiwa in pybullet at 1 kHz under torque control, the robot's position,
 velocity and effort limits enforced by every controller (``limits = true``),
@@ -29,7 +29,8 @@ under two controllers, each combined by every backend (``bayes``,
 
 The goal is drawn per seed from the bottle's 25 cm square
 (:func:`comparisons.demos.iiwa_library.sample_goal`), so it is reachable: the
-demonstrations reach it.  Both controllers start at rest at ``HOME_Q``.
+demonstrations reach it.  Both controllers start at rest at ``HOME_Q``
+(another arm: at its own start posture, ``Arm.q0``).
 
 Faults (one per cell, :mod:`robots.faults`), magnitudes fixed before any
 result was seen; each seed draws the fault's randomness and shares it among
@@ -68,6 +69,13 @@ Rules, fixed before measuring (docs/experiments.md, "robustness"):
   whole run (how far past its limits the fault took the robot) and a
   recovery time; stopping would report only the first sample past a limit.
 
+On another arm (``robot = "ur5"`` or ``"panda"``, ``wbc compare robustness
+--robot NAME``; the arms' fields are :data:`comparisons.arms.ARMS`): the
+``expert`` controller — the part that transfers — with the same gains, the
+arm's own start posture, task frame, goal square (drawn as the bottle's is)
+and pushed link; the same faults, magnitudes and rules.  The ``primitive``
+is refused there: its demonstrations are generated through the iiwa's IK.
+
 Figures per controller × backend × fault × magnitude: the success rate with
 its 95 % Wilson interval, the final error (cm) with a 95 % Student-t
 interval on the mean, the recovery time (s, t interval over the recovered
@@ -92,9 +100,11 @@ from robots.faults import Delay, Fault, Push, SensorNoise, TorqueLimit
 from tasks import ExpertPDTask, FrameProMPTask, JointProMPPrior, PosturePrior
 from wbc.config import SolverConfig
 from wbc.controller import WholeBodyController
+from wbc.errors import ConfigError
 from wbc.loop import Observer, run
 from wbc.solvers import make_solver
 
+from ..arms import ARMS, Arm
 from ..demos import iiwa_library as scen
 from ..experiment import Experiment, pyplot
 from ..peers import register_peers
@@ -114,6 +124,10 @@ CHECKS = ("position", "velocity", "torque", "plant_velocity_cap")
 #: Final-error tolerances (cm) at which every cell's success rate is also reported: the 2 cm rule sits on the
 #: primitive's nominal errors (docs/experiments.md, "robustness"), so the reader sees how much it decides.
 TOLERANCES_CM = (1.0, 2.0, 5.0)
+#: The controllers that need the experiment's demonstrations (refused on an arm that has none).
+NEEDS_DEMOS = ("primitive",)
+#: The arm of the default run (its JSON carries no ``robot`` key: it is the run as before ``--robot``).
+DEFAULT_ROBOT = "kuka_iiwa"
 
 
 @dataclass(frozen=True)
@@ -127,7 +141,10 @@ class RobustnessSettings(Settings):
     ``dt`` s; primitive from ``demos`` demonstrations (``demo_seed``), ``n_basis``, ``shrinkage``, goal σ
     ``goal_std`` (m), robust tracking if ``robust``, held ``hold`` s after its end; expert ``expert_kp``,
     ``expert_kd``, ``expert_cov`` (and ``expert_ki`` for ``expert_integral``), posture ``posture_kp``,
-    ``posture_cov``, run ``expert_duration`` s; the task error sampled every ``record_every`` steps."""
+    ``posture_cov``, run ``expert_duration`` s; the task error sampled every ``record_every`` steps.
+    ``robot``: the arm (:data:`comparisons.arms.ARMS`); setting it through :meth:`replace` also sets
+    ``push_link`` to that arm's and, on an arm without demonstrations, drops ``primitive`` from
+    ``controllers``, unless those are given too."""
 
     backends: tuple[str, ...] = ("bayes", "damped", "strict", "qp", "hqp", "placo")
     controllers: tuple[str, ...] = ("primitive", "expert")
@@ -159,6 +176,7 @@ class RobustnessSettings(Settings):
     expert_duration: float = 1.0
     expert_ki: float = 400.0
     record_every: int = 10
+    robot: str = DEFAULT_ROBOT
 
     positive = ("push_forces", "push_duration", "noise_q_std", "delays", "inertia_scales", "torque_fractions",
                 "success_cm", "recovery_cm", "dt", "demos", "n_basis", "goal_std", "expert_cov", "posture_cov",
@@ -166,12 +184,45 @@ class RobustnessSettings(Settings):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        from wbc.errors import ConfigError
-
         for what, names, valid in (("faults", self.faults, FAULTS), ("controllers", self.controllers, CONTROLLERS)):
             bad = sorted(set(names) - set(valid))
             if bad:
                 raise ConfigError(f"{what}: unknown {', '.join(map(repr, bad))}; valid: {', '.join(valid)}")
+        if self.robot not in ARMS:
+            raise ConfigError(f"robot: unknown {self.robot!r}; valid: {', '.join(ARMS)}")
+        arm = ARMS[self.robot]
+        refused = [c for c in self.controllers if c in NEEDS_DEMOS] if not arm.demonstrations else []
+        if refused:
+            raise ConfigError(f"controllers: {', '.join(map(repr, refused))} cannot run on robot {self.robot!r}: "
+                              "the learned primitive is fitted to demonstrations generated through the iiwa's IK, "
+                              f"and there are none for the {arm.title}; valid there: "
+                              f"{', '.join(c for c in CONTROLLERS if c not in NEEDS_DEMOS)}")
+
+    def replace(self, overrides: Mapping[str, Any] | None = None, where: str = "[experiment]",
+                experiment: str | None = None) -> RobustnessSettings:
+        """:meth:`Settings.replace`; a new ``robot`` brings its own ``push_link`` and, on an arm without
+        demonstrations, ``controllers`` without ``primitive`` — unless the overrides give those too."""
+        name = overrides.get("robot") if overrides else None
+        if isinstance(name, str) and name in ARMS and name != self.robot:
+            arm, filled = ARMS[name], dict(overrides)
+            filled.setdefault("push_link", arm.push_link)
+            kept = [c for c in self.controllers if c not in NEEDS_DEMOS]
+            if not arm.demonstrations and "controllers" not in overrides and kept:
+                filled["controllers"] = kept
+            overrides = filled
+        return super().replace(overrides, where, experiment)
+
+    def as_dict(self) -> dict[str, Any]:
+        """:meth:`Settings.as_dict`, without ``robot`` when it is the iiwa (the JSON of the run as it was)."""
+        out = super().as_dict()
+        if out["robot"] == DEFAULT_ROBOT:
+            del out["robot"]
+        return out
+
+    @property
+    def arm(self) -> Arm:
+        """The arm the experiment runs on."""
+        return ARMS[self.robot]
 
     def cells(self) -> list[tuple[str, float]]:
         """``(fault, magnitude)`` of every cell, the nominal one first (``("nominal", 0.0)``)."""
@@ -191,12 +242,10 @@ SMOKE = replace(FULL, trials=2, faults=("push",), push_forces=(400.0,), dt=0.005
 
 
 # ------------------------------------------------------------------ models
-@lru_cache(maxsize=4)
-def _robot(inertia_scale: float = 1.0) -> Any:
-    """The iiwa, its links' masses and inertias scaled by ``inertia_scale`` (the URDF's for 1)."""
-    if inertia_scale == 1.0:
-        return robots.load("kuka_iiwa")
-    return robots.load("kuka_iiwa", inertia_scale=inertia_scale)
+def _robot(inertia_scale: float = 1.0, robot: str = DEFAULT_ROBOT) -> Any:
+    """The arm ``robot`` (the iiwa by default), its links' masses and inertias scaled by ``inertia_scale`` (the
+    URDF's for 1); loaded once per process (:meth:`comparisons.arms.Arm.load`)."""
+    return ARMS[robot].load(inertia_scale)
 
 
 @lru_cache(maxsize=2)
@@ -220,9 +269,10 @@ class Draw:
     fault_seed: int
 
     @classmethod
-    def from_seed(cls, seed: int) -> Draw:
+    def from_seed(cls, seed: int, arm: Arm = ARMS[DEFAULT_ROBOT]) -> Draw:
+        """The draw of ``seed``, the goal from ``arm``'s square (for the iiwa, the bottle's)."""
         rng = np.random.default_rng(seed)
-        goal = scen.sample_goal(OBJECT, rng)
+        goal = arm.sample_goal(rng)
         v = rng.standard_normal(3)
         return cls(goal, v / np.linalg.norm(v), float(rng.uniform(0.1, 0.5)), int(rng.integers(2**31)))
 
@@ -251,14 +301,16 @@ def controller_parts(kind: str, robot: Any, goal: np.ndarray, s: RobustnessSetti
     ``robot``, ``reference(t)`` the task's own reference position (m); ``ee_policy`` is :func:`task_policy`
     of ``goal`` (computed here if not given)."""
     if kind == "primitive":
+        if not s.arm.demonstrations:  # the settings refuse it already; a direct call is refused here too
+            raise ConfigError(f"controller 'primitive' needs demonstrations; robot {s.robot!r} has none")
         ctrl, T, mean_path = ee_policy if ee_policy is not None else task_policy(goal, s)
         prior = JointProMPPrior(_prior_policy(s.demo_seed, s.demos, s.n_basis, s.shrinkage, s.dt, s.robust),
                                 name="library_joint")
         task = FrameProMPTask(robot, "ee", ctrl, coords="xyz", name="ee")
         return prior, [task], T + s.hold, mean_path
     if kind in ("expert", "expert_integral"):
-        prior = PosturePrior(scen.HOME_Q, kp=s.posture_kp, cov=s.posture_cov)
-        task = ExpertPDTask(robot, "ee", goal, kp=s.expert_kp, kd=s.expert_kd, cov=s.expert_cov, coords="xyz",
+        prior = PosturePrior(s.arm.start(), kp=s.posture_kp, cov=s.posture_cov)
+        task = ExpertPDTask(robot, s.arm.frame, goal, kp=s.expert_kp, kd=s.expert_kd, cov=s.expert_cov, coords="xyz",
                             name="ee", ki=s.expert_ki if kind == "expert_integral" else 0.0)
         target = np.array(goal, dtype=float)
         return prior, [task], s.expert_duration, lambda t: target
@@ -344,20 +396,21 @@ def run_case(kind: str, backend: str, fault: str, magnitude: float, draw: Draw, 
 
     ``extra_faults`` are added to the plant (tests use them to make a plant blow up); ``ee_policy``: the
     primitive's :func:`task_policy` for ``draw.goal``, if already built.  The controller's
-    model is the nominal iiwa except under ``inertia`` (then scaled by ``magnitude``); the plant is
+    model is the nominal arm (``s.robot``) except under ``inertia`` (then scaled by ``magnitude``); the plant is
     always the nominal one.
     """
-    true_robot = _robot()
-    model = _robot(magnitude) if fault == "inertia" else true_robot
+    arm = s.arm
+    true_robot = _robot(robot=s.robot)
+    model = _robot(magnitude, s.robot) if fault == "inertia" else true_robot
     prior, tasks, duration, reference = controller_parts(kind, model, draw.goal, s, ee_policy)
     controller = WholeBodyController(model, prior, tasks, make_solver(backend), limits=robot_limits(s))
     faults = [*cell_faults(fault, magnitude, draw, duration, s), *extra_faults]
     with robots.with_faults(make_plant(true_robot, "bullet", s.dt), *faults, seed=draw.fault_seed) as plant:
-        trace = ErrorTrace(plant, true_robot, "ee", reference, s.record_every)
-        r = run(controller, plant, scen.HOME_Q, None, duration, mode=plant_mode("bullet"), observers=[trace],
+        trace = ErrorTrace(plant, true_robot, arm.frame, reference, s.record_every)
+        r = run(controller, plant, arm.start(), None, duration, mode=plant_mode("bullet"), observers=[trace],
                 on_violation="record", task_every=100)
         q_end = np.asarray(plant.true_q, dtype=float)
-    final = (float(np.linalg.norm(true_robot.frame_position(q_end, "ee") - draw.goal))
+    final = (float(np.linalg.norm(true_robot.frame_position(q_end, arm.frame) - draw.goal))
              if np.isfinite(q_end).all() else float("nan"))
     final_cm = 100 * final
     completed = r.t_end >= duration - 0.5 * s.dt
@@ -435,6 +488,7 @@ class Robustness(Experiment):
     section = "issue 11"
     summary = "iiwa: success rate of every backend under pushes, noise, delay, model error and weak actuators"
     seeds_by = "demo_seed"
+    arms = tuple(ARMS)
 
     def settings(self, smoke: bool) -> RobustnessSettings:
         return SMOKE if smoke else FULL
@@ -444,7 +498,7 @@ class Robustness(Experiment):
         """One seed: its draw (goal, push direction and onset, the faults' seed) under every cell, every
         controller and every backend — a paired design, each cell and backend facing the same scenario."""
         register_peers()  # placo, when the trial runs outside the runner's workers
-        draw = Draw.from_seed(seed)
+        draw = Draw.from_seed(seed, settings.arm)
         ee = task_policy(draw.goal, settings) if "primitive" in settings.controllers else None
         cells = []
         for fault, magnitude in settings.cells():
@@ -483,7 +537,7 @@ class Robustness(Experiment):
     def report(self, figures: Mapping[str, Any], settings: RobustnessSettings, solver: SolverConfig) -> str:
         s = settings
         cells = s.cells()
-        lines = ["# robustness (issue 11): every backend under faults, KUKA iiwa", "",
+        lines = [f"# robustness (issue 11): every backend under faults, {s.arm.title}", "",
                  f"pybullet at dt = {s.dt} s, torque control; {s.trials} seed(s) per cell; backends "
                  f"{', '.join(s.backends)}. Controllers: `primitive` (the library's bottle primitive, joint ProMP "
                  f"prior + end-effector ProMP task, robust tracking {'on' if s.robust else 'off'}, run "
