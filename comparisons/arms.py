@@ -11,7 +11,7 @@ The goal region is a square of side ``goal_side`` (m) in the world's x–y
 plane centred on ``goal_center`` (m, world frame), drawn uniformly, as the
 iiwa library's bottle square is (:func:`comparisons.demos.iiwa_library.sample_goal`);
 for the UR5 and the Panda (whose start postures are ``examples/own_robot.py``'s)
-the centre sits 22–24 cm from the task frame's start position and the square's
+the centre sits 22 cm (UR5) and 26 cm (Panda) from the task frame's start position and the square's
 side is 15 cm.  Chosen so that the arm reaches all of it: the four corners,
 reached by the ``robustness`` expert (nominal, ``bayes`` and ``qp``, pybullet at
 200 Hz, limits on), ended 0.01–0.04 cm from the goal with every limit ratio

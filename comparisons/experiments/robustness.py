@@ -534,15 +534,30 @@ class Robustness(Experiment):
             "faults": [{"fault": f, "magnitude": m} for f, m in settings.cells()],
         }
 
+    @staticmethod
+    def _controllers_sentence(s: RobustnessSettings) -> str:
+        """The report's sentence on the controllers run (with the default two, the sentence of the iiwa's report
+        before ``--robot``; on another arm it names the arm's frame and goal square)."""
+        primitive = (f"`primitive` (the library's bottle primitive, joint ProMP prior + end-effector ProMP task, "
+                     f"robust tracking {'on' if s.robust else 'off'}, run ≈ 2 s + {s.hold:g} s)")
+        if "primitive" in s.controllers:
+            expert = (f"`expert` (ExpertPDTask kp = {s.expert_kp:g}, kd = {s.expert_kd:g} to the same goal over a "
+                      f"posture prior, {s.expert_duration:g} s)")
+        else:
+            expert = (f"`expert` (ExpertPDTask on `{s.arm.frame}`, kp = {s.expert_kp:g}, kd = {s.expert_kd:g}, to a "
+                      f"goal drawn from a {100 * s.arm.goal_side:g} cm square, over a posture prior towards the "
+                      f"start posture, {s.expert_duration:g} s)")
+        integral = f"`expert_integral` (the expert with ki = {s.expert_ki:g})"
+        parts = [{"primitive": primitive, "expert": expert, "expert_integral": integral}[k] for k in s.controllers]
+        return "Controllers: " + (" and ".join(parts) if len(parts) <= 2 else
+                                  ", ".join(parts[:-1]) + " and " + parts[-1]) + "."
+
     def report(self, figures: Mapping[str, Any], settings: RobustnessSettings, solver: SolverConfig) -> str:
         s = settings
         cells = s.cells()
         lines = [f"# robustness (issue 11): every backend under faults, {s.arm.title}", "",
                  f"pybullet at dt = {s.dt} s, torque control; {s.trials} seed(s) per cell; backends "
-                 f"{', '.join(s.backends)}. Controllers: `primitive` (the library's bottle primitive, joint ProMP "
-                 f"prior + end-effector ProMP task, robust tracking {'on' if s.robust else 'off'}, run "
-                 f"≈ 2 s + {s.hold:g} s) and `expert` (ExpertPDTask kp = {s.expert_kp:g}, kd = {s.expert_kd:g} "
-                 f"to the same goal over a posture prior, {s.expert_duration:g} s).", "",
+                 f"{', '.join(s.backends)}. {self._controllers_sentence(s)}", "",
                  f"**Success**: no safety limit broken (health record, `on_violation=\"record\"`) and final error "
                  f"< {s.success_cm:g} cm; k/n [95 % Wilson interval]. **Final error**: cm, mean [95 % t "
                  f"interval]. **Recovery**: s after the push ends until the task error stays under "

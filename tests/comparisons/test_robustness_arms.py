@@ -99,8 +99,9 @@ def test_ur5_smoke_run_from_the_command_line(tmp_path, capsys):
     data = json.loads((out / "robustness.json").read_text())
     s = data["settings"]
     assert s["robot"] == "ur5" and s["push_link"] == "wrist_3_link" and s["controllers"] == ["expert"]
-    assert (out / "robustness.md").read_text().startswith("# robustness (issue 11): every backend under faults, "
-                                                          "Universal Robots UR5")
+    md = (out / "robustness.md").read_text()
+    assert md.startswith("# robustness (issue 11): every backend under faults, Universal Robots UR5")
+    assert "Controllers: `expert` (ExpertPDTask on `tool0`" in md and "`primitive`" not in md
     (trial,) = data["trials"]
     a = arm("ur5")
     assert np.all(np.abs(np.array(trial["goal"][:2]) - a.goal_center[:2]) <= a.goal_side / 2)
