@@ -77,6 +77,8 @@ def _compare(args: argparse.Namespace) -> int:
     seed = args.seed if args.seed is not None else (seed if seed is not None else 0)  # --seed wins over the file
     if args.robot is not None:
         overrides = {**overrides, "robot": _check_robot(args.robot, names)}  # --robot wins over the file
+    if args.seeds is not None:
+        _check_seeds_robot(overrides.get("robot"))
     if args.seeds is None:
         plans = [plan_experiment(name, solver=solver, overrides=overrides, trials=args.trials, seed=seed,
                                  smoke=args.smoke) for name in names]  # every setting checked before the first trial
@@ -117,6 +119,18 @@ def _check_robot(robot: str, names: list[str]) -> str:
             raise ConfigError(f"experiment {name!r} does not know robot {robot!r}; it takes --robot "
                               f"{', '.join(arms)}")
     return robot
+
+
+def _check_seeds_robot(robot: Any) -> None:
+    """``--seeds`` draws N demonstration sets: refused on an arm that has none (the N runs would be one run)."""
+    from wbc.errors import ConfigError
+
+    from .arms import ARMS
+
+    if isinstance(robot, str) and robot in ARMS and not ARMS[robot].demonstrations:
+        raise ConfigError(f"--seeds N runs N demonstration sets, and robot {robot!r} has no demonstrations (its "
+                          "controllers do not learn): the N runs would be the same run; use --trials for more seeds "
+                          "of the goal and the faults")
 
 
 def _at_least(minimum: int) -> Any:

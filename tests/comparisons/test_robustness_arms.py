@@ -33,9 +33,8 @@ def test_the_default_settings_json_has_no_robot_key_and_naming_the_iiwa_changes_
 
 @pytest.mark.parametrize("name", sorted(ARMS))
 def test_every_arm_is_consistent_with_its_model(name):
-    """The start posture fits the model and its limits, the task frame and the pushed link exist, and the goal
-    square lies within the arm's reach (its corners closer to the base than the sum of the link offsets is not
-    checked here: the smoke runs below reach it)."""
+    """The start posture fits the model and lies inside its limits, the task frame and the pushed link exist, and
+    a drawn goal lies in the arm's square (that the arm reaches the square is the smoke runs' to show)."""
     a = arm(name)
     r = a.load()
     q0 = a.start()
@@ -86,6 +85,12 @@ def test_primitive_on_the_ur5_from_the_command_line_is_refused(tmp_path, capsys)
     assert main(["compare", "robustness", "--robot", "ur5", "--smoke", "--config", str(cfg),
                  "--out", str(tmp_path / "o")]) == 1
     assert "there are none for the Universal Robots UR5" in capsys.readouterr().err
+
+
+def test_seeds_on_an_arm_without_demonstrations_is_refused(tmp_path, capsys):
+    assert main(["compare", "robustness", "--robot", "ur5", "--seeds", "2", "--smoke",
+                 "--out", str(tmp_path / "o")]) == 1
+    assert "robot 'ur5' has no demonstrations" in capsys.readouterr().err
 
 
 def test_ur5_smoke_run_from_the_command_line(tmp_path, capsys):
