@@ -4,7 +4,7 @@
 
     wbc compare EXPERIMENT [--solver NAME] [--config FILE] [--trials N] [--seed S] [--smoke]
                            [--out DIR] [--json FILE] [--overwrite] [--workers N]
-                           [--seeds N] [--executor process|ray] [--address ADDR]
+                           [--seeds N] [--executor process|ray] [--address ADDR] [--robot NAME]
     wbc compare all [...]            every experiment
     wbc compare --list               the experiments
     wbc compare EXPERIMENT --view    ... then trial 0's rollouts replayed in the browser (meshcat)
@@ -78,6 +78,10 @@ def _compare(args: argparse.Namespace) -> int:
     if args.solver:
         solver = solver_config({"name": args.solver, **(solver.options if solver and solver.name == args.solver else {})})
     seed = args.seed if args.seed is not None else (seed if seed is not None else 0)  # --seed wins over the file
+    if args.robot is not None:
+        overrides = {**overrides, "robot": _check_robot(args.robot, names)}  # --robot wins over the file
+    if args.seeds is not None:
+        _check_seeds_robot(overrides.get("robot"))
     if args.seeds is None:
         plans = [plan_experiment(name, solver=solver, overrides=overrides, trials=args.trials, seed=seed,
                                  smoke=args.smoke) for name in names]  # every setting checked before the first trial
@@ -110,6 +114,38 @@ def _view(args: argparse.Namespace) -> int:
     view_files(args.recordings, robot=args.robot, html=args.html, open=args.open, wait=not args.no_wait,
                zmq_url=args.zmq_url)
     return 0
+
+
+def _check_robot(robot: str, names: list[str]) -> str:
+    """``--robot``: every experiment in ``names`` takes ``robot`` (``ConfigError`` naming the one that does not
+    and the robots it, or the experiments that take ``--robot``, support)."""
+    from wbc.errors import ConfigError
+
+    from . import registry
+
+    for name in names:
+        arms = registry.get(name).arms
+        if not arms:
+            takers = [f"{n} ({', '.join(registry.get(n).arms)})" for n in registry.available() if registry.get(n).arms]
+            raise ConfigError(f"experiment {name!r} does not take --robot: it runs on its own robot only (its "
+                              f"demonstrations and scenario are that robot's); --robot is taken by: "
+                              f"{'; '.join(takers) or 'none'}")
+        if robot not in arms:
+            raise ConfigError(f"experiment {name!r} does not know robot {robot!r}; it takes --robot "
+                              f"{', '.join(arms)}")
+    return robot
+
+
+def _check_seeds_robot(robot: Any) -> None:
+    """``--seeds`` draws N demonstration sets: refused on an arm that has none (the N runs would be one run)."""
+    from wbc.errors import ConfigError
+
+    from .arms import ARMS
+
+    if isinstance(robot, str) and robot in ARMS and not ARMS[robot].demonstrations:
+        raise ConfigError(f"--seeds N runs N demonstration sets, and robot {robot!r} has no demonstrations (its "
+                          "controllers do not learn): the N runs would be the same run; use --trials for more seeds "
+                          "of the goal and the faults")
 
 
 def _at_least(minimum: int) -> Any:
@@ -152,6 +188,8 @@ def build_parser() -> argparse.ArgumentParser:
                    "rollouts under OUT/rollouts/ and replay them in the browser (meshcat; docs/viewer.md)")
     c.add_argument("--html", metavar="FILE", help="with --view: also write the replay as a standalone HTML page")
     c.add_argument("--open", action="store_true", help="with --view: open the page in the default browser")
+    c.add_argument("--robot", metavar="NAME", help="run on another arm (robustness: kuka_iiwa, ur5, panda; "
+                   "docs/userdata.md); wins over [experiment] robot")
     v = sub.add_parser("view", help="replay saved rollouts in the browser (meshcat), with a time slider")
     v.add_argument("recordings", nargs="+", metavar="RECORDING",
                    help="wbc.recording files with channels t and q (or directories of them)")
