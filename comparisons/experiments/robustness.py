@@ -486,7 +486,7 @@ def _cell_label(fault: str, key: str) -> str:
 class Robustness(Experiment):
     name = "robustness"
     section = "not in the paper (issue 11)"
-    summary = "iiwa: success rate of every backend under pushes, noise, delay, model error and weak actuators"
+    summary = "iiwa (or --robot ur5|panda): success rate of every backend under pushes, noise, delay, model error and weak actuators"
     seeds_by = "demo_seed"
     arms = tuple(ARMS)
 
