@@ -13,7 +13,7 @@ above the reach), which keeps the arm out of the zone by its accuracy
 instead of by a hard inequality.  ``--no-avoidance`` shows the arm passing
 through the sphere.
 
-Run:  .venv/bin/python examples/avoid_obstacle.py [--solver qp] [--soft] [--d-safe 0.02] [--duration 1.5]
+Run:  .venv/bin/python examples/avoid_obstacle.py [--solver qp] [--soft] [--d-safe 0.02] [--duration 1.5] [--view] [--html FILE]
 """
 
 from __future__ import annotations
@@ -23,6 +23,7 @@ import argparse
 import numpy as np
 
 import robots
+from robots.viewer import add_view_arguments, shown
 from robots.collision import CollisionScene, Sphere
 from tasks import ExpertPDTask, PosturePrior
 from tasks.collision import CollisionAvoidanceTask, CollisionLimits
@@ -51,6 +52,7 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
     ap.add_argument("--no-avoidance", action="store_true", help="neither: the arm goes through the sphere")
     ap.add_argument("--d-safe", type=float, default=0.02, help="distance the rows keep, m (default 0.02)")
     ap.add_argument("--duration", type=float, default=1.5, help="seconds (default 1.5)")
+    add_view_arguments(ap)
     args = ap.parse_args(argv)
 
     robot = robots.load("kuka_iiwa")
@@ -67,7 +69,8 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
     ctl = WholeBodyController(robot, PosturePrior(Q0, kp=5.0, cov=1.0), tasks, args.solver, limits=limits)
     closest = Closest(scene)
     plant = robots.KinematicPlant(robot, dt=0.01)
-    rollout = run(ctl, plant, Q0, None, args.duration, mode="acceleration", observers=[closest])
+    with shown(args.view, args.html):
+        rollout = run(ctl, plant, Q0, None, args.duration, mode="acceleration", observers=[closest])
     out = {
         "ok": rollout.ok,
         "min_distance_cm": 100.0 * closest.distance,

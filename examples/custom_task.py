@@ -29,12 +29,11 @@ slider until Ctrl-C; ``--html FILE`` writes the replay as a standalone page
 from __future__ import annotations
 
 import argparse
-from contextlib import nullcontext
 
 import numpy as np
 
 import robots
-from robots.scene import capture
+from robots.viewer import add_view_arguments, shown
 from tasks import ExpertPDTask, FunctionTask, PosturePrior
 from wbc.controller import WholeBodyController
 from wbc.loop import run
@@ -60,8 +59,7 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
     ap.add_argument("--solver", default="bayes")
     ap.add_argument("--elbow-sigma", type=float, default=1.0)
     ap.add_argument("--no-limits", action="store_true", help="do not enforce the robot's limits")
-    ap.add_argument("--view", action="store_true", help="show the run live in the browser (meshcat), then replay it")
-    ap.add_argument("--html", metavar="FILE", help="write the replay as a standalone HTML page (no waiting)")
+    add_view_arguments(ap)
     args = ap.parse_args(argv)
 
     robot = robots.load("kuka_iiwa")
@@ -72,25 +70,8 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
     ctrl = WholeBodyController(robot, PosturePrior(q0, kp=4.0, cov=1.0), [reach, elbow], args.solver,
                                limits=None if args.no_limits else "robot")
     rec = Recorder()
-    viewer = None
-    if args.view:  # the viewer is imported only here: the example never needs it headless
-        from robots.viewer import Viewer, live
-
-        viewer = Viewer()
-        input(f"open {viewer.url} in a browser, then press Enter to start the run ")
-    with (robots.BulletPlant(robot, dt=1e-3) as plant,
-          live(viewer) if viewer is not None else nullcontext(),   # shown as it runs, paced to real time
-          capture() if args.html else nullcontext([]) as runs):
+    with robots.BulletPlant(robot, dt=1e-3) as plant, shown(args.view, args.html):  # the browser only if asked
         out = run(ctrl, plant, q0, None, args.duration, rec)
-    if args.html:
-        from robots.viewer import view
-
-        view([runs[0].replay()], html=args.html, wait=False)
-    if viewer is not None:
-        with viewer:
-            viewer.animate()  # then the replay: Open Controls -> Animations has the time slider
-            print("replaying; Ctrl-C ends")
-            viewer.serve()
     if not out.ok:
         raise SystemExit(out.reason)
     data = rec.arrays()

@@ -6,7 +6,7 @@ hand's frame* (``ExpertPDTask(..., coords="pose", relative_to="r_hand")``: posit
 The relative target is the start's relative pose with the hands 5 cm closer; the iCub's base is fixed,
 pybullet at 1 kHz, the robot's limits on.
 
-Run:  .venv/bin/python examples/dual_arm_hold.py [--duration 2.0] [--solver bayes] [--plant kinematic]
+Run:  .venv/bin/python examples/dual_arm_hold.py [--duration 2.0] [--solver bayes] [--plant kinematic] [--view] [--html FILE]
 """
 
 from __future__ import annotations
@@ -16,6 +16,7 @@ import argparse
 import numpy as np
 
 import robots
+from robots.viewer import add_view_arguments, shown
 from tasks import ExpertPDTask, FramePoseCoordinates, PosturePrior
 from wbc.blas import blas_threads
 from wbc.controller import WholeBodyController
@@ -29,6 +30,7 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
     ap.add_argument("--solver", default="bayes")
     ap.add_argument("--plant", choices=("bullet", "kinematic"), default="bullet",
                     help="pybullet (torques), or exact integration of q̈ (fast)")
+    add_view_arguments(ap)
     args = ap.parse_args(argv)
 
     robot = robots.load("icub")
@@ -45,7 +47,7 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
     ctrl = WholeBodyController(robot, PosturePrior(q0, kp=4.0, cov=1.0), [hold, reach], args.solver)
     rec = Recorder()
     plant = robots.BulletPlant(robot, dt=1e-3) if args.plant == "bullet" else robots.KinematicPlant(robot, dt=1e-3)
-    with blas_threads(1), plant:
+    with blas_threads(1), plant, shown(args.view, args.html):
         out = run(ctrl, plant, q0, None, args.duration, rec, mode="torque" if args.plant == "bullet" else "acceleration")
     if not out.ok:
         raise SystemExit(out.reason)

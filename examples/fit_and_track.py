@@ -33,7 +33,7 @@ inverse kinematics from ``Q0`` for the position, ``J⁺ ẋ₀`` for the
 velocity).  ``--from-rest`` starts at rest at ``Q0`` instead, to show the
 difference.
 
-Run:  .venv/bin/python examples/fit_and_track.py [--csv FILE] [--plant kinematic|bullet] [--solver bayes]
+Run:  .venv/bin/python examples/fit_and_track.py [--csv FILE] [--plant kinematic|bullet] [--solver bayes] [--view] [--html FILE]
       .venv/bin/wbc fit examples/data/iiwa_reach.csv --out /tmp/reach.npz --n-basis 12
       .venv/bin/wbc show /tmp/reach.npz --demos examples/data/iiwa_reach.csv
 """
@@ -46,6 +46,7 @@ from pathlib import Path
 import numpy as np
 
 import robots
+from robots.viewer import add_view_arguments, shown
 from comparisons.demos import DemoSet
 from comparisons.userdata import FitOptions, fit_file, save_csv
 from tasks import FrameProMPTask, PosturePrior
@@ -113,6 +114,7 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
     ap.add_argument("--dt", type=float, help="control period, s (default 2 ms on the kinematic plant, 1 ms on pybullet)")
     ap.add_argument("--solver", default="bayes")
     ap.add_argument("--from-rest", action="store_true", help="start at rest at Q0, not at the ProMP's start state")
+    add_view_arguments(ap)
     args = ap.parse_args(argv)
 
     robot = robots.load("kuka_iiwa")
@@ -127,7 +129,7 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
     ctrl = WholeBodyController(robot, PosturePrior(q0, kp=4.0, cov=1.0), [reach], args.solver)
     rec = Recorder()
     plant = robots.BulletPlant(robot, dt=dt) if args.plant == "bullet" else robots.KinematicPlant(robot, dt=dt)
-    with plant:
+    with plant, shown(args.view, args.html):
         out = run(ctrl, plant, q0, qd0, promp.duration, rec, mode="torque" if args.plant == "bullet" else "acceleration")
     if not out.ok:
         raise SystemExit(out.reason)

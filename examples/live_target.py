@@ -11,7 +11,7 @@ at 1 kHz takes the nearest step's gains): conditioning rebuilds the whole table,
 (docs/loop.md, "Live changes").  Both changes are made by a loop observer between two control steps — the
 pattern of ``robots.touch.TouchSwitch``, which switches a contact the same way.
 
-Run:  .venv/bin/python examples/live_target.py [--at 0.4] [--shift 4 -5 3] [--elbow-at 0.6] [--solver bayes]
+Run:  .venv/bin/python examples/live_target.py [--at 0.4] [--shift 4 -5 3] [--elbow-at 0.6] [--solver bayes] [--view] [--html FILE]
 """
 
 from __future__ import annotations
@@ -22,6 +22,7 @@ import time
 import numpy as np
 
 import robots
+from robots.viewer import add_view_arguments, shown
 from tasks import ExpertPDTask, FrameProMPTask, PosturePrior
 from wbc.blas import blas_threads
 from wbc.controller import WholeBodyController
@@ -76,6 +77,7 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
     ap.add_argument("--solver", default="bayes")
     ap.add_argument("--promp-dt", type=float, default=5e-3,
                     help="the ProMP controller's grid, s (the 1 kHz loop takes the nearest step's gains)")
+    add_view_arguments(ap)
     args = ap.parse_args(argv)
     with blas_threads(1):  # small matrices everywhere: a second BLAS thread only spin-waits (wbc.blas)
         return _run(args)
@@ -101,7 +103,7 @@ def _run(args: argparse.Namespace) -> dict[str, float]:
     observers = [move, Track(robot)]
     if args.elbow_at >= 0:
         observers.append(At(args.elbow_at, add_elbow))
-    with robots.BulletPlant(robot, dt=DT) as plant:
+    with robots.BulletPlant(robot, dt=DT) as plant, shown(args.view, args.html):
         out = run(ctl, plant, Q0, None, args.duration + args.hold, observers=observers)
     if not out.ok:
         raise SystemExit(out.reason)

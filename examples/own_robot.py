@@ -16,7 +16,7 @@ towards the start posture, combined by the Bayesian cascade, with the
 robot's position, velocity and effort limits on (the default).  Printed: the
 distance left at the end and the worst joint speed against its limit.
 
-Run:  .venv/bin/python examples/own_robot.py [--robot ur5|panda] [--duration 2] [--solver bayes]
+Run:  .venv/bin/python examples/own_robot.py [--robot ur5|panda] [--duration 2] [--solver bayes] [--view] [--html FILE]
       .venv/bin/python examples/own_robot.py --urdf my_arm.urdf --frame tool0 [--q0 0,0.5,...]
       .venv/bin/python examples/own_robot.py --mjcf my_arm.xml --frame tip
 """
@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 import robots
+from robots.viewer import add_view_arguments, shown
 from tasks import ExpertPDTask, PosturePrior
 from wbc.controller import WholeBodyController
 from wbc.loop import run
@@ -79,6 +80,7 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
     ap.add_argument("--plant", choices=("bullet", "kinematic"), help="default: bullet for a URDF, kinematic for MJCF")
     ap.add_argument("--duration", type=float, default=2.0)
     ap.add_argument("--solver", default="bayes")
+    add_view_arguments(ap)
     args = ap.parse_args(argv)
 
     robot, frame, q0, plant_kind = load(args)
@@ -87,7 +89,7 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
     ctrl = WholeBodyController(robot, PosturePrior(q0, kp=4.0, cov=1.0), [reach], args.solver)
     rec = Recorder()
     plant = robots.BulletPlant(robot, dt=1e-3) if plant_kind == "bullet" else robots.KinematicPlant(robot, dt=1e-3)
-    with plant:
+    with plant, shown(args.view, args.html):
         out = run(ctrl, plant, q0, None, args.duration, rec, mode="torque" if plant_kind == "bullet" else "acceleration")
     if not out.ok:
         raise SystemExit(f"{robot.name}: {out.reason}")

@@ -6,7 +6,7 @@ limits on.  The target is a 4×4 pose: the tool pointing straight down at (0.5, 
 from the start posture is a half turn (180°) away; the orientation may also be given as a rotation
 matrix or a quaternion ``(x, y, z, w)``, and ``task.set_target(new)`` moves it between steps.
 
-Run:  .venv/bin/python examples/reach_pose.py [--duration 2.0] [--solver bayes]
+Run:  .venv/bin/python examples/reach_pose.py [--duration 2.0] [--solver bayes] [--view] [--html FILE]
 """
 
 from __future__ import annotations
@@ -16,6 +16,7 @@ import argparse
 import numpy as np
 
 import robots
+from robots.viewer import add_view_arguments, shown
 from tasks import ExpertPDTask, PosturePrior
 from wbc.blas import blas_threads
 from wbc.controller import WholeBodyController
@@ -27,6 +28,7 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--duration", type=float, default=2.0)
     ap.add_argument("--solver", default="bayes")
+    add_view_arguments(ap)
     args = ap.parse_args(argv)
 
     robot = robots.load("kuka_iiwa")
@@ -37,7 +39,7 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
     reach = ExpertPDTask(robot, "ee", target, coords="pose", kp=40.0, cov=1e-4, name="reach")
     ctrl = WholeBodyController(robot, PosturePrior(q0, kp=4.0, cov=1.0), [reach], args.solver)
     rec = Recorder()
-    with blas_threads(1), robots.BulletPlant(robot, dt=1e-3) as plant:
+    with blas_threads(1), robots.BulletPlant(robot, dt=1e-3) as plant, shown(args.view, args.html):
         out = run(ctrl, plant, q0, None, args.duration, rec)
     if not out.ok:
         raise SystemExit(out.reason)

@@ -373,3 +373,35 @@ def view(replays: Sequence[Replay], *, zmq_url: str | None = None, open: bool = 
             out("wbc view: serving until Ctrl-C")
             v.serve()
     return url
+
+
+def add_view_arguments(parser: Any) -> None:
+    """``--view`` and ``--html FILE`` on an example's ``argparse`` parser (what :func:`shown` takes)."""
+    parser.add_argument("--view", action="store_true", help="show the run live in the browser (meshcat), then replay it")
+    parser.add_argument("--html", metavar="FILE", help="write the replay as a standalone HTML page (no waiting)")
+
+
+@contextlib.contextmanager
+def shown(live_view: bool = False, html: str | None = None, *, prompt: bool = True) -> Iterator[None]:
+    """An example's runs in the browser: every :func:`wbc.loop.run` inside the block is shown live
+    (``live_view``: a new meshcat server; with ``prompt``, Enter starts the block once the page is open)
+    and/or written as a standalone page (``html``); after the block, with ``live_view``, the replay is
+    served until Ctrl-C.  With neither, the block runs as it is and meshcat is never imported."""
+    if not live_view and not html:
+        yield
+        return
+    from .scene import capture
+
+    viewer = Viewer() if live_view else None
+    if viewer is not None and prompt:
+        input(f"open {viewer.url} in a browser, then press Enter to start the run ")
+    with (live(viewer) if viewer is not None else contextlib.nullcontext()),\
+            (capture() if html else contextlib.nullcontext([])) as runs:
+        yield
+    if html:
+        view([r.replay() for r in runs], html=html, wait=False)
+    if viewer is not None:
+        with viewer:
+            viewer.animate()  # then the replay: Open Controls -> Animations has the time slider
+            print("replaying; Ctrl-C ends")
+            viewer.serve()
