@@ -16,6 +16,12 @@ each (a new goal per reproduction):
   final Cartesian error reported (the paper's row), the whole sweep kept;
 * ``strict``: the end-effector task as a hard constraint over the avoidance
   prior's mean (null-space projection, identity weighting);
+* ``qp_collision``, ``hqp_collision`` (baselines, issue 13): the ``before``
+  controller — the library primitive alone — solved by ``qp`` / ``hqp`` with
+  every link of the arm kept off the sphere by a distance inequality
+  (:class:`tasks.collision.CollisionLimits`, its default 2 cm safety distance,
+  not tuned) beside the robot's limits: the standard approach that knows where
+  the obstacle is, where ours only has an avoidance primitive;
 * ``after_stiff_sc`` (an ablation): ``after`` with the robust-tracking gains
   ``K^SC = (100, 20)`` instead of the ones derived from the movement's time
   scale (:func:`~comparisons.experiments.common.robust_gains`: (25, 10) for
@@ -44,7 +50,9 @@ from typing import Any, Literal
 import numpy as np
 
 import robots
+from robots.collision import CollisionScene, Sphere
 from tasks import FrameProMPTask, JointProMPPrior
+from tasks.collision import CollisionLimits
 from wbc.config import SolverConfig
 from wbc.controller import WholeBodyController
 from wbc.solvers import make_solver
@@ -103,7 +111,8 @@ class LibrarySettings(Settings):
     point every ``record_every`` steps; ``posture_ramp``: see :mod:`comparisons.demos.iiwa_library`;
     ``ablation_*``: the two ablation cases; ``promp_rule``: ``"fixed"`` fits every primitive with ``n_basis``,
     ``shrinkage`` and ``shrinkage_target``, ``"p1"`` chooses them per primitive by rule P1 of docs/protocol.md
-    (held-out likelihood over the training demonstrations; the blocks ablation is then skipped)."""
+    (held-out likelihood over the training demonstrations; the blocks ablation is then skipped);
+    ``baseline_collision``: the ``qp_collision`` and ``hqp_collision`` cases."""
 
     demos: int = 10
     n_basis: int = 15
@@ -120,6 +129,7 @@ class LibrarySettings(Settings):
     ablation_stiff_sc: bool = True
     ablation_blocks: bool = True
     promp_rule: Literal["fixed", "p1"] = "fixed"
+    baseline_collision: bool = True
 
     positive = ("demos", "n_basis", "dt", "lambdas", "goal_std", "record_every")
 
@@ -157,8 +167,8 @@ class LibraryAdaptation(Experiment):
         avoid_prior = JointProMPPrior(policy(m["avoid"], dt, robust), name="avoid_joint")
         ee_task = FrameProMPTask(robot, "ee", ee_policy, coords="xyz", name="ee")
 
-        def run(prior, solv, probe=None, task=ee_task):
-            r = reproduce(WholeBodyController(robot, prior, [task], solv, limits=robot_limits(settings)), settings.plant, dt, scen.HOME_Q, T,
+        def run(prior, solv, probe=None, task=ee_task, limits=robot_limits(settings)):
+            r = reproduce(WholeBodyController(robot, prior, [task], solv, limits=limits), settings.plant, dt, scen.HOME_Q, T,
                           ["ee"], every=settings.record_every,
                           obstacle=(scen.OBSTACLE_CENTER, scen.OBSTACLE_RADIUS), probe=probe)
             err = float(np.linalg.norm(r.frames["ee"][-1] - goal))
@@ -190,6 +200,11 @@ class LibraryAdaptation(Experiment):
                                                          dt, robust), coords="xyz", name="ee")
             _, cases["after_other_shrinkage"] = run(JointProMPPrior(policy(mb["avoid"], dt, robust), name="avoid_joint"),
                                                     ours, task=eb_task)
+        if settings.baseline_collision:  # the library primitive under a QP / HQP with every link kept off the sphere
+            scene = CollisionScene(robot, [Sphere(scen.OBSTACLE_CENTER, scen.OBSTACLE_RADIUS)])
+            lims = [x for x in (robot_limits(settings), CollisionLimits(scene)) if x is not None]
+            for name in ("qp", "hqp"):
+                _, cases[f"{name}_collision"] = run(lib_prior, make_solver(name), limits=lims)
         cases["standard"] = {}
         for lam in settings.lambdas:
             _, cases["standard"][repr(float(lam))] = run(avoid_prior, make_solver("damped", lam=float(lam)))
@@ -226,7 +241,8 @@ class LibraryAdaptation(Experiment):
                 "standard_avoiding": ({**sweep[best_avoiding], "lam": float(best_avoiding)} if best_avoiding is not None
                                       else {"avoidance_rate": 0.0, "lam": None}),
                 "strict": row([t["cases"]["strict"] for t in ts]),
-                **{k: row([t["cases"][k] for t in ts]) for k in ("after_stiff_sc", "after_other_shrinkage")
+                **{k: row([t["cases"][k] for t in ts]) for k in ("after_stiff_sc", "after_other_shrinkage",
+                                                                   "qp_collision", "hqp_collision")
                    if k in ts[0]["cases"]},
                 "standard_sweep": {lam: v for lam, v in sweep.items()},
             }
@@ -246,6 +262,8 @@ class LibraryAdaptation(Experiment):
                  "| case | " + " | ".join(objs) + " |", "|---|" + "---|" * len(objs)]
         cases = [("before", "Before adaptation"), ("after", "After adaptation"),
                  ("standard", "Std. approaches (damped, best λ)"), ("strict", "Strict hierarchy"),
+                 ("qp_collision", "QP, library primitive + distance inequality (baseline)"),
+                 ("hqp_collision", "HQP, library primitive + distance inequality (baseline)"),
                  ("after_stiff_sc", "After, K^SC = (100, 20) (ablation)"),
                  ("after_other_shrinkage", "After, Σ_w shrunk to per-joint blocks (ablation)")]
         for case, label in cases:
@@ -261,6 +279,8 @@ class LibraryAdaptation(Experiment):
                   "| case | " + " | ".join(objs) + " |", "|---|" + "---|" * len(objs)]
         for case, label, pk in [("after", "After adaptation", "after_err"), ("standard", "Std. approaches", "standard_err"),
                                 ("strict", "Strict hierarchy", None), ("before", "Before adaptation", None),
+                                ("qp_collision", "QP + distance inequality", None),
+                                ("hqp_collision", "HQP + distance inequality", None),
                                 ("after_stiff_sc", "After, K^SC = (100, 20)", None),
                                 ("after_other_shrinkage", "After, Σ_w shrunk to blocks", None)]:
             if case not in figures[objs[0]]:

@@ -60,6 +60,19 @@ def test_no_fixed_lambda_both_avoids_and_reaches_and_the_strict_hierarchy_never_
         assert figs[o]["strict"]["ee_error_cm"]["mean"] <= REACHES_CM, o  # it reaches: the task is exact
 
 
+def test_the_collision_baselines_keep_every_link_off_the_sphere(smoke):
+    """The QP and HQP baselines (issue 13) carry the obstacle as a distance inequality on every link: they must
+    avoid it in every reproduction and keep the 2 cm safety distance (0.1 cm of linearisation slack), whatever
+    they then do at the goal (reported, not asserted)."""
+    figs = smoke[0]["figures"]
+    for o in OBJECTS:
+        for case in ("qp_collision", "hqp_collision"):
+            row = figs[o][case]
+            assert row["failed"] == 0 and row["avoidance_rate"] == 1.0, (o, case, row)
+            assert row["min_distance_cm"]["mean"] >= 1.9, (o, case, row)
+            print(o, case, row["ee_error_cm"]["mean"], row["min_distance_cm"]["mean"])
+
+
 def test_same_seed_same_numbers_serial_and_parallel(tmp_path):
     a = run_experiment("library-adaptation", smoke=True, workers=1, seed=3, overrides={"lambdas": [0.01]})
     b = run_experiment("library-adaptation", smoke=True, workers=2, seed=3, overrides={"lambdas": [0.01]})
