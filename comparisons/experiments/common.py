@@ -194,3 +194,65 @@ def t_interval(values: Sequence[float]) -> dict[str, Any]:
         return {"mean": m, "ci95": None, "n": n}
     half = float(student.ppf(0.975, n - 1) * a.std(ddof=1) / math.sqrt(n))
     return {"mean": m, "ci95": [m - half, m + half], "n": n}
+
+
+#: Rule P3 (docs/protocol.md): bootstrap resamples and the bootstrap's own seed.
+BOOTSTRAP_RESAMPLES = 2000
+BOOTSTRAP_SEED = 20261217
+
+
+def hierarchical_bootstrap(groups: Sequence[Sequence[float]], *, resamples: int = BOOTSTRAP_RESAMPLES,
+                           seed: int = BOOTSTRAP_SEED, level: float = 0.95) -> dict[str, Any]:
+    """Rule P3's interval of a mean over reproductions nested in demonstration seeds: ``{"mean", "ci95", "n",
+    "groups"}``.
+
+    ``groups[g]`` holds the reproductions of seed ``g`` (non-finite values dropped; empty groups ignored).
+    Each of ``resamples`` bootstrap draws picks ``G`` seeds with replacement and, within each picked seed,
+    its reproductions with replacement; the statistic is the mean of the pooled draw; ``ci95`` is the
+    percentile interval at ``level``.  With one seed it is the ordinary bootstrap over reproductions.
+    ``mean`` is the pooled mean of all reproductions, ``n`` their number.  A rate whose reproductions are
+    all equal (all 0 or all 1, a degenerate bootstrap) gets the Wilson interval of the pooled count
+    instead, as P3 says; other constant data gets ``[x, x]``.
+    """
+    gs = [np.asarray([v for v in g if v is not None and math.isfinite(float(v))], dtype=float) for g in groups]
+    gs = [g for g in gs if g.size]
+    if not gs:
+        return {"mean": None, "ci95": None, "n": 0, "groups": 0}
+    if not (0.0 < level < 1.0):
+        raise ValueError(f"level must be in (0, 1), got {level!r}")
+    pooled = np.concatenate(gs)
+    n, mean = int(pooled.size), float(pooled.mean())
+    if np.all(pooled == pooled[0]):
+        x = float(pooled[0])
+        ci = wilson(int(round(x)) * n, n) if x in (0.0, 1.0) else [x, x]
+        return {"mean": mean, "ci95": ci, "n": n, "groups": len(gs)}
+    rng = np.random.default_rng(seed)
+    G = len(gs)
+    picks = rng.integers(0, G, size=(resamples, G))
+    sums = np.zeros(resamples)
+    counts = np.zeros(resamples)
+    for g, values in enumerate(gs):
+        times = (picks == g).sum(axis=1)  # how often seed g was drawn in each resample
+        for k in range(1, int(times.max()) + 1 if times.size else 1):
+            rows = np.nonzero(times >= k)[0]  # the resamples that draw seed g a k-th time
+            idx = rng.integers(0, values.size, size=(rows.size, values.size))
+            sums[rows] += values[idx].sum(axis=1)
+            counts[rows] += values.size
+    stats = sums / counts
+    alpha = (1.0 - level) / 2.0
+    lo, hi = np.quantile(stats, [alpha, 1.0 - alpha])
+    return {"mean": mean, "ci95": [float(lo), float(hi)], "n": n, "groups": G}
+
+
+def paired_difference(a: Sequence[Sequence[float]], b: Sequence[Sequence[float]], **kw: Any) -> dict[str, Any]:
+    """Rule P3's paired comparison: :func:`hierarchical_bootstrap` of ``a − b`` reproduction by reproduction
+    (the same seeds, the same goals, in the same order), plus ``"verdict"``: ``"larger"`` / ``"smaller"``
+    where the interval excludes zero, ``"not distinguishable"`` otherwise."""
+    if len(a) != len(b) or any(len(x) != len(y) for x, y in zip(a, b)):
+        raise ValueError("paired_difference: a and b must hold the same seeds and reproductions")
+    diff = [[float(x) - float(y) for x, y in zip(ga, gb)] for ga, gb in zip(a, b)]
+    out = hierarchical_bootstrap(diff, **kw)
+    ci = out["ci95"]
+    out["verdict"] = ("not distinguishable" if ci is None or ci[0] <= 0.0 <= ci[1]
+                      else "larger" if ci[0] > 0.0 else "smaller")
+    return out

@@ -60,7 +60,7 @@ from wbc.solvers import make_solver
 from ..demos import iiwa_library as scen
 from ..experiment import Experiment, fmt_ms, mean_std, pyplot
 from ..settings import PlantKind, Settings, ShrinkageTarget
-from .common import fit_promp, policy, reproduce, robot_limits, settings_key
+from .common import fit_promp, paired_difference, policy, reproduce, robot_limits, settings_key
 from .protocol import choose_promp_settings
 
 OBJECTS = ("bottle", "peg", "button")
@@ -247,6 +247,7 @@ class LibraryAdaptation(Experiment):
                 "standard_sweep": {lam: v for lam, v in sweep.items()},
             }
             figs[obj]["before"]["ee_error_cm"] = mean_std([t["cases"]["before"]["ee_error_cm"] for t in ts])
+        figs["paired"] = self._paired(trials)
         if trials and "promp_settings" in trials[0]:
             figs["promp_settings"] = trials[0]["promp_settings"]
         return figs
@@ -275,6 +276,18 @@ class LibraryAdaptation(Experiment):
                 cells.append(f"{figures[o][case]['avoidance_rate']:.1f}" + (f" | {paper:.1f}" if paper is not None else " | –"))
             lines.append(f"| {label} | " + " | ".join(c.replace(" | ", " (") + (")" if "(" not in c else ")") for c in cells) + " |")
         lines += self._protocol(figures.get("promp_settings"))
+        paired = figures.get("paired") or {}
+        if paired:
+            lines += ["", "## Paired on the same goals: final error minus ours (`after`), cm", "",
+                      "Rule P3 (docs/protocol.md): bootstrap over the reproductions of this run's one demonstration "
+                      "set; a claim only where the interval excludes zero. Only the error is compared: `before` and "
+                      "`strict` meet the obstacle (the avoidance table above).", "",
+                      "| case | mean | 95 % interval | n | verdict |", "|---|---|---|---|---|"]
+            for key, d in paired.items():
+                ci = d["ci95"]
+                lines.append(f"| {key.removesuffix('_minus_after_ee_error_cm')} | {d['mean']:+.2f} | "
+                             f"[{ci[0]:+.2f}, {ci[1]:+.2f}] | {d['n']} | {d['verdict']} than ours |"
+                             .replace("not distinguishable than ours", "not distinguishable from ours"))
         lines += ["", "## Final end-effector error, cm (mean ± std; paper in brackets)", "",
                   "| case | " + " | ".join(objs) + " |", "|---|" + "---|" * len(objs)]
         for case, label, pk in [("after", "After adaptation", "after_err"), ("standard", "Std. approaches", "standard_err"),
@@ -313,6 +326,18 @@ class LibraryAdaptation(Experiment):
             lines += ["", f"Rollouts stopped by a fault (counted as not avoided): {failed}"]
         lines += ["", "## Against the paper", ""] + self._discussion(figures, objs)
         return "\n".join(lines)
+
+    @staticmethod
+    def _paired(trials: Sequence[dict[str, Any]]) -> dict[str, Any]:
+        """Rule P3's paired comparisons of the final error (cm) against ``after``, over every reproduction of
+        this run (one demonstration set: one group), the same goals in the same order."""
+        out: dict[str, Any] = {}
+        for case in ("qp_collision", "hqp_collision", "strict", "before"):
+            if trials and case in trials[0]["cases"]:
+                a = [[t["cases"][case]["ee_error_cm"] for t in trials]]
+                b = [[t["cases"]["after"]["ee_error_cm"] for t in trials]]
+                out[f"{case}_minus_after_ee_error_cm"] = paired_difference(a, b)
+        return out
 
     @staticmethod
     def _protocol(chosen: Mapping[str, Any] | None) -> list[str]:

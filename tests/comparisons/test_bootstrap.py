@@ -1,0 +1,70 @@
+"""Rule P3's intervals (comparisons.experiments.common.hierarchical_bootstrap, paired_difference)."""
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from comparisons.experiments.common import hierarchical_bootstrap, paired_difference, wilson
+
+
+def test_one_seed_is_the_ordinary_bootstrap_close_to_the_t_interval():
+    """Normal data, 200 reproductions of one seed: the percentile bootstrap and the t interval agree to a few % of
+    their width (both estimate σ/√n · 1.96)."""
+    x = np.random.default_rng(0).normal(3.0, 2.0, 200)
+    out = hierarchical_bootstrap([x])
+    lo, hi = stats.t.interval(0.95, x.size - 1, loc=x.mean(), scale=stats.sem(x))
+    assert out["mean"] == pytest.approx(x.mean()) and out["n"] == 200 and out["groups"] == 1
+    assert out["ci95"][0] == pytest.approx(lo, abs=0.06 * (hi - lo)) and out["ci95"][1] == pytest.approx(hi, abs=0.06 * (hi - lo))
+
+
+def test_seed_to_seed_spread_widens_the_interval():
+    """Five seeds whose means differ (σ_between = 1) with 20 tight reproductions each (σ_within = 0.1): the
+    nested interval carries the between-seed spread; pooling the 100 reproductions as if independent hides
+    it.  Measured widths 1.32 and 0.33; asserted: more than 2.5× wider."""
+    rng = np.random.default_rng(1)
+    centres = rng.normal(0.0, 1.0, 5)
+    groups = [c + 0.1 * rng.standard_normal(20) for c in centres]
+    nested = hierarchical_bootstrap(groups)
+    flat = hierarchical_bootstrap([np.concatenate(groups)])
+    w_nested = nested["ci95"][1] - nested["ci95"][0]
+    w_flat = flat["ci95"][1] - flat["ci95"][0]
+    assert w_nested > 2.5 * w_flat
+    assert nested["ci95"][0] < nested["mean"] < nested["ci95"][1]
+
+
+def test_coverage_is_near_95_percent():
+    """200 data sets of 5 seeds × 10 reproductions from a known mean: the interval covers it in 93 % of them
+    (measured; a percentile bootstrap over 5 seeds under-covers a little).  Asserted 80–99 %: the binomial
+    spread of 200 trials is ±3 %; an interval that pooled the reproductions as independent would cover about 76 %."""
+    rng = np.random.default_rng(2)
+    hits = 0
+    for k in range(200):
+        groups = [rng.normal(rng.normal(0.0, 0.5), 1.0, 10) for _ in range(5)]
+        ci = hierarchical_bootstrap(groups, resamples=400, seed=k)["ci95"]
+        hits += ci[0] <= 0.0 <= ci[1]
+    assert 0.80 <= hits / 200 <= 0.99
+
+
+def test_degenerate_rates_take_the_wilson_interval_and_constants_a_point():
+    assert hierarchical_bootstrap([[1.0] * 10, [1.0] * 20])["ci95"] == wilson(30, 30)
+    assert hierarchical_bootstrap([[0.0] * 10])["ci95"] == wilson(0, 10)
+    assert hierarchical_bootstrap([[2.5, 2.5]])["ci95"] == [2.5, 2.5]
+    assert hierarchical_bootstrap([[], [float("nan")]])["n"] == 0
+
+
+def test_the_same_seed_gives_the_same_interval():
+    g = [np.arange(5.0), np.arange(7.0) * 2]
+    assert hierarchical_bootstrap(g) == hierarchical_bootstrap(g)
+    assert hierarchical_bootstrap(g, seed=1) != hierarchical_bootstrap(g, seed=2)
+
+
+def test_paired_difference_says_larger_only_when_the_interval_excludes_zero():
+    rng = np.random.default_rng(3)
+    base = [rng.normal(0.0, 1.0, 15) for _ in range(3)]
+    shifted = [b + 0.5 + 0.05 * rng.standard_normal(b.size) for b in base]  # the pairing removes the big spread
+    assert paired_difference(shifted, base)["verdict"] == "larger"
+    assert paired_difference(base, shifted)["verdict"] == "smaller"
+    noise = [b + 0.3 * rng.standard_normal(b.size) for b in base]
+    assert paired_difference(noise, base)["verdict"] == "not distinguishable"
+    with pytest.raises(ValueError, match="same seeds"):
+        paired_difference(base, base[:2])
