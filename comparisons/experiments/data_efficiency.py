@@ -289,12 +289,11 @@ class DataEfficiency(Experiment):
                           f"combination ends {last['ours']['tracking_cm']['mean']:.1f} cm from the learned end-effector "
                           f"means{bt}, the baseline's single joint primitive "
                           f"{last['baseline']['tracking_cm']['mean']:.2f} cm from its own, and that floor does not "
-                          "shrink with the data. What we believe causes it: the end-effector ProMP controllers amplify "
-                          "the small mismatch between the robot's start and their mean state at t = 0 (measured on a "
-                          "bare double integrator: a 1 mm start offset ends 1.4 cm off; in a check on one draw, "
-                          "conditioning ours' ProMPs on the start state halved ours' squared deviation at 10 "
-                          "demonstrations, 0.0036 → 0.0019 m², but made the baseline's 13-D joint primitive 10× worse, "
-                          "so neither uses it), and the joint prior pulls against the tasks. The paper reports "
+                          "shrink with the data. What we believe causes it, not measured by this run: the end-effector "
+                          "ProMP controllers amplify the small mismatch between the robot's start and their mean state "
+                          "at t = 0, and the joint prior pulls against the tasks (docs/experiments.md, data-efficiency, "
+                          "gives the one-off checks behind this belief; no code of this run reproduces them). "
+                          "The paper reports "
                           "ours outperforming the baseline (Fig. 7) and mentions "
                           "no crossover."]
         return "\n".join(lines)
