@@ -114,8 +114,8 @@ def view_trial(plan: Plan, stored: dict[str, Any] | None, out: Path, *, html: st
     out_fn(f"wbc compare --view: rerunning trial 0 of {plan.name} in this process to record its rollouts")
     files, result = capture_trial(plan, out)
     if stored is not None and not _same(result, stored):
-        out_fn(f"wbc compare --view: WARNING: the rerun of trial 0 gave figures different from the run's; "
-               f"the replay shows the rerun")
+        out_fn("wbc compare --view: WARNING: the rerun of trial 0 gave figures different from the run's; "
+               "the replay shows the rerun")
     if not files:
         out_fn(f"wbc compare --view: trial 0 of {plan.name} ran no control loop (wbc.loop.run): nothing to show")
         return files

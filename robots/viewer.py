@@ -354,7 +354,6 @@ def view(replays: Sequence[Replay], *, zmq_url: str | None = None, open: bool = 
     ``html`` also writes the standalone page there (and returns without waiting unless ``wait``).
     Returns the page's URL.
     """
-    import time
 
 
     if not replays:

@@ -3,14 +3,12 @@
 import sys
 from pathlib import Path
 
-import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "examples"))
 
 import fit_and_track  # noqa: E402
 import own_robot  # noqa: E402
 
-import robots  # noqa: E402
 from comparisons.userdata import load_csv  # noqa: E402
 
 

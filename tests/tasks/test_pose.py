@@ -81,7 +81,7 @@ def _check_vector(coords, robot, rng, n=2):
 def test_orientation_and_pose_rows_match_finite_differences_on_every_robot(key):
     """Orientation: ``ω = J q̇`` and ``ω̇ = J q̈ + J̇ q̇`` (the angular part of pinocchio's classical
     acceleration, LOCAL_WORLD_ALIGNED) against differences of ``log(R(s) R(0)ᵀ)``; pose: both parts."""
-    robot, (_, _, frame, other) = load(key), ROBOTS[key]
+    robot, (_, _, frame, _) = load(key), ROBOTS[key]
     rng = np.random.default_rng(10)
     ori, pose = FrameOrientationCoordinates(robot, frame), FramePoseCoordinates(robot, frame)
     for _ in range(2):
