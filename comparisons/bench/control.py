@@ -59,7 +59,7 @@ from wbc.solvers import make_solver
 from wbc.solvers.bayes import KERNEL
 
 from .collision import pose_collision_rows
-from .timer import median_us
+from .timer import describe_machine, machine_reference, median_us
 
 ROBOT_FRAMES: dict[str, tuple[tuple[str, str], ...]] = {
     "planar7": (("ee", "xy"),),
@@ -270,6 +270,7 @@ def run(robot_names=tuple(ROBOT_FRAMES), n_states: int = 200, seed: int = 0, sim
     rows += floating_rows(n_states, seed) if floating else []
     rows += pose_collision_rows(n_states, seed) if pose_collision else []
     return {"benchmark": "control", "rows": rows, "sim_speed": speed, "n_states": n_states, "kernel": KERNEL,
+            "machine": machine_reference(),
             "note": "step = kinematics + tasks + solve + torques (Eq. 14); placo = state.q assignment + "
                     "KinematicsSolver update + solve; placo_set_joint = the same with set_joint per joint; "
                     "limits: ours the robot's position, velocity and torque limits, placo's its joint and "
@@ -298,6 +299,8 @@ def table(result: dict[str, Any]) -> str:
                 f"{r['ratio_to_placo']:.2f}× |" for r in pose]
     out += ["", "| robot | simulated s per wall s (1 kHz pybullet + bayes) |", "|---|---|"]
     out += [f"| {k} | {v:.1f} |" for k, v in result["sim_speed"].items()]
+    if "machine" in result:  # beside the ratios: what this machine's interpreter and numpy cost (issue 15)
+        out += ["", describe_machine(result["machine"])]
     return "\n".join(out)
 
 

@@ -37,3 +37,43 @@ def median_us(fn: Callable[..., Any], args: Sequence[tuple[Any, ...]] = ((),), *
         fn(*a)
         times.append(time.perf_counter_ns() - t0)
     return float(np.median(times)) / 1e3
+
+
+#: Iterations of the pure-Python reference loop of :func:`machine_reference`.
+PY_LOOP_N = 1_000_000
+
+
+def machine_reference(repeat: int = 3) -> dict[str, float]:
+    """How fast this interpreter and numpy are, measured beside a benchmark so that its figures can be compared
+    across machines (issue 15): ``python_loop_ms`` — the best of ``repeat`` runs of a fixed pure-Python loop of
+    ``PY_LOOP_N`` integer additions; ``python_call_ns`` — one call of an empty Python function (median of
+    :func:`median_us` over a batch of 1000 calls); ``numpy_add_us`` — ``np.add`` of two (7,) arrays into a third.
+    A step made of many small Python calls scales with the first two; placo's C++ does not."""
+    def loop() -> int:
+        x = 0
+        for i in range(PY_LOOP_N):
+            x += i
+        return x
+
+    best = float("inf")
+    for _ in range(max(1, int(repeat))):
+        t0 = time.perf_counter()
+        loop()
+        best = min(best, time.perf_counter() - t0)
+
+    def empty() -> None:
+        return None
+
+    def calls() -> None:
+        for _ in range(1000):
+            empty()
+
+    a, b, c = np.ones(7), np.ones(7), np.empty(7)
+    return {"python_loop_ms": 1e3 * best, "python_call_ns": median_us(calls) / 1000 * 1e3,
+            "numpy_add_us": median_us(np.add, ((a, b, c),))}
+
+
+def describe_machine(ref: dict[str, float]) -> str:
+    """One line for a benchmark's output: the figures of :func:`machine_reference`."""
+    return (f"machine reference: a {PY_LOOP_N:,}-step pure-Python loop {ref['python_loop_ms']:.0f} ms, "
+            f"a Python call {ref['python_call_ns']:.0f} ns, np.add of (7,) arrays {ref['numpy_add_us']:.2f} µs")

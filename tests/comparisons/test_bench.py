@@ -128,3 +128,18 @@ def test_placo_in_the_pose_collision_row_sees_our_ten_distances_and_solves_our_p
             compared += 1
             np.testing.assert_allclose(np.asarray(res.qdd)[6:], qdd, atol=1e-3 * np.abs(qdd).max())
     assert compared >= 8
+
+
+def test_the_machine_reference_is_measured_and_printed_beside_the_ratios():
+    """issue 15: figures from different machines are compared through a fixed pure-Python loop, a Python call and
+    a small numpy operation measured in the same run (only their form is checked here: no timing assertion)."""
+    import math
+
+    from comparisons.bench.control import table
+    from comparisons.bench.timer import machine_reference
+
+    ref = machine_reference(repeat=1)
+    assert set(ref) == {"python_loop_ms", "python_call_ns", "numpy_add_us"}
+    assert all(math.isfinite(v) and v > 0 for v in ref.values())
+    text = table({"rows": [], "sim_speed": {}, "machine": ref})
+    assert "machine reference: a 1,000,000-step pure-Python loop" in text
