@@ -55,6 +55,7 @@ import coal
 import numpy as np
 import pinocchio as pin
 
+from wbc import so3
 from wbc.errors import FileFormatError, InputError, NonFiniteError, UnknownNameError, WbcError
 from wbc.validation import as_vector
 
@@ -92,13 +93,9 @@ def _rotation(R: object, name: str) -> np.ndarray:
     if R is None:
         return np.eye(3)
     a = np.asarray(R, dtype=float)
-    if a.shape != (3, 3):
-        raise InputError(f"{name} must be a 3×3 rotation matrix, got shape {a.shape}")
     if not np.isfinite(a).all():
         raise NonFiniteError(f"{name} holds NaN or inf")
-    if not (np.allclose(a.T @ a, np.eye(3), atol=1e-6) and np.linalg.det(a) > 0):
-        raise InputError(f"{name} is not a rotation matrix (RᵀR ≠ I or det R ≤ 0)")
-    return a
+    return so3.as_rotation(a, name)  # the one rotation check (wbc.so3): orthonormal to 1e-6, det +1
 
 
 @dataclass(frozen=True)

@@ -269,6 +269,11 @@ def as_pose(value: Any, what: str = "pose") -> np.ndarray:
         else:
             raise ShapeError(f"{what} must be a 4×4 pose, a (7,) [x, y, z, qx, qy, qz, qw] or (position, rotation), "
                              f"got shape {a.shape}")
+    return _homogeneous(p, R)
+
+
+def _homogeneous(p: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """The 4×4 pose of position ``p`` (3,) and rotation ``R`` (3, 3)."""
     T = np.eye(4)
     T[:3, :3], T[:3, 3] = R, p
     return T
@@ -289,15 +294,10 @@ class FramePoseCoordinates(_FrameBased):
 
     def terms(self, robot: RobotModel, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         p, R, J, a = self._state(robot, q, qd)
-        T = np.eye(4)
-        T[:3, :3], T[:3, 3] = R, p
-        return T, J, a
+        return _homogeneous(p, R), J, a
 
     def position(self, robot: RobotModel, q: np.ndarray) -> np.ndarray:
-        p, R = self._placement(robot, q)
-        T = np.eye(4)
-        T[:3, :3], T[:3, 3] = R, p
-        return T
+        return _homogeneous(*self._placement(robot, q))
 
     def check_target(self, value: Any, what: str) -> np.ndarray:
         return as_pose(value, what)

@@ -34,7 +34,7 @@ from wbc.robot import RobotModel
 from wbc.validation import as_covariance, as_vector
 
 from .coordinates import CoMCoordinates, Coordinates, FrameCoordinates
-from .expert import PDTask
+from .expert import PDTask, _Timed
 from .promp_tasks import ProMPTask
 
 __all__ = ["CoMVelocityTask", "FrameVelocityTask", "PostureVelocityPrior", "ProMPVelocityTask", "VelocityTask",
@@ -52,15 +52,6 @@ def _fraction(value: Any, name: str, allow_zero: bool = False) -> float:
     return float(value)
 
 
-def _timed(spec: Any, check: Callable[[Any], np.ndarray]) -> Callable[[float], np.ndarray]:
-    """A constant (checked once, read-only copy) or a function of time (checked at every call)."""
-    if callable(spec):
-        return lambda t: check(spec(t))
-    const = np.array(check(spec))
-    const.flags.writeable = False
-    return lambda t: const
-
-
 class VelocityTask:
     """``J v ≈ ẋ*(t) + α (x*(t) − x)/dt`` on ``coordinates`` with covariance ``cov`` ((m/s)²).
 
@@ -76,8 +67,8 @@ class VelocityTask:
         self.name = name
         d = coordinates.dim
         self.gain = _fraction(gain, f"task {name!r} gain")
-        self.target = _timed(target, lambda v: as_vector(v, f"task {name!r} target", d))
-        self.target_velocity = _timed(np.zeros(d) if target_velocity is None else target_velocity,
+        self.target = _Timed(target, lambda v: coordinates.check_target(v, f"task {name!r} target"))
+        self.target_velocity = _Timed(np.zeros(d) if target_velocity is None else target_velocity,
                                       lambda v: as_vector(v, f"task {name!r} target velocity", d))
         self._cov = np.array(as_covariance(cov, f"task {name!r} cov", d))
         self._cov.flags.writeable = False
@@ -88,12 +79,12 @@ class VelocityTask:
 
     def velocity_constraint(self, robot: RobotModel, q: np.ndarray, t: float, dt: float) -> SoftConstraint:
         x, J, _ = self.coordinates.terms(robot, q, np.zeros(robot.nv))
-        b = self.target_velocity(t) + (self.gain / dt) * (self.target(t) - x)
+        b = self.target_velocity(t) + (self.gain / dt) * self.coordinates.difference(self.target(t), x)
         return SoftConstraint.from_validated(J, b, self._cov, self.name)
 
     def error(self, robot: RobotModel, q: np.ndarray, t: float) -> np.ndarray:
         """``x − x*`` (m)."""
-        return self.coordinates.position(robot, q) - self.target(t)
+        return -self.coordinates.difference(self.target(t), self.coordinates.position(robot, q))
 
 
 class FrameVelocityTask(VelocityTask):

@@ -71,7 +71,28 @@ class _PosturePD:
         return self.kp * (self.target - q[self.joints]) - self.kd * qd[self.joints]
 
 
-class PosturePrior(PriorTask):
+class _PostureGains:
+    """``target``, ``kp``, ``kd`` of a posture prior or task, read from its :class:`_PosturePD` ``pd``."""
+
+    pd: "_PosturePD"
+
+    @property
+    def target(self) -> np.ndarray:
+        """The posture ``q*`` (of the selected joints), rad (a copy; change it with ``set_target``)."""
+        return self.pd.target.copy()
+
+    @property
+    def kp(self) -> float:
+        """Position gain, 1/s²."""
+        return self.pd.kp
+
+    @property
+    def kd(self) -> float:
+        """Velocity gain, 1/s."""
+        return self.pd.kd
+
+
+class PosturePrior(_PostureGains, PriorTask):
     """``N(K_p (q* − q) − K_d q̇, Σ)`` as the joint-space prior (all joints)."""
 
     def __init__(self, target: ArrayLike, kp: float = 10.0, kd: float | None = None, cov: ArrayLike = 1.0,
@@ -90,21 +111,6 @@ class PosturePrior(PriorTask):
         c = np.array(as_covariance(self._cov_spec if spec is None else spec, "posture cov", nv))
         c.flags.writeable = False  # shared by every step's Gaussian / constraint
         return c
-
-    @property
-    def target(self) -> np.ndarray:
-        """The posture ``q*`` (nq,), rad (a copy; change it with :meth:`set_target`)."""
-        return self.pd.target.copy()
-
-    @property
-    def kp(self) -> float:
-        """Position gain, 1/s²."""
-        return self.pd.kp
-
-    @property
-    def kd(self) -> float:
-        """Velocity gain, 1/s."""
-        return self.pd.kd
 
     def set_target(self, target: ArrayLike | None = None, *, kp: float | None = None, kd: float | None = None,
                    cov: ArrayLike | None = None) -> None:
@@ -131,7 +137,7 @@ class PosturePrior(PriorTask):
         return Gaussian.from_validated(self.pd.accel(q, qd, robot), self._cov)  # the covariance is checked at construction
 
 
-class PostureTask(ConstraintTask):
+class PostureTask(_PostureGains, ConstraintTask):
     """Posture as a soft constraint on selected joints, ``A = S``."""
 
     def __init__(self, target: ArrayLike, kp: float = 10.0, kd: float | None = None, cov: ArrayLike = 1.0,
@@ -144,21 +150,6 @@ class PostureTask(ConstraintTask):
         c = np.array(as_covariance(cov, "posture cov", self.pd.target.shape[0]))
         c.flags.writeable = False  # shared by every step's Gaussian / constraint
         return c
-
-    @property
-    def target(self) -> np.ndarray:
-        """The posture ``q*`` of the selected joints, rad (a copy; change it with :meth:`set_target`)."""
-        return self.pd.target.copy()
-
-    @property
-    def kp(self) -> float:
-        """Position gain, 1/s²."""
-        return self.pd.kp
-
-    @property
-    def kd(self) -> float:
-        """Velocity gain, 1/s."""
-        return self.pd.kd
 
     def set_target(self, target: ArrayLike | None = None, *, kp: float | None = None, kd: float | None = None,
                    cov: ArrayLike | None = None) -> None:

@@ -408,3 +408,20 @@ def test_a_task_that_starts_later_has_nan_errors_before_it_and_the_run_keeps_its
     np.testing.assert_array_equal(run.q[:21], np.broadcast_to(q0, (21, 7)))  # nothing moves before the start
     with pytest.raises(InputError, match="t0"):
         run_ik(DifferentialIK(iiwa, [late], "qp"), q0, 0.01, 0.5, t0=math.nan)
+
+
+def test_a_pose_task_in_first_order_form_uses_the_rotation_error():
+    """velocity_task on an ExpertPDTask with coords="pose": the rows are [p* − p; log(R* Rᵀ)] α/dt (the PD task's
+    own difference), so a step from a rotated start turns the frame towards its target (it once subtracted
+    4×4 matrices)."""
+    from wbc import so3
+
+    robot = robots.load("kuka_iiwa")
+    q = np.array([0.0, 0.4, 0.0, -1.4, 0.0, 1.0, 0.0])
+    T = np.eye(4)
+    T[:3, :3] = so3.exp(np.array([0.0, 0.0, 0.3])) @ robot.frame_rotation(q, "ee")
+    T[:3, 3] = robot.frame_position(q, "ee")
+    vt = velocity_task(ExpertPDTask(robot, "ee", target=T, coords="pose"), gain=0.5)
+    c = vt.velocity_constraint(robot, q, 0.0, 0.01)
+    np.testing.assert_allclose(c.b, 0.5 / 0.01 * np.r_[0.0, 0.0, 0.0, 0.0, 0.0, 0.3], atol=1e-9)
+    np.testing.assert_allclose(vt.error(robot, q, 0.0), -np.r_[0.0, 0.0, 0.0, 0.0, 0.0, 0.3], atol=1e-9)

@@ -228,6 +228,7 @@ class LibraryAdaptation(Experiment):
                                      "min_distance_cm": mean_std([c["min_distance_cm"] for c in cases])}
                 if with_error:
                     r["ee_error_cm"] = mean_std([c["ee_error_cm"] for c in cases])
+                    r["within_1cm"] = int(sum(bool(c["ok"]) and c["ee_error_cm"] < 1.0 for c in cases))
                 return r
 
             sweep = {lam: row([t["cases"]["standard"][lam] for t in ts]) for lam in ts[0]["cases"]["standard"]}
@@ -282,11 +283,13 @@ class LibraryAdaptation(Experiment):
                       "Rule P3 (docs/protocol.md): bootstrap over the reproductions of this run's one demonstration "
                       "set; a claim only where the interval excludes zero. Only the error is compared: `before` and "
                       "`strict` meet the obstacle (the avoidance table above).", "",
-                      "| case | mean | 95 % interval | n | verdict |", "|---|---|---|---|---|"]
+                      "| case | mean | 95 % interval | median | n (failed runs dropped) | verdict |",
+                      "|---|---|---|---|---|---|"]
             for key, d in paired.items():
                 ci = d["ci95"]
                 lines.append(f"| {key.removesuffix('_minus_after_ee_error_cm')} | {d['mean']:+.2f} | "
-                             f"[{ci[0]:+.2f}, {ci[1]:+.2f}] | {d['n']} | {d['verdict']} than ours |"
+                             f"[{ci[0]:+.2f}, {ci[1]:+.2f}] | {d['median']:+.2f} | {d['n']} ({d['dropped']}) | "
+                             f"{d['verdict']} than ours |"
                              .replace("not distinguishable than ours", "not distinguishable from ours"))
         lines += ["", "## Final end-effector error, cm (mean ± std; paper in brackets)", "",
                   "| case | " + " | ".join(objs) + " |", "|---|" + "---|" * len(objs)]
@@ -306,6 +309,12 @@ class LibraryAdaptation(Experiment):
                     s += f" ({pm:.2f} ± {ps:.2f})"
                 cells.append(s)
             lines.append(f"| {label} | " + " | ".join(cells) + " |")
+        within = [c for c in ("after", "qp_collision", "hqp_collision", "strict", "standard")
+                  if "within_1cm" in figures[objs[0]].get(c, {})]
+        if within:
+            lines += ["", "Reproductions that completed and ended within 1 cm of their goal: " + "; ".join(
+                f"{c} " + "/".join(str(figures[o][c]["within_1cm"]) for o in objs) for c in within)
+                + f" (of {settings.trials} per primitive)"]
         lines += ["", "λ of the standard row (smallest mean final error in the sweep): " +
                   ", ".join(f"{o}: {figures[o]['standard']['lam']:g}" for o in objs), "",
                   "The paper's standard row avoids the obstacle in every case, so its λ was presumably the best "
@@ -321,7 +330,8 @@ class LibraryAdaptation(Experiment):
             cells = [f"{figures[o]['standard_sweep'][lam]['avoidance_rate']:.1f} / "
                      f"{figures[o]['standard_sweep'][lam]['ee_error_cm']['mean']:.2f}" for o in objs]
             lines.append(f"| {float(lam):g} | " + " | ".join(cells) + " |")
-        failed = {o: {c: figures[o][c]["failed"] for c in ("before", "after", "standard", "strict")} for o in objs}
+        failed = {o: {c: r["failed"] for c, r in figures[o].items() if isinstance(r, dict) and "failed" in r}
+                  for o in objs}
         if any(v for d in failed.values() for v in d.values()):
             lines += ["", f"Rollouts stopped by a fault (counted as not avoided): {failed}"]
         lines += ["", "## Against the paper", ""] + self._discussion(figures, objs)
@@ -334,9 +344,10 @@ class LibraryAdaptation(Experiment):
         out: dict[str, Any] = {}
         for case in ("qp_collision", "hqp_collision", "strict", "before"):
             if trials and case in trials[0]["cases"]:
-                a = [[t["cases"][case]["ee_error_cm"] for t in trials]]
-                b = [[t["cases"]["after"]["ee_error_cm"] for t in trials]]
-                out[f"{case}_minus_after_ee_error_cm"] = paired_difference(a, b)
+                both = [t for t in trials if t["cases"][case]["ok"] and t["cases"]["after"]["ok"]]  # a failed run has no error to pair
+                a = [[t["cases"][case]["ee_error_cm"] for t in both]]
+                b = [[t["cases"]["after"]["ee_error_cm"] for t in both]]
+                out[f"{case}_minus_after_ee_error_cm"] = {**paired_difference(a, b), "dropped": len(trials) - len(both)}
         return out
 
     @staticmethod

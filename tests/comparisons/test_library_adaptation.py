@@ -102,6 +102,5 @@ def test_rule_p1_fits_each_primitive_with_its_chosen_settings_and_the_report_sho
     for name, c in m["chosen"].items():
         assert fitted[name].basis.n_basis == c["n_basis"] and "leave-one-out" in c["rule"]
         assert fitted[name].info["shrinkage"] == c["shrinkage"]
-    assert len({c["n_basis"] for c in m["chosen"].values()}) >= 1
     text = "\n".join(la.LibraryAdaptation._protocol(m["chosen"]))
     assert "## Protocol" in text and all(f"| {name} |" in text for name in m["chosen"])

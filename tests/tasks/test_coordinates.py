@@ -152,7 +152,7 @@ def test_frame_axis_coordinates_on_a_floating_base():
     rng = np.random.default_rng(4)
     frame = go2.frames[-1]
     c = FrameAxisCoordinates(go2, frame, "z")
-    q = go2.random_configuration(rng) if hasattr(go2, "random_configuration") else go2.neutral_configuration()
+    q = go2.random_configuration(rng)
     qd, qdd = rng.standard_normal(go2.nv), rng.standard_normal(go2.nv)
     _, J, drift = c.terms(go2, q, qd)
     g = lambda s: c.position(go2, go2.integrate(q, s * qd + 0.5 * s * s * qdd))
@@ -224,7 +224,7 @@ def test_a_late_task_is_recorded_as_nan_until_it_starts(iiwa):
     from wbc.loop import run
     from wbc.recorder import Recorder
 
-    q0 = iiwa.neutral_configuration() if hasattr(iiwa, "neutral_configuration") else np.zeros(iiwa.nq)
+    q0 = np.zeros(iiwa.nq)
     late = ProMPTask(FrameCoordinates(iiwa, "ee"), TimedPolicy(), name="late", start=0.01)
     ctl = WholeBodyController(iiwa, PosturePrior(q0, kp=10.0, cov=1.0), [late], "bayes", limits=None)
     rec = Recorder()
