@@ -25,7 +25,12 @@ demonstration seed (its first 32-bit word) and its trial seeds (its children).
 ``--seeds 5`` is a prefix of ``--seeds 10``.
 
 How the figures are combined (:func:`aggregate`).  Each seed's figures are
-the experiment's own summary of that seed's trials.  The reproductions of one
+the experiment's own summary of that seed's trials.  A *headline* figure
+(:func:`comparisons.experiments.common.headline`) keeps its reproductions'
+values, and across seeds it is rule P3's (docs/protocol.md): the mean over
+every reproduction of every seed, with the hierarchical bootstrap interval
+(:func:`pooled`; seeds resampled, then reproductions within each drawn seed),
+``n`` the reproductions.  Any other figure is combined as follows.  The reproductions of one
 seed share its demonstrations, so they are not independent of each other;
 the seeds are.  A headline figure across seeds is therefore the mean of the
 N per-seed values with the 95 % Student-t interval over them,
@@ -48,6 +53,8 @@ SEEDS_BRANCH = 0x5EED5
 #: Numeric lists up to this length are combined entry by entry; longer ones (paths, time series) stay per seed.
 MAX_LIST = 16
 _SUMMARY_KEYS = frozenset({"mean", "std", "ci95", "n"})
+#: A :func:`~comparisons.experiments.common.headline` figure carries its reproductions under this key.
+_SAMPLES = "samples"
 
 
 def seed_sequence(seed: int, k: int) -> np.random.SeedSequence:
@@ -93,18 +100,36 @@ def interval(values: Sequence[Any]) -> dict[str, Any]:
     return out
 
 
+def pooled(per_seed: Sequence[Any]) -> dict[str, Any]:
+    """Rule P3 across seeds: the :func:`~comparisons.experiments.common.hierarchical_bootstrap` of the seeds'
+    :func:`~comparisons.experiments.common.headline` figures (seeds resampled, then reproductions within each),
+    ``{"mean", "ci95", "n", "groups", "per_seed"}``: ``mean`` the pooled mean over every reproduction, ``n``
+    their number, ``groups`` the seeds that have one, ``per_seed`` each seed's own mean (None where missing)."""
+    from .experiments.common import hierarchical_bootstrap
+
+    groups = [[v for v in x[_SAMPLES] if v is not None] if x is not None else [] for x in per_seed]
+    out = hierarchical_bootstrap(groups)
+    out["per_seed"] = [None if x is None else x.get("mean") for x in per_seed]
+    return out
+
+
 def aggregate(per_seed: Sequence[Any]) -> Any:
     """One figure tree from the seeds' figure trees (the same experiment's summaries; see the module docstring).
 
-    Numbers (and booleans, as 0/1) become :func:`interval`; per-seed summaries ``{"mean", "std", "n"}`` the
+    Headline figures (:func:`~comparisons.experiments.common.headline`, which carry their reproductions) become
+    :func:`pooled`, rule P3's hierarchical bootstrap; other numbers (and booleans, as 0/1) :func:`interval`; per-seed summaries ``{"mean", "std", "n"}`` the
     interval of their means, with ``reproductions`` the sum of their counts; tables are combined key by key
     (a key missing in a seed counts as None there); strings and lists that every seed has alike are kept;
     numeric lists of one length ≤ ``MAX_LIST`` are combined entry by entry; anything else (paths, differing
     labels) is left out — it stays in each seed's figures.  Returns ``None`` for what is left out.
     """
+    from .experiments.common import is_headline
+
     present = [x for x in per_seed if x is not None]
     if not present:
         return None
+    if all(is_headline(x) for x in present):
+        return pooled(per_seed)
     if all(_is_summary(x) or x is None for x in per_seed):
         out = interval([x.get("mean") if x is not None else None for x in per_seed])
         counts = [x.get("n") for x in present]
@@ -137,15 +162,17 @@ def describe(by: str, n: int, seed: int) -> str:
         what = (f"{n} demonstration sets, each a whole run of the experiment with its own `{by}`: seed 0 is the "
                 f"run without `--seeds`, seed k ≥ 1 draws `{by}` and its trial seeds from "
                 f"`SeedSequence({seed}, spawn_key=({SEEDS_BRANCH:#x}, k))`")
-    return (f"Seeds: {what}. Each figure below is the mean over the seeds of that seed's own figure, with the "
-            "95 % Student-t interval over the seeds (the reproductions of one seed share its demonstrations, "
-            "so the seeds are the independent units); n counts the seeds where the figure is finite. Every "
-            "seed's own figures are in the JSON under `seeds`.")
+    return (f"Seeds: {what}. A headline figure (one that keeps its reproductions) is pooled over every "
+            "reproduction of every seed, with rule P3's hierarchical bootstrap interval (seeds resampled, then "
+            "reproductions within each; n counts reproductions); any other figure is the mean over the seeds "
+            "of that seed's own figure, with the 95 % Student-t interval over the seeds (the reproductions of "
+            "one seed share its demonstrations, so the seeds are the independent units; n counts the seeds "
+            "where the figure is finite). Every seed's own figures are in the JSON under `seeds`.")
 
 
 def flatten(tree: Any, prefix: str = "") -> list[tuple[str, dict[str, Any]]]:
     """``(path, interval)`` of every interval in an aggregated tree, in order; paths joined with ``/``."""
-    if isinstance(tree, Mapping) and "ci95" in tree and "values" in tree:
+    if isinstance(tree, Mapping) and "ci95" in tree and ("values" in tree or "per_seed" in tree):
         return [(prefix, dict(tree))]
     out: list[tuple[str, dict[str, Any]]] = []
     if isinstance(tree, Mapping):
@@ -159,9 +186,10 @@ def flatten(tree: Any, prefix: str = "") -> list[tuple[str, dict[str, Any]]]:
 
 def table(tree: Any) -> list[str]:
     """The Markdown rows (header included) of every figure of an aggregated tree: mean, 95 % interval, n."""
-    lines = ["| figure | mean | 95 % interval (t, over seeds) | n |", "|---|---|---|---|"]
+    lines = ["| figure | mean | 95 % interval | interval | n |", "|---|---|---|---|---|"]
     for path, d in flatten(tree):
         mean = "–" if d["mean"] is None else f"{d['mean']:.4g}"
         ci = "–" if d["ci95"] is None else f"[{d['ci95'][0]:.4g}, {d['ci95'][1]:.4g}]"
-        lines.append(f"| `{path}` | {mean} | {ci} | {d['n']} |")
+        how = (f"bootstrap, {d.get('groups', 0)} seeds" if "per_seed" in d else "t over seeds")
+        lines.append(f"| `{path}` | {mean} | {ci} | {how} | {d['n']} |")
     return lines

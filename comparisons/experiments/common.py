@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 import warnings
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -258,3 +258,27 @@ def paired_difference(a: Sequence[Sequence[float]], b: Sequence[Sequence[float]]
     out["verdict"] = ("not distinguishable" if ci is None or ci[0] <= 0.0 <= ci[1]
                       else "larger" if ci[0] > 0.0 else "smaller")
     return out
+
+
+def headline(values: Sequence[float], *, rate: bool = False) -> dict[str, Any]:
+    """Rule P3's form of one seed's headline figure: ``{"mean", "std", "ci95", "n", "samples"}``.
+
+    ``samples`` are the reproductions' own values, in trial order (non-finite values kept there as None,
+    left out of the statistics), so that :func:`comparisons.seeds.aggregate` can pool the seeds by
+    :func:`hierarchical_bootstrap` and a paired difference can be formed later; ``ci95`` is the bootstrap
+    over this seed's reproductions alone (one group; the Wilson interval for a rate that is all 0 or all 1).
+    ``rate=True`` checks that every value is 0 or 1 (a success figure) and refuses anything else.
+    """
+    vals = [None if v is None or not math.isfinite(float(v)) else float(v) for v in values]
+    finite = [v for v in vals if v is not None]
+    if rate and any(v not in (0.0, 1.0) for v in finite):
+        raise ValueError(f"headline(rate=True): a success rate takes 0/1 values, got {sorted(set(finite))}")
+    boot = hierarchical_bootstrap([finite])
+    std = float(np.std(finite)) if finite else None
+    return {"mean": boot["mean"], "std": std, "ci95": boot["ci95"], "n": boot["n"], "samples": vals}
+
+
+def is_headline(x: Any) -> bool:
+    """Whether ``x`` is a :func:`headline` figure (a summary that carries its reproductions)."""
+    return isinstance(x, Mapping) and "samples" in x and "mean" in x and isinstance(x["samples"], (list, tuple))
+

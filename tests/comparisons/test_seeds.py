@@ -143,3 +143,35 @@ def test_every_experiment_plans_its_seeds_on_the_setting_it_names():
             values = [getattr(g.settings, plan.by) for g in plan.groups]
             assert len(set(values)) == 3 and values[0] == getattr(exp.settings(True), plan.by)
             assert all(g.settings.replace({plan.by: values[0]}) == plan.groups[0].settings for g in plan.groups)
+
+
+def test_a_headline_figure_over_seeds_is_rule_p3s_hierarchical_bootstrap_of_every_reproduction():
+    """A figure made by ``common.headline`` keeps its reproductions; across seeds it is pooled over all of them
+    with the hierarchical bootstrap (not the t interval over seed means), and a seed without it is a gap."""
+    from comparisons.experiments.common import headline, hierarchical_bootstrap
+
+    rng = np.random.default_rng(3)
+    groups = [list(rng.normal(loc=m, size=6)) for m in (0.0, 1.0, 5.0)]
+    per_seed = [{"err": headline(g)} for g in groups] + [{}]
+    agg = seeds.aggregate(per_seed)["err"]
+    want = hierarchical_bootstrap(groups)
+    assert agg["mean"] == pytest.approx(float(np.mean(np.concatenate(groups))), abs=1e-12)
+    assert agg["ci95"] == want["ci95"] and agg["n"] == 18 and agg["groups"] == 3
+    assert agg["per_seed"][:3] == pytest.approx([float(np.mean(g)) for g in groups]) and agg["per_seed"][3] is None
+    # the seeds are the independent units: the pooled interval is wider than the bootstrap of 18 pooled values
+    flat = hierarchical_bootstrap([list(np.concatenate(groups))])["ci95"]
+    assert agg["ci95"][1] - agg["ci95"][0] > 2 * (flat[1] - flat[0])
+    assert any(path == "err" and "bootstrap, 3 seeds" in row for path, row in
+               zip([p for p, _ in seeds.flatten({"err": agg})], seeds.table({"err": agg})[2:]))
+
+
+def test_a_headline_keeps_non_finite_reproductions_as_gaps_and_a_rate_refuses_other_values():
+    from comparisons.experiments.common import headline
+
+    h = headline([1.0, float("nan"), 3.0])
+    assert h["samples"] == [1.0, None, 3.0] and h["n"] == 2 and h["mean"] == 2.0
+    r = headline([1, 1, 1], rate=True)
+    assert r["mean"] == 1.0 and r["ci95"][1] == 1.0 and r["ci95"][0] < 1.0  # Wilson, not [1, 1]
+    with pytest.raises(ValueError, match="0/1"):
+        headline([0.5, 1.0], rate=True)
+    json.dumps(h)  # the JSON holds it as it is
