@@ -2,7 +2,10 @@
 
 Only the rules live here; the experiments decide where to apply them.  P1 (the
 ProMP's basis and regularisation by held-out likelihood) is
-:func:`choose_promp_settings`.
+:func:`choose_promp_settings`.  P2's data, the validation stream, is
+:func:`validation_sequence` (its demonstration seed and goal draws), and a
+P2 choice is recorded by :func:`p2_choice` in the one shape every report prints
+(:func:`protocol_lines`).
 """
 
 from __future__ import annotations
@@ -19,6 +22,59 @@ from wbc.promp.selection import Selection, cross_validate
 P1_N_BASIS = (5, 10, 15, 20, 25)
 P1_SHRINKAGE = (0.0, 0.25, 0.5, 0.75, 0.9)
 P1_TARGETS = ("diagonal", "blocks")
+
+
+#: The first word of the validation stream's spawn key (docs/protocol.md, "The three kinds of data"): no trial
+#: seed (``spawn_key=(i,)``) and no ``--seeds`` branch (``comparisons.seeds.SEEDS_BRANCH``) uses it.
+VALIDATION = 0x7A11D
+
+
+def validation_sequence(seed: int, k: int = 0) -> np.random.SeedSequence:
+    """The validation stream of demonstration seed ``k`` of a run with base seed ``seed``:
+    ``SeedSequence(seed, spawn_key=(VALIDATION, k))``.  Draw from it the validation demonstration set and the
+    validation goals/starts/faults (e.g. ``rng = np.random.default_rng(validation_sequence(seed, k))``, or
+    ``.spawn(2)`` for the two); it is disjoint from every test draw of the run."""
+    if int(k) < 0:
+        raise ValueError(f"validation_sequence: the seed index k must be >= 0, got {k}")
+    return np.random.SeedSequence(int(seed), spawn_key=(VALIDATION, int(k)))
+
+
+def validation_demo_seed(seed: int, k: int = 0) -> int:
+    """A 32-bit demonstration seed for the validation demonstration set of seed ``k`` (first word of
+    :func:`validation_sequence`'s first child)."""
+    return int(validation_sequence(seed, k).spawn(1)[0].generate_state(1)[0])
+
+
+def p2_choice(parameter: str, grid: Sequence[Any], scores: Sequence[Any], chosen: Any, rule: str,
+              data: str) -> dict[str, Any]:
+    """One P2 choice as every report prints it and the JSON keeps it: ``{"parameter", "grid", "scores",
+    "chosen", "rule", "data"}``.  ``scores[i]`` is what the validation reproductions gave candidate
+    ``grid[i]`` (a number or a small dict of numbers); ``data`` says which validation set (e.g. "10 goals
+    from validation_sequence(7, 0)").  ``chosen`` must be one of ``grid``."""
+    grid = list(grid)
+    if len(scores) != len(grid):
+        raise ValueError(f"p2_choice({parameter!r}): {len(scores)} scores for {len(grid)} candidates")
+    if chosen not in grid:
+        raise ValueError(f"p2_choice({parameter!r}): the chosen value {chosen!r} is not in the grid {grid}")
+    return {"parameter": parameter, "grid": grid, "scores": list(scores), "chosen": chosen, "rule": rule,
+            "data": data}
+
+
+def protocol_lines(choices: Sequence[dict[str, Any]]) -> list[str]:
+    """Markdown lines of a report's "Protocol" section for :func:`p2_choice` records."""
+    lines = ["| parameter | chosen | rule | validation data | candidates: score |", "|---|---|---|---|---|"]
+    for c in choices:
+        cand = "; ".join(f"{g}: {_fmt(s)}" for g, s in zip(c["grid"], c["scores"]))
+        lines.append(f"| {c['parameter']} | {c['chosen']} | {c['rule']} | {c['data']} | {cand} |")
+    return lines
+
+
+def _fmt(score: Any) -> str:
+    if isinstance(score, dict):
+        return ", ".join(f"{k} {_fmt(v)}" for k, v in score.items())
+    if isinstance(score, float):
+        return f"{score:.3g}"
+    return str(score)
 
 
 def p1_grid(n_basis: Sequence[int] = P1_N_BASIS, shrinkage: Sequence[float] = P1_SHRINKAGE,
