@@ -39,6 +39,12 @@ class Experiment(ABC):
     #: The ``--robot`` values the experiment takes (:data:`comparisons.arms.ARMS` names, its ``robot`` setting);
     #: empty: it runs on its own robot only (its demonstrations and scenario are that robot's).
     arms: ClassVar[tuple[str, ...]] = ()
+    #: Rule P4 (docs/protocol.md): the headline figures, as ``/``-joined paths into :meth:`summarize`'s figures
+    #: (e.g. ``"after/bottle/ee_error_cm"``; a path may name a table, whose headline figures are all taken).
+    headline: ClassVar[tuple[str, ...]] = ()
+    #: Rule P4: each free choice, a settings field, with the values its sensitivity sweep runs (the others held
+    #: at the protocol's values); reported, never used to choose.
+    sensitivity: ClassVar[Mapping[str, tuple[Any, ...]]] = {}
 
     @abstractmethod
     def settings(self, smoke: bool) -> Settings:
