@@ -40,7 +40,7 @@ import tempfile
 import xml.etree.ElementTree as ET
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Union
+from typing import Any, Union
 
 import numpy as np
 import pinocchio as pin
@@ -324,6 +324,34 @@ class PinocchioRobot:
         data = self._vel_pass(self._q(q), self._qd(qd))
         # .vector is a view into a temporary Motion: copy it before the temporary goes
         return np.array(pin.getFrameClassicalAcceleration(self.model, data, fid, _LWA).vector)
+
+    def frame_pass(self, frames: Sequence[str]) -> Any:
+        """A compiled kinematic pass over ``frames`` (optional in the protocol; the controller's plan uses it,
+        :mod:`wbc.plan`): returns ``(run, rnea)``.  ``run(q, qd)`` gives, per frame in the order given,
+        ``(placement, J, acceleration)``: ``placement.translation`` is the frame's position,
+        ``acceleration.vector`` its drift ``J̇ q̇`` (pinocchio objects, read before the next pass: the
+        placement is the pass's own), ``J`` a fresh (6, nv) array — the numbers of :meth:`frame_state`,
+        from the same pinocchio calls, bit for bit.  ``rnea(q, qd, qdd)`` is :meth:`inverse_dynamics`.
+
+        The pass has its own pinocchio ``Data`` (the robot's caches are untouched) and trusts its input:
+        ``q`` (nq,), ``qd`` (nv,) float64 arrays, checked by the caller; a NaN propagates into the output."""
+        model = self.model
+        data = model.createData()
+        dyn = model.createData()
+        fids = tuple(self.frame_id(f) for f in frames)
+        zero = np.zeros(self.nv)
+        fk, jac, place = pin.forwardKinematics, pin.computeJointJacobians, pin.updateFramePlacement
+        getJ, getA = pin.getFrameJacobian, pin.getFrameClassicalAcceleration
+
+        def run(q: np.ndarray, qd: np.ndarray) -> list[tuple[Any, np.ndarray, Any]]:
+            fk(model, data, q, qd, zero)
+            jac(model, data)
+            return [(place(model, data, f), getJ(model, data, f, _LWA), getA(model, data, f, _LWA)) for f in fids]
+
+        def rnea(q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
+            return pin.rnea(model, dyn, q, qd, qdd).copy()
+
+        return run, rnea
 
     def frame_velocity(self, q: np.ndarray, qd: np.ndarray, frame: str) -> np.ndarray:
         """(6,) [linear m/s; angular rad/s] velocity of ``frame``, world-aligned (= J qd)."""

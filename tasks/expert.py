@@ -29,6 +29,7 @@ from numpy.typing import ArrayLike
 
 from wbc import SoftConstraint
 from wbc.errors import InputError, ShapeError
+from wbc.plan import FramePDLaw
 from wbc.robot import RobotModel
 from wbc.validation import as_covariance, as_float_array, as_vector
 
@@ -190,6 +191,7 @@ class PDTask(ConstraintTask):
         self._target_acceleration = self._timed_vector(np.zeros(d) if target_acceleration is None
                                                        else target_acceleration, "target acceleration")
         self._cov = _Timed(cov, lambda v: as_covariance(v, f"task {name!r} cov", d))
+        self.revision = 0
 
     def _timed_target(self, spec: TargetSpec) -> _Timed:
         what = f"task {self.name!r} target"
@@ -230,6 +232,23 @@ class PDTask(ConstraintTask):
             self._target_acceleration = new_a
         if new_cov is not None:
             self._cov = new_cov
+        self.revision = getattr(self, "revision", 0) + 1
+
+    def plan_law(self) -> FramePDLaw | None:
+        """The task as the controller's plan evaluates it (:mod:`wbc.plan`): a :class:`wbc.plan.FramePDLaw`
+        on world position rows of a frame with diagonal gains and no integral term, else None (the plan
+        then asks :meth:`constraint`).  The same law as :meth:`desired_acceleration` minus the drift."""
+        c, cls = self.coordinates, type(self)
+        if (c.__class__ is not FrameCoordinates or c.relative_to is not None or self._ki is not None
+                or self._kp.ndim != 1 or self._kd.ndim != 1 or cls.constraint is not PDTask.constraint
+                or cls.desired_acceleration is not PDTask.desired_acceleration):
+            return None  # another law (a subclass's own constraint), or one the plan does not stack
+
+        def spec(timed: _Timed) -> Any:
+            return timed if timed.fn is not None else timed.const
+
+        return FramePDLaw(c.frame, c._sel, self._kp, self._kd, spec(self._target), spec(self._target_velocity),
+                          spec(self._target_acceleration), spec(self._cov))
 
     @property
     def target(self) -> _Timed:
@@ -267,6 +286,7 @@ class PDTask(ConstraintTask):
     def kp(self, value: ArrayLike) -> None:
         self._kp_matrix = _gain(value, self.coordinates.dim, f"{self.name} kp")
         self._kp = _diagonal_or_matrix(self._kp_matrix)
+        self.revision = getattr(self, "revision", 0) + 1
 
     @property
     def kd(self) -> np.ndarray:
@@ -277,6 +297,7 @@ class PDTask(ConstraintTask):
     def kd(self, value: ArrayLike) -> None:
         self._kd_matrix = _gain(value, self.coordinates.dim, f"{self.name} kd")
         self._kd = _diagonal_or_matrix(self._kd_matrix)
+        self.revision = getattr(self, "revision", 0) + 1
 
     def _set_integral(self, ki: ArrayLike, integral_max: ArrayLike) -> None:
         d = self.coordinates.dim

@@ -15,6 +15,7 @@ from numpy.typing import ArrayLike
 
 from wbc import Gaussian, SoftConstraint
 from wbc.errors import InputError, ShapeError
+from wbc.plan import JointPDLaw
 from wbc.robot import RobotModel
 from wbc.validation import as_covariance, as_vector
 
@@ -100,6 +101,7 @@ class PosturePrior(_PostureGains, PriorTask):
         self.pd = _PosturePD(target, kp, kd, None, None)
         self.name = name
         self._cov_spec, self._cov = self._initial_cov(cov)
+        self.revision = 0
 
     def _initial_cov(self, cov: ArrayLike) -> tuple[ArrayLike, np.ndarray]:
         n = self.pd.target.shape[0]
@@ -122,6 +124,17 @@ class PosturePrior(_PostureGains, PriorTask):
         cov_spec, cov_m = (self._cov_spec, self._cov) if cov is None else self._initial_cov(cov)
         self.pd.update(target, kp, kd)
         self._cov_spec, self._cov = cov_spec, cov_m
+        self.revision += 1
+
+    def plan_law(self) -> JointPDLaw | None:
+        """The prior as the controller's plan evaluates it (:mod:`wbc.plan`): a :class:`wbc.plan.JointPDLaw`
+        when the target and the covariance are over the same joints (a fixed base), else None (the plan
+        then asks :meth:`prior`).  The law of ``_PosturePD.accel``."""
+        pd = self.pd
+        if (pd.joints is not None or self._cov.shape != (pd.target.shape[0],) * 2
+                or type(self).prior is not PosturePrior.prior or type(pd) is not _PosturePD):
+            return None
+        return JointPDLaw(pd.target, pd.kp, pd.kd, self._cov)
 
     def check_robot(self, robot: RobotModel) -> None:
         """The target has the robot's ``nq`` entries (:class:`ShapeError`)."""

@@ -44,15 +44,21 @@ from .gaussian import Gaussian
 from .joint_limits import JointLimits
 from .limit_set import LimitSet, has_torque_rows, without_torque_rows
 from .linalg import spd_inverse
+from .plan import Plan, build_plan
 from .problem import Limits
 from .robot import RobotModel
 from .solvers import Solver, SolveResult, limit_backends, make_solver
-from .solvers.base import hard_residual_tol
+from .solvers.base import hard_residual_tol, limits_of
+from .solvers.bayes import BayesSolver
+from .solvers.cascade import cascade, compiled_result
 from .solvers.infeasibility import widen_bounds
-from .solvers.limited import DAQP, SAMPLE_FLOOR, mode_under_limits
+from .solvers.limited import DAQP, SAMPLE_FLOOR, limited_mode, mode_under_limits
 from .validation import as_vector
 
 _F64 = np.dtype(np.float64)
+_INF = float("inf")
+_ND, _FLOAT, _NPFLOAT = np.ndarray, float, np.float64
+_empty = np.empty
 #: The ways of computing contact-consistent torques (wbc.contact_forces): two stages, or one QP over (q̈, f).
 CONTACT_FORMULATIONS = ("two_stage", "joint")
 #: The backends that solve the joint (q̈, f) problem.
@@ -334,6 +340,12 @@ class WholeBodyController:
         self._update = getattr(robot, "update", None)
         self._inverse_dynamics = getattr(robot, "inverse_dynamics", None)
         self._qshape, self._vshape = (robot.nq,), (robot.nv,)
+        # the fused route of a planned step (docs/solvers.md, "The plan"): bayes on the compiled kernel, no
+        # contact stage, no sample, the task's own prior covariance: the cascade and Eq. 14 called directly
+        sv = self._solver
+        self._fused = (type(sv) is BayesSolver and sv._compiled is not None and not self._contact_stage
+                       and not self._sample and prior_covariance == "task" and not self._needs_mass)
+        self._replan()
 
     # The configuration is fixed at construction, where it is checked and the step's
     # choices are made from it; only the task list (and the prior) change afterwards, through the
@@ -418,6 +430,7 @@ class WholeBodyController:
     def set_prior(self, prior: PriorSource) -> PriorSource:
         """Replace the prior task (checked as at construction); returns the previous one."""
         old, self._prior_task = self._prior_task, _checked_prior(prior, self._robot)
+        self._replan()
         return old
 
     def _index_of(self, task: str | ConstraintSource) -> int:
@@ -441,6 +454,19 @@ class WholeBodyController:
         if clash:
             raise ConfigError(f"contact names must differ from the task names; repeated: {', '.join(clash)}")
         self._tasks = tuple(tasks)
+        if hasattr(self, "_fused"):  # after construction: a live change
+            self._replan()
+
+    def _replan(self) -> Plan:
+        """Compile the prior and the tasks into the step's plan (:mod:`wbc.plan`); at construction, at every
+        live change, and at the first step after a task's own change (its ``revision``)."""
+        plan = self._plan = build_plan(self._robot, self._prior_task, self._tasks)
+        return plan
+
+    @property
+    def plan(self) -> Plan:
+        """The compiled plan of the step (:mod:`wbc.plan`; rebuilt at every live change)."""
+        return self._plan
 
     @property
     def limits(self) -> LimitSource | None:
@@ -501,7 +527,82 @@ class WholeBodyController:
         return q, qd
 
     def step(self, q: np.ndarray, qd: np.ndarray, t: float) -> ControlStep:
-        """One control step at time ``t`` (s) from the measured state."""
+        """One control step at time ``t`` (s) from the measured state.
+
+        A float64 state of the robot's shapes, finite, at a float time takes the plan (:mod:`wbc.plan`):
+        the compiled tasks' terms in one pass, and on the fused route the cascade and Eq. 14 called
+        directly; anything else — and any non-finite value on the way — takes the general path, which
+        checks everything and names what is wrong.  Both give the same numbers, bit for bit
+        (``tests/test_plan.py``)."""
+        if (q.__class__ is _ND and qd.__class__ is _ND and q.dtype is _F64 and qd.dtype is _F64
+                and q.shape == self._qshape and qd.shape == self._vshape
+                and (t.__class__ is _FLOAT or t.__class__ is _NPFLOAT)):
+            s = q @ q + qd @ qd + t * t
+            if s < _INF:  # every entry finite (a NaN or inf makes the sum of squares NaN or inf)
+                plan = self._plan
+                for obj, rev in plan.revisions:
+                    if obj.revision != rev:  # a task's own set_target since the plan was built
+                        plan = self._replan()
+                        break
+                if plan.any_compiled:
+                    if plan.general and self._update is not None:
+                        self._update(q, qd)  # the general tasks' fused kinematic pass, as in the general path
+                    terms = plan.terms(q, qd, t)
+                    if terms is not None:
+                        if self._fused:
+                            out = self._fused_step(q, qd, t, terms[0], terms[1], plan)
+                            if out is not None:
+                                return out
+                        else:
+                            return self._solve_step(q, qd, t, terms[0], terms[1])
+        return self._general_step(q, qd, t)
+
+    def _fused_step(self, q: np.ndarray, qd: np.ndarray, t: float, prior: Gaussian,
+                    constraints: list[SoftConstraint], plan: Plan) -> ControlStep | None:
+        """The planned step of ``bayes`` on the compiled kernel: :func:`wbc.solvers.cascade.cascade` and the
+        limited mode of ``cascade_under_limits``, called directly (the checks of ``solve`` were made when the
+        plan was built), and Eq. 14.  None when the general path must decide (infeasible limits, a non-finite
+        torque)."""
+        sv, robot = self._solver, self._robot
+        cfg = sv.config
+        mean, cov = prior.mean, prior.cov
+        n = mean.shape[0]
+        M = robot.mass_matrix(q) if self._mass_in_step else None
+        X = _empty((n, n + 1))
+        marginal = cfg["covariance"] == "marginal"
+        done, _, packed = sv._compiled.run(X, mean, cov, constraints, marginal, cfg["rcond"])
+        if done == len(constraints):
+            result = compiled_result(X, packed, constraints, cfg["cond_threshold"], sv.name)
+        else:
+            result = cascade(mean, cov, constraints, cfg["covariance"], cfg["cond_threshold"], cfg["rcond"],
+                             sv.name, sv._compiled)
+        if self._limits is not None:
+            limits = limits_of(n, limits=self._limits.limits(robot, q, qd))
+
+            def rerun(cons: Sequence[SoftConstraint]) -> SolveResult:
+                return cascade(mean, cov, cons, cfg["covariance"], cfg["cond_threshold"], cfg["rcond"], sv.name,
+                               sv._compiled)
+
+            try:
+                result = limited_mode(result, mean, constraints, limits, sv._backend, cfg["demand_threshold"],
+                                      cfg["residual_rtol"], rerun)
+            except InfeasibleError:
+                return None  # the general path widens the bounds (step's rule) or raises
+        qdd = result.mean
+        if M is None:
+            u = plan.rnea(q, qd, qdd)
+            if u is None:
+                u = self._torque(q, qd, qdd, M)
+            else:
+                s = u @ u
+                if not s < _INF:
+                    return None  # the general path names the overflow
+        else:
+            u = M @ qdd + robot.nonlinear_effects(q, qd)
+        return ControlStep(t, qdd, u, result, prior, constraints, M, robot, q.copy())
+
+    def _general_step(self, q: np.ndarray, qd: np.ndarray, t: float) -> ControlStep:
+        """The step through every task's own method, with every check (the reference of the plan)."""
         q, qd = self._check_state(q, qd)
         if not (isinstance(t, (int, float, np.integer, np.floating)) and math.isfinite(t)):
             raise InputError(f"t must be a finite time in seconds, got {t!r}")
@@ -511,11 +612,17 @@ class WholeBodyController:
         prior = self._prior_task.prior(robot, q, qd, t)
         if prior.dim != robot.nv:
             raise InputError(f"prior {self._prior_task.name!r} is over {prior.dim} joints, the robot has {robot.nv}")
+        # a task that is not active at t (a ProMP task before its start) returns None: it takes no part
+        constraints = [c for c in (task.constraint(robot, q, qd, t) for task in self._tasks) if c is not None]
+        return self._solve_step(q, qd, t, prior, constraints)
+
+    def _solve_step(self, q: np.ndarray, qd: np.ndarray, t: float, prior: Gaussian,
+                    constraints: list[SoftConstraint]) -> ControlStep:
+        """The step from the prior and the tasks' constraints on: contacts, limits, the backend, Eq. 14."""
+        robot = self._robot
         M = robot.mass_matrix(q) if self._mass_in_step else None
         if self._prior_covariance == "mass":
             prior = Gaussian.from_validated(prior.mean, self._mass_scale * spd_inverse(M, "the mass matrix M(q)"))
-        # a task that is not active at t (a ProMP task before its start) returns None: it takes no part
-        constraints = [c for c in (task.constraint(robot, q, qd, t) for task in self._tasks) if c is not None]
         stack = None
         if self._contact_stage:
             stack = stack_contacts(self._contacts, robot, q, qd,

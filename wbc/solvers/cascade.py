@@ -71,26 +71,44 @@ def cascade(
     if compiled is not None:
         X = np.empty((n, n + 1))  # the kernel fills it with [Σ | μ]
         done, prior_scale, packed = compiled.run(X, mean, cov, constraints, marginal, rcond)
+        if done == len(constraints):
+            return compiled_result(X, packed, constraints, cond_threshold, solver_name)
         steps = [ConditioningStep(1.0, False) if p is None else ConditioningStep.packed(p) for p in packed]
     else:
         X = augment(mean, cov)
         done, prior_scale, steps = 0, float(cov.diagonal().max(initial=0.0)), []
-    if done < len(constraints):
-        rest = constraints[done:]
-        last = len(rest) - 1
-        # Pivots below rcond × the task's own scale under the *original* prior count as singular;
-        # the last task's covariance update waits until the covariance is read.
-        steps += [condition_augmented(X, c.A, c.b, c.cov, marginal, rcond,
-                                      rcond * task_scale(c.A, c.cov, prior_scale), i == last)
-                  for i, c in enumerate(rest)]
+    rest = constraints[done:]
+    last = len(rest) - 1
+    # Pivots below rcond × the task's own scale under the *original* prior count as singular;
+    # the last task's covariance update waits until the covariance is read.
+    steps += [condition_augmented(X, c.A, c.b, c.cov, marginal, rcond,
+                                  rcond * task_scale(c.A, c.cov, prior_scale), i == last)
+              for i, c in enumerate(rest)]
+    return _result(X, steps, constraints, cond_threshold, solver_name)
+
+
+def compiled_result(X: np.ndarray, packed: Sequence[Any], constraints: Sequence[SoftConstraint],
+                    cond_threshold: float, solver_name: str) -> SolveResult:
+    """The result of a cascade the compiled kernel ran through every task: ``X = [Σ | μ]`` as it left it,
+    ``packed`` its per-task records (``ConditioningStep.packed``, unpacked only when the diagnostics are
+    read)."""
+    return _result(X, packed, constraints, cond_threshold, solver_name, True)
+
+
+def _result(X: np.ndarray, steps: Sequence[Any], constraints: Sequence[SoftConstraint], cond_threshold: float,
+            solver_name: str, packed: bool = False) -> SolveResult:
+    """The lazy :class:`SolveResult` of a cascade: the mean now, the covariance and diagnostics when read."""
+    n = X.shape[0]
     mean = X[:, n].copy()
 
     def covariance() -> np.ndarray:
-        if steps:
-            steps[-1].finish(X)
+        if steps and not packed:
+            steps[-1].finish(X)  # a packed step has nothing deferred
         return split(X)[1]
 
     def diagnostics() -> list[TaskDiagnostics]:
+        sts = [ConditioningStep(1.0, False) if p is None else ConditioningStep.packed(p) for p in steps] \
+            if packed else steps
         return [
             TaskDiagnostics(
                 name=c.name,
@@ -100,7 +118,7 @@ def cascade(
                 residual=float(np.linalg.norm(c.A @ mean - c.b)),
                 hard=c.hard,
             )
-            for c, st in zip(constraints, steps)
+            for c, st in zip(constraints, sts)
         ]
 
     return SolveResult(mean, covariance, diagnostics, solver_name)
