@@ -333,19 +333,24 @@ class PinocchioRobot:
         placement is the pass's own), ``J`` a fresh (6, nv) array — the numbers of :meth:`frame_state`,
         from the same pinocchio calls, bit for bit.  ``rnea(q, qd, qdd)`` is :meth:`inverse_dynamics`.
 
-        The pass has its own pinocchio ``Data`` (the robot's caches are untouched) and trusts its input:
-        ``q`` (nq,), ``qd`` (nv,) float64 arrays, checked by the caller; a NaN propagates into the output."""
+        The pass runs on the robot's own kinematic ``Data`` and leaves it as :meth:`update` would (its cache
+        keys set: a later ``frame_position``, ``frame_jacobian``, … at the same state is a cache hit, and the
+        same numbers).  It trusts its input: ``q`` (nq,), ``qd`` (nv,) float64 arrays, finite, checked by the
+        caller; the controller's plan checks them first."""
         model = self.model
-        data = model.createData()
-        dyn = model.createData()
+        data = self._data_kin
+        dyn = self._data_misc
         fids = tuple(self.frame_id(f) for f in frames)
-        zero = np.zeros(self.nv)
+        zero = self._zero_v
         fk, jac, place = pin.forwardKinematics, pin.computeJointJacobians, pin.updateFramePlacement
         getJ, getA = pin.getFrameJacobian, pin.getFrameClassicalAcceleration
 
         def run(q: np.ndarray, qd: np.ndarray) -> list[tuple[Any, np.ndarray, Any]]:
+            # _vel_pass for a new q: forwardKinematics(q, q̇, 0), then the joint Jacobians from its placements
             fk(model, data, q, qd, zero)
             jac(model, data)
+            kq = self._k_kin = q.tobytes()
+            self._k_vel = kq + qd.tobytes()
             return [(place(model, data, f), getJ(model, data, f, _LWA), getA(model, data, f, _LWA)) for f in fids]
 
         def rnea(q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:

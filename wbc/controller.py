@@ -545,7 +545,7 @@ class WholeBodyController:
                         plan = self._replan()
                         break
                 if plan.any_compiled:
-                    if plan.general and self._update is not None:
+                    if plan.general and not plan.kinematics and self._update is not None:
                         self._update(q, qd)  # the general tasks' fused kinematic pass, as in the general path
                     terms = plan.terms(q, qd, t)
                     if terms is not None:

@@ -163,6 +163,9 @@ class Plan:
         self.any_compiled = bool(self._entries) or plaw is not None
         #: whether some task takes the general path (its own ``constraint``)
         self.general = bool(self._general)
+        #: whether the plan runs the robot's kinematic pass itself (``frame_pass``: the robot's caches are
+        #: then those of the state, as after ``robot.update(q, qd)``)
+        self.kinematics = bool(self._entries) and self._pass is not None
 
     def stale(self) -> bool:
         """Whether the prior or a task changed since the plan was built (its ``revision``)."""
