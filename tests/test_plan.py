@@ -154,3 +154,28 @@ def test_non_finite_state_is_named_as_before():
         ctrl.step(q, qd, t)
     with pytest.raises(InputError, match="finite time"):
         ctrl.step(np.zeros(robot.nq), qd, float("inf"))
+
+
+def test_calls_per_step_counts_python_and_builtin_calls():
+    from comparisons.bench.control import calls_per_step
+
+    def f(q, qd):
+        len(q), len(qd)  # two builtins
+        return q @ qd    # an operator: not a call
+
+    assert calls_per_step(f, [(np.ones(3), np.ones(3))] * 4) == 3.0
+
+
+def test_icub_bayes_step_is_at_most_25_calls():
+    """Issue 15's target: the planned iCub ``bayes`` step of ``wbc bench control`` (both hands over a posture
+    prior), at most 25 function calls as cProfile counts them (23 when this test was written; the general
+    path takes 116)."""
+    from comparisons.bench.control import calls_per_step, controller, nominal
+
+    robot = robots.load("icub")
+    ctrl = controller(robot, make_solver("bayes"))
+    rng = np.random.default_rng(0)
+    states = [(nominal(robot) + 0.05 * rng.standard_normal(robot.nv), 0.1 * rng.standard_normal(robot.nv))
+              for _ in range(5)]
+    assert calls_per_step(lambda q, qd: ctrl.step(q, qd, 0.0), states) <= 25
+    assert calls_per_step(lambda q, qd: ctrl._general_step(q, qd, 0.0), states) > 50

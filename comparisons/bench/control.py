@@ -27,7 +27,8 @@ of ``robot.state.q`` (``placo_us``); ``placo_set_joint_us`` is the same step
 with the state set joint by joint (``set_joint`` in a Python loop, 30 % slower
 on the iCub), reported so that both ways of driving placo are on record.
 Per-step figures are :func:`~comparisons.bench.timer.median_us` over every
-state three times.  A frame that placo's URDF does not have
+state three times; ``calls_per_step`` (the table's "calls") is :func:`calls_per_step`, the function
+calls of one step as ``cProfile`` counts them.  A frame that placo's URDF does not have
 (an offset frame of ours) is given to placo as its parent link.  Also the
 simulated seconds per wall second of the 1 kHz pybullet loop with the
 ``bayes`` controller.  Medians over random states near a nominal posture.
@@ -93,6 +94,23 @@ def controller(robot, solver, limits: bool = False) -> WholeBodyController:
         tasks.append(ExpertPDTask(robot, frame, target=x[rows] + 0.05, kp=100.0, cov=1e-3, coords=coords, name=frame))
     return WholeBodyController(robot, PosturePrior(q0, kp=10.0, cov=1.0), tasks, solver,
                                limits="robot" if limits else None, dt=1e-3)
+
+
+def calls_per_step(fn, states) -> float:
+    """Function calls per call of ``fn(q, qd)`` as ``cProfile`` counts them (Python functions and builtins —
+    ``PyCFunction`` methods such as ``ndarray.copy`` —, not operators nor pinocchio's Boost.Python
+    functions): one untimed warm-up call, then every state once under the profiler; the profiler's own
+    ``disable`` call is not counted (issue 15: the count is what keeps a ratio on a slower interpreter)."""
+    import cProfile
+    import pstats
+
+    fn(*states[-1])
+    prof = cProfile.Profile()
+    prof.enable()
+    for q, qd in states:
+        fn(q, qd)
+    prof.disable()
+    return (pstats.Stats(prof).total_calls - 1) / len(states)
 
 
 def step_us(fn, states, repeat: int = 3) -> float:
@@ -260,7 +278,9 @@ def run(robot_names=tuple(ROBOT_FRAMES), n_states: int = 200, seed: int = 0, sim
             for label, sname, opts in SOLVERS:
                 ctrl = controller(robot, make_solver(sname, **opts), limits)
                 us = step_us(lambda q, qd: ctrl.step(q, qd, 0.0), states)
-                row = {"robot": name, "solver": label, "limits": limits, "step_us": us, "placo_us": placo_us,
+                calls = calls_per_step(lambda q, qd: ctrl.step(q, qd, 0.0), states)
+                row = {"robot": name, "solver": label, "limits": limits, "step_us": us, "calls_per_step": calls,
+                       "placo_us": placo_us,
                        "ratio_to_placo": us / placo_us, "placo_set_joint_us": placo_sj_us,
                        "ratio_to_placo_set_joint": us / placo_sj_us}
                 if placo_err:
@@ -278,15 +298,16 @@ def run(robot_names=tuple(ROBOT_FRAMES), n_states: int = 200, seed: int = 0, sim
 
 
 def table(result: dict[str, Any]) -> str:
-    out = ["| robot | solver | limits | step µs | placo µs | ratio | placo (set_joint) µs | ratio |",
-           "|---|---|---|---|---|---|---|---|"]
+    out = ["| robot | solver | limits | step µs | calls | placo µs | ratio | placo (set_joint) µs | ratio |",
+           "|---|---|---|---|---|---|---|---|---|"]
     floating = [r for r in result["rows"] if r["robot"] == "icub_floating"]
     pose = [r for r in result["rows"] if r["robot"] == "iiwa_pose_collision"]
     for r in result["rows"]:
         if r["robot"] in ("icub_floating", "iiwa_pose_collision"):
             continue
+        calls = r.get("calls_per_step")
         out.append(f"| {r['robot']} | {r['solver']} | {'on' if r['limits'] else 'off'} | {r['step_us']:.1f} | "
-                   f"{r['placo_us']:.1f} | "
+                   f"{'' if calls is None else f'{calls:.0f}'} | {r['placo_us']:.1f} | "
                    f"{r['ratio_to_placo']:.2f}× | {r['placo_set_joint_us']:.1f} | {r['ratio_to_placo_set_joint']:.2f}× |")
     if floating:
         out += ["", "| robot | solver | contacts | step µs | placo DynamicsSolver µs | ratio |", "|---|---|---|---|---|---|"]
