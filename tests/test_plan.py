@@ -179,3 +179,21 @@ def test_icub_bayes_step_is_at_most_25_calls():
               for _ in range(5)]
     assert calls_per_step(lambda q, qd: ctrl.step(q, qd, 0.0), states) <= 25
     assert calls_per_step(lambda q, qd: ctrl._general_step(q, qd, 0.0), states) > 50
+
+
+def test_qp_constant_covariance_factors_cached_give_the_same_bits():
+    """``qp`` factors a constant covariance (a read-only array owning its data: a task's, the prior's) once;
+    a step on the cached factors equals a step that computes them afresh, to the bit, and a per-step
+    (writeable) covariance is never cached."""
+    from wbc.solvers import qp as qp_module
+
+    robot = robots.load("kuka_iiwa")
+    ctrl = _controller(robot, ("qp", {"backend": "daqp"}), True)
+    states = _states(robot, 3, 6)
+    for q, qd, t in states:
+        qp_module._CONSTANT.clear()
+        fresh = ctrl.step(q, qd, t)
+        assert len(qp_module._CONSTANT) == 2  # the prior's Σq⁻¹ and the task's Cholesky factor
+        _same(ctrl.step(q, qd, t), fresh)
+    writeable = np.eye(3)
+    assert qp_module._cached(writeable, lambda a: object()) is not qp_module._cached(writeable, lambda a: object())

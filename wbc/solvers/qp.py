@@ -117,6 +117,49 @@ from .qp_backends import (
 
 _dpotrf, _dtrtrs, _dpocon, _dlange = lapack.dpotrf, lapack.dtrtrs, lapack.dpocon, lapack.dlange
 
+#: Factors of constant covariances, by the array's identity (issue 15): ``{id: (array, value)}``.
+_CONSTANT: dict[int, tuple[np.ndarray, Any]] = {}
+_CONSTANT_MAX = 256
+
+
+def _constant(a: np.ndarray) -> bool:
+    """Whether ``a`` is a constant covariance: a read-only float64 array that owns its data (a task's or a
+    prior's validated ``Σ``, built once: the library marks them read-only; a per-step array is writeable)."""
+    return a.__class__ is np.ndarray and a.base is None and not a.flags.writeable
+
+
+def _cached(a: np.ndarray, compute: Any) -> Any:
+    """``compute(a)``, once per constant ``a`` (:func:`_constant`; the same LAPACK calls on the same numbers give
+    the same bits, so a cached factor is the one a new call would compute); every call for any other array."""
+    if not _constant(a):
+        return compute(a)
+    hit = _CONSTANT.get(id(a))
+    if hit is not None and hit[0] is a:
+        return hit[1]
+    value = compute(a)
+    if len(_CONSTANT) >= _CONSTANT_MAX:
+        _CONSTANT.clear()
+    _CONSTANT[id(a)] = (a, value)
+    return value
+
+
+def _prior_precision(cov: np.ndarray) -> np.ndarray:
+    """``Σq⁻¹`` (:func:`wbc.linalg.spd_inverse`), read-only: the caller adds to a copy."""
+    H = spd_inverse(cov, "qp: the prior covariance Σq",
+                    "Eq. 13 needs Σq⁻¹ — use the 'bayes' or 'strict' backend for a singular prior")
+    H.flags.writeable = False
+    return H
+
+
+def _cov_factor(S: np.ndarray) -> tuple[np.ndarray, int, float, float, int]:
+    """``(L, info, |S|₁, rc, info_c)``: the Cholesky factor of ``S`` and LAPACK's reciprocal condition estimate."""
+    L, info = _dpotrf(S, lower=1, clean=1)
+    if info != 0:
+        return L, info, 0.0, 0.0, -1
+    norm1 = _dlange("1", S)
+    rc, info_c = _dpocon(L, norm1, uplo="L")
+    return L, info, norm1, rc, info_c
+
 #: Relative singular-value cut-off when compressing equality rows (of one task's own ``σ_max``).
 EQ_RANK_RTOL = 1e-10
 #: A direction of a task's equality rows that keeps less than this fraction of its singular value
@@ -217,10 +260,7 @@ class QPSolver(Solver):
         eq_rtol = float(cfg["eq_rtol"])
 
         # Eq. 13: H = Σq⁻¹ + Σ_i A_iᵀ Σx_i⁻¹ A_i,  f = −Σq⁻¹ μ_q − Σ_i A_iᵀ Σx_i⁻¹ b_i
-        H = spd_inverse(
-            prior.cov, "qp: the prior covariance Σq",
-            "Eq. 13 needs Σq⁻¹ — use the 'bayes' or 'strict' backend for a singular prior",
-        )
+        H = _cached(prior.cov, _prior_precision).copy()  # a constant prior covariance is inverted once
         f = -(H @ prior.mean)
         eq_blocks: list[tuple[np.ndarray, np.ndarray]] = []
         eq_names: list[str] = []
@@ -367,10 +407,8 @@ def _whiten(
     S = c.cov
     m, n = c.A.shape
     spread = float(np.vdot(c.A, c.A)) * prior_scale
-    L, info = _dpotrf(S, lower=1, clean=1)
+    L, info, norm1, rc, info_c = _cached(S, _cov_factor)  # a constant Σx is factored once
     if info == 0:
-        norm1 = _dlange("1", S)
-        rc, info_c = _dpocon(L, norm1, uplo="L")
         # rc · |S|₁ estimates λ_min(S) (within a factor m)
         if info_c == 0 and rc > eq_rtol and rc * norm1 > SPREAD_RTOL * spread:
             Ab = np.empty((m, n + 1))
