@@ -70,6 +70,18 @@ from .controller import ControlStep, WholeBodyController
 from .errors import ConfigError, InputError, WbcError
 from .health import POLICIES, HealthMonitor, HealthRecord, Tolerances
 
+_INF = float("inf")
+
+
+def _finite(x: Any) -> bool:
+    """Whether every entry of ``x`` is finite: ``x·x`` for a float64 vector (NaN or inf make it so; an entry
+    beyond ~1e154 overflows it, and the full test decides), ``np.isfinite`` otherwise."""
+    if x.__class__ is np.ndarray and x.dtype == np.float64 and x.ndim == 1:
+        s = x @ x
+        if s < _INF:
+            return True
+    return bool(np.isfinite(x).all())
+
 
 class Plant(Protocol):
     """What the loop needs from a simulated (or real) plant.
@@ -261,7 +273,7 @@ def run(controller: WholeBodyController, plant: Plant, q0: Any, qd0: Any | None,
         try:
             step = controller.step(q, qd, t)
             command = step.u if torque else step.qdd
-            if not np.isfinite(command).all():
+            if not _finite(command):
                 raise WbcError(f"the controller produced a non-finite {'torque' if torque else 'acceleration'}")
             read_tasks = sink is not None or k % task_every == 0
             errors = task_errors(controller, q, qd, t) if read_tasks else None
@@ -287,7 +299,7 @@ def run(controller: WholeBodyController, plant: Plant, q0: Any, qd0: Any | None,
         applied = plant.applied_torque
         if sink is not None:
             record_step(sink, step, q, qd, controller, applied, errors)
-        if not (np.isfinite(q_next).all() and np.isfinite(qd_next).all()):
+        if not (_finite(q_next) and _finite(qd_next)):
             ok, reason = False, f"the plant state became non-finite at t = {t0 + (k + 1) * dt:.4f} s (after step {k})"
             break
         q, qd = q_next, qd_next

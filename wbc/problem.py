@@ -88,12 +88,16 @@ class Limits:
         fewer operations: it runs at every control step."""
         if x.shape[0] == 0:
             return True
-        tol = rtol * (1.0 + float(abs(x).max()))
-        if self.lb is not None and float((self.lb - x).max()) > tol:
+        # np.maximum.reduce is ndarray.max without numpy's Python wrapper (the same reduction)
+        tol = rtol * (1.0 + _max(_abs(x)))
+        if self.lb is not None and _max(self.lb - x) > tol:
             return False
-        if self.ub is not None and float((x - self.ub).max()) > tol:
+        if self.ub is not None and _max(x - self.ub) > tol:
             return False
-        return self.G is None or self.G.shape[0] == 0 or float((self.G @ x - self.h).max()) <= tol
+        return self.G is None or self.G.shape[0] == 0 or _max(self.G @ x - self.h) <= tol
+
+
+_max, _abs = np.maximum.reduce, np.absolute
 
 
 def _bound(x: ArrayLike | None, name: str, n: int, fill: float) -> np.ndarray | None:
