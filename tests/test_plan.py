@@ -197,3 +197,30 @@ def test_qp_constant_covariance_factors_cached_give_the_same_bits():
         _same(ctrl.step(q, qd, t), fresh)
     writeable = np.eye(3)
     assert qp_module._cached(writeable, lambda a: object()) is not qp_module._cached(writeable, lambda a: object())
+
+
+class _ProtocolRobot:
+    """A robot with the protocol's methods only (no ``frame_pass``, ``frame_state``, ``update``,
+    ``inverse_dynamics``): the plan reads its frames one method at a time."""
+
+    _names = ("name", "nq", "nv", "frames", "joint_names", "frame_position", "frame_rotation", "frame_jacobian",
+              "frame_jdot_qd", "com_position", "com_jacobian", "com_jdot_qd", "mass_matrix", "nonlinear_effects",
+              "position_limits", "velocity_limits", "torque_limits", "frame_id", "neutral")
+
+    def __init__(self, robot):
+        self._robot = robot
+
+    def __getattr__(self, name):
+        if name not in self._names:
+            raise AttributeError(name)
+        return getattr(self._robot, name)
+
+
+def test_a_robot_without_frame_pass_takes_the_plan_through_the_protocol():
+    robot = _ProtocolRobot(robots.load("kuka_iiwa"))
+    for solver in (("bayes", {}), ("hqp", {})):
+        for limits in (False, True):
+            ctrl = _controller(robot, solver, limits)
+            assert ctrl.plan.all_compiled and not ctrl.plan.kinematics
+            for q, qd, t in _states(robot, 3, 7):
+                _same(*_planned_and_general(ctrl, q, qd, t))
