@@ -40,7 +40,7 @@ import tempfile
 import xml.etree.ElementTree as ET
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Union
+from typing import Any, Union
 
 import numpy as np
 import pinocchio as pin
@@ -324,6 +324,39 @@ class PinocchioRobot:
         data = self._vel_pass(self._q(q), self._qd(qd))
         # .vector is a view into a temporary Motion: copy it before the temporary goes
         return np.array(pin.getFrameClassicalAcceleration(self.model, data, fid, _LWA).vector)
+
+    def frame_pass(self, frames: Sequence[str]) -> Any:
+        """A compiled kinematic pass over ``frames`` (optional in the protocol; the controller's plan uses it,
+        :mod:`wbc.plan`): returns ``(run, rnea)``.  ``run(q, qd)`` gives, per frame in the order given,
+        ``(placement, J, acceleration)``: ``placement.translation`` is the frame's position,
+        ``acceleration.vector`` its drift ``J̇ q̇`` (pinocchio objects, read before the next pass: the
+        placement is the pass's own), ``J`` a fresh (6, nv) array — the numbers of :meth:`frame_state`,
+        from the same pinocchio calls, bit for bit.  ``rnea(q, qd, qdd)`` is :meth:`inverse_dynamics`.
+
+        The pass runs on the robot's own kinematic ``Data`` and leaves it as :meth:`update` would (its cache
+        keys set: a later ``frame_position``, ``frame_jacobian``, … at the same state is a cache hit, and the
+        same numbers).  It trusts its input: ``q`` (nq,), ``qd`` (nv,) float64 arrays, finite, checked by the
+        caller; the controller's plan checks them first."""
+        model = self.model
+        data = self._data_kin
+        dyn = self._data_misc
+        fids = tuple(self.frame_id(f) for f in frames)
+        zero = self._zero_v
+        fk, jac, place = pin.forwardKinematics, pin.computeJointJacobians, pin.updateFramePlacement
+        getJ, getA = pin.getFrameJacobian, pin.getFrameClassicalAcceleration
+
+        def run(q: np.ndarray, qd: np.ndarray) -> list[tuple[Any, np.ndarray, Any]]:
+            # _vel_pass for a new q: forwardKinematics(q, q̇, 0), then the joint Jacobians from its placements
+            fk(model, data, q, qd, zero)
+            jac(model, data)
+            kq = self._k_kin = q.tobytes()
+            self._k_vel = kq + qd.tobytes()
+            return [(place(model, data, f), getJ(model, data, f, _LWA), getA(model, data, f, _LWA)) for f in fids]
+
+        def rnea(q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
+            return pin.rnea(model, dyn, q, qd, qdd).copy()
+
+        return run, rnea
 
     def frame_velocity(self, q: np.ndarray, qd: np.ndarray, frame: str) -> np.ndarray:
         """(6,) [linear m/s; angular rad/s] velocity of ``frame``, world-aligned (= J qd)."""
