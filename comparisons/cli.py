@@ -5,6 +5,7 @@
     wbc compare EXPERIMENT [--solver NAME] [--config FILE] [--trials N] [--seed S] [--smoke]
                            [--out DIR] [--json FILE] [--overwrite] [--workers N]
                            [--seeds N] [--executor process|ray] [--address ADDR] [--robot NAME]
+                           [--sensitivity [FIELD ...]]     rule P4's sweeps instead of one run
     wbc compare all [...]            every experiment
     wbc compare --list               the experiments
     wbc compare EXPERIMENT --view    ... then trial 0's rollouts replayed in the browser (meshcat)
@@ -19,6 +20,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import sys
 from pathlib import Path
@@ -82,6 +84,8 @@ def _compare(args: argparse.Namespace) -> int:
         overrides = {**overrides, "robot": _check_robot(args.robot, names)}  # --robot wins over the file
     if args.seeds is not None:
         _check_seeds_robot(overrides.get("robot"))
+    if args.sensitivity is not None:
+        return _sensitivity(args, names, solver=solver, overrides=overrides, seed=seed, out=out, json_path=json_path)
     if args.seeds is None:
         plans = [plan_experiment(name, solver=solver, overrides=overrides, trials=args.trials, seed=seed,
                                  smoke=args.smoke) for name in names]  # every setting checked before the first trial
@@ -91,20 +95,67 @@ def _compare(args: argparse.Namespace) -> int:
     check_executor(args.executor, args.address)
     if out is None:
         out = new_run_dir(args.experiment)
-    for plan in plans:
-        try:
-            r = execute(plan, out=out, json_path=json_path, workers=args.workers, executor=args.executor,
-                        address=args.address)
-        except KeyboardInterrupt:
-            print(f"wbc: {plan.name} stopped; its finished trials are in {out / (plan.name + '.incomplete.json')}",
-                  file=sys.stderr)
-            raise
-        print(r["report"])
-        print(f"\n[{plan.name}: {r['timing']['wall_s']:.1f} s wall; results in {out}/]\n")
+    with _one_ray(args):  # 'all' on Ray: one Ray for every experiment, not one started and stopped per experiment
+        for plan in plans:
+            try:
+                r = execute(plan, out=out, json_path=json_path, workers=args.workers, executor=args.executor,
+                            address=args.address)
+            except KeyboardInterrupt:
+                print(f"wbc: {plan.name} stopped; its finished trials are in "
+                      f"{out / (plan.name + '.incomplete.json')}", file=sys.stderr)
+                raise
+            print(r["report"])
+            print(f"\n[{plan.name}: {r['timing']['wall_s']:.1f} s wall; results in {out}/]\n")
     if args.view:
         from .viewing import view_trial
 
         view_trial(plans[0], r["trials"][0], out, html=args.html, open=args.open)
+    return 0
+
+
+def _one_ray(args: argparse.Namespace) -> Any:
+    """With ``--executor ray``, one Ray session for every run of the command (:func:`comparisons.cluster.session`:
+    a local Ray of ``--workers`` CPUs, or the cluster at ``--address``); otherwise nothing."""
+    from contextlib import nullcontext
+
+    if args.executor != "ray":
+        return nullcontext()
+    from .cluster import session
+
+    return session(args.workers or (os.cpu_count() or 1), args.address)
+
+
+def _sensitivity(args: argparse.Namespace, names: list[str], *, solver: Any, overrides: dict[str, Any], seed: int,
+                 out: Path | None, json_path: Path | None) -> int:
+    """``--sensitivity [FIELD ...]``: rule P4's sweeps (:mod:`comparisons.sensitivity`), every one checked before
+    the first trial; with ``all``, every experiment that declares a sweep (the others named and skipped)."""
+    from wbc.errors import ConfigError
+
+    from .outdir import new_run_dir
+    from .runner import check_executor
+    from .sensitivity import declared, execute_sensitivity, plan_sensitivity
+
+    if args.experiment == "all":
+        if args.sensitivity:
+            raise ConfigError("--sensitivity FIELD names one experiment's settings: with 'all', give no field "
+                              "(every declared sweep of every experiment runs)")
+        skipped = [n for n in names if not declared(n)]
+        names = [n for n in names if declared(n)]
+        if skipped:
+            print(f"wbc: no sensitivity sweep declared by: {', '.join(skipped)} (skipped)", file=sys.stderr)
+        if not names:
+            raise ConfigError("no experiment declares a sensitivity sweep")
+    plans = [plan_sensitivity(n, args.sensitivity or None, solver=solver, overrides=overrides, trials=args.trials,
+                              seed=seed, smoke=args.smoke, seeds=args.seeds) for n in names]
+    check_executor(args.executor, args.address)
+    if out is None:
+        out = new_run_dir(f"{args.experiment}-sensitivity")
+    with _one_ray(args):
+        for plan in plans:
+            r = execute_sensitivity(plan, out=out, json_path=json_path, workers=args.workers, executor=args.executor,
+                                    address=args.address)
+            print(r["report"])
+            print(f"\n[{plan.name} sensitivity: {r['timing']['wall_s']:.1f} s wall; results in {out}/]\n")
     return 0
 
 
@@ -184,6 +235,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="where trials run: local processes (default) or Ray tasks (needs the ray extra)")
     c.add_argument("--address", metavar="ADDR", help="with --executor ray: join the Ray cluster at ADDR "
                    "(HOST:PORT or 'auto') instead of starting a local Ray")
+    c.add_argument("--sensitivity", nargs="*", metavar="FIELD", help="rule P4: run the experiment once per "
+                   "value of each FIELD (default: every sweep it declares), the others at the protocol's values, "
+                   "and report its headline figures against each (docs/experiments.md, 'Sensitivity sweeps')")
     c.add_argument("--view", action="store_true", help="when done, rerun trial 0 in this process, save its "
                    "rollouts under OUT/rollouts/ and replay them in the browser (meshcat; docs/viewer.md)")
     c.add_argument("--html", metavar="FILE", help="with --view: also write the replay as a standalone HTML page")
@@ -225,6 +279,8 @@ def _output_problem(args: argparse.Namespace) -> str | None:
         return None
     if args.view and args.experiment == "all":
         return "--view replays one experiment's trial: give one experiment, not 'all'"
+    if args.view and args.sensitivity is not None:
+        return "--view replays trial 0 of a plain run: leave out --sensitivity"
     if args.view and args.seeds is not None:
         return "--view replays trial 0 of a plain run: leave out --seeds (then trial 0 is seed 0's)"
     if (args.html is not None or args.open) and not args.view:

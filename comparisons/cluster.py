@@ -12,12 +12,14 @@ process-pool worker runs (:func:`comparisons.runner._run_trial`) on the same
 arguments, so the results are the same to the bit; they are yielded as they
 finish, and when the caller stops early (interrupted, failed) the tasks
 still pending are cancelled.  A failing trial raises its own exception
-again (not Ray's wrapper), as the process pool does.
+again (not Ray's wrapper), as the process pool does.  Several runs in a row (``wbc compare all``, a
+sensitivity sweep) share one Ray through :func:`session`.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from typing import Any
 
 from wbc.errors import ConfigError
@@ -36,6 +38,33 @@ def import_ray() -> Any:
     return ray
 
 
+def _init(ray: Any, workers: int, address: str | None) -> None:
+    """Start a local Ray of ``workers`` CPUs (``address`` None) or join the cluster at ``address``."""
+    try:
+        if address is None:
+            ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
+        else:
+            ray.init(address=address, log_to_driver=False)
+    except ConnectionError as e:
+        raise ConfigError(f"--address {address}: no Ray cluster reached ({e})") from None
+
+
+@contextmanager
+def session(workers: int, address: str | None = None) -> Iterator[None]:
+    """One Ray for several runs (``wbc compare all``, a sensitivity sweep): started or joined on entry, as
+    :func:`ray_trials` would, and shut down on exit; the runs inside reuse it instead of starting a Ray each.
+    Does nothing when Ray is already initialised (the caller's Ray stays the caller's)."""
+    ray = import_ray()
+    if ray.is_initialized():
+        yield
+        return
+    _init(ray, workers, address)
+    try:
+        yield
+    finally:
+        ray.shutdown()
+
+
 def _task(run: Callable[[Any], Any], job: Any) -> Any:
     """One trial in a Ray worker: the peer backends registered first (as a pool worker's initializer does)."""
     from .peers import register_peers
@@ -50,13 +79,7 @@ def ray_trials(run: Callable[[Any], tuple[Any, dict[str, Any], float]], jobs: Se
     ray = import_ray()
     started = not ray.is_initialized()
     if started:
-        try:
-            if address is None:
-                ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
-            else:
-                ray.init(address=address, log_to_driver=False)
-        except ConnectionError as e:
-            raise ConfigError(f"--address {address}: no Ray cluster reached ({e})") from None
+        _init(ray, workers, address)
     try:
         remote = ray.remote(num_cpus=1, max_retries=0)(_task)
         pending = {remote.remote(run, job): job for job in jobs}

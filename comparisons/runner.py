@@ -188,15 +188,25 @@ def _worker_init() -> None:
     register_peers()
 
 
-#: One trial to run: ``(key, experiment name, index, seed, settings, solver)``; the key is the trial's index,
-#: or ``(seed number, index)`` in a run with ``--seeds``.
-Job = tuple[Any, str, int, int, Settings, SolverConfig]
+#: One trial to run: ``(key, experiment name, index, seed, settings, solver, (module, class))``; the key is the
+#: trial's index, ``(seed number, index)`` in a run with ``--seeds``, with the value's number in front in a
+#: sensitivity sweep (:mod:`comparisons.sensitivity`); the last entry is the experiment's registry entry, so
+#: that a worker that did not inherit this process's registry (a Ray worker) finds the same class.
+Job = tuple[Any, str, int, int, Settings, SolverConfig, tuple[str, str]]
+
+
+def _load(where: tuple[str, str]) -> Experiment:
+    """The experiment class at ``(module, class)``, instantiated."""
+    from importlib import import_module
+
+    module, cls = where
+    return getattr(import_module(module), cls)()
 
 
 def _run_trial(job: Job) -> tuple[Any, dict[str, Any], float]:
     """``(key, trial, seconds)`` of one job; the same function in this process, a pool's worker or a Ray task."""
-    key, name, index, seed, settings, solver = job
-    exp = registry.get(name)
+    key, name, index, seed, settings, solver, where = job
+    exp = _load(where)
     t0 = time.perf_counter()
     with blas_threads(1):  # small matrices: a second BLAS thread only spin-waits (wbc.blas)
         out = exp.trial(index, seed, settings, solver)
@@ -255,8 +265,21 @@ def _dumps(x: Any, indent: int | None = 2) -> str:
 
 def _jobs(plan: Plan, group: int | None = None) -> list[Job]:
     """The plan's trials as jobs, keyed by index (or by ``(group, index)``)."""
-    return [(i if group is None else (group, i), plan.name, i, s, plan.settings, plan.solver)
+    where = registry.EXPERIMENTS[plan.name]
+    return [(i if group is None else (group, i), plan.name, i, s, plan.settings, plan.solver, where)
             for i, s in enumerate(plan.seeds)]
+
+
+def plan_jobs(plan: Plan | SeedsPlan) -> list[Job]:
+    """Every trial of a plan as a job: keyed by index, or by ``(seed number, index)`` with ``--seeds``."""
+    if isinstance(plan, SeedsPlan):
+        return [job for g, p in enumerate(plan.groups) for job in _jobs(p, g)]
+    return _jobs(plan)
+
+
+def plan_settings_json(plan: Plan | SeedsPlan) -> dict[str, Any]:
+    """The ``settings`` entry of a plan's JSON."""
+    return _seeds_settings_json(plan) if isinstance(plan, SeedsPlan) else _settings_json(plan)
 
 
 def _trials(jobs: Sequence[Job], workers: int, executor: Executor = "process",
@@ -339,38 +362,49 @@ def execute(plan: Plan | SeedsPlan, *, out: Path | None = None, json_path: Path 
     a local Ray of ``workers`` CPUs, or on the cluster at ``address``: :mod:`comparisons.cluster`); the
     JSON is the same to the bit whichever runs the trials, timing aside.
     """
-    exp = plan.experiment
     workers = (os.cpu_count() or 1) if workers is None else _count(workers, "workers", 1)
     executor, address = check_executor(executor, address)
-    if isinstance(plan, SeedsPlan):
-        return _execute_seeds(plan, exp, out=out, json_path=json_path, workers=workers, progress=progress,
-                              executor=executor, address=address)
-    n = len(plan.seeds)
-    settings_json = _settings_json(plan)
     partial = out / f"{plan.name}.incomplete.json" if out is not None else None
     t0 = time.perf_counter()
-    done, seconds = _run_jobs(plan.name, _jobs(plan), workers=workers, executor=executor, address=address,
-                              partial=partial, settings_json=settings_json, progress=progress)
-    trials_out = [done[i] for i in range(n)]
-    trial_time = [seconds[i] for i in range(n)]
-    figures = exp.summarize(trials_out, plan.settings)
-    wall = time.perf_counter() - t0
-    result: dict[str, Any] = {
-        "experiment": plan.name,
-        "section": exp.section,
-        "figures": figures,
-        "trials": trials_out,
-        "settings": settings_json,
-        "timing": _timing(wall, trial_time, workers, executor, address),
-    }
-    report = _with_limits(exp, plan.settings, exp.report(figures, plan.settings, plan.solver))
+    done, seconds = _run_jobs(plan.name, plan_jobs(plan), workers=workers, executor=executor, address=address,
+                              partial=partial, settings_json=plan_settings_json(plan), progress=progress)
+    result, report, plots, trial_time = assemble(plan, done, seconds)
+    result["timing"] = _timing(time.perf_counter() - t0, trial_time, workers, executor, address)
     if out is not None:
-        _write_results(exp, plan.name, plan.settings, result, report, out)
+        _write_results(plan.experiment, plan.name, _first(plan).settings, result, report, out, plots=plots)
         partial.unlink()
     if json_path is not None:
         write_atomic(json_path, _dumps(result))
     result["report"] = report
     return result
+
+
+def _first(plan: Plan | SeedsPlan) -> Plan:
+    return plan.groups[0] if isinstance(plan, SeedsPlan) else plan
+
+
+def assemble(plan: Plan | SeedsPlan, done: Mapping[Any, dict[str, Any]], seconds: Mapping[Any, float]
+             ) -> tuple[dict[str, Any], str, tuple[Any, Any, Settings] | None, list[Any]]:
+    """A plan's result from its finished trials (keyed as :func:`plan_jobs` keys them): ``(result, report,
+    plots, trial seconds)``; ``result["timing"]`` is left None for the caller, ``plots`` is what
+    :meth:`Experiment.plots` draws (None: the result's own figures and trials)."""
+    exp = plan.experiment
+    if isinstance(plan, SeedsPlan):
+        return _assemble_seeds(plan, exp, done, seconds)
+    n = len(plan.seeds)
+    trials_out = [done[i] for i in range(n)]
+    trial_time = [seconds[i] for i in range(n)]
+    figures = exp.summarize(trials_out, plan.settings)
+    result: dict[str, Any] = {
+        "experiment": plan.name,
+        "section": exp.section,
+        "figures": figures,
+        "trials": trials_out,
+        "settings": _settings_json(plan),
+        "timing": None,
+    }
+    report = _with_limits(exp, plan.settings, exp.report(figures, plan.settings, plan.solver))
+    return result, report, None, trial_time
 
 
 def _timing(wall: float, trial_time: list[Any], workers: int, executor: Executor, address: str | None
@@ -383,17 +417,11 @@ def _timing(wall: float, trial_time: list[Any], workers: int, executor: Executor
     return timing
 
 
-def _execute_seeds(plan: SeedsPlan, exp: Experiment, *, out: Path | None, json_path: Path | None, workers: int,
-                   progress: bool | None, executor: Executor, address: str | None) -> dict[str, Any]:
-    """Run every seed's trials in one pool (or on Ray), then each seed's figures and their aggregate."""
+def _assemble_seeds(plan: SeedsPlan, exp: Experiment, done: Mapping[Any, dict[str, Any]],
+                    seconds: Mapping[Any, float]) -> tuple[dict[str, Any], str, tuple[Any, Any, Settings], list[Any]]:
+    """Each seed's figures and their aggregate (:func:`assemble` of a run with ``--seeds``)."""
     from . import seeds as sd
 
-    settings_json = _seeds_settings_json(plan)
-    partial = out / f"{plan.name}.incomplete.json" if out is not None else None
-    jobs = [job for g, p in enumerate(plan.groups) for job in _jobs(p, g)]
-    t0 = time.perf_counter()
-    done, seconds = _run_jobs(plan.name, jobs, workers=workers, executor=executor, address=address,
-                              partial=partial, settings_json=settings_json, progress=progress)
     groups = [[done[(g, i)] for i in range(len(p.seeds))] for g, p in enumerate(plan.groups)]
     trial_time = [[seconds[(g, i)] for i in range(len(p.seeds))] for g, p in enumerate(plan.groups)]
     entries: list[dict[str, Any]] = []
@@ -414,15 +442,14 @@ def _execute_seeds(plan: SeedsPlan, exp: Experiment, *, out: Path | None, json_p
         which = (f"The experiment's own report of seed 0 ({plan.by} = {getattr(p0.settings, plan.by)}, the "
                  "run without --seeds)")
     figures = sd.aggregate([e["figures"] for e in entries])
-    wall = time.perf_counter() - t0
     result: dict[str, Any] = {
         "experiment": plan.name,
         "section": exp.section,
         "figures": figures,
         "seeds": entries,
         **({"pooled": pooled} if pooled is not None else {}),
-        "settings": settings_json,
-        "timing": _timing(wall, trial_time, workers, executor, address),
+        "settings": _seeds_settings_json(plan),
+        "timing": None,
     }
     own = exp.report(shown, shown_settings, plan.groups[0].solver)
     report = "\n".join([
@@ -432,14 +459,7 @@ def _execute_seeds(plan: SeedsPlan, exp: Experiment, *, out: Path | None, json_p
         *sd.table(figures), "",
         f"## {which}", "",
         "\n".join("#" + line if line.startswith("#") else line for line in own.splitlines())])
-    if out is not None:
-        _write_results(exp, plan.name, plan.groups[0].settings, result, report, out,
-                       plots=(shown, shown_trials, shown_settings))
-        partial.unlink()
-    if json_path is not None:
-        write_atomic(json_path, _dumps(result))
-    result["report"] = report
-    return result
+    return result, report, (shown, shown_trials, shown_settings), trial_time
 
 
 def _write_results(exp: Experiment, name: str, settings: Settings, result: dict[str, Any], report: str, out: Path,

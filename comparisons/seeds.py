@@ -104,12 +104,20 @@ def pooled(per_seed: Sequence[Any]) -> dict[str, Any]:
     """Rule P3 across seeds: the :func:`~comparisons.experiments.common.hierarchical_bootstrap` of the seeds'
     :func:`~comparisons.experiments.common.headline` figures (seeds resampled, then reproductions within each),
     ``{"mean", "ci95", "n", "groups", "per_seed"}``: ``mean`` the pooled mean over every reproduction, ``n``
-    their number, ``groups`` the seeds that have one, ``per_seed`` each seed's own mean (None where missing)."""
+    their number, ``groups`` the seeds that have one, ``per_seed`` each seed's own mean (None where missing);
+    paired differences (:func:`~comparisons.experiments.common.paired_difference`) also get the pooled
+    ``median`` and the ``verdict`` of the pooled interval."""
     from .experiments.common import hierarchical_bootstrap
 
     groups = [[v for v in x[_SAMPLES] if v is not None] if x is not None else [] for x in per_seed]
     out = hierarchical_bootstrap(groups)
     out["per_seed"] = [None if x is None else x.get("mean") for x in per_seed]
+    if all("verdict" in x for x in per_seed if x is not None):  # paired differences: the verdict, pooled
+        from .experiments.common import verdict
+
+        flat = [v for g in groups for v in g]
+        out["median"] = float(np.median(flat)) if flat else None
+        out["verdict"] = verdict(out["ci95"])
     return out
 
 

@@ -247,17 +247,25 @@ def hierarchical_bootstrap(groups: Sequence[Sequence[float]], *, resamples: int 
 def paired_difference(a: Sequence[Sequence[float]], b: Sequence[Sequence[float]], **kw: Any) -> dict[str, Any]:
     """Rule P3's paired comparison: :func:`hierarchical_bootstrap` of ``a − b`` reproduction by reproduction
     (the same seeds, the same goals, in the same order), plus ``"median"`` of the differences and ``"verdict"``: ``"larger"`` / ``"smaller"``
-    where the interval excludes zero, ``"not distinguishable"`` otherwise."""
+    where the interval excludes zero, ``"not distinguishable"`` otherwise (:func:`verdict`); ``"samples"``: the
+    differences, in order (non-finite ones as None), so that :func:`comparisons.seeds.aggregate` pools a paired
+    difference across seeds as it pools a :func:`headline` figure, and gives its verdict again."""
     if len(a) != len(b) or any(len(x) != len(y) for x, y in zip(a, b)):
         raise ValueError("paired_difference: a and b must hold the same seeds and reproductions")
     diff = [[float(x) - float(y) for x, y in zip(ga, gb)] for ga, gb in zip(a, b)]
     out = hierarchical_bootstrap(diff, **kw)
     flat = [d for g in diff for d in g if math.isfinite(d)]
     out["median"] = float(np.median(flat)) if flat else None
-    ci = out["ci95"]
-    out["verdict"] = ("not distinguishable" if ci is None or ci[0] <= 0.0 <= ci[1]
-                      else "larger" if ci[0] > 0.0 else "smaller")
+    out["verdict"] = verdict(out["ci95"])
+    out["samples"] = [d if math.isfinite(d) else None for g in diff for d in g]  # pooled across --seeds
     return out
+
+
+def verdict(ci: Sequence[float] | None) -> str:
+    """Rule P3's reading of a difference's 95 % interval: ``"larger"`` / ``"smaller"`` where it excludes zero,
+    ``"not distinguishable"`` otherwise (or without an interval)."""
+    return ("not distinguishable" if ci is None or ci[0] <= 0.0 <= ci[1]
+            else "larger" if ci[0] > 0.0 else "smaller")
 
 
 def headline(values: Sequence[float], *, rate: bool = False) -> dict[str, Any]:

@@ -116,20 +116,46 @@ def test_a_missing_ray_is_a_clear_error(monkeypatch):
         import_ray()
 
 
-def test_a_local_ray_gives_the_json_of_the_process_pool_to_the_bit():
+def test_a_local_ray_gives_the_json_of_the_process_pool_to_the_bit(monkeypatch, tmp_path):
     """data-efficiency at smoke size with one demonstration count and a 40 ms period for the demonstrations'
     IK and the reproductions (the cheapest experiment: 3 s a trial here against 6.5 s at the smoke size's
     20 ms, with sane figures, ours −0.0097 m² against the smoke size's −0.0074), two demonstration seeds:
-    once in a pool of two processes, once as tasks of a local Ray of two CPUs started and stopped by the run."""
+    once in a pool of two processes, once as tasks of a local Ray of two CPUs.  Then, on the same Ray (one
+    ``cluster.session``, as ``wbc compare all --executor ray`` holds one), the command line's
+    ``wbc compare all --seeds 2`` and ``wbc compare all --sensitivity --seeds 2`` over the tiny experiments
+    (tests/comparisons/seedy.py, sweepy.py): every JSON file equals the process pool's, timing aside."""
     ray = pytest.importorskip("ray")
+    from comparisons.cluster import session
+
     coarse = {"demos": [1], "dt": 0.04, "record_dt": 0.04, "ik_dt": 0.04}
     kw = dict(seeds=2, smoke=True, overrides=coarse, workers=2, progress=False)
     pool = run_experiment("data-efficiency", **kw)
-    on_ray = run_experiment("data-efficiency", executor="ray", **kw)
-    assert not ray.is_initialized()  # the run's own Ray is shut down
-    assert on_ray["timing"]["executor"] == "ray"
-    assert without_timing(on_ray) == without_timing(pool)
+    tiny = {"seedy": ("tests.comparisons.seedy", "Seedy"), "seedy-trials": ("tests.comparisons.seedy", "SeedyTrials"),
+            "sweepy": ("tests.comparisons.sweepy", "Sweepy")}
+    commands = {"all": ["compare", "all", "--seeds", "2", "--workers", "2"],
+                "sweeps": ["compare", "all", "--sensitivity", "--seeds", "2", "--workers", "2"]}
+
+    def run_all(executor: str) -> dict[str, str]:
+        with monkeypatch.context() as m:
+            m.setattr(registry, "EXPERIMENTS", tiny)
+            for what, argv in commands.items():
+                assert main([*argv, "--executor", executor, "--out", str(tmp_path / f"{what}-{executor}")]) == 0
+        files = sorted(tmp_path.glob(f"*-{executor}/*.json"))
+        return {f"{f.parent.name.rsplit('-', 1)[0]}/{f.name}": without_timing(json.loads(f.read_text()))
+                for f in files}
+
+    by_pool = run_all("process")
+    with session(2):
+        on_ray = run_all("ray")
+        de_ray = run_experiment("data-efficiency", executor="ray", **kw)
+        assert ray.is_initialized()  # the runs used the session's Ray and left it running
+    assert not ray.is_initialized()  # the session's Ray is shut down
+    assert de_ray["timing"]["executor"] == "ray"
+    assert without_timing(de_ray) == without_timing(pool)
     assert pool["seeds"][0]["figures"] != pool["seeds"][1]["figures"]
+    assert set(by_pool) == {"all/seedy.json", "all/seedy-trials.json", "sweeps/sweepy.sensitivity.json"}
+    assert on_ray == by_pool
+    assert json.loads(on_ray["sweeps/sweepy.sensitivity.json"])["sensitivity"]["gain"][1]["default"]
 
 
 def test_every_experiment_plans_its_seeds_on_the_setting_it_names():
