@@ -237,7 +237,7 @@ def build_parser() -> argparse.ArgumentParser:
                    "(HOST:PORT or 'auto') instead of starting a local Ray")
     c.add_argument("--sensitivity", nargs="*", metavar="FIELD", help="rule P4: run the experiment once per "
                    "value of each FIELD (default: every sweep it declares), the others at the protocol's values, "
-                   "and report its headline figures against each (docs/experiments.md, 'Sensitivity sweeps')")
+                   "and report its headline figures against each (docs/protocol.md, 'How P4 is run')")
     c.add_argument("--view", action="store_true", help="when done, rerun trial 0 in this process, save its "
                    "rollouts under OUT/rollouts/ and replay them in the browser (meshcat; docs/viewer.md)")
     c.add_argument("--html", metavar="FILE", help="with --view: also write the replay as a standalone HTML page")

@@ -84,9 +84,13 @@ class Headline:
         if m is None or not m["path"].strip("/ "):
             raise ConfigError(f"experiment {experiment!r}: headline entry {text!r} is not 'PATH', 'PATH > X' or "
                               "'PATH < X'")
-        x = None if m["x"] is None else float(m["x"])
+        try:
+            x = None if m["x"] is None else float(m["x"])
+        except ValueError:
+            x = math.nan
         if x is not None and not math.isfinite(x):
-            raise ConfigError(f"experiment {experiment!r}: headline entry {text!r}: the threshold must be finite")
+            raise ConfigError(f"experiment {experiment!r}: headline entry {text!r}: the threshold must be a finite "
+                              "number")
         return cls(m["path"].strip("/ "), m["op"], x)
 
 

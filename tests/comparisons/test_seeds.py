@@ -201,3 +201,19 @@ def test_a_headline_keeps_non_finite_reproductions_as_gaps_and_a_rate_refuses_ot
     with pytest.raises(ValueError, match="0/1"):
         headline([0.5, 1.0], rate=True)
     json.dumps(h)  # the JSON holds it as it is
+
+
+def test_a_paired_difference_over_seeds_is_pooled_by_the_bootstrap_of_its_differences_with_its_verdict():
+    """Each seed's ``paired_difference`` keeps its differences; across seeds they are pooled as a headline
+    figure is (seeds, then reproductions), and the verdict is read again from the pooled interval."""
+    from comparisons.experiments.common import hierarchical_bootstrap, paired_difference
+
+    rng = np.random.default_rng(5)
+    base = [list(rng.normal(size=5)) for _ in range(4)]
+    other = [[x + 0.3 + 0.05 * rng.normal() for x in g] for g in base]
+    per_seed = [{"d": paired_difference([o], [b])} for o, b in zip(other, base)]
+    agg = seeds.aggregate(per_seed)["d"]
+    diffs = [[o - b for o, b in zip(og, bg)] for og, bg in zip(other, base)]
+    assert agg["ci95"] == hierarchical_bootstrap(diffs)["ci95"] and agg["n"] == 20 and agg["groups"] == 4
+    assert agg["verdict"] == "larger" and agg["median"] == pytest.approx(float(np.median(np.concatenate(diffs))))
+    assert seeds.aggregate([{"d": paired_difference([b], [b])} for b in base])["d"]["verdict"] == "not distinguishable"

@@ -105,3 +105,21 @@ def test_the_reading_of_a_sweep_follows_the_intervals():
     assert judge(v, paired, 1, paired=True)["holds_at"] == [2, 4]
     none = judge(v, paired, 0, paired=True)
     assert none["verdict"] == "no claim" and "< 0 at 2" in none["sentence"] and "> 0 at 3" in none["sentence"]
+
+
+def test_every_sweep_the_suite_declares_plans_at_both_sizes():
+    """Each experiment's ``sensitivity`` names its settings and values they take, and its ``headline`` parses;
+    checked without running a trial (human-demos is the first to declare one)."""
+    planned = []
+    for name in registry.available():
+        exp = registry.get(name)
+        if not (exp.sensitivity or exp.headline):
+            continue
+        for smoke in (True, False):
+            plan = plan_sensitivity(name, smoke=smoke)
+            assert [sw.field for sw in plan.sweeps] == list(exp.sensitivity)
+            for sw in plan.sweeps:
+                assert sw.values[sw.default] == getattr(exp.settings(smoke), sw.field)
+                assert len(sw.values) >= len(exp.sensitivity[sw.field]) and len(set(map(repr, sw.values))) == len(sw.values)
+        planned.append(name)
+    assert "human-demos" in planned
