@@ -279,7 +279,7 @@ def judge(values: Sequence[Any], figures: Sequence[Mapping[str, Any]], default: 
                         + (f"; it holds at {', '.join(map(_show, holds))}" if holds else ", nor anywhere in the range"))
         elif not fails:
             verdict = "holds across the range"
-            sentence = f"the claim ({claim}) holds across the range ({_show(values[0])} … {_show(values[-1])})"
+            sentence = f"the claim ({claim}) holds across the range (at all {len(values)} values swept)"
         elif len(holds) == 1:
             verdict = "holds only at the chosen value"
             sentence = f"the claim ({claim}) holds only at the chosen value; not at {', '.join(map(_show, fails))}"
