@@ -153,7 +153,8 @@ def test_a_local_ray_gives_the_json_of_the_process_pool_to_the_bit(monkeypatch, 
     assert de_ray["timing"]["executor"] == "ray"
     assert without_timing(de_ray) == without_timing(pool)
     assert pool["seeds"][0]["figures"] != pool["seeds"][1]["figures"]
-    assert set(by_pool) == {"all/seedy.json", "all/seedy-trials.json", "sweeps/sweepy.sensitivity.json"}
+    assert set(by_pool) == {"all/seedy.json", "all/seedy-trials.json", "all/sweepy.json",
+                            "sweeps/sweepy.sensitivity.json"}
     assert on_ray == by_pool
     assert json.loads(on_ray["sweeps/sweepy.sensitivity.json"])["sensitivity"]["gain"][1]["default"]
 
