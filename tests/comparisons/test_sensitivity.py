@@ -10,8 +10,8 @@ import pytest
 
 from comparisons import registry, runner
 from comparisons.cli import main
-from comparisons.sensitivity import Headline, execute_sensitivity, headline_figures, judge, plan_sensitivity
 from comparisons.runner import run_experiment
+from comparisons.sensitivity import Headline, execute_sensitivity, headline_figures, judge, plan_sensitivity
 from wbc.errors import ConfigError
 
 TINY = {"sweepy": ("tests.comparisons.sweepy", "Sweepy"), "bad-sweep": ("tests.comparisons.sweepy", "BadSweep"),
