@@ -116,20 +116,47 @@ def test_a_missing_ray_is_a_clear_error(monkeypatch):
         import_ray()
 
 
-def test_a_local_ray_gives_the_json_of_the_process_pool_to_the_bit():
+def test_a_local_ray_gives_the_json_of_the_process_pool_to_the_bit(monkeypatch, tmp_path):
     """data-efficiency at smoke size with one demonstration count and a 40 ms period for the demonstrations'
     IK and the reproductions (the cheapest experiment: 3 s a trial here against 6.5 s at the smoke size's
     20 ms, with sane figures, ours −0.0097 m² against the smoke size's −0.0074), two demonstration seeds:
-    once in a pool of two processes, once as tasks of a local Ray of two CPUs started and stopped by the run."""
+    once in a pool of two processes, once as tasks of a local Ray of two CPUs.  Then, on the same Ray (one
+    ``cluster.session``, as ``wbc compare all --executor ray`` holds one), the command line's
+    ``wbc compare all --seeds 2`` and ``wbc compare all --sensitivity --seeds 2`` over the tiny experiments
+    (tests/comparisons/seedy.py, sweepy.py): every JSON file equals the process pool's, timing aside."""
     ray = pytest.importorskip("ray")
+    from comparisons.cluster import session
+
     coarse = {"demos": [1], "dt": 0.04, "record_dt": 0.04, "ik_dt": 0.04}
     kw = dict(seeds=2, smoke=True, overrides=coarse, workers=2, progress=False)
     pool = run_experiment("data-efficiency", **kw)
-    on_ray = run_experiment("data-efficiency", executor="ray", **kw)
-    assert not ray.is_initialized()  # the run's own Ray is shut down
-    assert on_ray["timing"]["executor"] == "ray"
-    assert without_timing(on_ray) == without_timing(pool)
+    tiny = {"seedy": ("tests.comparisons.seedy", "Seedy"), "seedy-trials": ("tests.comparisons.seedy", "SeedyTrials"),
+            "sweepy": ("tests.comparisons.sweepy", "Sweepy")}
+    commands = {"all": ["compare", "all", "--seeds", "2", "--workers", "2"],
+                "sweeps": ["compare", "all", "--sensitivity", "--seeds", "2", "--workers", "2"]}
+
+    def run_all(executor: str) -> dict[str, str]:
+        with monkeypatch.context() as m:
+            m.setattr(registry, "EXPERIMENTS", tiny)
+            for what, argv in commands.items():
+                assert main([*argv, "--executor", executor, "--out", str(tmp_path / f"{what}-{executor}")]) == 0
+        files = sorted(tmp_path.glob(f"*-{executor}/*.json"))
+        return {f"{f.parent.name.rsplit('-', 1)[0]}/{f.name}": without_timing(json.loads(f.read_text()))
+                for f in files}
+
+    by_pool = run_all("process")
+    with session(2):
+        on_ray = run_all("ray")
+        de_ray = run_experiment("data-efficiency", executor="ray", **kw)
+        assert ray.is_initialized()  # the runs used the session's Ray and left it running
+    assert not ray.is_initialized()  # the session's Ray is shut down
+    assert de_ray["timing"]["executor"] == "ray"
+    assert without_timing(de_ray) == without_timing(pool)
     assert pool["seeds"][0]["figures"] != pool["seeds"][1]["figures"]
+    assert set(by_pool) == {"all/seedy.json", "all/seedy-trials.json", "all/sweepy.json",
+                            "sweeps/sweepy.sensitivity.json"}
+    assert on_ray == by_pool
+    assert json.loads(on_ray["sweeps/sweepy.sensitivity.json"])["sensitivity"]["gain"][1]["default"]
 
 
 def test_every_experiment_plans_its_seeds_on_the_setting_it_names():
@@ -175,3 +202,19 @@ def test_a_headline_keeps_non_finite_reproductions_as_gaps_and_a_rate_refuses_ot
     with pytest.raises(ValueError, match="0/1"):
         headline([0.5, 1.0], rate=True)
     json.dumps(h)  # the JSON holds it as it is
+
+
+def test_a_paired_difference_over_seeds_is_pooled_by_the_bootstrap_of_its_differences_with_its_verdict():
+    """Each seed's ``paired_difference`` keeps its differences; across seeds they are pooled as a headline
+    figure is (seeds, then reproductions), and the verdict is read again from the pooled interval."""
+    from comparisons.experiments.common import hierarchical_bootstrap, paired_difference
+
+    rng = np.random.default_rng(5)
+    base = [list(rng.normal(size=5)) for _ in range(4)]
+    other = [[x + 0.3 + 0.05 * rng.normal() for x in g] for g in base]
+    per_seed = [{"d": paired_difference([o], [b])} for o, b in zip(other, base)]
+    agg = seeds.aggregate(per_seed)["d"]
+    diffs = [[o - b for o, b in zip(og, bg)] for og, bg in zip(other, base)]
+    assert agg["ci95"] == hierarchical_bootstrap(diffs)["ci95"] and agg["n"] == 20 and agg["groups"] == 4
+    assert agg["verdict"] == "larger" and agg["median"] == pytest.approx(float(np.median(np.concatenate(diffs))))
+    assert seeds.aggregate([{"d": paired_difference([b], [b])} for b in base])["d"]["verdict"] == "not distinguishable"
