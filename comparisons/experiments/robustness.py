@@ -10,8 +10,13 @@ under two controllers, each combined by every backend (``bayes``,
   the end-effector ProMP conditioned on a goal as a
   :class:`~tasks.FrameProMPTask`, the joint ProMP as the
   :class:`~tasks.JointProMPPrior`, robust tracking (Eq. 10–12) on, the same
-  demonstrations (``demo_seed`` 7, 10 demonstrations, 15 basis functions,
-  Σ_w shrunk by 0.5 towards its diagonal).  The bottle is the library's first
+  demonstrations (``demo_seed`` 7, 10 demonstrations).  Each of its two ProMPs
+  (joint, end effector) gets its basis count and Σ_w shrinkage by rule P1 of
+  docs/protocol.md (held-out likelihood over its training demonstrations,
+  :mod:`comparisons.experiments.promp_choice`); ``protocol = "fixed"`` gives
+  the setting of before the protocol (15 basis functions, Σ_w shrunk by 0.5
+  towards its diagonal).  The protocol has no P2 parameter here: the faults
+  and the success rule are fixed.  The bottle is the library's first
   primitive: its demonstrations are the first drawn from the demonstration
   seed, so it is exactly that experiment's primitive without fitting the
   other three.  Run for its duration (≈ 2 s) plus ``hold`` = 0.3 s.
@@ -81,7 +86,13 @@ its 95 % Wilson interval, the final error (cm) with a 95 % Student-t
 interval on the mean, the recovery time (s, t interval over the recovered
 runs, and how many recovered), the worst ratio to each limit (from
 ``rollout.health``: position, velocity, torque, plant speed cap; 1 is the
-limit) and how many runs went beyond it.
+limit) and how many runs went beyond it.  Rule P3 (docs/protocol.md): the
+success rate and the final error of every cell are headline figures
+(:func:`~comparisons.experiments.common.headline`: a bootstrap interval over
+the seeds, the Wilson interval where a rate is all 0 or all 1), and every
+backend is compared with ``bayes`` seed by seed in every cell
+(:func:`~comparisons.experiments.common.paired_difference` of the success
+and of the final error; a claim only where the interval excludes zero).
 """
 
 from __future__ import annotations
@@ -91,7 +102,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 from functools import lru_cache
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
@@ -108,8 +119,10 @@ from ..arms import ARMS, Arm
 from ..demos import iiwa_library as scen
 from ..experiment import Experiment, pyplot
 from ..peers import register_peers
-from ..settings import Settings
-from .common import fit_promp, make_plant, plant_mode, policy, robot_limits, t_interval, wilson
+from ..settings import Settings, ShrinkageTarget
+from . import promp_choice
+from .common import headline, make_plant, paired_difference, plant_mode, policy, robot_limits, t_interval, wilson
+from .protocol import P1_N_BASIS, P1_SHRINKAGE, P1_TARGETS
 
 OBJECT = "bottle"
 #: The controllers; ``expert_integral`` (the expert with an integral term) is not in the default set.
@@ -126,6 +139,8 @@ CHECKS = ("position", "velocity", "torque", "plant_velocity_cap")
 TOLERANCES_CM = (1.0, 2.0, 5.0)
 #: The controllers that need the experiment's demonstrations (refused on an arm that has none).
 NEEDS_DEMOS = ("primitive",)
+#: The backend every other one is compared with, seed by seed (rule P3's paired differences).
+REFERENCE = "bayes"
 #: The arm of the default run (its JSON carries no ``robot`` key: it is the run as before ``--robot``).
 DEFAULT_ROBOT = "kuka_iiwa"
 
@@ -138,8 +153,10 @@ class RobustnessSettings(Settings):
     rad/s), ``delays`` (steps), ``inertia_scales`` (the controller's model over the plant's),
     ``torque_fractions`` (of the effort limits), for the ``faults`` listed; ``nominal`` adds the fault-free
     cell.  Rules: ``success_cm`` final error, ``recovery_cm`` recovery threshold.  Plant ``bullet`` at
-    ``dt`` s; primitive from ``demos`` demonstrations (``demo_seed``), ``n_basis``, ``shrinkage``, goal σ
-    ``goal_std`` (m), robust tracking if ``robust``, held ``hold`` s after its end; expert ``expert_kp``,
+    ``dt`` s; primitive from ``demos`` demonstrations (``demo_seed``), its ProMP settings by ``protocol``
+    (``"protocol"``: rule P1 over the grid ``p1_n_basis`` × ``p1_shrinkage`` × ``p1_targets``; ``"fixed"``:
+    15 basis functions, ρ = 0.5 towards the diagonal; ``n_basis``, ``shrinkage``, ``shrinkage_target``, where
+    given, hold that choice in either), goal σ ``goal_std`` (m), robust tracking if ``robust``, held ``hold`` s after its end; expert ``expert_kp``,
     ``expert_kd``, ``expert_cov`` (and ``expert_ki`` for ``expert_integral``), posture ``posture_kp``,
     ``posture_cov``, run ``expert_duration`` s; the task error sampled every ``record_every`` steps.
     ``robot``: the arm (:data:`comparisons.arms.ARMS`); setting it through :meth:`replace` also sets
@@ -162,8 +179,13 @@ class RobustnessSettings(Settings):
     recovery_cm: float = 2.0
     dt: float = 0.001
     demos: int = 10
-    n_basis: int = 15
-    shrinkage: float = 0.5
+    protocol: Literal["protocol", "fixed"] = "protocol"
+    n_basis: int | None = None
+    shrinkage: float | None = None
+    shrinkage_target: ShrinkageTarget | None = None
+    p1_n_basis: tuple[int, ...] = P1_N_BASIS
+    p1_shrinkage: tuple[float, ...] = P1_SHRINKAGE
+    p1_targets: tuple[ShrinkageTarget, ...] = P1_TARGETS
     demo_seed: int = 7
     goal_std: float = 1e-3
     robust: bool = True
@@ -179,7 +201,7 @@ class RobustnessSettings(Settings):
     robot: str = DEFAULT_ROBOT
 
     positive = ("push_forces", "push_duration", "noise_q_std", "delays", "inertia_scales", "torque_fractions",
-                "success_cm", "recovery_cm", "dt", "demos", "n_basis", "goal_std", "expert_cov", "posture_cov",
+                "success_cm", "recovery_cm", "dt", "demos", "n_basis", "p1_n_basis", "goal_std", "expert_cov", "posture_cov",
                 "expert_duration", "record_every")
 
     def __post_init__(self) -> None:
@@ -237,8 +259,14 @@ class RobustnessSettings(Settings):
 
 FULL = RobustnessSettings(trials=10)
 #: A check that the pieces run, not figures: 2 seeds, the nominal cell and the largest push, pybullet at
-#: 200 Hz (5× fewer steps than at full size).
-SMOKE = replace(FULL, trials=2, faults=("push",), push_forces=(400.0,), dt=0.005, record_every=2)
+#: 200 Hz (5× fewer steps than at full size), rule P1 over 4 candidates instead of 45.
+SMOKE = replace(FULL, trials=2, faults=("push",), push_forces=(400.0,), dt=0.005, record_every=2,
+                p1_n_basis=(10, 15), p1_shrinkage=(0.5, 0.9), p1_targets=("diagonal",))
+#: The setting of before the protocol (``protocol = "fixed"``).
+FIXED_PROMP = {"n_basis": 15, "shrinkage": 0.5, "shrinkage_target": "diagonal"}
+#: The settings a primitive is built from (its cache key).
+PRIMITIVE_KEYS = ("demo_seed", "demos", "protocol", "n_basis", "shrinkage", "shrinkage_target", "p1_n_basis",
+                  "p1_shrinkage", "p1_targets")
 
 
 # ------------------------------------------------------------------ models
@@ -248,14 +276,28 @@ def _robot(inertia_scale: float = 1.0, robot: str = DEFAULT_ROBOT) -> Any:
     return ARMS[robot].load(inertia_scale)
 
 
+def primitive_key(s: RobustnessSettings) -> tuple:
+    """What the primitive is built from: the values of :data:`PRIMITIVE_KEYS`."""
+    return tuple(getattr(s, k) for k in PRIMITIVE_KEYS)
+
+
 @lru_cache(maxsize=2)
-def _primitive(demo_seed: int, demos: int, n_basis: int, shrinkage: float) -> dict[str, Any]:
-    """The bottle's joint and end-effector ProMPs, fitted as ``library-adaptation`` fits them (the first
-    primitive drawn from ``demo_seed``: the same demonstrations, without the other primitives)."""
-    rng = np.random.default_rng(demo_seed)
-    d = scen.library_demos(_robot(), OBJECT, demos, rng, posture_ramp=True)
-    return {"joint": fit_promp(d.times, d.channels["q"], n_basis, shrinkage, "diagonal"),
-            "ee": fit_promp(d.times, d.channels["ee"], n_basis, shrinkage, "diagonal")}
+def _primitive(key: tuple) -> dict[str, Any]:
+    """The bottle's joint and end-effector ProMPs from the demonstrations ``library-adaptation`` fits them on
+    (the first primitive drawn from ``demo_seed``: the same demonstrations, without the other primitives), each
+    with its setting by ``protocol`` (:mod:`~comparisons.experiments.promp_choice`); ``"chosen"``: the records."""
+    k = dict(zip(PRIMITIVE_KEYS, key))
+    rng = np.random.default_rng(k["demo_seed"])
+    d = scen.library_demos(_robot(), OBJECT, k["demos"], rng, posture_ramp=True)
+    given = {name: k[name] for name in promp_choice.KEYS}
+    grid = {"n_basis": k["p1_n_basis"], "shrinkage": k["p1_shrinkage"], "targets": k["p1_targets"]}
+    out: dict[str, Any] = {"chosen": {}}
+    for part, channel in (("joint", "q"), ("ee", "ee")):
+        rec = promp_choice.choose(d.times, d.channels[channel], protocol=k["protocol"], given=given,
+                                  fixed=FIXED_PROMP, grid=grid, name=f"{OBJECT}/{part}")
+        out["chosen"][f"{OBJECT}/{part}"] = rec
+        out[part] = promp_choice.fit(d.times, d.channels[channel], rec)
+    return out
 
 
 @dataclass(frozen=True)
@@ -278,17 +320,17 @@ class Draw:
 
 
 @lru_cache(maxsize=2)
-def _prior_policy(demo_seed: int, demos: int, n_basis: int, shrinkage: float, dt: float, robust: bool) -> Any:
+def _prior_policy(key: tuple, dt: float, robust: bool) -> Any:
     """The primitive's joint-space controller (the prior's), built once per process: its discrete gains over
     the whole movement take about as long to compute as a run."""
-    return policy(_primitive(demo_seed, demos, n_basis, shrinkage)["joint"], dt, robust)
+    return policy(_primitive(key)["joint"], dt, robust)
 
 
 def task_policy(goal: np.ndarray, s: RobustnessSettings) -> tuple[Any, float, MeanPath]:
     """The end-effector controller of the primitive conditioned on ``goal`` (σ ``goal_std``), its duration and
     its mean path (the task's reference, tabulated every ``record_every`` steps): built once per seed and
     shared by every cell and backend (none holds state of a run)."""
-    ee = _primitive(s.demo_seed, s.demos, s.n_basis, s.shrinkage)["ee"]
+    ee = _primitive(primitive_key(s))["ee"]
     T = ee.duration
     cond = ee.condition(T, goal, (s.goal_std ** 2) * np.eye(3))
     return policy(cond, s.dt, s.robust), T, MeanPath(cond, s.record_every * s.dt)
@@ -304,7 +346,7 @@ def controller_parts(kind: str, robot: Any, goal: np.ndarray, s: RobustnessSetti
         if not s.arm.demonstrations:  # the settings refuse it already; a direct call is refused here too
             raise ConfigError(f"controller 'primitive' needs demonstrations; robot {s.robot!r} has none")
         ctrl, T, mean_path = ee_policy if ee_policy is not None else task_policy(goal, s)
-        prior = JointProMPPrior(_prior_policy(s.demo_seed, s.demos, s.n_basis, s.shrinkage, s.dt, s.robust),
+        prior = JointProMPPrior(_prior_policy(primitive_key(s), s.dt, s.robust),
                                 name="library_joint")
         task = FrameProMPTask(robot, "ee", ctrl, coords="xyz", name="ee")
         return prior, [task], T + s.hold, mean_path
@@ -437,15 +479,22 @@ def _rate(flags: Sequence[bool]) -> dict[str, Any]:
     return {"mean": k / n if n else None, "ci95": wilson(k, n), "n": n}
 
 
+def is_success(r: Mapping[str, Any], tolerance_cm: float) -> bool:
+    """The success rule at ``tolerance_cm``: no safety limit broken (``ok``), the run *completed* (a run stopped
+    early never succeeds, whatever its last error), and a finite final error below the tolerance."""
+    return bool(r["ok"] and r["completed"] and r["final_error_cm"] is not None and r["final_error_cm"] < tolerance_cm)
+
+
 def summarize_cell(runs: Sequence[dict[str, Any]]) -> dict[str, Any]:
-    """The figures of one cell from its runs (one per seed)."""
+    """The figures of one cell from its runs (one per seed, in seed order): ``success_rate`` and
+    ``final_error_cm`` are rule P3's headline figures (:func:`~comparisons.experiments.common.headline`)."""
     n = len(runs)
     k = sum(r["success"] for r in runs)
     cell: dict[str, Any] = {
-        "success_rate": {"mean": k / n if n else None, "ci95": wilson(k, n), "n": n},
+        "success_rate": headline([float(r["success"]) for r in runs], rate=True),
         "successes": int(k),
         "violated": int(sum(not r["ok"] for r in runs)),
-        "final_error_cm": t_interval([r["final_error_cm"] for r in runs]),
+        "final_error_cm": headline([np.nan if r["final_error_cm"] is None else r["final_error_cm"] for r in runs]),
         "worst_ratio": {c: max((r["worst_ratio"].get(c, 0.0) for r in runs), default=0.0) for c in CHECKS},
         "runs_beyond": {c: int(sum(r["beyond"].get(c, 0) > 0 for r in runs)) for c in CHECKS},
     }
@@ -453,13 +502,25 @@ def summarize_cell(runs: Sequence[dict[str, Any]]) -> dict[str, Any]:
         rec = [r["recovery_s"] for r in runs]
         cell["recovery_s"] = t_interval([x for x in rec if x is not None])
         cell["recovered"] = int(sum(x is not None for x in rec))
-    cell["success_by_tolerance_cm"] = {
-        f"{tol:g}": _rate([bool(r["ok"] and r["final_error_cm"] is not None and r["final_error_cm"] < tol)
-                              for r in runs]) for tol in TOLERANCES_CM}
+    cell["success_by_tolerance_cm"] = {f"{tol:g}": _rate([is_success(r, tol) for r in runs]) for tol in TOLERANCES_CM}
     first_failure = next((r["reason"] for r in runs if not r["ok"]), None)
     if first_failure is not None:
         cell["first_violation"] = first_failure
     return cell
+
+
+def paired_cell(runs: Sequence[dict[str, Any]], reference: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """Rule P3's paired comparison of one backend's runs with the reference backend's in the same cell, seed by
+    seed: the success (0/1) difference over every seed, the final-error difference (cm) over the seeds where
+    both are finite (``dropped``: the others)."""
+    if len(runs) != len(reference):
+        raise ValueError("paired_cell: the two backends must have run the same seeds")
+    succ = paired_difference([[float(r["success"]) for r in runs]], [[float(r["success"]) for r in reference]])
+    both = [(a, b) for a, b in zip(runs, reference)
+            if a["final_error_cm"] is not None and b["final_error_cm"] is not None]
+    err = paired_difference([[a["final_error_cm"] for a, _ in both]], [[b["final_error_cm"] for _, b in both]])
+    err["dropped"] = len(runs) - len(both)
+    return {"success": succ, "final_error_cm": err}
 
 
 def _fmt_rate(c: Mapping[str, Any]) -> str:
@@ -476,6 +537,10 @@ def _fmt_mean(d: Mapping[str, Any], digits: int = 2) -> str:
     return f"{d['mean']:.{digits}f} [{d['ci95'][0]:.{digits}f}, {d['ci95'][1]:.{digits}f}]"
 
 
+def _ci_text(ci: Sequence[float] | None, digits: int = 2) -> str:
+    return "[–]" if ci is None else f"[{ci[0]:+.{digits}f}, {ci[1]:+.{digits}f}]"
+
+
 def _cell_label(fault: str, key: str) -> str:
     if fault == "nominal":
         return "nominal"
@@ -489,6 +554,11 @@ class Robustness(Experiment):
     summary = "iiwa (or --robot ur5|panda): success rate of every backend under pushes, noise, delay, model error and weak actuators"
     seeds_by = "demo_seed"
     arms = tuple(ARMS)
+    #: Rule P3/P4: every cell's success rate and final error (``headline`` figures) under ``cells``.
+    headline = ("cells",)
+    #: Rule P4: the primitive's P1 choices over wide ranges (the faults and the success rule are not free).
+    sensitivity = {"n_basis": (5, 10, 15, 20, 25, 30, 40), "shrinkage": (0.0, 0.25, 0.5, 0.75, 0.9, 0.95),
+                   "shrinkage_target": ("diagonal", "blocks")}
 
     def settings(self, smoke: bool) -> RobustnessSettings:
         return SMOKE if smoke else FULL
@@ -506,8 +576,11 @@ class Robustness(Experiment):
                            for b in settings.backends}
                     for kind in settings.controllers}
             cells.append({"fault": fault, "magnitude": magnitude, "runs": runs})
-        return {"goal": draw.goal.tolist(), "push_direction": draw.direction.tolist(), "push_onset": draw.onset,
-                "fault_seed": draw.fault_seed, "cells": cells}
+        out = {"goal": draw.goal.tolist(), "push_direction": draw.direction.tolist(), "push_onset": draw.onset,
+               "fault_seed": draw.fault_seed, "cells": cells}
+        if "primitive" in settings.controllers:
+            out["promp_settings"] = _primitive(primitive_key(settings))["chosen"]
+        return out
 
     # -------------------------------------------------------------- summaries
     def summarize(self, trials: Sequence[dict[str, Any]], settings: RobustnessSettings) -> dict[str, Any]:
@@ -522,8 +595,23 @@ class Robustness(Experiment):
                             if c["fault"] == fault and c["magnitude"] == mag]
                     per.setdefault(fault, {})[key] = summarize_cell(runs)
                 cells[kind][b] = per
+        paired: dict[str, Any] = {}
+        if REFERENCE in settings.backends:
+            for kind in settings.controllers:
+                for b in settings.backends:
+                    if b == REFERENCE:
+                        continue
+                    for fault, mag in settings.cells():
+                        def runs_of(backend: str) -> list[dict[str, Any]]:
+                            return [c["runs"][kind][backend] for t in trials for c in t["cells"]
+                                    if c["fault"] == fault and c["magnitude"] == mag]
+                        paired.setdefault(kind, {}).setdefault(f"{b}_minus_{REFERENCE}", {}).setdefault(
+                            fault, {})[magnitude_key(mag)] = paired_cell(runs_of(b), runs_of(REFERENCE))
+        chosen = next((t["promp_settings"] for t in trials if "promp_settings" in t), None)
         return {
             "cells": cells,
+            "paired": paired,
+            **({"promp_settings": chosen} if chosen is not None else {}),
             "rules": {"success": f"rollout.ok (no safety limit broken, run completed) and final end-effector "
                                  f"error < {settings.success_cm:g} cm",
                       "recovery": f"time after the push ends until the task error is under {settings.recovery_cm:g} "
@@ -559,8 +647,9 @@ class Robustness(Experiment):
                  f"pybullet at dt = {s.dt} s, torque control; {s.trials} seed(s) per cell; backends "
                  f"{', '.join(s.backends)}. {self._controllers_sentence(s)}", "",
                  f"**Success**: no safety limit broken (health record, `on_violation=\"record\"`) and final error "
-                 f"< {s.success_cm:g} cm; k/n [95 % Wilson interval]. **Final error**: cm, mean [95 % t "
-                 f"interval]. **Recovery**: s after the push ends until the task error stays under "
+                 f"< {s.success_cm:g} cm; k/n [95 % interval: rule P3's bootstrap over the seeds, the Wilson "
+                 f"interval where all are 0 or all 1]. **Final error**: cm, mean [95 % bootstrap interval]. "
+                 f"**Recovery**: s after the push ends until the task error stays under "
                  f"{s.recovery_cm:g} cm, mean [95 % t interval] over the recovered runs (recovered/n). Pushes: "
                  f"{s.push_duration:g} s on `{s.push_link}`, random direction, onset in [0.1, 0.5] of the run.",
                  ""]
@@ -611,7 +700,49 @@ class Robustness(Experiment):
                     row += [f"{by[t]['mean']:.1f}" for t in tols]
                 lines.append(f"| {b} | " + " | ".join(row) + " |")
             lines.append("")
+        lines += self._paired_lines(figures, s) + self._protocol_lines(figures, s)
         return "\n".join(lines)
+
+    @staticmethod
+    def _paired_lines(figures: Mapping[str, Any], s: RobustnessSettings) -> list[str]:
+        """Rule P3's verdicts: every backend against ``bayes`` in every cell, the same seeds."""
+        paired = figures.get("paired") or {}
+        if not paired:
+            return []
+        cells = s.cells()
+        out = [f"## Paired against `{REFERENCE}` (rule P3: the same seeds, goals and faults)", "",
+               "Each entry: the mean difference (backend − bayes) [95 % bootstrap interval over the seeds] and the "
+               "verdict — **larger** / **smaller** where the interval excludes zero, n.d. (not distinguishable) "
+               "otherwise. Final errors are paired over the seeds where both are finite.", ""]
+        header = "| backend | " + " | ".join(_cell_label(f, magnitude_key(m)) for f, m in cells) + " |"
+        rule = "|---|" + "---|" * len(cells)
+        short = {"larger": "**larger**", "smaller": "**smaller**", "not distinguishable": "n.d."}
+        for kind, per in paired.items():
+            for what, key, digits in (("success", "success", 2), ("final error, cm", "final_error_cm", 2)):
+                out += [f"### {kind}: {what}", "", header, rule]
+                for name, table in per.items():
+                    row = []
+                    for f, m in cells:
+                        d = table[f][magnitude_key(m)][key]
+                        row.append("–" if d["mean"] is None else
+                                   f"{d['mean']:+.{digits}f} {_ci_text(d['ci95'], digits)} {short[d['verdict']]}")
+                    out.append(f"| {name.split('_minus_')[0]} | " + " | ".join(row) + " |")
+                out.append("")
+        return out
+
+    @staticmethod
+    def _protocol_lines(figures: Mapping[str, Any], s: RobustnessSettings) -> list[str]:
+        """The report's "Protocol" section: what rule P1 chose for the primitive, and that P2 has nothing here."""
+        out = ["## Protocol (docs/protocol.md)", ""]
+        chosen = figures.get("promp_settings")
+        if chosen:
+            grid = (f"n_basis ∈ {list(s.p1_n_basis)}, ρ ∈ {list(s.p1_shrinkage)}, targets {list(s.p1_targets)}"
+                    if s.protocol == "protocol" else "none (`protocol = \"fixed\"`)")
+            out += [f"Rule P1 on the primitive's training demonstrations (`demo_seed` {s.demo_seed}, {s.demos} "
+                    f"demonstrations); grid: {grid}.", ""] + promp_choice.lines(chosen) + [""]
+        out += ["P2: no controller parameter is chosen here (the faults, their magnitudes and the success rule are "
+                "fixed beforehand; the expert's gains are the `expert` experiment's).", ""]
+        return out
 
     def plots(self, figures, trials, settings: RobustnessSettings, out: Path) -> list[str]:
         plt = pyplot()

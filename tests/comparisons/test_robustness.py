@@ -47,7 +47,9 @@ def test_the_json_has_the_documented_keys(smoke):
         assert set(per) == {"nominal", "push", "torque_limit"}
         push = per["push"]["400"]
         for key in ("success_rate", "final_error_cm", "recovery_s"):
-            assert set(push[key]) == {"mean", "ci95", "n"}, (backend, key)
+            assert {"mean", "ci95", "n"} <= set(push[key]), (backend, key)
+        for key in ("success_rate", "final_error_cm"):  # rule P3's headline figures keep their reproductions
+            assert len(push[key]["samples"]) == push[key]["n"] == 1, (backend, key)
         assert set(push["worst_ratio"]) == set(R.CHECKS) == set(push["runs_beyond"])
         lo, hi = push["success_rate"]["ci95"]
         assert 0.0 <= lo <= push["success_rate"]["mean"] <= hi <= 1.0
@@ -123,3 +125,54 @@ def test_wilson_interval_and_recovery_rule():
     assert R.recovery_time(t, [0.0, 0.01, 0.01, 0.01, 0.01, 0.01], 0.1, 0.02) == 0.0
     assert R.recovery_time(t, [0.0, 0.01, 0.01, 0.01, 0.01, 0.05], 0.1, 0.02) is None
     assert R.recovery_time(t, [0.0, 0.05, 0.01, np.nan, 0.01, 0.01], 0.1, 0.02) == pytest.approx(0.3)
+
+
+def _run(ok=True, completed=True, err=0.5, success=None):
+    return {"ok": ok, "completed": completed, "reason": "", "final_error_cm": err,
+            "success": (ok and completed and err is not None and err < 2.0) if success is None else success,
+            "worst_ratio": {}, "beyond": {}}
+
+
+def test_a_run_that_did_not_complete_is_no_success_at_any_tolerance():
+    """A run stopped early (``completed`` false) with its arm 0.5 cm from the goal and no limit broken: not a
+    success at 1, 2 or 5 cm.  (The tolerance table once read ``ok`` and the error only, and counted it.)"""
+    cell = R.summarize_cell([_run(completed=False), _run()])
+    for tol in ("1", "2", "5"):
+        assert cell["success_by_tolerance_cm"][tol]["mean"] == 0.5, tol
+    assert cell["success_rate"]["mean"] == 0.5
+    assert not R.is_success(_run(completed=False), 5.0) and R.is_success(_run(), 1.0)
+
+
+def test_the_paired_difference_is_seed_by_seed_and_drops_only_unscored_seeds():
+    """Backend a: errors 1, 2, 3 cm and one lost run; reference b: 0.5 cm less on each scored seed.  The paired
+    final-error difference is +0.5 on three seeds (one dropped) and its interval excludes zero; the success
+    difference counts every seed."""
+    a = [_run(err=1.0), _run(err=2.0), _run(err=3.0), _run(ok=False, err=None)]
+    b = [_run(err=0.5), _run(err=1.5), _run(err=2.5), _run(err=0.1)]
+    d = R.paired_cell(a, b)
+    e = d["final_error_cm"]
+    assert e["n"] == 3 and e["dropped"] == 1 and e["mean"] == pytest.approx(0.5) and e["verdict"] == "larger"
+    assert d["success"]["n"] == 4 and d["success"]["mean"] == pytest.approx((2 - 4) / 4)
+    with pytest.raises(ValueError, match="same seeds"):
+        R.paired_cell(a[:2], b)
+
+
+def test_the_report_has_the_paired_verdicts_and_the_protocol(smoke):
+    res, out = smoke
+    text = (out / "robustness.md").read_text()
+    assert "## Paired against `bayes`" in text and "## Protocol (docs/protocol.md)" in text
+    paired = res["figures"]["paired"]["expert"]
+    assert set(paired) == {f"{b}_minus_bayes" for b in ("damped", "strict", "qp", "hqp", "placo")}
+
+
+def test_p1_chooses_the_primitives_settings_on_their_demonstrations():
+    """At a 2-candidate grid (cheap): each of the two ProMPs gets P1's choice from its own demonstrations, and the
+    trial's record names it with its held-out score (the rule's branches: tests/comparisons/test_promp_choice.py)."""
+    s = replace(TINY, controllers=("primitive",), demos=3, p1_n_basis=(5, 10), p1_shrinkage=(0.5,),
+                p1_targets=("diagonal",))
+    chosen = R._primitive(R.primitive_key(s))["chosen"]
+    assert set(chosen) == {"bottle/joint", "bottle/ee"}
+    for rec in chosen.values():
+        assert rec["setting"]["n_basis"] in (5, 10) and rec["held_out_nats"] is not None
+        assert rec["rule"] == "P1, leave-one-out over 2 candidates" and rec["demos"] == 3
+    assert R.primitive_key(replace(s, protocol="fixed")) != R.primitive_key(s)
