@@ -537,8 +537,13 @@ def _fmt_mean(d: Mapping[str, Any], digits: int = 2) -> str:
     return f"{d['mean']:.{digits}f} [{d['ci95'][0]:.{digits}f}, {d['ci95'][1]:.{digits}f}]"
 
 
+def _signed(x: float, digits: int = 2) -> str:
+    """A signed number at ``digits`` decimals, or in exponent form where it would print as ±0.00 but is not 0."""
+    return f"{x:+.{digits}f}" if x == 0 or abs(x) >= 10 ** -digits else f"{x:+.1e}"
+
+
 def _ci_text(ci: Sequence[float] | None, digits: int = 2) -> str:
-    return "[–]" if ci is None else f"[{ci[0]:+.{digits}f}, {ci[1]:+.{digits}f}]"
+    return "[–]" if ci is None else f"[{_signed(ci[0], digits)}, {_signed(ci[1], digits)}]"
 
 
 def _cell_label(fault: str, key: str) -> str:
@@ -725,7 +730,7 @@ class Robustness(Experiment):
                     for f, m in cells:
                         d = table[f][magnitude_key(m)][key]
                         row.append("–" if d["mean"] is None else
-                                   f"{d['mean']:+.{digits}f} {_ci_text(d['ci95'], digits)} {short[d['verdict']]}")
+                                   f"{_signed(d['mean'], digits)} {_ci_text(d['ci95'], digits)} {short[d['verdict']]}")
                     out.append(f"| {name.split('_minus_')[0]} | " + " | ".join(row) + " |")
                 out.append("")
         return out
