@@ -718,7 +718,9 @@ class Robustness(Experiment):
         out = [f"## Paired against `{REFERENCE}` (rule P3: the same seeds, goals and faults)", "",
                "Each entry: the mean difference (backend − bayes) [95 % bootstrap interval over the seeds] and the "
                "verdict — **larger** / **smaller** where the interval excludes zero, n.d. (not distinguishable) "
-               "otherwise. Final errors are paired over the seeds where both are finite.", ""]
+               "otherwise. Final errors are paired over the seeds where both are finite. Backends that solve the same "
+               "problem (one task: `qp`, `placo` and `bayes`; `hqp` and `strict`) differ by rounding, and a verdict "
+               "on a difference printed in exponent form (below 0.01) says only that the rounding has a sign.", ""]
         header = "| backend | " + " | ".join(_cell_label(f, magnitude_key(m)) for f, m in cells) + " |"
         rule = "|---|" + "---|" * len(cells)
         short = {"larger": "**larger**", "smaller": "**smaller**", "not distinguishable": "n.d."}
