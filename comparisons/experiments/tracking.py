@@ -1,55 +1,66 @@
 """``tracking`` (Sec. V-A, Fig. 2–3): a joint-space and a task-space ProMP combined on the 7-link planar arm.
 
 Ten demonstrations (:mod:`comparisons.demos.planar_tracking`: IK tracking of a
-teacher's reference, low end-effector variability at t = 0.33 s, loose around
-0.66 s and at the end) train a joint-space ProMP (7 joints) and a task-space
-ProMP (end-effector x–y).  The joint ProMP's controller is the prior, the
-end-effector ProMP's controller the task (``FrameProMPTask``), combined by the
-configured solver ("ours", Bayesian by default), with robust tracking
-(Eq. 10–12) unless a case says "plain".
+teacher's reference whose start, via-points, timing and goal are drawn per
+demonstration, with independent noise — no variance is written over time;
+the end effector is tight at t = 0.33 s because a precise via-point is there)
+train a joint-space ProMP (7 joints) and a task-space ProMP (end-effector
+x–y).  The joint ProMP's controller is the prior, the end-effector ProMP's
+controller the task (``FrameProMPTask``), combined by the configured solver
+("ours", Bayesian by default), with robust tracking (Eq. 10–12) at the
+``K^SC`` that rule P2 chose, or plain where it chose "off" or a case says so.
+
+**The protocol** (docs/protocol.md).  Rule P1 sets each ProMP's basis count
+and the shrinkage of Σ_w and its target by held-out likelihood over the
+training demonstrations (:func:`promp_setting`).  Rule P2 sets, on validation
+reproductions (a validation demonstration set and validation draws, never a
+test trial's; :func:`choices`): ``K^SC`` of ours (grid fractions 0.05–0.4 of
+T and "off"), ``K^SC`` of the drift cases' robust arm (the fractions only:
+robust vs plain is the claim there) and the damped baseline's λ (11
+log-spaced 1e-3…1e2).  ``protocol = "fixed"`` in ``[experiment]`` gives the
+choices the figures had before the protocol (:data:`FIXED`); a settings field
+given a value fixes that choice alone (:class:`TrackingSettings`).
 
 How the reproduced distribution is made: a rollout starts from a state drawn
 from the joint ProMP's distribution at t = 0 (the controller's contract,
-docs/promp.md: within 1 mrad of ``HOME_Q`` and a few cm/s of rest, about the
-demonstrations' own noise) and at each control step commands a *sample* of the
-combined Gaussian over q̈ (Eq. 6–8) instead of its mean — the stochastic
-controllers' own noise Σ_u, nothing added.  ``trials`` such rollouts per case
-give the reproduced end-effector mean and standard deviation over time,
-compared with the demonstrations' (sample statistics of the ten
-demonstrations, ddof = 1) and with the task-space ProMP's.  Why not start
-every rollout at rest exactly at home: ten demonstrations give a weight
-covariance whose demonstrated directions (nine) are all visible in the 14
-numbers of the joint state at t = 0, so the exact gains build most of the
-later spread by amplifying the tiny initial one, and Σ_u holds little; from
-a single start the spread is under-reproduced (the ``reproduce_rest`` case
-measures by how much).
+docs/promp.md) and at each control step commands a *sample* of the combined
+Gaussian over q̈ (Eq. 6–8) instead of its mean — the stochastic controllers'
+own noise Σ_u, nothing added.  ``trials`` such rollouts per case give the
+reproduced end-effector mean and standard deviation over time, compared with
+the demonstrations' (sample statistics, ddof = 1) and with the task-space
+ProMP's; each rollout also gets its own figures (:func:`rollout_figures`:
+time in the demonstrated 2σ band, distance from the demonstrated mean, the
+via-point distance), the headline figures of rule P3 with their bootstrap
+intervals, and the paired differences :data:`PAIRS` on the same draws.
 
-Cases (sampled rollouts, one of each per trial, same seed across cases):
+Cases (one of each per trial, the same draws across cases):
 
 * ``reproduce``: the combination as learned (Fig. 3 row 1);
-* ``reproduce_rest``: the same, every rollout started at rest exactly at home;
+* ``reproduce_rest``: the same, every rollout started at rest at the joint
+  ProMP's mean start (the spread then comes from Σ_u alone);
 * ``reproduce_plain``: the same with the plain ProMP controllers (no Eq. 10–12);
 * ``via_a``, ``via_b``: the end-effector ProMP conditioned at t = 0.66 s on
   one of the two via-points of the scenario (σ = ``via_std``), combined with
   the *unconditioned* joint prior — no IK anywhere (Fig. 2, Fig. 3 rows 2–3);
-  ``via_a_plain``, ``via_b_plain`` the same with the plain controllers (robust
-  tracking judges a state by the *conditioned* distribution, whose σ shrinks
-  to ``via_std`` at 0.66 s, and hands it to the soft ``K^SC`` law);
+  ``via_a_plain``, ``via_b_plain`` the same with the plain controllers;
 * ``drift_robust``, ``drift_plain``: the start is pushed off the demonstrated
   distribution (the ``reproduce`` start with every joint offset by
   N(0, ``drift_std``²), the same for both), robust vs plain controllers
   (Fig. 3 row 4);
 * ``reproduce_coarse`` (a cross-check): ``reproduce`` on the kinematic plant
-  at ``coarse_dt`` — how much the reproduced spread depends on the control
-  period.
+  at ``coarse_dt``;
+* ``via_a_mean``, ``via_b_mean``, ``via_a_damped``, ``via_b_damped``: the
+  mean command (no sampling) from the same start, ours and the damped
+  baseline (Σq = I, Σx = λI, the same tasks and gains) — the baseline's
+  paired comparison.
 
 One more trial (the last index) runs each case once with the *mean* command
-(no sampling) from the joint ProMP's mean state at t = 0, for the figure like
-Fig. 2 and for the backends side by side: the configured solver, ``strict``
-(the task as a hard constraint, identity weighting) and ``damped`` (Σq = I,
-Σx = λI) for each λ of ``lambdas`` — distance to the via-point at 0.66 s and
-how far the joints stray from the demonstrated joint distribution (RMS over
-time of the per-joint z-score under the joint ProMP).
+from the joint ProMP's mean state at t = 0, for the figure like Fig. 2 and
+for the backends side by side: the configured solver, ``strict`` (the task as
+a hard constraint, identity weighting) and ``damped`` at P2's λ — distance to
+the via-point at 0.66 s and how far the joints stray from the demonstrated
+joint distribution (RMS over time of the per-joint z-score under the joint
+ProMP).
 
 Figures: ``tracking-distribution.png`` (like Fig. 3: x and y over time,
 demonstrated ±2σ against reproduced ±2σ; rows reproduce, via a, via b,
@@ -166,9 +177,9 @@ def promp_setting(times: Sequence[np.ndarray], values: Sequence[np.ndarray], s: 
         used = rows.get((out["n_basis"], out["shrinkage"], out["shrinkage_target"]))
         if used is None and out["shrinkage"] == 0.0:
             used = rows.get((out["n_basis"], 0.0, "diagonal"))
-        today = rows[(FIXED["n_basis"], FIXED["shrinkage"], FIXED["shrinkage_target"])]
+        today = rows.get((FIXED["n_basis"], FIXED["shrinkage"], FIXED["shrinkage_target"]))  # None off the grid
         out["held_out_nats"] = None if used is None else {"mean": used["mean"], "sem": used["sem"]}
-        out["held_out_nats_fixed"] = {"mean": today["mean"], "sem": today["sem"]}
+        out["held_out_nats_fixed"] = None if today is None else {"mean": today["mean"], "sem": today["sem"]}
     return out
 
 
@@ -247,7 +258,8 @@ class TrackingSettings(Settings):
     """``tracking``: ``trials`` sampled rollouts per case (plus one mean-command trial); ``demos``
     demonstrations (drawn with ``demo_seed``); ``plant`` at ``dt`` s (``reproduce_coarse``: kinematic at
     ``coarse_dt`` s); ``via_std`` (m): the conditioning σ at the via-points; ``drift_std`` (rad): the start
-    offset of the drift cases; a path point every ``record_dt`` s.
+    offset of the drift cases; a path point every ``record_dt`` s; ``lambdas``: more damped rows in the
+    mean-command table beside P2's λ (read only, never chosen from).
 
     The free choices (docs/protocol.md): ``n_basis``, ``shrinkage``, ``shrinkage_target`` of both ProMPs
     (rule P1), ``ksc_fraction`` — K^SC of Eq. 12 for "ours" (the reproduce and via-point cases), a time
@@ -269,6 +281,7 @@ class TrackingSettings(Settings):
     drift_ksc_fraction: float | None = None
     damped_lambda: float | None = None
     validation_rollouts: int = 10
+    lambdas: tuple[float, ...] = (1e-2, 1.0)
     via_std: float = 1e-3
     drift_std: float = 0.03
     demo_seed: int = 7
@@ -277,7 +290,7 @@ class TrackingSettings(Settings):
     dt: float = 0.001
     plant: PlantKind = "bullet"
 
-    positive = ("demos", "n_basis", "drift_ksc_fraction", "damped_lambda", "validation_rollouts", "via_std",
+    positive = ("demos", "n_basis", "drift_ksc_fraction", "damped_lambda", "validation_rollouts", "lambdas", "via_std",
                 "record_dt", "coarse_dt", "dt")
 
     def __post_init__(self) -> None:
@@ -292,7 +305,7 @@ class TrackingSettings(Settings):
 
 
 FULL = TrackingSettings(trials=30)
-SMOKE = replace(FULL, trials=6, dt=0.005, plant="kinematic", validation_rollouts=4)
+SMOKE = replace(FULL, trials=6, dt=0.005, plant="kinematic", validation_rollouts=2, lambdas=(1e-2,))
 
 
 def _ksc(value: float | str) -> float | None:
@@ -332,9 +345,15 @@ def choices(settings: TrackingSettings, solver: SolverConfig) -> dict[str, Any]:
             f"({settings.demo_seed}, 0)), draws from validation_sequence({settings.demo_seed}, 0)")
     exp = Tracking()
     key = settings_key(settings, MODEL_KEYS)
-    vm = _models(key, "validation")
-    rng = np.random.default_rng(validation_sequence(settings.demo_seed, 0).spawn(2)[1])
-    val = [draws(vm["joint"], rng, settings.drift_std) for _ in range(n)]
+    lazy: dict[str, Any] = {}
+
+    def validation() -> tuple[dict[str, Any], list[tuple[int, np.ndarray, np.ndarray]]]:
+        """The validation models and draws, built at the first rule that needs them."""
+        if not lazy:
+            lazy["m"] = _models(key, "validation")
+            rng = np.random.default_rng(validation_sequence(settings.demo_seed, 0).spawn(2)[1])
+            lazy["draws"] = [draws(lazy["m"]["joint"], rng, settings.drift_std) for _ in range(n)]
+        return lazy["m"], lazy["draws"]
 
     def fixed(name: str) -> Any:
         v = getattr(settings, name)
@@ -346,7 +365,7 @@ def choices(settings: TrackingSettings, solver: SolverConfig) -> dict[str, Any]:
 
     def via_scores(make_solver_, ksc: float | None, sample: bool) -> dict[str, float]:
         d = []
-        for i, (cs, y0, _) in enumerate(val):
+        for i, (cs, y0, _) in enumerate(validation()[1]):
             via = VIAS[i % 2]
             r = exp._run(settings, make_solver_(), ksc=ksc, via=via, y0=y0, sample=sample, seed=cs,
                          which="validation")
@@ -373,6 +392,7 @@ def choices(settings: TrackingSettings, solver: SolverConfig) -> dict[str, Any]:
     if v is None:
         grid = list(P2_KSC)
         scores = []
+        vm, val = validation()
         vgrid = np.arange(0.0, vm["ee"].duration + 1e-9, settings.record_dt)
         vdemo = demo_statistics(vm, vgrid)
         for g in grid:
@@ -504,7 +524,10 @@ class Tracking(Experiment):
         ours = _ksc(values["ksc_fraction"])
         lam = float(values["damped_lambda"])
         backends = {"ours": solver.make(), "strict": make_solver("strict"),
-                    f"damped λ={lam:.3g}": make_solver("damped", lam=lam)}
+                    f"damped λ={lam:.3g} (P2)": make_solver("damped", lam=lam)}
+        for extra in settings.lambdas:  # more damped rows beside P2's, for reading only
+            if f"{float(extra):.3g}" != f"{lam:.3g}":
+                backends[f"damped λ={float(extra):.3g}"] = make_solver("damped", lam=float(extra))
         out: dict[str, Any] = {"kind": "mean", "runs": {}}
         for via in (None, *VIAS):
             case = via or "reproduce"
