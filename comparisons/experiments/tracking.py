@@ -596,6 +596,7 @@ class Tracking(Experiment):
             "promp_std_ratio_median": float(np.median(demo["promp_std"][w] / demo["std"][w])),
             "demo_std_cm_at_0.33": (100 * demo["std"][_at(grid, 0.33)]).tolist(),
             "demo_std_cm_at_0.66": (100 * demo["std"][_at(grid, scen.VIA_TIME)]).tolist(),
+            "demo_mean_m_at_0.66": demo["mean"][_at(grid, scen.VIA_TIME)].tolist(),
             "demo_std_cm_max": (100 * demo["std"].max(axis=0)).tolist(),
         }
         # rule P3: each reproduction's own figures, and the paired differences on the same draws

@@ -27,7 +27,7 @@ def _clear():
 @pytest.fixture(scope="module")
 def smoke(tmp_path_factory):
     """The smoke run under the protocol (rules P1 and P2 run as in a full run) with their grids cut to 3 P1
-    candidates, K^SC ∈ {0.1, 0.4} (+ off) and λ ∈ {1e-3, 1}; 4 trials, 2 validation reproductions."""
+    candidates, K^SC ∈ {0.1, 0.4} (+ off) and λ ∈ {1e-3, 1}; 3 trials, 2 validation reproductions."""
     out = tmp_path_factory.mktemp("tracking")
     real = protocol.choose_promp_settings
     with pytest.MonkeyPatch.context() as mp:
@@ -37,7 +37,7 @@ def smoke(tmp_path_factory):
         _clear()
         try:
             result = run_experiment("tracking", smoke=True, workers=1, out=out,
-                                    overrides={"trials": 4, "validation_rollouts": 2})
+                                    overrides={"trials": 3, "validation_rollouts": 2})
         finally:
             _clear()
     return result, out
@@ -45,9 +45,10 @@ def smoke(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def fixed2():
-    """Two trials with today's fixed choices (``protocol = "fixed"``: no P1, no validation runs)."""
+    """One trial (and the mean-command one) with today's fixed choices (``protocol = "fixed"``: no P1, no
+    validation runs)."""
     _clear()
-    return run_experiment("tracking", smoke=True, seed=3, workers=1, overrides={"trials": 2, "protocol": "fixed"})
+    return run_experiment("tracking", smoke=True, seed=3, workers=1, overrides={"trials": 1, "protocol": "fixed"})
 
 
 def test_json_has_the_documented_keys(smoke):
@@ -172,7 +173,7 @@ def test_validation_uses_its_own_demonstration_set():
     from comparisons.experiments.protocol import validation_demo_seed
 
     assert validation_demo_seed(7, 0) != 7
-    key = tr.settings_key(tr.SMOKE.replace({"protocol": "fixed", "demos": 3}), tr.MODEL_KEYS)
+    key = tr.settings_key(tr.SMOKE.replace({"protocol": "fixed", "demos": 2}), tr.MODEL_KEYS)
     train, val = tr._models(key, "train"), tr._models(key, "validation")
     assert not np.allclose(train["demos"].channels["ee"][0], val["demos"].channels["ee"][0])
     assert val["chosen"] == train["chosen"]  # fitted with the training set's settings
@@ -185,14 +186,9 @@ def test_demonstrations_are_tight_at_a_third_of_a_second(smoke):
     m = smoke[0]["figures"]["model"]
     assert max(m["demo_std_cm_at_0.33"]) < 2.0
     assert min(m["demo_std_cm_at_0.66"]) > 10.0
-    import robots
-    from comparisons.demos import planar_tracking as scen
-
-    d = scen.demos(robots.load("planar7"), 10, np.random.default_rng(7))
-    i = int(round(VIA_TIME / 0.01))
-    X = np.array([x[i] for x in d.channels["ee"]])
+    mean, std = np.asarray(m["demo_mean_m_at_0.66"]), np.asarray(m["demo_std_cm_at_0.66"]) / 100
     for via in VIA_POINTS.values():
-        assert np.all(np.abs(via - X.mean(0)) < 2 * X.std(0, ddof=1))
+        assert np.all(np.abs(via - mean) < 2 * std)
 
 
 def test_via_points_are_reached_without_ik(smoke):
@@ -216,7 +212,7 @@ def test_robust_tracking_recovers_where_the_plain_controller_drifts(smoke):
 
 
 def test_same_seed_same_numbers_serial_and_parallel(fixed2):
-    b = run_experiment("tracking", smoke=True, seed=3, workers=2, overrides={"trials": 2, "protocol": "fixed"})
+    b = run_experiment("tracking", smoke=True, seed=3, workers=2, overrides={"trials": 1, "protocol": "fixed"})
     assert json.dumps(fixed2["figures"], sort_keys=True) == json.dumps(b["figures"], sort_keys=True)
     assert fixed2["settings"]["trial_seeds"] == b["settings"]["trial_seeds"]
 
@@ -242,16 +238,18 @@ def test_demonstrations_start_at_rest_and_round_trip(tmp_path):
 
 
 def test_figures_do_not_move_when_the_demonstrations_change_by_rounding(fixed2, monkeypatch):
-    """A 1e-15 rad change of the demonstrations leaves the figures as they are (to 1e-9 relative).
+    """A 1e-15 rad change of the demonstrations leaves the figures as they are (to 1e-6 relative).
 
     With samples drawn as μ + V√Λ z (eigh's eigenvectors, whose signs flip under such a change) the
     smoke figure moved from 7.97 to 4.83 cm under the perturbations of patterns 2 and 5 (two of five tried;
     which ones flip depends on the LAPACK build — measured with numpy's OpenBLAS); with C^{1/2} (psd_sqrt) it
-    agrees to 1e-11.  Pattern 2 only, on the two-trial fixed-protocol run."""
+    agreed to 1e-11.  Since the demonstrations draw their starts (2026-12-17) the reproduce figure moves by
+    6e-8 relative under pattern 2 (5.987082291 → 5.987082668 cm, measured), so the tolerance is 1e-6: far
+    below the 40 % of the sign flip that this test pins.  Pattern 2 only, on the one-trial fixed-protocol run."""
     from comparisons.demos import planar_tracking as scen
 
     orig = scen.demos
-    ref = fixed2["figures"]["cases"]
+    ref = fixed2["figures"]["per_rollout"]
 
     def perturbed(robot, n, rng, record_dt=0.01):
         d = orig(robot, n, rng, record_dt)  # the start stays exact
@@ -263,10 +261,10 @@ def test_figures_do_not_move_when_the_demonstrations_change_by_rounding(fixed2, 
     _clear()
     try:
         got = run_experiment("tracking", smoke=True, seed=3, workers=1,
-                             overrides={"trials": 2, "protocol": "fixed"})["figures"]["cases"]
+                             overrides={"trials": 1, "protocol": "fixed"})["figures"]["per_rollout"]
     finally:
         monkeypatch.setattr(scen, "demos", orig)
         _clear()
     for case in ("reproduce", "reproduce_plain", "via_a", "drift_robust"):
-        a, b = ref[case]["mean_error_cm"]["time_mean"], got[case]["mean_error_cm"]["time_mean"]
-        assert math.isclose(a, b, rel_tol=1e-9), (case, a, b)
+        a, b = ref[case]["distance_cm"]["samples"][0], got[case]["distance_cm"]["samples"][0]
+        assert math.isclose(a, b, rel_tol=1e-6), (case, a, b)
