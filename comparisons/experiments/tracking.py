@@ -524,8 +524,8 @@ class Tracking(Experiment):
         ours = _ksc(values["ksc_fraction"])
         lam = float(values["damped_lambda"])
         backends = {"ours": solver.make(), "strict": make_solver("strict"),
-                    f"damped λ={lam:.3g} (P2)": make_solver("damped", lam=lam)}
-        for extra in settings.lambdas:  # more damped rows beside P2's, for reading only
+                    f"damped λ={lam:.3g} (chosen)": make_solver("damped", lam=lam)}
+        for extra in settings.lambdas:  # more damped rows beside the chosen λ, for reading only
             if f"{float(extra):.3g}" != f"{lam:.3g}":
                 backends[f"damped λ={float(extra):.3g}"] = make_solver("damped", lam=float(extra))
         out: dict[str, Any] = {"kind": "mean", "runs": {}}
