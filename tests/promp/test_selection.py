@@ -107,3 +107,57 @@ def test_bad_input_is_named():
     with pytest.raises(ShapeError):
         log_likelihood(p, times[0], demos[0][:, :1], 1e-4)
 
+
+
+def _old_cross_validation_scores(times, demos, candidates, K):
+    """The implementation before the shared path, literally: per candidate and fold a ``ProMP.fit`` of the
+    training fold, its residual noise, and each held-out demonstration's ``log_likelihood``."""
+    import warnings
+
+    from wbc.promp import PriorWarning
+
+    N = len(demos)
+    out = []
+    for cand in candidates:
+        per = np.empty(N)
+        for f in range(K):
+            train = [i for i in range(N) if i % K != f]
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", PriorWarning)
+                p = ProMP.fit([times[i] for i in train], [demos[i] for i in train], **cand)
+            noise = residual_variance([times[i] for i in train], [demos[i] for i in train], p.basis,
+                                      float(cand.get("ridge", 1e-8)))
+            for i in range(N):
+                if i % K == f:
+                    per[i] = log_likelihood(p, times[i], demos[i], noise)
+        out.append(per)
+    return out
+
+
+@pytest.mark.parametrize("folds", [None, 3])
+def test_the_shared_computation_gives_the_old_scores(folds):
+    """cross_validate shares the weights, noise and basis matrices across candidates and folds; its scores
+    equal the old per-candidate, per-fold fits' to 1e-9 nats, on demonstrations of unequal lengths and
+    durations and a grid that varies every keyword the shared path takes (measured: equal to the bit)."""
+    rng = np.random.default_rng(11)
+    p = _true_promp(n_basis=7, d=3, seed=11)
+    times, demos = [], []
+    for T in rng.integers(60, 140, size=7):
+        t = np.sort(rng.uniform(0.0, 1.0 + rng.uniform(0, 0.5), T))
+        t = np.unique(t)
+        y = p.sample(1, np.linspace(0.0, p.duration, t.size), rng)[0]
+        times.append(t)
+        demos.append(y + 0.01 * rng.standard_normal(y.shape))
+    grid = [{"n_basis": 5}, {"n_basis": 8, "shrinkage": 0.5, "shrinkage_target": "diagonal"},
+            {"n_basis": 8, "shrinkage": 0.75, "shrinkage_target": "blocks", "prior_strength": 2.0},
+            {"n_basis": 6, "width": 1.5, "ridge": 1e-6, "prior_scale": 0.05, "shrinkage": 0.25}]
+    sel = cross_validate(times, demos, grid, folds=folds)
+    ref = _old_cross_validation_scores(times, demos, grid, len(demos) if folds is None else folds)
+    for (cand, mean, per), old, g in zip(sel.scores, ref, grid):
+        assert cand == g
+        np.testing.assert_allclose(per, old, rtol=0, atol=1e-9)
+        assert mean == pytest.approx(old.mean(), abs=1e-9)
+    # a fitting function of the caller's own takes the per-fold path, with the same numbers for ProMP.fit
+    generic = cross_validate(times, demos, grid, folds=folds, fit=lambda t, y, **kw: ProMP.fit(t, y, **kw))
+    for a, b in zip(sel.scores, generic.scores):
+        np.testing.assert_allclose(a[2], b[2], rtol=0, atol=1e-9)

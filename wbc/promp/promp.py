@@ -143,6 +143,42 @@ def data_scale(stacked: np.ndarray) -> np.ndarray:
     return np.where(s > 0, s, np.maximum(np.abs(stacked).max(axis=0), 1.0))
 
 
+def weight_distribution(W: np.ndarray, scale: np.ndarray, n_basis: int, *, prior_scale: float = 0.01,
+                        prior_strength: float = 1.0, shrinkage: float = 0.0,
+                        shrinkage_target: str = "blocks") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(μ_w, Σ_w, s)`` of Eq. 1 from per-demonstration weights ``W`` ``(N, d n)``, as :meth:`ProMP.fit`
+    estimates them (its docstring gives the formulas): the mean, the prior-regularised scatter
+    ``(Σ_i (w_i − μ_w)(w_i − μ_w)ᵀ + κ Σ_0) / (N − 1 + κ)`` with ``Σ_0 = diag_j(s_j²) ⊗ I_n``,
+    ``s = prior_scale × scale`` (``scale`` the per-dimension data scale, :func:`data_scale`), shrunk by
+    ``shrinkage`` towards ``shrinkage_target``.  Raises :class:`ConfigError` / :class:`InputError` naming a
+    bad setting.  :func:`wbc.promp.selection.cross_validate` calls it on shared weights."""
+    if not (prior_scale > 0 and np.isfinite(prior_scale)):
+        raise ConfigError(f"prior_scale must be > 0, got {prior_scale!r}")
+    if not (prior_strength >= 0 and np.isfinite(prior_strength)):
+        raise ConfigError(f"prior_strength must be >= 0, got {prior_strength!r}")
+    N, n = W.shape[0], int(n_basis)
+    d = W.shape[1] // n
+    if N == 1 and prior_strength == 0:
+        raise InputError("one demonstration and prior_strength=0: the covariance is undefined; "
+                         "use prior_strength > 0")
+    mean_w = W.mean(axis=0)
+    scatter = (W - mean_w).T @ (W - mean_w)
+    prior_std = prior_scale * scale
+    Sigma0 = np.kron(np.diag(prior_std**2), np.eye(n))
+    cov_w = sym((scatter + prior_strength * Sigma0) / (N - 1 + prior_strength))
+    if not (0.0 <= shrinkage <= 1.0):
+        raise ConfigError(f"shrinkage must be in [0, 1], got {shrinkage!r}")
+    if shrinkage_target not in ("blocks", "diagonal"):
+        raise ConfigError(f"shrinkage_target must be 'blocks' or 'diagonal', got {shrinkage_target!r}")
+    if shrinkage:
+        if shrinkage_target == "diagonal":
+            target = np.diag(np.diag(cov_w))
+        else:
+            target = cov_w * np.kron(np.eye(d), np.ones((n, n)))
+        cov_w = (1.0 - shrinkage) * cov_w + shrinkage * target
+    return mean_w, cov_w, prior_std
+
+
 def stack_via_points(p: "ProMP", via_points: Sequence[ViaPoint]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(H, y, R)`` of via-points ``A_k y_{t_k} ~ N(value_k, cov_k)`` as one observation of the
     weights of ``p``: ``H`` the stacked ``A_k Ψ_{t_k}``, ``y`` the stacked values, ``R`` the
@@ -268,24 +304,9 @@ class ProMP:
             raise ConfigError(f"prior_strength must be >= 0, got {prior_strength!r}")
         W, durations, stacked = demo_weights(times, demos, basis, ridge)
         N, d, n = W.shape[0], stacked.shape[1], basis.n_basis
-        if N == 1 and prior_strength == 0:
-            raise InputError("one demonstration and prior_strength=0: the covariance is undefined; "
-                             "use prior_strength > 0")
-        mean_w = W.mean(axis=0)
-        scatter = (W - mean_w).T @ (W - mean_w)
-        prior_std = prior_scale * data_scale(stacked)
-        Sigma0 = np.kron(np.diag(prior_std**2), np.eye(n))
-        cov_w = sym((scatter + prior_strength * Sigma0) / (N - 1 + prior_strength))
-        if not (0.0 <= shrinkage <= 1.0):
-            raise ConfigError(f"shrinkage must be in [0, 1], got {shrinkage!r}")
-        if shrinkage_target not in ("blocks", "diagonal"):
-            raise ConfigError(f"shrinkage_target must be 'blocks' or 'diagonal', got {shrinkage_target!r}")
-        if shrinkage:
-            if shrinkage_target == "diagonal":
-                target = np.diag(np.diag(cov_w))
-            else:
-                target = cov_w * np.kron(np.eye(d), np.ones((n, n)))
-            cov_w = (1.0 - shrinkage) * cov_w + shrinkage * target
+        mean_w, cov_w, prior_std = weight_distribution(W, data_scale(stacked), n, prior_scale=prior_scale,
+                                                       prior_strength=prior_strength, shrinkage=shrinkage,
+                                                       shrinkage_target=shrinkage_target)
         if N < 5:
             warnings.warn(
                 f"ProMP.fit: only {N} demonstration(s); the weight covariance is largely the prior "

@@ -42,7 +42,7 @@ from numpy.typing import ArrayLike
 from ..errors import ConfigError, InputError, ShapeError
 from ..linalg import psd_sqrt
 from .basis import GaussianBasis
-from .promp import PriorWarning, ProMP, data_scale, demo_weights
+from .promp import PriorWarning, ProMP, data_scale, demo_weights, weight_distribution
 
 __all__ = ["Selection", "cross_validate", "log_likelihood", "residual_variance"]
 
@@ -90,6 +90,45 @@ def _score_points(t: np.ndarray, k: int) -> np.ndarray:
     return np.unique(np.round(np.linspace(0, t.shape[0] - 1, k)).astype(int))
 
 
+def _checked(t: ArrayLike, y: ArrayLike, d: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(t, y)`` of one demonstration as float arrays ``(T,)``, ``(T, d)``; the error that names what is wrong."""
+    tt = np.asarray(t, dtype=float)
+    yy = np.asarray(y, dtype=float)
+    if yy.ndim == 1:
+        yy = yy[:, None]
+    if tt.ndim != 1 or yy.ndim != 2 or yy.shape != (tt.shape[0], d):
+        raise ShapeError(f"log_likelihood: need t (T,) and y (T, {d}), got {tt.shape} and {yy.shape}")
+    if tt.shape[0] < 2 or not (np.diff(tt) > 0).all():
+        raise InputError("log_likelihood: t needs at least two strictly increasing samples")
+    if not (np.isfinite(tt).all() and np.isfinite(yy).all()):
+        raise InputError("log_likelihood: the demonstration holds NaN or inf")
+    return tt, yy
+
+
+def _density(mean_w: np.ndarray, S: np.ndarray, Phi: np.ndarray, y_k: np.ndarray, nv: np.ndarray,
+             G: np.ndarray | None = None) -> float:
+    """The log density of the module docstring for positions ``y_k`` ``(k, d)`` at phases with basis rows
+    ``Phi`` ``(k, n)``, weights ``N(mean_w, S Sᵀ)``, noise ``nv`` ``(d,)``; ``G = Hᵀ D⁻¹ H`` if already built.
+
+    ``C = D + H Σ_w Hᵀ`` with ``D = diag(σ²_j) ⊗ I_k`` and ``H = I_d ⊗ Φ``; the determinant lemma and
+    Woodbury give ``logdet C = logdet D + logdet M`` and ``rᵀC⁻¹r = rᵀD⁻¹r − uᵀM⁻¹u``,
+    ``M = I + Sᵀ (Hᵀ D⁻¹ H) S``, ``u = Sᵀ Hᵀ D⁻¹ r``: a (d n)-sized factorisation instead of a (d k)-sized
+    one, and ``Hᵀ D⁻¹ H = blockdiag_j(ΦᵀΦ / σ²_j)``.
+    """
+    k, n = Phi.shape
+    d = y_k.shape[1]
+    r = y_k - Phi @ mean_w.reshape(d, n).T  # (k, d)
+    Dinv_r = r / nv  # (k, d)
+    if G is None:
+        G = np.kron(np.diag(1.0 / nv), Phi.T @ Phi)  # Hᵀ D⁻¹ H
+    u = S.T @ (Phi.T @ Dinv_r).T.reshape(-1)
+    L = np.linalg.cholesky(np.eye(d * n) + S.T @ G @ S)
+    v = np.linalg.solve(L, u)
+    quad = float((r * Dinv_r).sum() - v @ v)
+    logdet = k * float(np.log(nv).sum()) + 2.0 * float(np.log(np.diag(L)).sum())
+    return -0.5 * (quad + logdet + d * k * np.log(2.0 * np.pi))
+
+
 def log_likelihood(promp: ProMP, t: ArrayLike, y: ArrayLike, noise_var: ArrayLike, n_points: int = N_POINTS) -> float:
     """Log density (nats) of one demonstration's positions under ``promp`` plus observation noise.
 
@@ -98,39 +137,21 @@ def log_likelihood(promp: ProMP, t: ArrayLike, y: ArrayLike, noise_var: ArrayLik
     σ²_j of each dimension's observation noise (> 0).  Scored at ``n_points`` evenly spread samples
     (the module docstring gives the density).
     """
-    tt = np.asarray(t, dtype=float)
-    yy = np.asarray(y, dtype=float)
-    if yy.ndim == 1:
-        yy = yy[:, None]
-    d, n = promp.n_dims, promp.basis.n_basis
-    if tt.ndim != 1 or yy.ndim != 2 or yy.shape != (tt.shape[0], d):
-        raise ShapeError(f"log_likelihood: need t (T,) and y (T, {d}), got {tt.shape} and {yy.shape}")
-    if tt.shape[0] < 2 or not (np.diff(tt) > 0).all():
-        raise InputError("log_likelihood: t needs at least two strictly increasing samples")
-    if not (np.isfinite(tt).all() and np.isfinite(yy).all()):
-        raise InputError("log_likelihood: the demonstration holds NaN or inf")
-    nv = np.broadcast_to(np.asarray(noise_var, dtype=float), (d,))
-    if not (np.isfinite(nv).all() and (nv > 0).all()):
-        raise InputError(f"log_likelihood: noise_var must be finite and > 0 per dimension, got {noise_var!r}")
+    d = promp.n_dims
+    tt, yy = _checked(t, y, d)
+    nv = _noise(noise_var, d)
     if int(n_points) < 2:
         raise ConfigError(f"n_points must be >= 2, got {n_points!r}")
     idx = _score_points(tt, int(n_points))
-    k = idx.shape[0]
     Phi = promp.basis((tt[idx] - tt[0]) / (tt[-1] - tt[0]), 0)[0]  # (k, n)
-    # C = D + H Σ_w Hᵀ with D = diag(σ²_j) ⊗ I_k and H = I_d ⊗ Φ; with any factor Σ_w = S Sᵀ, the
-    # determinant lemma and Woodbury give logdet C = logdet D + logdet M and
-    # rᵀC⁻¹r = rᵀD⁻¹r − uᵀM⁻¹u, M = I + Sᵀ (Hᵀ D⁻¹ H) S, u = Sᵀ Hᵀ D⁻¹ r: a (d n)-sized factorisation
-    # instead of a (d k)-sized one, and Hᵀ D⁻¹ H = blockdiag_j(ΦᵀΦ / σ²_j).
-    r = yy[idx] - Phi @ promp.mean_w.reshape(d, n).T  # (k, d)
-    Dinv_r = r / nv  # (k, d)
-    S = _factor(np.asarray(promp.cov_w))
-    G = np.kron(np.diag(1.0 / nv), Phi.T @ Phi)  # Hᵀ D⁻¹ H
-    u = S.T @ (Phi.T @ Dinv_r).T.reshape(-1)
-    L = np.linalg.cholesky(np.eye(d * n) + S.T @ G @ S)
-    v = np.linalg.solve(L, u)
-    quad = float((r * Dinv_r).sum() - v @ v)
-    logdet = k * float(np.log(nv).sum()) + 2.0 * float(np.log(np.diag(L)).sum())
-    return -0.5 * (quad + logdet + d * k * np.log(2.0 * np.pi))
+    return _density(np.asarray(promp.mean_w), _factor(np.asarray(promp.cov_w)), Phi, yy[idx], nv)
+
+
+def _noise(noise_var: ArrayLike, d: int) -> np.ndarray:
+    nv = np.broadcast_to(np.asarray(noise_var, dtype=float), (d,))
+    if not (np.isfinite(nv).all() and (nv > 0).all()):
+        raise InputError(f"log_likelihood: noise_var must be finite and > 0 per dimension, got {noise_var!r}")
+    return nv
 
 
 @dataclass(frozen=True)
@@ -180,23 +201,100 @@ def cross_validate(times: Sequence[ArrayLike], demos: Sequence[ArrayLike], candi
         raise ConfigError(f"folds must be in [2, {N}] for {N} demonstrations, got {folds!r}")
     if not candidates:
         raise InputError("cross_validate: no candidate settings")
-    scores = []
-    for cand in candidates:
-        cand = dict(cand)
-        per = np.empty(N)
-        for f in range(K):
-            test = [i for i in range(N) if i % K == f]
-            train = [i for i in range(N) if i % K != f]
-            tr_t, tr_y = [times[i] for i in train], [demos[i] for i in train]
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", PriorWarning)  # few training demonstrations: expected
-                p = fit(tr_t, tr_y, **cand)
-            noise = residual_variance(tr_t, tr_y, p.basis, float(cand.get("ridge", 1e-8)))
-            for i in test:
-                per[i] = log_likelihood(p, times[i], demos[i], noise, n_points)
-        scores.append((cand, float(per.mean()), per))
+    if fit == ProMP.fit and all(set(c) <= _SHARED_KEYS for c in candidates):
+        scores = _shared_scores(times, demos, [dict(c) for c in candidates], K, int(n_points))
+    else:
+        scores = [(dict(c), *_fold_scores(times, demos, dict(c), K, n_points, fit)) for c in candidates]
     best = max(range(len(scores)), key=lambda j: (scores[j][1], -j))
     rule = (f"highest mean held-out log-likelihood over {K} folds of {N} demonstrations "
             f"({'leave-one-out' if K == N else f'{K}-fold'}), {len(candidates)} candidates, "
             f"scored at {n_points} phases with the training folds' residual noise")
     return Selection(dict(scores[best][0]), scores, K, rule)
+
+
+def _folds(N: int, K: int) -> list[tuple[list[int], list[int]]]:
+    """``(train, test)`` indices of each fold: demonstration ``i`` in fold ``i mod K``."""
+    return [([i for i in range(N) if i % K != f], [i for i in range(N) if i % K == f]) for f in range(K)]
+
+
+def _fold_scores(times: Sequence[ArrayLike], demos: Sequence[ArrayLike], cand: dict[str, Any], K: int,
+                 n_points: int, fit: Callable[..., ProMP]) -> tuple[float, np.ndarray]:
+    """One candidate's mean held-out score and its per-demonstration scores, by fitting each fold with ``fit``
+    (any fitting function; :func:`_shared_scores` gives the same numbers for ``ProMP.fit`` at a fraction of
+    the cost)."""
+    N = len(demos)
+    per = np.empty(N)
+    for train, test in _folds(N, K):
+        tr_t, tr_y = [times[i] for i in train], [demos[i] for i in train]
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", PriorWarning)  # few training demonstrations: expected
+            p = fit(tr_t, tr_y, **cand)
+        noise = residual_variance(tr_t, tr_y, p.basis, float(cand.get("ridge", 1e-8)))
+        for i in test:
+            per[i] = log_likelihood(p, times[i], demos[i], noise, n_points)
+    return float(per.mean()), per
+
+
+#: The ``ProMP.fit`` keywords that :func:`_shared_scores` understands (others take the generic path).
+_SHARED_KEYS = frozenset({"n_basis", "width", "ridge", "prior_scale", "prior_strength", "shrinkage",
+                          "shrinkage_target"})
+
+
+def _shared_scores(times: Sequence[ArrayLike], demos: Sequence[ArrayLike], candidates: list[dict[str, Any]],
+                   K: int, n_points: int) -> list[tuple[dict[str, Any], float, np.ndarray]]:
+    """:func:`_fold_scores` of every candidate for ``ProMP.fit``, the same numbers with the work shared.
+
+    A demonstration's least-squares weights and residual depend only on it and the basis (``n_basis``,
+    ``width``, ``ridge``), not on the fold nor on the regularisation: they are computed once per basis and
+    demonstration, as :func:`~wbc.promp.promp.demo_weights` computes them.  Per basis and fold, the data
+    scale, the residual noise and each held-out demonstration's ``Hᵀ D⁻¹ H`` are shared by the candidates;
+    per candidate and fold only Σ_w (:func:`~wbc.promp.promp.weight_distribution`, as ``ProMP.fit`` has it)
+    and the density are computed.
+    """
+    if int(n_points) < 2:
+        raise ConfigError(f"n_points must be >= 2, got {n_points!r}")
+    N = len(demos)
+    first = np.asarray(demos[0], dtype=float)
+    d = 1 if first.ndim == 1 else first.shape[1]
+    demo_weights(times, demos, GaussianBasis(2), 0.0)  # the checks ProMP.fit makes, with its messages
+    data = [_checked(t_i, y_i, d) for t_i, y_i in zip(times, demos)]
+    folds = _folds(N, K)
+    stacked = {f: np.concatenate([data[i][1] for i in train]) for f, (train, _) in enumerate(folds)}
+    scale = {f: data_scale(x) for f, x in stacked.items()}
+    idx = [_score_points(t, n_points) for t, _ in data]
+    out: list[tuple[dict[str, Any], float, np.ndarray] | None] = [None] * len(candidates)
+    groups: dict[tuple, list[int]] = {}
+    for j, c in enumerate(candidates):
+        key = (int(c.get("n_basis", 15)), float(c.get("width", 1.0)), float(c.get("ridge", 1e-8)))
+        groups.setdefault(key, []).append(j)
+    for (n, width, ridge), members in groups.items():
+        basis = GaussianBasis(n, width)
+        W = np.empty((N, d * n))
+        sse = np.empty((N, d))
+        Phi_k = []
+        for i, (t_i, y_i) in enumerate(data):
+            W[i] = demo_weights([t_i], [y_i], basis, ridge)[0][0]
+            Phi = basis((t_i - t_i[0]) / (t_i[-1] - t_i[0]), 0)[0]
+            r = y_i - Phi @ W[i].reshape(d, n).T
+            sse[i] = (r * r).sum(axis=0)
+            Phi_k.append(Phi[idx[i]])
+        per = np.empty((len(members), N))
+        for f, (train, test) in enumerate(folds):
+            total, count = np.zeros(d), 0
+            for i in train:  # residual_variance's sum, in its order
+                total += sse[i]
+                count += data[i][0].shape[0]
+            nv = np.maximum(total / count, (NOISE_FLOOR * scale[f]) ** 2)
+            G = {i: np.kron(np.diag(1.0 / nv), Phi_k[i].T @ Phi_k[i]) for i in test}
+            for m, j in enumerate(members):
+                c = candidates[j]
+                mean_w, cov_w, _ = weight_distribution(
+                    W[train], scale[f], n, prior_scale=c.get("prior_scale", 0.01),
+                    prior_strength=c.get("prior_strength", 1.0), shrinkage=c.get("shrinkage", 0.0),
+                    shrinkage_target=c.get("shrinkage_target", "blocks"))
+                S = _factor(cov_w)
+                for i in test:
+                    per[m, i] = _density(mean_w, S, Phi_k[i], data[i][1][idx[i]], nv, G[i])
+        for m, j in enumerate(members):
+            out[j] = (candidates[j], float(per[m].mean()), per[m])
+    return out  # type: ignore[return-value]
