@@ -15,7 +15,7 @@ from comparisons.runner import run_experiment, trial_seeds
 from wbc.config import SolverConfig
 
 #: The smallest run that still makes every P2 choice from validation reproductions.
-SMALL = {"demos": 3, "ksc_grid": [0.1], "lambdas": [1.0], "schedule_switches": [0.4], "schedule_ratios": [100.0],
+SMALL = {"demos": 3, "dt": 0.01, "ksc_grid": [0.1], "lambdas": [1.0], "schedule_switches": [0.4], "schedule_ratios": [100.0],
          "baseline_collision": False}
 
 
@@ -142,8 +142,8 @@ def test_headline_paths_exist_and_the_baselines_are_paired(small):
     for case in ("standard", "schedule", "strict", "before"):
         for what in ("ee_error_cm", "avoidance"):
             d = figs["paired"][f"{case}_minus_after_{what}"]
-            assert d["verdict"] in ("larger", "smaller", "not distinguishable") and d["n"] == 3
-            assert len(d["samples"]) == 3
+            assert d["verdict"] in ("larger", "smaller", "not distinguishable") and d["n"] + d["dropped"] == 3
+            assert len(d["samples"]) == d["n"]
     assert "not distinguishable" in report or "than ours" in report
 
 

@@ -117,7 +117,8 @@ def test_the_json_settings_are_the_records_fields_and_the_smoke_record_differs_w
     full, smoke = la.FULL.as_dict(), la.SMOKE.as_dict()
     assert set(full) == set(smoke) and full["lambdas"][0] == 1e-3 and smoke["lambdas"] == [0.01, 1.0]
     assert {k for k in full if full[k] != smoke[k]} == {"trials", "dt", "plant", "lambdas", "record_every",
-                                                        "ablation_stiff_sc", "ablation_blocks"}
+                                                        "ablation_stiff_sc", "ablation_blocks", "ksc_grid",
+                                                        "schedule_switches"}
     with pytest.raises(Exception):
         la.FULL.trials = 3  # frozen
 
