@@ -79,6 +79,39 @@ def test_the_collision_baselines_keep_every_link_off_the_sphere(smoke):
             print(o, case, row["ee_error_cm"]["mean"], row["min_distance_cm"]["mean"])
 
 
+def test_the_fixed_run_is_the_old_code_path(smoke):
+    """``protocol = "fixed"`` fits every primitive with (15, 0.5, diagonal) and runs ``after`` as the code of
+    before the protocol did (``common.policy`` with its default K^SC, the conditioned end-effector ProMP, the
+    robot's limits): the same final error to the bit, rebuilt here from those pieces (on the fixture's models,
+    still cached in this process: it runs before the P1 test clears the cache)."""
+    import numpy as np
+
+    from comparisons.demos import iiwa_library as scen
+    from comparisons.experiments import library_adaptation as la
+    from comparisons.experiments.common import policy, reproduce, settings_key
+    from tasks import FrameProMPTask, JointProMPPrior
+    from wbc.controller import WholeBodyController
+    from wbc.solvers import make_solver
+
+    _, out = smoke
+    data = json.loads((out / "library-adaptation.json").read_text())
+    s = la.SMOKE.replace(FIXED)
+    m = la._models(settings_key(s.model_settings(), la.MODEL_KEYS))
+    assert all((c["n_basis"], c["shrinkage"], c["shrinkage_target"]) == (15, 0.5, "diagonal")
+               for c in m["chosen"].values())
+    assert "schedule" not in data["figures"]["bottle"] and len(data["figures"]["bottle"]["standard_sweep"]) == 2
+    trial = data["trials"][0]
+    goal = np.asarray(trial["goal"])
+    ee = m["library"][trial["object"]]["ee"]
+    ee_task = FrameProMPTask(m["robot"], "ee", policy(ee.condition(ee.duration, goal, s.goal_std ** 2 * np.eye(3)),
+                                                      s.dt, True), coords="xyz", name="ee")
+    ctl = WholeBodyController(m["robot"], JointProMPPrior(policy(m["avoid"], s.dt, True), name="avoid_joint"),
+                              [ee_task], make_solver("bayes"), limits="robot")
+    r = reproduce(ctl, s.plant, s.dt, scen.HOME_Q, ee.duration, ["ee"], every=s.record_every,
+                  obstacle=(scen.OBSTACLE_CENTER, scen.OBSTACLE_RADIUS))
+    assert 100 * float(np.linalg.norm(r.frames["ee"][-1] - goal)) == trial["cases"]["after"]["ee_error_cm"]
+
+
 def test_same_seed_same_numbers_serial_and_parallel(tmp_path):
     a = run_experiment("library-adaptation", smoke=True, workers=1, seed=3, overrides={**FIXED, "lambdas": [0.01]})
     b = run_experiment("library-adaptation", smoke=True, workers=2, seed=3, overrides={**FIXED, "lambdas": [0.01]})
@@ -111,34 +144,3 @@ def test_rule_p1_fits_each_primitive_with_its_chosen_settings_and_the_report_sho
     text = "\n".join(la.LibraryAdaptation._protocol(m["chosen"]))
     assert "## Protocol" in text and all(f"| {name} |" in text for name in m["chosen"])
 
-
-def test_the_fixed_run_is_the_old_code_path(smoke):
-    """``protocol = "fixed"`` fits every primitive with (15, 0.5, diagonal) and runs ``after`` as the code of
-    before the protocol did (``common.policy`` with its default K^SC, the conditioned end-effector ProMP, the
-    robot's limits): the same final error to the bit, rebuilt here from those pieces."""
-    import numpy as np
-
-    from comparisons.demos import iiwa_library as scen
-    from comparisons.experiments import library_adaptation as la
-    from comparisons.experiments.common import policy, reproduce, settings_key
-    from tasks import FrameProMPTask, JointProMPPrior
-    from wbc.controller import WholeBodyController
-    from wbc.solvers import make_solver
-
-    _, out = smoke
-    data = json.loads((out / "library-adaptation.json").read_text())
-    s = la.SMOKE.replace(FIXED)
-    m = la._models(settings_key(s.model_settings(), la.MODEL_KEYS))
-    assert all((c["n_basis"], c["shrinkage"], c["shrinkage_target"]) == (15, 0.5, "diagonal")
-               for c in m["chosen"].values())
-    assert "schedule" not in data["figures"]["bottle"] and len(data["figures"]["bottle"]["standard_sweep"]) == 2
-    trial = data["trials"][0]
-    goal = np.asarray(trial["goal"])
-    ee = m["library"][trial["object"]]["ee"]
-    ee_task = FrameProMPTask(m["robot"], "ee", policy(ee.condition(ee.duration, goal, s.goal_std ** 2 * np.eye(3)),
-                                                      s.dt, True), coords="xyz", name="ee")
-    ctl = WholeBodyController(m["robot"], JointProMPPrior(policy(m["avoid"], s.dt, True), name="avoid_joint"),
-                              [ee_task], make_solver("bayes"), limits="robot")
-    r = reproduce(ctl, s.plant, s.dt, scen.HOME_Q, ee.duration, ["ee"], every=s.record_every,
-                  obstacle=(scen.OBSTACLE_CENTER, scen.OBSTACLE_RADIUS))
-    assert 100 * float(np.linalg.norm(r.frames["ee"][-1] - goal)) == trial["cases"]["after"]["ee_error_cm"]
