@@ -1,61 +1,114 @@
 """Demonstrations for the library-adaptation experiment (Sec. V-E, Table III) on the KUKA iiwa.
 
-The scenario, fixed before anything was measured:
+The scenario, fixed before anything was measured (issue 13: nothing in it
+says how loose a primitive is at which time; that emerges from the draws):
 
-* The arm starts at rest at ``HOME_Q``, raised (end effector at (0.30, 0, 0.75) m).
+* The arm starts at rest near ``HOME_Q``, raised (end effector at
+  (0.30, 0, 0.75) m, ``HOME_EE``).
+* The teacher guides the arm kinesthetically.  A demonstration is a
+  minimum-jerk movement in joint space, from a start posture to a goal
+  posture, bent through a via posture at mid-phase
+  (:func:`comparisons.demos.ik.via_path` applied to the 7 joints), with the
+  phase warped (:func:`comparisons.demos.ik.warp`).  Postures that reach a
+  point come from inverse kinematics (:func:`ik`), whose redundancy (7 joints
+  for 3 coordinates) is resolved towards the teacher's posture of that
+  demonstration.
 * Three library primitives, each from 10 demonstrations: approach a bottle
   for grasping, drop a peg into a bowl, push a button.  Each goal is drawn
   uniformly from a 25 cm × 25 cm square (x–y) around its object, at the
-  object's height.  Like a teacher who cares only about the goal, the path in
-  between is loose: it bends through a via region over the middle of the
-  table (``VIA_MEAN``, σ = 3 cm per axis, ``VIA_STD``).
+  object's height (:func:`sample_goal`).  Like a teacher who cares only about
+  the goal, the path in between is loose: the via posture is the joint-space
+  midpoint of start and goal moved by σ = 0.06 rad per joint (``VIA_STD``).
 * The obstacle ("the size of a cat's head", a sphere of radius 7 cm) is
-  placed at ``VIA_MEAN``, where every library primitive's mean reproduction
-  passes: it was not there when the library was taught.  (So "before" avoids
-  in none of the reproductions by construction: issue 13 asks for an
-  obstacle placed from the task instead.)
+  placed from the task, not from the demonstrations: on the direct path from
+  the start to the goal region's centre, at half-way.  The goal region's
+  centre is the mean of the three objects' square centres
+  (``GOAL_REGION_CENTER``); the direct path is the straight line in joint
+  space from ``HOME_Q`` to the posture that reaches that centre (:func:`ik`
+  from ``HOME_Q`` in the home posture), and the obstacle's centre is the end
+  effector at its half-way point (``OBSTACLE_FRACTION`` = 0.5;
+  :func:`obstacle_center` computes it, ``OBSTACLE_CENTER`` holds the result).
+  Why joint space and not the Cartesian segment: on this arm the Cartesian
+  segment from ``HOME_EE`` to the centre runs along the forearm of the arm's
+  own final posture, so a sphere anywhere on it touches the arm at 6–21 of 27
+  goals of the squares (corners, edge midpoints, centres) when the goal is
+  reached in the home posture, a scenario no reproduction could finish
+  cleanly (measured while designing, before any experiment ran).  The
+  obstacle was not there when the library was taught.
 * The avoidance primitive is demonstrated without any of the objects: from
   home, under and in front of the obstacle (via ``AVOID_VIA`` at
-  (0.40, 0, 0.34) m, 25 cm below the sphere's bottom and 15 cm nearer the
-  robot than its centre, σ = 1 cm), then to end points spread over a wide
-  box beyond the obstacle (so its variance is large at the end).  A
-  demonstration that comes closer than 6 cm (``AVOID_MARGIN``) to the
-  obstacle is discarded and drawn again (the teacher kept clear of the cat).
+  (0.40, 0, 0.34) m, drawn with σ = 1 cm per axis, ``AVOID_VIA_STD``), then to
+  end points drawn uniformly from a wide box beyond the obstacle
+  (``AVOID_END_LO`` … ``AVOID_END_HI``).  A demonstration that comes closer
+  than 2 cm (``AVOID_MARGIN``, the collision baselines' safety distance) to
+  the obstacle, or whose via or end point the arm cannot reach, is discarded
+  and drawn again (the teacher kept clear of the cat).  The margin was 6 cm
+  before issue 13, with the obstacle higher (0.55, 0, 0.66) m; at the
+  obstacle's place here the arm passing under it clears it by 2–4 cm, so 6 cm
+  would reject every draw (measured while designing, before any experiment
+  ran).
 
 Independent sources of variation per demonstration (docs/promp.md: one source
-leaves Σ_u ≈ 0): goal (2), via point (3), null-space posture offset (7 joints),
-duration (±5 %), time warp, white measurement noise (0.5 mm / 1 mrad), and a
-*wobble*: the teacher's hand follows the reference with a smooth random
-deviation, 12 Gaussian bumps in time per axis with independent amplitudes,
-under an envelope that says when the task is loose — ``sin²(πτ)`` for the
-library primitives (free in the middle, exact at start and goal), small
-around the obstacle pass and growing towards the end for the avoidance
-primitive.  The wobble is what makes the acceleration given the state
-uncertain (Σ_u), the quantity the controllers prioritize by; without it Σ_u
-collapses onto the weight prior.
-Joint trajectories come from IK tracking (:mod:`comparisons.demos.ik`); the
-end-effector channel is their forward kinematics.
+leaves Σ_u ≈ 0), each a draw of a task parameter or a noise process, none a
+function of time written by hand:
+
+* start posture: ``HOME_Q`` + N(0, σ²) per joint, σ = 0.01 rad (``START_STD``);
+* goal (2 coordinates of the square, or 3 of the avoidance box) and via
+  (7 joints, or 3 coordinates for the avoidance);
+* the teacher's posture, towards which IK resolves the redundancy at the via
+  and the goal: ``HOME_Q`` + N(0, σ²) per joint, σ = 0.1 rad for the library
+  (``POSTURE_STD``), 0.05 rad for the avoidance (``AVOID_POSTURE_STD``);
+* duration: ``DURATION`` × (1 + U(−5 %, 5 %)) (``DURATION_SPREAD``), stretched where the
+  planned path would pass 85 % of a rated joint speed (``SPEED_USE``) to keep it there;
+  time warp ``a`` ~ U(−0.1, 0.1) (``WARP_MAX``; the same for the avoidance,
+  ``AVOID_WARP_MAX``);
+* the teacher's hand drift: a stationary smooth Gaussian process added to
+  every joint, σ = 0.005 rad (``DRIFT_STD``), a sum of ``DRIFT_TERMS`` = 8
+  sinusoids per joint with frequencies drawn from U(0.25, 1.5) Hz
+  (``DRIFT_BAND``), random phases and Gaussian amplitudes: the same
+  statistics at every time, so it adds the same variance everywhere and
+  shapes nothing;
+* white measurement noise, 1 mrad on the joints (``NOISE_Q``) and 0.5 mm on
+  the end effector (``NOISE_EE``).
+
+The variance over time of the end effector then follows from these draws:
+small at the shared start (the start σ and the drift), largest at the end in
+x and y (the 25 cm squares: σ² = (25 cm)²/12 per axis from the goals alone),
+and at the end in z only the drift's and the noise's (the goals share their
+object's height).  Demonstrations stay inside the joint limits and below the
+iiwa 7 R800's rated joint speeds (``IIWA_SPEED_LIMITS``; the tests check
+both).  The joint channel is the generated path; the end-effector channel is
+its forward kinematics.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
+from wbc.errors import InputError
 from wbc.robot import RobotModel
 
 from .format import DemoSet
-from .ik import track, via_path
-from .ik import wobble as ik_wobble
+from .ik import via_path
 
 HOME_Q = np.array([0.0, -0.478, 0.0, -1.824, 0.0, 0.834, 0.0])
+#: m: the end effector at ``HOME_Q`` (its forward kinematics; a test holds the two together)
+HOME_EE = np.array([0.30, 0.0, 0.75])
 DURATION = 2.0  # s, nominal
-OBSTACLE_CENTER = np.array([0.55, 0.0, 0.66])
-OBSTACLE_RADIUS = 0.07  # m
-VIA_MEAN = OBSTACLE_CENTER.copy()
-VIA_STD = 0.03
-WOBBLE_STD = 0.04  # m, amplitude of each wobble bump
-WOBBLE_BUMPS = 12
-WOBBLE_WIDTH = 0.05  # in phase units
+DURATION_SPREAD = 0.05  # relative half-width of the uniform duration draw
+WARP_MAX = 0.1  # library primitives: time warp a ~ U(−WARP_MAX, WARP_MAX)
+AVOID_WARP_MAX = 0.1
+START_STD = 0.01  # rad per joint: the start posture's spread
+POSTURE_STD = 0.1  # rad per joint: the teacher's posture (library)
+AVOID_POSTURE_STD = 0.05  # rad per joint: the teacher's posture (avoidance)
+VIA_STD = 0.06  # rad per joint: the library's via posture around the joint-space midpoint
+DRIFT_STD = 0.005  # rad: the stationary hand drift's standard deviation per joint
+DRIFT_TERMS = 8
+DRIFT_BAND = (0.25, 1.5)  # Hz
+NOISE_Q = 1e-3  # rad, white measurement noise
+NOISE_EE = 5e-4  # m, white measurement noise
 AREA = 0.25  # m, side of the square each primitive generalizes over
 #: object → centre of its goal square (m)
 OBJECTS: dict[str, np.ndarray] = {
@@ -63,11 +116,21 @@ OBJECTS: dict[str, np.ndarray] = {
     "peg": np.array([0.68, 0.00, 0.18]),
     "button": np.array([0.64, 0.25, 0.12]),
 }
+#: m: the centre of the goal region, the mean of the three squares' centres
+GOAL_REGION_CENTER = np.mean(list(OBJECTS.values()), axis=0)
+OBSTACLE_FRACTION = 0.5  # where on the direct path from the start to the goal region's centre
+OBSTACLE_RADIUS = 0.07  # m
+#: m: :func:`obstacle_center` of the iiwa (a test recomputes it by the rule)
+OBSTACLE_CENTER = np.array([0.5549, 0.0, 0.5513])
 AVOID_VIA = np.array([0.40, 0.0, 0.34])
 AVOID_VIA_STD = 0.01
 AVOID_END_LO = np.array([0.55, -0.40, 0.12])
 AVOID_END_HI = np.array([0.80, 0.40, 0.32])
-AVOID_MARGIN = 0.06  # m: avoidance demonstrations keep at least this clearance
+AVOID_MARGIN = 0.02  # m: avoidance demonstrations keep at least this clearance (the collision baselines' safety distance)
+#: rad/s: rated joint speeds A1–A7 of the KUKA LBR iiwa 7 R800 (98, 98, 100, 130, 140, 180, 180 °/s), tighter
+#: than the pybullet URDF's 10 rad/s
+IIWA_SPEED_LIMITS = np.deg2rad([98.0, 98.0, 100.0, 130.0, 140.0, 180.0, 180.0])
+SPEED_USE = 0.85  # the share of the rated speeds a demonstration's planned path may use (the drift adds to it)
 
 
 def sample_goal(obj: str, rng: np.random.Generator) -> np.ndarray:
@@ -77,46 +140,100 @@ def sample_goal(obj: str, rng: np.random.Generator) -> np.ndarray:
     return g
 
 
-def library_envelope(tau: float) -> float:
-    """Looseness of a library primitive over its phase: free in the middle, exact at both ends."""
-    return float(np.sin(np.pi * tau) ** 2)
+def ik(robot: RobotModel, x: np.ndarray, q_posture: np.ndarray, q_init: np.ndarray | None = None,
+       tol: float = 1e-5, max_iter: int = 200) -> np.ndarray:
+    """The posture (rad) that puts the end effector at ``x`` (m), its redundancy resolved towards ``q_posture``.
 
-
-def avoidance_envelope(tau: float) -> float:
-    """Looseness of the avoidance primitive: tight at the obstacle pass (τ ≈ ½), growing to the end."""
-    return float((1 - np.exp(-(((tau - 0.5) / 0.3) ** 2))) * np.sin(np.pi * tau / 2) ** 2)
-
-
-def wobble(rng: np.random.Generator, envelope, dim: int = 3):
-    """:func:`comparisons.demos.ik.wobble` under ``envelope``, ``WOBBLE_*`` bumps."""
-    return ik_wobble(rng, envelope, WOBBLE_STD, WOBBLE_BUMPS, WOBBLE_WIDTH, dim)
-
-
-def _demo(robot: RobotModel, rng: np.random.Generator, via: np.ndarray, goal: np.ndarray, posture_std: float,
-          warp_max: float, record_dt: float, envelope, posture_ramp: bool = True
-          ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    duration = DURATION * (1 + rng.uniform(-0.05, 0.05))
-    x0 = robot.frame_position(HOME_Q, "ee")
-    post = HOME_Q + posture_std * rng.standard_normal(robot.nv)
-    base = via_path(x0, via, goal, duration, rng.uniform(-warp_max, warp_max))
-    wob = wobble(rng, envelope)
-    t, q, x = track(robot, "ee", HOME_Q, duration, lambda s: base(s) + wob(min(max(s / duration, 0.0), 1.0)),
-                    q_posture=post, record_dt=record_dt, posture_ramp=0.5 * duration if posture_ramp else 0.0)
+    Newton steps ``q ← q + J⁺ (x − fk(q)) + (I − J⁺ J) k (q_posture − q)`` with the damped pseudo-inverse
+    ``J⁺ = Jᵀ (J Jᵀ + 1e-6 I)⁻¹``, inside the joint limits, from ``q_init`` (default ``q_posture``), k = ½ for
+    the first ``max_iter / 2`` steps and 0 after them (the null-space step's second-order error would
+    otherwise keep ``|x − fk(q)|`` near 1e-6 m), until ``|x − fk(q)| < tol`` m; :class:`InputError` if ``x``
+    is not reached in ``max_iter`` steps.
+    """
+    x = np.asarray(x, dtype=float)
+    q_post = np.asarray(q_posture, dtype=float)
+    q = (q_post if q_init is None else np.asarray(q_init, dtype=float)).copy()
     lo, hi = robot.position_limits
-    q = np.clip(q + 1e-3 * rng.standard_normal(q.shape), lo, hi)
-    x = x + 5e-4 * rng.standard_normal(x.shape)
-    q[0], x[0] = HOME_Q, x0  # every demonstration starts at rest at home
+    for it in range(max_iter):
+        e = x - robot.frame_position(q, "ee")
+        if np.linalg.norm(e) < tol:
+            return q
+        J = robot.frame_jacobian(q, "ee")[:3]
+        Jp = J.T @ np.linalg.inv(J @ J.T + 1e-6 * np.eye(3))
+        q = np.clip(q + Jp @ e + (np.eye(robot.nv) - Jp @ J) @ ((0.5 if 2 * it < max_iter else 0.0) * (q_post - q)), lo + 1e-3, hi - 1e-3)
+    raise InputError(f"ik: the end effector does not reach {x.tolist()} m (left {np.linalg.norm(e):.3g} m)")
+
+
+def obstacle_center(robot: RobotModel) -> np.ndarray:
+    """The obstacle's centre by the scenario's rule (m): the end effector at ``OBSTACLE_FRACTION`` of the
+    joint-space line from ``HOME_Q`` to the posture that reaches ``GOAL_REGION_CENTER`` in the home posture."""
+    q_goal = ik(robot, GOAL_REGION_CENTER, HOME_Q)
+    return robot.frame_position(HOME_Q + OBSTACLE_FRACTION * (q_goal - HOME_Q), "ee")
+
+
+def drift(rng: np.random.Generator, dim: int) -> Callable[[float], np.ndarray]:
+    """The teacher's hand drift: ``d(t) = Σ_k a_k cos(2π f_k t) + b_k sin(2π f_k t)`` per joint (rad, t in s),
+    ``DRIFT_TERMS`` terms, ``f_k ~ U(DRIFT_BAND)``, ``a_k, b_k ~ N(0, DRIFT_STD² / DRIFT_TERMS)``.
+
+    Given the frequencies, ``d`` is a Gaussian process whose covariance ``Σ_k σ²/K cos(2π f_k (t − t'))``
+    depends on ``t − t'`` only: stationary, ``Var d(t) = DRIFT_STD²`` at every t.
+    """
+    f = rng.uniform(*DRIFT_BAND, size=(DRIFT_TERMS, dim))
+    a, b = (DRIFT_STD / np.sqrt(DRIFT_TERMS) * rng.standard_normal((DRIFT_TERMS, dim)) for _ in range(2))
+
+    def d(t: float) -> np.ndarray:
+        w = 2 * np.pi * f * t
+        return (a * np.cos(w) + b * np.sin(w)).sum(axis=0)
+
+    return d
+
+
+def _record(robot: RobotModel, rng: np.random.Generator, q0: np.ndarray, q_via: np.ndarray, q_goal: np.ndarray,
+            warp_max: float, record_dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One demonstration: the joint path ``q0 → q_via → q_goal`` (:func:`via_path` in joint space) over a drawn
+    duration and warp, plus the drift and measurement noise; ``(t, q, ee)`` at ``record_dt``."""
+    duration = DURATION * (1 + rng.uniform(-DURATION_SPREAD, DURATION_SPREAD))
+    a = rng.uniform(-warp_max, warp_max)
+    hand = drift(rng, robot.nv)
+    # the teacher cannot move the arm faster than it goes: a movement whose peak joint speed would pass
+    # SPEED_USE of the rated speeds is slowed down to that (its duration stretched by the excess)
+    phase = np.linspace(0.0, 1.0, 401)
+    unit = via_path(q0, q_via, q_goal, 1.0, a)
+    peak = np.max(np.abs(np.diff([unit(s) for s in phase], axis=0)) / np.diff(phase)[:, None] / IIWA_SPEED_LIMITS)
+    duration = max(duration, peak / SPEED_USE)
+    path = via_path(q0, q_via, q_goal, duration, a)
+    t = np.arange(int(round(duration / record_dt)) + 1) * record_dt
+    lo, hi = robot.position_limits
+    q = np.clip(np.array([path(tk) + hand(tk) for tk in t]), lo + 1e-3, hi - 1e-3)
+    x = np.array([robot.frame_position(qk, "ee") for qk in q])
+    q = np.clip(q + NOISE_Q * rng.standard_normal(q.shape), lo, hi)
+    x = x + NOISE_EE * rng.standard_normal(x.shape)
     return t, q, x
+
+
+def _check_ramp(posture_ramp: bool) -> None:
+    if not isinstance(posture_ramp, (bool, np.bool_)):
+        raise InputError(f"posture_ramp must be True or False, not {posture_ramp!r}")
 
 
 def library_demos(robot: RobotModel, obj: str, n: int, rng: np.random.Generator, record_dt: float = 0.01,
                   posture_ramp: bool = True) -> DemoSet:
-    """``n`` demonstrations of the library primitive ``obj`` (channels ``q`` (rad) and ``ee`` (m))."""
+    """``n`` demonstrations of the library primitive ``obj`` (channels ``q`` (rad) and ``ee`` (m)).
+
+    ``posture_ramp`` is kept for the experiment's settings: it switched a posture ramp of the IK tracking that
+    generated the demonstrations before issue 13; the joint paths here are minimum-jerk from the start
+    posture, so either value gives the same demonstrations."""
+    if obj not in OBJECTS:
+        raise InputError(f"unknown object {obj!r}; known: {list(OBJECTS)}")
+    _check_ramp(posture_ramp)
     ts, qs, xs, goals = [], [], [], []
     for _ in range(n):
         goal = sample_goal(obj, rng)
-        via = VIA_MEAN + VIA_STD * rng.standard_normal(3)
-        t, q, x = _demo(robot, rng, via, goal, 0.1, 0.2, record_dt, library_envelope, posture_ramp)
+        q0 = HOME_Q + START_STD * rng.standard_normal(robot.nv)
+        post = HOME_Q + POSTURE_STD * rng.standard_normal(robot.nv)
+        q_goal = ik(robot, goal, post, q_init=q0)
+        q_via = 0.5 * (q0 + q_goal) + VIA_STD * rng.standard_normal(robot.nv)
+        t, q, x = _record(robot, rng, q0, q_via, q_goal, WARP_MAX, record_dt)
         ts.append(t), qs.append(q), xs.append(x), goals.append(goal.tolist())
     return DemoSet(obj, ts, {"q": qs, "ee": xs}, {"goals": goals, "generator": __name__})
 
@@ -139,15 +256,26 @@ def clearance(robot: RobotModel, q: np.ndarray) -> float:
 
 def avoidance_demos(robot: RobotModel, n: int, rng: np.random.Generator, record_dt: float = 0.01,
                     max_tries: int = 20, posture_ramp: bool = True) -> DemoSet:
-    """``n`` demonstrations of the obstacle-avoidance primitive (no objects present)."""
+    """``n`` demonstrations of the obstacle-avoidance primitive (no objects present); ``posture_ramp`` as in
+    :func:`library_demos`.  A draw whose arm comes closer than ``AVOID_MARGIN`` to the obstacle, or whose via or end point the arm
+    cannot reach (:func:`ik`), is discarded;
+    ``meta["draws"]`` counts the draws."""
+    _check_ramp(posture_ramp)
     ts, qs, xs, tries = [], [], [], 0
     while len(ts) < n:
         tries += 1
         if tries > max_tries * n:
             raise RuntimeError("avoidance demonstrations keep hitting the obstacle: the scenario is inconsistent")
-        goal = rng.uniform(AVOID_END_LO, AVOID_END_HI)
+        end = rng.uniform(AVOID_END_LO, AVOID_END_HI)
         via = AVOID_VIA + AVOID_VIA_STD * rng.standard_normal(3)
-        t, q, x = _demo(robot, rng, via, goal, 0.05, 0.1, record_dt, avoidance_envelope, posture_ramp)
+        q0 = HOME_Q + START_STD * rng.standard_normal(robot.nv)
+        post = HOME_Q + AVOID_POSTURE_STD * rng.standard_normal(robot.nv)
+        try:
+            q_via = ik(robot, via, post, q_init=q0)
+            q_goal = ik(robot, end, post, q_init=q_via)
+        except InputError:  # out of the arm's reach within its limits: the teacher could not show it
+            continue
+        t, q, x = _record(robot, rng, q0, q_via, q_goal, AVOID_WARP_MAX, record_dt)
         if clearance(robot, q[::2]) < AVOID_MARGIN:
             continue
         ts.append(t), qs.append(q), xs.append(x)
