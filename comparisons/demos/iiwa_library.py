@@ -121,7 +121,7 @@ GOAL_REGION_CENTER = np.mean(list(OBJECTS.values()), axis=0)
 OBSTACLE_FRACTION = 0.5  # where on the direct path from the start to the goal region's centre
 OBSTACLE_RADIUS = 0.07  # m
 #: m: :func:`obstacle_center` of the iiwa (a test recomputes it by the rule)
-OBSTACLE_CENTER = np.array([0.5549, 0.0, 0.5513])
+OBSTACLE_CENTER = np.array([0.5550, 0.0, 0.5510])
 AVOID_VIA = np.array([0.40, 0.0, 0.34])
 AVOID_VIA_STD = 0.01
 AVOID_END_LO = np.array([0.55, -0.40, 0.12])
@@ -145,22 +145,27 @@ def ik(robot: RobotModel, x: np.ndarray, q_posture: np.ndarray, q_init: np.ndarr
     """The posture (rad) that puts the end effector at ``x`` (m), its redundancy resolved towards ``q_posture``.
 
     Newton steps ``q ← q + J⁺ (x − fk(q)) + (I − J⁺ J) k (q_posture − q)`` with the damped pseudo-inverse
-    ``J⁺ = Jᵀ (J Jᵀ + 1e-6 I)⁻¹``, inside the joint limits, from ``q_init`` (default ``q_posture``), k = ½ for
-    the first ``max_iter / 2`` steps and 0 after them (the null-space step's second-order error would
-    otherwise keep ``|x − fk(q)|`` near 1e-6 m), until ``|x − fk(q)| < tol`` m; :class:`InputError` if ``x``
+    ``J⁺ = Jᵀ (J Jᵀ + 1e-6 I)⁻¹``, inside the joint limits, from ``q_init`` (default ``q_posture``): k = ½
+    until the null-space step is below 1e-6 rad (or for at most ``max_iter / 2`` steps), then k = 0 (the
+    null-space step's second-order error would otherwise keep ``|x − fk(q)|`` near 1e-6 m) until
+    ``|x − fk(q)| < tol`` m.  The result is the reaching posture nearest ``q_posture`` along the arm's
+    self-motion from where the steps arrive (a local, not a global, nearest).  :class:`InputError` if ``x``
     is not reached in ``max_iter`` steps.
     """
     x = np.asarray(x, dtype=float)
     q_post = np.asarray(q_posture, dtype=float)
     q = (q_post if q_init is None else np.asarray(q_init, dtype=float)).copy()
     lo, hi = robot.position_limits
+    pulling = True
     for it in range(max_iter):
         e = x - robot.frame_position(q, "ee")
-        if np.linalg.norm(e) < tol:
-            return q
         J = robot.frame_jacobian(q, "ee")[:3]
         Jp = J.T @ np.linalg.inv(J @ J.T + 1e-6 * np.eye(3))
-        q = np.clip(q + Jp @ e + (np.eye(robot.nv) - Jp @ J) @ ((0.5 if 2 * it < max_iter else 0.0) * (q_post - q)), lo + 1e-3, hi - 1e-3)
+        null = (np.eye(robot.nv) - Jp @ J) @ (0.5 * (q_post - q)) if pulling else np.zeros(robot.nv)
+        pulling = pulling and 2 * it < max_iter and np.linalg.norm(null) > 1e-6
+        if np.linalg.norm(e) < tol and not pulling:
+            return q
+        q = np.clip(q + Jp @ e + null, lo + 1e-3, hi - 1e-3)
     raise InputError(f"ik: the end effector does not reach {x.tolist()} m (left {np.linalg.norm(e):.3g} m)")
 
 

@@ -11,18 +11,53 @@ def _cm(x: float) -> str:
     return f"{100 * x:g} cm"
 
 
+def _doc() -> str:
+    return " ".join(scen.__doc__.split())
+
+
+def _triple(doc: str, name: str) -> np.ndarray:
+    m = re.search(rf"``{name}`` at \(([^)]*)\) m", doc) or re.search(rf"at \(([^)]*)\) m, ``{name}``", doc)
+    assert m, name
+    return np.array([float(v) for v in m.group(1).split(",")])
+
+
 def test_documented_constants_are_the_codes():
-    doc = " ".join(scen.__doc__.split())
-    assert f"σ = {_cm(scen.VIA_STD)} per axis, ``VIA_STD``" in doc
+    doc = _doc()
     assert f"radius {_cm(scen.OBSTACLE_RADIUS)}" in doc
-    assert f"closer than {_cm(scen.AVOID_MARGIN)} (``AVOID_MARGIN``)" in doc
+    assert f"closer than {_cm(scen.AVOID_MARGIN)} (``AVOID_MARGIN``" in doc
     side = _cm(scen.AREA)
     assert f"{side} × {side} square" in doc
-    assert f"σ = {_cm(scen.AVOID_VIA_STD)})" in doc
-    via = re.search(r"``AVOID_VIA`` at \(([^)]*)\) m", doc)
-    assert via and np.allclose([float(v) for v in via.group(1).split(",")], scen.AVOID_VIA)
-    below = scen.OBSTACLE_CENTER[2] - scen.OBSTACLE_RADIUS - scen.AVOID_VIA[2]
-    nearer = scen.OBSTACLE_CENTER[0] - scen.AVOID_VIA[0]
-    assert f"{_cm(round(below, 4))} below the sphere's bottom" in doc
-    assert f"{_cm(round(nearer, 4))} nearer the robot than its centre" in doc
-    assert np.array_equal(scen.VIA_MEAN, scen.OBSTACLE_CENTER)  # "placed at VIA_MEAN"
+    assert f"σ = {_cm(scen.AVOID_VIA_STD)} per axis, ``AVOID_VIA_STD``" in doc
+    assert np.allclose(_triple(doc, "AVOID_VIA"), scen.AVOID_VIA)
+    assert np.allclose(_triple(doc, "HOME_EE"), scen.HOME_EE)
+    assert f"σ = {scen.VIA_STD:g} rad per joint (``VIA_STD``)" in doc
+    assert f"σ = {scen.START_STD:g} rad (``START_STD``)" in doc
+    assert f"σ = {scen.POSTURE_STD:g} rad for the library (``POSTURE_STD``)" in doc
+    assert f"{scen.AVOID_POSTURE_STD:g} rad for the avoidance (``AVOID_POSTURE_STD``)" in doc
+    pct = f"{100 * scen.DURATION_SPREAD:g} %"
+    assert f"× (1 + U(−{pct}, {pct})) (``DURATION_SPREAD``)" in doc
+    assert f"pass {100 * scen.SPEED_USE:g} % of a rated joint speed (``SPEED_USE``)" in doc
+    assert f"U(−{scen.WARP_MAX:g}, {scen.WARP_MAX:g}) (``WARP_MAX``; the same for the avoidance" in doc
+    assert scen.AVOID_WARP_MAX == scen.WARP_MAX  # "the same for the avoidance"
+    assert f"σ = {scen.DRIFT_STD:g} rad (``DRIFT_STD``)" in doc
+    assert f"``DRIFT_TERMS`` = {scen.DRIFT_TERMS}" in doc
+    lo, hi = scen.DRIFT_BAND
+    assert f"U({lo:g}, {hi:g}) Hz (``DRIFT_BAND``)" in doc
+    assert f"{scen.NOISE_Q * 1e3:g} mrad on the joints (``NOISE_Q``)" in doc
+    assert f"{scen.NOISE_EE * 1e3:g} mm on the end effector (``NOISE_EE``)" in doc
+    assert "at half-way" in doc and scen.OBSTACLE_FRACTION == 0.5
+    assert f"(``OBSTACLE_FRACTION`` = {scen.OBSTACLE_FRACTION:g}" in doc
+    assert np.allclose(scen.GOAL_REGION_CENTER, np.mean(list(scen.OBJECTS.values()), axis=0))  # "the mean"
+
+
+def test_the_generator_has_no_variance_envelope():
+    """Issue 13: how loose a primitive is over time is not written into the generator; the envelopes and the
+    enveloped wobble of the old generator are gone, and nothing in the module multiplies a noise by a
+    function of the phase."""
+    for name in ("library_envelope", "avoidance_envelope", "wobble"):
+        assert not hasattr(scen, name), name
+    import inspect
+
+    src = inspect.getsource(scen)
+    assert "envelope" not in src.split('"""', 2)[2]  # the code after the module docstring
+    assert "sin(np.pi * tau)" not in src
