@@ -83,7 +83,7 @@ its forward kinematics.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
@@ -243,29 +243,61 @@ def library_demos(robot: RobotModel, obj: str, n: int, rng: np.random.Generator,
     return DemoSet(obj, ts, {"q": qs, "ee": xs}, {"goals": goals, "generator": __name__})
 
 
-def clearance(robot: RobotModel, q: np.ndarray) -> float:
-    """Smallest distance (m) between the arm and the obstacle along a joint trajectory ``(T, nv)``."""
-    import robots
+class _Distances:
+    """A kinematic plant with the obstacle, for many clearance queries (making the plant costs more than a few
+    hundred distance queries); call it on a joint trajectory ``(T, nv)``, close it after."""
 
-    plant = robots.KinematicPlant(robot, dt=0.01)
-    try:
-        obs = plant.add_sphere(OBSTACLE_CENTER, OBSTACLE_RADIUS)
+    def __init__(self, robot: RobotModel) -> None:
+        import robots
+
+        self.plant = robots.KinematicPlant(robot, dt=0.01)
+        try:
+            self.obstacle = self.plant.add_sphere(OBSTACLE_CENTER, OBSTACLE_RADIUS)
+        except BaseException:
+            self.plant.close()
+            raise
+
+    def __call__(self, q: np.ndarray) -> float:
         d = np.inf
         for qk in q:
-            plant.reset(qk)
-            d = min(d, plant.min_distance(obs, max_distance=0.5))
+            self.plant.reset(qk)
+            d = min(d, self.plant.min_distance(self.obstacle, max_distance=0.5))
         return float(d)
+
+    def close(self) -> None:
+        self.plant.close()
+
+
+def clearances(robot: RobotModel, trajectories: Sequence[np.ndarray]) -> list[float]:
+    """Smallest distance (m) between the arm and the obstacle along each joint trajectory ``(T, nv)``."""
+    meter = _Distances(robot)
+    try:
+        return [meter(q) for q in trajectories]
     finally:
-        plant.close()
+        meter.close()
+
+
+def clearance(robot: RobotModel, q: np.ndarray) -> float:
+    """Smallest distance (m) between the arm and the obstacle along a joint trajectory ``(T, nv)``."""
+    return clearances(robot, [q])[0]
 
 
 def avoidance_demos(robot: RobotModel, n: int, rng: np.random.Generator, record_dt: float = 0.01,
                     max_tries: int = 20, posture_ramp: bool = True) -> DemoSet:
     """``n`` demonstrations of the obstacle-avoidance primitive (no objects present); ``posture_ramp`` as in
-    :func:`library_demos`.  A draw whose arm comes closer than ``AVOID_MARGIN`` to the obstacle, or whose via or end point the arm
-    cannot reach (:func:`ik`), is discarded;
+    :func:`library_demos`.  A draw whose arm comes closer than ``AVOID_MARGIN`` to the obstacle (at every
+    second sample), or whose via or end point the arm cannot reach (:func:`ik`), is discarded;
     ``meta["draws"]`` counts the draws."""
     _check_ramp(posture_ramp)
+    meter = _Distances(robot)
+    try:
+        return _avoidance(robot, n, rng, record_dt, max_tries, meter)
+    finally:
+        meter.close()
+
+
+def _avoidance(robot: RobotModel, n: int, rng: np.random.Generator, record_dt: float, max_tries: int,
+               meter: _Distances) -> DemoSet:
     ts, qs, xs, tries = [], [], [], 0
     while len(ts) < n:
         tries += 1
@@ -281,7 +313,7 @@ def avoidance_demos(robot: RobotModel, n: int, rng: np.random.Generator, record_
         except InputError:  # out of the arm's reach within its limits: the teacher could not show it
             continue
         t, q, x = _record(robot, rng, q0, q_via, q_goal, AVOID_WARP_MAX, record_dt)
-        if clearance(robot, q[::2]) < AVOID_MARGIN:
+        if meter(q[::2]) < AVOID_MARGIN:
             continue
         ts.append(t), qs.append(q), xs.append(x)
     return DemoSet("avoid", ts, {"q": qs, "ee": xs}, {"generator": __name__, "draws": tries})

@@ -108,17 +108,30 @@ def test_the_obstacle_is_half_way_on_the_direct_path_from_home_to_the_goal_regio
     assert scen.clearance(robot, scen.HOME_Q[None]) > scen.AVOID_MARGIN  # the arm at home is clear of it
 
 
+def test_clearance_is_the_signed_distance_to_the_sphere(robot):
+    """Against the geometry by hand: with the arm at home, the obstacle's surface is farther from the end
+    effector than the clearance (the arm's surface is nearer than the frame), and a posture with the end
+    effector at the obstacle's centre is inside it."""
+    home = scen.clearance(robot, scen.HOME_Q[None])
+    assert 0 < home < np.linalg.norm(scen.HOME_EE - scen.OBSTACLE_CENTER) - scen.OBSTACLE_RADIUS
+    inside = scen.ik(robot, scen.OBSTACLE_CENTER, scen.HOME_Q)
+    assert scen.clearance(robot, inside[None]) < -scen.OBSTACLE_RADIUS / 2
+    assert scen.clearances(robot, [scen.HOME_Q[None], inside[None]]) == [home, scen.clearance(robot, inside[None])]
+
+
 def test_before_adaptation_is_a_real_test(robot, library):
     """The library's mean movement (mean joint path) comes closer to the obstacle than the avoidance margin,
     the peg's mean end-effector path passes inside the sphere, and yet the single demonstrations neither all
     meet the obstacle nor all miss it: whether a reproduction collides depends on its goal and draws."""
-    met = []
+    means, singles = [], []
     for obj in OBJS:
         qs = library[obj].channels["q"]
         n = min(len(q) for q in qs)
-        mean_q = np.mean([q[:n] for q in qs], axis=0)
-        assert scen.clearance(robot, mean_q[::4]) < scen.AVOID_MARGIN, obj
-        met += [scen.clearance(robot, q[::4]) < 0 for q in qs]
+        means.append(np.mean([q[:n] for q in qs], axis=0)[::4])
+        singles += [q[::4] for q in qs]
+    d = scen.clearances(robot, means + singles)
+    assert all(c < scen.AVOID_MARGIN for c in d[:3]), d[:3]
+    met = [c < 0 for c in d[3:]]
     ee = library["peg"].channels["ee"]
     n = min(len(x) for x in ee)
     mean_ee = np.mean([x[:n] for x in ee], axis=0)
@@ -127,8 +140,8 @@ def test_before_adaptation_is_a_real_test(robot, library):
 
 
 def test_the_avoidance_demonstrations_clear_the_obstacle_by_the_margin(robot, avoidance):
-    for q in avoidance.channels["q"]:
-        assert scen.clearance(robot, q) >= scen.AVOID_MARGIN - 1e-3  # every sample (the generator checks every 2nd)
+    for c in scen.clearances(robot, avoidance.channels["q"]):
+        assert c >= scen.AVOID_MARGIN - 1e-3  # at every sample (the generator checks every second one)
     assert avoidance.meta["draws"] >= 4
 
 
