@@ -30,11 +30,13 @@ says how loose a primitive is at which time; that emerges from the draws):
   :func:`obstacle_center` computes it, ``OBSTACLE_CENTER`` holds the result).
   Why joint space and not the Cartesian segment: on this arm the Cartesian
   segment from ``HOME_EE`` to the centre runs along the forearm of the arm's
-  own final posture, so a sphere anywhere on it touches the arm at 6–21 of 27
-  goals of the squares (corners, edge midpoints, centres) when the goal is
-  reached in the home posture, a scenario no reproduction could finish
-  cleanly (measured while designing, before any experiment ran).  The
-  obstacle was not there when the library was taught.
+  own final posture: a sphere centred at any eighth of it (0, ⅛, …, 1)
+  touches the arm at 8 to 25 of 27 goals of the squares (corners, edge
+  midpoints, centres) when the goal is reached in the home posture
+  (:func:`ik`), a scenario no reproduction could finish cleanly; at the
+  joint-space half-way point it touches 6 of those 27 final postures, by up
+  to 3.8 cm (computed while designing, before any experiment ran; a test
+  recomputes both).  The obstacle was not there when the library was taught.
 * The avoidance primitive is demonstrated without any of the objects: from
   home, under and in front of the obstacle (via ``AVOID_VIA`` at
   (0.40, 0, 0.34) m, drawn with σ = 1 cm per axis, ``AVOID_VIA_STD``), then to
@@ -44,7 +46,7 @@ says how loose a primitive is at which time; that emerges from the draws):
   the obstacle, or whose via or end point the arm cannot reach, is discarded
   and drawn again (the teacher kept clear of the cat).  The margin was 6 cm
   before issue 13, with the obstacle higher (0.55, 0, 0.66) m; at the
-  obstacle's place here the arm passing under it clears it by 2–4 cm, so 6 cm
+  obstacle's place here the arm passing under it clears it by about 2–4 cm, so 6 cm
   would reject every draw (measured while designing, before any experiment
   ran).
 
@@ -74,8 +76,9 @@ function of time written by hand:
 The variance over time of the end effector then follows from these draws:
 small at the shared start (the start σ and the drift), largest at the end in
 x and y (the 25 cm squares: σ² = (25 cm)²/12 per axis from the goals alone),
-and at the end in z only the drift's and the noise's (the goals share their
-object's height).  Demonstrations stay inside the joint limits and below the
+at the end in z only the drift's and the noise's (the goals share their
+object's height), and in the middle the via σ's plus a quarter of the goals'
+(the via posture sits half-way between start and goal).  Demonstrations stay inside the joint limits and below the
 iiwa 7 R800's rated joint speeds (``IIWA_SPEED_LIMITS``; the tests check
 both).  The joint channel is the generated path; the end-effector channel is
 its forward kinematics.
@@ -126,7 +129,7 @@ AVOID_VIA = np.array([0.40, 0.0, 0.34])
 AVOID_VIA_STD = 0.01
 AVOID_END_LO = np.array([0.55, -0.40, 0.12])
 AVOID_END_HI = np.array([0.80, 0.40, 0.32])
-AVOID_MARGIN = 0.02  # m: avoidance demonstrations keep at least this clearance (the collision baselines' safety distance)
+AVOID_MARGIN = 0.02  # m: avoidance demonstrations keep this clearance (the collision baselines' safety distance)
 #: rad/s: rated joint speeds A1–A7 of the KUKA LBR iiwa 7 R800 (98, 98, 100, 130, 140, 180, 180 °/s), tighter
 #: than the pybullet URDF's 10 rad/s
 IIWA_SPEED_LIMITS = np.deg2rad([98.0, 98.0, 100.0, 130.0, 140.0, 180.0, 180.0])

@@ -176,3 +176,20 @@ def test_bad_arguments_are_named(robot):
     a = scen.library_demos(robot, "peg", 1, np.random.default_rng(0), posture_ramp=False)
     b = scen.library_demos(robot, "peg", 1, np.random.default_rng(0), posture_ramp=True)
     assert np.array_equal(a.channels["q"][0], b.channels["q"][0])  # kept for the settings, no effect
+
+
+def test_why_the_joint_space_path_the_docstring_s_figures(robot, monkeypatch):
+    """The docstring's reason, recomputed: the 27 goals (corners, edge midpoints, centres of the squares)
+    reached in the home posture; a sphere at every eighth of the Cartesian segment from HOME_EE to the goal
+    region's centre touches 8 to 25 of their final postures, one at the joint-space half-way point 6, by up
+    to 3.8 cm."""
+    goals = [c + np.array([dx, dy, 0.0]) for c in scen.OBJECTS.values() for dx in (-0.125, 0, 0.125)
+             for dy in (-0.125, 0, 0.125)]
+    finals = [scen.ik(robot, g, scen.HOME_Q, q_init=scen.HOME_Q)[None] for g in goals]
+    d = scen.clearances(robot, finals)
+    assert sum(c < 0 for c in d) == 6 and round(-min(d), 3) == 0.038
+    touched = []
+    for f in np.arange(9) / 8:
+        monkeypatch.setattr(scen, "OBSTACLE_CENTER", scen.HOME_EE + f * (scen.GOAL_REGION_CENTER - scen.HOME_EE))
+        touched.append(sum(c < 0 for c in scen.clearances(robot, finals)))
+    assert (min(touched), max(touched)) == (8, 25), touched
