@@ -3,8 +3,9 @@
 The scenario, fixed before anything was measured (issue 13: nothing in it
 says how loose a primitive is at which time; that emerges from the draws):
 
-* The arm starts at rest near ``HOME_Q``, raised (end effector at
-  (0.30, 0, 0.75) m, ``HOME_EE``).
+* The arm starts near ``HOME_Q``, raised (end effector at
+  (0.30, 0, 0.75) m, ``HOME_EE``), at rest but for the teacher's hand drift
+  (whose speed has σ ≈ 0.03 rad/s per joint).
 * The teacher guides the arm kinesthetically.  A demonstration is a
   minimum-jerk movement in joint space, from a start posture to a goal
   posture, bent through a via posture at mid-phase
@@ -203,8 +204,8 @@ def _record(robot: RobotModel, rng: np.random.Generator, q0: np.ndarray, q_via: 
     duration = DURATION * (1 + rng.uniform(-DURATION_SPREAD, DURATION_SPREAD))
     a = rng.uniform(-warp_max, warp_max)
     hand = drift(rng, robot.nv)
-    # the teacher cannot move the arm faster than it goes: a movement whose peak joint speed would pass
-    # SPEED_USE of the rated speeds is slowed down to that (its duration stretched by the excess)
+    # a teacher guiding the arm cannot move it faster than its rated speeds: a movement whose planned peak
+    # joint speed would pass SPEED_USE of them is slowed down to that (its duration stretched by the excess)
     phase = np.linspace(0.0, 1.0, 401)
     unit = via_path(q0, q_via, q_goal, 1.0, a)
     peak = np.max(np.abs(np.diff([unit(s) for s in phase], axis=0)) / np.diff(phase)[:, None] / IIWA_SPEED_LIMITS)
