@@ -1,7 +1,8 @@
 """Demonstrations for the library-adaptation experiment (Sec. V-E, Table III) on the KUKA iiwa.
 
-The scenario, fixed before anything was measured (issue 13: nothing in it
-says how loose a primitive is at which time; that emerges from the draws):
+The scenario, fixed before any full-size figure was seen (issue 13: nothing
+in it says how loose a primitive is at which time; that emerges from the
+draws; docs/protocol.md lists what was measured while it was designed):
 
 * The arm starts near ``HOME_Q``, raised (end effector at
   (0.30, 0, 0.75) m, ``HOME_EE``), at rest but for the teacher's hand drift

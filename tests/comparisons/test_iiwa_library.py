@@ -93,6 +93,13 @@ def test_the_drift_is_stationary():
         v = np.array([d(t)[0] for d in ds])
         assert abs(v.var() / scen.DRIFT_STD ** 2 - 1) < 0.07, t
         assert abs(v.mean()) < 4 * scen.DRIFT_STD / np.sqrt(len(v)), t
+    # its speed: σ² = DRIFT_STD² E[(2π f)²], f ~ U(band); the docstring's "σ ≈ 0.03 rad/s"
+    lo, hi = scen.DRIFT_BAND
+    v_sd = scen.DRIFT_STD * 2 * np.pi * np.sqrt((hi ** 3 - lo ** 3) / (3 * (hi - lo)))
+    assert round(v_sd, 2) == 0.03 and "σ ≈ 0.03 rad/s per joint" in " ".join(scen.__doc__.split())
+    h = 1e-4
+    vel = np.array([(d(1.0 + h)[0] - d(1.0 - h)[0]) / (2 * h) for d in ds])
+    assert abs(vel.std() / v_sd - 1) < 0.07
 
 
 # ------------------------------------------------------------------ the obstacle, from the task
