@@ -91,6 +91,15 @@ from wbc.promp.robust import RobustController
 from wbc.solvers import make_solver
 
 from ..demos import iiwa_library as scen
+from ..demos import iiwa_library_authored
+
+
+def scenario(demonstrations: str) -> Any:
+    """The demonstration module of ``demonstrations``: ``"drawn"`` (:mod:`comparisons.demos.iiwa_library`, the
+    default: variability from drawn task parameters, the obstacle placed from the task) or ``"authored"``
+    (:mod:`comparisons.demos.iiwa_library_authored`: the hand-made variance envelopes and the obstacle on the
+    library's mean, which every figure before the protocol came from)."""
+    return iiwa_library_authored if demonstrations == "authored" else scen
 from ..experiment import Experiment, fmt_ms, mean_std, pyplot
 from ..settings import PlantKind, Settings, ShrinkageTarget
 from .common import fit_promp, headline, paired_difference, reproduce, robot_limits, robust_gains, settings_key
@@ -105,7 +114,8 @@ PAPER = {
     "after_err": {"bottle": (0.48, 0.23), "peg": (0.67, 0.23), "button": (0.45, 0.51)},
     "standard_err": {"bottle": (12.83, 4.57), "peg": (3.21, 1.45), "button": (2.12, 1.53)},
 }
-MODEL_KEYS = ("demo_seed", "demos", "n_basis", "shrinkage", "shrinkage_target", "posture_ramp", "promp_rule")
+MODEL_KEYS = ("demo_seed", "demos", "n_basis", "shrinkage", "shrinkage_target", "posture_ramp", "promp_rule",
+              "demonstrations")
 #: The fixed-choice run's ProMP settings (``protocol = "fixed"``, and any of them left unset there).
 FIXED_PROMP = {"n_basis": 15, "shrinkage": 0.5, "shrinkage_target": "diagonal"}
 #: The fixed-choice run's K^SC: :func:`robust_gains`'s time constant, as a fraction of the duration.
@@ -166,6 +176,7 @@ def _models(key: tuple) -> dict[str, Any]:
     s = dict(key)
     robot = robots.load("kuka_iiwa")
     rng = np.random.default_rng(s["demo_seed"])
+    gen = scenario(s["demonstrations"])
     out: dict[str, Any] = {"robot": robot, "library": {}, "chosen": {}, "policies": {}}
     fixed = {k: s[k] for k in FIXED_PROMP if s[k] is not None}
 
@@ -186,10 +197,10 @@ def _models(key: tuple) -> dict[str, Any]:
         return fit_promp(times, values, c["n_basis"], c["shrinkage"], c["shrinkage_target"])
 
     for obj in OBJECTS:
-        demos = scen.library_demos(robot, obj, s["demos"], rng, posture_ramp=s["posture_ramp"])
+        demos = gen.library_demos(robot, obj, s["demos"], rng, posture_ramp=s["posture_ramp"])
         out["library"][obj] = {"joint": fit(f"{obj}/joint", demos.times, demos.channels["q"]),
                                "ee": fit(f"{obj}/ee", demos.times, demos.channels["ee"])}
-    av = scen.avoidance_demos(robot, s["demos"], rng, posture_ramp=s["posture_ramp"])
+    av = gen.avoidance_demos(robot, s["demos"], rng, posture_ramp=s["posture_ramp"])
     out["avoid"] = fit("avoid/joint", av.times, av.channels["q"])
     return out
 
@@ -241,7 +252,7 @@ class _Scene:
         lims = robot_limits(s) if limits == "default" else limits
         r = reproduce(WholeBodyController(robot, prior, [task or self.ee_task], solver, limits=lims), s.plant, s.dt,
                       scen.HOME_Q, self.T, ["ee"], every=s.record_every,
-                      obstacle=(scen.OBSTACLE_CENTER, scen.OBSTACLE_RADIUS), probe=probe)
+                      obstacle=_obstacle(s), probe=probe)
         err = float(np.linalg.norm(r.frames["ee"][-1] - self.goal))
         return r, {"ok": r.ok, "reason": r.reason, "avoided": bool(r.ok and r.min_distance > 0.0),
                    "min_distance_cm": 100 * r.min_distance, "ee_error_cm": 100 * err}
@@ -264,7 +275,7 @@ class _Scene:
             return self.run(UnitPrior(self.avoid_prior), make_solver("bayes"),
                             task=ScheduledTask(self.ee_task, lambda t: schedule_lambda(t, T, switch, ratio)))
         if name in ("qp_collision", "hqp_collision"):  # the library primitive, every link kept off the sphere
-            scene = CollisionScene(self.m["robot"], [Sphere(scen.OBSTACLE_CENTER, scen.OBSTACLE_RADIUS)])
+            scene = CollisionScene(self.m["robot"], [Sphere(*_obstacle(self.settings))])
             lims = [x for x in (robot_limits(self.settings), CollisionLimits(scene)) if x is not None]
             return self.run(self.lib_prior, make_solver(name.split("_")[0]), limits=lims)
         raise ConfigError(f"unknown library-adaptation case {name!r}")
@@ -275,7 +286,9 @@ class LibrarySettings(Settings):
     """``library-adaptation``: ``trials`` reproductions per primitive; ``demos`` demonstrations per primitive
     (drawn with ``demo_seed``); ``plant`` at ``dt`` s, robust tracking (Eq. 10–12) if ``robust``;
     ``goal_std`` (m): the conditioning σ on the goal; a path point every ``record_every`` steps;
-    ``posture_ramp``: see :mod:`comparisons.demos.iiwa_library`.
+    ``posture_ramp``: see :mod:`comparisons.demos.iiwa_library`.  ``demonstrations``: ``"drawn"`` (default,
+    :mod:`comparisons.demos.iiwa_library`) or ``"authored"`` (:mod:`comparisons.demos.iiwa_library_authored`,
+    the envelopes every figure before the protocol came from), with each its own obstacle (:func:`scenario`).
 
     ``protocol``: ``"p1-p2"`` (default) makes every free choice by docs/protocol.md's rules (the module
     docstring), ``"fixed"`` runs the fixed-choice experiment of before the protocol.  ``promp_rule``:
@@ -302,6 +315,7 @@ class LibrarySettings(Settings):
     shrinkage: float | None = None
     shrinkage_target: ShrinkageTarget | None = None
     posture_ramp: bool = True
+    demonstrations: Literal["drawn", "authored"] = "drawn"
     protocol: Literal["p1-p2", "fixed"] = "p1-p2"
     promp_rule: Literal["fixed", "p1"] | None = None
     ksc_fraction: float | Literal["off"] | None = None
@@ -357,6 +371,12 @@ def _pick(grid: Sequence[Any], scores: Sequence[Mapping[str, float]], prefer: Se
 def _score(rows: Sequence[Mapping[str, Any]]) -> dict[str, float]:
     return {"avoidance": float(np.mean([r["avoided"] for r in rows])),
             "error_cm": float(np.mean([r["ee_error_cm"] for r in rows]))}
+
+
+def _obstacle(settings: Any) -> tuple[np.ndarray, float]:
+    """The obstacle sphere (centre m, radius m) of the settings' demonstrations."""
+    gen = scenario(settings.demonstrations)
+    return gen.OBSTACLE_CENTER, float(gen.OBSTACLE_RADIUS)
 
 
 def validation_goals(settings: "LibrarySettings") -> dict[str, list[np.ndarray]]:
@@ -795,7 +815,8 @@ class LibraryAdaptation(Experiment):
             for case, col in [("before", "tab:gray"), ("after", "tab:blue")]:
                 p = np.asarray(tr["paths"][case])
                 ax.plot(p[:, 0], p[:, 2], color=col, label=case)
-            circ = plt.Circle((scen.OBSTACLE_CENTER[0], scen.OBSTACLE_CENTER[2]), scen.OBSTACLE_RADIUS, color="tab:red", alpha=0.4)
+            centre, radius = _obstacle(settings)
+            circ = plt.Circle((centre[0], centre[2]), radius, color="tab:red", alpha=0.4)
             ax.add_patch(circ)
             ax.plot(tr["goal"][0], tr["goal"][2], "k*", ms=10)
             ax.set_title(obj)

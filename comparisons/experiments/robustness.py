@@ -116,7 +116,7 @@ from wbc.loop import Observer, run
 from wbc.solvers import make_solver
 
 from ..arms import ARMS, Arm
-from ..demos import iiwa_library as scen
+from ..demos import iiwa_library_authored as scen  # the figures of docs/experiments.md were measured on these; moving to the drawn demonstrations is left open (issue 13)
 from ..experiment import Experiment, pyplot
 from ..peers import register_peers
 from ..settings import Settings, ShrinkageTarget

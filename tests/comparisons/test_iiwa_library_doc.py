@@ -61,3 +61,19 @@ def test_the_generator_has_no_variance_envelope():
     src = inspect.getsource(scen)
     assert "envelope" not in src.split('"""', 2)[2]  # the code after the module docstring
     assert "sin(np.pi * tau)" not in src
+
+
+def test_the_authored_demonstrations_kept_for_comparison_share_home_goals_and_goal_draws():
+    """``[experiment] demonstrations = "authored"`` must differ from the default only in the demonstrations and
+    the obstacle, so that the two runs are paired on the same test goals."""
+    import numpy as np
+
+    from comparisons.demos import iiwa_library_authored as old
+    from comparisons.experiments.library_adaptation import LibrarySettings, _obstacle, scenario
+
+    assert np.array_equal(old.HOME_Q, scen.HOME_Q) and old.AREA == scen.AREA
+    assert all(np.array_equal(old.OBJECTS[o], scen.OBJECTS[o]) for o in scen.OBJECTS)
+    a, b = np.random.default_rng(5), np.random.default_rng(5)
+    assert all(np.array_equal(old.sample_goal(o, a), scen.sample_goal(o, b)) for o in scen.OBJECTS for _ in range(3))
+    assert scenario("authored") is old and scenario("drawn") is scen
+    assert not np.allclose(_obstacle(LibrarySettings(demonstrations="authored"))[0], _obstacle(LibrarySettings())[0])

@@ -17,8 +17,9 @@ def smoke(tmp_path_factory):
     return run_experiment("library-adaptation", smoke=True, workers=1, out=out, overrides=FIXED), out
 
 
-#: The fixed-choice run.
-FIXED = {"protocol": "fixed"}
+#: The fixed-choice run, on the authored demonstrations its figures (docs/experiments.md, "before the protocol")
+#: came from: the claims below are that run's.  The drawn demonstrations' own figures differ (after 0/30).
+FIXED = {"protocol": "fixed", "demonstrations": "authored"}
 
 
 def test_json_has_the_documented_keys(smoke):
@@ -86,7 +87,7 @@ def test_the_fixed_run_is_the_old_code_path(smoke):
     still cached in this process: it runs before the P1 test clears the cache)."""
     import numpy as np
 
-    from comparisons.demos import iiwa_library as scen
+    from comparisons.demos import iiwa_library_authored as scen
     from comparisons.experiments import library_adaptation as la
     from comparisons.experiments.common import policy, reproduce, settings_key
     from tasks import FrameProMPTask, JointProMPPrior
