@@ -76,4 +76,5 @@ def test_the_authored_demonstrations_kept_for_comparison_share_home_goals_and_go
     a, b = np.random.default_rng(5), np.random.default_rng(5)
     assert all(np.array_equal(old.sample_goal(o, a), scen.sample_goal(o, b)) for o in scen.OBJECTS for _ in range(3))
     assert scenario("authored") is old and scenario("drawn") is scen
-    assert not np.allclose(_obstacle(LibrarySettings(demonstrations="authored"))[0], _obstacle(LibrarySettings())[0])
+    assert not np.allclose(_obstacle(LibrarySettings(trials=1, demonstrations="authored"))[0],
+                           _obstacle(LibrarySettings(trials=1))[0])
