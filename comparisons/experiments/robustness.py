@@ -116,7 +116,9 @@ from wbc.loop import Observer, run
 from wbc.solvers import make_solver
 
 from ..arms import ARMS, Arm
-from ..demos import iiwa_library_authored as scen  # the figures of docs/experiments.md were measured on these; moving to the drawn demonstrations is left open (issue 13)
+# The bottle demonstrations the figures of docs/experiments.md were measured on (the authored ones); moving
+# robustness to the drawn demonstrations of comparisons.demos.iiwa_library is left open (issue 13).
+from ..demos import iiwa_library_authored as scen
 from ..experiment import Experiment, pyplot
 from ..peers import register_peers
 from ..settings import Settings, ShrinkageTarget
