@@ -34,7 +34,7 @@ each (a new goal per reproduction):
 
 Every case uses the same ProMPs and the same robust-tracking gains ``K^SC``.
 
-**The protocol** (docs/protocol.md, the default ``protocol = "p1-p2"``):
+**The protocol** (docs/protocol.md, the default ``protocol = "protocol"``):
 
 * rule P1 fits every primitive with the basis and regularisation that
   held-out likelihood chooses on its own training demonstrations;
@@ -290,7 +290,7 @@ class LibrarySettings(Settings):
     :mod:`comparisons.demos.iiwa_library`) or ``"authored"`` (:mod:`comparisons.demos.iiwa_library_authored`,
     the envelopes every figure before the protocol came from), with each its own obstacle (:func:`scenario`).
 
-    ``protocol``: ``"p1-p2"`` (default) makes every free choice by docs/protocol.md's rules (the module
+    ``protocol``: ``"protocol"`` (default) makes every free choice by docs/protocol.md's rules (the module
     docstring), ``"fixed"`` runs the fixed-choice experiment of before the protocol.  ``promp_rule``:
     ``"p1"`` / ``"fixed"`` for the ProMP settings alone (default: as ``protocol``).  ``n_basis``,
     ``shrinkage`` (ρ), ``shrinkage_target``: None = P1's choice (fixed: 15, 0.5, diagonal), a value fixes it.
@@ -316,7 +316,7 @@ class LibrarySettings(Settings):
     shrinkage_target: ShrinkageTarget | None = None
     posture_ramp: bool = True
     demonstrations: Literal["drawn", "authored"] = "drawn"
-    protocol: Literal["p1-p2", "fixed"] = "p1-p2"
+    protocol: Literal["protocol", "fixed"] = "protocol"
     promp_rule: Literal["fixed", "p1"] | None = None
     ksc_fraction: float | Literal["off"] | None = None
     ksc_grid: tuple[float, ...] = (0.05, 0.1, 0.2, 0.4)

@@ -158,12 +158,12 @@ def promp_setting(times: Sequence[np.ndarray], values: Sequence[np.ndarray], s: 
     """One primitive's ``n_basis``, ``shrinkage``, ``shrinkage_target`` and where each came from.
 
     A field of ``s`` that holds a value fixes it; a field left None takes rule P1's choice on these training
-    demonstrations (``protocol = "rules"``, P1 run on its whole grid, its other choices kept) or today's value
+    demonstrations (``protocol = "protocol"``, P1 run on its whole grid, its other choices kept) or today's value
     :data:`FIXED` (``protocol = "fixed"``).  With P1 run, its held-out score of the setting used and of
     today's (15, 0.5, blocks) are kept."""
     free = [k for k in P1_FIELDS if s[k] is None]
     out: dict[str, Any] = {}
-    if free and s["protocol"] == "rules":
+    if free and s["protocol"] == "protocol":
         sel = choose_promp_settings(times, values)
         rows = {(r["n_basis"], r["shrinkage"], r["shrinkage_target"]): r for r in sel.table()}
         base, rule = sel.best, "P1: " + sel.rule
@@ -266,14 +266,14 @@ class TrackingSettings(Settings):
     constant ``fraction × T`` or ``"off"`` (the plain controllers) —, ``drift_ksc_fraction`` (the robust arm
     of the drift cases; never off) and ``damped_lambda`` (the damped baseline; rule P2 on
     ``validation_rollouts`` validation rollouts).  **How a value overrides a rule:** a field left unset
-    (None, the default) is chosen by its rule under ``protocol = "rules"`` (the default) or takes today's
+    (None, the default) is chosen by its rule under ``protocol = "protocol"`` (the default) or takes today's
     value (:data:`FIXED`) under ``protocol = "fixed"``; a field given a value in ``[experiment]`` is fixed at
     it under either, its rule is not run for it (for the ProMP fields P1 still runs when another of the three
     is unset, and the unset ones keep P1's choice), and the report's Protocol section says "fixed in
     [experiment]"."""
 
     demos: int = 10
-    protocol: Literal["rules", "fixed"] = "rules"
+    protocol: Literal["protocol", "fixed"] = "protocol"
     n_basis: int | None = None
     shrinkage: float | None = None
     shrinkage_target: ShrinkageTarget | None = None
@@ -299,7 +299,7 @@ class TrackingSettings(Settings):
             raise ConfigError(f"ksc_fraction must be positive or \"off\", got {self.ksc_fraction!r}")
         if self.shrinkage is not None and not 0.0 <= self.shrinkage < 1.0:
             raise ConfigError(f"shrinkage must be in [0, 1), got {self.shrinkage!r}")
-        if self.demos < 3 and self.protocol == "rules" and None in (self.n_basis, self.shrinkage, self.shrinkage_target):
+        if self.demos < 3 and self.protocol == "protocol" and None in (self.n_basis, self.shrinkage, self.shrinkage_target):
             raise ConfigError(f"rule P1 cross-validates over at least 3 demonstrations, got demos = {self.demos}; "
                               "give n_basis, shrinkage and shrinkage_target, or protocol = \"fixed\"")
 

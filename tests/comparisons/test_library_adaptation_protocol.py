@@ -31,7 +31,7 @@ def _goal(seed: int, obj: str) -> np.ndarray:
 
 
 def test_the_protocol_is_the_default_and_fixed_is_reachable():
-    assert la.FULL.protocol == "p1-p2" and la.FULL.model_settings().promp_rule == "p1"
+    assert la.FULL.protocol == "protocol" and la.FULL.model_settings().promp_rule == "p1"
     fixed = la.FULL.replace({"protocol": "fixed"})
     assert fixed.model_settings().promp_rule == "fixed" and fixed.ablation("stiff_sc") and not la.FULL.ablation("blocks")
 
@@ -107,7 +107,7 @@ def test_a_fixed_value_overrides_its_rule_and_the_report_says_so():
 def test_every_choice_is_made_on_validation_and_printed(small):
     result, data, report = small
     proto = data["figures"]["protocol"]
-    assert proto["mode"] == "p1-p2"
+    assert proto["mode"] == "protocol"
     params = {r["parameter"]: r for r in proto["p2"]}
     assert set(params) == {"K^SC fraction of T", "λ (standard)", "schedule (switch/T, ratio)"}
     for r in params.values():

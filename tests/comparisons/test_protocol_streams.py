@@ -33,3 +33,21 @@ def test_a_p2_record_names_a_chosen_value_outside_its_grid_and_a_score_count_mis
     with pytest.raises(ValueError, match="2 scores for 3 candidates"):
         p2_choice("lambda", [0.1, 1.0, 10.0], [1, 2], 1.0, "r", "d")
     np.testing.assert_equal(len(protocol_lines([c, c])), 4)
+
+
+def test_every_experiment_under_the_protocol_spells_its_modes_alike():
+    """``[experiment] protocol = "fixed"`` and the default ``"protocol"`` mean the same in every experiment."""
+    import typing
+
+    from comparisons import registry
+
+    seen = []
+    for name in registry.EXPERIMENTS:
+        s = registry.get(name).settings(smoke=True)
+        if hasattr(s, "protocol"):
+            seen.append(name)
+            assert s.protocol == "protocol", name
+            hints = typing.get_type_hints(type(s))
+            assert set(typing.get_args(hints["protocol"])) == {"protocol", "fixed"}, name
+            s.replace({"protocol": "fixed"})
+    assert {"library-adaptation", "tracking", "expert", "data-efficiency", "robustness"} <= set(seen)

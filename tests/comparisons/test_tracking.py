@@ -144,7 +144,7 @@ def test_a_fixed_value_overrides_its_rule_alone():
 
     demos = scen.demos(robots.load("planar7"), 4, np.random.default_rng(0))
     real = protocol.choose_promp_settings
-    s = {"n_basis": 5, "shrinkage": None, "shrinkage_target": None, "protocol": "rules"}
+    s = {"n_basis": 5, "shrinkage": None, "shrinkage_target": None, "protocol": "protocol"}
     import unittest.mock as um
 
     with um.patch.object(tr, "choose_promp_settings", lambda t, y: real(t, y, protocol.p1_grid((10,), (0.0, 0.5), ("blocks",)))):
