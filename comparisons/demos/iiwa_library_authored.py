@@ -56,8 +56,9 @@ from wbc.robot import RobotModel
 from .format import DemoSet
 from .ik import track, via_path
 from .ik import wobble as ik_wobble
+# The start, the goal squares and their draws are the default scenario's, so that the two runs are paired.
+from .iiwa_library import AREA, HOME_Q, OBJECTS, sample_goal  # noqa: F401  (part of this module's scenario)
 
-HOME_Q = np.array([0.0, -0.478, 0.0, -1.824, 0.0, 0.834, 0.0])
 DURATION = 2.0  # s, nominal
 OBSTACLE_CENTER = np.array([0.55, 0.0, 0.66])
 OBSTACLE_RADIUS = 0.07  # m
@@ -66,25 +67,11 @@ VIA_STD = 0.03
 WOBBLE_STD = 0.04  # m, amplitude of each wobble bump
 WOBBLE_BUMPS = 12
 WOBBLE_WIDTH = 0.05  # in phase units
-AREA = 0.25  # m, side of the square each primitive generalizes over
-#: object → centre of its goal square (m)
-OBJECTS: dict[str, np.ndarray] = {
-    "bottle": np.array([0.64, -0.25, 0.28]),
-    "peg": np.array([0.68, 0.00, 0.18]),
-    "button": np.array([0.64, 0.25, 0.12]),
-}
 AVOID_VIA = np.array([0.40, 0.0, 0.34])
 AVOID_VIA_STD = 0.01
 AVOID_END_LO = np.array([0.55, -0.40, 0.12])
 AVOID_END_HI = np.array([0.80, 0.40, 0.32])
 AVOID_MARGIN = 0.06  # m: avoidance demonstrations keep at least this clearance
-
-
-def sample_goal(obj: str, rng: np.random.Generator) -> np.ndarray:
-    """A goal drawn uniformly from the object's 25 cm square."""
-    g = OBJECTS[obj].copy()
-    g[:2] += rng.uniform(-AREA / 2, AREA / 2, 2)
-    return g
 
 
 def library_envelope(tau: float) -> float:
