@@ -32,7 +32,7 @@ every reproduction of every seed, with the hierarchical bootstrap interval
 (:func:`pooled`; seeds resampled, then reproductions within each drawn seed),
 ``n`` the reproductions.  Any other figure is combined as follows.  The reproductions of one
 seed share its demonstrations, so they are not independent of each other;
-the seeds are.  A headline figure across seeds is therefore the mean of the
+the seeds are.  Any other figure across seeds is therefore the mean of the
 N per-seed values with the 95 % Student-t interval over them,
 ``x̄ ± t_{0.975, N−1} s / √N`` (:func:`comparisons.experiments.common.t_interval`),
 ``n`` = N the number of demonstration sets (those where the figure is

@@ -338,15 +338,9 @@ def execute_sensitivity(plan: SensitivityPlan, *, out: Path | None = None, json_
     label = f"{plan.name}.sensitivity"
     partial = out / f"{label}.incomplete.json" if out is not None else None
     t0 = time.perf_counter()
-    if executor == "ray":
-        from .cluster import session
-
-        with session(workers, address):
-            done, seconds = _run_jobs(label, jobs, workers=workers, executor=executor, address=address,
-                                      partial=partial, settings_json=settings_json, progress=progress)
-    else:
-        done, seconds = _run_jobs(label, jobs, workers=workers, executor=executor, address=address,
-                                  partial=partial, settings_json=settings_json, progress=progress)
+    # on Ray, cluster.ray_trials starts (and stops) a local Ray when none is running; the CLI holds one session
+    done, seconds = _run_jobs(label, jobs, workers=workers, executor=executor, address=address,
+                              partial=partial, settings_json=settings_json, progress=progress)
     sens: dict[str, list[dict[str, Any]]] = {}
     claims: dict[str, dict[str, Any]] = {}
     trial_time: dict[str, list[Any]] = {}
@@ -362,6 +356,12 @@ def execute_sensitivity(plan: SensitivityPlan, *, out: Path | None = None, json_
         sens[sw.field], trial_time[sw.field] = entries, times
         claims[sw.field] = {}
         for path in entries[sw.default]["figures"]:
+            if entries[sw.default]["figures"][path].get("missing"):  # a declared path the figures do not have
+                claims[sw.field][path] = {"kind": "missing", "claim": None, "holds_at": [], "fails_at": [],
+                                          "verdict": "not in the figures",
+                                          "sentence": "not in the experiment's figures (check its headline "
+                                                      "declaration)"}
+                continue
             h = _claim_of(path, plan.headline)
             figs = [e["figures"].get(path, {"mean": None, "ci95": None, "n": 0}) for e in entries]
             claims[sw.field][path] = judge(sw.values, figs, sw.default, op=h.op if h else None,

@@ -28,10 +28,7 @@ def robot(request):
     return robots.load(request.param)
 
 
-def _nominal(robot):
-    lo, hi = robot.position_limits
-    q = robot.neutral() if robot.name == "icub" else np.full(robot.nv, 0.3)
-    return np.clip(q, lo + 0.1, hi - 0.1)
+from comparisons.bench.control import nominal as _nominal  # noqa: E402  (a posture away from limits)
 
 
 def _controller(robot, solver, limits, extra=()):

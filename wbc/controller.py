@@ -598,7 +598,7 @@ class WholeBodyController:
                 if not s < _INF:
                     return None  # the general path names the overflow
         else:
-            u = M @ qdd + robot.nonlinear_effects(q, qd)
+            u = self._torque(q, qd, qdd, M)  # Eq. 14
         return ControlStep(t, qdd, u, result, prior, constraints, M, robot, q.copy())
 
     def _general_step(self, q: np.ndarray, qd: np.ndarray, t: float) -> ControlStep:

@@ -43,7 +43,6 @@ from .gaussian import Gaussian
 
 __all__ = ["FramePDLaw", "JointPDLaw", "Plan", "build_plan"]
 
-_F64 = np.dtype(np.float64)
 _INF = float("inf")
 _new = object.__new__
 
@@ -166,13 +165,6 @@ class Plan:
         #: whether the plan runs the robot's kinematic pass itself (``frame_pass``: the robot's caches are
         #: then those of the state, as after ``robot.update(q, qd)``)
         self.kinematics = bool(self._entries) and self._pass is not None
-
-    def stale(self) -> bool:
-        """Whether the prior or a task changed since the plan was built (its ``revision``)."""
-        for obj, rev in self.revisions:
-            if obj.revision != rev:
-                return True
-        return False
 
     def rnea(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray | None:
         """``u = M q̈ + C q̇ + G`` through the plan's own pass (None if the robot has no ``frame_pass``)."""

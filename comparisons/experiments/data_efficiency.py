@@ -74,6 +74,8 @@ would score, i.e. the part of the error that is the data's.
 
 from __future__ import annotations
 
+import math
+
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, replace
 from functools import lru_cache
@@ -352,7 +354,9 @@ class DataEfficiency(Experiment):
         scores = []
         for cand in grid:
             runs = [self._run(method, models, c, cand, s, solver) for c in scen.COMBINATIONS]
-            scores.append({"neg_sq_dev": float(np.mean([r["neg_sq_dev"] for r in runs])),
+            # a candidate whose validation run faulted (limit broken, diverged) ranks last: its last state is no score
+            scores.append({"neg_sq_dev": (float(np.mean([r["neg_sq_dev"] for r in runs]))
+                                          if all(r["ok"] for r in runs) else -math.inf),
                            "tracking_cm": float(np.mean([r["tracking_cm"] for r in runs])),
                            "failed": int(sum(not r["ok"] for r in runs))})
         best = choose_ksc(grid, scores)

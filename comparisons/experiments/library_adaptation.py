@@ -102,9 +102,10 @@ def scenario(demonstrations: str) -> Any:
     return iiwa_library_authored if demonstrations == "authored" else scen
 from ..experiment import Experiment, fmt_ms, mean_std, pyplot
 from ..settings import PlantKind, Settings, ShrinkageTarget
-from .common import fit_promp, headline, paired_difference, reproduce, robot_limits, robust_gains, settings_key
+from .common import (fit_promp, headline, paired_difference, policy, reproduce, robot_limits, robust_gains,
+                     settings_key)
 from .protocol import (P1_N_BASIS, P1_SHRINKAGE, P1_TARGETS, choose_promp_settings, p1_grid, p2_choice,
-                       protocol_lines, validation_demo_seed, validation_sequence)
+                       protocol_lines, validation_demo_seed, validation_draws)
 
 OBJECTS = ("bottle", "peg", "button")
 PAPER = {
@@ -236,9 +237,8 @@ class _Scene:
         ee = m["library"][obj]["ee"]
         self.T = ee.duration
         self.ee_cond = ee.condition(self.T, goal, (settings.goal_std ** 2) * np.eye(3))
-        pol = self.ee_cond.controller(dt)
         K_ee = _gains(ksc, self.ee_cond.duration, settings.robust)  # each primitive's K^SC from its own duration
-        self.ee_task = FrameProMPTask(robot, "ee", pol if K_ee is None else RobustController(pol, K_sc=K_ee),
+        self.ee_task = FrameProMPTask(robot, "ee", policy(self.ee_cond, dt, K_ee is not None, K_ee),
                                       coords="xyz", name="ee")
         lib, avoid = m["library"][obj]["joint"], m["avoid"]
         self.lib_prior = JointProMPPrior(_policy(m, f"{obj}/joint", lib, dt, _gains(ksc, lib.duration, settings.robust)),
@@ -370,7 +370,7 @@ def _pick(grid: Sequence[Any], scores: Sequence[Mapping[str, float]], prefer: Se
 
 def _score(rows: Sequence[Mapping[str, Any]]) -> dict[str, float]:
     return {"avoidance": float(np.mean([r["avoided"] for r in rows])),
-            "error_cm": float(np.mean([r["ee_error_cm"] for r in rows]))}
+            "error_cm": float(np.mean([r["ee_error_cm"] for r in rows if r["ok"]] or [np.nan]))}
 
 
 def _obstacle(settings: Any) -> tuple[np.ndarray, float]:
@@ -382,7 +382,7 @@ def _obstacle(settings: Any) -> tuple[np.ndarray, float]:
 def validation_goals(settings: "LibrarySettings") -> dict[str, list[np.ndarray]]:
     """P2's validation goals: ``validation_goals`` per primitive from the second child of
     ``validation_sequence(demo_seed, 0)`` (the first is the validation demonstration seed's)."""
-    rng = np.random.default_rng(validation_sequence(settings.demo_seed, 0).spawn(2)[1])
+    rng = validation_draws(settings.demo_seed, 0)
     return {obj: [scen.sample_goal(obj, rng) for _ in range(settings.validation_goals)] for obj in OBJECTS}
 
 
@@ -520,8 +520,7 @@ class LibraryAdaptation(Experiment):
         if settings.ablation("stiff_sc"):
             K = (100.0, 20.0) if settings.robust else None
             stiff = JointProMPPrior(_policy(m, "avoid/joint", m["avoid"], settings.dt, K), name="avoid_joint")
-            ctrl = sc.ee_cond.controller(settings.dt)
-            ee_stiff = FrameProMPTask(m["robot"], "ee", ctrl if K is None else RobustController(ctrl, K_sc=K),
+            ee_stiff = FrameProMPTask(m["robot"], "ee", policy(sc.ee_cond, settings.dt, K is not None, K),
                                       coords="xyz", name="ee")
             _, cases["after_stiff_sc"] = sc.run(stiff, ours, task=ee_stiff)
         if settings.ablation("blocks") and settings.model_settings().promp_rule == "fixed":
@@ -554,7 +553,8 @@ class LibraryAdaptation(Experiment):
         r: dict[str, Any] = {"avoidance_rate": headline([float(c["avoided"]) for c in cases], rate=True),
                              "failed": int(sum(not c["ok"] for c in cases)),
                              "min_distance_cm": mean_std([c["min_distance_cm"] for c in cases]),
-                             "ee_error_cm": headline([c["ee_error_cm"] for c in cases])}
+                             # a run a fault stopped has no final error: the arm stopped wherever it was
+                             "ee_error_cm": headline([c["ee_error_cm"] if c["ok"] else None for c in cases])}
         if with_error:
             r["within_1cm"] = int(sum(bool(c["ok"]) and c["ee_error_cm"] < 1.0 for c in cases))
         return r
@@ -616,12 +616,10 @@ class LibraryAdaptation(Experiment):
             both = [(c, a) for c, a in runs if c["ok"] and a["ok"]]
             a = [[c["ee_error_cm"] for c, _ in both]]
             b = [[x["ee_error_cm"] for _, x in both]]
-            out[f"{case}_minus_after_ee_error_cm"] = {**paired_difference(a, b), "dropped": len(runs) - len(both),
-                                                      "samples": [x - y for x, y in zip(a[0], b[0])]}
+            out[f"{case}_minus_after_ee_error_cm"] = {**paired_difference(a, b), "dropped": len(runs) - len(both)}
             a = [[float(c["avoided"]) for c, _ in runs]]
             b = [[float(x["avoided"]) for _, x in runs]]
-            out[f"{case}_minus_after_avoidance"] = {**paired_difference(a, b), "dropped": 0,
-                                                    "samples": [x - y for x, y in zip(a[0], b[0])]}
+            out[f"{case}_minus_after_avoidance"] = {**paired_difference(a, b), "dropped": 0}
         return out
 
     def report(self, figures: Mapping[str, Any], settings: LibrarySettings, solver: SolverConfig) -> str:

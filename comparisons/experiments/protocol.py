@@ -45,6 +45,12 @@ def validation_demo_seed(seed: int, k: int = 0) -> int:
     return int(validation_sequence(seed, k).spawn(1)[0].generate_state(1)[0])
 
 
+def validation_draws(seed: int, k: int = 0) -> np.random.Generator:
+    """The generator of the validation goals / starts / perturbations of seed ``k``: the second child of
+    :func:`validation_sequence` (the first is :func:`validation_demo_seed`'s)."""
+    return np.random.default_rng(validation_sequence(seed, k).spawn(2)[1])
+
+
 def p2_choice(parameter: str, grid: Sequence[Any], scores: Sequence[Any], chosen: Any, rule: str,
               data: str) -> dict[str, Any]:
     """One P2 choice as every report prints it and the JSON keeps it: ``{"parameter", "grid", "scores",

@@ -95,7 +95,7 @@ from ..experiment import Experiment, fmt_ms, mean_std, pyplot
 from ..settings import PlantKind, Settings, ShrinkageTarget
 from .common import (Rollout, fit_promp, headline, paired_difference, policy, reproduce, robot_limits,
                      robust_gains, settings_key)
-from .protocol import choose_promp_settings, p2_choice, protocol_lines, validation_demo_seed, validation_sequence
+from .protocol import choose_promp_settings, p2_choice, protocol_lines, validation_demo_seed, validation_draws
 
 MODEL_KEYS = ("demo_seed", "demos", "n_basis", "shrinkage", "shrinkage_target", "protocol")
 SAMPLED = ("reproduce", "reproduce_rest", "reproduce_plain", "via_a", "via_b", "via_a_plain", "via_b_plain",
@@ -351,7 +351,7 @@ def choices(settings: TrackingSettings, solver: SolverConfig) -> dict[str, Any]:
         """The validation models and draws, built at the first rule that needs them."""
         if not lazy:
             lazy["m"] = _models(key, "validation")
-            rng = np.random.default_rng(validation_sequence(settings.demo_seed, 0).spawn(2)[1])
+            rng = validation_draws(settings.demo_seed, 0)
             lazy["draws"] = [draws(lazy["m"]["joint"], rng, settings.drift_std) for _ in range(n)]
         return lazy["m"], lazy["draws"]
 
@@ -400,7 +400,9 @@ def choices(settings: TrackingSettings, solver: SolverConfig) -> dict[str, Any]:
             for cs, y0, off in val:
                 r = exp._run(settings, solver.make(), ksc=g, via=None, y0=y0 + np.r_[off, np.zeros(7)],
                              sample=True, seed=cs, which="validation")
-                figs.append(rollout_figures(r.t, r.frames["ee"][:, :2], vdemo, vgrid, vm["ee"].duration))
+                f = rollout_figures(r.t, r.frames["ee"][:, :2], vdemo, vgrid, vm["ee"].duration)
+                # a run that broke a limit (ok False) scores as outside the band and infinitely far: it ranks last
+                figs.append(f if r.ok else {**f, "in_band": 0.0, "distance_cm": None})
             dist = [f["distance_cm"] for f in figs]
             scores.append({"in_band": float(np.mean([f["in_band"] for f in figs])),
                            "distance_cm": math.inf if None in dist else float(np.mean(dist))})

@@ -120,7 +120,8 @@ def test_every_sweep_the_suite_declares_plans_at_both_sizes():
             assert [sw.field for sw in plan.sweeps] == list(exp.sensitivity)
             for sw in plan.sweeps:
                 assert sw.values[sw.default] == getattr(exp.settings(smoke), sw.field)
-                assert len(sw.values) >= len(exp.sensitivity[sw.field])
+                declared = exp.sensitivity[sw.field]
+                assert len(sw.values) == len(declared) + (getattr(exp.settings(smoke), sw.field) not in declared)
                 assert len(set(map(repr, sw.values))) == len(sw.values)
         planned.append(name)
     assert "human-demos" in planned
