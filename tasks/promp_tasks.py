@@ -25,6 +25,7 @@ from numpy.typing import ArrayLike
 
 from wbc import Gaussian, SoftConstraint
 from wbc.errors import InputError, ShapeError
+from wbc.plan import FramePolicyLaw, JointPolicyLaw
 from wbc.robot import RobotModel
 
 from .base import ConstraintTask, PriorTask
@@ -83,6 +84,13 @@ class _Conditioned:
         self._validated = bool(getattr(policy, "covariance_validated", False))
         self._dims = policy_dims(policy)
         self._via: tuple[TaskViaPoint, ...] = ()
+        self._rev = getattr(self, "_rev", 0) + 1
+
+    @property
+    def revision(self) -> Any:
+        """Changes whenever the law the task runs does (a new policy, a via-point installed, its covariance
+        scale, its start or end): the controller's plan (:mod:`wbc.plan`) is rebuilt at the next step."""
+        return (self._rev, self.start, getattr(self, "end", None))
 
     @property
     def policy(self) -> Policy:
@@ -118,6 +126,7 @@ class _Conditioned:
                              f"prepare it again")
         self._policy, self._law, self._via = prepared.policy, prepared.law, prepared.via
         self._validated = bool(getattr(prepared.policy, "covariance_validated", False))
+        self._rev += 1
 
     def condition(self, t: float, y: ArrayLike, cov: ArrayLike = 0.0, dims: Sequence[int] | None = None) -> None:
         """Condition the running primitive on ``y_t[dims] ~ N(y, cov)`` at run time ``t`` (s; the
@@ -215,6 +224,14 @@ class JointProMPPrior(_Conditioned, PriorTask):
             return Gaussian.from_validated(mean, cov)
         return Gaussian(mean, cov)
 
+    def plan_law(self) -> JointPolicyLaw | None:
+        """The prior as the controller's plan evaluates it (:mod:`wbc.plan`): the policy's law over all
+        joints, for a policy whose covariances are validated by construction; else None (the plan then asks
+        :meth:`prior`).  The plan compiles it on a fixed base only (the free base's padding is :meth:`prior`'s)."""
+        if not self._validated or type(self).prior is not JointProMPPrior.prior:
+            return None
+        return JointPolicyLaw(self._law)
+
 
 class ProMPTask(_Conditioned, ConstraintTask):
     """A controller on coordinates, as ``A = J``, ``b = μ_ẍ − J̇ q̇``, ``Σ = s Σ_ẍ`` (Eq. 5).
@@ -258,6 +275,7 @@ class ProMPTask(_Conditioned, ConstraintTask):
         if not (_is_number(scale) and scale > 0):
             raise InputError(f"{self._what}: cov_scale must be a positive number, got {scale!r}")
         self._cov_scale = float(scale)
+        self._rev += 1
 
     @property
     def dim(self) -> int:
@@ -276,6 +294,17 @@ class ProMPTask(_Conditioned, ConstraintTask):
         if self._validated:
             return SoftConstraint.from_validated(J, mean - drift, cov, self.name)
         return SoftConstraint(J, mean - drift, cov, self.name)
+
+    def plan_law(self) -> FramePolicyLaw | None:
+        """The task as the controller's plan evaluates it (:mod:`wbc.plan`): a :class:`wbc.plan.FramePolicyLaw`
+        on world position rows of a frame, for a policy whose covariances are validated by construction (a
+        ProMP controller, with robust tracking or without); else None (the plan then asks
+        :meth:`constraint`).  The same law and the same operations as :meth:`constraint`."""
+        c, cls = self.coordinates, type(self)
+        if (c.__class__ is not FrameCoordinates or c.relative_to is not None or not self._validated
+                or cls.constraint is not ProMPTask.constraint):
+            return None
+        return FramePolicyLaw(c.frame, c._sel, c.dim, self._law, self.start, self.end, self._cov_scale)
 
     def error(self, robot: RobotModel, q: np.ndarray, qd: np.ndarray, t: float) -> np.ndarray | None:
         """``x − μ_x(t)`` (m) against the mean of the policy's ProMP (``policy.promp``, if it has one),

@@ -88,9 +88,11 @@ class JointLimits:
         return self if self.dt is not None else replace(self, dt=dt)
 
     def _constants(self, robot: RobotModel) -> tuple:
-        """What the model fixes, read once per robot: ``(n, v, lo, hi, finite τ rows, τ, acc)``."""
+        """What the model and the period fix, computed once per robot: ``(n, (−v)/dt, v/dt, lo c, hi c, c,
+        finite τ rows, τ, acc)`` with ``c = 1/(h dt)`` (None where the limit is off) — the same operations
+        :meth:`limits` would repeat at every step, so the same numbers."""
         c = self._cache
-        if c is not None and c[0] is robot:
+        if c is not None and c[0] is robot and c[2] == (self.dt, self.horizon, self.position):
             return c[1]
         n = robot.nv
         acc = None
@@ -102,9 +104,15 @@ class JointLimits:
         lo, hi = robot.position_limits
         tau = np.asarray(robot.torque_limits, dtype=float)
         finite = np.isfinite(tau)
-        const = (n, np.asarray(robot.velocity_limits, dtype=float), np.asarray(lo, dtype=float),
-                 np.asarray(hi, dtype=float), None if finite.all() else finite, tau[finite], acc)
-        self._cache = (robot, const)
+        v = np.asarray(robot.velocity_limits, dtype=float)
+        dt = self.dt
+        vlo, vhi = (-v) / dt, v / dt
+        cp = loc = hic = None
+        if self.position:
+            cp = 1.0 / (self.horizon * dt)
+            loc, hic = np.asarray(lo, dtype=float) * cp, np.asarray(hi, dtype=float) * cp
+        const = (n, vlo, vhi, loc, hic, cp, None if finite.all() else finite, tau[finite], acc)
+        self._cache = (robot, const, (self.dt, self.horizon, self.position))
         return const
 
     def limits(self, robot: RobotModel, q: np.ndarray, qd: np.ndarray) -> Limits:
@@ -114,13 +122,13 @@ class JointLimits:
             raise ConfigError("JointLimits without a control period: give JointLimits(dt=...), or give the "
                               "controller its period (WholeBodyController(..., dt=...); wbc.loop.run sets it "
                               "from the plant)")
-        n, v, lo, hi, finite, tau, acc = self._constants(robot)
+        n, vlo, vhi, loc, hic, c, finite, tau, acc = self._constants(robot)
         q_state = q  # the configuration the dynamics (torque rows) is evaluated at: nq entries
         if q.shape[0] == n + 1:  # a free-flyer base: its 7 coordinates (position, quaternion) are unlimited
             q = np.concatenate([np.zeros(6), q[7:]])
         qdt = qd / dt
         if self.velocity:
-            lb, ub = (-v) / dt - qdt, v / dt - qdt
+            lb, ub = vlo - qdt, vhi - qdt
             if acc is not None:  # inside the acceleration interval: an over-speed joint brakes at the limit
                 lb = np.minimum(np.maximum(lb, -acc), acc)
                 ub = np.minimum(np.maximum(ub, -acc), acc)
@@ -129,12 +137,11 @@ class JointLimits:
         else:
             lb, ub = np.full(n, -np.inf), np.full(n, np.inf)
         if self.position:
-            c = 1.0 / (self.horizon * dt)
             s = q * c + qdt  # ((lim − q)/h − q̇)/dt = lim/(h dt) − (q/(h dt) + q̇/dt)
             # the damper, then giving way to the velocity/acceleration interval [lb, ub]:
             # max(lb, plb) ≥ lb and min(ub, pub) ≤ ub, so clipping to [lb, ub] is one min and one max
-            plb = np.minimum(np.maximum(lb, lo * c - s), ub)
-            pub = np.maximum(np.minimum(ub, hi * c - s), lb)
+            plb = np.minimum(np.maximum(lb, loc - s), ub)
+            pub = np.maximum(np.minimum(ub, hic - s), lb)
             lb, ub = plb, np.maximum(pub, plb)
         G = hvec = None
         if self.torque and tau.shape[0]:

@@ -13,10 +13,21 @@ plan knows (``plan_law()``):
   the law of :class:`tasks.PDTask` (``desired_acceleration`` minus the drift), evaluated for all such
   tasks at once on their stacked rows;
 * :class:`JointPDLaw` — the prior ``N(K_p (q* − q) − K_d q̇, Σ)`` of :class:`tasks.PosturePrior` on a
-  fixed base.
+  fixed base;
+* :class:`FramePolicyLaw` — rows ``r`` of a frame's world position under a policy (a ProMP controller, with
+  robust tracking or without, Eq. 3 and Eq. 10–12): at ``y = [x, J q̇]``,
 
-Every other task (a :class:`tasks.FunctionTask`, a ProMP task, any subclass the plan cannot compile) is
-asked through its own ``constraint(robot, q, qd, t)`` at its place in the priority order: the general path.
+      ẍ ~ N(μ_ẍ(t − t₀, y), Σ_ẍ),   A = J[r],   b = μ_ẍ − J̇ q̇,   Σ = s Σ_ẍ          (Eq. 5)
+
+  the law of :class:`tasks.ProMPTask` on a frame, active on ``[t₀, t₁)``;
+* :class:`JointPolicyLaw` — the prior ``N(μ(t, [q, q̇]), Σ)`` of :class:`tasks.JointProMPPrior` on a fixed
+  base.
+
+A policy law is the task's own resolved law (:func:`tasks.policy.policy_law`), called on the same arrays:
+the plan saves the task's wrappers, the state checks and the solver's input checks, not the law's
+arithmetic.  Every other task (a :class:`tasks.FunctionTask`, a CoM task, any subclass the plan cannot
+compile) is asked through its own ``constraint(robot, q, qd, t)`` at its place in the priority order: the
+general path.
 
 Per step (:meth:`Plan.terms`): one kinematic pass over every frame the compiled tasks read (the robot's
 ``frame_pass``: pinocchio's forward kinematics, joint Jacobians and per-frame getters, or the protocol's
@@ -41,7 +52,10 @@ import numpy as np
 from .constraints import SoftConstraint
 from .gaussian import Gaussian
 
-__all__ = ["FramePDLaw", "JointPDLaw", "Plan", "build_plan"]
+__all__ = ["FramePDLaw", "FramePolicyLaw", "JointPDLaw", "JointPolicyLaw", "Plan", "build_plan"]
+
+#: ``(t, y) -> (μ_ẍ, Σ_ẍ)``: a policy's law at time ``t`` (s, the policy's own clock) and state ``y = [x, ẋ]``.
+PolicyLaw = Callable[[float, np.ndarray], tuple[np.ndarray, np.ndarray]]
 
 _INF = float("inf")
 _new = object.__new__
@@ -84,6 +98,33 @@ class JointPDLaw:
     cov: np.ndarray
 
 
+@dataclass(frozen=True, eq=False)
+class FramePolicyLaw:
+    """A task's policy on rows of a frame's world-aligned position, as the plan evaluates it (module docstring).
+
+    ``frame``, ``rows`` as :class:`FramePDLaw`; ``law(t − start, y)`` gives ``(μ_ẍ, Σ_ẍ)`` at
+    ``y = [x[rows], (J q̇)[rows]]`` ((d,) in m/s², (d, d) in (m/s²)², the covariance PSD by the policy's
+    construction: ``covariance_validated``); the task is active for ``start ≤ t`` (and ``t < end`` unless
+    ``end`` is None); ``cov_scale`` multiplies ``Σ_ẍ`` unless it is 1.
+    """
+
+    frame: str
+    rows: slice | np.ndarray
+    dim: int
+    law: PolicyLaw
+    start: float = 0.0
+    end: float | None = None
+    cov_scale: float = 1.0
+
+
+@dataclass(frozen=True, eq=False)
+class JointPolicyLaw:
+    """The prior ``N(μ, Σ) = law(t, [q, q̇])`` of a policy over all joints of a fixed base (``nq = nv``): ``μ``
+    (nv,) rad/s², ``Σ`` (nv, nv) (rad/s²)², PSD by the policy's construction."""
+
+    law: PolicyLaw
+
+
 def _law(obj: Any) -> Any:
     fn = getattr(obj, "plan_law", None)
     return fn() if callable(fn) else None
@@ -107,13 +148,17 @@ class Plan:
         nv = robot.nv
         self.nv = nv
         plaw = _law(prior)
-        if plaw is not None and not (robot.nq == nv and plaw.target.shape == (nv,) and plaw.cov.shape == (nv, nv)):
+        if isinstance(plaw, JointPDLaw):
+            if not (robot.nq == nv and plaw.target.shape == (nv,) and plaw.cov.shape == (nv, nv)):
+                plaw = None
+        elif not (isinstance(plaw, JointPolicyLaw) and robot.nq == nv):
             plaw = None
-        self.prior_law: JointPDLaw | None = plaw
+        self.prior_law: JointPDLaw | JointPolicyLaw | None = plaw
         laws = [_law(t) for t in self.tasks]
         frame_pass = getattr(robot, "frame_pass", None)
         # a frame law needs the robot's frames (checked by the task's check_robot at its joining)
-        laws = [law if isinstance(law, FramePDLaw) and law.frame in robot.frames else None for law in laws]
+        laws = [law if isinstance(law, (FramePDLaw, FramePolicyLaw)) and law.frame in robot.frames else None
+                for law in laws]
         self.compiled = tuple(law is not None for law in laws)
         self.all_compiled = all(self.compiled) and plaw is not None
         # what the step checks for a change made through a task itself (set_target): its revision counter
@@ -128,7 +173,12 @@ class Plan:
             self._pass, self._rnea = frame_pass(self.frames)
         elif frame_pass is not None:
             self._rnea = frame_pass(())[1]
-        # the stacked rows: task i's rows are [i0, i1) of x, J̇ q̇, the targets and the gains
+        # per policy task: (index in priority order, frame index, rows, law, start, end, cov_scale, name)
+        self._policies = [(k, self.frames.index(law.frame), law.rows, law.law, law.start, law.end, law.cov_scale,
+                           task.name) for k, (task, law) in enumerate(zip(self.tasks, laws))
+                          if isinstance(law, FramePolicyLaw)]
+        laws = [law if isinstance(law, FramePDLaw) else None for law in laws]
+        # the stacked rows of the PD tasks: task i's rows are [i0, i1) of x, J̇ q̇, the targets and the gains
         m = sum(law.dim for law in laws if law is not None)
         self.m = m
         self._T, self._V, self._Acc = np.zeros(m), np.zeros(m), np.zeros(m)
@@ -159,12 +209,12 @@ class Plan:
         self._general = [(k, t) for k, (t, c) in enumerate(zip(self.tasks, self.compiled)) if not c]
         self._ntasks = len(self.tasks)
         #: whether any part takes the compiled route (else the controller goes the general path whole)
-        self.any_compiled = bool(self._entries) or plaw is not None
+        self.any_compiled = bool(self._entries) or bool(self._policies) or plaw is not None
         #: whether some task takes the general path (its own ``constraint``)
         self.general = bool(self._general)
         #: whether the plan runs the robot's kinematic pass itself (``frame_pass``: the robot's caches are
         #: then those of the state, as after ``robot.update(q, qd)``)
-        self.kinematics = bool(self._entries) and self._pass is not None
+        self.kinematics = bool(self.frames) and self._pass is not None
 
     def rnea(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray | None:
         """``u = M q̈ + C q̇ + G`` through the plan's own pass (None if the robot has no ``frame_pass``)."""
@@ -177,11 +227,13 @@ class Plan:
         a trusted state (float64 arrays of the robot's shapes); None when a value is not finite."""
         robot = self.robot
         entries = self._entries
+        frames: Any = None
+        if self.frames:
+            frames = self._pass(q, qd) if self._pass is not None else self._protocol_states(q, qd)
         if entries:
             X, DR, XD = self._X, self._DR, self._XD
             Js = self._Js
             if self._pass is not None:
-                frames = self._pass(q, qd)
                 for j, (_, f, r, i0, i1, _, _) in enumerate(entries):
                     pl, J6, acc = frames[f]
                     X[i0:i1] = pl.translation[r]
@@ -189,7 +241,7 @@ class Plan:
                     J = Js[j] = J6[r]
                     XD[i0:i1] = J @ qd
             else:
-                self._gather_protocol(q, qd)
+                self._gather_protocol(frames, qd)
             for buf, i0, i1, fn in self._timed:
                 buf[i0:i1] = fn(t)
             # ẍ_des − J̇ q̇ with ẍ_des = ẍ* + K_p (x* − x) + K_d (ẋ* − ẋ): tasks.PDTask's order of operations
@@ -199,12 +251,15 @@ class Plan:
                 return None
         law = self.prior_law
         if law is not None:
-            mean = law.kp * (law.target - q) - law.kd * qd
+            if law.__class__ is JointPolicyLaw:
+                mean, cov = law.law(t, np.concatenate([q, qd]))
+            else:
+                mean, cov = law.kp * (law.target - q) - law.kd * qd, law.cov
             s = mean @ mean
             if not s < _INF:
                 return None
             prior = _new(Gaussian)
-            prior.mean, prior.cov = mean, law.cov
+            prior.mean, prior.cov = mean, cov
         else:
             prior = self.prior_task.prior(robot, q, qd, t)
             if prior.dim != self.nv:
@@ -215,15 +270,37 @@ class Plan:
             c.A, c.b, c.cov, c.name, c._hard = Js[j], B[i0:i1], cov, name, None
         for j, fn in self._timed_cov:
             out[entries[j][0]].cov = fn(t)
+        inactive = False
+        if self._policies:
+            native = self._pass is not None
+            for k, f, r, fn, start, end, scale, name in self._policies:
+                if t < start or (end is not None and t >= end):
+                    inactive = True
+                    continue  # out[k] stays None: the task takes no part at t
+                st = frames[f]
+                if native:
+                    pl, J6, acc = st
+                    x, J, drift = pl.translation[r], J6[r], acc.vector[r]
+                else:
+                    x, J, drift = st[0][r], st[1][r], st[2][r]
+                mean, cov = fn(t - start, np.concatenate([x, J @ qd]))  # tasks.ProMPTask.constraint's order
+                if scale != 1.0:
+                    cov = scale * cov
+                b = mean - drift
+                s = b @ b
+                if not s < _INF:
+                    return None
+                c = out[k] = _new(SoftConstraint)
+                c.A, c.b, c.cov, c.name, c._hard = J, b, cov, name, None
         if not self._general:
-            return prior, out
+            return prior, ([c for c in out if c is not None] if inactive else out)
         for k, task in self._general:
             out[k] = task.constraint(robot, q, qd, t)
         return prior, [c for c in out if c is not None]
 
-    def _gather_protocol(self, q: np.ndarray, qd: np.ndarray) -> None:
+    def _protocol_states(self, q: np.ndarray, qd: np.ndarray) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
         """The frames through the protocol (a robot without ``frame_pass``): ``frame_state`` or the three
-        per-frame methods, as :mod:`tasks.coordinates` reads them."""
+        per-frame methods, as :mod:`tasks.coordinates` reads them: ``(p, J, J̇ q̇)`` per frame."""
         robot = self.robot
         fs = getattr(robot, "frame_state", None)
         states = []
@@ -232,6 +309,10 @@ class Plan:
                 states.append(fs(q, qd, f))
             else:
                 states.append((robot.frame_position(q, f), robot.frame_jacobian(q, f), robot.frame_jdot_qd(q, qd, f)))
+        return states
+
+    def _gather_protocol(self, states: Sequence[tuple[np.ndarray, np.ndarray, np.ndarray]], qd: np.ndarray) -> None:
+        """The PD tasks' rows from the protocol's frame states (:meth:`_protocol_states`)."""
         for j, (_, f, r, i0, i1, _, _) in enumerate(self._entries):
             p, J6, a = states[f]
             self._X[i0:i1] = p[r]

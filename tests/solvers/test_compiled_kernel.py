@@ -102,7 +102,8 @@ def _compare(prior, cs, name, **opts):
         prior_run, cs_run = prior, cs
     amp = _amplifier(prior_run, cs_run, opts.get("covariance", "marginal"))
     if amp < 1e8:  # away from the floor (rcond 1e-12) and the pseudo-inverse's cut-off
-        _agree(c, p, 100 * EPS * amp, prior)
+        # the covariance's scale is the one the cascade ran on (damped: Σq = I, whatever the prior given)
+        _agree(c, p, 100 * EPS * amp, prior_run)
     return amp
 
 

@@ -122,14 +122,19 @@ class RobustController:
     def log_likelihood(self, t: float, y: ArrayLike) -> np.ndarray:
         """``log p(y; θ)`` of Eq. 11 at the grid step of ``t`` (relative to its peak if normalised);
         ``y`` may be ``(2d,)`` or ``(n, 2d)``."""
-        i = self.controller.index(t)
-        z = (np.asarray(y, dtype=float) - self._mean[i]) @ self._white[i]
-        ll = -0.5 * np.sum(z * z, axis=-1)
+        return self._log_likelihood(self.controller.index(t), np.asarray(y, dtype=float))
+
+    def _log_likelihood(self, i: int, y: np.ndarray) -> np.ndarray:
+        z = (y - self._mean[i]) @ self._white[i]
+        ll = -0.5 * (z * z).sum(axis=-1)
         return ll if self.normalised else ll - 0.5 * self._logdet[i]
 
     def gamma(self, t: float, y: ArrayLike) -> np.ndarray:
         """Eq. 11: ``γ = (1 + exp(-log p(y)/β - α))⁻¹`` in [0, 1]."""
-        zz = self.log_likelihood(t, y) / self.beta + self.alpha
+        return self._gamma(self.controller.index(t), np.asarray(y, dtype=float))
+
+    def _gamma(self, i: int, y: np.ndarray) -> np.ndarray:
+        zz = self._log_likelihood(i, y) / self.beta + self.alpha
         return 0.5 * (1.0 + np.tanh(0.5 * zz))  # the logistic sigmoid, overflow-free
 
     def gains(self, t: float, y: ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -139,7 +144,7 @@ class RobustController:
         """
         c = self.controller
         i = c.index(t)
-        g = float(self.gamma(t, y))
+        g = float(self._gamma(i, np.asarray(y, dtype=float)))
         K_eff = g * c.K[i] - (1.0 - g) * self.K_sc
         return K_eff, self._acc[i] - K_eff @ self._mean[i], c.Sigma_u[i]
 
