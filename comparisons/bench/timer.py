@@ -70,10 +70,36 @@ def machine_reference(repeat: int = 3) -> dict[str, float]:
 
     a, b, c = np.ones(7), np.ones(7), np.empty(7)
     return {"python_loop_ms": 1e3 * best, "python_call_ns": median_us(calls) / 1000 * 1e3,
-            "numpy_add_us": median_us(np.add, ((a, b, c),))}
+            "numpy_add_us": median_us(np.add, ((a, b, c),)), **machine_identity()}
+
+
+def machine_identity() -> dict[str, Any]:
+    """What the machine is and how busy it was: ``python`` (version and implementation), ``cpu`` (the model
+    name from /proc/cpuinfo, else ``platform.processor()``), ``cores`` (``os.cpu_count()``) and ``load``
+    (the 1-minute load average when the benchmark ran; None where the OS does not say)."""
+    import os
+    import platform
+
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as f:
+            cpu = next((line.split(":", 1)[1].strip() for line in f if line.startswith("model name")), cpu)
+    except OSError:
+        pass
+    try:
+        load: float | None = os.getloadavg()[0]
+    except (OSError, AttributeError):
+        load = None
+    return {"python": f"{platform.python_implementation()} {platform.python_version()}", "cpu": cpu,
+            "cores": os.cpu_count(), "load": load}
 
 
 def describe_machine(ref: dict[str, float]) -> str:
     """One line for a benchmark's output: the figures of :func:`machine_reference`."""
-    return (f"machine reference: a {PY_LOOP_N:,}-step pure-Python loop {ref['python_loop_ms']:.0f} ms, "
+    line = (f"machine reference: a {PY_LOOP_N:,}-step pure-Python loop {ref['python_loop_ms']:.0f} ms, "
             f"a Python call {ref['python_call_ns']:.0f} ns, np.add of (7,) arrays {ref['numpy_add_us']:.2f} µs")
+    if "cpu" in ref:
+        load = ref.get("load")
+        line += (f"; {ref['python']} on {ref['cpu']} ({ref['cores']} cores"
+                 + (f", load {load:.1f}" if load is not None else "") + ")")
+    return line

@@ -138,8 +138,13 @@ def test_the_machine_reference_is_measured_and_printed_beside_the_ratios():
     from comparisons.bench.control import table
     from comparisons.bench.timer import machine_reference
 
+    import platform
+
     ref = machine_reference(repeat=1)
-    assert set(ref) == {"python_loop_ms", "python_call_ns", "numpy_add_us"}
-    assert all(math.isfinite(v) and v > 0 for v in ref.values())
+    speed = ("python_loop_ms", "python_call_ns", "numpy_add_us")
+    assert set(ref) == {*speed, "python", "cpu", "cores", "load"}
+    assert all(math.isfinite(ref[k]) and ref[k] > 0 for k in speed)
+    assert ref["python"].endswith(platform.python_version()) and ref["cpu"] and ref["cores"] >= 1
     text = table({"rows": [], "sim_speed": {}, "machine": ref})
     assert "machine reference: a 1,000,000-step pure-Python loop" in text
+    assert f"{ref['python']} on {ref['cpu']} ({ref['cores']} cores" in text
