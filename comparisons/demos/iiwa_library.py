@@ -136,6 +136,18 @@ AVOID_MARGIN = 0.02  # m: avoidance demonstrations keep this clearance (the coll
 #: than the pybullet URDF's 10 rad/s
 IIWA_SPEED_LIMITS = np.deg2rad([98.0, 98.0, 100.0, 130.0, 140.0, 180.0, 180.0])
 SPEED_USE = 0.85  # the share of the rated speeds a demonstration's planned path may use (the drift adds to it)
+#: ``obstacle = "goals-clear"`` (rule O1 of docs/protocol.md): the fractions of the direct path tried, in order
+#: (nearest the middle first; at equal distance the one nearer home first)
+PLACEMENT_FRACTIONS = (0.5, 0.45, 0.55, 0.4, 0.6, 0.35, 0.65, 0.3, 0.7, 0.25, 0.75, 0.2, 0.8, 0.15, 0.85, 0.1, 0.9)
+#: m: rule O1′: the offsets of the sphere off the path, away from the arm, smallest first (each over the fractions)
+PLACEMENT_OFFSETS = (0.0, 0.01, 0.02, 0.03, 0.04, 0.05)
+PLACEMENT_CLEARANCE = 0.02  # m: the arm at home and at every goal posture of the grid clears the sphere by this
+PLACEMENT_SEED = 0  # the seed of rule O1's check set of avoidance demonstrations (the scenario's own)
+PLACEMENT_DEMOS = 10  # the size of that check set
+#: m: rule O2's avoidance margins, in order (the first whose set can be drawn and whose mean clears is used)
+AVOID_MARGINS = (0.02, 0.03, 0.04, 0.05, 0.06)
+MEAN_CLEARANCE = 0.01  # m: rule O2: the avoidance set's mean joint path clears the sphere by this at every phase
+MEAN_PHASES = 101  # phases z = t / t_end at which that mean is taken
 
 
 def sample_goal(obj: str, rng: np.random.Generator) -> np.ndarray:
@@ -174,11 +186,38 @@ def ik(robot: RobotModel, x: np.ndarray, q_posture: np.ndarray, q_init: np.ndarr
     raise InputError(f"ik: the end effector does not reach {x.tolist()} m (left {np.linalg.norm(e):.3g} m)")
 
 
-def obstacle_center(robot: RobotModel) -> np.ndarray:
-    """The obstacle's centre by the scenario's rule (m): the end effector at ``OBSTACLE_FRACTION`` of the
-    joint-space line from ``HOME_Q`` to the posture that reaches ``GOAL_REGION_CENTER`` in the home posture."""
+def path_point(robot: RobotModel, fraction: float) -> np.ndarray:
+    """The end effector (m) at ``fraction`` of the direct path: the joint-space line from ``HOME_Q`` to the
+    posture that reaches ``GOAL_REGION_CENTER`` in the home posture (:func:`ik`)."""
     q_goal = ik(robot, GOAL_REGION_CENTER, HOME_Q)
-    return robot.frame_position(HOME_Q + OBSTACLE_FRACTION * (q_goal - HOME_Q), "ee")
+    return robot.frame_position(HOME_Q + fraction * (q_goal - HOME_Q), "ee")
+
+
+def path_normal(robot: RobotModel, fraction: float, h: float = 0.01) -> np.ndarray:
+    """The unit vector in the direct path's vertical plane (x–z; the path has y = 0) perpendicular to its
+    tangent at ``fraction`` (a central difference over ``fraction ± h``), on the side of positive x: up and away
+    from the base, off the arm's final forearm.  For a tangent ``(t_x, 0, t_z)`` it is ``(−t_z, 0, t_x) / |t|``
+    with the sign that makes x positive."""
+    t = path_point(robot, fraction + h) - path_point(robot, fraction - h)
+    n = np.array([-t[2], 0.0, t[0]])
+    n /= np.linalg.norm(n)
+    return n if n[0] > 0 else -n
+
+
+def obstacle_center(robot: RobotModel) -> np.ndarray:
+    """The obstacle's centre by the scenario's rule (m): :func:`path_point` at ``OBSTACLE_FRACTION``."""
+    return path_point(robot, OBSTACLE_FRACTION)
+
+
+def goal_grid() -> list[np.ndarray]:
+    """The 27 goals (m) of the goal grid: the corners, edge midpoints and centre of each object's square."""
+    h = AREA / 2
+    return [c + np.array([dx, dy, 0.0]) for c in OBJECTS.values() for dx in (-h, 0.0, h) for dy in (-h, 0.0, h)]
+
+
+def goal_postures(robot: RobotModel) -> list[np.ndarray]:
+    """The postures (rad) that reach the :func:`goal_grid` from ``HOME_Q`` in the home posture (:func:`ik`)."""
+    return [ik(robot, g, HOME_Q, q_init=HOME_Q) for g in goal_grid()]
 
 
 def drift(rng: np.random.Generator, dim: int) -> Callable[[float], np.ndarray]:
@@ -248,16 +287,21 @@ def library_demos(robot: RobotModel, obj: str, n: int, rng: np.random.Generator,
     return DemoSet(obj, ts, {"q": qs, "ee": xs}, {"goals": goals, "generator": __name__})
 
 
+#: an obstacle sphere: (centre (m), radius (m)); None in an argument means the default one
+Obstacle = tuple[Sequence[float], float]
+
+
 class _Distances:
-    """A kinematic plant with the obstacle, for many clearance queries (making the plant costs more than a few
+    """A kinematic plant with the obstacle (default ``OBSTACLE_CENTER``, ``OBSTACLE_RADIUS``), for many clearance queries (making the plant costs more than a few
     hundred distance queries); call it on a joint trajectory ``(T, nv)``, close it after."""
 
-    def __init__(self, robot: RobotModel) -> None:
+    def __init__(self, robot: RobotModel, obstacle: Obstacle | None = None) -> None:
         import robots
 
+        centre, radius = (OBSTACLE_CENTER, OBSTACLE_RADIUS) if obstacle is None else obstacle
         self.plant = robots.KinematicPlant(robot, dt=0.01)
         try:
-            self.obstacle = self.plant.add_sphere(OBSTACLE_CENTER, OBSTACLE_RADIUS)
+            self.obstacle = self.plant.add_sphere(np.asarray(centre, dtype=float), float(radius))
         except BaseException:
             self.plant.close()
             raise
@@ -273,36 +317,39 @@ class _Distances:
         self.plant.close()
 
 
-def clearances(robot: RobotModel, trajectories: Sequence[np.ndarray]) -> list[float]:
-    """Smallest distance (m) between the arm and the obstacle along each joint trajectory ``(T, nv)``."""
-    meter = _Distances(robot)
+def clearances(robot: RobotModel, trajectories: Sequence[np.ndarray], obstacle: Obstacle | None = None) -> list[float]:
+    """Smallest distance (m) between the arm and the obstacle (default: the scenario's) along each joint trajectory
+    ``(T, nv)``: the signed distance over every link, negative inside the sphere."""
+    meter = _Distances(robot, obstacle)
     try:
         return [meter(q) for q in trajectories]
     finally:
         meter.close()
 
 
-def clearance(robot: RobotModel, q: np.ndarray) -> float:
+def clearance(robot: RobotModel, q: np.ndarray, obstacle: Obstacle | None = None) -> float:
     """Smallest distance (m) between the arm and the obstacle along a joint trajectory ``(T, nv)``."""
-    return clearances(robot, [q])[0]
+    return clearances(robot, [q], obstacle)[0]
 
 
 def avoidance_demos(robot: RobotModel, n: int, rng: np.random.Generator, record_dt: float = 0.01,
-                    max_tries: int = 20, posture_ramp: bool = True) -> DemoSet:
+                    max_tries: int = 20, posture_ramp: bool = True, obstacle: Obstacle | None = None,
+                    margin: float = AVOID_MARGIN) -> DemoSet:
     """``n`` demonstrations of the obstacle-avoidance primitive (no objects present); ``posture_ramp`` as in
-    :func:`library_demos`.  A draw whose arm comes closer than ``AVOID_MARGIN`` to the obstacle (at every
-    second sample), or whose via or end point the arm cannot reach (:func:`ik`), is discarded;
-    ``meta["draws"]`` counts the draws."""
+    :func:`library_demos`.  A draw whose arm comes closer than ``margin`` (m, default ``AVOID_MARGIN``) to the
+    obstacle (default the scenario's; at every second sample), or whose via or end point the arm cannot reach
+    (:func:`ik`), is discarded; ``meta["draws"]`` counts the draws.  ``RuntimeError`` after ``max_tries × n``
+    draws."""
     _check_ramp(posture_ramp)
-    meter = _Distances(robot)
+    meter = _Distances(robot, obstacle)
     try:
-        return _avoidance(robot, n, rng, record_dt, max_tries, meter)
+        return _avoidance(robot, n, rng, record_dt, max_tries, meter, margin)
     finally:
         meter.close()
 
 
 def _avoidance(robot: RobotModel, n: int, rng: np.random.Generator, record_dt: float, max_tries: int,
-               meter: _Distances) -> DemoSet:
+               meter: _Distances, margin: float = AVOID_MARGIN) -> DemoSet:
     ts, qs, xs, tries = [], [], [], 0
     while len(ts) < n:
         tries += 1
@@ -318,7 +365,137 @@ def _avoidance(robot: RobotModel, n: int, rng: np.random.Generator, record_dt: f
         except InputError:  # out of the arm's reach within its limits: the teacher could not show it
             continue
         t, q, x = _record(robot, rng, q0, q_via, q_goal, AVOID_WARP_MAX, record_dt)
-        if meter(q[::2]) < AVOID_MARGIN:
+        if meter(q[::2]) < margin:
             continue
         ts.append(t), qs.append(q), xs.append(x)
     return DemoSet("avoid", ts, {"q": qs, "ee": xs}, {"generator": __name__, "draws": tries})
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# obstacle = "goals-clear": rules O1 and O2 of docs/protocol.md ("library-adaptation: the goals-clear obstacle")
+def mean_path(times: Sequence[np.ndarray], q: Sequence[np.ndarray], phases: int = MEAN_PHASES) -> np.ndarray:
+    """The demonstrations' mean joint path ``(phases, nv)`` (rad): each demonstration mapped to the phase
+    ``z = (t − t_0) / (t_end − t_0)`` (as ``ProMP.fit`` maps it), interpolated at ``phases`` equally spaced z in
+    [0, 1], averaged over the demonstrations."""
+    z = np.linspace(0.0, 1.0, phases)
+    out = []
+    for t, qk in zip(times, q):
+        t = np.asarray(t, dtype=float)
+        s = (t - t[0]) / (t[-1] - t[0])
+        out.append(np.column_stack([np.interp(z, s, qk[:, j]) for j in range(qk.shape[1])]))
+    return np.mean(out, axis=0)
+
+
+def avoidance_by_margin(robot: RobotModel, n: int, rng: np.random.Generator, obstacle: Obstacle,
+                        record_dt: float = 0.01, max_tries: int = 20) -> DemoSet:
+    """Rule O2: ``n`` avoidance demonstrations at the first margin of ``AVOID_MARGINS`` at which they can be drawn
+    (within ``max_tries × n`` draws) and their :func:`mean_path` clears ``obstacle`` by ``MEAN_CLEARANCE`` at every
+    phase (every link).  Every margin draws from the same state of ``rng``; ``rng`` is left where the chosen
+    margin's draw left it.  If no margin qualifies, the drawn set whose mean clears most (the smaller margin on a
+    tie) is returned.  ``meta["margin_rule"]``: the margin (m), the mean's smallest clearance (m), whether it
+    qualified, and every margin tried (``mean_clearance`` None where the set could not be drawn)."""
+    start = rng.bit_generator.state
+    meter = _Distances(robot, obstacle)
+    tried: list[dict] = []
+    best: tuple[float, float, DemoSet, dict] | None = None
+    try:
+        for margin in AVOID_MARGINS:
+            rng.bit_generator.state = start
+            try:
+                demos = _avoidance(robot, n, rng, record_dt, max_tries, meter, margin)
+            except RuntimeError:
+                tried.append({"margin": margin, "mean_clearance": None})
+                continue
+            mean_c = meter(mean_path(demos.times, demos.channels["q"]))
+            tried.append({"margin": margin, "mean_clearance": mean_c, "draws": demos.meta["draws"]})
+            if mean_c >= MEAN_CLEARANCE:
+                best = (margin, mean_c, demos, rng.bit_generator.state)
+                break
+            if best is None or mean_c > best[1]:
+                best = (margin, mean_c, demos, rng.bit_generator.state)
+    finally:
+        meter.close()
+    if best is None:
+        raise RuntimeError(f"rule O2: no margin of {AVOID_MARGINS} m lets {n} avoidance demonstrations be drawn "
+                           f"around the obstacle at {np.round(obstacle[0], 4).tolist()} m")
+    margin, mean_c, demos, state = best
+    rng.bit_generator.state = state
+    demos.meta["margin_rule"] = {"margin": margin, "mean_clearance": mean_c,
+                                 "qualified": bool(mean_c >= MEAN_CLEARANCE), "tried": tried}
+    return demos
+
+
+def goals_clear_placement(robot: RobotModel, stop: bool = True) -> dict:
+    """Rules O1 and O1′ (docs/protocol.md): the first ``(δ, f)`` — ``δ`` over ``PLACEMENT_OFFSETS`` smallest first,
+    for each the fractions ``f`` of ``PLACEMENT_FRACTIONS`` in order — at which a sphere of ``OBSTACLE_RADIUS``
+    centred at ``path_point(f) + δ path_normal(f)`` keeps the arm at ``HOME_Q`` and at every
+    :func:`goal_postures` at least ``PLACEMENT_CLEARANCE`` off (every link), and at which rule O2
+    (:func:`avoidance_by_margin`) finds a qualifying margin for ``PLACEMENT_DEMOS`` avoidance demonstrations
+    drawn from ``default_rng(PLACEMENT_SEED)``.  δ = 0 is rule O1 (on the path).
+
+    Returns ``{"offset" (m), "fraction", "center" (m), "candidates": [{"offset", "fraction", "center",
+    "home_clearance", "goal_clearance" (the smallest over the grid, m), "inside" (goal postures inside the
+    sphere), "margin_rule" (None where not reached)}, ...]}``; with ``stop`` the search ends at the first
+    accepted candidate (the rule), else every candidate is evaluated.  :class:`ConfigError` if none qualifies.
+    """
+    finals = [q[None] for q in goal_postures(robot)]
+    found: dict | None = None
+    cands = []
+    for delta in PLACEMENT_OFFSETS:
+        for f in PLACEMENT_FRACTIONS:
+            centre = path_point(robot, f) + (delta * path_normal(robot, f) if delta else 0.0)
+            obstacle = (centre, OBSTACLE_RADIUS)
+            d = clearances(robot, [HOME_Q[None], *finals], obstacle)
+            c = {"offset": delta, "fraction": f, "center": centre.tolist(), "home_clearance": d[0],
+                 "goal_clearance": min(d[1:]), "inside": int(sum(x < 0 for x in d[1:])), "margin_rule": None}
+            if min(d) >= PLACEMENT_CLEARANCE and (found is None or not stop):
+                try:
+                    demos = avoidance_by_margin(robot, PLACEMENT_DEMOS, np.random.default_rng(PLACEMENT_SEED),
+                                                obstacle)
+                    c["margin_rule"] = demos.meta["margin_rule"]
+                except RuntimeError:
+                    c["margin_rule"] = {"qualified": False, "tried": []}
+            cands.append(c)
+            if found is None and c["margin_rule"] is not None and c["margin_rule"]["qualified"]:
+                found = c
+                if stop:
+                    return {"offset": delta, "fraction": f, "center": c["center"], "candidates": cands}
+    if found is None:
+        from wbc.errors import ConfigError
+
+        raise ConfigError(f"obstacle = \"goals-clear\": no offset of {PLACEMENT_OFFSETS} m and fraction of "
+                          f"{PLACEMENT_FRACTIONS} meets rules O1/O1′ (docs/protocol.md)")
+    return {"offset": found["offset"], "fraction": found["fraction"], "center": found["center"], "candidates": cands}
+
+
+#: rule O1′'s output for the iiwa (:func:`goals_clear_placement`; a test recomputes it): the offset (m) and the
+#: fraction of the direct path, and the sphere's centre (m)
+GOALS_CLEAR_OFFSET = 0.04
+GOALS_CLEAR_FRACTION = 0.35
+GOALS_CLEAR_CENTER = np.array([0.5173, 0.0, 0.6594])
+
+
+class GoalsClear:
+    """The drawn scenario with ``obstacle = "goals-clear"``: the same library demonstrations; the obstacle (radius
+    ``OBSTACLE_RADIUS``) at ``GOALS_CLEAR_CENTER`` (rules O1/O1′); the avoidance demonstrations drawn as
+    :func:`avoidance_demos` around it, at the margin rule O2 chooses on each set (:func:`avoidance_by_margin`).
+    It offers what the experiment takes from a scenario module: ``OBSTACLE_CENTER``, ``OBSTACLE_RADIUS``,
+    ``library_demos``, ``avoidance_demos``."""
+
+    name = "goals-clear"
+    OBSTACLE_CENTER = GOALS_CLEAR_CENTER
+    OBSTACLE_RADIUS = OBSTACLE_RADIUS
+
+    @staticmethod
+    def library_demos(robot: RobotModel, obj: str, n: int, rng: np.random.Generator, record_dt: float = 0.01,
+                      posture_ramp: bool = True) -> DemoSet:
+        return library_demos(robot, obj, n, rng, record_dt, posture_ramp)
+
+    @staticmethod
+    def avoidance_demos(robot: RobotModel, n: int, rng: np.random.Generator, record_dt: float = 0.01,
+                        max_tries: int = 20, posture_ramp: bool = True) -> DemoSet:
+        _check_ramp(posture_ramp)
+        return avoidance_by_margin(robot, n, rng, (GOALS_CLEAR_CENTER, OBSTACLE_RADIUS), record_dt, max_tries)
+
+
+GOALS_CLEAR = GoalsClear()

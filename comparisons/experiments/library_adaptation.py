@@ -94,12 +94,24 @@ from ..demos import iiwa_library as scen
 from ..demos import iiwa_library_authored
 
 
-def scenario(demonstrations: str) -> Any:
+def scenario(demonstrations: str, obstacle: str = "path-midpoint") -> Any:
     """The demonstration module of ``demonstrations``: ``"drawn"`` (:mod:`comparisons.demos.iiwa_library`, the
     default: variability from drawn task parameters, the obstacle placed from the task) or ``"authored"``
     (:mod:`comparisons.demos.iiwa_library_authored`: the hand-made variance envelopes and the obstacle on the
-    library's mean, which every figure before the protocol came from)."""
-    return iiwa_library_authored if demonstrations == "authored" else scen
+    library's mean, which every figure before the protocol came from).
+
+    ``obstacle`` places the drawn scenario's obstacle: ``"path-midpoint"`` (the default, half-way on the direct
+    path) or ``"goals-clear"`` (:data:`~comparisons.demos.iiwa_library.GOALS_CLEAR`: rule O1's place on the same
+    path, and avoidance demonstrations at rule O2's margin; docs/protocol.md).  The authored scenario has its
+    own obstacle and takes only the default."""
+    if obstacle not in ("path-midpoint", "goals-clear"):
+        raise ConfigError(f"obstacle must be 'path-midpoint' or 'goals-clear', got {obstacle!r}")
+    if demonstrations == "authored":
+        if obstacle != "path-midpoint":
+            raise ConfigError(f"obstacle = {obstacle!r} places the drawn scenario's obstacle; the authored "
+                              "demonstrations (demonstrations = \"authored\") have their own")
+        return iiwa_library_authored
+    return scen.GOALS_CLEAR if obstacle == "goals-clear" else scen
 from ..experiment import Experiment, fmt_ms, mean_std, pyplot
 from ..settings import PlantKind, Settings, ShrinkageTarget
 from .common import (fit_promp, headline, paired_difference, policy, reproduce, robot_limits, robust_gains,
@@ -116,7 +128,7 @@ PAPER = {
     "standard_err": {"bottle": (12.83, 4.57), "peg": (3.21, 1.45), "button": (2.12, 1.53)},
 }
 MODEL_KEYS = ("demo_seed", "demos", "n_basis", "shrinkage", "shrinkage_target", "posture_ramp", "promp_rule",
-              "demonstrations")
+              "demonstrations", "obstacle")
 #: The fixed-choice run's ProMP settings (``protocol = "fixed"``, and any of them left unset there).
 FIXED_PROMP = {"n_basis": 15, "shrinkage": 0.5, "shrinkage_target": "diagonal"}
 #: The fixed-choice run's K^SC: :func:`robust_gains`'s time constant, as a fraction of the duration.
@@ -177,7 +189,7 @@ def _models(key: tuple) -> dict[str, Any]:
     s = dict(key)
     robot = robots.load("kuka_iiwa")
     rng = np.random.default_rng(s["demo_seed"])
-    gen = scenario(s["demonstrations"])
+    gen = scenario(s["demonstrations"], s["obstacle"])
     out: dict[str, Any] = {"robot": robot, "library": {}, "chosen": {}, "policies": {}}
     fixed = {k: s[k] for k in FIXED_PROMP if s[k] is not None}
 
@@ -203,6 +215,7 @@ def _models(key: tuple) -> dict[str, Any]:
                                "ee": fit(f"{obj}/ee", demos.times, demos.channels["ee"])}
     av = gen.avoidance_demos(robot, s["demos"], rng, posture_ramp=s["posture_ramp"])
     out["avoid"] = fit("avoid/joint", av.times, av.channels["q"])
+    out["margin_rule"] = av.meta.get("margin_rule")  # obstacle = "goals-clear": rule O2's record
     return out
 
 
@@ -289,6 +302,8 @@ class LibrarySettings(Settings):
     ``posture_ramp``: see :mod:`comparisons.demos.iiwa_library`.  ``demonstrations``: ``"drawn"`` (default,
     :mod:`comparisons.demos.iiwa_library`) or ``"authored"`` (:mod:`comparisons.demos.iiwa_library_authored`,
     the envelopes every figure before the protocol came from), with each its own obstacle (:func:`scenario`).
+    ``obstacle``: the drawn scenario's obstacle placement, ``"path-midpoint"`` (default) or ``"goals-clear"``
+    (rules O1 and O2 of docs/protocol.md; :func:`scenario`).
 
     ``protocol``: ``"protocol"`` (default) makes every free choice by docs/protocol.md's rules (the module
     docstring), ``"fixed"`` runs the fixed-choice experiment of before the protocol.  ``promp_rule``:
@@ -316,6 +331,7 @@ class LibrarySettings(Settings):
     shrinkage_target: ShrinkageTarget | None = None
     posture_ramp: bool = True
     demonstrations: Literal["drawn", "authored"] = "drawn"
+    obstacle: Literal["path-midpoint", "goals-clear"] = "path-midpoint"
     protocol: Literal["protocol", "fixed"] = "protocol"
     promp_rule: Literal["fixed", "p1"] | None = None
     ksc_fraction: float | Literal["off"] | None = None
@@ -341,6 +357,7 @@ class LibrarySettings(Settings):
                               f"or neither (got {self.schedule_switch!r}, {self.schedule_ratio!r})")
         if isinstance(self.ksc_fraction, float) and not self.ksc_fraction > 0:
             raise ConfigError(f"ksc_fraction must be > 0 or 'off', got {self.ksc_fraction!r}")
+        scenario(self.demonstrations, self.obstacle)  # a placement the demonstrations do not take is refused here
 
     @property
     def fixed(self) -> bool:
@@ -374,8 +391,8 @@ def _score(rows: Sequence[Mapping[str, Any]]) -> dict[str, float]:
 
 
 def _obstacle(settings: Any) -> tuple[np.ndarray, float]:
-    """The obstacle sphere (centre m, radius m) of the settings' demonstrations."""
-    gen = scenario(settings.demonstrations)
+    """The obstacle sphere (centre m, radius m) of the settings' demonstrations and ``obstacle`` placement."""
+    gen = scenario(settings.demonstrations, getattr(settings, "obstacle", "path-midpoint"))
     return gen.OBSTACLE_CENTER, float(gen.OBSTACLE_RADIUS)
 
 
@@ -540,6 +557,8 @@ class LibraryAdaptation(Experiment):
             cases["standard_sweep"] = {repr(float(lam)): sc.case("standard", ours, lam=lam)[1] for lam in settings.lambdas}
         out = {"object": obj, "goal": goal.tolist(), "cases": cases, "promp_settings": m["chosen"],
                "choices": {k: ch[k] for k in ("ksc", "lam", "schedule", "p2", "validation")}}
+        out["scenario"] = {"obstacle": settings.obstacle, "center": _obstacle(settings)[0].tolist(),
+                           "margin_rule": m.get("margin_rule")}
         if first:  # paths and the priority profile of the first reproduction
             out["paths"] = {"before": r_before.frames["ee"].tolist(), "after": r_after.frames["ee"].tolist()}
             out["profile"] = profile
@@ -587,6 +606,8 @@ class LibraryAdaptation(Experiment):
         figs["paired"] = self._paired(trials, figs)
         if trials:
             figs["promp_settings"] = trials[0]["promp_settings"]
+            if "scenario" in trials[0]:
+                figs["scenario"] = trials[0]["scenario"]
             ch = trials[0]["choices"]
             figs["protocol"] = {"mode": settings.protocol, "ksc_fraction": ch["ksc"], "lam": ch["lam"],
                                 "schedule": list(ch["schedule"]) if ch["schedule"] else None, "p2": ch["p2"],
@@ -633,7 +654,7 @@ class LibraryAdaptation(Experiment):
                  f"KUKA iiwa, {settings.trials} reproductions per primitive, {settings.demos} demonstrations "
                  f"per primitive, plant `{settings.plant}` at dt = {settings.dt} s, robust tracking "
                  f"{'on' if settings.robust else 'off'}; before/after rows solved by "
-                 f"`{solver.as_dict()}`. Choices: {mode}.", "",
+                 f"`{solver.as_dict()}`. Choices: {mode}.", *self._scenario_lines(figures.get("scenario")), "",
                  "## Obstacle avoidance rate (ours [95 % interval] | paper)", "",
                  "| case | " + " | ".join(objs) + " |", "|---|" + "---|" * len(objs)]
         lam_label = ("Std. approaches (damped, λ by P2)" if not settings.fixed else "Std. approaches (damped, best λ)")
@@ -701,6 +722,25 @@ class LibraryAdaptation(Experiment):
             lines += ["", f"Rollouts stopped by a fault (counted as not avoided): {failed}"]
         lines += ["", "## Against the paper", ""] + self._discussion(figures, objs)
         return "\n".join(lines)
+
+    @staticmethod
+    def _scenario_lines(sc: Mapping[str, Any] | None) -> list[str]:
+        """Where the obstacle is and, for ``obstacle = "goals-clear"``, the avoidance margin rule O2 chose."""
+        if not sc:
+            return []
+        c = ", ".join(f"{x:.3f}" for x in sc["center"])
+        out = ["", f"Obstacle placement `{sc['obstacle']}`: centre ({c}) m."]
+        mr = sc.get("margin_rule")
+        if mr:
+            out[-1] += (f" Avoidance demonstrations (rule O2 of docs/protocol.md, on this set's training "
+                        f"demonstrations): margin {100 * mr['margin']:g} cm, their mean joint path clears the sphere "
+                        f"by {100 * mr['mean_clearance']:.2f} cm" +
+                        ("" if mr["qualified"] else " — **below the rule's 1 cm: no margin of the list qualified**")
+                        + "; margins tried: " + ", ".join(
+                            f"{100 * t['margin']:g} cm " + ("(not drawn)" if t["mean_clearance"] is None
+                                                           else f"(mean {100 * t['mean_clearance']:.2f} cm)")
+                            for t in mr["tried"]) + ".")
+        return out
 
     @staticmethod
     def _sweep_lines(figures: Mapping[str, Any], objs: Sequence[str]) -> list[str]:
