@@ -51,6 +51,22 @@ draws; docs/protocol.md lists what was measured while it was designed):
   obstacle's place here the arm passing under it clears it by about 2–4 cm, so 6 cm
   would reject every draw (measured while designing, before any experiment
   ran).
+* ``obstacle = "goals-clear"`` in the experiment's ``[experiment]`` (:data:`GOALS_CLEAR`; rules O1, O1′
+  and O2 of docs/protocol.md, written before they were evaluated) moves the same sphere to where the arm at
+  its goals is clear of it.  No sphere centred on the direct path keeps the 27 goal postures of the grid
+  (:func:`goal_grid`, :func:`goal_postures`) clear: at every fraction tried some posture's forearm is inside
+  it.  So it goes off the path by the smallest offset that works: its centre is :func:`path_point` at a
+  fraction f plus δ times :func:`path_normal` (perpendicular to the path in its x–z plane, up and away from
+  the base), δ over 0, 1, …, 5 cm (``PLACEMENT_OFFSETS``), for each δ the fractions nearest the middle first
+  (``PLACEMENT_FRACTIONS``).  The first (δ, f) is taken at which the arm at home and at every goal posture
+  clears the sphere by 2 cm (``PLACEMENT_CLEARANCE``, the collision baselines' safety distance) and a check
+  set of ``PLACEMENT_DEMOS`` = 10 avoidance demonstrations (seed ``PLACEMENT_SEED`` = 0) passes rule O2.  That
+  is δ = 4 cm (``GOALS_CLEAR_OFFSET``), f = 0.35 (``GOALS_CLEAR_FRACTION``), the centre at
+  (0.5173, 0, 0.6594) m, ``GOALS_CLEAR_CENTER`` (:func:`goals_clear_placement` computes it; the direct path
+  still runs 3 cm deep through the sphere).  Rule O2 (:func:`avoidance_by_margin`) draws each avoidance set at
+  the first margin of 2, 3, 4, 5, 6 cm (``AVOID_MARGINS``) at which the set can be drawn and its mean joint
+  path (:func:`mean_path`, over ``MEAN_PHASES`` = 101 phases) clears the sphere by 1 cm (``MEAN_CLEARANCE``)
+  at every phase.
 
 Independent sources of variation per demonstration (docs/promp.md: one source
 leaves Σ_u ≈ 0), each a draw of a task parameter or a noise process, none a
@@ -92,7 +108,7 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from wbc.errors import InputError
+from wbc.errors import ConfigError, InputError
 from wbc.robot import RobotModel
 
 from .format import DemoSet
@@ -306,6 +322,11 @@ class _Distances:
             self.plant.close()
             raise
 
+    def place(self, obstacle: Obstacle) -> None:
+        """Move the sphere to ``obstacle = (centre, radius)`` (m) for the next queries."""
+        self.plant.remove_obstacle(self.obstacle)
+        self.obstacle = self.plant.add_sphere(np.asarray(obstacle[0], dtype=float), float(obstacle[1]))
+
     def __call__(self, q: np.ndarray) -> float:
         d = np.inf
         for qk in q:
@@ -438,14 +459,23 @@ def goals_clear_placement(robot: RobotModel, stop: bool = True) -> dict:
     sphere), "margin_rule" (None where not reached)}, ...]}``; with ``stop`` the search ends at the first
     accepted candidate (the rule), else every candidate is evaluated.  :class:`ConfigError` if none qualifies.
     """
-    finals = [q[None] for q in goal_postures(robot)]
+    postures = [HOME_Q, *goal_postures(robot)]
+    meter = _Distances(robot)
+    try:
+        return _placement(robot, stop, postures, meter)
+    finally:
+        meter.close()
+
+
+def _placement(robot: RobotModel, stop: bool, postures: list[np.ndarray], meter: _Distances) -> dict:
     found: dict | None = None
     cands = []
     for delta in PLACEMENT_OFFSETS:
         for f in PLACEMENT_FRACTIONS:
             centre = path_point(robot, f) + (delta * path_normal(robot, f) if delta else 0.0)
             obstacle = (centre, OBSTACLE_RADIUS)
-            d = clearances(robot, [HOME_Q[None], *finals], obstacle)
+            meter.place(obstacle)
+            d = [meter(q[None]) for q in postures]
             c = {"offset": delta, "fraction": f, "center": centre.tolist(), "home_clearance": d[0],
                  "goal_clearance": min(d[1:]), "inside": int(sum(x < 0 for x in d[1:])), "margin_rule": None}
             if min(d) >= PLACEMENT_CLEARANCE and (found is None or not stop):
@@ -461,8 +491,6 @@ def goals_clear_placement(robot: RobotModel, stop: bool = True) -> dict:
                 if stop:
                     return {"offset": delta, "fraction": f, "center": c["center"], "candidates": cands}
     if found is None:
-        from wbc.errors import ConfigError
-
         raise ConfigError(f"obstacle = \"goals-clear\": no offset of {PLACEMENT_OFFSETS} m and fraction of "
                           f"{PLACEMENT_FRACTIONS} meets rules O1/O1′ (docs/protocol.md)")
     return {"offset": found["offset"], "fraction": found["fraction"], "center": found["center"], "candidates": cands}

@@ -78,3 +78,25 @@ def test_the_authored_demonstrations_kept_for_comparison_share_home_goals_and_go
     assert scenario("authored") is old and scenario("drawn") is scen
     assert not np.allclose(_obstacle(LibrarySettings(trials=1, demonstrations="authored"))[0],
                            _obstacle(LibrarySettings(trials=1))[0])
+
+
+def test_the_goals_clear_option_s_documented_constants_are_the_codes():
+    """The module docstring's paragraph on ``obstacle = "goals-clear"`` (rules O1, O1′, O2 of docs/protocol.md)."""
+    doc = _doc()
+    cm = ", ".join(f"{100 * m:g}" for m in scen.AVOID_MARGINS[:-1]) + f", {100 * scen.AVOID_MARGINS[-1]:g} cm"
+    assert f"first margin of {cm} (``AVOID_MARGINS``)" in doc
+    assert f"clears the sphere by {_cm(scen.MEAN_CLEARANCE)} (``MEAN_CLEARANCE``)" in doc
+    assert f"``MEAN_PHASES`` = {scen.MEAN_PHASES} phases" in doc
+    assert f"by {_cm(scen.PLACEMENT_CLEARANCE)} (``PLACEMENT_CLEARANCE``" in doc
+    assert f"``PLACEMENT_DEMOS`` = {scen.PLACEMENT_DEMOS} avoidance" in doc
+    assert f"``PLACEMENT_SEED`` = {scen.PLACEMENT_SEED})" in doc
+    offs = scen.PLACEMENT_OFFSETS
+    assert offs == tuple(np.arange(len(offs)) * 0.01) and f"0, 1, …, {100 * offs[-1]:g} cm (``PLACEMENT_OFFSETS``)" in doc
+    assert f"δ = {_cm(scen.GOALS_CLEAR_OFFSET)} (``GOALS_CLEAR_OFFSET``)" in doc
+    assert f"f = {scen.GOALS_CLEAR_FRACTION:g} (``GOALS_CLEAR_FRACTION``)" in doc
+    assert np.allclose(_triple(doc, "GOALS_CLEAR_CENTER"), scen.GOALS_CLEAR_CENTER)
+    assert f"runs {_cm(round(scen.OBSTACLE_RADIUS - scen.GOALS_CLEAR_OFFSET, 9))} deep" in doc
+    f = scen.PLACEMENT_FRACTIONS
+    dist = [round(abs(x - 0.5), 9) for x in f]
+    assert f[0] == 0.5 and dist == sorted(dist)  # "nearest the middle first"
+    assert all(a < b for a, b, da, db in zip(f, f[1:], dist, dist[1:]) if da == db)  # "nearer home first" on a tie
