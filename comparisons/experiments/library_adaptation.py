@@ -101,9 +101,10 @@ def scenario(demonstrations: str, obstacle: str = "path-midpoint") -> Any:
     library's mean, which every figure before the protocol came from).
 
     ``obstacle`` places the drawn scenario's obstacle: ``"path-midpoint"`` (the default, half-way on the direct
-    path) or ``"goals-clear"`` (:data:`~comparisons.demos.iiwa_library.GOALS_CLEAR`: rule O1's place on the same
-    path, and avoidance demonstrations at rule O2's margin; docs/protocol.md).  The authored scenario has its
-    own obstacle and takes only the default."""
+    path) or ``"goals-clear"`` (:data:`~comparisons.demos.iiwa_library.GOALS_CLEAR`: rule O1′'s place, 4 cm off
+    the same path where home and every goal posture of the grid clear the sphere, and avoidance demonstrations
+    at rule O2's margin; docs/protocol.md).  The authored scenario has its own obstacle and takes only the
+    default."""
     if obstacle not in ("path-midpoint", "goals-clear"):
         raise ConfigError(f"obstacle must be 'path-midpoint' or 'goals-clear', got {obstacle!r}")
     if demonstrations == "authored":
@@ -303,7 +304,7 @@ class LibrarySettings(Settings):
     :mod:`comparisons.demos.iiwa_library`) or ``"authored"`` (:mod:`comparisons.demos.iiwa_library_authored`,
     the envelopes every figure before the protocol came from), with each its own obstacle (:func:`scenario`).
     ``obstacle``: the drawn scenario's obstacle placement, ``"path-midpoint"`` (default) or ``"goals-clear"``
-    (rules O1 and O2 of docs/protocol.md; :func:`scenario`).
+    (rules O1, O1′ and O2 of docs/protocol.md; :func:`scenario`).
 
     ``protocol``: ``"protocol"`` (default) makes every free choice by docs/protocol.md's rules (the module
     docstring), ``"fixed"`` runs the fixed-choice experiment of before the protocol.  ``promp_rule``:
@@ -725,21 +726,30 @@ class LibraryAdaptation(Experiment):
 
     @staticmethod
     def _scenario_lines(sc: Mapping[str, Any] | None) -> list[str]:
-        """Where the obstacle is and, for ``obstacle = "goals-clear"``, the avoidance margin rule O2 chose."""
+        """Where the obstacle is and, for ``obstacle = "goals-clear"``, the avoidance margin rule O2 chose (per
+        demonstration set: under ``--seeds`` the figures hold each seed's value, :func:`comparisons.seeds.interval`)."""
         if not sc:
             return []
-        c = ", ".join(f"{x:.3f}" for x in sc["center"])
+
+        def each(v: Any) -> list[Any]:  # one run's value, or the seeds' values of an aggregated figure
+            return list(v.get("values") or [v.get("mean")]) if isinstance(v, Mapping) else [v]
+
+        c = ", ".join(f"{each(x)[0]:.3f}" for x in sc["center"])
         out = ["", f"Obstacle placement `{sc['obstacle']}`: centre ({c}) m."]
         mr = sc.get("margin_rule")
         if mr:
-            out[-1] += (f" Avoidance demonstrations (rule O2 of docs/protocol.md, on this set's training "
-                        f"demonstrations): margin {100 * mr['margin']:g} cm, their mean joint path clears the sphere "
-                        f"by {100 * mr['mean_clearance']:.2f} cm" +
-                        ("" if mr["qualified"] else " — **below the rule's 1 cm: no margin of the list qualified**")
-                        + "; margins tried: " + ", ".join(
-                            f"{100 * t['margin']:g} cm " + ("(not drawn)" if t["mean_clearance"] is None
-                                                           else f"(mean {100 * t['mean_clearance']:.2f} cm)")
-                            for t in mr["tried"]) + ".")
+            sets = list(zip(each(mr["margin"]), each(mr["mean_clearance"]), each(mr["qualified"])))
+            out[-1] += (" Avoidance demonstrations (rule O2 of docs/protocol.md, on each set's training "
+                        "demonstrations): " + "; ".join(
+                            f"margin {100 * m:g} cm, their mean joint path clears the sphere by {100 * c:.2f} cm"
+                            + ("" if q else " — **below the rule's 1 cm: no margin of the list qualified**")
+                            for m, c, q in sets))
+            if isinstance(mr.get("tried"), list):
+                out[-1] += "; margins tried: " + ", ".join(
+                    f"{100 * t['margin']:g} cm " + ("(not drawn)" if t["mean_clearance"] is None
+                                                   else f"(mean {100 * t['mean_clearance']:.2f} cm)")
+                    for t in mr["tried"])
+            out[-1] += "."
         return out
 
     @staticmethod

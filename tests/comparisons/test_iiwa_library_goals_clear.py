@@ -160,3 +160,22 @@ def test_the_experiment_takes_the_option_and_refuses_what_does_not_fit():
     assert "margin 3 cm" in text and "0.40 cm" in text and "no margin of the list qualified" in text
     assert "4 cm (not drawn)" in text
     assert LibraryAdaptation._scenario_lines(None) == []
+
+
+def test_the_report_line_reads_the_seeds_figures_too():
+    """Under ``--seeds`` the scenario record is aggregated (:func:`comparisons.seeds.aggregate`): each seed's
+    margin and mean clearance are printed, the one that did not qualify marked."""
+    from comparisons.experiments.library_adaptation import LibraryAdaptation
+    from comparisons.seeds import aggregate
+
+    def rec(margin, clear, ok):
+        return {"obstacle": "goals-clear", "center": scen.GOALS_CLEAR_CENTER.tolist(),
+                "margin_rule": {"margin": margin, "mean_clearance": clear, "qualified": ok,
+                                "tried": [{"margin": margin, "mean_clearance": clear}]}}
+
+    text = " ".join(LibraryAdaptation._scenario_lines(aggregate([rec(0.02, 0.0216, True), rec(0.03, 0.005, False)])))
+    assert "(0.517, 0.000, 0.659) m" in text
+    assert "margin 2 cm, their mean joint path clears the sphere by 2.16 cm;" in text
+    assert text.count("no margin of the list qualified") == 1 and "margin 3 cm" in text
+    default = {"obstacle": "path-midpoint", "center": scen.OBSTACLE_CENTER.tolist(), "margin_rule": None}
+    assert " ".join(LibraryAdaptation._scenario_lines(aggregate([default, default]))).endswith("(0.555, 0.000, 0.551) m.")
