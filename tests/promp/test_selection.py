@@ -136,9 +136,10 @@ def _old_cross_validation_scores(times, demos, candidates, K):
 
 @pytest.mark.parametrize("folds", [None, 3])
 def test_the_shared_computation_gives_the_old_scores(folds):
-    """cross_validate shares the weights, noise and basis matrices across candidates and folds; its scores
-    equal the old per-candidate, per-fold fits' to 1e-9 nats, on demonstrations of unequal lengths and
-    durations and a grid that varies every keyword the shared path takes (measured: equal to the bit)."""
+    """cross_validate shares the weights, noise and basis matrices across candidates and folds and evaluates the
+    density in its structured form; its scores equal the old per-candidate, per-fold fits' to 1e-9 relative, on
+    demonstrations of unequal lengths and durations and a grid that varies every keyword the shared path takes
+    (measured: 1.2e-12 relative at most)."""
     rng = np.random.default_rng(11)
     p = _true_promp(n_basis=7, d=3, seed=11)
     times, demos = [], []
@@ -155,9 +156,9 @@ def test_the_shared_computation_gives_the_old_scores(folds):
     ref = _old_cross_validation_scores(times, demos, grid, len(demos) if folds is None else folds)
     for (cand, mean, per), old, g in zip(sel.scores, ref, grid):
         assert cand == g
-        np.testing.assert_allclose(per, old, rtol=0, atol=1e-9)
-        assert mean == pytest.approx(old.mean(), abs=1e-9)
+        np.testing.assert_allclose(per, old, rtol=1e-9, atol=0)
+        assert mean == pytest.approx(old.mean(), rel=1e-9)
     # a fitting function of the caller's own takes the per-fold path, with the same numbers for ProMP.fit
     generic = cross_validate(times, demos, grid, folds=folds, fit=lambda t, y, **kw: ProMP.fit(t, y, **kw))
     for a, b in zip(sel.scores, generic.scores):
-        np.testing.assert_allclose(a[2], b[2], rtol=0, atol=1e-9)
+        np.testing.assert_allclose(a[2], b[2], rtol=1e-9, atol=0)

@@ -242,14 +242,16 @@ _SHARED_KEYS = frozenset({"n_basis", "width", "ridge", "prior_scale", "prior_str
 
 def _shared_scores(times: Sequence[ArrayLike], demos: Sequence[ArrayLike], candidates: list[dict[str, Any]],
                    K: int, n_points: int) -> list[tuple[dict[str, Any], float, np.ndarray]]:
-    """:func:`_fold_scores` of every candidate for ``ProMP.fit``, the same numbers with the work shared.
+    """:func:`_fold_scores` of every candidate for ``ProMP.fit``: the same numbers, with the work shared and the
+    density in its structured form (:func:`_structured_densities`).
 
-    A demonstration's least-squares weights and residual depend only on it and the basis (``n_basis``,
-    ``width``, ``ridge``), not on the fold nor on the regularisation: they are computed once per basis and
-    demonstration, as :func:`~wbc.promp.promp.demo_weights` computes them.  Per basis and fold, the data
-    scale, the residual noise and each held-out demonstration's ``Hᵀ D⁻¹ H`` are shared by the candidates;
-    per candidate and fold only Σ_w (:func:`~wbc.promp.promp.weight_distribution`, as ``ProMP.fit`` has it)
-    and the density are computed.
+    Shared per basis (``n_basis``, ``width``, ``ridge``) and demonstration, since they depend on neither the
+    fold nor the regularisation: the least-squares weights and residual (as
+    :func:`~wbc.promp.promp.demo_weights` computes them), and the basis rows at the scored phases with their
+    thin QR (one per distinct phase grid: demonstrations sampled alike share it).  Per basis and fold: the
+    mean μ_w and the centred weights X, the data scale, the residual noise, every held-out demonstration's
+    residual from μ_w.  Per candidate and fold only the block-diagonal part ``D_ρ`` of Σ_w and the scale of
+    its low-rank part change; the candidates of one basis are evaluated together in stacked arrays.
     """
     if int(n_points) < 2:
         raise ConfigError(f"n_points must be >= 2, got {n_points!r}")
@@ -259,9 +261,25 @@ def _shared_scores(times: Sequence[ArrayLike], demos: Sequence[ArrayLike], candi
     demo_weights(times, demos, GaussianBasis(2), 0.0)  # the checks ProMP.fit makes, with its messages
     data = [_checked(t_i, y_i, d) for t_i, y_i in zip(times, demos)]
     folds = _folds(N, K)
+    m_min = min(len(train) for train, _ in folds)
+    settings, checked = [], set()
+    for c in candidates:
+        kw = {"prior_scale": c.get("prior_scale", 0.01), "prior_strength": c.get("prior_strength", 1.0),
+              "shrinkage": c.get("shrinkage", 0.0), "shrinkage_target": c.get("shrinkage_target", "blocks")}
+        if tuple(kw.values()) not in checked:  # weight_distribution's checks and messages, on a (m_min, d) stand-in
+            weight_distribution(np.zeros((m_min, d)), np.ones(d), 1, **kw)
+            checked.add(tuple(kw.values()))
+        settings.append(kw)
     stacked = {f: np.concatenate([data[i][1] for i in train]) for f, (train, _) in enumerate(folds)}
     scale = {f: data_scale(x) for f, x in stacked.items()}
     idx = [_score_points(t, n_points) for t, _ in data]
+    phases = [(t[ix] - t[0]) / (t[-1] - t[0]) for (t, _), ix in zip(data, idx)]
+    by_times: dict[bytes, list[int]] = {}
+    for i, (t_i, _) in enumerate(data):
+        by_times.setdefault(t_i.tobytes(), []).append(i)
+    same_times = list(by_times.values())
+    grid_of: dict[bytes, int] = {}
+    grid = [grid_of.setdefault(z.tobytes(), len(grid_of)) for z in phases]  # demonstration -> its phase grid
     out: list[tuple[dict[str, Any], float, np.ndarray] | None] = [None] * len(candidates)
     groups: dict[tuple, list[int]] = {}
     for j, c in enumerate(candidates):
@@ -271,30 +289,99 @@ def _shared_scores(times: Sequence[ArrayLike], demos: Sequence[ArrayLike], candi
         basis = GaussianBasis(n, width)
         W = np.empty((N, d * n))
         sse = np.empty((N, d))
-        Phi_k = []
-        for i, (t_i, y_i) in enumerate(data):
-            W[i] = demo_weights([t_i], [y_i], basis, ridge)[0][0]
-            Phi = basis((t_i - t_i[0]) / (t_i[-1] - t_i[0]), 0)[0]
-            r = y_i - Phi @ W[i].reshape(d, n).T
-            sse[i] = (r * r).sum(axis=0)
-            Phi_k.append(Phi[idx[i]])
-        per = np.empty((len(members), N))
+        for members_t in same_times:  # demonstrations on one time grid: one least-squares fit with d·G columns
+            t_g = data[members_t[0]][0]
+            Y_g = np.concatenate([data[i][1] for i in members_t], axis=1)  # (T, G d), demonstration-major
+            W_g = demo_weights([t_g], [Y_g], basis, ridge)[0][0].reshape(len(members_t), d * n)
+            r = Y_g - basis((t_g - t_g[0]) / (t_g[-1] - t_g[0]), 0)[0] @ W_g.reshape(-1, n).T
+            W[members_t] = W_g
+            sse[members_t] = (r * r).sum(axis=0).reshape(len(members_t), d)
+        bases = {}  # phase grid -> (Φ_k, Q, R): the basis rows at the scored phases and their thin QR
+        for i, g in enumerate(grid):
+            if g not in bases:
+                Phi_k = basis(phases[i], 0)[0]
+                bases[g] = (Phi_k, *np.linalg.qr(Phi_k))
+        rho = np.array([settings[j]["shrinkage"] for j in members], dtype=float)
+        kappa = np.array([settings[j]["prior_strength"] for j in members], dtype=float)
+        pscale = np.array([settings[j]["prior_scale"] for j in members], dtype=float)
+        blocks = np.array([settings[j]["shrinkage_target"] == "blocks" for j in members])
+        eye = np.eye(n)
+        jobs: dict[tuple[int, int, int], list[tuple]] = {}  # (m, k, T) -> the (fold, phase grid) pieces of that shape
         for f, (train, test) in enumerate(folds):
             total, count = np.zeros(d), 0
             for i in train:  # residual_variance's sum, in its order
                 total += sse[i]
                 count += data[i][0].shape[0]
             nv = np.maximum(total / count, (NOISE_FLOOR * scale[f]) ** 2)
-            G = {i: np.kron(np.diag(1.0 / nv), Phi_k[i].T @ Phi_k[i]) for i in test}
-            for m, j in enumerate(members):
-                c = candidates[j]
-                mean_w, cov_w, _ = weight_distribution(
-                    W[train], scale[f], n, prior_scale=c.get("prior_scale", 0.01),
-                    prior_strength=c.get("prior_strength", 1.0), shrinkage=c.get("shrinkage", 0.0),
-                    shrinkage_target=c.get("shrinkage_target", "blocks"))
-                S = _factor(cov_w)
-                for i in test:
-                    per[m, i] = _density(mean_w, S, Phi_k[i], data[i][1][idx[i]], nv, G[i])
-        for m, j in enumerate(members):
-            out[j] = (candidates[j], float(per[m].mean()), per[m])
+            m = len(train)
+            mean_w = W[train].mean(axis=0)
+            X = (W[train] - mean_w).T.reshape(d, n, m)  # X_j: dimension j's centred training weights
+            XX = X @ X.transpose(0, 2, 1)  # (d, n, n): the diagonal blocks of the scatter
+            c = 1.0 / (m - 1 + kappa)  # (C,)
+            # D_ρ = c κ Σ_0 + ρ c · (diagonal or diagonal blocks of the scatter), per dimension (C, d, n, n)
+            prior_var = (pscale[:, None] * scale[f][None, :]) ** 2  # (C, d): s_j²
+            D = (rho * c)[:, None, None, None] * np.where(blocks[:, None, None, None], XX[None], XX[None] * eye)
+            D += (c * kappa)[:, None, None, None] * prior_var[:, :, None, None] * eye
+            lowrank = (1.0 - rho) * c  # Σ_w = D_ρ + lowrank · X Xᵀ
+            by_grid: dict[int, list[int]] = {}
+            for i in test:
+                by_grid.setdefault(grid[i], []).append(i)
+            for g, held in by_grid.items():
+                Phi_k, Q, R = bases[g]
+                Y_k = np.stack([data[i][1][idx[i]] for i in held], axis=-1)  # (k, d, T)
+                resid = Y_k - (Phi_k @ mean_w.reshape(d, n).T)[:, :, None]
+                jobs.setdefault((m, Q.shape[0], len(held)), []).append((held, D, lowrank, X, nv, Q, R, resid))
+        per = np.empty((len(members), N))
+        for batch in jobs.values():  # the pieces of one shape in one stacked evaluation
+            dens = _structured_densities(*(np.stack([piece[a] for piece in batch]) for a in range(1, 8)))
+            for held, dj in zip((piece[0] for piece in batch), dens):
+                per[:, held] = dj
+        for m_, j in enumerate(members):
+            out[j] = (candidates[j], float(per[m_].mean()), per[m_])
     return out  # type: ignore[return-value]
+
+
+def _structured_densities(D: np.ndarray, lowrank: np.ndarray, X: np.ndarray, nv: np.ndarray, Q: np.ndarray,
+                          R: np.ndarray, resid: np.ndarray) -> np.ndarray:
+    """The log densities (nats) of the module docstring for ``B`` stacked pieces (a fold and a phase grid its
+    ``T`` held-out demonstrations share) under ``C`` candidates, ``(B, C, T)``, with Σ_w = D_ρ + a·X Xᵀ
+    evaluated block by block (no ``d n``- nor ``d k``-sized matrix is formed).
+
+    Per piece: ``D`` ``(C, d, n, n)``, the diagonal blocks D_ρj of D_ρ (any PSD, singular allowed);
+    ``lowrank`` ``(C,)``, a; ``X`` ``(d, n, m)``, the centred training weights per dimension; ``nv`` ``(d,)``,
+    σ²_j; ``Q``, ``R``, the thin QR ``Φ = Q R`` of the basis rows at the ``k`` scored phases (``Q`` ``k × p``,
+    ``R`` ``p × n``, ``p = min(k, n)``); ``resid`` ``(k, d, T)``, the held-out positions minus ``Φ μ_j``.
+
+    With ``C_0 = D + H D_ρ Hᵀ`` (block-diagonal: ``C_0j = σ²_j I_k + Φ D_ρj Φᵀ``) and ``N_j = σ²_j I_p +
+    R D_ρj Rᵀ = P_j P_jᵀ``: ``logdet C_0j = (k − p) log σ²_j + logdet N_j`` and ``C_0j⁻¹ = (I − Q Qᵀ)/σ²_j
+    + Q N_j⁻¹ Qᵀ``.  The low-rank part, ``C = C_0 + a (H X)(H X)ᵀ``, by the determinant lemma and
+    Woodbury: with ``Y_j = √a P_j⁻¹ R X_j`` and ``h_j = P_j⁻¹ Qᵀ r_j`` stacked over j (``d p × m``, ``d p``),
+    ``logdet C = Σ_j logdet C_0j + logdet(I_m + YᵀY)`` and ``rᵀ C⁻¹ r = Σ_j ‖r_j − Q Qᵀ r_j‖² / σ²_j +
+    hᵀ (I + Y Yᵀ)⁻¹ h``; the last term as ``‖h‖² − ‖L⁻¹ Yᵀ h‖²`` (``I_m + YᵀY = L Lᵀ``) or ``‖L'⁻¹ h‖²``
+    (``I + Y Yᵀ = L' L'ᵀ``), whichever matrix is smaller.
+    """
+    B, C, d, n, _ = D.shape
+    k, p = Q.shape[1:]
+    T = resid.shape[-1]
+    m = X.shape[-1]
+    Rb = R[:, None, None]  # (B, 1, 1, p, n)
+    P = np.linalg.cholesky(Rb @ D @ Rb.swapaxes(-1, -2) + nv[:, None, :, None, None] * np.eye(p))  # (B, C, d, p, p)
+    Qr = np.einsum("bkp,bkdt->bdpt", Q, resid)  # (B, d, p, T)
+    perp = resid - np.einsum("bkp,bdpt->bkdt", Q, Qr)
+    quad = np.einsum("bkdt,bkdt,bd->bt", perp, perp, 1.0 / nv)[:, None, :]  # (B, 1, T)
+    logdet = ((k - p) * np.log(nv).sum(axis=1))[:, None] + 2.0 * np.log(
+        np.diagonal(P, axis1=-2, axis2=-1)).sum(axis=(2, 3))  # (B, C)
+    RX = (R[:, None] @ X)[:, None] * np.sqrt(lowrank)[:, :, None, None, None]  # (B, C, d, p, m)
+    V = np.linalg.solve(P, np.concatenate([RX, np.broadcast_to(Qr[:, None], (B, C, d, p, T))], axis=-1))
+    Y, h = V[..., :m].reshape(B, C, d * p, m), V[..., m:].reshape(B, C, d * p, T)
+    Yt = Y.swapaxes(-1, -2)
+    if m <= d * p:
+        L = np.linalg.cholesky(np.eye(m) + Yt @ Y)
+        w = np.linalg.solve(L, Yt @ h)
+        quad = quad + (h * h).sum(axis=-2) - (w * w).sum(axis=-2)
+    else:
+        L = np.linalg.cholesky(np.eye(d * p) + Y @ Yt)
+        w = np.linalg.solve(L, h)
+        quad = quad + (w * w).sum(axis=-2)
+    logdet = logdet + 2.0 * np.log(np.diagonal(L, axis1=-2, axis2=-1)).sum(axis=-1)
+    return -0.5 * (quad + logdet[:, :, None] + d * k * np.log(2.0 * np.pi))
