@@ -287,14 +287,12 @@ def _shared_scores(times: Sequence[ArrayLike], demos: Sequence[ArrayLike], candi
         groups.setdefault(key, []).append(j)
     for (n, width, ridge), members in groups.items():
         basis = GaussianBasis(n, width)
-        W = np.empty((N, d * n))
+        W = demo_weights([t for t, _ in data], [y for _, y in data], basis, ridge)[0]  # (N, d n), as ProMP.fit has them
         sse = np.empty((N, d))
-        for members_t in same_times:  # demonstrations on one time grid: one least-squares fit with d·G columns
+        for members_t in same_times:  # the residuals of the demonstrations on one time grid, in one product
             t_g = data[members_t[0]][0]
             Y_g = np.concatenate([data[i][1] for i in members_t], axis=1)  # (T, G d), demonstration-major
-            W_g = demo_weights([t_g], [Y_g], basis, ridge)[0][0].reshape(len(members_t), d * n)
-            r = Y_g - basis((t_g - t_g[0]) / (t_g[-1] - t_g[0]), 0)[0] @ W_g.reshape(-1, n).T
-            W[members_t] = W_g
+            r = Y_g - basis((t_g - t_g[0]) / (t_g[-1] - t_g[0]), 0)[0] @ W[members_t].reshape(-1, n).T
             sse[members_t] = (r * r).sum(axis=0).reshape(len(members_t), d)
         bases = {}  # phase grid -> (Φ_k, Q, R): the basis rows at the scored phases and their thin QR
         for i, g in enumerate(grid):
