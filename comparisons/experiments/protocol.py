@@ -10,6 +10,9 @@ P2 choice is recorded by :func:`p2_choice` in the one shape every report prints
 
 from __future__ import annotations
 
+import hashlib
+import json
+from collections import OrderedDict
 from collections.abc import Sequence
 from itertools import product
 from typing import Any
@@ -94,12 +97,63 @@ def p1_grid(n_basis: Sequence[int] = P1_N_BASIS, shrinkage: Sequence[float] = P1
     return out
 
 
+#: Rule P1's held-out scores computed in this process, by demonstration set (a digest of its times and values)
+#: and candidate, the :data:`P1_MEMO_SETS` most recent sets.
+_P1_SCORES: OrderedDict[bytes, dict[str, tuple[dict[str, Any], float, np.ndarray]]] = OrderedDict()
+P1_MEMO_SETS = 1024
+
+
 def choose_promp_settings(times: Sequence[np.ndarray], demos: Sequence[np.ndarray],
                           candidates: Sequence[dict[str, Any]] | None = None) -> Selection:
-    """Rule P1: leave-one-out for N ≤ 10 demonstrations, 5-fold above; the grid of :func:`p1_grid` by default."""
+    """Rule P1: leave-one-out for N ≤ 10 demonstrations, 5-fold above; the grid of :func:`p1_grid` by default.
+
+    A candidate's held-out scores depend only on the demonstrations, the folds and the candidate itself, not on
+    the other candidates it is cross-validated with (``tests/comparisons/test_protocol.py`` holds that to the
+    bit).  So they are kept per process: a set asked for again — by a sensitivity sweep (rule P4), which
+    reruns an experiment's trials with one choice held and P1 over the remaining candidates of the same
+    sets, or by a second trial of the same seed in the same worker — gets the stored scores of its candidates
+    if all of them are stored, the same numbers as cross-validating them again.
+    """
     N = len(demos)
-    return cross_validate(times, demos, p1_grid() if candidates is None else candidates,
-                          folds=None if N <= 10 else 5)
+    cands = [dict(c) for c in (p1_grid() if candidates is None else candidates)]
+    folds = None if N <= 10 else 5
+    if not cands or len(times) != N:  # cross_validate names what is wrong
+        return cross_validate(times, demos, cands, folds=folds)
+    key = _digest(times, demos, folds)
+    names = [_name(c) for c in cands]
+    stored = _P1_SCORES.get(key)
+    if stored is not None and all(n in stored for n in names):
+        _P1_SCORES.move_to_end(key)
+        return Selection.of([(dict(c), stored[n][1], stored[n][2].copy()) for c, n in zip(cands, names)],
+                            N if folds is None else folds, N)
+    sel = cross_validate(times, demos, cands, folds=folds)
+    entry = _P1_SCORES.setdefault(key, {})
+    for n, (c, mean, per) in zip(names, sel.scores):
+        entry[n] = (dict(c), mean, per.copy())
+    _P1_SCORES.move_to_end(key)
+    while len(_P1_SCORES) > P1_MEMO_SETS:
+        _P1_SCORES.popitem(last=False)
+    return sel
+
+
+def _name(candidate: dict[str, Any]) -> str:
+    """A candidate's identity in the memo: its keywords, the target left out where ρ = 0 (no shrinkage: the target
+    does not enter Σ_w, as :func:`p1_grid` says)."""
+    c = dict(candidate)
+    if not c.get("shrinkage", 0.0):
+        c.pop("shrinkage_target", None)
+    return json.dumps(c, sort_keys=True, default=repr)
+
+
+def _digest(times: Sequence[np.ndarray], demos: Sequence[np.ndarray], folds: int | None) -> bytes:
+    """A digest of a demonstration set's times and values (as float64, with their shapes) and its folds."""
+    h = hashlib.blake2b(repr(folds).encode(), digest_size=20)
+    for t, y in zip(times, demos):
+        for a in (t, y):
+            a = np.ascontiguousarray(np.asarray(a, dtype=float))
+            h.update(repr(a.shape).encode())
+            h.update(a.tobytes())
+    return h.digest()
 
 
 def _library_adaptation_sets(demo_seed: int = 7, demos: int = 10) -> dict[str, tuple[list, list]]:

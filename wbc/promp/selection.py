@@ -169,6 +169,17 @@ class Selection:
     folds: int
     rule: str = field(repr=False)
 
+    @classmethod
+    def of(cls, scores: list[tuple[dict[str, Any], float, np.ndarray]], folds: int, n_demos: int,
+           n_points: int = N_POINTS) -> "Selection":
+        """The selection from ``scores`` (per candidate, in order: settings, mean, per-demonstration scores) of
+        ``folds``-fold cross-validation of ``n_demos`` demonstrations: the highest mean, a tie to the earlier."""
+        best = max(range(len(scores)), key=lambda j: (scores[j][1], -j))
+        rule = (f"highest mean held-out log-likelihood over {folds} folds of {n_demos} demonstrations "
+                f"({'leave-one-out' if folds == n_demos else f'{folds}-fold'}), {len(scores)} candidates, "
+                f"scored at {n_points} phases with the training folds' residual noise")
+        return cls(dict(scores[best][0]), scores, folds, rule)
+
     def table(self) -> list[dict[str, Any]]:
         """One row per candidate: its settings, ``mean``, ``sem`` (standard error over demonstrations)."""
         rows = []
@@ -205,11 +216,7 @@ def cross_validate(times: Sequence[ArrayLike], demos: Sequence[ArrayLike], candi
         scores = _shared_scores(times, demos, [dict(c) for c in candidates], K, int(n_points))
     else:
         scores = [(dict(c), *_fold_scores(times, demos, dict(c), K, n_points, fit)) for c in candidates]
-    best = max(range(len(scores)), key=lambda j: (scores[j][1], -j))
-    rule = (f"highest mean held-out log-likelihood over {K} folds of {N} demonstrations "
-            f"({'leave-one-out' if K == N else f'{K}-fold'}), {len(candidates)} candidates, "
-            f"scored at {n_points} phases with the training folds' residual noise")
-    return Selection(dict(scores[best][0]), scores, K, rule)
+    return Selection.of(scores, K, N, n_points)
 
 
 def _folds(N: int, K: int) -> list[tuple[list[int], list[int]]]:
