@@ -175,17 +175,23 @@ def _library_adaptation_sets(demo_seed: int = 7, demos: int = 10) -> dict[str, t
 
 def main(argv: Sequence[str] | None = None) -> int:
     """``python -m comparisons.experiments.protocol``: what rule P1 chooses for library-adaptation's primitives
-    (training demonstrations only), beside the setting its figures use today (15, 0.5, diagonal)."""
+    (training demonstrations only), beside the setting its figures use today (15, 0.5, diagonal), and the CPU
+    time of each choice (BLAS at 1 thread; each set cross-validated afresh)."""
+    import time
+
     from wbc.blas import blas_threads
 
     with blas_threads(1):
         for name, (t, y) in _library_adaptation_sets().items():
+            _P1_SCORES.clear()
+            start = time.process_time()
             sel = choose_promp_settings(t, y)
+            cpu = time.process_time() - start
             rows = {(r["n_basis"], r["shrinkage"], r["shrinkage_target"]): r for r in sel.table()}
             b = rows[(sel.best["n_basis"], sel.best["shrinkage"], sel.best["shrinkage_target"])]
             today = rows[(15, 0.5, "diagonal")]
             print(f"{name}: P1 chose {sel.best} ({b['mean']:.1f} ± {b['sem']:.1f} nats); "
-                  f"today's (15, 0.5, diagonal) {today['mean']:.1f} ± {today['sem']:.1f}")
+                  f"today's (15, 0.5, diagonal) {today['mean']:.1f} ± {today['sem']:.1f}; {cpu:.3f} s CPU")
     return 0
 
 

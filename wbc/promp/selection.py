@@ -27,6 +27,48 @@ on the same points.
 Folds: ``K`` folds, demonstration ``i`` in fold ``i mod K`` (the demonstrations
 are exchangeable draws, so the order is as good as any shuffle, and the
 folds do not depend on a seed); the default ``K = N`` is leave-one-out.
+
+How :func:`cross_validate` evaluates the density for ``ProMP.fit``'s settings
+(the structured form; :func:`log_likelihood` keeps the general one).  The
+Gaussian is ``d k``-dimensional, and ``Σ_w`` is ``d n × d n``; neither is
+formed.  A training fold's ``m`` weight vectors, centred, are ``X`` (``d n × m``,
+``X_j`` its rows of dimension ``j``), ``c = 1/(m − 1 + κ)``, and ``Σ_w`` as
+:func:`~wbc.promp.promp.weight_distribution` estimates it is
+
+    Σ_w = D_ρ + a X Xᵀ,   a = (1 − ρ) c,
+    D_ρ = blockdiag_j( c κ s_j² I_n + ρ c B_j ),
+
+``B_j = X_j X_jᵀ`` for the target "blocks", its diagonal for "diagonal" (the
+target keeps the diagonal blocks of the scatter, the prior is diagonal).  So
+``C = D + H Σ_w Hᵀ = C_0 + a (H X)(H X)ᵀ`` with ``C_0`` block-diagonal over the
+dimensions, ``C_0j = σ²_j I_k + Φ D_ρj Φᵀ``.  With the thin QR ``Φ = Q R``
+(``Q`` ``k × p``, ``p = min(k, n)``) and ``N_j = σ²_j I_p + R D_ρj Rᵀ = P_j P_jᵀ``:
+
+    logdet C_0j = (k − p) log σ²_j + logdet N_j,
+    C_0j⁻¹ = (I − Q Qᵀ) / σ²_j + Q N_j⁻¹ Qᵀ,
+
+and the low-rank part by the matrix-determinant lemma and Woodbury, with
+``Y_j = √a P_j⁻¹ R X_j`` and ``h_j = P_j⁻¹ Qᵀ r_j`` stacked over ``j``
+(``d p × m`` and ``d p``; ``r_j`` the held-out residual from the mean):
+
+    logdet C = Σ_j logdet C_0j + logdet(I_m + YᵀY),
+    rᵀ C⁻¹ r = Σ_j ‖r_j − Q Qᵀ r_j‖² / σ²_j + hᵀ (I + Y Yᵀ)⁻¹ h,
+
+the last term through the Cholesky factor of ``I_m + YᵀY`` or of ``I + Y Yᵀ``,
+whichever is smaller.  The largest factorisations are ``p × p`` per dimension
+and ``min(m, d p)``-sized once, instead of ``d n`` per held-out demonstration;
+nothing is inverted that can be singular (``D_ρ`` may be: κ = 0, ρ = 0).
+Shared work: per basis, each demonstration's weights and residual and the basis
+rows of each distinct phase grid with their QR; per basis and fold, ``X``,
+μ_w, the noise and the residuals; the candidates of one basis and the folds of
+one shape are stacked into one evaluation.  The held-out demonstrations of a
+fold that share a phase grid share ``N_j``, ``Y`` and the factors.  Against
+the general form (``(d n)``-sized ``I + Sᵀ Hᵀ D⁻¹ H S``, ``S Sᵀ = Σ_w``) the
+scores agree to 1e-9 relative on well-conditioned problems; where the
+problem is ill-conditioned (the data in the basis' span, so the noise is at
+its floor; a constant dimension; a singular ``Σ_w``) the structured form stays
+within 1e-9 of the exact density (rational arithmetic) and the general one
+can be off by 1e-3 relative or more (``tests/promp/test_selection.py``).
 """
 
 from __future__ import annotations
