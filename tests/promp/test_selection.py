@@ -347,3 +347,23 @@ def test_the_structured_density_is_exact_where_the_old_form_loses_digits(kind):
     for (cand, _, per) in sel.scores:
         exact = _exact_scores(times, demos, cand, K, k)
         assert (np.abs(per - exact) <= 1e-9 * np.maximum(np.abs(exact), d * k)).all(), (cand, per - exact)
+
+
+def test_where_the_structured_form_cannot_factor_the_general_form_scores(monkeypatch):
+    """A block ``σ²_j I + R D_ρj Rᵀ`` that is not numerically positive definite (a LinAlgError in the structured
+    form) sends cross_validate to the per-fold fits: the same selection as ``fit=`` a function of one's own."""
+    import wbc.promp.selection as sel_mod
+
+    p = _true_promp(n_basis=6, d=2, seed=9)
+    times, demos = _demos(p, 5, 0.01, seed=9)
+    grid = [{"n_basis": 6, "shrinkage": 0.5}, {"n_basis": 4}]
+
+    def fail(*args, **kwargs):
+        raise np.linalg.LinAlgError("not positive definite")
+
+    monkeypatch.setattr(sel_mod, "_structured_densities", fail)
+    a = cross_validate(times, demos, grid)
+    b = cross_validate(times, demos, grid, fit=lambda t, y, **kw: ProMP.fit(t, y, **kw))
+    assert a.best == b.best
+    for (_, m, per), (_, mb, perb) in zip(a.scores, b.scores):
+        assert m == mb and np.array_equal(per, perb)

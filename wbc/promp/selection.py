@@ -254,9 +254,13 @@ def cross_validate(times: Sequence[ArrayLike], demos: Sequence[ArrayLike], candi
         raise ConfigError(f"folds must be in [2, {N}] for {N} demonstrations, got {folds!r}")
     if not candidates:
         raise InputError("cross_validate: no candidate settings")
+    scores = None
     if fit == ProMP.fit and all(set(c) <= _SHARED_KEYS for c in candidates):
-        scores = _shared_scores(times, demos, [dict(c) for c in candidates], K, int(n_points))
-    else:
+        try:
+            scores = _shared_scores(times, demos, [dict(c) for c in candidates], K, int(n_points))
+        except np.linalg.LinAlgError:  # σ²_j I + R D_ρj Rᵀ not numerically positive definite: the general form
+            scores = None
+    if scores is None:
         scores = [(dict(c), *_fold_scores(times, demos, dict(c), K, n_points, fit)) for c in candidates]
     return Selection.of(scores, K, N, n_points)
 
@@ -379,13 +383,19 @@ def _shared_scores(times: Sequence[ArrayLike], demos: Sequence[ArrayLike], candi
                 resid = Y_k - (Phi_k @ mean_w.reshape(d, n).T)[:, :, None]
                 jobs.setdefault((m, Q.shape[0], len(held)), []).append((held, D, lowrank, X, nv, Q, R, resid))
         per = np.empty((len(members), N))
-        for batch in jobs.values():  # the pieces of one shape in one stacked evaluation
-            dens = _structured_densities(*(np.stack([piece[a] for piece in batch]) for a in range(1, 8)))
-            for held, dj in zip((piece[0] for piece in batch), dens):
-                per[:, held] = dj
+        for pieces in jobs.values():  # the pieces of one shape in stacked evaluations, _BATCH at a time
+            for start in range(0, len(pieces), _BATCH):
+                batch = pieces[start:start + _BATCH]
+                dens = _structured_densities(*(np.stack([piece[a] for piece in batch]) for a in range(1, 8)))
+                for held, dj in zip((piece[0] for piece in batch), dens):
+                    per[:, held] = dj
         for m_, j in enumerate(members):
             out[j] = (candidates[j], float(per[m_].mean()), per[m_])
     return out  # type: ignore[return-value]
+
+
+#: Pieces (fold, phase grid) per stacked evaluation: bounds the memory of a large leave-one-out.
+_BATCH = 16
 
 
 def _structured_densities(D: np.ndarray, lowrank: np.ndarray, X: np.ndarray, nv: np.ndarray, Q: np.ndarray,
