@@ -10,7 +10,8 @@ plots.  The runner (:mod:`comparisons.runner`) does the rest.
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Generator, Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, ClassVar
 
@@ -19,6 +20,41 @@ import numpy as np
 from wbc.config import SolverConfig
 
 from .settings import Settings
+
+
+@dataclass(frozen=True)
+class Call:
+    """One independent piece of a preparation: ``fn(*args)``.
+
+    ``fn`` is a module-level function (pickled by reference, so a process-pool worker or a Ray worker finds
+    it), ``args`` are picklable, and the result is a pure function of them (picklable too): the runner may run
+    the calls of a batch in any order, in any process, and runs calls that pickle alike once."""
+
+    fn: Callable[..., Any]
+    args: tuple[Any, ...] = ()
+
+    def __call__(self) -> Any:
+        return self.fn(*self.args)
+
+
+#: What :meth:`Experiment.prepare` returns: a generator that yields batches (sequences) of :class:`Call` and is
+#: sent each batch's results as a list in the batch's order; its return value is the context.
+Preparation = Generator[Sequence[Call], list[Any], Any]
+
+
+def run_preparation(stage: Preparation | None) -> Any:
+    """Drive a preparation here, one call after another; returns its context (None for no preparation).
+
+    What a trial does when it is called without a context; the runner's stage (:mod:`comparisons.runner`)
+    runs the same calls in parallel and gives the same context."""
+    if stage is None:
+        return None
+    try:
+        batch = next(stage)
+        while True:
+            batch = stage.send([call() for call in batch])
+    except StopIteration as done:
+        return done.value
 
 
 class Experiment(ABC):
@@ -50,9 +86,23 @@ class Experiment(ABC):
     def settings(self, smoke: bool) -> Settings:
         """The default settings (trials, sizes, durations …): the full-size or the smoke-size record."""
 
+    def prepare(self, settings: Any, solver: SolverConfig) -> Preparation | None:
+        """The run's preparation stage, or None (the default): work that every trial of a plan shares.
+
+        A generator (see :data:`Preparation`): ``results = yield [Call(f, args), ...]`` as many times as the
+        work has sequential steps, then ``return context``.  The calls of one batch are independent of each
+        other; the runner runs them in parallel where the trials run (this process, the pool, Ray), once per
+        plan — with ``--seeds`` once per demonstration seed, in a sweep once per value, the plans' batches side
+        by side — and passes the context (picklable; not None) to each of the plan's trials as
+        ``trial(index, seed, settings, solver, context=context)``.  An experiment with a preparation takes
+        ``context=None`` in :meth:`trial` as "make it here" (:func:`run_preparation`), so that the trial's
+        result is the same either way."""
+        return None
+
     @abstractmethod
     def trial(self, index: int, seed: int, settings: Any, solver: SolverConfig) -> dict[str, Any]:
-        """One trial; returns JSON-serialisable figures.  Must depend only on its arguments."""
+        """One trial; returns JSON-serialisable figures.  Must depend only on its arguments (and the context of
+        :meth:`prepare`, itself a function of the settings and the solver, where the experiment has one)."""
 
     @abstractmethod
     def summarize(self, trials: Sequence[dict[str, Any]], settings: Any) -> dict[str, Any]:

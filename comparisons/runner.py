@@ -22,6 +22,26 @@ A run keeps what it computed (docs/experiments.md, "Where results go"):
   force, as the command line does) or a failing trial stops the worker
   processes at once and leaves ``<name>.incomplete.json`` with the finished
   trials and why the run stopped; the exception is raised again.
+
+The preparation stage.  An experiment may declare work that all trials of a
+plan share (:meth:`Experiment.prepare <comparisons.experiment.Experiment.prepare>`:
+rule P1's cross-validation and rule P2's validation reproductions,
+docs/protocol.md): a generator that yields batches of independent
+:class:`~comparisons.experiment.Call`\ s and returns a *context*.  Before any
+trial, the runner drives the preparation of every plan of the run (one per
+demonstration seed with ``--seeds``, one per value in a sensitivity sweep)
+side by side: each round gathers the current batch of every plan, runs calls
+that pickle alike once, and runs them all on the executor of the trials — in
+this process, in the same pool of processes (kept for the whole run, so a
+worker's caches outlive the stage), or as Ray tasks — under one BLAS thread,
+as a trial runs.  Each plan's context then goes with each of its trials
+(the last entry of its :data:`Job`).  The calls are pure functions of their
+arguments, so the context, and with it the JSON, is the same whatever runs
+them and in whichever order they finish.  While it runs,
+``<name>.incomplete.json`` has ``"stage": "preparation"`` and the calls done
+so far; a run stopped there says so in its ``status`` (``… during the
+preparation stage, before any trial``).  ``timing`` gets the stage's wall
+time (``prepare_s``) and its number of calls (``prepare_calls``).
 """
 
 from __future__ import annotations
@@ -29,11 +49,12 @@ from __future__ import annotations
 import json
 import multiprocessing
 import os
+import pickle
 import platform
 import signal
 import sys
 import time
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
 from importlib import metadata
@@ -47,7 +68,7 @@ from wbc.config import SolverConfig
 from wbc.errors import ConfigError
 
 from . import registry
-from .experiment import Experiment
+from .experiment import Call, Experiment
 from .outdir import prepare_file, prepare_out, write_atomic
 from .peers import register_peers
 from .settings import Settings
@@ -188,11 +209,12 @@ def _worker_init() -> None:
     register_peers()
 
 
-#: One trial to run: ``(key, experiment name, index, seed, settings, solver, (module, class))``; the key is the
-#: trial's index, ``(seed number, index)`` in a run with ``--seeds``, with the value's number in front in a
-#: sensitivity sweep (:mod:`comparisons.sensitivity`); the last entry is the experiment's registry entry, so
-#: that a worker that did not inherit this process's registry (a Ray worker) finds the same class.
-Job = tuple[Any, str, int, int, Settings, SolverConfig, tuple[str, str]]
+#: One trial to run: ``(key, experiment name, index, seed, settings, solver, (module, class), context)``; the key
+#: is the trial's index, ``(seed number, index)`` in a run with ``--seeds``, with the value's number in front in a
+#: sensitivity sweep (:mod:`comparisons.sensitivity`); the registry entry ``(module, class)`` lets a worker that
+#: did not inherit this process's registry (a Ray worker) find the same class; the context is what the plan's
+#: preparation returned (None: the experiment has none, or it has not run yet).
+Job = tuple[Any, str, int, int, Settings, SolverConfig, tuple[str, str], Any]
 
 
 def _load(where: tuple[str, str]) -> Experiment:
@@ -205,11 +227,24 @@ def _load(where: tuple[str, str]) -> Experiment:
 
 def _run_trial(job: Job) -> tuple[Any, dict[str, Any], float]:
     """``(key, trial, seconds)`` of one job; the same function in this process, a pool's worker or a Ray task."""
-    key, name, index, seed, settings, solver, where = job
+    key, name, index, seed, settings, solver, where, context = job
     exp = _load(where)
     t0 = time.perf_counter()
     with blas_threads(1):  # small matrices: a second BLAS thread only spin-waits (wbc.blas)
-        out = exp.trial(index, seed, settings, solver)
+        if context is None:
+            out = exp.trial(index, seed, settings, solver)
+        else:
+            out = exp.trial(index, seed, settings, solver, context=context)
+    return key, out, time.perf_counter() - t0
+
+
+def _run_call(item: tuple[Any, Call]) -> tuple[Any, Any, float]:
+    """``(key, result, seconds)`` of one preparation call, under one BLAS thread as a trial runs (so that its
+    numbers are a trial's, wherever it runs)."""
+    key, call = item
+    t0 = time.perf_counter()
+    with blas_threads(1):
+        out = call()
     return key, out, time.perf_counter() - t0
 
 
@@ -264,17 +299,23 @@ def _dumps(x: Any, indent: int | None = 2) -> str:
 
 
 def _jobs(plan: Plan, group: int | None = None) -> list[Job]:
-    """The plan's trials as jobs, keyed by index (or by ``(group, index)``)."""
+    """The plan's trials as jobs (no context yet), keyed by index (or by ``(group, index)``)."""
     where = registry.EXPERIMENTS[plan.name]
-    return [(i if group is None else (group, i), plan.name, i, s, plan.settings, plan.solver, where)
+    return [(i if group is None else (group, i), plan.name, i, s, plan.settings, plan.solver, where, None)
             for i, s in enumerate(plan.seeds)]
+
+
+def plan_groups(plan: Plan | SeedsPlan) -> list[tuple[Plan, list[Job]]]:
+    """Each plan of a run with its trials as jobs: one, or one per seed with ``--seeds`` (keyed as
+    :func:`plan_jobs` keys them); the runner prepares each plan and gives its context to its jobs."""
+    if isinstance(plan, SeedsPlan):
+        return [(p, _jobs(p, g)) for g, p in enumerate(plan.groups)]
+    return [(plan, _jobs(plan))]
 
 
 def plan_jobs(plan: Plan | SeedsPlan) -> list[Job]:
     """Every trial of a plan as a job: keyed by index, or by ``(seed number, index)`` with ``--seeds``."""
-    if isinstance(plan, SeedsPlan):
-        return [job for g, p in enumerate(plan.groups) for job in _jobs(p, g)]
-    return _jobs(plan)
+    return [job for _, jobs in plan_groups(plan) for job in jobs]
 
 
 def plan_settings_json(plan: Plan | SeedsPlan) -> dict[str, Any]:
@@ -282,26 +323,119 @@ def plan_settings_json(plan: Plan | SeedsPlan) -> dict[str, Any]:
     return _seeds_settings_json(plan) if isinstance(plan, SeedsPlan) else _settings_json(plan)
 
 
-def _trials(jobs: Sequence[Job], workers: int, executor: Executor = "process",
-            address: str | None = None) -> Iterator[tuple[Any, dict[str, Any], float]]:
-    """``(key, trial, seconds)`` as the trials finish: in this process, in a pool that is terminated (its
-    workers killed) however the caller stops iterating — done, interrupted, or failed —, or as Ray tasks
-    (:mod:`comparisons.cluster`), cancelled the same way."""
-    if executor == "ray":
-        from .cluster import ray_trials
+class _Workers:
+    """Where a run's preparation calls and trials run, for the whole run: this process (``workers = 1``, or a
+    batch of one item), one pool of ``workers`` processes started at the first batch that needs it, or Ray
+    tasks (:mod:`comparisons.cluster`; a local Ray started for the run unless one is running).  :meth:`close`
+    kills the pool's workers (cancels Ray's pending tasks as their iterator closes); a context manager."""
 
-        yield from ray_trials(_run_trial, jobs, workers, address)
-        return
-    if workers <= 1 or len(jobs) <= 1:
-        for job in jobs:
-            yield _run_trial(job)
-        return
-    pool = multiprocessing.get_context().Pool(min(workers, len(jobs)), initializer=_worker_init)
-    try:
-        yield from pool.imap_unordered(_run_trial, jobs)
-    finally:
-        pool.terminate()
-        pool.join()
+    def __init__(self, workers: int, executor: Executor = "process", address: str | None = None):
+        self.workers, self.executor, self.address = workers, executor, address
+        self._pool: Any = None
+        self._ray: Any = None
+        self._running: Any = None
+
+    def __enter__(self) -> "_Workers":
+        if self.executor == "ray":
+            from .cluster import session
+
+            self._ray = session(self.workers, self.address)
+            self._ray.__enter__()
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()
+
+    def map(self, fn: Callable[[Any], Any], items: Sequence[Any]) -> Iterator[Any]:
+        """``fn(item)`` of every item, yielded as they finish (in order when run here)."""
+        self._running = self._map(fn, items)
+        return self._running
+
+    def _map(self, fn: Callable[[Any], Any], items: Sequence[Any]) -> Iterator[Any]:
+        if self.executor == "ray":
+            from .cluster import ray_trials
+
+            yield from ray_trials(fn, items, self.workers, self.address)
+            return
+        if self.workers <= 1 or len(items) <= 1:
+            for item in items:
+                yield fn(item)
+            return
+        if self._pool is None:
+            self._pool = multiprocessing.get_context().Pool(self.workers, initializer=_worker_init)
+        yield from self._pool.imap_unordered(fn, items)
+
+    def close(self) -> None:
+        """Stop at once: the running iterator closed (Ray's pending tasks cancelled), the pool's workers killed,
+        the run's own Ray shut down."""
+        running, self._running = self._running, None
+        if running is not None:
+            running.close()
+        pool, self._pool = self._pool, None
+        if pool is not None:
+            pool.terminate()
+            pool.join()
+        ray, self._ray = self._ray, None
+        if ray is not None:
+            ray.__exit__(None, None, None)
+
+
+def prepare_plans(plans: Sequence[Plan], pool: _Workers,
+                  on_round: Callable[[int, int, int], None] | None = None) -> list[Any]:
+    """The context of every plan (None where its experiment has no preparation), all plans' preparations driven
+    side by side on ``pool`` (the module docstring's preparation stage).  ``on_round(done, total, rounds)``
+    after every finished call and at the start of every round: calls done and submitted so far, rounds begun."""
+    contexts: list[Any] = [None] * len(plans)
+    stages: dict[int, Any] = {}
+    batches: dict[int, list[Call]] = {}
+
+    def advance(i: int, results: list[Any] | None) -> None:
+        try:
+            batch = next(stages[i]) if results is None else stages[i].send(results)
+        except StopIteration as finished:
+            del stages[i]
+            batches.pop(i, None)
+            contexts[i] = finished.value
+            return
+        batch = list(batch)
+        for c in batch:
+            if not isinstance(c, Call):
+                raise TypeError(f"experiment {plans[i].name!r}: its preparation yielded {c!r}, not a Call")
+        batches[i] = batch
+
+    for i, p in enumerate(plans):
+        stage = p.experiment.prepare(p.settings, p.solver)
+        if stage is not None:
+            stages[i] = stage
+            with blas_threads(1):
+                advance(i, None)
+    done = total = rounds = 0
+    while batches:
+        rounds += 1
+        unique: dict[bytes, int] = {}  # the pickle of a call -> its item: alike calls run once
+        items: list[tuple[int, Call]] = []
+        where: dict[int, list[int]] = {}
+        for i, batch in batches.items():
+            where[i] = []
+            for call in batch:
+                blob = pickle.dumps((call.fn, call.args))
+                if blob not in unique:
+                    unique[blob] = len(items)
+                    items.append((len(items), call))
+                where[i].append(unique[blob])
+        total += len(items)
+        if on_round is not None:
+            on_round(done, total, rounds)
+        results: dict[int, Any] = {}
+        for k, value, _ in pool.map(_run_call, items):
+            results[k] = value
+            done += 1
+            if on_round is not None:
+                on_round(done, total, rounds)
+        with blas_threads(1):  # the preparation's own arithmetic as a trial's
+            for i in list(batches):
+                advance(i, [results[k] for k in where[i]])
+    return contexts
 
 
 def _stopped(e: BaseException) -> str:
@@ -312,36 +446,62 @@ def _stopped(e: BaseException) -> str:
     return f"failed: {type(e).__name__}: {e}"
 
 
-def _run_jobs(name: str, jobs: Sequence[Job], *, workers: int, executor: Executor, address: str | None,
-              partial: Path | None, settings_json: dict[str, Any], progress: bool | None
-              ) -> tuple[dict[Any, dict[str, Any]], dict[Any, float]]:
-    """Every job's trial and seconds by key; ``partial`` (if given) rewritten after each finished trial, and
-    with why the run stopped if it does (the exception is raised again)."""
+def _run_jobs(name: str, groups: Sequence[tuple[Plan | None, Sequence[Job]]], *, workers: int, executor: Executor,
+              address: str | None, partial: Path | None, settings_json: dict[str, Any], progress: bool | None
+              ) -> tuple[dict[Any, dict[str, Any]], dict[Any, float], dict[str, Any]]:
+    """Every job's trial and seconds by key, and the preparation's timing: each group's plan prepared first
+    (:func:`prepare_plans`; None: no preparation), its context given to the group's jobs, then every job run,
+    all on one pool.  ``partial`` (if given) is rewritten after each finished call and trial, and with why the
+    run stopped if it does (the exception is raised again)."""
     done: dict[Any, dict[str, Any]] = {}
     seconds: dict[Any, float] = {}
+    jobs = [job for _, js in groups for job in js]
     n = len(jobs)
     order = {job[0]: i for i, job in enumerate(jobs)}
+    stage: dict[str, Any] = {"stage": "trials"}
 
     def save_progress(status: str) -> None:
         if partial is not None:
             keys = sorted(done, key=order.__getitem__)
-            write_atomic(partial, _dumps({"experiment": name, "incomplete": True, "status": status,
+            write_atomic(partial, _dumps({"experiment": name, "incomplete": True, "status": status, **stage,
                                           "trials_done": len(done), "trials_total": n, "settings": settings_json,
                                           "trials": {_key_text(k): done[k] for k in keys}}, indent=None))
 
-    bar = Progress(n, name, progress)
-    save_progress("running")
-    running = _trials(jobs, workers, executor, address)
-    try:
-        for key, r, dt in running:
-            done[key], seconds[key] = r, dt
-            bar.update()
+    plans = [p for p, _ in groups if p is not None and type(p.experiment).prepare is not Experiment.prepare]
+    timing: dict[str, Any] = {"prepare_s": 0.0, "prepare_calls": 0}
+    # as many processes as there are trials (a preparation's batches may be wider: then all the workers)
+    with _Workers(workers if plans else min(workers, max(n, 1)), executor, address) as pool:
+        try:
+            if plans:
+                stage = {"stage": "preparation", "preparation": {"calls_done": 0, "calls_total": 0, "rounds": 0}}
+                prep_bar = Progress(0, f"{name} (prepare)", progress)
+
+                def on_round(k: int, total: int, rounds: int) -> None:
+                    if k > stage["preparation"]["calls_done"]:
+                        prep_bar.update(k - stage["preparation"]["calls_done"])
+                    stage["preparation"] = {"calls_done": k, "calls_total": total, "rounds": rounds}
+                    prep_bar.total = total
+                    save_progress("running")
+
+                save_progress("running")
+                t0 = time.perf_counter()
+                contexts = dict(zip(map(id, plans), prepare_plans(plans, pool, on_round)))
+                timing = {"prepare_s": time.perf_counter() - t0, "prepare_calls": stage["preparation"]["calls_done"]}
+                jobs = [(*job[:7], contexts[id(p)]) if p is not None and id(p) in contexts else job
+                        for p, js in groups for job in js]
+                stage = {"stage": "trials"}
+            bar = Progress(n, name, progress)
             save_progress("running")
-    except BaseException as e:
-        running.close()  # the workers first: a stop takes effect at once
-        save_progress(_stopped(e))
-        raise
-    return done, seconds
+            for key, r, dt in pool.map(_run_trial, jobs):
+                done[key], seconds[key] = r, dt
+                bar.update()
+                save_progress("running")
+        except BaseException as e:
+            pool.close()  # the workers first: a stop takes effect at once
+            where = (" during the preparation stage, before any trial" if stage["stage"] == "preparation" else "")
+            save_progress(_stopped(e) + where)
+            raise
+    return done, seconds, timing
 
 
 def _key_text(key: Any) -> str:
@@ -366,10 +526,11 @@ def execute(plan: Plan | SeedsPlan, *, out: Path | None = None, json_path: Path 
     executor, address = check_executor(executor, address)
     partial = out / f"{plan.name}.incomplete.json" if out is not None else None
     t0 = time.perf_counter()
-    done, seconds = _run_jobs(plan.name, plan_jobs(plan), workers=workers, executor=executor, address=address,
-                              partial=partial, settings_json=plan_settings_json(plan), progress=progress)
+    done, seconds, prep = _run_jobs(plan.name, plan_groups(plan), workers=workers, executor=executor,
+                                    address=address, partial=partial, settings_json=plan_settings_json(plan),
+                                    progress=progress)
     result, report, plots, trial_time = assemble(plan, done, seconds)
-    result["timing"] = _timing(time.perf_counter() - t0, trial_time, workers, executor, address)
+    result["timing"] = _timing(time.perf_counter() - t0, trial_time, workers, executor, address, prep)
     if out is not None:
         _write_results(plan.experiment, plan.name, _first(plan).settings, result, report, out, plots=plots)
         partial.unlink()
@@ -407,10 +568,11 @@ def assemble(plan: Plan | SeedsPlan, done: Mapping[Any, dict[str, Any]], seconds
     return result, report, None, trial_time
 
 
-def _timing(wall: float, trial_time: list[Any], workers: int, executor: Executor, address: str | None
-            ) -> dict[str, Any]:
-    """The run's wall-clock figures and where it ran (the one part of the JSON that differs run to run)."""
-    timing: dict[str, Any] = {"wall_s": wall, "trial_s": trial_time, "workers": workers}
+def _timing(wall: float, trial_time: list[Any], workers: int, executor: Executor, address: str | None,
+            prepare: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """The run's wall-clock figures and where it ran (the one part of the JSON that differs run to run);
+    ``prepare``: the preparation stage's ``prepare_s`` (wall, s) and ``prepare_calls``."""
+    timing: dict[str, Any] = {"wall_s": wall, **(prepare or {}), "trial_s": trial_time, "workers": workers}
     if executor != "process":
         timing["executor"] = executor
         timing["address"] = address

@@ -63,7 +63,7 @@ from wbc.errors import ConfigError
 from . import registry
 from .outdir import write_atomic
 from .runner import (Executor, Plan, SeedsPlan, _count, _dumps, _run_jobs, _timing, assemble, check_executor,
-                     plan_experiment, plan_jobs, plan_seeds, plan_settings_json)
+                     plan_experiment, plan_groups, plan_seeds, plan_settings_json)
 
 #: ``"path"``, ``"path > x"`` or ``"path < x"``: a headline entry and the claim it supports.
 _CLAIM = re.compile(r"^\s*(?P<path>[^<>]+?)\s*(?:(?P<op>[<>])\s*(?P<x>[-+0-9.eE]+|inf|-inf))?\s*$")
@@ -327,20 +327,21 @@ def execute_sensitivity(plan: SensitivityPlan, *, out: Path | None = None, json_
     exp = plan.experiment
     workers = (os.cpu_count() or 1) if workers is None else _count(workers, "workers", 1)
     executor, address = check_executor(executor, address)
-    jobs = []
+    groups = []  # every value's plans (one per seed with --seeds), each with its trials keyed (sweep, value, ...)
     for i, sw in enumerate(plan.sweeps):
         for j, p in enumerate(sw.plans):
-            for job in plan_jobs(p):
-                key = job[0] if isinstance(job[0], tuple) else (job[0],)
-                jobs.append(((i, j, *key), *job[1:]))
+            for q, jobs in plan_groups(p):
+                groups.append((q, [((i, j, *(job[0] if isinstance(job[0], tuple) else (job[0],))), *job[1:])
+                                   for job in jobs]))
     base = plan.sweeps[0].plans[plan.sweeps[0].default]
     settings_json = {**plan_settings_json(base), "sensitivity": {sw.field: list(sw.values) for sw in plan.sweeps}}
     label = f"{plan.name}.sensitivity"
     partial = out / f"{label}.incomplete.json" if out is not None else None
     t0 = time.perf_counter()
     # on Ray, cluster.ray_trials starts (and stops) a local Ray when none is running; the CLI holds one session
-    done, seconds = _run_jobs(label, jobs, workers=workers, executor=executor, address=address,
-                              partial=partial, settings_json=settings_json, progress=progress)
+    # every value's preparation (docs: comparisons.runner) runs once per plan, side by side, before the trials
+    done, seconds, prep = _run_jobs(label, groups, workers=workers, executor=executor, address=address,
+                                    partial=partial, settings_json=settings_json, progress=progress)
     sens: dict[str, list[dict[str, Any]]] = {}
     claims: dict[str, dict[str, Any]] = {}
     trial_time: dict[str, list[Any]] = {}
@@ -374,7 +375,8 @@ def execute_sensitivity(plan: SensitivityPlan, *, out: Path | None = None, json_
         "sensitivity": sens,
         "claims": claims,
         "settings": settings_json,
-        "timing": _timing(time.perf_counter() - t0, trial_time, workers, executor, address),  # type: ignore[arg-type]
+        "timing": _timing(time.perf_counter() - t0, trial_time, workers, executor, address,  # type: ignore[arg-type]
+                          prep),
     }
     report = sensitivity_report(plan, result)
     if out is not None:

@@ -100,7 +100,7 @@ def scenario(demonstrations: str) -> Any:
     (:mod:`comparisons.demos.iiwa_library_authored`: the hand-made variance envelopes and the obstacle on the
     library's mean, which every figure before the protocol came from)."""
     return iiwa_library_authored if demonstrations == "authored" else scen
-from ..experiment import Experiment, fmt_ms, mean_std, pyplot
+from ..experiment import Call, Experiment, Preparation, fmt_ms, mean_std, pyplot, run_preparation
 from ..settings import PlantKind, Settings, ShrinkageTarget
 from .common import (fit_promp, headline, paired_difference, policy, reproduce, robot_limits, robust_gains,
                      settings_key)
@@ -171,39 +171,89 @@ class ScheduledTask(ConstraintTask):
         return self.inner.error(robot, q, qd, t)
 
 
-@lru_cache(maxsize=4)
-def _models(key: tuple) -> dict[str, Any]:
-    """Demonstrations and ProMPs, built once per process from the settings in ``key``."""
+#: The primitives of one demonstration set, in the order they are drawn, fitted and reported.
+PRIMITIVES = (*(f"{o}/{k}" for o in OBJECTS for k in ("joint", "ee")), "avoid/joint")
+
+
+def _demonstrations(key: tuple) -> dict[str, tuple[Any, Any]]:
+    """The training demonstrations of the settings in ``key``: ``{primitive: (times, values)}`` in
+    :data:`PRIMITIVES` order, drawn from one generator seeded with ``demo_seed`` (a preparation call)."""
     s = dict(key)
     robot = robots.load("kuka_iiwa")
     rng = np.random.default_rng(s["demo_seed"])
     gen = scenario(s["demonstrations"])
-    out: dict[str, Any] = {"robot": robot, "library": {}, "chosen": {}, "policies": {}}
-    fixed = {k: s[k] for k in FIXED_PROMP if s[k] is not None}
-
-    def fit(name: str, times: Sequence[np.ndarray], values: Sequence[np.ndarray]) -> Any:
-        if s["promp_rule"] == "p1":  # docs/protocol.md, rule P1: on these training demonstrations only
-            grid = p1_grid(n_basis=(fixed["n_basis"],) if "n_basis" in fixed else P1_N_BASIS,
-                           shrinkage=(fixed["shrinkage"],) if "shrinkage" in fixed else P1_SHRINKAGE,
-                           targets=(fixed["shrinkage_target"],) if "shrinkage_target" in fixed else P1_TARGETS)
-            sel = choose_promp_settings(times, values, grid)
-            score = next(mean for cand, mean, _ in sel.scores if cand == sel.best)
-            rule = sel.rule + ("; " + ", ".join(f"{k} = {v} fixed in [experiment]" for k, v in fixed.items())
-                               if fixed else "")
-            out["chosen"][name] = {**sel.best, "held_out_nats": score, "rule": rule}
-            b = sel.best
-            return fit_promp(times, values, b["n_basis"], b["shrinkage"], b["shrinkage_target"])
-        c = {**FIXED_PROMP, **fixed}
-        out["chosen"][name] = {**c, "rule": "fixed in the settings"}
-        return fit_promp(times, values, c["n_basis"], c["shrinkage"], c["shrinkage_target"])
-
+    sets: dict[str, tuple[Any, Any]] = {}
     for obj in OBJECTS:
         demos = gen.library_demos(robot, obj, s["demos"], rng, posture_ramp=s["posture_ramp"])
-        out["library"][obj] = {"joint": fit(f"{obj}/joint", demos.times, demos.channels["q"]),
-                               "ee": fit(f"{obj}/ee", demos.times, demos.channels["ee"])}
+        sets[f"{obj}/joint"] = (demos.times, demos.channels["q"])
+        sets[f"{obj}/ee"] = (demos.times, demos.channels["ee"])
     av = gen.avoidance_demos(robot, s["demos"], rng, posture_ramp=s["posture_ramp"])
-    out["avoid"] = fit("avoid/joint", av.times, av.channels["q"])
+    sets["avoid/joint"] = (av.times, av.channels["q"])
+    return sets
+
+
+def _fit(key: tuple, name: str, times: Sequence[np.ndarray], values: Sequence[np.ndarray]) -> tuple[dict, Any]:
+    """One primitive's ``(chosen settings, ProMP)`` (a preparation call): rule P1 on its own training
+    demonstrations (docs/protocol.md; the grid restricted to what ``[experiment]`` fixes), or the fixed
+    settings, and the ProMP fitted with them."""
+    s = dict(key)
+    fixed = {k: s[k] for k in FIXED_PROMP if s[k] is not None}
+    if s["promp_rule"] == "p1":  # docs/protocol.md, rule P1: on these training demonstrations only
+        grid = p1_grid(n_basis=(fixed["n_basis"],) if "n_basis" in fixed else P1_N_BASIS,
+                       shrinkage=(fixed["shrinkage"],) if "shrinkage" in fixed else P1_SHRINKAGE,
+                       targets=(fixed["shrinkage_target"],) if "shrinkage_target" in fixed else P1_TARGETS)
+        sel = choose_promp_settings(times, values, grid)
+        score = next(mean for cand, mean, _ in sel.scores if cand == sel.best)
+        rule = sel.rule + ("; " + ", ".join(f"{k} = {v} fixed in [experiment]" for k, v in fixed.items())
+                           if fixed else "")
+        b = sel.best
+        return ({**b, "held_out_nats": score, "rule": rule},
+                fit_promp(times, values, b["n_basis"], b["shrinkage"], b["shrinkage_target"]))
+    c = {**FIXED_PROMP, **fixed}
+    return {**c, "rule": "fixed in the settings"}, fit_promp(times, values, c["n_basis"], c["shrinkage"],
+                                                             c["shrinkage_target"])
+
+
+def _model_stage(keys: Sequence[tuple]) -> Preparation:
+    """The ProMPs of the demonstration sets of ``keys``, as preparation batches: every set drawn (one call
+    each), then every primitive of every set chosen by rule P1 and fitted (one call each).  Returns per key
+    ``{"key", "chosen": {primitive: settings}, "promps": {primitive: ProMP}}`` (:func:`_live` makes it usable)."""
+    sets = yield [Call(_demonstrations, (k,)) for k in keys]
+    fits = yield [Call(_fit, (k, name, *demos[name])) for k, demos in zip(keys, sets) for name in PRIMITIVES]
+    out = []
+    for i, k in enumerate(keys):
+        mine = dict(zip(PRIMITIVES, fits[i * len(PRIMITIVES):(i + 1) * len(PRIMITIVES)]))
+        out.append({"key": k, "chosen": {n: c for n, (c, _) in mine.items()},
+                    "promps": {n: p for n, (_, p) in mine.items()}})
     return out
+
+
+#: The models in use in this process (:func:`_live`), by :func:`_tag`, the most recent last.
+_LIVE: dict[str, dict[str, Any]] = {}
+
+
+def _live(models: Mapping[str, Any]) -> dict[str, Any]:
+    """The models of :func:`_model_stage` as the scenes use them — ``{"robot", "library", "avoid", "chosen",
+    "policies"}`` —, one per process and models, so that their controllers (``policies``) are built once per
+    process, as the trials of a run share them."""
+    tag = json.dumps([list(models["key"]), models["chosen"]], default=str)
+    m = _LIVE.pop(tag, None)
+    if m is None:
+        p = models["promps"]
+        m = {"robot": robots.load("kuka_iiwa"), "chosen": models["chosen"], "policies": {},
+             "library": {o: {"joint": p[f"{o}/joint"], "ee": p[f"{o}/ee"]} for o in OBJECTS},
+             "avoid": p["avoid/joint"]}
+    _LIVE[tag] = m
+    while len(_LIVE) > 4:
+        del _LIVE[next(iter(_LIVE))]
+    return m
+
+
+@lru_cache(maxsize=4)
+def _models(key: tuple) -> dict[str, Any]:
+    """Demonstrations and ProMPs, built here once per process from the settings in ``key`` (what a trial
+    without the runner's context uses; the same calls as the preparation stage's, one after another)."""
+    return _live(run_preparation(_model_stage([key]))[0])
 
 
 def _gains(ksc: float | str, duration: float, robust: bool) -> tuple[float, float] | None:
@@ -389,9 +439,28 @@ def validation_goals(settings: "LibrarySettings") -> dict[str, list[np.ndarray]]
 _CHOICES: dict[str, dict[str, Any]] = {}
 
 
+def _p2_needs(s: "LibrarySettings") -> dict[str, bool]:
+    """Which controller parameters rule P2 chooses on validation reproductions (the others are fixed)."""
+    return {"ksc": s.ksc_fraction is None and s.robust and not s.fixed, "lam": s.lam is None and not s.fixed,
+            "schedule": s.baseline_schedule and s.schedule_switch is None and not s.fixed}
+
+
+def _validation_key(s: "LibrarySettings") -> tuple:
+    """The model key of P2's validation demonstration set (drawn from ``validation_demo_seed(demo_seed, 0)``)."""
+    return settings_key(replace(s.model_settings(), demo_seed=validation_demo_seed(s.demo_seed, 0)), MODEL_KEYS)
+
+
+def _validation_run(s: "LibrarySettings", solver: SolverConfig, models: Mapping[str, Any], obj: str,
+                    goal: np.ndarray, case: str, ksc: Any, kw: Mapping[str, Any]) -> dict[str, Any]:
+    """One of rule P2's validation reproductions (a preparation call): case ``case`` of primitive ``obj`` at the
+    validation goal ``goal``, with the validation set's ProMPs ``models`` (:func:`_model_stage`)."""
+    return _Scene(_live(models), obj, goal, s, ksc).case(case, solver.make(), **kw)[1]
+
+
 def choices(settings: "LibrarySettings", solver: SolverConfig) -> dict[str, Any]:
     """The run's controller parameters and how each was set: ``{"ksc", "lam", "schedule", "p2", "validation"}``
-    (computed once per process and settings; a pure function of them).
+    (computed here once per process and settings, one reproduction after another; a pure function of them —
+    the runner's preparation stage, :meth:`LibraryAdaptation.prepare`, computes the same in parallel).
 
     Under the protocol, P2 (docs/protocol.md) on the validation reproductions: ``K^SC`` first, on ``after``;
     then, with it, λ on ``standard`` and ``(switch, ratio)`` on ``schedule``.  A value fixed in the settings
@@ -399,27 +468,37 @@ def choices(settings: "LibrarySettings", solver: SolverConfig) -> dict[str, Any]
     """
     key = json.dumps([{k: v for k, v in settings.as_dict().items() if k != "trials"}, solver.as_dict()],
                      sort_keys=True, default=str)
-    if key in _CHOICES:
-        return _CHOICES[key]
-    s = settings
+    if key not in _CHOICES:
+        val = (run_preparation(_model_stage([_validation_key(settings)]))[0]
+               if any(_p2_needs(settings).values()) else None)
+        _CHOICES[key] = run_preparation(_choices(settings, solver, val))
+    return _CHOICES[key]
+
+
+def _choices(s: "LibrarySettings", solver: SolverConfig, val: Mapping[str, Any] | None) -> Preparation:
+    """:func:`choices` as preparation batches, with the validation set's models ``val`` (None: no rule needs
+    them): the K^SC candidates' reproductions, then, with the chosen K^SC, λ's and the schedule's together."""
     val_seed = validation_demo_seed(s.demo_seed, 0)
     data = (f"{s.validation_goals} goal(s) per primitive from validation_sequence({s.demo_seed}, 0), "
             f"reproduced with the ProMPs of the validation demonstration set (demo_seed {val_seed})")
     records: list[dict[str, Any]] = []
     runs: dict[str, Any] = {}
-    need = {"ksc": s.ksc_fraction is None and s.robust and not s.fixed, "lam": s.lam is None and not s.fixed,
-            "schedule": s.baseline_schedule and s.schedule_switch is None and not s.fixed}
-    m = goals = ours = None
-    if any(need.values()):
-        m = _models(settings_key(replace(s.model_settings(), demo_seed=val_seed), MODEL_KEYS))
+    goals: dict[str, list[np.ndarray]] = {}
+    if any(_p2_needs(s).values()):
         goals = validation_goals(s)
-        ours = solver.make()
-        runs["promp_settings"] = m["chosen"]
+        runs["promp_settings"] = val["chosen"]
         runs["goals"] = {o: [g.tolist() for g in gs] for o, gs in goals.items()}
 
-    def validate(case: str, ksc: Any, **kw: Any) -> dict[str, float]:
-        rows = [_Scene(m, o, g, s, ksc).case(case, ours, **kw)[1] for o in OBJECTS for g in goals[o]]
-        return _score(rows)
+    def calls(case: str, ksc: Any, kws: Sequence[Mapping[str, Any]]) -> list[Call]:
+        """Every validation reproduction of ``case`` at each of ``kws``: candidate by candidate, then primitive
+        by primitive and goal by goal."""
+        return [Call(_validation_run, (s, solver, val, o, g, case, ksc, kw)) for kw in kws for o in OBJECTS
+                for g in goals[o]]
+
+    def scores(rows: Sequence[Mapping[str, Any]], n: int) -> list[dict[str, float]]:
+        """Each of ``n`` candidates' P2 score from its block of ``rows``."""
+        per = len(rows) // n
+        return [_score(rows[i * per:(i + 1) * per]) for i in range(n)]
 
     # K^SC of Eq. 12
     if not s.robust:
@@ -433,12 +512,20 @@ def choices(settings: "LibrarySettings", solver: SolverConfig) -> dict[str, Any]
         records.append(p2_choice("K^SC fraction of T", [ksc], ["–"], ksc, "fixed (protocol = \"fixed\")", "none"))
     else:
         grid = ["off", *s.ksc_grid]
-        scores = [validate("after", g) for g in grid]
-        ksc = _pick(grid, scores, grid)  # a tie goes to "off", then the smaller fraction
-        records.append(p2_choice("K^SC fraction of T", grid, scores, ksc,
+        done = yield [c for g in grid for c in calls("after", g, [{}])]  # one batch: every candidate's runs
+        sc = scores(done, len(grid))
+        ksc = _pick(grid, sc, grid)  # a tie goes to "off", then the smaller fraction
+        records.append(p2_choice("K^SC fraction of T", grid, sc, ksc,
                                  "P2: highest validation avoidance rate of `after`, then lowest mean final error "
                                  "(cm); a tie goes to off", data))
-    # λ of the damped baseline
+    # λ of the damped baseline and the schedule baseline, given K^SC: one batch
+    lam_grid = list(s.lambdas) if s.lam is None and not s.fixed else []
+    sched_grid = ([(float(a), float(b)) for a, b in product(s.schedule_switches, s.schedule_ratios)]
+                  if s.baseline_schedule and s.schedule_switch is None and not s.fixed else [])
+    batch = calls("standard", ksc, [{"lam": g} for g in lam_grid]) + \
+        calls("schedule", ksc, [{"schedule": g} for g in sched_grid])
+    done = (yield batch) if batch else []
+    n_lam = len(lam_grid) * sum(len(gs) for gs in goals.values())
     lam: float | None
     if s.lam is not None:
         lam = s.lam
@@ -446,13 +533,11 @@ def choices(settings: "LibrarySettings", solver: SolverConfig) -> dict[str, Any]
     elif s.fixed:
         lam = None  # every λ of the sweep runs on the test goals (the fixed-choice run)
     else:
-        grid = list(s.lambdas)
-        scores = [validate("standard", ksc, lam=g) for g in grid]
-        lam = _pick(grid, scores, sorted(grid, reverse=True))  # a tie goes to the larger λ
-        records.append(p2_choice("λ (standard)", grid, scores, lam,
+        sc = scores(done[:n_lam], len(lam_grid))
+        lam = _pick(lam_grid, sc, sorted(lam_grid, reverse=True))  # a tie goes to the larger λ
+        records.append(p2_choice("λ (standard)", lam_grid, sc, lam,
                                  "P2: highest validation avoidance rate, then lowest mean final error (cm); a tie "
                                  "goes to the larger λ", data))
-    # the schedule baseline
     schedule: tuple[float, float] | None = None
     if s.baseline_schedule:
         if s.schedule_switch is not None:
@@ -460,16 +545,26 @@ def choices(settings: "LibrarySettings", solver: SolverConfig) -> dict[str, Any]
             records.append(p2_choice("schedule (switch/T, ratio)", [schedule], ["–"], schedule,
                                      "fixed in [experiment] (schedule_switch, schedule_ratio)", "none"))
         elif not s.fixed:
-            grid = [(float(a), float(b)) for a, b in product(s.schedule_switches, s.schedule_ratios)]
-            scores = [validate("schedule", ksc, schedule=g) for g in grid]
-            schedule = _pick(grid, scores, sorted(grid, reverse=True))  # a tie: the later switch, the larger ratio
-            records.append(p2_choice("schedule (switch/T, ratio)", grid, scores, schedule,
+            sc = scores(done[n_lam:], len(sched_grid))
+            schedule = _pick(sched_grid, sc, sorted(sched_grid, reverse=True))  # a tie: the later switch, the larger ratio
+            records.append(p2_choice("schedule (switch/T, ratio)", sched_grid, sc, schedule,
                                      "P2: highest validation avoidance rate, then lowest mean final error (cm); a "
                                      "tie goes to the later switch, then the larger ratio", data))
-    out = {"ksc": ksc, "lam": lam, "schedule": schedule, "p2": records,
-           "validation": {"demo_seed": val_seed, **runs} if runs else None}
-    _CHOICES[key] = out
-    return out
+    return {"ksc": ksc, "lam": lam, "schedule": schedule, "p2": records,
+            "validation": {"demo_seed": val_seed, **runs} if runs else None}
+
+
+def _prepare(s: "LibrarySettings", solver: SolverConfig) -> Preparation:
+    """The run's preparation (:meth:`LibraryAdaptation.prepare`): the test set's and, where P2 runs, the
+    validation set's ProMPs by rule P1 (2 draws, then 14 fits, in parallel), then rule P2's validation
+    reproductions (:func:`_choices`).  The context: ``{"models": the test set's (:func:`_model_stage`),
+    "choices": what :func:`choices` returns}``."""
+    keys = [settings_key(s.model_settings(), MODEL_KEYS)]
+    if any(_p2_needs(s).values()):
+        keys.append(_validation_key(s))
+    models = yield from _model_stage(keys)
+    ch = yield from _choices(s, solver, models[1] if len(models) > 1 else None)
+    return {"models": models[0], "choices": ch}
 
 
 class LibraryAdaptation(Experiment):
@@ -495,11 +590,16 @@ class LibraryAdaptation(Experiment):
     def n_trials(self, settings: LibrarySettings) -> int:
         return len(OBJECTS) * settings.trials
 
+    def prepare(self, settings: LibrarySettings, solver: SolverConfig) -> Preparation:
+        """Rules P1 and P2 once per run (:func:`_prepare`): the trials take the ProMPs and choices from it."""
+        return _prepare(settings, solver)
+
     # ------------------------------------------------------------------ trial
-    def trial(self, index: int, seed: int, settings: LibrarySettings, solver: SolverConfig) -> dict[str, Any]:
+    def trial(self, index: int, seed: int, settings: LibrarySettings, solver: SolverConfig,
+              context: Mapping[str, Any] | None = None) -> dict[str, Any]:
         obj = OBJECTS[index // settings.trials]
-        ch = choices(settings, solver)
-        m = _models(settings_key(settings.model_settings(), MODEL_KEYS))
+        ch = choices(settings, solver) if context is None else context["choices"]
+        m = _models(settings_key(settings.model_settings(), MODEL_KEYS)) if context is None else _live(context["models"])
         rng = np.random.default_rng(seed)
         goal = scen.sample_goal(obj, rng)
         sc = _Scene(m, obj, goal, settings, ch["ksc"])
