@@ -27,7 +27,7 @@ The preparation stage.  An experiment may declare work that all trials of a
 plan share (:meth:`Experiment.prepare <comparisons.experiment.Experiment.prepare>`:
 rule P1's cross-validation and rule P2's validation reproductions,
 docs/protocol.md): a generator that yields batches of independent
-:class:`~comparisons.experiment.Call`\ s and returns a *context*.  Before any
+:class:`~comparisons.experiment.Call` objects and returns a *context*.  Before any
 trial, the runner drives the preparation of every plan of the run (one per
 demonstration seed with ``--seeds``, one per value in a sensitivity sweep)
 side by side: each round gathers the current batch of every plan, runs calls
@@ -529,7 +529,8 @@ def execute(plan: Plan | SeedsPlan, *, out: Path | None = None, json_path: Path 
     done, seconds, prep = _run_jobs(plan.name, plan_groups(plan), workers=workers, executor=executor,
                                     address=address, partial=partial, settings_json=plan_settings_json(plan),
                                     progress=progress)
-    result, report, plots, trial_time = assemble(plan, done, seconds)
+    with blas_threads(1):  # a summary that fits a model fits it as a trial does (wbc.blas), whoever calls
+        result, report, plots, trial_time = assemble(plan, done, seconds)
     result["timing"] = _timing(time.perf_counter() - t0, trial_time, workers, executor, address, prep)
     if out is not None:
         _write_results(plan.experiment, plan.name, _first(plan).settings, result, report, out, plots=plots)

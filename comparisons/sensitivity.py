@@ -57,6 +57,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from wbc.blas import blas_threads
 from wbc.config import SolverConfig
 from wbc.errors import ConfigError
 
@@ -350,7 +351,8 @@ def execute_sensitivity(plan: SensitivityPlan, *, out: Path | None = None, json_
         for j, (v, p) in enumerate(zip(sw.values, sw.plans)):
             mine = {k[2] if len(k) == 3 else k[2:]: r for k, r in done.items() if k[:2] == (i, j)}
             secs = {k[2] if len(k) == 3 else k[2:]: s for k, s in seconds.items() if k[:2] == (i, j)}
-            result, _, _, t = assemble(p, mine, secs)
+            with blas_threads(1):  # as comparisons.runner.execute summarizes
+                result, _, _, t = assemble(p, mine, secs)
             entries.append({"value": v, "default": j == sw.default,
                             "figures": headline_figures(result["figures"], plan.headline)})
             times.append(t)

@@ -91,7 +91,7 @@ from wbc.promp import ProMP
 from wbc.solvers import make_solver
 
 from ..demos import planar_tracking as scen
-from ..experiment import Experiment, fmt_ms, mean_std, pyplot
+from ..experiment import Call, Experiment, Preparation, fmt_ms, mean_std, pyplot, run_preparation
 from ..settings import PlantKind, Settings, ShrinkageTarget
 from .common import (Rollout, fit_promp, headline, paired_difference, policy, reproduce, robot_limits,
                      robust_gains, settings_key)
@@ -318,7 +318,9 @@ _CHOICES: dict[tuple, dict[str, Any]] = {}
 
 def choices(settings: TrackingSettings, solver: SolverConfig) -> dict[str, Any]:
     """Rule P2's controller parameters for these settings and solver, cached per process:
-    ``{"values": {"ksc_fraction", "drift_ksc_fraction", "damped_lambda"}, "records": [p2_choice …]}``.
+    ``{"values": {"ksc_fraction", "drift_ksc_fraction", "damped_lambda"}, "records": [p2_choice …]}``
+    (computed here one reproduction after another; the runner's preparation stage, :meth:`Tracking.prepare`,
+    runs the same reproductions in parallel: :func:`_choices`).
 
     Validation (docs/protocol.md): the ProMPs of the validation demonstration set (:func:`_models`,
     ``"validation"``) and ``validation_rollouts`` reproductions whose draws (:func:`draws`) come from
@@ -336,24 +338,58 @@ def choices(settings: TrackingSettings, solver: SolverConfig) -> dict[str, Any]:
       goes to the larger λ.
     """
     ck = (settings, json.dumps(solver.as_dict(), sort_keys=True, default=str))
-    if ck in _CHOICES:
-        return _CHOICES[ck]
+    if ck not in _CHOICES:
+        _CHOICES[ck] = run_preparation(_choices(settings, solver))
+    return _CHOICES[ck]
+
+
+@lru_cache(maxsize=4)
+def _validation_draws(settings: TrackingSettings) -> list[tuple[int, np.ndarray, np.ndarray]]:
+    """The ``validation_rollouts`` draws of rule P2 (:func:`draws` on the validation joint ProMP, from
+    ``validation_draws(demo_seed, 0)``), once per process."""
+    vm = _models(settings_key(settings, MODEL_KEYS), "validation")
+    rng = validation_draws(settings.demo_seed, 0)
+    return [draws(vm["joint"], rng, settings.drift_std) for _ in range(settings.validation_rollouts)]
+
+
+def _validation_run(settings: TrackingSettings, solver: SolverConfig, what: str, candidate: Any, i: int) -> Any:
+    """Validation reproduction ``i`` of one P2 candidate (a preparation call), on the validation set's ProMPs:
+
+    * ``what = "ours"``: K^SC fraction ``candidate`` (None: plain), sampled, via-point a / b alternately;
+    * ``"damped"``: ``candidate = (λ, ours' K^SC)``, the damped backend, mean command, via a / b alternately;
+    * ``"drift"``: K^SC fraction ``candidate``, sampled, from the drawn start offset.
+
+    Returns the via-point distance (cm; inf for a run that failed), or for ``"drift"`` the run's
+    :func:`rollout_figures` (a failed run outside the band and without a distance)."""
+    cs, y0, off = _validation_draws(settings)[i]
+    exp = Tracking()
+    if what == "drift":
+        vm = _models(settings_key(settings, MODEL_KEYS), "validation")
+        vgrid = np.arange(0.0, vm["ee"].duration + 1e-9, settings.record_dt)
+        r = exp._run(settings, solver.make(), ksc=candidate, via=None, y0=y0 + np.r_[off, np.zeros(7)],
+                     sample=True, seed=cs, which="validation")
+        f = rollout_figures(r.t, r.frames["ee"][:, :2], demo_statistics(vm, vgrid), vgrid, vm["ee"].duration)
+        # a run that broke a limit (ok False) scores as outside the band and infinitely far: it ranks last
+        return f if r.ok else {**f, "in_band": 0.0, "distance_cm": None}
+    via = VIAS[i % 2]
+    if what == "ours":
+        r = exp._run(settings, solver.make(), ksc=candidate, via=via, y0=y0, sample=True, seed=cs,
+                     which="validation")
+    else:
+        lam, ksc = candidate
+        r = exp._run(settings, make_solver("damped", lam=lam), ksc=ksc, via=via, y0=y0, sample=False, seed=cs,
+                     which="validation")
+    return _via_distance(r.t, r.frames["ee"][:, :2], via) if r.ok else math.inf
+
+
+def _choices(settings: TrackingSettings, solver: SolverConfig) -> Preparation:
+    """:func:`choices` as preparation batches: ours' and the drift arm's K^SC candidates together (one call
+    per candidate and validation reproduction), then, with ours' K^SC, λ's."""
     values: dict[str, Any] = {}
     records: list[dict[str, Any]] = []
     n = settings.validation_rollouts
     data = (f"{n} validation reproductions on the validation demonstration set (validation_demo_seed"
             f"({settings.demo_seed}, 0)), draws from validation_sequence({settings.demo_seed}, 0)")
-    exp = Tracking()
-    key = settings_key(settings, MODEL_KEYS)
-    lazy: dict[str, Any] = {}
-
-    def validation() -> tuple[dict[str, Any], list[tuple[int, np.ndarray, np.ndarray]]]:
-        """The validation models and draws, built at the first rule that needs them."""
-        if not lazy:
-            lazy["m"] = _models(key, "validation")
-            rng = validation_draws(settings.demo_seed, 0)
-            lazy["draws"] = [draws(lazy["m"]["joint"], rng, settings.drift_std) for _ in range(n)]
-        return lazy["m"], lazy["draws"]
 
     def fixed(name: str) -> Any:
         v = getattr(settings, name)
@@ -363,64 +399,57 @@ def choices(settings: TrackingSettings, solver: SolverConfig) -> dict[str, Any]:
             return FIXED[name], 'protocol = "fixed": today\'s value'
         return None, None
 
-    def via_scores(make_solver_, ksc: float | None, sample: bool) -> dict[str, float]:
-        d = []
-        for i, (cs, y0, _) in enumerate(validation()[1]):
-            via = VIAS[i % 2]
-            r = exp._run(settings, make_solver_(), ksc=ksc, via=via, y0=y0, sample=sample, seed=cs,
-                         which="validation")
-            d.append(_via_distance(r.t, r.frames["ee"][:, :2], via) if r.ok else math.inf)
+    def calls(what: str, grid: Sequence[Any]) -> list[Call]:
+        return [Call(_validation_run, (settings, solver, what, g, i)) for g in grid for i in range(n)]
+
+    def via_score(d: Sequence[float]) -> dict[str, float]:
         d = np.asarray(d)
         return {"within_1cm": float(np.mean(d < 1.0)),
                 "via_cm": float(np.mean(d)) if np.isfinite(d).all() else math.inf}
 
+    ours, ours_why = fixed("ksc_fraction")
+    drift, drift_why = fixed("drift_ksc_fraction")
+    ours_grid = ["off", *P2_KSC] if ours is None else []
+    drift_grid = list(P2_KSC) if drift is None else []
+    batch = calls("ours", [_ksc(g) for g in ours_grid]) + calls("drift", drift_grid)
+    done = (yield batch) if batch else []
     # K^SC of ours
-    v, why = fixed("ksc_fraction")
-    if v is None:
-        grid = ["off", *P2_KSC]
-        scores = [via_scores(solver.make, _ksc(g), True) for g in grid]
+    if ours is None:
+        grid = ours_grid
+        scores = [via_score(done[j * n:(j + 1) * n]) for j in range(len(grid))]
         best = max(range(len(grid)), key=lambda j: (scores[j]["within_1cm"], -scores[j]["via_cm"], -j))
-        v = grid[best]
-        records.append(p2_choice("K^SC fraction, ours (reproduce, via-points)", grid, _shown_scores(scores), v,
+        ours = grid[best]
+        records.append(p2_choice("K^SC fraction, ours (reproduce, via-points)", grid, _shown_scores(scores), ours,
                                  "highest rate within 1 cm of the via-point, then lowest mean distance; tie → off",
                                  data + "; sampled, via a / b alternately"))
     else:
-        records.append(p2_choice("K^SC fraction, ours (reproduce, via-points)", [v], ["–"], v, why, "–"))
-    values["ksc_fraction"] = v
+        records.append(p2_choice("K^SC fraction, ours (reproduce, via-points)", [ours], ["–"], ours, ours_why, "–"))
+    values["ksc_fraction"] = ours
     # K^SC of the drift cases' robust arm
-    v, why = fixed("drift_ksc_fraction")
-    if v is None:
-        grid = list(P2_KSC)
+    if drift is None:
+        grid = drift_grid
+        rest = done[len(ours_grid) * n:]
         scores = []
-        vm, val = validation()
-        vgrid = np.arange(0.0, vm["ee"].duration + 1e-9, settings.record_dt)
-        vdemo = demo_statistics(vm, vgrid)
-        for g in grid:
-            figs = []
-            for cs, y0, off in val:
-                r = exp._run(settings, solver.make(), ksc=g, via=None, y0=y0 + np.r_[off, np.zeros(7)],
-                             sample=True, seed=cs, which="validation")
-                f = rollout_figures(r.t, r.frames["ee"][:, :2], vdemo, vgrid, vm["ee"].duration)
-                # a run that broke a limit (ok False) scores as outside the band and infinitely far: it ranks last
-                figs.append(f if r.ok else {**f, "in_band": 0.0, "distance_cm": None})
+        for j in range(len(grid)):
+            figs = rest[j * n:(j + 1) * n]
             dist = [f["distance_cm"] for f in figs]
             scores.append({"in_band": float(np.mean([f["in_band"] for f in figs])),
                            "distance_cm": math.inf if None in dist else float(np.mean(dist))})
         best = max(range(len(grid)), key=lambda j: (scores[j]["in_band"], -scores[j]["distance_cm"], -j))
-        v = grid[best]
-        records.append(p2_choice("K^SC fraction, drift (robust arm)", grid, _shown_scores(scores), v,
+        drift = grid[best]
+        records.append(p2_choice("K^SC fraction, drift (robust arm)", grid, _shown_scores(scores), drift,
                                  "highest mean fraction in the demonstrated 2σ band, then lowest mean distance "
                                  "from the demonstrated mean; off is the other arm, not a candidate",
                                  data + f"; sampled, start offset N(0, {settings.drift_std}²) rad per joint"))
     else:
-        records.append(p2_choice("K^SC fraction, drift (robust arm)", [v], ["–"], v, why, "–"))
-    values["drift_ksc_fraction"] = v
+        records.append(p2_choice("K^SC fraction, drift (robust arm)", [drift], ["–"], drift, drift_why, "–"))
+    values["drift_ksc_fraction"] = drift
     # λ of the damped baseline, with ours' tasks and gains
     v, why = fixed("damped_lambda")
     if v is None:
         grid = list(P2_LAMBDAS)
-        scores = [via_scores(lambda lam=lam: make_solver("damped", lam=lam), _ksc(values["ksc_fraction"]), False)
-                  for lam in grid]
+        done = yield calls("damped", [(lam, _ksc(values["ksc_fraction"])) for lam in grid])
+        scores = [via_score(done[j * n:(j + 1) * n]) for j in range(len(grid))]
         best = max(range(len(grid)), key=lambda j: (scores[j]["within_1cm"], -scores[j]["via_cm"], j))
         v = grid[best]
         records.append(p2_choice("λ of damped", [f"{g:.3g}" for g in grid], _shown_scores(scores), f"{v:.3g}",
@@ -429,8 +458,7 @@ def choices(settings: TrackingSettings, solver: SolverConfig) -> dict[str, Any]:
     else:
         records.append(p2_choice("λ of damped", [v], ["–"], v, why, "–"))
     values["damped_lambda"] = float(v)
-    _CHOICES[ck] = {"values": values, "records": records}
-    return _CHOICES[ck]
+    return {"values": values, "records": records}
 
 
 def _shown_scores(scores: Sequence[Mapping[str, float]]) -> list[dict[str, float | None]]:
@@ -482,8 +510,14 @@ class Tracking(Experiment):
                          qd0=np.asarray(y0[nv:], dtype=float), every=max(1, int(round(settings.record_dt / dt))),
                          probe=probe)
 
-    def trial(self, index: int, seed: int, settings: TrackingSettings, solver: SolverConfig) -> dict[str, Any]:
-        ch = choices(settings, solver)
+    def prepare(self, settings: TrackingSettings, solver: SolverConfig) -> Preparation:
+        """Rule P2's validation reproductions once per run, in parallel (:func:`_choices`); the context is what
+        :func:`choices` returns."""
+        return _choices(settings, solver)
+
+    def trial(self, index: int, seed: int, settings: TrackingSettings, solver: SolverConfig,
+              context: Mapping[str, Any] | None = None) -> dict[str, Any]:
+        ch = choices(settings, solver) if context is None else context
         if index == settings.trials:
             return {**self._mean_trial(settings, solver, ch["values"]), "protocol": ch}
         m = _models(settings_key(settings, MODEL_KEYS))

@@ -123,7 +123,8 @@ def test_a_local_ray_gives_the_json_of_the_process_pool_to_the_bit(monkeypatch, 
     once in a pool of two processes, once as tasks of a local Ray of two CPUs.  Then, on the same Ray (one
     ``cluster.session``, as ``wbc compare all --executor ray`` holds one), the command line's
     ``wbc compare all --seeds 2`` and ``wbc compare all --sensitivity --seeds 2`` over the tiny experiments
-    (tests/comparisons/seedy.py, sweepy.py): every JSON file equals the process pool's, timing aside."""
+    (tests/comparisons/seedy.py, sweepy.py, and prepy.py with its preparation stage, whose calls then run as
+    Ray tasks): every JSON file equals the process pool's, timing aside."""
     ray = pytest.importorskip("ray")
     from comparisons.cluster import session
 
@@ -131,7 +132,7 @@ def test_a_local_ray_gives_the_json_of_the_process_pool_to_the_bit(monkeypatch, 
     kw = dict(seeds=2, smoke=True, overrides=coarse, workers=2, progress=False)
     pool = run_experiment("data-efficiency", **kw)
     tiny = {"seedy": ("tests.comparisons.seedy", "Seedy"), "seedy-trials": ("tests.comparisons.seedy", "SeedyTrials"),
-            "sweepy": ("tests.comparisons.sweepy", "Sweepy")}
+            "sweepy": ("tests.comparisons.sweepy", "Sweepy"), "prepy": ("tests.comparisons.prepy", "Prepy")}
     commands = {"all": ["compare", "all", "--seeds", "2", "--workers", "2"],
                 "sweeps": ["compare", "all", "--sensitivity", "--seeds", "2", "--workers", "2"]}
 
@@ -153,8 +154,8 @@ def test_a_local_ray_gives_the_json_of_the_process_pool_to_the_bit(monkeypatch, 
     assert de_ray["timing"]["executor"] == "ray"
     assert without_timing(de_ray) == without_timing(pool)
     assert pool["seeds"][0]["figures"] != pool["seeds"][1]["figures"]
-    assert set(by_pool) == {"all/seedy.json", "all/seedy-trials.json", "all/sweepy.json",
-                            "sweeps/sweepy.sensitivity.json"}
+    assert set(by_pool) == {"all/seedy.json", "all/seedy-trials.json", "all/sweepy.json", "all/prepy.json",
+                            "sweeps/sweepy.sensitivity.json", "sweeps/prepy.sensitivity.json"}
     assert on_ray == by_pool
     assert json.loads(on_ray["sweeps/sweepy.sensitivity.json"])["sensitivity"]["gain"][1]["default"]
 
