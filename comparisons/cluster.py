@@ -9,7 +9,10 @@ after it; with ``address`` (``"auto"``, or ``HOST:PORT`` of a head started by
 every node needs this package installed in the same version, at the same
 Python.  Each trial is one task of one CPU running the very function a
 process-pool worker runs (:func:`comparisons.runner._run_trial`) on the same
-arguments, so the results are the same to the bit; they are yielded as they
+arguments, so the results are the same to the bit; so is each call of an
+experiment's preparation stage (:func:`comparisons.runner._run_call`, the
+runner's :func:`~comparisons.runner.prepare_plans`), on the same Ray as the
+run's trials.  Results are yielded as they
 finish, and when the caller stops early (interrupted, failed) the tasks
 still pending are cancelled.  A failing trial raises its own exception
 again (not Ray's wrapper), as the process pool does.  Several runs in a row (``wbc compare all``, a

@@ -152,3 +152,17 @@ def test_the_sensitivity_sweep_names_settings_fields_whose_values_are_accepted()
     for field, values in la.LibraryAdaptation.sensitivity.items():
         for v in values:
             assert getattr(s.replace({field: v}), field) == v
+
+
+def test_rules_p1_and_p2_run_once_in_the_preparation_stage_and_two_workers_give_the_serial_json(small):
+    """The small run (serial) against the same on two worker processes: the preparation stage runs P1's two
+    draws (test and validation sets) and 14 fits, then P2's K^SC reproductions (2 candidates × 3 goals) and λ's
+    and the schedule's together (2 × 3), 28 calls once each; the JSON and the report (its Protocol section
+    printing the same records) are identical, timing aside."""
+    result, _, report = small
+    par = run_experiment("library-adaptation", smoke=True, workers=2, overrides=SMALL, progress=False)
+    assert result["timing"]["prepare_calls"] == par["timing"]["prepare_calls"] == 2 + 14 + 2 * 3 + 2 * 3
+    drop = ("timing", "report", "figures_files")
+    assert (json.dumps({k: v for k, v in par.items() if k not in drop}, sort_keys=True)
+            == json.dumps({k: v for k, v in result.items() if k not in drop}, sort_keys=True))
+    assert par["report"] == result["report"] and "## Protocol" in par["report"]
