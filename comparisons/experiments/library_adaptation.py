@@ -175,9 +175,14 @@ class ScheduledTask(ConstraintTask):
 PRIMITIVES = (*(f"{o}/{k}" for o in OBJECTS for k in ("joint", "ee")), "avoid/joint")
 
 
+#: The settings a demonstration set is drawn from (a sweep of the ProMP settings draws it once).
+DEMO_KEYS = ("demo_seed", "demos", "posture_ramp", "demonstrations")
+
+
 def _demonstrations(key: tuple) -> dict[str, tuple[Any, Any]]:
-    """The training demonstrations of the settings in ``key``: ``{primitive: (times, values)}`` in
-    :data:`PRIMITIVES` order, drawn from one generator seeded with ``demo_seed`` (a preparation call)."""
+    """The training demonstrations of the settings in ``key`` (:data:`DEMO_KEYS` at least):
+    ``{primitive: (times, values)}`` in :data:`PRIMITIVES` order, drawn from one generator seeded with
+    ``demo_seed`` (a preparation call)."""
     s = dict(key)
     robot = robots.load("kuka_iiwa")
     rng = np.random.default_rng(s["demo_seed"])
@@ -218,7 +223,7 @@ def _model_stage(keys: Sequence[tuple]) -> Preparation:
     """The ProMPs of the demonstration sets of ``keys``, as preparation batches: every set drawn (one call
     each), then every primitive of every set chosen by rule P1 and fitted (one call each).  Returns per key
     ``{"key", "chosen": {primitive: settings}, "promps": {primitive: ProMP}}`` (:func:`_live` makes it usable)."""
-    sets = yield [Call(_demonstrations, (k,)) for k in keys]
+    sets = yield [Call(_demonstrations, (tuple((n, v) for n, v in k if n in DEMO_KEYS),)) for k in keys]
     fits = yield [Call(_fit, (k, name, *demos[name])) for k, demos in zip(keys, sets) for name in PRIMITIVES]
     out = []
     for i, k in enumerate(keys):
