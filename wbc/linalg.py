@@ -55,13 +55,15 @@ def psd_sqrt(C: np.ndarray) -> np.ndarray:
 
 
 def psd_clip(C: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``(V max(Λ, 0) Vᵀ, Λ)`` for a symmetric ``C = V Λ Vᵀ`` (not symmetrized here).
+    """``(V max(Λ, 0) Vᵀ, Λ)`` for a symmetric ``C = V Λ Vᵀ`` (``C`` not symmetrized here; the result
+    exactly symmetric: a product ``(V Λ) Vᵀ`` is symmetric only to rounding, and which entries differ
+    depends on the BLAS and the CPU).
 
     Always rebuilt from the eigen-decomposition, so the result is PSD to
     rounding even where ``C`` was; ``Λ`` (ascending) tells how much was clipped.
     """
     w, V = np.linalg.eigh(C)
-    return (V * np.clip(w, 0, None)) @ V.T, w
+    return sym((V * np.clip(w, 0, None)) @ V.T), w
 
 
 def psd_part(C: np.ndarray) -> np.ndarray:
@@ -71,7 +73,7 @@ def psd_part(C: np.ndarray) -> np.ndarray:
     w, V = np.linalg.eigh(S)
     if w[0] >= 0:
         return S
-    return (V * np.clip(w, 0, None)) @ V.T
+    return sym((V * np.clip(w, 0, None)) @ V.T)
 
 
 def pinv_psd(C: np.ndarray, rcond: float) -> np.ndarray:

@@ -152,6 +152,23 @@ def test_gains_are_a_table_lookup(p):
     np.testing.assert_allclose(ctrl.acceleration(0.314, ctrl.ref_mean[31]), K @ ctrl.ref_mean[31] + k)
 
 
+@pytest.mark.parametrize("seed", range(20))
+def test_psd_clip_and_the_noise_grid_are_exactly_symmetric(p, seed):
+    """A covariance is symmetric to the bit: ``(V Λ) Vᵀ`` is symmetric only to rounding, and which entries
+    differ depends on the BLAS and the CPU (on an AMD EPYC a task's Σ came out 1.4e-17 apart from its
+    policy's transposed entry, where an Intel Xeon gave equal ones)."""
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(2, 12))
+    X = rng.standard_normal((n, n))
+    C = sym(X @ X.T - rng.uniform(0, 2) * np.eye(n))  # indefinite when the shift is large enough
+    R, w = psd_clip(C)
+    np.testing.assert_array_equal(R, R.T)
+    assert np.linalg.eigvalsh(R).min() >= -1e-12 * np.abs(R).max()
+    if seed == 0:
+        Su = p.controller(1e-2).Sigma_u
+        np.testing.assert_array_equal(Su, np.swapaxes(Su, 1, 2))
+
+
 def test_plant_matrices():
     A, B = discrete_plant(0.1, 2)
     x, v, a = np.array([1.0, 2.0]), np.array([0.5, -1.0]), np.array([3.0, 4.0])
