@@ -111,6 +111,10 @@ def verified_optimum(
     # active inequalities (general): KKT on the null space of the equalities and active limits
     active = active_rows(limits, x)
     A_all = E if active is None else (active if E is None else np.concatenate([E, active]))
+    step = _kkt_certificate(H, A_all, g, 0 if E is None else E.shape[0], gscale, OPTIMALITY_RTOL * xmax)
+    if step is not None:
+        info["optimality_step"] = step
+        return x
     U, sv, Vt = np.linalg.svd(A_all, full_matrices=True)
     rank = int((sv > 1e-10 * max(float(sv[0]) if sv.size else 0.0, np.finfo(float).tiny)).sum())
     Z = Vt[rank:].T
@@ -130,6 +134,44 @@ def verified_optimum(
         mu = -(U[:, :rank] @ ((Vt[:rank] @ g) / sv[:rank]))
         _check_multipliers(backend, info["status"], mu[0 if E is None else E.shape[0]:], gscale, "limit")
     return x
+
+
+def _kkt_certificate(H: np.ndarray, A: np.ndarray, g: np.ndarray, n_eq: int, gscale: float,
+                     tol: float) -> float | None:
+    """The Newton step on the active set if one KKT solve certifies ``x`` optimal, else None.
+
+    Solves ``[H Aᵀ; A 0] [δ; ν] = [g; 0]`` (``A`` the equalities then the active limits, ``g = H x + f``):
+    ``δ = Z (Zᵀ H Z)⁻¹ Zᵀ g`` is the Newton step on the null space ``Z`` of ``A`` — the quantity the
+    decomposition below measures — and ``μ = −ν`` multipliers with ``g + Aᵀ μ = H δ``.  ``|δ|∞ ≤ tol``
+    with the limits' ``μ ≥ −1e-6 gscale`` is the KKT certificate of a convex QP (any such ``μ`` will do, so
+    it holds where the multipliers are not unique); a solve that is singular, inexact or does not certify
+    returns None and the decomposition decides (one ``(n + k)²`` solve instead of an SVD and an
+    eigen-decomposition: the active-set case of every step of a QP with active limits).
+    """
+    n, k = H.shape[0], A.shape[0]
+    if k >= n:
+        return None
+    K = np.zeros((n + k, n + k))
+    K[:n, :n] = H
+    K[:n, n:] = A.T
+    K[n:, :n] = A
+    rhs = np.zeros(n + k)
+    rhs[:n] = g
+    try:
+        z = np.linalg.solve(K, rhs)
+    except np.linalg.LinAlgError:
+        return None
+    delta = z[:n]
+    err = float(np.abs(delta).max())
+    if not err <= tol:  # also NaN
+        return None
+    r = K @ z - rhs  # a backward-stable solve leaves a small residual; a near-singular K need not
+    if float(np.abs(r).max()) > 1e-9 * (gscale + float(np.abs(K).max()) * float(np.abs(z).max())):
+        return None
+    mu = -z[n + n_eq:]
+    if mu.size and float(mu.min()) < -1e-6 * gscale:
+        return None
+    return err
 
 
 def _check_stationary(backend: str, status: str, err: float, kappa: float, tol: float) -> None:
