@@ -72,6 +72,7 @@ def _same(a, b):
     assert np.array_equal(a.result.cov, b.result.cov)
     assert np.array_equal(a.prior.mean, b.prior.mean) and np.array_equal(a.prior.cov, b.prior.cov)
     assert [c.name for c in a.constraints] == [c.name for c in b.constraints]
+    assert [c.hard for c in a.constraints] == [c.hard for c in b.constraints]
     for c, d in zip(a.constraints, b.constraints):
         assert np.array_equal(c.A, d.A) and np.array_equal(c.b, d.b) and np.array_equal(c.cov, d.cov)
     assert [x.as_dict() for x in a.result.diagnostics] == [x.as_dict() for x in b.result.diagnostics]
@@ -89,6 +90,22 @@ def test_planned_step_equals_general_path(robot, solver, limits):
     assert ctrl.plan.all_compiled
     for q, qd, t in _states(robot, 6, 1):
         _same(*_planned_and_general(ctrl, q, qd, t))
+
+
+@pytest.mark.parametrize("solver", BACKENDS, ids=[b[0] for b in BACKENDS])
+def test_a_hard_pd_task_is_hard_on_the_plan(solver):
+    """A PD task with ``cov = 0`` under a soft one: the plan knows it is hard when it is built (the step
+    then does not ask its covariance), and the step equals the general path's."""
+    robot = robots.load("planar_two_arm")
+    q0 = _nominal(robot)
+    hard = ExpertPDTask(robot, "hip", target=robot.frame_position(q0, "hip")[:1] + 0.02, kp=50.0, cov=0.0,
+                        coords="x", name="hip_hard")
+    ctrl = _controller(robot, solver, False, extra=(hard,))
+    assert ctrl.plan.all_compiled
+    for q, qd, t in _states(robot, 4, 3):
+        a, b = _planned_and_general(ctrl, q, qd, t)
+        _same(a, b)
+        assert [c.hard for c in a.constraints] == [False, False, False, True]
 
 
 def test_function_task_and_timed_target_take_the_general_path_inside_the_plan(robot):

@@ -206,6 +206,8 @@ class Plan:
             self._entries.append((k, self.frames.index(law.frame), law.rows, i0, i1, task.name, cov))
             i0 = i1
         self._Js: list[Any] = [None] * len(self._entries)
+        # SoftConstraint.hard of a constant covariance, known here (None: read when asked, the cov changes)
+        self._hard = [None if e[6] is None else not e[6].any() for e in self._entries]
         self._general = [(k, t) for k, (t, c) in enumerate(zip(self.tasks, self.compiled)) if not c]
         self._ntasks = len(self.tasks)
         #: whether any part takes the compiled route (else the controller goes the general path whole)
@@ -265,9 +267,10 @@ class Plan:
             if prior.dim != self.nv:
                 return None  # the general path names the mismatch
         out: list[Any] = [None] * self._ntasks
+        hard = self._hard
         for j, (k, _, _, i0, i1, name, cov) in enumerate(entries):
             c = out[k] = _new(SoftConstraint)
-            c.A, c.b, c.cov, c.name, c._hard = Js[j], B[i0:i1], cov, name, None
+            c.A, c.b, c.cov, c.name, c._hard = Js[j], B[i0:i1], cov, name, hard[j]
         for j, fn in self._timed_cov:
             out[entries[j][0]].cov = fn(t)
         inactive = False

@@ -35,7 +35,7 @@ def verified_optimum(
     H: np.ndarray,
     f: np.ndarray,
     E: np.ndarray | None,
-    cov: np.ndarray,
+    newton: Callable[[np.ndarray], np.ndarray],
     limits: Limits,
     info: dict[str, Any],
     backend: str,
@@ -47,7 +47,7 @@ def verified_optimum(
     ``zero_tol``) or stop early (proxqp) and still report "optimal".  The
     gradient ``g = H x + f`` is tiny along such a direction, so it is
     measured by the Newton step it implies.  Without active inequalities:
-    ``δ = Σ g`` with ``Σ`` the posterior covariance (``H⁻¹`` restricted to the
+    ``δ = Σ g = newton(g)`` with ``Σ`` the posterior covariance (``H⁻¹`` restricted to the
     null space of the equalities), ``x − δ`` the optimum to ``eps · cond(H)``;
     when ``|δ|∞ > OPTIMALITY_RTOL (1 + |x|∞)`` the closed form — the single-step
     conditioning of ``bayes`` with ``covariance="posterior"``, which works
@@ -70,7 +70,7 @@ def verified_optimum(
         (limits.h - limits.G @ x <= tol * (1.0 + float(np.abs(limits.h).max(initial=0.0)))).any()
     )
     if not (G_active or (at_lb is not None and at_lb.any()) or (at_ub is not None and at_ub.any())):
-        delta = cov @ (H @ x + f)
+        delta = newton(H @ x + f)
         err = float(np.abs(delta).max(initial=0.0))
         info["optimality_step"] = err
         if err <= OPTIMALITY_RTOL * xmax:

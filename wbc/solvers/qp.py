@@ -116,6 +116,7 @@ from .qp_backends import (
 )
 
 _dpotrf, _dtrtrs, _dpocon, _dlange = lapack.dpotrf, lapack.dtrtrs, lapack.dpocon, lapack.dlange
+_dpotrs, _dtrtri = lapack.dpotrs, lapack.dtrtri
 
 #: Factors of constant covariances, by the array's identity (issue 15): ``{id: (array, value)}``.
 _CONSTANT: dict[int, tuple[np.ndarray, Any]] = {}
@@ -299,7 +300,7 @@ class QPSolver(Solver):
         H = 0.5 * (H + H.T)
         # scale the objective to a unit largest Hessian diagonal: the iterative backends'
         # absolute tolerances then act as relative ones (the minimizer is unchanged)
-        w = 1.0 / float(np.max(np.diagonal(H)))
+        w = 1.0 / float(H.diagonal().max())
         data = QPData(H * w, f * w, E, e, limits.G, None, limits.h, limits.lb, limits.ub)
         x, status = self._backend.solve(data)
         failed = x is None or not np.isfinite(x).all() or data.violation(x) > FEAS_RTOL
@@ -317,15 +318,18 @@ class QPSolver(Solver):
                             self._compiled).mean
 
         # The covariance of the unconstrained posterior: H⁻¹ (the Hessian of Eq. 13 is the
-        # posterior precision); with equality rows, single-step conditioning on all tasks.
-        cov = None
+        # posterior precision), from H = L Lᵀ when it is read (the loop of a fixed base never reads it);
+        # with equality rows, or H numerically singular, single-step conditioning on all tasks.
+        cov: Any = None
+        newton: Any = None  # g ↦ Σ g, the optimality check's Newton step
         if E is None:
-            try:
-                cov = spd_inverse(H, "qp: the Hessian of Eq. 13", "")
-            except CovarianceError:  # numerically singular: fall back to the conditioning formula
-                cov = None
+            L, fail = _dpotrf(H, lower=1, clean=1)
+            if fail == 0:
+                cov = _LazyInverse(L, prior, constraints)
+                newton = _cho_step(L)
         if cov is None:
             cov = _stacked_posterior_cov(prior, constraints)
+            newton = cov.dot
         info: dict[str, Any] = {"backend": cfg["backend"], "status": status}
         if failed:
             info["fallback"] = "closed_form"
@@ -333,7 +337,7 @@ class QPSolver(Solver):
         elif limits_win:
             info["limits_win"] = True
         else:
-            x = verified_optimum(x, H, f, E, cov, limits, info, cfg["backend"],
+            x = verified_optimum(x, H, f, E, newton, limits, info, cfg["backend"],
                                  lambda: cascade(prior.mean, prior.cov, constraints, "posterior", np.inf, 1e-12,
                                                  self.name, self._compiled).mean)
         thr = cfg["cond_threshold"]
@@ -429,6 +433,28 @@ def _whiten(
     Ae = Ve.T @ c.A if Ve.shape[1] else None
     be = Ve.T @ c.b if Ve.shape[1] else None
     return Ab, Ae, be
+
+
+def _cho_step(L: np.ndarray) -> Any:
+    """``g ↦ H⁻¹ g`` from the Cholesky factor ``H = L Lᵀ``."""
+    return lambda g: _dpotrs(L, g, lower=1)[0]
+
+
+class _LazyInverse:
+    """``H⁻¹ = L⁻ᵀ L⁻¹`` from the factor ``H = L Lᵀ``, computed when the result's covariance is read
+    (:class:`~wbc.solvers.base.SolveResult` takes a callable); :func:`_stacked_posterior_cov` if the
+    triangular inverse fails."""
+
+    __slots__ = ("L", "prior", "constraints")
+
+    def __init__(self, L: np.ndarray, prior: Gaussian, constraints: Sequence[SoftConstraint]):
+        self.L, self.prior, self.constraints = L, prior, constraints
+
+    def __call__(self) -> np.ndarray:
+        Li, fail = _dtrtri(self.L, lower=1)
+        if fail != 0:  # pragma: no cover - dpotrf succeeded
+            return _stacked_posterior_cov(self.prior, self.constraints)
+        return Li.T @ Li
 
 
 def _stacked_posterior_cov(prior: Gaussian, constraints: Sequence[SoftConstraint]) -> np.ndarray:
