@@ -223,6 +223,8 @@ def limits_of(n: int, lb: ArrayLike | None = None, ub: ArrayLike | None = None, 
     """The per-step limits of a backend that accepts them: ``limits=`` or the keywords ``lb, ub, G, h``
     (not both), validated for ``n`` joints (:meth:`Limits.checked`)."""
     if limits is None:
+        if lb is None and ub is None and G is None and h is None:
+            return Limits.from_validated(n, None, None, None, None)  # nothing to check
         return Limits.checked(n, lb, ub, G, h)
     if not isinstance(limits, Limits):
         raise InputError(f"limits must be a wbc.Limits, got {type(limits).__name__}")
