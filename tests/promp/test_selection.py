@@ -6,7 +6,7 @@ from scipy.stats import multivariate_normal
 
 from wbc.errors import ConfigError, InputError, ShapeError
 from wbc.promp import GaussianBasis, ProMP
-from wbc.promp.selection import _score_points, cross_validate, log_likelihood, residual_variance
+from wbc.promp.selection import N_POINTS, _score_points, cross_validate, log_likelihood, residual_variance
 
 
 def _true_promp(n_basis: int = 8, d: int = 2, seed: int = 0) -> ProMP:
@@ -109,9 +109,10 @@ def test_bad_input_is_named():
 
 
 
-def _old_cross_validation_scores(times, demos, candidates, K):
+def _old_cross_validation_scores(times, demos, candidates, K, n_points=N_POINTS):
     """The implementation before the shared path, literally: per candidate and fold a ``ProMP.fit`` of the
-    training fold, its residual noise, and each held-out demonstration's ``log_likelihood``."""
+    training fold, its residual noise, and each held-out demonstration's ``log_likelihood`` (at
+    ``n_points`` scored phases)."""
     import warnings
 
     from wbc.promp import PriorWarning
@@ -129,7 +130,7 @@ def _old_cross_validation_scores(times, demos, candidates, K):
                                       float(cand.get("ridge", 1e-8)))
             for i in range(N):
                 if i % K == f:
-                    per[i] = log_likelihood(p, times[i], demos[i], noise)
+                    per[i] = log_likelihood(p, times[i], demos[i], noise, n_points)
         out.append(per)
     return out
 
@@ -169,26 +170,7 @@ def test_the_shared_computation_gives_the_old_scores(folds):
 
 def _old_scores_at(times, demos, candidates, K, n_points):
     """:func:`_old_cross_validation_scores` at ``n_points`` scored phases (the literal per-fold implementation)."""
-    import warnings
-
-    from wbc.promp import PriorWarning
-
-    N = len(demos)
-    out = []
-    for cand in candidates:
-        per = np.empty(N)
-        for f in range(K):
-            train = [i for i in range(N) if i % K != f]
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", PriorWarning)
-                p = ProMP.fit([times[i] for i in train], [demos[i] for i in train], **cand)
-            noise = residual_variance([times[i] for i in train], [demos[i] for i in train], p.basis,
-                                      float(cand.get("ridge", 1e-8)))
-            for i in range(N):
-                if i % K == f:
-                    per[i] = log_likelihood(p, times[i], demos[i], noise, n_points)
-        out.append(per)
-    return out
+    return _old_cross_validation_scores(times, demos, candidates, K, n_points)
 
 
 def _random_problem(rng, d, n_true, N, same_grid, noise, T=60):
