@@ -183,9 +183,13 @@ def test_calls_per_step_counts_python_and_builtin_calls():
 def test_icub_bayes_step_is_at_most_25_calls():
     """Issue 15's target: the planned iCub ``bayes`` step of ``wbc bench control`` (both hands over a posture
     prior), at most 25 function calls as cProfile counts them (23 when this test was written; the general
-    path takes 116)."""
+    path takes 116).  The count is the compiled route's: on the numpy kernel (no C compiler, or
+    ``WBC_KERNEL=numpy``) the step takes the general path and the test does not apply."""
     from comparisons.bench.control import calls_per_step, controller, nominal
+    from wbc.solvers import cascade
 
+    if cascade.KERNEL != "compiled":
+        pytest.skip("the compiled kernel is not in use here (not built, or WBC_KERNEL=numpy)")
     robot = robots.load("icub")
     ctrl = controller(robot, make_solver("bayes"))
     rng = np.random.default_rng(0)
