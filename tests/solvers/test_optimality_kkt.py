@@ -39,7 +39,7 @@ def test_the_certificate_measures_the_decomposition_s_newton_step(seed: int, n: 
     step = _kkt_certificate(H, A, g, k, np.inf, np.inf)  # every tolerance open: only the measure
     ref = float(np.abs(_newton_step_on_null_space(H, A, g)).max())
     assert step is not None
-    assert step == pytest.approx(ref, rel=1e-6 * 10.0 ** cond, abs=1e-12)
+    assert step == pytest.approx(ref, rel=1e-13 * 10.0 ** cond, abs=1e-14 * float(np.abs(g).max()))
 
 
 def test_the_certificate_declines_what_it_cannot_certify() -> None:
