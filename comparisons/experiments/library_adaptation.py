@@ -92,6 +92,12 @@ from wbc.solvers import make_solver
 
 from ..demos import iiwa_library as scen
 from ..demos import iiwa_library_authored
+from ..experiment import Call, Experiment, Preparation, fmt_ms, mean_std, pyplot, run_preparation
+from ..settings import PlantKind, Settings, ShrinkageTarget
+from .common import (fit_promp, headline, paired_difference, policy, reproduce, robot_limits, robust_gains,
+                     settings_key)
+from .protocol import (P1_N_BASIS, P1_SHRINKAGE, P1_TARGETS, choose_promp_settings, p1_grid, p2_choice,
+                       protocol_lines, validation_demo_seed, validation_draws)
 
 
 def scenario(demonstrations: str, obstacle: str = "path-midpoint") -> Any:
@@ -113,12 +119,7 @@ def scenario(demonstrations: str, obstacle: str = "path-midpoint") -> Any:
                               "demonstrations (demonstrations = \"authored\") have their own")
         return iiwa_library_authored
     return scen.GOALS_CLEAR if obstacle == "goals-clear" else scen
-from ..experiment import Call, Experiment, Preparation, fmt_ms, mean_std, pyplot, run_preparation
-from ..settings import PlantKind, Settings, ShrinkageTarget
-from .common import (fit_promp, headline, paired_difference, policy, reproduce, robot_limits, robust_gains,
-                     settings_key)
-from .protocol import (P1_N_BASIS, P1_SHRINKAGE, P1_TARGETS, choose_promp_settings, p1_grid, p2_choice,
-                       protocol_lines, validation_demo_seed, validation_draws)
+
 
 OBJECTS = ("bottle", "peg", "button")
 PAPER = {
@@ -247,7 +248,7 @@ def _model_stage(keys: Sequence[tuple]) -> Preparation:
     return out
 
 
-#: The models in use in this process (:func:`_live`), by :func:`_tag`, the most recent last.
+#: The models in use in this process (:func:`_live`), by their key and chosen settings (as JSON), the most recent last.
 _LIVE: dict[str, dict[str, Any]] = {}
 
 
