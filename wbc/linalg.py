@@ -12,6 +12,7 @@ first; cut-offs are relative to the largest eigenvalue unless said otherwise.
 :func:`pinv_psd`           ``C⁺`` by eigenvalues, those at or below ``rcond · λ_max`` dropped
 :func:`range_root`         ``L = V diag(√w)`` on the numerical range of ``C`` (``L Lᵀ = C`` there)
 :func:`spd_inverse`        ``C⁻¹ = L⁻ᵀ L⁻¹`` of a positive-definite ``C = L Lᵀ``
+:func:`inverse_from_cholesky` the same from ``L``
 :func:`spd_inverse_root`   ``R⁻ᵀ`` with ``R⁻ᵀ R⁻¹ = C⁻¹`` for ``C = R Rᵀ`` (a root of the inverse)
 =========================  =================================================================
 
@@ -122,6 +123,13 @@ def spd_inverse(C: np.ndarray, what: str, hint: str = "") -> np.ndarray:
     L, info = _dpotrf(C, lower=1, clean=1)
     if info != 0:
         raise CovarianceError(f"{what} is not positive definite" + (f"; {hint}" if hint else ""))
+    return inverse_from_cholesky(L, what, hint)
+
+
+def inverse_from_cholesky(L: np.ndarray, what: str, hint: str = "") -> np.ndarray:
+    """``C⁻¹ = L⁻ᵀ L⁻¹`` from the lower Cholesky factor ``C = L Lᵀ`` (LAPACK's ``dpotrf``, ``clean=1``):
+    :func:`spd_inverse`'s second half, for a caller that factored ``C`` already; :class:`CovarianceError`
+    naming ``what`` when ``L`` is singular."""
     Li, info = _dtrtri(L, lower=1)
     if info != 0:  # pragma: no cover - dpotrf succeeded
         raise CovarianceError(f"{what} is singular" + (f"; {hint}" if hint else ""))

@@ -88,7 +88,7 @@ from scipy.linalg import block_diag, lapack
 from ..constraints import SoftConstraint
 from ..errors import CovarianceError
 from ..gaussian import Gaussian, augment, condition, condition_augmented, task_scale
-from ..linalg import spd_inverse
+from ..linalg import inverse_from_cholesky, spd_inverse
 from ..problem import Limits
 from .base import (
     DEFAULT_COND_THRESHOLD,
@@ -116,7 +116,7 @@ from .qp_backends import (
 )
 
 _dpotrf, _dtrtrs, _dpocon, _dlange = lapack.dpotrf, lapack.dtrtrs, lapack.dpocon, lapack.dlange
-_dpotrs, _dtrtri = lapack.dpotrs, lapack.dtrtri
+_dpotrs = lapack.dpotrs
 
 #: Factors of constant covariances, by the array's identity (issue 15): ``{id: (array, value)}``.
 _CONSTANT: dict[int, tuple[np.ndarray, Any]] = {}
@@ -451,10 +451,10 @@ class _LazyInverse:
         self.L, self.prior, self.constraints = L, prior, constraints
 
     def __call__(self) -> np.ndarray:
-        Li, fail = _dtrtri(self.L, lower=1)
-        if fail != 0:  # pragma: no cover - dpotrf succeeded
+        try:
+            return inverse_from_cholesky(self.L, "qp: the Hessian of Eq. 13")
+        except CovarianceError:  # pragma: no cover - dpotrf succeeded
             return _stacked_posterior_cov(self.prior, self.constraints)
-        return Li.T @ Li
 
 
 def _stacked_posterior_cov(prior: Gaussian, constraints: Sequence[SoftConstraint]) -> np.ndarray:
