@@ -56,6 +56,7 @@ from dataclasses import dataclass
 import numpy as np
 import pybullet as pb
 
+from wbc import so3
 from wbc.errors import FileFormatError, InputError, UnknownNameError, WbcError
 from wbc.validation import as_vector
 
@@ -150,7 +151,7 @@ class LinkContact:
         a = as_vector(about, "about", 3)
         m = np.zeros(3)
         for p in self.points:
-            m += np.cross(p.position - a, p.force)
+            m += so3.cross(p.position - a, p.force)
         return m
 
 
@@ -270,7 +271,7 @@ class BulletWorld:
             R = _quat_matrix(quat)
             cw = R @ self._base_c  # root origin -> centre of mass, world
             w = R @ np.asarray(qd[3:6], float)
-            v = R @ np.asarray(qd[:3], float) + np.cross(w, cw)
+            v = R @ np.asarray(qd[:3], float) + so3.cross(w, cw)
             pos_b = np.asarray(q[:3], float) + cw
             quat_b = _quat_mul(quat, self._base_qin)
             pb.resetBasePositionAndOrientation(self.body, pos_b.tolist(), quat_b.tolist(), physicsClientId=c)
@@ -292,7 +293,7 @@ class BulletWorld:
             R = _quat_matrix(quat)
             cw = R @ self._base_c
             w = np.asarray(w)
-            v_origin = np.asarray(v) - np.cross(w, cw)
+            v_origin = np.asarray(v) - so3.cross(w, cw)
             q = np.concatenate([np.asarray(pos_b) - cw, quat, q])
             qd = np.concatenate([R.T @ v_origin, R.T @ w, qd])
         return q, qd

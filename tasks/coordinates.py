@@ -398,7 +398,7 @@ class FrameAxisCoordinates(Coordinates):
         a = robot.frame_rotation(q, self.frame)[:, self.axis]
         Jw = J[3:]
         w = Jw @ qd
-        return a, -_skew(a) @ Jw, np.cross(acc[3:], a) + np.cross(w, np.cross(w, a))
+        return a, -_skew(a) @ Jw, so3.cross(acc[3:], a) + so3.cross(w, so3.cross(w, a))
 
     def position(self, robot: RobotModel, q: np.ndarray) -> np.ndarray:
         return robot.frame_rotation(q, self.frame)[:, self.axis].copy()

@@ -51,6 +51,19 @@ def test_support_points_of_soles_and_a_hand():
     assert support_points([sole, hand], robot, q).shape == (4, 2)
 
 
+def test_support_corners_of_a_turned_and_tilted_sole_are_the_rotated_rectangle():
+    """Each corner is ``(p + R [±L/2, ±W/2, 0]ᵀ)`` projected on x, y, for a base yawed, pitched and rolled."""
+    robot = robots.load("icub", floating_base=True)
+    q = icub_standing_configuration(robot)
+    from wbc import so3
+    quat = so3.rotation_to_quaternion(so3.exp(np.array([0.2, -0.3, 0.9])))
+    q[3:7] = quat
+    sole = SurfaceContact("r_sole", mu=1.0, length=0.2, width=0.1)
+    p, R = robot.frame_position(q, "r_sole"), robot.frame_rotation(q, "r_sole")
+    ref = [(p + R @ np.array([sx * 0.1, sy * 0.05, 0.0]))[:2] for sx, sy in ((1, 1), (-1, 1), (-1, -1), (1, -1))]
+    np.testing.assert_allclose(support_points([sole], robot, q), np.array(ref), rtol=0, atol=1e-15)
+
+
 class CoMTrack(Observer):
     def __init__(self):
         self.com = []

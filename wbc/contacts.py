@@ -63,6 +63,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike
 
+from . import so3
 from .constraints import SoftConstraint
 from .errors import CovarianceError, InputError
 from .robot import RobotModel
@@ -76,7 +77,7 @@ def tangent_basis(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     a = np.array([1.0, 0.0, 0.0]) if abs(n[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
     t1 = a - (a @ n) * n
     t1 /= np.linalg.norm(t1)
-    return t1, np.cross(n, t1)
+    return t1, so3.cross(n, t1)
 
 
 def friction_pyramid(mu: float, facets: int) -> np.ndarray:

@@ -47,28 +47,31 @@ __all__ = ["SupportPolygonLimits", "convex_hull", "polygon_margin", "support_poi
 
 
 def support_points(contacts: Sequence[Contact], robot: RobotModel, q: np.ndarray) -> np.ndarray:
-    """(k, 2) ground projections (world x, y) of the active contacts: rectangle corners and points, m."""
-    pts: list[np.ndarray] = []
+    """(k, 2) ground projections (world x, y) of the active contacts: rectangle corners and points, m.
+
+    A rectangle's corner ``p + R [±L/2, ±W/2, 0]ᵀ`` keeps its x, y: ``p_x + R₀₀ x + R₀₁ y``, ``p_y + R₁₀ x + R₁₁ y``
+    (scalar arithmetic: four corners cost less than one small numpy product)."""
+    pts: list[list[float]] = []
     for c in contacts:
         if not c.active:
             continue
-        p = robot.frame_position(q, c.frame)
+        px, py = robot.frame_position(q, c.frame)[:2].tolist()
         if isinstance(c, SurfaceContact):
-            R = robot.frame_rotation(q, c.frame)
+            (r00, r01, _), (r10, r11, _) = robot.frame_rotation(q, c.frame)[:2].tolist()
             X, Y = c.length / 2.0, c.width / 2.0
-            for sx, sy in ((1, 1), (-1, 1), (-1, -1), (1, -1)):
-                pts.append((p + R @ np.array([sx * X, sy * Y, 0.0]))[:2])
+            for sx, sy in ((X, Y), (-X, Y), (-X, -Y), (X, -Y)):
+                pts.append([px + r00 * sx + r01 * sy, py + r10 * sx + r11 * sy])
         elif isinstance(c, PointContact):
-            pts.append(p[:2])
+            pts.append([px, py])
         else:
             raise InputError(f"support polygon: contact {c.name!r} is neither a point nor a surface contact")
-    return np.array(pts).reshape(-1, 2)
+    return np.array(pts, dtype=float).reshape(-1, 2)
 
 
 def convex_hull(points: np.ndarray) -> np.ndarray:
     """Vertices of the convex hull of 2-D ``points`` (k, 2), counter-clockwise (Andrew's monotone chain);
     collinear points dropped.  Fewer than three distinct points give the points themselves (a segment or a point)."""
-    pts = sorted(set(map(tuple, np.asarray(points, dtype=float))))
+    pts = sorted(set(map(tuple, np.asarray(points, dtype=float).reshape(-1, 2).tolist())))
     if len(pts) < 3:
         return np.array(pts, dtype=float).reshape(-1, 2)
 

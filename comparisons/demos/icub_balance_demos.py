@@ -68,6 +68,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from wbc import so3
 from wbc.contacts import tangent_basis
 from wbc.errors import InputError, UnknownNameError
 from wbc.robot import RobotModel
@@ -97,12 +98,12 @@ def _names(table: dict[str, np.ndarray], name: str, what: str) -> np.ndarray:
 
 def _rotate(v: np.ndarray, axis: np.ndarray, angle: float) -> np.ndarray:
     """Rodrigues: ``v`` rotated by ``angle`` (rad) about the unit ``axis``."""
-    return np.cos(angle) * v + np.sin(angle) * np.cross(axis, v) + (1 - np.cos(angle)) * (axis @ v) * axis
+    return np.cos(angle) * v + np.sin(angle) * so3.cross(axis, v) + (1 - np.cos(angle)) * (axis @ v) * axis
 
 
 def _tilt(n: np.ndarray, up: np.ndarray = UP) -> float:
     """Angle (rad) between the unit vectors ``n`` and ``up``."""
-    return float(np.arctan2(np.linalg.norm(np.cross(n, up)), n @ up))
+    return float(np.arctan2(np.linalg.norm(so3.cross(n, up)), n @ up))
 
 
 def _limited_rate(A: np.ndarray, b: np.ndarray, qd_post: np.ndarray, q: np.ndarray, mask: np.ndarray,
@@ -161,7 +162,7 @@ def track_flat_ramped(robot: RobotModel, frame: str, q0: np.ndarray, duration: f
         J = robot.frame_jacobian(q, frame)
         nz = robot.frame_rotation(q, frame)[:, 2]
         t1, t2 = tangent_basis(nz)
-        w = np.cross(n_ref(t - 1e-4), n_ref(t + 1e-4)) / 2e-4 + kr * np.cross(nz, n_ref(t))
+        w = so3.cross(n_ref(t - 1e-4), n_ref(t + 1e-4)) / 2e-4 + kr * so3.cross(nz, n_ref(t))
         xd = (x_ref(t + 1e-4) - x_ref(t - 1e-4)) / 2e-4 + kx * (x_ref(t) - robot.frame_position(q, frame))
         A = np.vstack([J[:3], t1 @ J[3:], t2 @ J[3:]])
         b = np.concatenate([xd, [t1 @ w, t2 @ w]])
@@ -175,7 +176,7 @@ def normal_reference(n0: np.ndarray, up: np.ndarray, phase: Callable[[float], fl
                      ) -> Callable[[float], np.ndarray]:
     """``n*(t) = Rot(n₀ × up, s(phase(t)) θ₀) n₀``: the unit ``n0`` turned onto ``up`` along the minimum-jerk
     profile ``s`` of ``phase`` (θ₀ the angle between them; any axis when they are parallel)."""
-    axis = np.cross(n0, up)
+    axis = so3.cross(n0, up)
     th0 = _tilt(n0, up)
     axis = axis / np.linalg.norm(axis) if np.linalg.norm(axis) > 1e-12 else np.array([1.0, 0.0, 0.0])
     return lambda t: _rotate(n0, axis, th0 * float(minimum_jerk(phase(t))))

@@ -126,21 +126,38 @@ def right_com_end(fixed: RobotModel, free: RobotModel, name: str, objects: dict[
     return best_margin(free, q0, {sc.GRASP_FRAME: target}, (sc.GRASP_FRAME,), q_home=q0).com
 
 
-def learn_from(fixed: RobotModel, free: RobotModel, dl, dr) -> Learned:
-    """The two hand ProMPs, the joint prior of the pair's demonstrations (``dl``, ``dr``: DemoSets of
-    :func:`demonstrate`) and their controllers (module docstring)."""
+def left_policy(dl) -> Any:
+    """The left heel's ProMP over the whole timeline (``dl``: a DemoSet of :func:`demonstrate`) and its
+    controller (module docstring)."""
     from comparisons.experiments.common import fit_promp, policy
 
-    record_dt = float(dl.times[0][1] - dl.times[0][0])
-    pl = fit_promp(dl.times, _pose_rows(dl), N_BASIS, SHRINKAGE, SHRINK_TARGET)
-    # the right primitive over its own movement (the samples from RIGHT_DELAY on, re-zeroed): the task starts
-    # at RIGHT_DELAY (ProMPTask(start=)), and before it is absent rather than a tight hold at home
-    k0 = round(sc.RIGHT_DELAY / record_dt)
+    return policy(fit_promp(dl.times, _pose_rows(dl), N_BASIS, SHRINKAGE, SHRINK_TARGET), POLICY_DT, True)
+
+
+def right_policy(dr) -> Any:
+    """The right grasp frame's ProMP over its own movement (the samples from RIGHT_DELAY on, re-zeroed: the
+    task starts at RIGHT_DELAY, ProMPTask(start=), and before it is absent rather than a tight hold at home)
+    and its controller."""
+    from comparisons.experiments.common import fit_promp, policy
+
+    k0 = round(sc.RIGHT_DELAY / float(dr.times[0][1] - dr.times[0][0]))
     pr = fit_promp([t[k0:] - t[k0] for t in dr.times], [r[k0:] for r in _pose_rows(dr)],
                    round(20 * (HORIZON - sc.RIGHT_DELAY) / base.DURATION), SHRINKAGE, SHRINK_TARGET)
+    return policy(pr, POLICY_DT, True)
+
+
+def learn_from(fixed: RobotModel, free: RobotModel, dl, dr, left: Any = None, right: Any = None) -> Learned:
+    """The two hand ProMPs, the joint prior of the pair's demonstrations (``dl``, ``dr``: DemoSets of
+    :func:`demonstrate`) and their controllers (module docstring).  ``left``, ``right``: the hands'
+    controllers if already fitted on ``dl``, ``dr`` (:func:`left_policy`, :func:`right_policy`; a trial fits
+    each once for the three combinations that share it)."""
+    from comparisons.experiments.common import fit_promp, policy
+
+    left = left_policy(dl) if left is None else left
+    right = right_policy(dr) if right is None else right
     pj = fit_promp(dl.times + dr.times, dl.channels["q"] + dr.channels["q"], JOINT_N_BASIS, SHRINKAGE, SHRINK_TARGET)
     margins = {d.meta["side"]: feet_margins(free, fixed, d) for d in (dl, dr)}
-    return Learned(policy(pl, POLICY_DT, True), policy(pr, POLICY_DT, True), policy(pj, JOINT_POLICY_DT, True),
+    return Learned(left, right, policy(pj, JOINT_POLICY_DT, True),
                    {"left": np.array(dl.meta["target_world"]), "right": np.array(dr.meta["target_world"])}, margins)
 
 

@@ -27,6 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from wbc import so3
 from wbc.contacts import tangent_basis
 from wbc.robot import RobotModel
 from wbc.support import convex_hull, polygon_margin, support_points
@@ -117,7 +118,7 @@ def level_one(free: RobotModel, q: np.ndarray, soles: dict[str, tuple[np.ndarray
         errs.append(np.asarray(x, float) - free.frame_position(q, f))
         if f in flats:
             z = free.frame_rotation(q, f)[:, 2]
-            w = np.cross(z, UP)
+            w = so3.cross(z, UP)
             s = np.linalg.norm(w)
             angle = float(np.arctan2(s, z @ UP))
             t1, t2 = tangent_basis(z)
@@ -284,7 +285,7 @@ def track_balanced(free: RobotModel, frame: str, q0: np.ndarray, duration: float
         J = free.frame_jacobian(q, frame)
         nz = free.frame_rotation(q, frame)[:, 2]
         t1, t2 = tangent_basis(nz)
-        w = np.cross(n_ref(t - 1e-4), n_ref(t + 1e-4)) / 2e-4 + kr * np.cross(nz, n_ref(t))
+        w = so3.cross(n_ref(t - 1e-4), n_ref(t + 1e-4)) / 2e-4 + kr * so3.cross(nz, n_ref(t))
         xd = (x_ref(t + 1e-4) - x_ref(t - 1e-4)) / 2e-4 + kx * (x_ref(t) - free.frame_position(q, frame))
         rows += [J[:3], np.vstack([t1 @ J[3:], t2 @ J[3:]])]
         bs += [xd, np.array([t1 @ w, t2 @ w])]

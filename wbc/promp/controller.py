@@ -256,12 +256,9 @@ class ProMPController:
         Nm = (I2 - B @ Bp)[:d]                           # s = N y
         g = Nm @ A                                       # s' = g y
         BpA = Bp @ A
-        Psi = p.psi(self.times)                          # (N+1, 2d, dn)
-        PS = Psi @ np.asarray(p.cov_w)                   # Ψ_k Σ_w
-        mu = Psi @ p.mean_w                              # (N+1, 2d)
-        Sig = PS @ np.swapaxes(Psi, 1, 2)
-        Sig = 0.5 * (Sig + np.swapaxes(Sig, 1, 2))
-        C = PS[:-1] @ np.swapaxes(Psi[1:], 1, 2)          # C_k = Cov(y_k, y_{k+1})
+        mu = p.mean(self.times)                          # (N+1, 2d)
+        Sig = p.cov(self.times)                          # (N+1, 2d, 2d)
+        C = p.cross_cov(self.times[:-1], self.times[1:])  # C_k = Cov(y_k, y_{k+1})
         st = self.stabilisation
         floor = np.zeros((2 * d, 2 * d))
         if st.sigma_floor is not None:

@@ -333,28 +333,63 @@ class ProMP:
     def psi(self, t: ArrayLike) -> np.ndarray:
         """``Ψ_t``: ``(2d, d n)`` for a scalar ``t``, ``(len(t), 2d, d n)`` for an array."""
         scalar = np.ndim(t) == 0
-        tt = _check_time(np.atleast_1d(t), self.duration, "ProMP")
-        B = self.basis.in_time(tt, self.duration, 1)  # (2, T, n)
+        B = self._basis_rows(t)  # (2, T, n)
         d, n = self.n_dims, self.basis.n_basis
-        Psi = np.zeros((tt.shape[0], 2 * d, d * n))
+        Psi = np.zeros((B.shape[1], 2 * d, d * n))
         for j in range(d):
             Psi[:, j, j * n:(j + 1) * n] = B[0]
             Psi[:, d + j, j * n:(j + 1) * n] = B[1]
         return Psi[0] if scalar else Psi
 
+    def _basis_rows(self, t: ArrayLike) -> np.ndarray:
+        """``[φ(t); φ̇(t)]``: ``(2, len(t), n)``, the one block that ``Ψ_t = [I_d ⊗ φᵀ; I_d ⊗ φ̇ᵀ]`` repeats."""
+        return self.basis.in_time(_check_time(np.atleast_1d(t), self.duration, "ProMP"), self.duration, 1)
+
+    def _times_weights(self, B: np.ndarray, M: np.ndarray) -> np.ndarray:
+        """``Ψ_t M`` for the basis rows ``B`` (2, T, n) of :meth:`_basis_rows` and ``M`` (d n, k), as
+        ``(2, T, d, k)``: ``[a, t, i, :]`` is row ``a d + i`` of ``Ψ_t M``.
+
+        Row ``i`` of ``I_d ⊗ φᵀ`` reads only the weights ``i n … i n + n - 1``, so with ``M_r[m, i, :] =
+        M[i n + m, :]`` the product is one ``(2T, n) @ (n, d k)`` matrix product: ``d k n`` operations per
+        time and row block instead of the dense ``d · d n · k``."""
+        d, n = self.n_dims, self.basis.n_basis
+        T, k = B.shape[1], M.shape[1]
+        Mr = M.reshape(d, n, k).transpose(1, 0, 2).reshape(n, d * k)
+        return (B.reshape(2 * T, n) @ Mr).reshape(2, T, d, k)
+
+    def _chunk(self) -> int:
+        """Times per chunk of :meth:`cross_cov`: one ``Ψ_t Σ_w`` block (chunk, 2d, d n) near 32 MB."""
+        return max(1, (32 << 20) // (2 * self.n_dims * self.n_weights * 8))
+
     def mean(self, t: ArrayLike) -> np.ndarray:
         """``μ_y(t) = Ψ_t μ_w`` (Eq. 2): ``(2d,)`` = [positions, velocities per second]; batched over t."""
-        return self.psi(t) @ self.mean_w
+        B = self._basis_rows(t)
+        out = self._times_weights(B, np.asarray(self.mean_w)[:, None])[..., 0]   # (2, T, d)
+        out = out.transpose(1, 0, 2).reshape(B.shape[1], 2 * self.n_dims)
+        return out[0] if np.ndim(t) == 0 else out
 
     def cov(self, t: ArrayLike) -> np.ndarray:
         """``Σ_y(t) = Ψ_t Σ_w Ψ_tᵀ`` (Eq. 2): ``(2d, 2d)``; ``(len(t), 2d, 2d)`` for an array of t."""
-        Psi = self.psi(t)
-        S = Psi @ self.cov_w @ np.swapaxes(Psi, -1, -2)
+        S = self.cross_cov(t, t)
         return 0.5 * (S + np.swapaxes(S, -1, -2))
 
     def cross_cov(self, t: ArrayLike, s: ArrayLike) -> np.ndarray:
-        """``Cov(y_t, y_s) = Ψ_t Σ_w Ψ_sᵀ`` (batched over equal-length t, s)."""
-        return self.psi(t) @ self.cov_w @ np.swapaxes(self.psi(s), -1, -2)
+        """``Cov(y_t, y_s) = Ψ_t Σ_w Ψ_sᵀ`` (batched over equal-length t, s).
+
+        From Ψ's Kronecker structure, in time chunks: ``Z = Ψ_t Σ_w`` by :meth:`_times_weights`, then
+        ``[Z Ψ_sᵀ]_{(a,i),(b,j)} = Σ_m Z[a, i, j n + m] φ^{(b)}_m(s)`` with ``φ^{(0)} = φ``, ``φ^{(1)} = φ̇``."""
+        Bt, Bs = self._basis_rows(t), self._basis_rows(s)
+        if Bt.shape != Bs.shape:
+            raise ShapeError(f"cross_cov: t and s must have the same length, got {Bt.shape[1]} and {Bs.shape[1]}")
+        d, n, T = self.n_dims, self.basis.n_basis, Bt.shape[1]
+        W, c = np.asarray(self.cov_w), self._chunk()
+        out = np.empty((T, 2, d, 2, d))
+        for a in range(0, T, c):
+            b = min(T, a + c)
+            Z = self._times_weights(Bt[:, a:b], W).reshape(2, b - a, d, d, n)
+            out[a:b] = np.einsum("atijm,btm->taibj", Z, Bs[:, a:b])
+        out = out.reshape(T, 2 * d, 2 * d)
+        return out[0] if np.ndim(t) == 0 and np.ndim(s) == 0 else out
 
     def sample(self, n_samples: int, t: ArrayLike, rng: np.random.Generator | int | None = None,
                velocities: bool = False) -> np.ndarray:

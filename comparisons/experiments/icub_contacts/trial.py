@@ -55,9 +55,15 @@ def _trial(index: int, seed: int, settings: ICubContactsSettings, solver: Solver
     for (side, name), d in demos.items():
         if d is not None:  # the smallest CoM margin in the feet of each demonstration, cm
             out["demos"][name] = loop.feet_margins(free, fixed, d)
+    hands: dict[tuple[str, str], Any] = {}  # each hand's controller, fitted once for the combinations sharing it
     for contact, obj in combos:
         key = combo_key(contact, obj)
-        learned = loop.learn_from(fixed, free, demos[("left", contact)], demos[("right", obj)])
+        if ("left", contact) not in hands:
+            hands[("left", contact)] = loop.left_policy(demos[("left", contact)])
+        if ("right", obj) not in hands:
+            hands[("right", obj)] = loop.right_policy(demos[("right", obj)])
+        learned = loop.learn_from(fixed, free, demos[("left", contact)], demos[("right", obj)],
+                                  hands[("left", contact)], hands[("right", obj)])
         ours = loop.reproduce(fixed, free, learned, support=True, polygon=settings.support_polygon,
                               solver=solver.make(), dt=settings.dt, limits=settings.limits)
         out["cases"][key] = run_figures(ours)
