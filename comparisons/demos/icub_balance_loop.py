@@ -126,38 +126,72 @@ def right_com_end(fixed: RobotModel, free: RobotModel, name: str, objects: dict[
     return best_margin(free, q0, {sc.GRASP_FRAME: target}, (sc.GRASP_FRAME,), q_home=q0).com
 
 
-def left_policy(dl) -> Any:
-    """The left heel's ProMP over the whole timeline (``dl``: a DemoSet of :func:`demonstrate`) and its
-    controller (module docstring)."""
-    from comparisons.experiments.common import fit_promp, policy
-
-    return policy(fit_promp(dl.times, _pose_rows(dl), N_BASIS, SHRINKAGE, SHRINK_TARGET), POLICY_DT, True)
-
-
-def right_policy(dr) -> Any:
-    """The right grasp frame's ProMP over its own movement (the samples from RIGHT_DELAY on, re-zeroed: the
-    task starts at RIGHT_DELAY, ProMPTask(start=), and before it is absent rather than a tight hold at home)
-    and its controller."""
-    from comparisons.experiments.common import fit_promp, policy
-
-    k0 = round(sc.RIGHT_DELAY / float(dr.times[0][1] - dr.times[0][0]))
-    pr = fit_promp([t[k0:] - t[k0] for t in dr.times], [r[k0:] for r in _pose_rows(dr)],
-                   round(20 * (HORIZON - sc.RIGHT_DELAY) / base.DURATION), SHRINKAGE, SHRINK_TARGET)
-    return policy(pr, POLICY_DT, True)
+#: icub-contacts' settings of before the protocol (``protocol = "fixed"``): per primitive (n_basis, ρ, target),
+#: and K^SC's time constant as a fraction of each primitive's duration (Eq. 12, ``robust_gains``)
+FIXED_SETTINGS = {
+    "left": {"n_basis": N_BASIS, "shrinkage": SHRINKAGE, "shrinkage_target": SHRINK_TARGET},
+    "right": {"n_basis": round(20 * (HORIZON - sc.RIGHT_DELAY) / base.DURATION), "shrinkage": SHRINKAGE,
+              "shrinkage_target": SHRINK_TARGET},
+    "joint": {"n_basis": JOINT_N_BASIS, "shrinkage": SHRINKAGE, "shrinkage_target": SHRINK_TARGET},
+}
+FIXED_KSC = 0.1
+#: K^SC "off": the plain ProMP controller, no robust tracking (Eq. 10–12 left out)
+OFF = "off"
 
 
-def learn_from(fixed: RobotModel, free: RobotModel, dl, dr, left: Any = None, right: Any = None) -> Learned:
+def primitive_data(role: str, dl=None, dr=None) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """The (times, values) a primitive is learned from: ``"left"`` the heel's pose rows of ``dl``; ``"right"``
+    the grasp frame's of ``dr`` over its own movement (the samples from RIGHT_DELAY on, re-zeroed: the task
+    starts at RIGHT_DELAY, ProMPTask(start=), and before it is absent rather than a tight hold at home);
+    ``"joint"`` the 32 joints of both (the joint-space prior)."""
+    if role == "left":
+        return list(dl.times), _pose_rows(dl)
+    if role == "right":
+        k0 = round(sc.RIGHT_DELAY / float(dr.times[0][1] - dr.times[0][0]))
+        return [t[k0:] - t[k0] for t in dr.times], [r[k0:] for r in _pose_rows(dr)]
+    if role == "joint":
+        return list(dl.times) + list(dr.times), list(dl.channels["q"]) + list(dr.channels["q"])
+    raise UnknownNameError("primitive", role, ["left", "right", "joint"])
+
+
+def controller(role: str, times, values, setting: dict[str, Any] | None = None, fraction: float | str = FIXED_KSC
+               ) -> Any:
+    """The primitive's ProMP (``setting``: n_basis, ρ, target; default :data:`FIXED_SETTINGS`) and its
+    controller at ``POLICY_DT`` (the joint prior's at ``JOINT_POLICY_DT``), with robust tracking whose K^SC has
+    the time constant ``fraction`` × the primitive's duration (``"off"``: the plain controller)."""
+    from comparisons.experiments.common import fit_promp, robust_gains
+    from wbc.promp.robust import RobustController
+
+    st = FIXED_SETTINGS[role] if setting is None else setting
+    p = fit_promp(times, values, int(st["n_basis"]), float(st["shrinkage"]), str(st["shrinkage_target"]))
+    ctrl = p.controller(JOINT_POLICY_DT if role == "joint" else POLICY_DT)
+    if fraction == OFF:
+        return ctrl
+    return RobustController(ctrl, K_sc=robust_gains(p.duration, float(fraction)))
+
+
+def left_policy(dl, setting: dict[str, Any] | None = None, fraction: float | str = FIXED_KSC) -> Any:
+    """The left heel's controller over the whole timeline (``dl``: a DemoSet of :func:`demonstrate`)."""
+    return controller("left", *primitive_data("left", dl=dl), setting, fraction)
+
+
+def right_policy(dr, setting: dict[str, Any] | None = None, fraction: float | str = FIXED_KSC) -> Any:
+    """The right grasp frame's controller over its own movement (:func:`primitive_data`)."""
+    return controller("right", *primitive_data("right", dr=dr), setting, fraction)
+
+
+def learn_from(fixed: RobotModel, free: RobotModel, dl, dr, left: Any = None, right: Any = None,
+               joint_setting: dict[str, Any] | None = None, fraction: float | str = FIXED_KSC) -> Learned:
     """The two hand ProMPs, the joint prior of the pair's demonstrations (``dl``, ``dr``: DemoSets of
     :func:`demonstrate`) and their controllers (module docstring).  ``left``, ``right``: the hands'
     controllers if already fitted on ``dl``, ``dr`` (:func:`left_policy`, :func:`right_policy`; a trial fits
-    each once for the three combinations that share it)."""
-    from comparisons.experiments.common import fit_promp, policy
-
-    left = left_policy(dl) if left is None else left
-    right = right_policy(dr) if right is None else right
-    pj = fit_promp(dl.times + dr.times, dl.channels["q"] + dr.channels["q"], JOINT_N_BASIS, SHRINKAGE, SHRINK_TARGET)
+    each once for the three combinations that share it); ``joint_setting``, ``fraction``: the joint prior's
+    ProMP setting and every K^SC's (:func:`controller`; the hands' default to the same)."""
+    left = left_policy(dl, fraction=fraction) if left is None else left
+    right = right_policy(dr, fraction=fraction) if right is None else right
+    joint = controller("joint", *primitive_data("joint", dl, dr), joint_setting, fraction)
     margins = {d.meta["side"]: feet_margins(free, fixed, d) for d in (dl, dr)}
-    return Learned(left, right, policy(pj, JOINT_POLICY_DT, True),
+    return Learned(left, right, joint,
                    {"left": np.array(dl.meta["target_world"]), "right": np.array(dr.meta["target_world"])}, margins)
 
 

@@ -36,8 +36,9 @@ from typing import Any
 
 from wbc.config import SolverConfig
 
-from ...experiment import Experiment
+from ...experiment import Experiment, Preparation
 from . import plots as _plots
+from . import protocol as _protocol
 from . import report as _report
 from . import summary as _summary
 from . import trial as _trial
@@ -66,8 +67,13 @@ class ICubContacts(Experiment):
     def settings(self, smoke: bool) -> ICubContactsSettings:
         return SMOKE if smoke else FULL
 
-    def trial(self, index: int, seed: int, settings: ICubContactsSettings, solver: SolverConfig) -> dict[str, Any]:
-        return _trial.trial(index, seed, settings, solver)
+    def prepare(self, settings: ICubContactsSettings, solver: SolverConfig) -> Preparation | None:
+        """Rule P2 once per run (:func:`.protocol.prepare`), where it runs; the trials take its K^SC."""
+        return _protocol.context(settings, solver)
+
+    def trial(self, index: int, seed: int, settings: ICubContactsSettings, solver: SolverConfig,
+              context: dict[str, Any] | None = None) -> dict[str, Any]:
+        return _trial.trial(index, seed, settings, solver, context)
 
     def summarize(self, trials: Sequence[dict[str, Any]], settings: ICubContactsSettings) -> dict[str, Any]:
         return _summary.summarize(trials, settings)

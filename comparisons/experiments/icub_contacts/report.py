@@ -7,6 +7,7 @@ from typing import Any
 
 from wbc.config import SolverConfig
 
+from ..protocol import protocol_lines
 from .scenario import PAPER, ICubContactsSettings, combo_key
 
 
@@ -78,9 +79,52 @@ def report(figures: Mapping[str, Any], settings: ICubContactsSettings, solver: S
                   f"{_rate(a['fall_rate'])}, failed {_rate(a['failure_rate'])}."]
         if a["reasons"]:
             lines += ["", "Why: " + "; ".join(a["reasons"][:5])]
+    lines += _paired_lines(figures)
+    lines += _protocol_lines(figures, settings)
     lines += ["", "A fall: a link other than the feet touched the floor, or the controller found no contact forces "
               "that support the motion (the CoM beyond the support: the robot tips). A failed run: a fall, a broken "
               "joint, speed or torque limit (the loop's health check on the plant's state), or a stopped run. The "
               "support margin is the CoM's ground projection to the polygon of the active contacts (feet, and the "
               "heel once on the table), cm, > 0 inside."]
     return "\n".join(lines)
+
+
+def _paired_lines(figures: Mapping[str, Any]) -> list[str]:
+    """Rule P3: the no-support ablation against ours, run by run on the same demonstrations."""
+    P = figures.get("paired")
+    if not P:
+        return []
+    out = ["", "## Paired: without the hand's contact − with it (the same demonstrations and combinations)", "",
+           "Mean difference [95 % hierarchical bootstrap interval over trials and their combinations], n runs, "
+           "verdict (**larger** / **smaller** where the interval excludes zero, n.d. where it does not). "
+           "`fell` and `failed` as 0/1 per run.", "",
+           "| figure | no support − ours | n | verdict |", "|---|---|---|---|"]
+    for m, d in P.items():
+        v = d["verdict"]
+        out.append(f"| {m} | {_ci(d, 3)} | {d['n']} | {v if v == 'not distinguishable' else f'**{v}**'} |")
+    return out
+
+
+def _protocol_lines(figures: Mapping[str, Any], s: ICubContactsSettings) -> list[str]:
+    """The report's "Protocol" section: P1's settings over the trials per role, P2's K^SC."""
+    P = figures.get("protocol")
+    if not P:
+        return []
+    out = ["", "## Protocol (docs/protocol.md)", "",
+           f"`protocol = \"{s.protocol}\"`. Rule P1 for every primitive on its trial's training demonstrations "
+           f"(grid n_basis ∈ {list(s.p1_n_basis)}, ρ ∈ {list(s.p1_shrinkage)}, targets {list(s.p1_targets)}): how "
+           "often each setting was chosen over the fits, and the mean held-out log-likelihood of the chosen ones "
+           "(nats per demonstration):", "",
+           "| primitive | setting (n_basis, ρ, target): fits | mean held-out | rule |", "|---|---|---|---|"]
+    names = {"left": "left heel (per contact)", "right": "right grasp frame (per object)",
+             "joint": "joint prior (per combination)"}
+    for role, t in P["p1"].items():
+        sc = "–" if t["held_out_nats"] is None else f"{t['held_out_nats']:.1f}"
+        out.append(f"| {names.get(role, role)} | " + "; ".join(f"{k}: {v}" for k, v in t["settings"].items())
+                   + f" | {sc} | {'; '.join(t['rules'])} |")
+    out += ["", f"K^SC (Eq. 12): time constant {P['ksc_fraction']} × each primitive's duration"
+            + (" (\"off\": no robust tracking)" if P["ksc_fraction"] == "off" else "") + f"; {P['ksc_rule']}."]
+    if P["p2"]:
+        out += ["", "Rule P2 (scores: failed runs of the validation combinations, mean (left + right)/2 final "
+                "error in cm):", ""] + protocol_lines([P["p2"]])
+    return out

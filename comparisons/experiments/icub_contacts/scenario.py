@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from typing import Literal
 
 import numpy as np
 
 from ...demos import icub_balance_scenario as sc
 from ...demos.icub_balance_whole import OBJECTS_WORLD
-from ...settings import Settings
+from ...settings import Settings, ShrinkageTarget
+from ..protocol import P1_N_BASIS, P1_SHRINKAGE, P1_TARGETS
 
 CONTACTS = tuple(sc.CONTACTS)   # blue, green, red: the left heel's places on the table
 OBJECTS = tuple(OBJECTS_WORLD)  # marker, ball, cake: the right grasp frame's (rule 2, third version)
@@ -41,7 +43,14 @@ class ICubContactsSettings(Settings):
     """``icub-contacts``: ``trials`` demonstration sets; per set and task ``demos`` single-arm demonstrations
     (recorded every ``record_dt`` s from the whole-body teacher's IK at ``ik_dt`` s); the combinations
     ``combos`` (None: all nine) reproduced with the hand contact (``ours``) and, if ``no_support``, without it
-    (the ablation); the support-polygon limit on the CoM if ``support_polygon``; pybullet at ``dt`` s."""
+    (the ablation); the support-polygon limit on the CoM if ``support_polygon``; pybullet at ``dt`` s.
+
+    The free choices (:mod:`comparisons.experiments.icub_contacts.protocol`): ``protocol = "protocol"`` chooses
+    each primitive's ProMP setting by rule P1 over ``p1_n_basis`` × ``p1_shrinkage`` × ``p1_targets`` and K^SC's
+    time constant by rule P2 among "off" and the fractions ``p2_ksc``, reproducing ``validation_combos`` from
+    a validation demonstration set of stream ``validation_seed``; ``"fixed"``: the choices of before the
+    protocol.  ``n_basis``, ``shrinkage``, ``shrinkage_target``, ``ksc_fraction`` (a fraction or "off") hold
+    that choice where given."""
 
     demos: int = 10
     record_dt: float = 0.01
@@ -50,8 +59,19 @@ class ICubContactsSettings(Settings):
     no_support: bool = True
     support_polygon: bool = True
     combos: tuple[str, ...] | None = None
+    protocol: Literal["protocol", "fixed"] = "protocol"
+    n_basis: int | None = None
+    shrinkage: float | None = None
+    shrinkage_target: ShrinkageTarget | None = None
+    ksc_fraction: float | Literal["off"] | None = None
+    p1_n_basis: tuple[int, ...] = P1_N_BASIS
+    p1_shrinkage: tuple[float, ...] = P1_SHRINKAGE
+    p1_targets: tuple[ShrinkageTarget, ...] = P1_TARGETS
+    p2_ksc: tuple[float, ...] = (0.05, 0.1, 0.2, 0.4)
+    validation_seed: int = 0
+    validation_combos: tuple[str, ...] = ("blue-marker", "green-ball", "red-cake")
 
-    positive = ("demos", "record_dt", "ik_dt", "dt")
+    positive = ("demos", "record_dt", "ik_dt", "dt", "n_basis", "p1_n_basis", "p2_ksc")
 
     def chosen(self) -> tuple[tuple[str, str], ...]:
         """The combinations this run reproduces."""
@@ -65,7 +85,18 @@ class ICubContactsSettings(Settings):
                 raise UnknownNameError("combination", k, list(known))
         return tuple(known[k] for k in self.combos)
 
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        from wbc.errors import UnknownNameError
+
+        known = [combo_key(*c) for c in COMBOS]
+        for k in self.validation_combos:
+            if k not in known:
+                raise UnknownNameError("validation combination", k, known)
+
 
 FULL = ICubContactsSettings(trials=5)
-#: a check that the pieces run, not figures: one combination, three demonstrations per task
-SMOKE = replace(FULL, trials=1, demos=3, record_dt=0.02, ik_dt=0.005, combos=("green-ball",))
+#: a check that the pieces run, not figures: one combination, three demonstrations per task, P1 over 2
+#: candidates, K^SC given (no P2 runs; tests/comparisons/test_icub_contacts.py runs P2 itself)
+SMOKE = replace(FULL, trials=1, demos=3, record_dt=0.02, ik_dt=0.005, combos=("green-ball",), p1_n_basis=(10, 20),
+                p1_shrinkage=(0.5,), p1_targets=("diagonal",), ksc_fraction=0.1)

@@ -7,11 +7,15 @@ from typing import Any
 
 import numpy as np
 
-from ..common import t_interval, wilson
+from ..common import paired_difference, t_interval, wilson
+from . import protocol as pr
 from .scenario import ICubContactsSettings, combo_key
 
 #: the figures of a run that are summarised as a mean with its t interval
 MEASURES = ("left_error_cm", "right_error_cm", "min_support_margin_cm", "hand_normal_force_n")
+#: rule P3's paired comparison of ours against the no-support ablation (the same demonstrations, the same
+#: combinations): these figures of a run, ``fell`` as 0/1
+PAIRED = ("right_error_cm", "left_error_cm", "fell", "failed")
 
 
 def interval(values: Sequence[float]) -> dict[str, Any]:
@@ -40,6 +44,20 @@ def summarize_runs(runs: Sequence[dict[str, Any]]) -> dict[str, Any]:
     return row
 
 
+def _value(run: dict[str, Any], measure: str) -> float:
+    if measure == "failed":
+        return float(not run["ok"])
+    return float(run[measure])
+
+
+def paired(trials: Sequence[dict[str, Any]], keys: Sequence[str]) -> dict[str, Any]:
+    """Rule P3: ``no_support − ours`` per figure of :data:`PAIRED`, run by run (trial = demonstration set, the
+    bootstrap's group; its combinations the reproductions): :func:`~comparisons.experiments.common.
+    paired_difference`, with its verdict."""
+    return {m: paired_difference([[_value(t["no_support"][k], m) for k in keys] for t in trials],
+                                 [[_value(t["cases"][k], m) for k in keys] for t in trials]) for m in PAIRED}
+
+
 def summarize(trials: Sequence[dict[str, Any]], settings: ICubContactsSettings) -> dict[str, Any]:
     keys = [combo_key(*c) for c in settings.chosen()]
     figs: dict[str, Any] = {"cases": {}, "ablations": {"no_support": {}}}
@@ -51,6 +69,11 @@ def summarize(trials: Sequence[dict[str, Any]], settings: ICubContactsSettings) 
     figs["overall"] = summarize_runs(every)
     if settings.no_support:
         figs["ablations"]["no_support_overall"] = summarize_runs([t["no_support"][k] for t in trials for k in keys])
+    if settings.no_support:
+        figs["paired"] = paired(trials, keys)
+    figs["protocol"] = {"ksc_fraction": trials[0]["protocol"]["ksc_fraction"],
+                        "ksc_rule": trials[0]["protocol"]["ksc_rule"], "p2": trials[0]["protocol"]["p2"],
+                        "p1": pr.tallies(trials)}
     names = sorted({n for t in trials for n in t["demos"]})
     figs["demos"] = {n: interval([m for t in trials for m in t["demos"].get(n, [])]) for n in names}
     return figs

@@ -33,13 +33,23 @@ def run_figures(out: loop.Outcome) -> dict[str, Any]:
             "touch_s": out.touch_s, "floor_touch": None if out.floor_touch is None else list(out.floor_touch)}
 
 
-def trial(index: int, seed: int, settings: ICubContactsSettings, solver: SolverConfig) -> dict[str, Any]:
-    """Single-threaded BLAS whatever the process inherited (the joint prior's tables are many small products)."""
+def trial(index: int, seed: int, settings: ICubContactsSettings, solver: SolverConfig,
+          context: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Single-threaded BLAS whatever the process inherited (the joint prior's tables are many small products).
+    ``context``: the preparation's K^SC choice (:func:`.protocol.context`; None: made here)."""
+    from ...experiment import run_preparation
+    from . import protocol as pr
+
+    if context is None:
+        context = run_preparation(pr.context(settings, solver)) or pr.fixed_choice(settings)
     with blas_threads(1):
-        return _trial(index, seed, settings, solver)
+        return _trial(index, seed, settings, solver, context)
 
 
-def _trial(index: int, seed: int, settings: ICubContactsSettings, solver: SolverConfig) -> dict[str, Any]:
+def _trial(index: int, seed: int, settings: ICubContactsSettings, solver: SolverConfig,
+           context: dict[str, Any]) -> dict[str, Any]:
+    from . import protocol as pr
+
     fixed, free = models()
     rng = np.random.default_rng(seed)
     combos = settings.chosen()
@@ -51,19 +61,21 @@ def _trial(index: int, seed: int, settings: ICubContactsSettings, solver: Solver
             d = loop.demonstrate(fixed, free, side, name, settings.demos, rng, settings.record_dt, settings.ik_dt,
                                  objects=objects) if (side, name) in need else None
             demos[(side, name)] = d
-    out: dict[str, Any] = {"cases": {}, "no_support": {}, "demos": {}, "paths": {}}
+    ksc = context["ksc"]
+    out: dict[str, Any] = {"cases": {}, "no_support": {}, "demos": {}, "paths": {},
+                           "protocol": {"ksc_fraction": ksc, "ksc_rule": context["rule"],
+                                        "p2": context["p2"] if index == 0 else None, "p1": {}}}
     for (side, name), d in demos.items():
         if d is not None:  # the smallest CoM margin in the feet of each demonstration, cm
             out["demos"][name] = loop.feet_margins(free, fixed, d)
-    hands: dict[tuple[str, str], Any] = {}  # each hand's controller, fitted once for the combinations sharing it
+    # each hand's controller, chosen (P1) and fitted once for the combinations sharing it
+    hands, records = pr.hands(settings, demos, ksc)
+    out["protocol"]["p1"].update(records)
     for contact, obj in combos:
         key = combo_key(contact, obj)
-        if ("left", contact) not in hands:
-            hands[("left", contact)] = loop.left_policy(demos[("left", contact)])
-        if ("right", obj) not in hands:
-            hands[("right", obj)] = loop.right_policy(demos[("right", obj)])
-        learned = loop.learn_from(fixed, free, demos[("left", contact)], demos[("right", obj)],
-                                  hands[("left", contact)], hands[("right", obj)])
+        learned, rec = pr.learned(settings, fixed, free, demos[("left", contact)], demos[("right", obj)],
+                                  hands[("left", contact)], hands[("right", obj)], ksc, key)
+        out["protocol"]["p1"][f"joint/{key}"] = rec
         ours = loop.reproduce(fixed, free, learned, support=True, polygon=settings.support_polygon,
                               solver=solver.make(), dt=settings.dt, limits=settings.limits)
         out["cases"][key] = run_figures(ours)
