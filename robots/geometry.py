@@ -530,6 +530,27 @@ class BulletWorld:
             ))
         return out
 
+    def normal_forces(self) -> dict[str, float]:
+        """``{link: N}``: the sum of the normal forces of each robot link's contact points with the floor and the
+        solid obstacles in the last step — :meth:`contact_forces`' ``sum(p.normal_force for p in points)``, in
+        the same order, without building the points (a touch sensor reads it every step)."""
+        others = set(self._solid)
+        if self.floor_id is not None:
+            others.add(self.floor_id)
+        out: dict[str, float] = {}
+        if not others:
+            return out
+        for p in pb.getContactPoints(physicsClientId=self.client):
+            a, b = p[1], p[2]
+            if a == self.body and b in others:
+                link = self.link_names[p[3]]
+            elif b == self.body and a in others:
+                link = self.link_names[p[4]]
+            else:
+                continue
+            out[link] = out.get(link, 0) + float(p[9])
+        return out
+
     def contact_forces(self) -> dict[str, LinkContact]:
         """``{link: LinkContact}`` for every robot link in contact in the last step (see :meth:`contact_points`)."""
         by_link: dict[str, list[ContactPoint]] = {}

@@ -379,6 +379,7 @@ class BulletPlant(Plant):
         self._cap = np.full(robot.nv, self._world.velocity_cap)
         self._cap[:self._nbase] = np.inf
         self._contacts: dict[str, LinkContact] | None = {}  # None: not read yet since the last step
+        self._normals: dict[str, float] | None = {}
         if floor is not None and floor is not False:
             try:
                 self.add_floor(floor)
@@ -394,6 +395,7 @@ class BulletPlant(Plant):
     def _reset_backend(self) -> None:
         self._world.set_state(self.q, self.qd)
         self._contacts = {}  # pybullet still holds the last step's points: not this state's
+        self._normals = {}
 
     def contact_forces(self) -> dict[str, LinkContact]:
         """``{link: LinkContact}``: every robot link (a URDF link name) touching the floor or a solid object
@@ -404,6 +406,15 @@ class BulletPlant(Plant):
         if self._contacts is None:
             self._contacts = self._world.contact_forces()
         return self._contacts
+
+    def normal_forces(self) -> dict[str, float]:
+        """``{link: N}``: each touching link's summed normal force in the last step (what :meth:`contact_forces`'
+        points sum to, without building them); empty before the first step after a reset."""
+        if self._contacts is not None:
+            return {k: sum(p.normal_force for p in lc.points) for k, lc in self._contacts.items()}
+        if self._normals is None:
+            self._normals = self._world.normal_forces()
+        return self._normals
 
     def contact_wrench(self, link: str, about: Sequence[float] | None = None) -> tuple[np.ndarray, np.ndarray]:
         """(force (3,) N, moment (3,) N·m) of the last step's contacts ON ``link``, world frame.
@@ -430,7 +441,7 @@ class BulletPlant(Plant):
             physicsClientId=w.client
         )
         pb.stepSimulation(physicsClientId=w.client)
-        self._contacts = None
+        self._contacts = self._normals = None
         self.q, self.qd = w.get_state()
         self.qdd = (self.qd - qd_before) / self.dt  # the acceleration pybullet realised
         self.u = u

@@ -56,10 +56,12 @@ class TouchSwitch(Observer):
         self.events: list[tuple[float, str]] = []
         #: the normal force (N) on the link at the last state
         self.force = 0.0
+        normals = getattr(plant, "normal_forces", None)
+        self._normal_forces = normals if callable(normals) else (
+            lambda: {k: sum(p.normal_force for p in lc.points) for k, lc in plant.contact_forces().items()})
 
     def state(self, k: int, t: float, q: np.ndarray, qd: np.ndarray) -> None:
-        lc = self.plant.contact_forces().get(self.link) if k > 0 else None
-        self.force = 0.0 if lc is None else float(sum(p.normal_force for p in lc.points))
+        self.force = float(self._normal_forces().get(self.link, 0.0)) if k > 0 else 0.0
         if not self.contact.active and self.force > self.on_force:
             self.contact.active = True
             self.events.append((t, "on"))

@@ -33,6 +33,7 @@ Units: m, s.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 
@@ -101,17 +102,32 @@ def _edges(hull: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def polygon_margin(hull: np.ndarray, p: np.ndarray) -> float:
-    """Signed distance (m) of ``p`` (x, y) to the boundary of the ccw convex polygon ``hull``: > 0 inside."""
-    p = np.asarray(p, dtype=float)[:2]
-    if hull.shape[0] < 3:
-        raise InputError(f"support polygon: {hull.shape[0]} distinct ground points span no area")
-    n, a = _edges(hull)
-    side = np.einsum("ij,ij->i", p - a, n)
-    if (side >= 0).all():
-        return float(side.min())
-    e = np.roll(hull, -1, axis=0) - a
-    s = np.clip(np.einsum("ij,ij->i", p - a, e) / np.einsum("ij,ij->i", e, e), 0.0, 1.0)
-    return -float(np.min(np.linalg.norm(a + s[:, None] * e - p, axis=1)))
+    """Signed distance (m) of ``p`` (x, y) to the boundary of the ccw convex polygon ``hull``: > 0 inside.
+
+    Inside, the smallest ``n_iᵀ(p − a_i)`` over the edges (inward unit normals ``n_i``, start points ``a_i``);
+    outside, minus the distance to the nearest edge segment.  Scalar arithmetic in the order of the
+    vectorised form (:func:`_edges`), a few µs for a support polygon's handful of edges."""
+    px, py = np.asarray(p, dtype=float)[:2].tolist()
+    pts = np.asarray(hull, dtype=float).tolist()
+    k = len(pts)
+    if k < 3:
+        raise InputError(f"support polygon: {k} distinct ground points span no area")
+    sides, edges = [], []
+    for i in range(k):
+        ax, ay = pts[i]
+        bx, by = pts[(i + 1) % k]
+        ex, ey = bx - ax, by - ay
+        L = math.sqrt(ex * ex + ey * ey)
+        sides.append((px - ax) * (-ey / L) + (py - ay) * (ex / L))
+        edges.append((ax, ay, ex, ey))
+    if min(sides) >= 0:
+        return float(min(sides))
+    best = math.inf
+    for ax, ay, ex, ey in edges:
+        t = min(max(((px - ax) * ex + (py - ay) * ey) / (ex * ex + ey * ey), 0.0), 1.0)
+        dx, dy = ax + t * ex - px, ay + t * ey - py
+        best = min(best, math.sqrt(dx * dx + dy * dy))
+    return -float(best)
 
 
 @dataclass

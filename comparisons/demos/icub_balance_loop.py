@@ -121,9 +121,16 @@ def right_com_end(fixed: RobotModel, free: RobotModel, name: str, objects: dict[
     posture at the object's nominal place (:func:`comparisons.demos.icub_balance_whole.best_margin`)."""
     from .icub_balance_whole import best_margin
 
-    q0 = sc.free_posture(sc.home(fixed))
     target = sc.to_world((sc.OBJECTS if objects is None else objects)[name])
-    return best_margin(free, q0, {sc.GRASP_FRAME: target}, (sc.GRASP_FRAME,), q_home=q0).com
+    key = (id(fixed), id(free), name, np.asarray(target, dtype=float).tobytes())
+    if key not in _COM_END:  # a static IK, the same for every demonstration set: once per process and object
+        q0 = sc.free_posture(sc.home(fixed))
+        _COM_END[key] = (fixed, free, best_margin(free, q0, {sc.GRASP_FRAME: target}, (sc.GRASP_FRAME,),
+                                                  q_home=q0).com)  # the models kept alive: their ids stay theirs
+    return _COM_END[key][2].copy()
+
+
+_COM_END: dict[tuple[Any, ...], tuple[Any, Any, np.ndarray]] = {}
 
 
 #: icub-contacts' settings of before the protocol (``protocol = "fixed"``): per primitive (n_basis, ρ, target),
@@ -190,9 +197,8 @@ def learn_from(fixed: RobotModel, free: RobotModel, dl, dr, left: Any = None, ri
     left = left_policy(dl, fraction=fraction) if left is None else left
     right = right_policy(dr, fraction=fraction) if right is None else right
     joint = controller("joint", *primitive_data("joint", dl, dr), joint_setting, fraction)
-    margins = {d.meta["side"]: feet_margins(free, fixed, d) for d in (dl, dr)}
     return Learned(left, right, joint,
-                   {"left": np.array(dl.meta["target_world"]), "right": np.array(dr.meta["target_world"])}, margins)
+                   {"left": np.array(dl.meta["target_world"]), "right": np.array(dr.meta["target_world"])})
 
 
 def feet_margins(free: RobotModel, fixed: RobotModel, d) -> list[float]:
@@ -205,10 +211,13 @@ def learn(fixed: RobotModel, free: RobotModel, contact: str, obj: str, n: int, r
           record_dt: float = 0.01, ik_dt: float = 0.002, whole_body: tuple[str, ...] = (),
           objects: dict[str, np.ndarray] | None = None) -> Learned:
     """Demonstrate both tasks (``n`` each, :func:`demonstrate`; ``whole_body``: the sides demonstrated by the
-    whole-body teacher) and :func:`learn_from` them."""
+    whole-body teacher) and :func:`learn_from` them, with each demonstration's smallest CoM margin in the feet
+    (``demo_com_margin_cm``, :func:`feet_margins`)."""
     dl = demonstrate(fixed, free, "left", contact, n, rng, record_dt, ik_dt, "left" in whole_body, objects)
     dr = demonstrate(fixed, free, "right", obj, n, rng, record_dt, ik_dt, "right" in whole_body, objects)
-    return learn_from(fixed, free, dl, dr)
+    out = learn_from(fixed, free, dl, dr)
+    out.demo_com_margin_cm = {d.meta["side"]: feet_margins(free, fixed, d) for d in (dl, dr)}
+    return out
 
 
 @dataclass

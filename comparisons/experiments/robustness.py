@@ -10,7 +10,10 @@ under two controllers, each combined by every backend (``bayes``,
   the end-effector ProMP conditioned on a goal as a
   :class:`~tasks.FrameProMPTask`, the joint ProMP as the
   :class:`~tasks.JointProMPPrior`, robust tracking (Eq. 10–12) on, the same
-  demonstrations (``demo_seed`` 7, 10 demonstrations).  Each of its two ProMPs
+  demonstrations (``demo_seed`` 7, 10 demonstrations; ``demonstrations``: ``"drawn"``, the default since
+  2026-12-18, :mod:`comparisons.demos.iiwa_library`, variability from drawn task parameters, or
+  ``"authored"``, :mod:`comparisons.demos.iiwa_library_authored`, the hand-made envelopes the figures of
+  before were measured on).  Each of its two ProMPs
   (joint, end effector) gets its basis count and Σ_w shrinkage by rule P1 of
   docs/protocol.md (held-out likelihood over its training demonstrations,
   :mod:`comparisons.experiments.promp_choice`); ``protocol = "fixed"`` gives
@@ -116,9 +119,6 @@ from wbc.loop import Observer, run
 from wbc.solvers import make_solver
 
 from ..arms import ARMS, Arm
-# The bottle demonstrations the figures of docs/experiments.md were measured on (the authored ones); moving
-# robustness to the drawn demonstrations of comparisons.demos.iiwa_library is left open (issue 13).
-from ..demos import iiwa_library_authored as scen
 from ..experiment import Experiment, pyplot
 from ..peers import register_peers
 from ..settings import Settings, ShrinkageTarget
@@ -155,7 +155,8 @@ class RobustnessSettings(Settings):
     rad/s), ``delays`` (steps), ``inertia_scales`` (the controller's model over the plant's),
     ``torque_fractions`` (of the effort limits), for the ``faults`` listed; ``nominal`` adds the fault-free
     cell.  Rules: ``success_cm`` final error, ``recovery_cm`` recovery threshold.  Plant ``bullet`` at
-    ``dt`` s; primitive from ``demos`` demonstrations (``demo_seed``), its ProMP settings by ``protocol``
+    ``dt`` s; primitive from ``demos`` demonstrations (``demo_seed``, generator ``demonstrations``: ``"drawn"``
+    or ``"authored"``), its ProMP settings by ``protocol``
     (``"protocol"``: rule P1 over the grid ``p1_n_basis`` × ``p1_shrinkage`` × ``p1_targets``; ``"fixed"``:
     15 basis functions, ρ = 0.5 towards the diagonal; ``n_basis``, ``shrinkage``, ``shrinkage_target``, where
     given, hold that choice in either), goal σ ``goal_std`` (m), robust tracking if ``robust``, held ``hold`` s after its end; expert ``expert_kp``,
@@ -189,6 +190,7 @@ class RobustnessSettings(Settings):
     p1_shrinkage: tuple[float, ...] = P1_SHRINKAGE
     p1_targets: tuple[ShrinkageTarget, ...] = P1_TARGETS
     demo_seed: int = 7
+    demonstrations: Literal["drawn", "authored"] = "drawn"
     goal_std: float = 1e-3
     robust: bool = True
     hold: float = 0.3
@@ -267,7 +269,7 @@ SMOKE = replace(FULL, trials=2, faults=("push",), push_forces=(400.0,), dt=0.005
 #: The setting of before the protocol (``protocol = "fixed"``).
 FIXED_PROMP = {"n_basis": 15, "shrinkage": 0.5, "shrinkage_target": "diagonal"}
 #: The settings a primitive is built from (its cache key).
-PRIMITIVE_KEYS = ("demo_seed", "demos", "protocol", "n_basis", "shrinkage", "shrinkage_target", "p1_n_basis",
+PRIMITIVE_KEYS = ("demo_seed", "demos", "demonstrations", "protocol", "n_basis", "shrinkage", "shrinkage_target", "p1_n_basis",
                   "p1_shrinkage", "p1_targets")
 
 
@@ -288,9 +290,11 @@ def _primitive(key: tuple) -> dict[str, Any]:
     """The bottle's joint and end-effector ProMPs from the demonstrations ``library-adaptation`` fits them on
     (the first primitive drawn from ``demo_seed``: the same demonstrations, without the other primitives), each
     with its setting by ``protocol`` (:mod:`~comparisons.experiments.promp_choice`); ``"chosen"``: the records."""
+    from .library_adaptation import scenario
+
     k = dict(zip(PRIMITIVE_KEYS, key))
     rng = np.random.default_rng(k["demo_seed"])
-    d = scen.library_demos(_robot(), OBJECT, k["demos"], rng, posture_ramp=True)
+    d = scenario(k["demonstrations"]).library_demos(_robot(), OBJECT, k["demos"], rng, posture_ramp=True)
     given = {name: k[name] for name in promp_choice.KEYS}
     grid = {"n_basis": k["p1_n_basis"], "shrinkage": k["p1_shrinkage"], "targets": k["p1_targets"]}
     out: dict[str, Any] = {"chosen": {}}
@@ -748,7 +752,7 @@ class Robustness(Experiment):
             grid = (f"n_basis ∈ {list(s.p1_n_basis)}, ρ ∈ {list(s.p1_shrinkage)}, targets {list(s.p1_targets)}"
                     if s.protocol == "protocol" else "none (`protocol = \"fixed\"`)")
             out += [f"Rule P1 on the primitive's training demonstrations (`demo_seed` {s.demo_seed}, {s.demos} "
-                    f"demonstrations); grid: {grid}.", ""] + promp_choice.lines(chosen) + [""]
+                    f"{s.demonstrations} demonstrations); grid: {grid}.", ""] + promp_choice.lines(chosen) + [""]
         out += ["P2: no controller parameter is chosen here (the faults, their magnitudes and the success rule are "
                 "fixed beforehand; the expert's gains are the `expert` experiment's).", ""]
         return out

@@ -176,3 +176,21 @@ def test_p1_chooses_the_primitives_settings_on_their_demonstrations():
         assert rec["setting"]["n_basis"] in (5, 10) and rec["held_out_nats"] is not None
         assert rec["rule"] == "P1, leave-one-out over 2 candidates" and rec["demos"] == 3
     assert R.primitive_key(replace(s, protocol="fixed")) != R.primitive_key(s)
+
+
+def test_the_primitive_is_learned_from_the_drawn_demonstrations_by_default():
+    """``demonstrations = "drawn"`` (the default) fits the bottle on :mod:`comparisons.demos.iiwa_library`'s
+    draws; ``"authored"`` on the hand-made envelopes' — the same generators library-adaptation takes, so the
+    primitive is that experiment's first."""
+    from comparisons.demos import iiwa_library, iiwa_library_authored
+    from comparisons.experiments.library_adaptation import scenario
+
+    assert R.FULL.demonstrations == "drawn"
+    assert scenario("drawn") is iiwa_library and scenario("authored") is iiwa_library_authored
+    s = replace(TINY, controllers=("primitive",), demos=3, protocol="fixed")
+    drawn, authored = (R._primitive(R.primitive_key(replace(s, demonstrations=g))) for g in ("drawn", "authored"))
+    assert not np.allclose(drawn["joint"].mean_w, authored["joint"].mean_w)
+    robot = R._robot()
+    d = iiwa_library.library_demos(robot, "bottle", 3, np.random.default_rng(s.demo_seed), posture_ramp=True)
+    fit = R.promp_choice.fit(d.times, d.channels["q"], drawn["chosen"]["bottle/joint"])
+    np.testing.assert_array_equal(fit.mean_w, drawn["joint"].mean_w)

@@ -78,3 +78,30 @@ def test_touch_switch_refuses_bad_arguments_by_name():
             TouchSwitch(plant, PointContact("ee", mu=0.5), link="ee", on_force="2")
         with pytest.raises(InputError, match="Contact"):
             TouchSwitch(plant, "ee", link="ee")
+
+
+def test_the_plants_normal_forces_are_the_sums_of_its_contact_points_to_the_bit():
+    """``normal_forces()`` (what the switch reads each step) equals ``sum(p.normal_force for p in points)`` of
+    ``contact_forces()`` for every touching link, whichever is read first after a step."""
+    arm = robots.load("kuka_iiwa")
+    q0 = np.array([0.0, 0.6, 0.0, -1.2, 0.0, 0.9, 0.0])
+    x0 = arm.frame_position(q0, "ee")
+
+    class Compare(Observer):
+        def __init__(self, plant):
+            self.plant, self.touching = plant, 0
+
+        def state(self, k, t, q, qd):
+            first = self.plant.normal_forces() if k % 2 else None
+            sums = {n: sum(p.normal_force for p in lc.points) for n, lc in self.plant.contact_forces().items()}
+            assert (first if first is not None else self.plant.normal_forces()) == sums
+            self.touching += bool(sums)
+
+    with robots.BulletPlant(arm, dt=1e-3) as plant:
+        assert plant.normal_forces() == {}
+        plant.add_box((x0[0], x0[1], x0[2] - 0.1), (0.1, 0.1, 0.05), solid=True, friction=0.8)
+        task = ExpertPDTask(arm, "ee", x0 - [0.0, 0.0, 0.10], kp=30.0, cov=1e-3)
+        ctl = WholeBodyController(arm, PosturePrior(q0, kp=5.0), [task], "bayes")
+        watch = Compare(plant)
+        run(ctl, plant, q0, None, 0.6, observers=[watch])
+    assert watch.touching > 100  # the tool rested on the box for most of the run
