@@ -35,6 +35,10 @@ def test_margin_of_a_unit_square():
     assert polygon_margin(sq, (1.3, 1.4)) == pytest.approx(-0.5)
     with pytest.raises(InputError, match="no area"):
         polygon_margin(convex_hull(np.array([[0, 0], [1, 1]])), (0, 0))
+    with pytest.raises(InputError, match="not finite"):
+        polygon_margin(sq, (np.nan, 0.5))
+    with pytest.raises(InputError, match="coincide"):
+        polygon_margin(np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 0.0], [0.0, 1.0]]), (0.2, 0.2))
 
 
 def test_support_points_of_soles_and_a_hand():

@@ -108,6 +108,8 @@ def polygon_margin(hull: np.ndarray, p: np.ndarray) -> float:
     outside, minus the distance to the nearest edge segment.  Scalar arithmetic in the order of the
     vectorised form (:func:`_edges`), a few µs for a support polygon's handful of edges."""
     px, py = np.asarray(p, dtype=float)[:2].tolist()
+    if not (math.isfinite(px) and math.isfinite(py)):
+        raise InputError(f"support polygon: the point ({px}, {py}) is not finite")
     pts = np.asarray(hull, dtype=float).tolist()
     k = len(pts)
     if k < 3:
@@ -118,6 +120,9 @@ def polygon_margin(hull: np.ndarray, p: np.ndarray) -> float:
         bx, by = pts[(i + 1) % k]
         ex, ey = bx - ax, by - ay
         L = math.sqrt(ex * ex + ey * ey)
+        if not L > 0:
+            raise InputError(f"support polygon: vertices {i} and {(i + 1) % k} coincide (or are not finite); give "
+                             "the hull of convex_hull")
         sides.append((px - ax) * (-ey / L) + (py - ay) * (ex / L))
         edges.append((ax, ay, ex, ey))
     if min(sides) >= 0:

@@ -269,7 +269,8 @@ SMOKE = replace(FULL, trials=2, faults=("push",), push_forces=(400.0,), dt=0.005
 #: The setting of before the protocol (``protocol = "fixed"``).
 FIXED_PROMP = {"n_basis": 15, "shrinkage": 0.5, "shrinkage_target": "diagonal"}
 #: The settings a primitive is built from (its cache key).
-PRIMITIVE_KEYS = ("demo_seed", "demos", "demonstrations", "protocol", "n_basis", "shrinkage", "shrinkage_target", "p1_n_basis",
+PRIMITIVE_KEYS = ("demo_seed", "demos", "demonstrations", "protocol", "n_basis", "shrinkage", "shrinkage_target",
+                  "p1_n_basis",
                   "p1_shrinkage", "p1_targets")
 
 

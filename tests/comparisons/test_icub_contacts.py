@@ -154,3 +154,17 @@ def test_paired_is_no_support_minus_ours_run_by_run_with_trials_as_groups():
     assert P["right_error_cm"]["samples"] == [10.0, 10.0, 10.0, 10.0]
     assert P["right_error_cm"]["groups"] == 2 and P["right_error_cm"]["n"] == 4
     assert P["fell"]["samples"] == [1.0, 0.0, 0.0, 1.0] and P["failed"]["samples"] == [1.0, 0.0, 0.0, 1.0]
+
+
+@pytest.mark.parametrize("overrides, match", [
+    ({"ksc_fraction": -0.1}, "ksc_fraction must be a positive"), ({"ksc_fraction": 0.0}, "ksc_fraction"),
+    ({"shrinkage": 1.5}, r"shrinkage must lie in \[0, 1\]"), ({"p1_shrinkage": [-0.5]}, "p1_shrinkage"),
+    ({"n_basis": 1}, "at least 2"), ({"validation_seed": -1}, "validation_seed"),
+    ({"validation_combos": ["green-ball", "green-ball"]}, "distinct"),
+    ({"demos": 2}, "fewer than 3"),
+])
+def test_bad_protocol_settings_are_refused_naming_the_field(overrides, match):
+    with pytest.raises(ConfigError, match=match):
+        plan_experiment("icub-contacts", overrides=overrides)
+    # two demonstrations are fine when nothing is cross-validated
+    plan_experiment("icub-contacts", overrides={"demos": 2, "protocol": "fixed"})

@@ -92,8 +92,11 @@ def test_the_plants_normal_forces_are_the_sums_of_its_contact_points_to_the_bit(
             self.plant, self.touching = plant, 0
 
         def state(self, k, t, q, qd):
+            # on odd steps the plant's own reading comes first (pybullet's points, summed without the points);
+            # on every step the world's direct sum is compared too, so each step tests the summation itself
             first = self.plant.normal_forces() if k % 2 else None
             sums = {n: sum(p.normal_force for p in lc.points) for n, lc in self.plant.contact_forces().items()}
+            assert self.plant.world.normal_forces() == sums
             assert (first if first is not None else self.plant.normal_forces()) == sums
             self.touching += bool(sums)
 

@@ -345,7 +345,12 @@ class ProMP:
         """``[φ(t); φ̇(t)]``: ``(2, len(t), n)``, the one block that ``Ψ_t = [I_d ⊗ φᵀ; I_d ⊗ φ̇ᵀ]`` repeats."""
         return self.basis.in_time(_check_time(np.atleast_1d(t), self.duration, "ProMP"), self.duration, 1)
 
-    def _times_weights(self, B: np.ndarray, M: np.ndarray) -> np.ndarray:
+    def _rows_major(self, M: np.ndarray) -> np.ndarray:
+        """``M_r[m, (i, :)] = M[i n + m, :]``: ``M`` (d n, k) laid out for :meth:`_times_weights`, (n, d k)."""
+        d, n, k = self.n_dims, self.basis.n_basis, M.shape[1]
+        return M.reshape(d, n, k).transpose(1, 0, 2).reshape(n, d * k)
+
+    def _times_weights(self, B: np.ndarray, M: np.ndarray, Mr: np.ndarray | None = None) -> np.ndarray:
         """``Ψ_t M`` for the basis rows ``B`` (2, T, n) of :meth:`_basis_rows` and ``M`` (d n, k), as
         ``(2, T, d, k)``: ``[a, t, i, :]`` is row ``a d + i`` of ``Ψ_t M``.
 
@@ -354,7 +359,7 @@ class ProMP:
         time and row block instead of the dense ``d · d n · k``."""
         d, n = self.n_dims, self.basis.n_basis
         T, k = B.shape[1], M.shape[1]
-        Mr = M.reshape(d, n, k).transpose(1, 0, 2).reshape(n, d * k)
+        Mr = self._rows_major(M) if Mr is None else Mr
         return (B.reshape(2 * T, n) @ Mr).reshape(2, T, d, k)
 
     def _chunk(self) -> int:
@@ -374,7 +379,7 @@ class ProMP:
         return 0.5 * (S + np.swapaxes(S, -1, -2))
 
     def cross_cov(self, t: ArrayLike, s: ArrayLike) -> np.ndarray:
-        """``Cov(y_t, y_s) = Ψ_t Σ_w Ψ_sᵀ`` (batched over equal-length t, s).
+        """``Cov(y_t, y_s) = Ψ_t Σ_w Ψ_sᵀ`` (batched over t, s of equal length; a scalar pair gives one matrix).
 
         From Ψ's Kronecker structure, in time chunks: ``Z = Ψ_t Σ_w`` by :meth:`_times_weights`, then
         ``[Z Ψ_sᵀ]_{(a,i),(b,j)} = Σ_m Z[a, i, j n + m] φ^{(b)}_m(s)`` with ``φ^{(0)} = φ``, ``φ^{(1)} = φ̇``."""
@@ -383,10 +388,11 @@ class ProMP:
             raise ShapeError(f"cross_cov: t and s must have the same length, got {Bt.shape[1]} and {Bs.shape[1]}")
         d, n, T = self.n_dims, self.basis.n_basis, Bt.shape[1]
         W, c = np.asarray(self.cov_w), self._chunk()
+        Wr = self._rows_major(W)
         out = np.empty((T, 2, d, 2, d))
         for a in range(0, T, c):
             b = min(T, a + c)
-            Z = self._times_weights(Bt[:, a:b], W).reshape(2, b - a, d, d, n)
+            Z = self._times_weights(Bt[:, a:b], W, Wr).reshape(2, b - a, d, d, n)
             out[a:b] = np.einsum("atijm,btm->taibj", Z, Bs[:, a:b])
         out = out.reshape(T, 2 * d, 2 * d)
         return out[0] if np.ndim(t) == 0 and np.ndim(s) == 0 else out

@@ -10,7 +10,8 @@
   demonstration set drawn from ``validation_sequence(validation_seed, k)`` (task ``k`` of :data:`TASKS`: each
   task its own stream), ``demos`` per task, its primitives fitted by P1 as a trial fits them; reproduced with
   the hand's contact for each of ``validation_combos``; the criterion the fewest failed runs, then the lowest
-  mean of the hands' final errors ``(left + right) / 2`` at :data:`RESOLUTION_CM`; a tie goes to the earlier
+  mean of the hands' final errors ``(left + right) / 2`` rounded to :data:`RESOLUTION_CM`; a tie goes to the
+  earlier
   candidate ("off", then the smaller fraction).
 
 ``protocol = "fixed"``: the choices of before the protocol (:data:`comparisons.demos.icub_balance_loop.
@@ -36,7 +37,7 @@ from .scenario import CONTACTS, OBJECTS, ICubContactsSettings, combo_key, object
 OFF = loop.OFF
 #: The six tasks in a fixed order: task ``k`` draws its validation demonstrations from stream ``k``.
 TASKS = tuple([("left", c) for c in CONTACTS] + [("right", o) for o in OBJECTS])
-#: P2's resolution: mean errors closer than this are a tie, cm.
+#: P2's resolution, cm: mean errors are compared after rounding to it (equal rounded values are a tie).
 RESOLUTION_CM = 1e-3
 
 
@@ -113,8 +114,8 @@ def score(runs: Sequence[Mapping[str, Any]]) -> dict[str, float]:
 
 
 def choose_ksc(grid: Sequence[float | str], scores: Sequence[Mapping[str, float]]) -> float | str:
-    """P2's pick: the fewest failed runs, then the lowest ``error_cm`` at :data:`RESOLUTION_CM`; a tie goes to the
-    earlier candidate of ``grid``."""
+    """P2's pick: the fewest failed runs, then the lowest ``error_cm`` rounded to :data:`RESOLUTION_CM`; a tie
+    goes to the earlier candidate of ``grid``."""
     def key(i: int) -> tuple:
         e = scores[i]["error_cm"]
         return (scores[i]["failed"], round(e / RESOLUTION_CM) if np.isfinite(e) else np.inf, i)

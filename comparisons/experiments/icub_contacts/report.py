@@ -110,11 +110,13 @@ def _protocol_lines(figures: Mapping[str, Any], s: ICubContactsSettings) -> list
     P = figures.get("protocol")
     if not P:
         return []
+    how = (f"Rule P1 for every primitive on its trial's training demonstrations (grid n_basis ∈ "
+           f"{list(s.p1_n_basis)}, ρ ∈ {list(s.p1_shrinkage)}, targets {list(s.p1_targets)})"
+           if s.protocol == "protocol" else "The settings of before the protocol, not chosen here")
     out = ["", "## Protocol (docs/protocol.md)", "",
-           f"`protocol = \"{s.protocol}\"`. Rule P1 for every primitive on its trial's training demonstrations "
-           f"(grid n_basis ∈ {list(s.p1_n_basis)}, ρ ∈ {list(s.p1_shrinkage)}, targets {list(s.p1_targets)}): how "
-           "often each setting was chosen over the fits, and the mean held-out log-likelihood of the chosen ones "
-           "(nats per demonstration):", "",
+           f"`protocol = \"{s.protocol}\"`. {how}: how often each setting was used over the fits, and the mean "
+           "held-out log-likelihood of the chosen ones (nats per demonstration; – where nothing was "
+           "cross-validated):", "",
            "| primitive | setting (n_basis, ρ, target): fits | mean held-out | rule |", "|---|---|---|---|"]
     names = {"left": "left heel (per contact)", "right": "right grasp frame (per object)",
              "joint": "joint prior (per combination)"}

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, replace
 from typing import Literal
 
@@ -87,12 +88,32 @@ class ICubContactsSettings(Settings):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        from wbc.errors import UnknownNameError
+        from wbc.errors import ConfigError, UnknownNameError
 
         known = [combo_key(*c) for c in COMBOS]
         for k in self.validation_combos:
             if k not in known:
                 raise UnknownNameError("validation combination", k, known)
+        if len(set(self.validation_combos)) != len(self.validation_combos) or not self.validation_combos:
+            raise ConfigError(f"validation_combos must name distinct combinations, at least one, got "
+                              f"{list(self.validation_combos)}")
+        f = self.ksc_fraction
+        if f is not None and f != "off" and not (isinstance(f, (int, float)) and math.isfinite(f) and f > 0):
+            raise ConfigError(f"ksc_fraction must be a positive fraction of the duration, or \"off\", got {f!r}")
+        for name, values in (("shrinkage", (self.shrinkage,)), ("p1_shrinkage", self.p1_shrinkage)):
+            bad = [v for v in values if v is not None and not 0.0 <= v <= 1.0]
+            if bad:
+                raise ConfigError(f"{name} must lie in [0, 1] (Σ_w shrinkage ρ), got {bad[0]!r}")
+        for name, values in (("n_basis", (self.n_basis,)), ("p1_n_basis", self.p1_n_basis)):
+            bad = [v for v in values if v is not None and v < 2]
+            if bad:
+                raise ConfigError(f"{name} must be at least 2 basis functions, got {bad[0]!r}")
+        if self.validation_seed < 0:
+            raise ConfigError(f"validation_seed must be >= 0, got {self.validation_seed}")
+        cv = self.protocol == "protocol" and None in (self.n_basis, self.shrinkage, self.shrinkage_target)
+        if cv and self.demos < 3:
+            raise ConfigError(f"rule P1 cross-validates each primitive on its demonstrations: demos = {self.demos} "
+                              "is fewer than 3 (give n_basis, shrinkage and shrinkage_target, or protocol = \"fixed\")")
 
 
 FULL = ICubContactsSettings(trials=5)

@@ -69,11 +69,10 @@ def summarize(trials: Sequence[dict[str, Any]], settings: ICubContactsSettings) 
     figs["overall"] = summarize_runs(every)
     if settings.no_support:
         figs["ablations"]["no_support_overall"] = summarize_runs([t["no_support"][k] for t in trials for k in keys])
-    if settings.no_support:
         figs["paired"] = paired(trials, keys)
+    p2 = next((t["protocol"]["p2"] for t in trials if t["protocol"]["p2"]), None)  # kept by the trial of index 0
     figs["protocol"] = {"ksc_fraction": trials[0]["protocol"]["ksc_fraction"],
-                        "ksc_rule": trials[0]["protocol"]["ksc_rule"], "p2": trials[0]["protocol"]["p2"],
-                        "p1": pr.tallies(trials)}
+                        "ksc_rule": trials[0]["protocol"]["ksc_rule"], "p2": p2, "p1": pr.tallies(trials)}
     names = sorted({n for t in trials for n in t["demos"]})
     figs["demos"] = {n: interval([m for t in trials for m in t["demos"].get(n, [])]) for n in names}
     return figs
