@@ -53,6 +53,7 @@ import pickle
 import platform
 import signal
 import sys
+import threading
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
@@ -323,6 +324,29 @@ def plan_settings_json(plan: Plan | SeedsPlan) -> dict[str, Any]:
     return _seeds_settings_json(plan) if isinstance(plan, SeedsPlan) else _settings_json(plan)
 
 
+#: s: how long :func:`_terminate` waits for ``Pool.terminate`` before it kills the workers itself
+TERMINATE_WAIT_S = 1.0
+
+
+def _terminate(pool: Any) -> None:
+    """``pool.terminate()`` and ``join()``, bounded: CPython's ``Pool.terminate`` joins its result-handler thread,
+    which waits for ever on a message that a worker killed mid-write left half-sent (seen once in the test suite:
+    a stage call had failed and the pool was stopped with its other call running).  After
+    :data:`TERMINATE_WAIT_S` the workers are killed and the handler threads, daemons, are left behind."""
+    workers = list(getattr(pool, "_pool", ()))
+    stopper = threading.Thread(target=pool.terminate, name="pool-terminate", daemon=True)
+    stopper.start()
+    stopper.join(TERMINATE_WAIT_S)
+    if not stopper.is_alive():
+        pool.join()
+        return
+    for p in workers:
+        if p.exitcode is None:
+            p.kill()
+    for p in workers:
+        p.join(TERMINATE_WAIT_S)
+
+
 class _Workers:
     """Where a run's preparation calls and trials run, for the whole run: this process (``workers = 1``, or a
     batch of one item), one pool of ``workers`` processes started at the first batch that needs it, or Ray
@@ -373,8 +397,7 @@ class _Workers:
             running.close()
         pool, self._pool = self._pool, None
         if pool is not None:
-            pool.terminate()
-            pool.join()
+            _terminate(pool)
         ray, self._ray = self._ray, None
         if ray is not None:
             ray.__exit__(None, None, None)

@@ -182,3 +182,48 @@ def test_a_signal_stops_a_parallel_smoke_run_within_2_s_with_its_workers_and_kee
     assert data["trials_done"] >= 1 and len(data["trials"]) == data["trials_done"] < data["trials_total"]
     assert not (out / "tracking.json").exists()
     assert f"interrupted by {sig.name}" in proc.stderr.read()
+
+
+def _sleep_forever():
+    time.sleep(600)
+
+
+def test_a_pool_whose_terminate_hangs_is_stopped_by_killing_its_workers():
+    """CPython's ``Pool.terminate`` can wait for ever on a half-sent result; the runner's stop waits
+    ``TERMINATE_WAIT_S`` for it, then kills the workers itself and returns."""
+    import multiprocessing
+    import threading
+
+    from comparisons import runner
+
+    procs = [multiprocessing.get_context().Process(target=_sleep_forever, daemon=True) for _ in range(2)]
+    for p in procs:
+        p.start()
+
+    class Stuck:
+        _pool = procs
+        joined = False
+
+        def terminate(self):
+            threading.Event().wait()
+
+        def join(self):
+            Stuck.joined = True
+
+    t0 = time.monotonic()
+    runner._terminate(Stuck())
+    assert time.monotonic() - t0 < runner.TERMINATE_WAIT_S + 2.0
+    assert all(not p.is_alive() for p in procs) and not Stuck.joined
+
+    class Fine:
+        _pool = []
+        calls = []
+
+        def terminate(self):
+            Fine.calls.append("terminate")
+
+        def join(self):
+            Fine.calls.append("join")
+
+    runner._terminate(Fine())
+    assert Fine.calls == ["terminate", "join"]
