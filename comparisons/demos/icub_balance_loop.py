@@ -166,15 +166,13 @@ def controller(role: str, times, values, setting: dict[str, Any] | None = None, 
     """The primitive's ProMP (``setting``: n_basis, ρ, target; default :data:`FIXED_SETTINGS`) and its
     controller at ``POLICY_DT`` (the joint prior's at ``JOINT_POLICY_DT``), with robust tracking whose K^SC has
     the time constant ``fraction`` × the primitive's duration (``"off"``: the plain controller)."""
-    from comparisons.experiments.common import fit_promp, robust_gains
-    from wbc.promp.robust import RobustController
+    from comparisons.experiments.common import fit_promp, policy, robust_gains
 
     st = FIXED_SETTINGS[role] if setting is None else setting
     p = fit_promp(times, values, int(st["n_basis"]), float(st["shrinkage"]), str(st["shrinkage_target"]))
-    ctrl = p.controller(JOINT_POLICY_DT if role == "joint" else POLICY_DT)
-    if fraction == OFF:
-        return ctrl
-    return RobustController(ctrl, K_sc=robust_gains(p.duration, float(fraction)))
+    robust = fraction != OFF
+    return policy(p, JOINT_POLICY_DT if role == "joint" else POLICY_DT, robust,
+                  robust_gains(p.duration, float(fraction)) if robust else None)
 
 
 def left_policy(dl, setting: dict[str, Any] | None = None, fraction: float | str = FIXED_KSC) -> Any:

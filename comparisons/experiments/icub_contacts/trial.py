@@ -11,6 +11,8 @@ from wbc.config import SolverConfig
 
 from ...demos import icub_balance_loop as loop
 from ...demos import icub_palm as ip
+from ...experiment import run_preparation
+from . import protocol as pr
 from .scenario import CONTACTS, OBJECTS, ICubContactsSettings, combo_key, objects_root
 
 _MODELS: dict[str, Any] = {}
@@ -37,9 +39,6 @@ def trial(index: int, seed: int, settings: ICubContactsSettings, solver: SolverC
           context: dict[str, Any] | None = None) -> dict[str, Any]:
     """Single-threaded BLAS whatever the process inherited (the joint prior's tables are many small products).
     ``context``: the preparation's K^SC choice (:func:`.protocol.context`; None: made here)."""
-    from ...experiment import run_preparation
-    from . import protocol as pr
-
     if context is None:
         context = run_preparation(pr.context(settings, solver)) or pr.fixed_choice(settings)
     with blas_threads(1):
@@ -48,8 +47,6 @@ def trial(index: int, seed: int, settings: ICubContactsSettings, solver: SolverC
 
 def _trial(index: int, seed: int, settings: ICubContactsSettings, solver: SolverConfig,
            context: dict[str, Any]) -> dict[str, Any]:
-    from . import protocol as pr
-
     fixed, free = models()
     rng = np.random.default_rng(seed)
     combos = settings.chosen()
