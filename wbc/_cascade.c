@@ -38,52 +38,9 @@
  *                row-major float64 (for the condition number, computed
  *                from them when read); None for a task with no rows.
  */
-#define PY_SSIZE_T_CLEAN
-#include <Python.h>
+#define WBC_MODULE "wbc._cascade"
+#include "_buffers.h"
 #include <math.h>
-#include <string.h>
-
-#if defined(_MSC_VER) && !defined(restrict)
-#define restrict __restrict /* MSVC's C compiler without /std:c11 */
-#endif
-
-typedef struct {
-    Py_buffer buf;
-    int held;
-    Py_ssize_t rows, cols, s0, s1; /* strides in bytes */
-} View;
-
-static void view_release(View *v) {
-    if (v->held) {
-        PyBuffer_Release(&v->buf);
-        v->held = 0;
-    }
-}
-
-/* A float64 array of ndim 1 or 2 through the buffer protocol; `what` names it in errors. */
-static int view_get(PyObject *obj, View *v, int ndim, int writable, const char *what) {
-    int flags = PyBUF_STRIDES | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0);
-    v->held = 0;
-    if (PyObject_GetBuffer(obj, &v->buf, flags) < 0) {
-        PyErr_Format(PyExc_TypeError, "wbc._cascade: %s must be a float64 array", what);
-        return -1;
-    }
-    v->held = 1;
-    const char *f = v->buf.format;
-    if (f && (f[0] == '<' || f[0] == '=' || f[0] == '@')) f++;
-    if (v->buf.itemsize != 8 || !f || strcmp(f, "d") != 0 || v->buf.ndim != ndim) {
-        PyErr_Format(PyExc_TypeError, "wbc._cascade: %s must be a %d-D float64 array", what, ndim);
-        view_release(v);
-        return -1;
-    }
-    v->rows = v->buf.shape[0];
-    v->s0 = v->buf.strides[0];
-    v->cols = ndim == 2 ? v->buf.shape[1] : 1;
-    v->s1 = ndim == 2 ? v->buf.strides[1] : 0;
-    return 0;
-}
-
-#define AT(v, i, j) (*(const double *)((const char *)(v).buf.buf + (i) * (v).s0 + (j) * (v).s1))
 
 /* y[0:len] += s * sum_t c[t * cs] * R[t * rs + 0:len], t < k: the one loop of every product below.
  * Four rows of R at a time (y is loaded and stored once per four); a block whose four

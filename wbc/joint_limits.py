@@ -34,8 +34,12 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from .errors import ConfigError, InputError
+from .kernels import LIMITS
 from .problem import Limits
 from .robot import RobotModel
+
+_empty = np.empty
+_F64 = np.dtype(np.float64)
 
 
 @dataclass
@@ -116,7 +120,35 @@ class JointLimits:
         return const
 
     def limits(self, robot: RobotModel, q: np.ndarray, qd: np.ndarray) -> Limits:
-        """The limits on q̈ at the state ``(q, q̇)`` over the next control period (module docstring)."""
+        """The limits on q̈ at the state ``(q, q̇)`` over the next control period (module docstring).
+
+        On the compiled kernel (``wbc._limits``, :mod:`wbc.kernels`) the same element-wise operations in C,
+        the same numbers bit for bit (``tests/test_limits_kernel.py``); :meth:`limits_numpy` otherwise."""
+        kernel = LIMITS
+        if (kernel is None or self.dt is None or q.__class__ is not np.ndarray or qd.__class__ is not np.ndarray
+                or q.dtype is not _F64 or qd.dtype is not _F64):
+            return self.limits_numpy(robot, q, qd)
+        n, vlo, vhi, loc, hic, c, finite, tau, acc = self._constants(robot)
+        q_state = q
+        if q.shape[0] == n + 1:  # a free-flyer base: its 7 coordinates (position, quaternion) are unlimited
+            q = np.concatenate([np.zeros(6), q[7:]])
+        lb, ub = _empty(n), _empty(n)
+        velocity = self.velocity
+        kernel.bounds(q, qd, self.dt, vlo if velocity else None, vhi if velocity else None, loc, hic,
+                      0.0 if c is None else c, acc, lb, ub)
+        G = hvec = None
+        if self.torque and tau.shape[0]:
+            M = robot.mass_matrix(q_state)
+            nle = robot.nonlinear_effects(q_state, qd)
+            if finite is not None:
+                M, nle = M[finite], nle[finite]
+            m = tau.shape[0]
+            G, hvec = _empty((2 * m, n)), _empty(2 * m)
+            kernel.torque_rows(M, nle, tau, G, hvec)
+        return Limits.from_validated(n, lb, ub, G, hvec)
+
+    def limits_numpy(self, robot: RobotModel, q: np.ndarray, qd: np.ndarray) -> Limits:
+        """:meth:`limits` in numpy (the reference of the compiled kernel; the path without a compiler)."""
         dt = self.dt
         if dt is None:
             raise ConfigError("JointLimits without a control period: give JointLimits(dt=...), or give the "

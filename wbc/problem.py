@@ -14,6 +14,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from .errors import InfeasibleError, InputError, ShapeError
+from .kernels import LIMITS
 from .validation import as_matrix, as_vector
 
 #: Relative slack with which a point counts as meeting the limits (:meth:`Limits.satisfied_by`).
@@ -85,7 +86,18 @@ class Limits:
     def satisfied_by(self, x: np.ndarray, rtol: float = SATISFIED_RTOL) -> bool:
         """Whether ``x`` meets the limits within ``rtol · (1 + |x|∞)`` (a point a QP solver returned
         sits on an active limit up to its rounding).  The same test as ``violation(x) <= tol``, with
-        fewer operations: it runs at every control step."""
+        fewer operations: it runs at every control step.  On the compiled kernel (``wbc._limits``) the
+        maxima are taken in C, with the same outcome as :meth:`satisfied_by_numpy` (NaN included)."""
+        kernel = LIMITS
+        if kernel is None or x.__class__ is not np.ndarray or x.ndim != 1:
+            return self.satisfied_by_numpy(x, rtol)
+        G = self.G
+        if G is None or G.shape[0] == 0:
+            return kernel.satisfied(x, self.lb, self.ub, None, None, rtol)
+        return kernel.satisfied(x, self.lb, self.ub, G @ x, self.h, rtol)
+
+    def satisfied_by_numpy(self, x: np.ndarray, rtol: float = SATISFIED_RTOL) -> bool:
+        """:meth:`satisfied_by` in numpy (the reference of the compiled kernel)."""
         if x.shape[0] == 0:
             return True
         # np.maximum.reduce is ndarray.max without numpy's Python wrapper (the same reduction)

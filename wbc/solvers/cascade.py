@@ -29,22 +29,13 @@ import numpy as np
 
 from ..constraints import SoftConstraint
 from ..errors import ConfigError
+from ..kernels import load
 from ..gaussian import ConditioningStep, augment, condition_augmented, split, task_scale
 from .base import SolveResult, TaskDiagnostics, demands_the_impossible, option_choice
 
 
-def _load_compiled() -> ModuleType | None:
-    if os.environ.get("WBC_KERNEL") == "numpy":  # to run a whole program on the numpy kernel
-        return None
-    try:
-        from .. import _cascade
-    except ImportError:
-        return None
-    return _cascade
-
-
-#: ``wbc._cascade`` if it was built (and ``WBC_KERNEL=numpy`` is not set), else None.
-COMPILED = _load_compiled()
+#: ``wbc._cascade`` if it was built (and ``WBC_KERNEL=numpy`` is not set), else None (:mod:`wbc.kernels`).
+COMPILED = load("_cascade")
 #: The kernel ``kernel="auto"`` uses: "compiled" or "numpy".
 KERNEL = "compiled" if COMPILED is not None else "numpy"
 KERNELS = ("auto", "compiled", "numpy")

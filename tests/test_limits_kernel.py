@@ -1,0 +1,134 @@
+"""The compiled joint limits (``wbc._limits``) against their numpy reference, bit for bit.
+
+:meth:`wbc.joint_limits.JointLimits.limits` and :meth:`wbc.problem.Limits.satisfied_by` take the C
+kernel when it is built; it does the numpy code's element-wise operations in the same order, so the
+bounds, the torque rows and every feasibility verdict must be identical — the bytes, not a tolerance —
+on random states of a fixed-base arm, the iCub and the floating-base iCub, at and beyond the limits,
+with every option combination (position, velocity, acceleration, torque on and off).
+"""
+
+import os
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import robots
+from wbc import kernels
+from wbc.joint_limits import JointLimits
+from wbc.problem import Limits
+
+needs_kernel = pytest.mark.skipif(kernels.LIMITS is None,
+                                  reason="wbc._limits is not in use here (not built, or WBC_KERNEL=numpy)")
+
+ROBOTS = {name: robots.load(name) for name in ("kuka_iiwa", "icub")}
+ROBOTS["icub_floating"] = robots.load("icub", floating_base=True)
+
+
+def test_the_limits_kernel_is_built_where_ci_requires_it() -> None:
+    # .ci/run sets WBC_REQUIRE_COMPILED: a build that fell back to numpy must fail there
+    if os.environ.get("WBC_REQUIRE_COMPILED"):
+        assert kernels.LIMITS is not None, "wbc._limits did not build or import"
+
+
+def test_wbc_kernel_numpy_turns_the_kernels_off(monkeypatch) -> None:
+    monkeypatch.setenv("WBC_KERNEL", "numpy")
+    assert kernels.load("_limits") is None and kernels.load("_cascade") is None
+
+
+def _state(robot, rng: np.random.Generator, spread: float, speed: float) -> tuple[np.ndarray, np.ndarray]:
+    lo, hi = robot.position_limits  # (nv,): a free base's 6 entries unlimited
+    q = robot.neutral()
+    j = 0 if robot.fixed_base else 7  # the joints in q; a free base's 7 coordinates before them
+    lo, hi = lo[robot.nv - (robot.nq - j):], hi[robot.nv - (robot.nq - j):]
+    q[j:] = np.clip(q[j:] + spread * rng.standard_normal(robot.nq - j), lo, hi)
+    if not robot.fixed_base:
+        q[:3] = rng.standard_normal(3)
+    return q, speed * rng.standard_normal(robot.nv)
+
+
+def _same(a: np.ndarray | None, b: np.ndarray | None) -> bool:
+    if a is None or b is None:
+        return a is None and b is None
+    return a.shape == b.shape and a.dtype == b.dtype and a.tobytes() == b.tobytes()
+
+
+@needs_kernel
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), name=st.sampled_from(sorted(ROBOTS)),
+       position=st.booleans(), velocity=st.booleans(), torque=st.booleans(),
+       acc=st.sampled_from([None, 5.0, 400.0, "vector"]), spread=st.sampled_from([0.0, 0.3, 3.0]),
+       speed=st.sampled_from([0.0, 0.5, 50.0]), dt=st.sampled_from([1e-3, 4e-3]))
+def test_the_compiled_limits_are_numpys_bit_for_bit(seed, name, position, velocity, torque, acc, spread, speed,
+                                                     dt) -> None:
+    robot = ROBOTS[name]
+    rng = np.random.default_rng(seed)
+    if acc == "vector":
+        acc = rng.uniform(1.0, 100.0, robot.nv)
+    jl = JointLimits(dt=dt, position=position, velocity=velocity, torque=torque, acceleration=acc)
+    for _ in range(5):
+        q, qd = _state(robot, rng, spread, speed)
+        c, p = jl.limits(robot, q, qd), jl.limits_numpy(robot, q, qd)
+        for field in ("lb", "ub", "G", "h"):
+            assert _same(getattr(c, field), getattr(p, field)), field
+        assert c.n == p.n == robot.nv
+        # verdicts on points inside, on, and outside the bounds (a QP's answer sits on them)
+        lb, ub = p.lb, p.ub
+        both = np.isfinite(lb) & np.isfinite(ub)
+        mid = np.where(np.isfinite(lb), lb, np.where(np.isfinite(ub), ub, 0.0))
+        mid[both] = 0.5 * (lb[both] + ub[both])
+        for x in (mid, np.where(np.isfinite(lb), lb, mid), np.where(np.isfinite(ub), ub, mid),
+                  mid + 1e3 * rng.standard_normal(robot.nv), np.nextafter(np.where(np.isfinite(ub), ub, mid), np.inf)):
+            assert c.satisfied_by(x) == p.satisfied_by_numpy(x)
+            assert c.satisfied_by(x, 1e-6) == p.satisfied_by_numpy(x, 1e-6)
+
+
+@needs_kernel
+@settings(max_examples=80, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), n=st.integers(0, 9), m=st.integers(0, 6),
+       parts=st.tuples(st.booleans(), st.booleans(), st.booleans()), nan=st.sampled_from([None, "x", "lb", "h"]))
+def test_the_compiled_feasibility_test_is_numpys(seed, n, m, parts, nan) -> None:
+    """Random limits and points, infinite bounds, an empty ``G``, NaN entries: the same verdict."""
+    rng = np.random.default_rng(seed)
+    has_lb, has_ub, has_g = parts
+    lb = rng.uniform(-2, 0, n) if has_lb else None
+    ub = rng.uniform(0, 2, n) if has_ub else None
+    if lb is not None and n:
+        lb[rng.random(n) < 0.3] = -np.inf
+    G = rng.standard_normal((m, n)) if has_g else None
+    h = rng.uniform(0, 1, m) if has_g else None
+    x = rng.uniform(-2.5, 2.5, n)
+    if nan == "x" and n:
+        x[rng.integers(n)] = np.nan
+    if nan == "lb" and lb is not None and n:
+        lb[rng.integers(n)] = np.nan
+    if nan == "h" and h is not None and m:
+        h[rng.integers(m)] = np.nan
+    lim = Limits(lb, ub, G, h, n)
+    for rtol in (1e-12, 0.3):
+        assert lim.satisfied_by(x, rtol) == lim.satisfied_by_numpy(x, rtol)
+
+
+@needs_kernel
+def test_the_kernel_names_a_bad_array() -> None:
+    k = kernels.LIMITS
+    z = np.zeros(3)
+    with pytest.raises(ValueError, match="lb"):
+        k.bounds(z, z, 1e-3, z, z, None, None, 0.0, None, np.zeros(2), z.copy())
+    with pytest.raises(TypeError, match="q must be a 1-D float64"):
+        k.bounds(np.zeros(3, dtype=int), z, 1e-3, None, None, None, None, 0.0, None, z.copy(), z.copy())
+    with pytest.raises(ValueError, match="pairs"):
+        k.bounds(z, z, 1e-3, z, None, None, None, 0.0, None, z.copy(), z.copy())
+    with pytest.raises(ValueError, match="C-contiguous"):
+        k.torque_rows(np.eye(3), z, z, np.zeros((6, 3), order="F"), np.zeros(6))
+    with pytest.raises(ValueError, match="x"):
+        k.satisfied(z, np.zeros(4), None, None, None, 1e-12)
+
+
+def test_limits_of_an_integer_state_take_the_numpy_path() -> None:
+    robot = ROBOTS["kuka_iiwa"]
+    jl = JointLimits(dt=1e-3, torque=False)
+    q, qd = np.zeros(robot.nv, dtype=int), np.ones(robot.nv, dtype=int)
+    a, b = jl.limits(robot, q, qd), jl.limits_numpy(robot, q.astype(float), qd.astype(float))
+    assert all(_same(getattr(a, f), getattr(b, f)) for f in ("lb", "ub", "G", "h"))

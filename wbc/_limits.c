@@ -1,0 +1,201 @@
+/* wbc._limits: the joint limits on q̈ and the feasibility test of every control step, in compiled code.
+ *
+ * The same element-wise operations, in the same order, as the numpy code they stand in for
+ * (wbc.joint_limits.JointLimits.limits, wbc.problem.Limits.satisfied_by): an element-wise IEEE
+ * operation does not depend on its neighbours, so the numbers are those of numpy, bit for bit
+ * (tests/test_limits_kernel.py holds the two together).  Built without floating-point contraction
+ * (setup.py: -ffp-contract=off), so that a * b + c is never fused into one rounding.  What the numpy
+ * code spends is ~20 numpy calls of ~1 us each per step; these loops over n <= ~50 joints cost less
+ * than one of them.
+ *
+ * bounds(q, qd, dt, vlo, vhi, loc, hic, c, acc, lb, ub) -> None
+ *     The bounds lb <= q̈ <= ub over the next period dt (s), written into lb and ub (n,):
+ *       velocity (vlo, vhi = -v/dt, v/dt; None: off):   lb = vlo - qd/dt,  ub = vhi - qd/dt,
+ *         then clipped into [-acc, acc] when acc (n,) is given; velocity off: [-acc, acc] or +-inf;
+ *       position (loc, hic = lo c, hi c with c = 1/(h dt); None: off), the damper
+ *         s = q c + qd/dt,  lb' = min(max(lb, loc - s), ub),  ub' = max(max(min(ub, hic - s), lb), lb').
+ * torque_rows(M, nle, tau, G, h) -> None
+ *     G = [M; -M] (2m, n) and h = [tau - nle; tau + nle] (2m,): -tau <= M q̈ + nle <= tau as G q̈ <= h.
+ * satisfied(x, lb, ub, Gx, h, rtol) -> bool
+ *     With tol = rtol (1 + max |x|): max(lb - x) > tol, max(x - ub) > tol and max(Gx - h) <= tol as
+ *     numpy's maxima decide them, NaN included (a NaN in a difference makes its maximum NaN); lb, ub,
+ *     Gx and h may be None.
+ */
+#define WBC_MODULE "wbc._limits"
+#include "_buffers.h"
+#include <math.h>
+
+/* np.maximum / np.minimum on non-NaN operands (the state and the model's limits are finite or +-inf) */
+static inline double vmax(double a, double b) { return a >= b ? a : b; }
+static inline double vmin(double a, double b) { return a <= b ? a : b; }
+
+/* an optional 1-D input of n entries (None: *present = 0) */
+static int opt_vec(PyObject *o, View *v, Py_ssize_t n, const char *what, int *present) {
+    v->held = 0;
+    *present = o != Py_None;
+    if (!*present) return 0;
+    if (view_get(o, v, 1, 0, what) < 0) return -1;
+    if (v->rows != n) {
+        PyErr_Format(PyExc_ValueError, WBC_MODULE ": %s has %zd entries, expected %zd", what, v->rows, n);
+        return -1;
+    }
+    return 0;
+}
+
+static int out_vec(PyObject *o, View *v, Py_ssize_t n, const char *what) {
+    if (view_get(o, v, 1, 1, what) < 0) return -1;
+    if (v->rows != n || !PyBuffer_IsContiguous(&v->buf, 'C')) {
+        PyErr_Format(PyExc_ValueError, WBC_MODULE ": %s must be a C-contiguous array of %zd entries", what, n);
+        return -1;
+    }
+    return 0;
+}
+
+#define V1(v, i) AT(v, i, 0)
+
+static PyObject *bounds(PyObject *self, PyObject *args) {
+    PyObject *qo, *qdo, *vloo, *vhio, *loco, *hico, *acco, *lbo, *ubo;
+    double dt, c;
+    if (!PyArg_ParseTuple(args, "OOdOOOOdOOO", &qo, &qdo, &dt, &vloo, &vhio, &loco, &hico, &c, &acco, &lbo, &ubo))
+        return NULL;
+    View q, qd, vlo, vhi, loc, hic, acc, lbv, ubv;
+    q.held = qd.held = vlo.held = vhi.held = loc.held = hic.held = acc.held = lbv.held = ubv.held = 0;
+    PyObject *result = NULL;
+    int qd_p, velocity, vhi_p, position, hic_p, has_acc;
+    if (view_get(qo, &q, 1, 0, "q") < 0) goto done;
+    const Py_ssize_t n = q.rows;
+    if (opt_vec(qdo, &qd, n, "qd", &qd_p) < 0 || opt_vec(vloo, &vlo, n, "vlo", &velocity) < 0
+        || opt_vec(vhio, &vhi, n, "vhi", &vhi_p) < 0 || opt_vec(loco, &loc, n, "loc", &position) < 0
+        || opt_vec(hico, &hic, n, "hic", &hic_p) < 0 || opt_vec(acco, &acc, n, "acc", &has_acc) < 0
+        || out_vec(lbo, &lbv, n, "lb") < 0 || out_vec(ubo, &ubv, n, "ub") < 0)
+        goto done;
+    if (!qd_p || velocity != vhi_p || position != hic_p) {
+        PyErr_SetString(PyExc_ValueError, WBC_MODULE ": qd is required; vlo/vhi and loc/hic come in pairs");
+        goto done;
+    }
+    double *lb = (double *)lbv.buf.buf, *ub = (double *)ubv.buf.buf;
+    for (Py_ssize_t i = 0; i < n; i++) {
+        const double qdt = V1(qd, i) / dt;
+        double l, u;
+        if (velocity) {
+            l = V1(vlo, i) - qdt;
+            u = V1(vhi, i) - qdt;
+            if (has_acc) {
+                const double a = V1(acc, i);
+                l = vmin(vmax(l, -a), a);
+                u = vmin(vmax(u, -a), a);
+            }
+        } else if (has_acc) {
+            l = -V1(acc, i);
+            u = V1(acc, i);
+        } else {
+            l = -INFINITY;
+            u = INFINITY;
+        }
+        if (position) {
+            const double s = V1(q, i) * c + qdt;
+            const double pl = vmin(vmax(l, V1(loc, i) - s), u);
+            const double pu = vmax(vmin(u, V1(hic, i) - s), l);
+            l = pl;
+            u = vmax(pu, pl);
+        }
+        lb[i] = l;
+        ub[i] = u;
+    }
+    result = Py_None;
+    Py_INCREF(result);
+done:
+    view_release(&q), view_release(&qd), view_release(&vlo), view_release(&vhi), view_release(&loc);
+    view_release(&hic), view_release(&acc), view_release(&lbv), view_release(&ubv);
+    return result;
+}
+
+static PyObject *torque_rows(PyObject *self, PyObject *args) {
+    PyObject *Mo, *nleo, *tauo, *Go, *ho;
+    if (!PyArg_ParseTuple(args, "OOOOO", &Mo, &nleo, &tauo, &Go, &ho)) return NULL;
+    View M, nle, tau, G, h;
+    M.held = nle.held = tau.held = G.held = h.held = 0;
+    PyObject *result = NULL;
+    int p1, p2;
+    if (view_get(Mo, &M, 2, 0, "M") < 0) goto done;
+    const Py_ssize_t m = M.rows, n = M.cols;
+    if (opt_vec(nleo, &nle, m, "nle", &p1) < 0 || opt_vec(tauo, &tau, m, "tau", &p2) < 0
+        || out_vec(ho, &h, 2 * m, "h") < 0 || view_get(Go, &G, 2, 1, "G") < 0)
+        goto done;
+    if (!p1 || !p2 || G.rows != 2 * m || G.cols != n || !PyBuffer_IsContiguous(&G.buf, 'C')) {
+        PyErr_SetString(PyExc_ValueError, WBC_MODULE ": torque_rows needs nle, tau and a C-contiguous (2m, n) G");
+        goto done;
+    }
+    double *g = (double *)G.buf.buf, *hv = (double *)h.buf.buf;
+    for (Py_ssize_t i = 0; i < m; i++) {
+        for (Py_ssize_t j = 0; j < n; j++) {
+            const double v = AT(M, i, j);
+            g[i * n + j] = v;
+            g[(m + i) * n + j] = -v;
+        }
+        hv[i] = V1(tau, i) - V1(nle, i);
+        hv[m + i] = V1(tau, i) + V1(nle, i);
+    }
+    result = Py_None;
+    Py_INCREF(result);
+done:
+    view_release(&M), view_release(&nle), view_release(&tau), view_release(&G), view_release(&h);
+    return result;
+}
+
+/* max over i of a[i] - b[i] (b NULL: of |a[i]|), NaN propagating as numpy's maximum.reduce does */
+static double max_diff(const View *a, const View *b, Py_ssize_t n) {
+    double m = -INFINITY;
+    for (Py_ssize_t i = 0; i < n; i++) {
+        const double d = b ? V1(*a, i) - V1(*b, i) : fabs(V1(*a, i));
+        if (d != d) return d; /* NaN */
+        if (d > m) m = d;
+    }
+    return m;
+}
+
+static PyObject *satisfied(PyObject *self, PyObject *args) {
+    PyObject *xo, *lbo, *ubo, *Gxo, *ho;
+    double rtol;
+    if (!PyArg_ParseTuple(args, "OOOOOd", &xo, &lbo, &ubo, &Gxo, &ho, &rtol)) return NULL;
+    View x, lb, ub, Gx, h;
+    x.held = lb.held = ub.held = Gx.held = h.held = 0;
+    PyObject *result = NULL;
+    int has_lb, has_ub, has_g, has_h, ok = 1;
+    if (view_get(xo, &x, 1, 0, "x") < 0) goto done;
+    const Py_ssize_t n = x.rows;
+    if (opt_vec(lbo, &lb, n, "lb", &has_lb) < 0 || opt_vec(ubo, &ub, n, "ub", &has_ub) < 0) goto done;
+    if (Gxo != Py_None && view_get(Gxo, &Gx, 1, 0, "Gx") < 0) goto done;
+    has_g = Gxo != Py_None;
+    if (opt_vec(ho, &h, has_g ? Gx.rows : 0, "h", &has_h) < 0) goto done;
+    if (has_g != has_h) {
+        PyErr_SetString(PyExc_ValueError, WBC_MODULE ": Gx and h come together");
+        goto done;
+    }
+    if (n > 0) {
+        const double tol = rtol * (1.0 + max_diff(&x, NULL, n));
+        if (has_lb && max_diff(&lb, &x, n) > tol) ok = 0;
+        else if (has_ub && max_diff(&x, &ub, n) > tol) ok = 0;
+        else if (has_g && Gx.rows > 0 && !(max_diff(&Gx, &h, Gx.rows) <= tol)) ok = 0;
+    }
+    result = PyBool_FromLong(ok);
+done:
+    view_release(&x), view_release(&lb), view_release(&ub), view_release(&Gx), view_release(&h);
+    return result;
+}
+
+static PyMethodDef methods[] = {
+    {"bounds", bounds, METH_VARARGS,
+     "bounds(q, qd, dt, vlo, vhi, loc, hic, c, acc, lb, ub): the joint bounds on q̈ into lb, ub (module source)."},
+    {"torque_rows", torque_rows, METH_VARARGS,
+     "torque_rows(M, nle, tau, G, h): G = [M; -M], h = [tau - nle; tau + nle] into G, h."},
+    {"satisfied", satisfied, METH_VARARGS,
+     "satisfied(x, lb, ub, Gx, h, rtol) -> bool: Limits.satisfied_by's test (module source)."},
+    {NULL, NULL, 0, NULL},
+};
+
+static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_limits",
+                                    "The joint limits on q̈ and the feasibility test in compiled code (wbc.joint_limits, "
+                                    "wbc.problem).", -1, methods};
+
+PyMODINIT_FUNC PyInit__limits(void) { return PyModule_Create(&module); }
