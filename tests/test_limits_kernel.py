@@ -132,3 +132,64 @@ def test_limits_of_an_integer_state_take_the_numpy_path() -> None:
     q, qd = np.zeros(robot.nv, dtype=int), np.ones(robot.nv, dtype=int)
     a, b = jl.limits(robot, q, qd), jl.limits_numpy(robot, q.astype(float), qd.astype(float))
     assert all(_same(getattr(a, f), getattr(b, f)) for f in ("lb", "ub", "G", "h"))
+
+
+def _vec(rng: np.random.Generator, n: int, infs: bool, nan: bool) -> np.ndarray:
+    v = rng.standard_normal(n) * 10.0 ** rng.integers(-3, 4)
+    if infs and n:
+        v[rng.random(n) < 0.3] = np.inf * rng.choice([-1, 1])
+    if nan and n:
+        v[rng.integers(n)] = np.nan
+    return v
+
+
+@needs_kernel
+@settings(max_examples=120, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), n=st.integers(0, 8), mc=st.integers(0, 5), me=st.integers(0, 3),
+       parts=st.tuples(st.booleans(), st.booleans(), st.booleans(), st.booleans(), st.booleans()),
+       nan=st.booleans())
+def test_the_compiled_qp_checks_are_numpys(seed, n, mc, me, parts, nan) -> None:
+    """``QPData.violation`` and ``active_count`` (C after numpy's products) against their numpy
+    references on random data with infinite bounds and NaN entries: the same float, the same count."""
+    from wbc.solvers.optimality import active_count, active_count_numpy
+    from wbc.solvers.qp_backends import QPData
+
+    rng = np.random.default_rng(seed)
+    has_c, has_lo, has_e, has_lb, has_ub = parts
+    x = _vec(rng, n, False, nan and rng.random() < 0.5)
+    d = QPData(np.eye(n), np.zeros(n),
+               rng.standard_normal((me, n)) if has_e else None, _vec(rng, me, False, nan) if has_e else None,
+               rng.standard_normal((mc, n)) if has_c else None, _vec(rng, mc, True, False) if has_c and has_lo else None,
+               _vec(rng, mc, True, nan) if has_c else None, _vec(rng, n, True, False) if has_lb else None,
+               _vec(rng, n, True, nan) if has_ub else None)
+    a, b = d.violation(x), d.violation_numpy(x)
+    assert a == b or (a != a and b != b)
+    lim = Limits(d.lb, d.ub, d.C, d.hi if d.C is not None else None, n)
+    for rtol in (1e-7, 0.5):
+        assert active_count(lim, x, rtol) == active_count_numpy(lim, x, rtol)
+
+
+@needs_kernel
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), n=st.integers(1, 8), r=st.integers(0, 8), mg=st.integers(0, 4),
+       parts=st.tuples(st.booleans(), st.booleans()), known=st.booleans(), relax=st.sampled_from([0.0, 1e-9]))
+def test_the_compiled_limit_rows_are_numpys(seed, n, r, mg, parts, known, relax, monkeypatch) -> None:
+    """``limits_qp`` with a basis ``N`` (the limited cascade's covariance root, hqp's null space): the rows
+    filled in C equal numpy's concatenation, the bytes of every array."""
+    from wbc.solvers import qp_backends
+
+    rng = np.random.default_rng(seed)
+    has_lb, has_ub = parts
+    if not (has_lb or has_ub):
+        has_lb = True
+    lb = _vec(rng, n, True, False) if has_lb else None
+    ub = _vec(rng, n, True, False) if has_ub else None
+    G = rng.standard_normal((mg, n)) if mg else None
+    lim = Limits(lb, ub, G, rng.standard_normal(mg) if mg else None, n)
+    x0, N = rng.standard_normal(n), np.asfortranarray(rng.standard_normal((n, r)))
+    a = qp_backends.limits_qp(np.eye(r), np.zeros(r), x0, N, lim, known, relax)
+    with monkeypatch.context() as m:
+        m.setattr(qp_backends, "LIMITS", None)
+        b = qp_backends.limits_qp(np.eye(r), np.zeros(r), x0, N, lim, known, relax)
+    for field in ("C", "lo", "hi", "lb", "ub", "E", "e"):
+        assert _same(getattr(a, field), getattr(b, field)), field

@@ -20,6 +20,17 @@
  *     With tol = rtol (1 + max |x|): max(lb - x) > tol, max(x - ub) > tol and max(Gx - h) <= tol as
  *     numpy's maxima decide them, NaN included (a NaN in a difference makes its maximum NaN); lb, ub,
  *     Gx and h may be None.
+ * active_count(x, lb, ub, Gx, h, rtol) -> int
+ *     wbc.solvers.optimality.active_count: with tol = rtol (1 + max |x|), the entries with x - lb <= tol,
+ *     ub - x <= tol and h - Gx <= tol (1 + max |h|).
+ * limit_rows(x0, lb, ub, N, GN, Gx0, h, C, lo, hi) -> m
+ *     The rows of wbc.solvers.qp_backends.limits_qp for q̈ = x0 + N y: for each joint whose
+ *     lb - x0 or ub - x0 is finite, the row N[i] between them; then the rows GN = G N below
+ *     h - Gx0 (above -inf).  Written into C (>= m rows), lo, hi; returns m.  lb or ub may be None
+ *     (not both), GN, Gx0, h all None (no G).
+ * qp_violation(x, Cx, lo, hi, lb, ub, Ex, e) -> float
+ *     wbc.solvers.qp_backends.QPData.violation, operation for operation (Cx = C x and Ex = E x from
+ *     numpy; any of the pairs None).
  */
 #define WBC_MODULE "wbc._limits"
 #include "_buffers.h"
@@ -184,6 +195,160 @@ done:
     return result;
 }
 
+/* numpy's max(initial=0.0) of a[i] - b[i] (b NULL: of |a[i]|; sign -1: of b[i] - a[i]): NaN propagates */
+static double max0(const View *a, const View *b, int sign, Py_ssize_t n) {
+    double m = 0.0;
+    for (Py_ssize_t i = 0; i < n; i++) {
+        const double d = !b ? fabs(V1(*a, i)) : sign > 0 ? V1(*a, i) - V1(*b, i) : V1(*b, i) - V1(*a, i);
+        if (d != d) return d;
+        if (d > m) m = d;
+    }
+    return m;
+}
+
+/* an optional 1-D input of any length (None: not held); its length in *n */
+static int opt_any(PyObject *o, View *v, const char *what) {
+    v->held = 0;
+    if (o == Py_None) return 0;
+    return view_get(o, v, 1, 0, what);
+}
+
+static PyObject *active_count(PyObject *self, PyObject *args) {
+    PyObject *xo, *lbo, *ubo, *Gxo, *ho;
+    double rtol;
+    if (!PyArg_ParseTuple(args, "OOOOOd", &xo, &lbo, &ubo, &Gxo, &ho, &rtol)) return NULL;
+    View x, lb, ub, Gx, h;
+    x.held = lb.held = ub.held = Gx.held = h.held = 0;
+    PyObject *result = NULL;
+    int p;
+    if (view_get(xo, &x, 1, 0, "x") < 0) goto done;
+    const Py_ssize_t n = x.rows;
+    if (opt_vec(lbo, &lb, n, "lb", &p) < 0 || opt_vec(ubo, &ub, n, "ub", &p) < 0 || opt_any(Gxo, &Gx, "Gx") < 0
+        || opt_vec(ho, &h, Gx.held ? Gx.rows : 0, "h", &p) < 0)
+        goto done;
+    if (Gx.held != h.held) {
+        PyErr_SetString(PyExc_ValueError, WBC_MODULE ": Gx and h come together");
+        goto done;
+    }
+    const double tol = rtol * (1.0 + max0(&x, NULL, 1, n));
+    long k = 0;
+    for (Py_ssize_t i = 0; i < n; i++) {
+        if (lb.held && V1(x, i) - V1(lb, i) <= tol) k++;
+        if (ub.held && V1(ub, i) - V1(x, i) <= tol) k++;
+    }
+    if (Gx.held) {
+        const double tg = tol * (1.0 + max0(&h, NULL, 1, h.rows));
+        for (Py_ssize_t i = 0; i < Gx.rows; i++)
+            if (V1(h, i) - V1(Gx, i) <= tg) k++;
+    }
+    result = PyLong_FromLong(k);
+done:
+    view_release(&x), view_release(&lb), view_release(&ub), view_release(&Gx), view_release(&h);
+    return result;
+}
+
+static PyObject *limit_rows(PyObject *self, PyObject *args) {
+    PyObject *x0o, *lbo, *ubo, *No, *GNo, *Gx0o, *ho, *Co, *loo, *hio;
+    if (!PyArg_ParseTuple(args, "OOOOOOOOOO", &x0o, &lbo, &ubo, &No, &GNo, &Gx0o, &ho, &Co, &loo, &hio)) return NULL;
+    View x0, lb, ub, N, GN, Gx0, h, C, lo, hi;
+    x0.held = lb.held = ub.held = N.held = GN.held = Gx0.held = h.held = C.held = lo.held = hi.held = 0;
+    PyObject *result = NULL;
+    int p;
+    if (view_get(x0o, &x0, 1, 0, "x0") < 0 || view_get(No, &N, 2, 0, "N") < 0) goto done;
+    const Py_ssize_t n = x0.rows, r = N.cols;
+    if (opt_vec(lbo, &lb, n, "lb", &p) < 0 || opt_vec(ubo, &ub, n, "ub", &p) < 0) goto done;
+    if (GNo != Py_None && view_get(GNo, &GN, 2, 0, "GN") < 0) goto done;
+    const Py_ssize_t mg = GN.held ? GN.rows : 0;
+    if (opt_vec(Gx0o, &Gx0, mg, "Gx0", &p) < 0 || opt_vec(ho, &h, mg, "h", &p) < 0) goto done;
+    if (N.rows != n || (!lb.held && !ub.held) || (GN.held && (GN.cols != r || !Gx0.held || !h.held))) {
+        PyErr_SetString(PyExc_ValueError, WBC_MODULE ": limit_rows: N (n, r), a bound, and G N (mg, r) with G x0 and h");
+        goto done;
+    }
+    if (view_get(Co, &C, 2, 1, "C") < 0 || view_get(loo, &lo, 1, 1, "lo") < 0 || view_get(hio, &hi, 1, 1, "hi") < 0)
+        goto done;
+    if (C.rows < n + mg || C.cols != r || lo.rows < n + mg || hi.rows < n + mg || !PyBuffer_IsContiguous(&C.buf, 'C')
+        || !PyBuffer_IsContiguous(&lo.buf, 'C') || !PyBuffer_IsContiguous(&hi.buf, 'C')) {
+        PyErr_SetString(PyExc_ValueError, WBC_MODULE ": limit_rows: C, lo, hi must be C-contiguous with n + mg rows");
+        goto done;
+    }
+    double *c = (double *)C.buf.buf, *l = (double *)lo.buf.buf, *u = (double *)hi.buf.buf;
+    Py_ssize_t m = 0;
+    for (Py_ssize_t i = 0; i < n; i++) {
+        const double a = lb.held ? V1(lb, i) - V1(x0, i) : -INFINITY;
+        const double b = ub.held ? V1(ub, i) - V1(x0, i) : INFINITY;
+        if (!(isfinite(a) || isfinite(b))) continue;
+        for (Py_ssize_t j = 0; j < r; j++) c[m * r + j] = AT(N, i, j);
+        l[m] = a;
+        u[m] = b;
+        m++;
+    }
+    for (Py_ssize_t i = 0; i < mg; i++, m++) {
+        for (Py_ssize_t j = 0; j < r; j++) c[m * r + j] = AT(GN, i, j);
+        l[m] = -INFINITY;
+        u[m] = V1(h, i) - V1(Gx0, i);
+    }
+    result = PyLong_FromSsize_t(m);
+done:
+    view_release(&x0), view_release(&lb), view_release(&ub), view_release(&N), view_release(&GN);
+    view_release(&Gx0), view_release(&h), view_release(&C), view_release(&lo), view_release(&hi);
+    return result;
+}
+
+static PyObject *qp_violation(PyObject *self, PyObject *args) {
+    PyObject *xo, *Cxo, *loo, *hio, *lbo, *ubo, *Exo, *eo;
+    if (!PyArg_ParseTuple(args, "OOOOOOOO", &xo, &Cxo, &loo, &hio, &lbo, &ubo, &Exo, &eo)) return NULL;
+    View x, Cx, lo, hi, lb, ub, Ex, e;
+    x.held = Cx.held = lo.held = hi.held = lb.held = ub.held = Ex.held = e.held = 0;
+    PyObject *result = NULL;
+    int p;
+    if (view_get(xo, &x, 1, 0, "x") < 0) goto done;
+    const Py_ssize_t n = x.rows;
+    if (opt_any(Cxo, &Cx, "Cx") < 0 || opt_any(Exo, &Ex, "Ex") < 0) goto done;
+    const Py_ssize_t mc = Cx.held ? Cx.rows : 0, me = Ex.held ? Ex.rows : 0;
+    if (opt_vec(loo, &lo, mc, "lo", &p) < 0 || opt_vec(hio, &hi, mc, "hi", &p) < 0
+        || opt_vec(lbo, &lb, n, "lb", &p) < 0 || opt_vec(ubo, &ub, n, "ub", &p) < 0
+        || opt_vec(eo, &e, me, "e", &p) < 0)
+        goto done;
+    if (Ex.held != e.held || (Cx.held && !hi.held)) {
+        PyErr_SetString(PyExc_ValueError, WBC_MODULE ": qp_violation: Ex with e, Cx with hi");
+        goto done;
+    }
+    double v = 0.0, t; /* Python's max(v, t): t only when t > v (a NaN t leaves v) */
+    if (Ex.held) {
+        double m = 0.0;
+        for (Py_ssize_t i = 0; i < me; i++) {
+            const double d = fabs(V1(Ex, i) - V1(e, i));
+            if (d != d) { m = d; break; }
+            if (d > m) m = d;
+        }
+        t = m / (1.0 + max0(&e, NULL, 1, me));
+        if (t > v) v = t;
+    }
+    if (Cx.held) {
+        const double scale = 1.0 + max0(&Cx, NULL, 1, mc);
+        t = max0(&Cx, &hi, 1, mc) / scale;
+        if (t > v) v = t;
+        if (lo.held) {
+            t = max0(&Cx, &lo, -1, mc) / scale;
+            if (t > v) v = t;
+        }
+    }
+    const double scale = 1.0 + max0(&x, NULL, 1, n);
+    if (lb.held) {
+        t = max0(&x, &lb, -1, n) / scale;
+        if (t > v) v = t;
+    }
+    if (ub.held) {
+        t = max0(&x, &ub, 1, n) / scale;
+        if (t > v) v = t;
+    }
+    result = PyFloat_FromDouble(v);
+done:
+    view_release(&x), view_release(&Cx), view_release(&lo), view_release(&hi), view_release(&lb);
+    view_release(&ub), view_release(&Ex), view_release(&e);
+    return result;
+}
+
 static PyMethodDef methods[] = {
     {"bounds", bounds, METH_VARARGS,
      "bounds(q, qd, dt, vlo, vhi, loc, hic, c, acc, lb, ub): the joint bounds on q̈ into lb, ub (module source)."},
@@ -191,6 +356,12 @@ static PyMethodDef methods[] = {
      "torque_rows(M, nle, tau, G, h): G = [M; -M], h = [tau - nle; tau + nle] into G, h."},
     {"satisfied", satisfied, METH_VARARGS,
      "satisfied(x, lb, ub, Gx, h, rtol) -> bool: Limits.satisfied_by's test (module source)."},
+    {"active_count", active_count, METH_VARARGS,
+     "active_count(x, lb, ub, Gx, h, rtol) -> int: wbc.solvers.optimality.active_count's count."},
+    {"limit_rows", limit_rows, METH_VARARGS,
+     "limit_rows(x0, lb, ub, N, GN, Gx0, h, C, lo, hi) -> m: limits_qp's rows into C, lo, hi."},
+    {"qp_violation", qp_violation, METH_VARARGS,
+     "qp_violation(x, Cx, lo, hi, lb, ub, Ex, e) -> float: QPData.violation."},
     {NULL, NULL, 0, NULL},
 };
 

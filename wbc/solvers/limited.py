@@ -68,7 +68,7 @@ from .base import (
 )
 from .cascade import cascade
 from .infeasibility import diagnose_infeasible, eq_label_for
-from .optimality import active_rows
+from .optimality import active_count, active_rows
 from .qp_backends import (
     FEAS_RTOL,
     QPBackend,
@@ -268,10 +268,11 @@ def limited_mode(
             x = x1
         _, V, w = range_root(result.cov, RANGE_RCOND)
         dist = float(np.linalg.norm(V.T @ (x - mu) / np.sqrt(w))) if w.size else 0.0
-    active = active_rows(limits, x)
+    n_active = active_count(limits, x)  # the rows themselves when the covariance is asked for
     Sigma = final.cov
 
     def covariance() -> np.ndarray:
+        active = active_rows(limits, x) if n_active else None
         if active is None:
             return Sigma
         SC = Sigma @ active.T
@@ -289,5 +290,5 @@ def limited_mode(
 
     info = dict(result.info)
     info.update({"limit_backend": backend.name, "limit_qp_calls": qp_calls, "limits_win": limits_win,
-                 "limit_distance": dist, "active_limits": 0 if active is None else int(active.shape[0])})
+                 "limit_distance": dist, "active_limits": n_active})
     return SolveResult(x, covariance, diagnostics, result.solver, info)

@@ -20,6 +20,7 @@ import numpy as np
 from scipy.linalg import lapack
 
 from ..errors import SolverFailedError
+from ..kernels import LIMITS
 from ..problem import Limits
 from .qp_backends import FEAS_RTOL
 
@@ -218,7 +219,18 @@ def active_rows(limits: Limits, x: np.ndarray, rtol: float = 1e-7) -> np.ndarray
 
 
 def active_count(limits: Limits, x: np.ndarray, rtol: float = 1e-7) -> int:
-    """Number of limits active (within a relative ``rtol``) at ``x``."""
+    """Number of limits active (within a relative ``rtol``) at ``x`` (the comparisons in C on the compiled
+    kernel, ``wbc._limits``: the same count as :func:`active_count_numpy`)."""
+    kernel = LIMITS
+    if kernel is not None and x.__class__ is np.ndarray and x.dtype == np.float64 and x.ndim == 1:
+        G = limits.G
+        return kernel.active_count(x, limits.lb, limits.ub, None if G is None else G @ x, limits.h if G is not None
+                                   else None, rtol)
+    return active_count_numpy(limits, x, rtol)
+
+
+def active_count_numpy(limits: Limits, x: np.ndarray, rtol: float = 1e-7) -> int:
+    """:func:`active_count` in numpy (the reference of the compiled kernel)."""
     k = 0
     tol = rtol * (1.0 + float(np.abs(x).max(initial=0.0)))
     if limits.lb is not None:

@@ -27,10 +27,12 @@ from typing import Any
 import numpy as np
 
 from ..errors import ConfigError, SolverNotInstalledError, UnknownNameError
+from ..kernels import LIMITS
 from ..problem import Limits
 from .base import option_positive
 
 _C_INT = np.dtype(c_int)  # daqp's constraint-sense type
+_F64 = np.dtype(np.float64)
 
 #: The backends the project documents, with the Python module each needs.
 KNOWN_BACKENDS: dict[str, str] = {"daqp": "daqp", "proxqp": "proxsuite", "quadprog": "quadprog", "osqp": "osqp"}
@@ -106,7 +108,19 @@ class QPData:
         return self.f.shape[0]
 
     def violation(self, x: np.ndarray) -> float:
-        """Largest violation of any constraint at ``x``, relative to the data's scale."""
+        """Largest violation of any constraint at ``x``, relative to the data's scale.
+
+        On the compiled kernel (``wbc._limits``) the element-wise part in C after numpy's products ``C x``,
+        ``E x``: the same number (:meth:`violation_numpy`, ``tests/test_limits_kernel.py``)."""
+        kernel = LIMITS
+        if kernel is None or x.__class__ is not np.ndarray or x.dtype is not _F64 or x.ndim != 1:
+            return self.violation_numpy(x)
+        C, E = self.C, self.E
+        return kernel.qp_violation(x, None if C is None else C @ x, self.lo, self.hi, self.lb, self.ub,
+                                   None if E is None else E @ x, self.e)
+
+    def violation_numpy(self, x: np.ndarray) -> float:
+        """:meth:`violation` in numpy (the reference of the compiled kernel)."""
         v = 0.0
         if self.E is not None:
             v = max(v, float(np.max(np.abs(self.E @ x - self.e), initial=0.0)) / (1.0 + float(np.abs(self.e).max(initial=0.0))))
@@ -347,6 +361,10 @@ def limits_qp(
     rounding, ≤ ``FEAS_RTOL`` = 1e-8 relative).  ``relax`` > 0 widens every limit further by
     that much (relative).
     """
+    kernel = LIMITS
+    if kernel is not None and N is not None and (limits.lb is not None or limits.ub is not None):
+        C, lo_c, hi_c = _rows_compiled(kernel, x0, N, limits)
+        return _widened(H, f, C, lo_c, hi_c, None, None, known, relax)
     rows: list[np.ndarray] = []
     los: list[np.ndarray] = []
     his: list[np.ndarray] = []
@@ -369,6 +387,29 @@ def limits_qp(
     C = np.concatenate(rows) if rows else None
     lo_c = np.concatenate(los) if rows else None
     hi_c = np.concatenate(his) if rows else None
+    return _widened(H, f, C, lo_c, hi_c, lb, ub, known, relax)
+
+
+def _rows_compiled(kernel: Any, x0: np.ndarray, N: np.ndarray, limits: Limits
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`limits_qp`'s rows for ``N`` given and a bound present, filled by ``wbc._limits.limit_rows``
+    (the same element-wise operations; the products ``G N``, ``G x0`` from numpy, as there)."""
+    G = limits.G
+    mg = 0 if G is None else G.shape[0]
+    n, r = N.shape
+    C, lo, hi = np.empty((n + mg, r)), np.empty(n + mg), np.empty(n + mg)
+    if G is None:
+        m = kernel.limit_rows(x0, limits.lb, limits.ub, N, None, None, None, C, lo, hi)
+    else:
+        m = kernel.limit_rows(x0, limits.lb, limits.ub, N, G @ N, G @ x0, limits.h, C, lo, hi)
+    if m < n + mg:
+        C, lo, hi = C[:m], lo[:m], hi[:m]
+    return C, lo, hi
+
+
+def _widened(H: np.ndarray, f: np.ndarray, C: np.ndarray | None, lo_c: np.ndarray | None, hi_c: np.ndarray | None,
+             lb: np.ndarray | None, ub: np.ndarray | None, known: bool, relax: float) -> QPData:
+    """The :class:`QPData` of :func:`limits_qp`, its limits widened to hold 0 (``known``) and by ``relax``."""
     if known:
         lb = None if lb is None else np.minimum(lb, 0.0)
         ub = None if ub is None else np.maximum(ub, 0.0)
