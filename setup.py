@@ -1,11 +1,11 @@
 """The compiled part of the package; everything else is in pyproject.toml.
 
 ``wbc._cascade`` is the Bayesian cascade of Eq. 7–9 in C, ``wbc._limits`` the joint limits on q̈ and the
-feasibility test of every step (plain C over the buffer protocol: they need only a C compiler and the
+feasibility test of every step, ``wbc._plan`` the plan's per-step arithmetic (plain C over the buffer protocol: they need only a C compiler and the
 Python headers).  Both are optional: where they do not build, the install goes on and ``wbc`` uses the
 numpy implementations (``wbc.kernels`` says which are in use).  ``-ffp-contract=off``: no ``a * b + c``
 fused into one rounding (GCC's default on targets with FMA, such as aarch64), so that ``wbc._limits``
-gives numpy's numbers bit for bit.
+and ``wbc._plan`` give numpy's numbers bit for bit.
 """
 
 import sys
@@ -15,4 +15,4 @@ from setuptools import Extension, setup
 FLAGS = [] if sys.platform == "win32" else ["-ffp-contract=off"]  # MSVC does not contract by default
 
 setup(ext_modules=[Extension(f"wbc.{name}", [f"wbc/{name}.c"], depends=["wbc/_buffers.h"], extra_compile_args=FLAGS,
-                             optional=True) for name in ("_cascade", "_limits")])
+                             optional=True) for name in ("_cascade", "_limits", "_plan")])

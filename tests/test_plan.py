@@ -242,3 +242,41 @@ def test_a_robot_without_frame_pass_takes_the_plan_through_the_protocol():
             assert ctrl.plan.all_compiled and not ctrl.plan.kinematics
             for q, qd, t in _states(robot, 3, 7):
                 _same(*_planned_and_general(ctrl, q, qd, t))
+
+
+def test_the_plans_compiled_laws_equal_its_numpy_route(robot):
+    """``wbc._plan.laws`` (the gather, the PD laws and the posture mean in C) against the plan's numpy route
+    on the same plan: the same prior and constraints, to the bit, with timed targets among the tasks; a
+    non-finite value gives None on both routes."""
+    from wbc import kernels
+
+    if kernels.PLAN is None:
+        pytest.skip("wbc._plan is not in use here (not built, or WBC_KERNEL=numpy)")
+    q0 = _nominal(robot)
+    frame, coords = FRAMES[robot.name][0]
+    rows = ["xyz".index(c) for c in coords]
+    moving = ExpertPDTask(robot, frame, target=lambda t: robot.frame_position(q0, frame)[rows] + 0.01 * t,
+                          kp=30.0, cov=1e-2, coords=coords, name="moving")
+    ctrl = _controller(robot, ("bayes", {}), False, extra=[moving])
+    plan = ctrl._plan
+    assert plan._kernel is kernels.PLAN and plan.all_compiled
+    for q, qd, t in _states(robot, 6, 11):
+        a = plan.terms(q, qd, t)
+        plan._kernel = None
+        try:
+            b = plan.terms(q, qd, t)
+        finally:
+            plan._kernel = kernels.PLAN
+        assert np.array_equal(a[0].mean, b[0].mean) and a[0].cov is b[0].cov
+        assert [c.name for c in a[1]] == [c.name for c in b[1]]
+        for c, d in zip(a[1], b[1], strict=True):
+            assert c.A.tobytes() == d.A.tobytes() and c.b.tobytes() == d.b.tobytes() and np.array_equal(c.cov, d.cov)
+    q, qd, _ = _states(robot, 1, 12)[0]
+    plan._T[0] = np.inf  # an overflowing target
+    try:
+        assert plan.terms(q, qd, 0.0) is None
+        plan._kernel = None
+        assert plan.terms(q, qd, 0.0) is None
+    finally:
+        plan._kernel = kernels.PLAN
+        ctrl._replan()

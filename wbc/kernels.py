@@ -7,7 +7,9 @@ built at install time where a C compiler is present; ``setup.py``):
   sums in another order: equal to rounding);
 * ``wbc._limits`` — the joint limits on q̈ (:meth:`wbc.joint_limits.JointLimits.limits`) and the
   feasibility test of :meth:`wbc.problem.Limits.satisfied_by` (the same element-wise operations: equal
-  bit for bit).
+  bit for bit);
+* ``wbc._plan`` — the plan's gather of the frames' rows, its PD laws and the posture prior's mean
+  (:meth:`wbc.plan.Plan.terms`; the same element-wise operations: equal bit for bit).
 
 ``WBC_KERNEL=numpy`` in the environment turns both off for a whole program (the numpy path of every one
 of them still works without a compiler).
@@ -19,7 +21,7 @@ import importlib
 import os
 from types import ModuleType
 
-__all__ = ["LIMITS", "load"]
+__all__ = ["LIMITS", "PLAN", "load"]
 
 
 def load(name: str) -> ModuleType | None:
@@ -34,3 +36,5 @@ def load(name: str) -> ModuleType | None:
 
 #: ``wbc._limits`` (None: not built, or ``WBC_KERNEL=numpy``).
 LIMITS = load("_limits")
+#: ``wbc._plan`` (None: not built, or ``WBC_KERNEL=numpy``).
+PLAN = load("_plan")

@@ -51,6 +51,7 @@ import numpy as np
 
 from .constraints import SoftConstraint
 from .gaussian import Gaussian
+from .kernels import PLAN
 
 __all__ = ["FramePDLaw", "FramePolicyLaw", "JointPDLaw", "JointPolicyLaw", "Plan", "build_plan"]
 
@@ -59,6 +60,7 @@ PolicyLaw = Callable[[float, np.ndarray], tuple[np.ndarray, np.ndarray]]
 
 _INF = float("inf")
 _new = object.__new__
+_empty = np.empty
 
 
 @dataclass(frozen=True, eq=False)
@@ -206,6 +208,10 @@ class Plan:
             self._entries.append((k, self.frames.index(law.frame), law.rows, i0, i1, task.name, cov))
             i0 = i1
         self._Js: list[Any] = [None] * len(self._entries)
+        # for wbc._plan.gather: per PD task (frame index, its rows as ints, i0)
+        self._spec = tuple((f, tuple(range(3)[r]) if isinstance(r, slice) else tuple(int(i) for i in r), i0)
+                           for _, f, r, i0, _, _, _ in self._entries)
+        self._kernel = PLAN if self._pass is not None else None
         # SoftConstraint.hard of a constant covariance, known here (None: read when asked, the cov changes)
         self._hard = [None if e[6] is None else not e[6].any() for e in self._entries]
         self._general = [(k, t) for k, (t, c) in enumerate(zip(self.tasks, self.compiled)) if not c]
@@ -232,27 +238,49 @@ class Plan:
         frames: Any = None
         if self.frames:
             frames = self._pass(q, qd) if self._pass is not None else self._protocol_states(q, qd)
-        if entries:
-            X, DR, XD = self._X, self._DR, self._XD
-            Js = self._Js
-            if self._pass is not None:
-                for j, (_, f, r, i0, i1, _, _) in enumerate(entries):
-                    pl, J6, acc = frames[f]
-                    X[i0:i1] = pl.translation[r]
-                    DR[i0:i1] = acc.vector[r]
-                    J = Js[j] = J6[r]
-                    XD[i0:i1] = J @ qd
-            else:
-                self._gather_protocol(frames, qd)
-            for buf, i0, i1, fn in self._timed:
-                buf[i0:i1] = fn(t)
-            # ẍ_des − J̇ q̇ with ẍ_des = ẍ* + K_p (x* − x) + K_d (ẋ* − ẋ): tasks.PDTask's order of operations
-            B = self._Acc + self._Kp * (self._T - X) + self._Kd * (self._V - XD) - DR
-            s = B @ B
-            if not s < _INF:
-                return None
+        kernel = self._kernel
         law = self.prior_law
-        if law is not None:
+        if kernel is not None:  # wbc._plan: the gather and the laws in one call, the same numbers
+            if entries:
+                XD, Js = self._XD, self._Js
+                for j, (_, f, r, i0, i1, _, _) in enumerate(entries):
+                    J = Js[j] = frames[f][1][r]
+                    XD[i0:i1] = J @ qd  # numpy's product, as the task computes it
+                for buf, i0, i1, fn in self._timed:
+                    buf[i0:i1] = fn(t)
+            pd = law.__class__ is JointPDLaw
+            laws = kernel.laws(frames, self._spec, self._X, self._DR, self._XD, self._Acc, self._Kp, self._T,
+                               self._Kd, self._V, (law.kp, law.target, q, law.kd, qd) if pd else None)
+            if laws is None:
+                return None
+            B, mean = laws
+            if pd:
+                prior = _new(Gaussian)
+                prior.mean, prior.cov = mean, law.cov
+        else:
+            pd = False
+            if entries:
+                X, DR, XD = self._X, self._DR, self._XD
+                Js = self._Js
+                if self._pass is not None:
+                    for j, (_, f, r, i0, i1, _, _) in enumerate(entries):
+                        pl, J6, acc = frames[f]
+                        X[i0:i1] = pl.translation[r]
+                        DR[i0:i1] = acc.vector[r]
+                        J = Js[j] = J6[r]
+                        XD[i0:i1] = J @ qd
+                else:
+                    self._gather_protocol(frames, qd)
+                for buf, i0, i1, fn in self._timed:
+                    buf[i0:i1] = fn(t)
+                # ẍ_des − J̇ q̇ with ẍ_des = ẍ* + K_p (x* − x) + K_d (ẋ* − ẋ): tasks.PDTask's order of operations
+                B = self._Acc + self._Kp * (self._T - X) + self._Kd * (self._V - XD) - DR
+                s = B @ B
+                if not s < _INF:
+                    return None
+        if pd:
+            pass  # the prior came with the laws
+        elif law is not None:
             if law.__class__ is JointPolicyLaw:
                 mean, cov = law.law(t, np.concatenate([q, qd]))
             else:
