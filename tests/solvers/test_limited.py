@@ -31,6 +31,7 @@ from tests.helpers import random_problem, random_spd
 from wbc import Gaussian, SoftConstraint, make_solver
 from wbc.errors import ConfigError, InfeasibleError, UnknownNameError
 from wbc.problem import Limits
+from wbc.solvers import cascade as cascade_module
 from wbc.solvers.limited import demand_met
 
 pytestmark = pytest.mark.usefixtures("kernel")
@@ -306,3 +307,28 @@ def test_a_soft_task_with_a_zero_jacobian_row_and_a_demand_is_flagged(name: str)
     assert make_solver(name).solve(prior, [asks]).incompatible == ("asks",)
     if name not in ("strict", "hqp"):  # those flag every rank-deficient task (a lost direction), asked or not
         assert make_solver(name).solve(prior, [quiet]).incompatible == ()
+
+
+@pytest.mark.parametrize("kernel", ["compiled", "numpy"])
+def test_a_hard_direction_kept_by_rounding_does_not_beat_the_limits(kernel: str) -> None:
+    """Found by the property test above: a hard task fixes 2 of 3 directions, the box forbids its
+    target, and the compiled cascade's posterior keeps 1.2e-13 λ_max of variance in a fixed direction
+    (above ``RANGE_RCOND``): the limited mode moved along it (Mahalanobis distance 4.5e7) and broke the
+    hard task (residual 3.5 where 1.95 is the least the limits allow).  The hard task's residual now
+    sends the step to "the limits win", as ``qp`` and ``hqp`` decide."""
+    if kernel == "compiled" and cascade_module.COMPILED is None:
+        pytest.skip("the compiled kernel is not in use here")
+    rng = np.random.default_rng(21)
+    n, k = int(rng.integers(2, 8)), int(rng.integers(1, 4))
+    rows = [int(rng.integers(1, n + 1)) for _ in range(k)]
+    hard = [bool(rng.integers(2)) and sum(rows[: i + 1]) < n for i in range(k)]
+    prior, cons = random_problem(rng, n, rows, hard=hard, eig=(0.05, 20.0))
+    cons = [SoftConstraint(c.A, 5.0 * c.b, c.cov, name=c.name) for c in cons]
+    assert rng.integers(2)
+    kw = box(n, float(rng.uniform(0.3, 3)))
+    assert (n, rows, hard) == (3, [2, 2, 2], [True, False, False])
+    b = make_solver("bayes", covariance="posterior", kernel=kernel).solve(prior, cons, **kw)
+    q = make_solver("qp").solve(prior, cons, **kw)
+    assert b.info["limits_win"] and q.info["limits_win"]
+    assert rel(b.mean, q.mean) < 1e-8
+    assert b.diagnostics[0].residual == pytest.approx(q.diagnostics[0].residual, rel=1e-8)

@@ -278,7 +278,7 @@ class HQPSolver(Solver):
             N = Vnull if N is None else N @ Vnull
         # last level: min (q̈ − μ)ᵀ W (q̈ − μ) over q̈ = x + N y
         d = n if N is None else N.shape[1]
-        cov = np.zeros((n, n))
+        cov: Any = None
         if d:
             Hw = W if N is None else N.T @ W @ N
             Hw = 0.5 * (Hw + Hw.T)
@@ -293,8 +293,13 @@ class HQPSolver(Solver):
                 w2 = 1.0 / float(np.max(np.diagonal(Hw)))
                 x_new = solve_level(w2 * Hw, w2 * fw, x, N, known, "'prior'")
             x = x_new
-            cov = Hinv if N is None else N @ Hinv @ N.T
-            cov = 0.5 * (cov + cov.T)
+            Nc = N
+
+            def cov() -> np.ndarray:  # read when asked (a loop commanding the mean does not)
+                C = Hinv if Nc is None else Nc @ Hinv @ Nc.T
+                return 0.5 * (C + C.T)
+        else:
+            cov = np.zeros((n, n))
         qdd = x
         thr = cfg["cond_threshold"]
         rtol = cfg["residual_rtol"]

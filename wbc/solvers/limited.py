@@ -145,6 +145,18 @@ def with_demand(diagnostics: Sequence[TaskDiagnostics], constraints: Sequence[So
     return out
 
 
+def breaks_a_hard_task(constraints: Sequence[SoftConstraint], before: np.ndarray, after: np.ndarray,
+                       rtol: float) -> bool:
+    """Whether a hard task that ``before`` meets (residual within :func:`hard_residual_tol`) is left with a
+    larger residual at ``after``."""
+    for c in constraints:
+        if c.hard and c.rows:
+            if float(np.linalg.norm(c.A @ after - c.b)) > hard_residual_tol(c, after, rtol) and \
+                    float(np.linalg.norm(c.A @ before - c.b)) <= hard_residual_tol(c, before, rtol):
+                return True
+    return False
+
+
 def closest_feasible(E: np.ndarray | None, e: np.ndarray | None, pull: np.ndarray, limits: Limits
                      ) -> tuple[np.ndarray | None, str]:
     """``argmin |E q̈ − e|² + ε s² |q̈ − pull|²`` s.t. the limits (``s² = max_i |E_i|²``, ``ε = REGULARIZATION``).
@@ -250,6 +262,10 @@ def limited_mode(
 
     final = result
     x, dist = mode(result)
+    if x is not None and breaks_a_hard_task(constraints, mu, x, residual_rtol):
+        # a direction a hard task fixes kept a variance above RANGE_RCOND by rounding (1e-13 λ_max seen
+        # with the compiled kernel), and the QP moved along it: no q̈ in μ + range(Σ) meets the limits
+        x = None
     limits_win = x is None
     if x is None:  # μ + range(Σ) misses the feasible set: the limits win
         hard = [c for c in constraints if c.hard and c.rows]

@@ -197,4 +197,5 @@ class StrictSolver(Solver):
         if lim.empty or lim.satisfied_by(qdd):
             return SolveResult(qdd, cov, diags, self.name)
         res = self._hqp.solve(prior, constraints, mass_matrix=mass_matrix, limits=lim)
-        return SolveResult(res.mean, res.cov, res.diagnostics, self.name, {**res.info, "hqp": True})
+        # hqp's covariance and diagnostics stay lazy: read when asked, as hqp's own
+        return SolveResult(res.mean, lambda: res.cov, lambda: res.diagnostics, self.name, {**res.info, "hqp": True})
