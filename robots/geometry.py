@@ -52,6 +52,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from operator import itemgetter
 
 import numpy as np
 import pybullet as pb
@@ -62,6 +63,9 @@ from wbc.validation import as_vector
 
 from . import urdf as _urdf
 from .model import PinocchioRobot
+
+_F64 = np.dtype(np.float64)
+_FIRST, _SECOND = itemgetter(0), itemgetter(1)  # a joint state's position and velocity
 
 #: pybullet's speed cap, in multiples of the robot's largest finite velocity limit (see the module docstring).
 CAP_FACTOR = 10.0
@@ -283,9 +287,10 @@ class BulletWorld:
     def get_state(self) -> tuple[np.ndarray, np.ndarray]:
         """(q, qd) in pinocchio's order and conventions (see :meth:`set_state`)."""
         c = self.client
-        states = pb.getJointStates(self.body, self.joint_indices, physicsClientId=c) if self._n else ()
-        q = np.array([s[0] for s in states], dtype=float)
-        qd = np.array([s[1] for s in states], dtype=float)
+        n = self._n
+        states = pb.getJointStates(self.body, self.joint_indices, physicsClientId=c) if n else ()
+        q = np.fromiter(map(_FIRST, states), _F64, n)  # the same floats as np.array([s[0] for s in states])
+        qd = np.fromiter(map(_SECOND, states), _F64, n)
         if not self.fixed_base:
             pos_b, quat_b = pb.getBasePositionAndOrientation(self.body, physicsClientId=c)
             v, w = pb.getBaseVelocity(self.body, physicsClientId=c)

@@ -113,6 +113,31 @@ def calls_per_step(fn, states) -> float:
     return (pstats.Stats(prof).total_calls - 1) / len(states)
 
 
+def floor_us(ctrl: WholeBodyController, states, repeat: int = 3) -> float | None:
+    """µs per state of the compiled calls a planned ``bayes`` step cannot do without, timed alone: the plan's
+    kinematic pass (pinocchio's forward kinematics, joint Jacobians and frame getters), the compiled cascade
+    on the step's own prior and constraints, and the inverse dynamics (``pin.rnea``) — what is left of the
+    step when every line of Python around them is gone.  None when the step is not on the fused route."""
+    plan = ctrl.plan
+    if not (ctrl._fused and plan.kinematics and plan.all_compiled):
+        return None
+    run = ctrl.solver._compiled.run
+    rcond = ctrl.solver.config["rcond"]
+    inputs = []
+    for q, qd in states:
+        prior, cons = plan.terms(q, qd, 0.0)
+        n = prior.mean.shape[0]
+        inputs.append((q, qd, prior.mean, prior.cov, cons, np.empty((n, n + 1)), ctrl.step(q, qd, 0.0).qdd))
+
+    def calls(q: np.ndarray, qd: np.ndarray, mean: np.ndarray, cov: np.ndarray, cons: list, X: np.ndarray,
+              qdd: np.ndarray) -> None:
+        plan._pass(q, qd)
+        run(X, mean, cov, cons, True, rcond)
+        plan.rnea(q, qd, qdd)
+
+    return median_us(calls, inputs, min_calls=repeat * len(inputs), min_time=0.0)
+
+
 def step_us(fn, states, repeat: int = 3) -> float:
     """µs per call of ``fn(q, qd)``: every state ``repeat`` times (:func:`~comparisons.bench.timer.median_us`)."""
     return median_us(fn, states, min_calls=repeat * len(states), min_time=0.0)
@@ -283,6 +308,11 @@ def run(robot_names=tuple(ROBOT_FRAMES), n_states: int = 200, seed: int = 0, sim
                        "placo_us": placo_us,
                        "ratio_to_placo": us / placo_us, "placo_set_joint_us": placo_sj_us,
                        "ratio_to_placo_set_joint": us / placo_sj_us}
+                if label == "bayes" and not limits:
+                    fl = floor_us(ctrl, states)
+                    if fl is not None:
+                        row["floor_us"] = fl
+                        row["floor_ratio_to_placo"] = fl / placo_us
                 if placo_err:
                     row["placo_error"] = placo_err
                 rows.append(row)
@@ -318,6 +348,12 @@ def table(result: dict[str, Any]) -> str:
                 "|---|---|---|---|---|---|"]
         out += [f"| {r['robot']} | {r['solver']} | {r['pairs']} | {r['step_us']:.1f} | {r['placo_us']:.1f} | "
                 f"{r['ratio_to_placo']:.2f}× |" for r in pose]
+    floors = [r for r in result["rows"] if "floor_us" in r]
+    if floors:
+        out += ["", "| robot | bayes step µs | its compiled calls alone µs (pinocchio's pass, cascade, rnea) | "
+                "placo µs | floor ratio |", "|---|---|---|---|---|"]
+        out += [f"| {r['robot']} | {r['step_us']:.1f} | {r['floor_us']:.1f} | {r['placo_us']:.1f} | "
+                f"{r['floor_ratio_to_placo']:.2f}× |" for r in floors]
     out += ["", "| robot | simulated s per wall s (1 kHz pybullet + bayes) |", "|---|---|"]
     out += [f"| {k} | {v:.1f} |" for k, v in result["sim_speed"].items()]
     if "machine" in result:  # beside the ratios: what this machine's interpreter and numpy cost (issue 15)

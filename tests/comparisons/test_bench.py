@@ -148,3 +148,24 @@ def test_the_machine_reference_is_measured_and_printed_beside_the_ratios():
     text = table({"rows": [], "sim_speed": {}, "machine": ref})
     assert "machine reference: a 1,000,000-step pure-Python loop" in text
     assert f"{ref['python']} on {ref['cpu']} ({ref['cores']} cores" in text
+
+
+def test_the_floor_times_the_compiled_calls_of_the_planned_step():
+    """``floor_us``: the planned bayes step's kinematic pass, compiled cascade and rnea timed alone on the step's
+    own inputs (only its form and the route it requires are checked: no timing assertion), and printed."""
+    import math
+
+    import robots
+    from comparisons.bench.control import controller, floor_us, nominal, table
+    from wbc.solvers import make_solver
+
+    robot = robots.load("kuka_iiwa")
+    rng = np.random.default_rng(0)
+    states = [(nominal(robot) + 0.01 * rng.standard_normal(robot.nv), np.zeros(robot.nv)) for _ in range(3)]
+    fl = floor_us(controller(robot, make_solver("bayes")), states, repeat=1)
+    assert fl is not None and math.isfinite(fl) and fl > 0
+    assert floor_us(controller(robot, make_solver("qp")), states, repeat=1) is None  # not the fused route
+    row = {"robot": "kuka_iiwa", "solver": "bayes", "limits": False, "step_us": 2 * fl, "calls_per_step": 24.0,
+           "placo_us": fl, "ratio_to_placo": 2.0, "placo_set_joint_us": fl, "ratio_to_placo_set_joint": 2.0,
+           "floor_us": fl, "floor_ratio_to_placo": 1.0}
+    assert "its compiled calls alone" in table({"rows": [row], "sim_speed": {}})
