@@ -8,11 +8,14 @@ fused into one rounding (GCC's default on targets with FMA, such as aarch64), so
 and ``wbc._plan`` give numpy's numbers bit for bit.
 """
 
+import platform
 import sys
 
 from setuptools import Extension, setup
 
 FLAGS = [] if sys.platform == "win32" else ["-ffp-contract=off"]  # MSVC does not contract by default
+if FLAGS and platform.machine().lower() in ("i386", "i486", "i586", "i686", "x86"):
+    FLAGS += ["-msse2", "-mfpmath=sse"]  # 32-bit x86: doubles in SSE registers, not x87's 80-bit ones
 
 setup(ext_modules=[Extension(f"wbc.{name}", [f"wbc/{name}.c"], depends=["wbc/_buffers.h"], extra_compile_args=FLAGS,
                              optional=True) for name in ("_cascade", "_limits", "_plan")])

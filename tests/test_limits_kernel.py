@@ -193,3 +193,94 @@ def test_the_compiled_limit_rows_are_numpys(seed, n, r, mg, parts, known, relax,
         b = qp_backends.limits_qp(np.eye(r), np.zeros(r), x0, N, lim, known, relax)
     for field in ("C", "lo", "hi", "lb", "ub", "E", "e"):
         assert _same(getattr(a, field), getattr(b, field)), field
+
+
+@needs_kernel
+def test_the_kernels_maximum_and_minimum_are_numpys_for_nan_and_signed_zeros() -> None:
+    """``bounds``' max/min against ``np.maximum``/``np.minimum`` on ±0, NaN and ±inf (review: ``a >= b ? a : b``
+    gave −0 where numpy gives +0, and dropped a NaN).  numpy's sign of a tied zero is its x86-64 loops'
+    (its SIMD paths elsewhere may differ): the test asserts this machine's numpy."""
+    k = kernels.LIMITS
+    vals = np.array([0.0, -0.0, 1.0, -1.0, np.inf, -np.inf, np.nan])
+    a, b = np.meshgrid(vals, vals)
+    a, b = a.ravel(), b.ravel()
+    n = a.shape[0]
+    one, zero = np.ones(n), np.zeros(n)
+    # velocity off, acceleration a ≥ 0 only through the position damper: lb = min(max(-acc, loc - s), acc)
+    for acc_scale in (1.0, 2.0):
+        acc = np.abs(b) * acc_scale + 1.0
+        lb, ub = np.empty(n), np.empty(n)
+        k.bounds(zero, zero, 1.0, None, None, a, a, 1.0, acc, lb, ub)
+        plb = np.minimum(np.maximum(-acc, a - (zero * 1.0 + zero / 1.0)), acc)
+        pub = np.maximum(np.minimum(acc.copy(), a - (zero * 1.0 + zero / 1.0)), -acc)
+        assert lb.tobytes() == plb.tobytes() and ub.tobytes() == np.maximum(pub, plb).tobytes()
+    lb, ub = np.empty(n), np.empty(n)
+    k.bounds(zero, zero, 1.0, a, b, None, None, 0.0, None, lb, ub)  # vlo − q̇/dt with q̇ = 0: a − 0
+    assert lb.tobytes() == (a - zero / 1.0).tobytes() and ub.tobytes() == (b - zero / 1.0).tobytes()
+    lb, ub = np.empty(n), np.empty(n)
+    k.bounds(zero, zero, 1.0, a, b, a, b, 1.0, None, lb, ub)
+    s = zero * 1.0 + zero / 1.0
+    l0, u0 = a - zero / 1.0, b - zero / 1.0
+    plb = np.minimum(np.maximum(l0, a - s), u0)
+    pub = np.maximum(np.minimum(u0, b - s), l0)
+    assert lb.tobytes() == plb.tobytes() and ub.tobytes() == np.maximum(pub, plb).tobytes()
+    del one
+
+
+def test_limits_built_from_lists_scalars_and_other_dtypes_keep_numpys_answer() -> None:
+    """Review: the kernel path raised where numpy answered (limits built directly from lists or scalars,
+    an integer, float32 or big-endian point): those go numpy's way, with numpy's verdict."""
+    from wbc.solvers.optimality import active_count, active_count_numpy
+    from wbc.solvers.qp_backends import QPData
+
+    x = np.array([0.5, -2.0])
+    for lim in (Limits(lb=[-1.0, -1.0], ub=[1.0, 1.0]), Limits(lb=-1.0, ub=1.0),
+                Limits(lb=np.array([-1, -1]), ub=np.array([1, 1]), G=[[1.0, 0.0]], h=[0.2])):
+        assert lim.satisfied_by(x) == lim.satisfied_by_numpy(x) is False
+        assert active_count(lim, x, 0.5) == active_count_numpy(lim, x, 0.5)
+    lim = Limits(np.full(3, -1.0), np.full(3, 1.0), None, None, 3)
+    for y in (np.zeros(3, dtype=int), np.zeros(3, dtype=np.float32), np.zeros(3, dtype=">f8")):
+        assert lim.satisfied_by(y) and lim.satisfied_by_numpy(y)
+    d = QPData(np.eye(2), np.zeros(2), lb=np.float64(-1.0), ub=np.float64(1.0))
+    assert d.violation(x) == d.violation_numpy(x)
+
+
+def test_the_plans_row_selectors_gather_the_rows_they_select() -> None:
+    """A ``FramePDLaw``'s rows (a slice or an index array of x, y, z) become the kernel's row indices
+    through ``np.arange(3)[rows]``: out of order and sliced, the kernel gathers what numpy's indexing does."""
+    from wbc.plan import FramePDLaw, build_plan
+
+    robot = ROBOTS["kuka_iiwa"]
+
+    class Rows:
+        revision = None
+
+        def __init__(self, name, rows):
+            self.name, self.rows = name, rows
+
+        def plan_law(self):
+            d = len(np.arange(3)[self.rows])
+            z = np.zeros(d)
+            return FramePDLaw("ee", self.rows, np.full(d, 10.0), np.full(d, 2.0), z, z, z, np.eye(d) * 1e-3)
+
+    class Prior:
+        name, revision = "prior", None
+
+        def plan_law(self):
+            return None
+
+        def prior(self, robot, q, qd, t):
+            from wbc import Gaussian
+            return Gaussian(np.zeros(robot.nv), np.eye(robot.nv))
+
+    plan = build_plan(robot, Prior(), [Rows("zx", np.array([2, 0])), Rows("yz", slice(1, 3))])
+    assert plan._spec == ((0, (2, 0), 0), (0, (1, 2), 2))
+    q, qd = robot.neutral() + 0.2, np.full(robot.nv, 0.1)
+    a = plan.terms(q, qd, 0.0)
+    x = plan._X.copy()
+    plan._kernel = None
+    b = plan.terms(q, qd, 0.0)
+    p = robot.frame_position(q, "ee")
+    assert np.array_equal(x, p[[2, 0, 1, 2]]) and np.array_equal(plan._X, x)
+    for c, d in zip(a[1], b[1], strict=True):
+        assert c.b.tobytes() == d.b.tobytes() and np.array_equal(c.A, d.A)

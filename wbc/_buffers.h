@@ -33,12 +33,21 @@ static int view_get(PyObject *obj, View *v, int ndim, int writable, const char *
     int flags = PyBUF_STRIDES | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0);
     v->held = 0;
     if (PyObject_GetBuffer(obj, &v->buf, flags) < 0) {
-        PyErr_Format(PyExc_TypeError, WBC_MODULE ": %s must be a float64 array", what);
+        /* reworded only when obj has no buffer at all; "not writable" (BufferError), MemoryError pass */
+        if (PyErr_ExceptionMatches(PyExc_TypeError)) {
+            PyErr_Clear();
+            PyErr_Format(PyExc_TypeError, WBC_MODULE ": %s must be a float64 array", what);
+        }
         return -1;
     }
     v->held = 1;
     const char *f = v->buf.format;
+    /* native doubles only: '=' and '@' always, an explicit byte order when it is the host's */
+#if PY_LITTLE_ENDIAN
     if (f && (f[0] == '<' || f[0] == '=' || f[0] == '@')) f++;
+#else
+    if (f && (f[0] == '>' || f[0] == '!' || f[0] == '=' || f[0] == '@')) f++;
+#endif
     if (v->buf.itemsize != 8 || !f || strcmp(f, "d") != 0 || v->buf.ndim != ndim) {
         PyErr_Format(PyExc_TypeError, WBC_MODULE ": %s must be a %d-D float64 array", what, ndim);
         view_release(v);

@@ -36,9 +36,10 @@
 #include "_buffers.h"
 #include <math.h>
 
-/* np.maximum / np.minimum on non-NaN operands (the state and the model's limits are finite or +-inf) */
-static inline double vmax(double a, double b) { return a >= b ? a : b; }
-static inline double vmin(double a, double b) { return a <= b ? a : b; }
+/* np.maximum / np.minimum: a NaN on either side propagates, and a tie (+0 against -0) gives the second
+ * operand, as numpy's loops do on x86-64 (its SIMD paths may give either sign of zero elsewhere) */
+static inline double vmax(double a, double b) { return (a > b || a != a) ? a : b; }
+static inline double vmin(double a, double b) { return (a < b || a != a) ? a : b; }
 
 /* an optional 1-D input of n entries (None: *present = 0) */
 static int opt_vec(PyObject *o, View *v, Py_ssize_t n, const char *what, int *present) {

@@ -49,7 +49,11 @@ static int gather(PyObject *frames, PyObject *spec, double *X, double *DR, Py_ss
         PyObject *it = PyTuple_GET_ITEM(spec, e);
         PyObject *rows;
         Py_ssize_t f, i0;
-        if (!PyTuple_Check(it) || !PyArg_ParseTuple(it, "nO!n", &f, &PyTuple_Type, &rows, &i0)) return -1;
+        if (!PyTuple_Check(it)) {
+            PyErr_SetString(PyExc_TypeError, WBC_MODULE ": laws: a spec entry is (f, rows, i0)");
+            return -1;
+        }
+        if (!PyArg_ParseTuple(it, "nO!n", &f, &PyTuple_Type, &rows, &i0)) return -1;
         if (f < 0 || f >= PyList_GET_SIZE(frames)) {
             PyErr_SetString(PyExc_IndexError, WBC_MODULE ": laws: frame index out of range");
             return -1;
@@ -131,7 +135,11 @@ static PyObject *laws(PyObject *self, PyObject *args) {
     if (finite && prior != Py_None) {
         PyObject *to, *qo, *qdo;
         double kp, kd;
-        if (!PyTuple_Check(prior) || !PyArg_ParseTuple(prior, "dOOdO", &kp, &to, &qo, &kd, &qdo)) goto done;
+        if (!PyTuple_Check(prior)) {
+            PyErr_SetString(PyExc_TypeError, WBC_MODULE ": laws: prior is None or (kp, target, q, kd, qd)");
+            goto done;
+        }
+        if (!PyArg_ParseTuple(prior, "dOOdO", &kp, &to, &qo, &kd, &qdo)) goto done;
         if (view_get(to, &t, 1, 0, "target") < 0 || view_get(qo, &q, 1, 0, "q") < 0
             || view_get(qdo, &qd, 1, 0, "qd") < 0)
             goto done;

@@ -134,8 +134,11 @@ class JointLimits:
             q = np.concatenate([np.zeros(6), q[7:]])
         lb, ub = _empty(n), _empty(n)
         velocity = self.velocity
-        kernel.bounds(q, qd, self.dt, vlo if velocity else None, vhi if velocity else None, loc, hic,
-                      0.0 if c is None else c, acc, lb, ub)
+        try:
+            kernel.bounds(q, qd, self.dt, vlo if velocity else None, vhi if velocity else None, loc, hic,
+                          0.0 if c is None else c, acc, lb, ub)
+        except (TypeError, ValueError):  # a state of other shapes: numpy's way, as before the kernel
+            return self.limits_numpy(robot, q_state, qd)
         G = hvec = None
         if self.torque and tau.shape[0]:
             M = robot.mass_matrix(q_state)
@@ -144,7 +147,10 @@ class JointLimits:
                 M, nle = M[finite], nle[finite]
             m = tau.shape[0]
             G, hvec = _empty((2 * m, n)), _empty(2 * m)
-            kernel.torque_rows(M, nle, tau, G, hvec)
+            try:
+                kernel.torque_rows(M, nle, tau, G, hvec)
+            except (TypeError, ValueError):  # a robot whose M or h is not float64 arrays: numpy's concatenation
+                G, hvec = np.concatenate([M, -M]), np.concatenate([tau - nle, tau + nle])
         return Limits.from_validated(n, lb, ub, G, hvec)
 
     def limits_numpy(self, robot: RobotModel, q: np.ndarray, qd: np.ndarray) -> Limits:

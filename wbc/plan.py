@@ -209,8 +209,8 @@ class Plan:
             i0 = i1
         self._Js: list[Any] = [None] * len(self._entries)
         # for wbc._plan.gather: per PD task (frame index, its rows as ints, i0)
-        self._spec = tuple((f, tuple(range(3)[r]) if isinstance(r, slice) else tuple(int(i) for i in r), i0)
-                           for _, f, r, i0, _, _, _ in self._entries)
+        # (np.arange(3)[r]: the rows r selects, whatever its form — a slice, indices, a boolean mask)
+        self._spec = tuple((f, tuple(int(i) for i in np.arange(3)[r]), i0) for _, f, r, i0, _, _, _ in self._entries)
         self._kernel = PLAN if self._pass is not None else None
         # SoftConstraint.hard of a constant covariance, known here (None: read when asked, the cov changes)
         self._hard = [None if e[6] is None else not e[6].any() for e in self._entries]
@@ -249,8 +249,14 @@ class Plan:
                 for buf, i0, i1, fn in self._timed:
                     buf[i0:i1] = fn(t)
             pd = law.__class__ is JointPDLaw
-            laws = kernel.laws(frames, self._spec, self._X, self._DR, self._XD, self._Acc, self._Kp, self._T,
-                               self._Kd, self._V, (law.kp, law.target, q, law.kd, qd) if pd else None)
+            try:
+                laws = kernel.laws(frames, self._spec, self._X, self._DR, self._XD, self._Acc, self._Kp, self._T,
+                                   self._Kd, self._V, (law.kp, law.target, q, law.kd, qd) if pd else None)
+            except (TypeError, ValueError, AttributeError, IndexError):
+                # a robot's frame_pass whose states the kernel cannot read (not pinocchio's objects, not float64):
+                # this plan takes the numpy route from now on, the same numbers
+                self._kernel = None
+                return self.terms(q, qd, t)
             if laws is None:
                 return None
             B, mean = laws

@@ -92,9 +92,12 @@ class Limits:
         if kernel is None or x.__class__ is not np.ndarray or x.ndim != 1:
             return self.satisfied_by_numpy(x, rtol)
         G = self.G
-        if G is None or G.shape[0] == 0:
-            return kernel.satisfied(x, self.lb, self.ub, None, None, rtol)
-        return kernel.satisfied(x, self.lb, self.ub, G @ x, self.h, rtol)
+        try:
+            if G is None or G.shape[0] == 0:
+                return kernel.satisfied(x, self.lb, self.ub, None, None, rtol)
+            return kernel.satisfied(x, self.lb, self.ub, G @ x, self.h, rtol)
+        except (TypeError, ValueError, AttributeError):  # not 1-D float64 arrays (limits built from lists, an
+            return self.satisfied_by_numpy(x, rtol)      # integer x): numpy's way, as before the kernel
 
     def satisfied_by_numpy(self, x: np.ndarray, rtol: float = SATISFIED_RTOL) -> bool:
         """:meth:`satisfied_by` in numpy (the reference of the compiled kernel)."""

@@ -224,8 +224,11 @@ def active_count(limits: Limits, x: np.ndarray, rtol: float = 1e-7) -> int:
     kernel = LIMITS
     if kernel is not None and x.__class__ is np.ndarray and x.dtype == np.float64 and x.ndim == 1:
         G = limits.G
-        return kernel.active_count(x, limits.lb, limits.ub, None if G is None else G @ x, limits.h if G is not None
-                                   else None, rtol)
+        try:
+            return kernel.active_count(x, limits.lb, limits.ub, None if G is None else G @ x,
+                                       limits.h if G is not None else None, rtol)
+        except (TypeError, ValueError):  # not 1-D float64 arrays: numpy's way, as before the kernel
+            pass
     return active_count_numpy(limits, x, rtol)
 
 

@@ -116,8 +116,11 @@ class QPData:
         if kernel is None or x.__class__ is not np.ndarray or x.dtype is not _F64 or x.ndim != 1:
             return self.violation_numpy(x)
         C, E = self.C, self.E
-        return kernel.qp_violation(x, None if C is None else C @ x, self.lo, self.hi, self.lb, self.ub,
-                                   None if E is None else E @ x, self.e)
+        try:
+            return kernel.qp_violation(x, None if C is None else C @ x, self.lo, self.hi, self.lb, self.ub,
+                                       None if E is None else E @ x, self.e)
+        except (TypeError, ValueError):  # not 1-D float64 arrays (a scalar bound): numpy's way
+            return self.violation_numpy(x)
 
     def violation_numpy(self, x: np.ndarray) -> float:
         """:meth:`violation` in numpy (the reference of the compiled kernel)."""
@@ -363,8 +366,12 @@ def limits_qp(
     """
     kernel = LIMITS
     if kernel is not None and N is not None and (limits.lb is not None or limits.ub is not None):
-        C, lo_c, hi_c = _rows_compiled(kernel, x0, N, limits)
-        return _widened(H, f, C, lo_c, hi_c, None, None, known, relax)
+        try:
+            C, lo_c, hi_c = _rows_compiled(kernel, x0, N, limits)
+        except (TypeError, ValueError, AttributeError):  # not float64 arrays: numpy's way below
+            pass
+        else:
+            return _widened(H, f, C, lo_c, hi_c, None, None, known, relax)
     rows: list[np.ndarray] = []
     los: list[np.ndarray] = []
     his: list[np.ndarray] = []
