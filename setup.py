@@ -1,11 +1,12 @@
 """The compiled part of the package; everything else is in pyproject.toml.
 
-``wbc._cascade`` is the Bayesian cascade of Eq. 7–9 in C, ``wbc._limits`` the joint limits on q̈ and the
-feasibility test of every step, ``wbc._plan`` the plan's per-step arithmetic (plain C over the buffer protocol: they need only a C compiler and the
-Python headers).  Both are optional: where they do not build, the install goes on and ``wbc`` uses the
-numpy implementations (``wbc.kernels`` says which are in use).  ``-ffp-contract=off``: no ``a * b + c``
-fused into one rounding (GCC's default on targets with FMA, such as aarch64), so that ``wbc._limits``
-and ``wbc._plan`` give numpy's numbers bit for bit.
+Three C modules over the buffer protocol (they need only a C compiler and the Python headers):
+``wbc._cascade``, the Bayesian cascade of Eq. 7–9; ``wbc._limits``, the joint limits on q̈ and the
+feasibility tests of every step; ``wbc._plan``, the plan's per-step arithmetic.  All three are optional:
+where they do not build, the install goes on and ``wbc`` uses the numpy implementations (``wbc.kernels``
+says which are in use).  ``-ffp-contract=off``: no ``a * b + c`` fused into one rounding (GCC's default on
+targets with FMA, such as aarch64), and on 32-bit x86 ``-msse2 -mfpmath=sse`` (no 80-bit intermediates),
+so that ``wbc._limits`` and ``wbc._plan`` give numpy's numbers bit for bit.
 """
 
 import platform

@@ -205,8 +205,8 @@ def test_the_kernels_maximum_and_minimum_are_numpys_for_nan_and_signed_zeros() -
     a, b = np.meshgrid(vals, vals)
     a, b = a.ravel(), b.ravel()
     n = a.shape[0]
-    one, zero = np.ones(n), np.zeros(n)
-    # velocity off, acceleration a ≥ 0 only through the position damper: lb = min(max(-acc, loc - s), acc)
+    zero = np.zeros(n)
+    # velocity off, the acceleration bound and the position damper: lb = min(max(-acc, loc - s), acc)
     for acc_scale in (1.0, 2.0):
         acc = np.abs(b) * acc_scale + 1.0
         lb, ub = np.empty(n), np.empty(n)
@@ -224,7 +224,6 @@ def test_the_kernels_maximum_and_minimum_are_numpys_for_nan_and_signed_zeros() -
     plb = np.minimum(np.maximum(l0, a - s), u0)
     pub = np.maximum(np.minimum(u0, b - s), l0)
     assert lb.tobytes() == plb.tobytes() and ub.tobytes() == np.maximum(pub, plb).tobytes()
-    del one
 
 
 def test_limits_built_from_lists_scalars_and_other_dtypes_keep_numpys_answer() -> None:

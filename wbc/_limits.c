@@ -155,40 +155,64 @@ done:
     return result;
 }
 
-/* max over i of a[i] - b[i] (b NULL: of |a[i]|), NaN propagating as numpy's maximum.reduce does */
-static double max_diff(const View *a, const View *b, Py_ssize_t n) {
-    double m = -INFINITY;
+/* What a maximum below reduces: |a[i]|, a[i] - b[i], b[i] - a[i] or |a[i] - b[i]|. */
+enum { ABS, A_MINUS_B, B_MINUS_A, ABS_DIFF };
+
+/* The maximum over i < n of the `kind` of a[i] (and b[i]), starting from `initial`: -INFINITY for numpy's
+ * maximum.reduce, 0.0 for its max(initial=0.0).  A NaN term is the result, as numpy propagates it. */
+static double maximum(const View *a, const View *b, int kind, Py_ssize_t n, double initial) {
+    double m = initial;
     for (Py_ssize_t i = 0; i < n; i++) {
-        const double d = b ? V1(*a, i) - V1(*b, i) : fabs(V1(*a, i));
-        if (d != d) return d; /* NaN */
+        double d;
+        switch (kind) {
+        case ABS: d = fabs(V1(*a, i)); break;
+        case A_MINUS_B: d = V1(*a, i) - V1(*b, i); break;
+        case B_MINUS_A: d = V1(*b, i) - V1(*a, i); break;
+        default: d = fabs(V1(*a, i) - V1(*b, i)); break;
+        }
+        if (d != d) return d;
         if (d > m) m = d;
     }
     return m;
 }
 
-static PyObject *satisfied(PyObject *self, PyObject *args) {
+/* an optional 1-D input of any length (None: not held) */
+static int opt_any(PyObject *o, View *v, const char *what) {
+    v->held = 0;
+    if (o == Py_None) return 0;
+    return view_get(o, v, 1, 0, what);
+}
+
+/* The arguments (x, lb, ub, Gx, h, rtol) of satisfied and active_count as views: lb, ub of x's length or
+ * None, Gx and h of one length or both None.  Every view's `held` is set, whatever the outcome. */
+static int point_limits(PyObject *args, View *x, View *lb, View *ub, View *Gx, View *h, double *rtol) {
     PyObject *xo, *lbo, *ubo, *Gxo, *ho;
-    double rtol;
-    if (!PyArg_ParseTuple(args, "OOOOOd", &xo, &lbo, &ubo, &Gxo, &ho, &rtol)) return NULL;
-    View x, lb, ub, Gx, h;
-    x.held = lb.held = ub.held = Gx.held = h.held = 0;
-    PyObject *result = NULL;
-    int has_lb, has_ub, has_g, has_h, ok = 1;
-    if (view_get(xo, &x, 1, 0, "x") < 0) goto done;
-    const Py_ssize_t n = x.rows;
-    if (opt_vec(lbo, &lb, n, "lb", &has_lb) < 0 || opt_vec(ubo, &ub, n, "ub", &has_ub) < 0) goto done;
-    if (Gxo != Py_None && view_get(Gxo, &Gx, 1, 0, "Gx") < 0) goto done;
-    has_g = Gxo != Py_None;
-    if (opt_vec(ho, &h, has_g ? Gx.rows : 0, "h", &has_h) < 0) goto done;
-    if (has_g != has_h) {
+    int p;
+    x->held = lb->held = ub->held = Gx->held = h->held = 0;
+    if (!PyArg_ParseTuple(args, "OOOOOd", &xo, &lbo, &ubo, &Gxo, &ho, rtol)) return -1;
+    if (view_get(xo, x, 1, 0, "x") < 0 || opt_vec(lbo, lb, x->rows, "lb", &p) < 0
+        || opt_vec(ubo, ub, x->rows, "ub", &p) < 0 || opt_any(Gxo, Gx, "Gx") < 0
+        || opt_vec(ho, h, Gx->held ? Gx->rows : 0, "h", &p) < 0)
+        return -1;
+    if (Gx->held != h->held) {
         PyErr_SetString(PyExc_ValueError, WBC_MODULE ": Gx and h come together");
-        goto done;
+        return -1;
     }
+    return 0;
+}
+
+static PyObject *satisfied(PyObject *self, PyObject *args) {
+    View x, lb, ub, Gx, h;
+    double rtol;
+    PyObject *result = NULL;
+    if (point_limits(args, &x, &lb, &ub, &Gx, &h, &rtol) < 0) goto done;
+    const Py_ssize_t n = x.rows;
+    int ok = 1;
     if (n > 0) {
-        const double tol = rtol * (1.0 + max_diff(&x, NULL, n));
-        if (has_lb && max_diff(&lb, &x, n) > tol) ok = 0;
-        else if (has_ub && max_diff(&x, &ub, n) > tol) ok = 0;
-        else if (has_g && Gx.rows > 0 && !(max_diff(&Gx, &h, Gx.rows) <= tol)) ok = 0;
+        const double tol = rtol * (1.0 + maximum(&x, NULL, ABS, n, -INFINITY));
+        if (lb.held && maximum(&lb, &x, A_MINUS_B, n, -INFINITY) > tol) ok = 0;
+        else if (ub.held && maximum(&x, &ub, A_MINUS_B, n, -INFINITY) > tol) ok = 0;
+        else if (Gx.held && Gx.rows > 0 && !(maximum(&Gx, &h, A_MINUS_B, Gx.rows, -INFINITY) <= tol)) ok = 0;
     }
     result = PyBool_FromLong(ok);
 done:
@@ -196,49 +220,20 @@ done:
     return result;
 }
 
-/* numpy's max(initial=0.0) of a[i] - b[i] (b NULL: of |a[i]|; sign -1: of b[i] - a[i]): NaN propagates */
-static double max0(const View *a, const View *b, int sign, Py_ssize_t n) {
-    double m = 0.0;
-    for (Py_ssize_t i = 0; i < n; i++) {
-        const double d = !b ? fabs(V1(*a, i)) : sign > 0 ? V1(*a, i) - V1(*b, i) : V1(*b, i) - V1(*a, i);
-        if (d != d) return d;
-        if (d > m) m = d;
-    }
-    return m;
-}
-
-/* an optional 1-D input of any length (None: not held); its length in *n */
-static int opt_any(PyObject *o, View *v, const char *what) {
-    v->held = 0;
-    if (o == Py_None) return 0;
-    return view_get(o, v, 1, 0, what);
-}
-
 static PyObject *active_count(PyObject *self, PyObject *args) {
-    PyObject *xo, *lbo, *ubo, *Gxo, *ho;
-    double rtol;
-    if (!PyArg_ParseTuple(args, "OOOOOd", &xo, &lbo, &ubo, &Gxo, &ho, &rtol)) return NULL;
     View x, lb, ub, Gx, h;
-    x.held = lb.held = ub.held = Gx.held = h.held = 0;
+    double rtol;
     PyObject *result = NULL;
-    int p;
-    if (view_get(xo, &x, 1, 0, "x") < 0) goto done;
+    if (point_limits(args, &x, &lb, &ub, &Gx, &h, &rtol) < 0) goto done;
     const Py_ssize_t n = x.rows;
-    if (opt_vec(lbo, &lb, n, "lb", &p) < 0 || opt_vec(ubo, &ub, n, "ub", &p) < 0 || opt_any(Gxo, &Gx, "Gx") < 0
-        || opt_vec(ho, &h, Gx.held ? Gx.rows : 0, "h", &p) < 0)
-        goto done;
-    if (Gx.held != h.held) {
-        PyErr_SetString(PyExc_ValueError, WBC_MODULE ": Gx and h come together");
-        goto done;
-    }
-    const double tol = rtol * (1.0 + max0(&x, NULL, 1, n));
+    const double tol = rtol * (1.0 + maximum(&x, NULL, ABS, n, 0.0));
     long k = 0;
     for (Py_ssize_t i = 0; i < n; i++) {
         if (lb.held && V1(x, i) - V1(lb, i) <= tol) k++;
         if (ub.held && V1(ub, i) - V1(x, i) <= tol) k++;
     }
     if (Gx.held) {
-        const double tg = tol * (1.0 + max0(&h, NULL, 1, h.rows));
+        const double tg = tol * (1.0 + maximum(&h, NULL, ABS, h.rows, 0.0));
         for (Py_ssize_t i = 0; i < Gx.rows; i++)
             if (V1(h, i) - V1(Gx, i) <= tg) k++;
     }
@@ -316,31 +311,25 @@ static PyObject *qp_violation(PyObject *self, PyObject *args) {
     }
     double v = 0.0, t; /* Python's max(v, t): t only when t > v (a NaN t leaves v) */
     if (Ex.held) {
-        double m = 0.0;
-        for (Py_ssize_t i = 0; i < me; i++) {
-            const double d = fabs(V1(Ex, i) - V1(e, i));
-            if (d != d) { m = d; break; }
-            if (d > m) m = d;
-        }
-        t = m / (1.0 + max0(&e, NULL, 1, me));
+        t = maximum(&Ex, &e, ABS_DIFF, me, 0.0) / (1.0 + maximum(&e, NULL, ABS, me, 0.0));
         if (t > v) v = t;
     }
     if (Cx.held) {
-        const double scale = 1.0 + max0(&Cx, NULL, 1, mc);
-        t = max0(&Cx, &hi, 1, mc) / scale;
+        const double scale = 1.0 + maximum(&Cx, NULL, ABS, mc, 0.0);
+        t = maximum(&Cx, &hi, A_MINUS_B, mc, 0.0) / scale;
         if (t > v) v = t;
         if (lo.held) {
-            t = max0(&Cx, &lo, -1, mc) / scale;
+            t = maximum(&Cx, &lo, B_MINUS_A, mc, 0.0) / scale;
             if (t > v) v = t;
         }
     }
-    const double scale = 1.0 + max0(&x, NULL, 1, n);
+    const double scale = 1.0 + maximum(&x, NULL, ABS, n, 0.0);
     if (lb.held) {
-        t = max0(&x, &lb, -1, n) / scale;
+        t = maximum(&x, &lb, B_MINUS_A, n, 0.0) / scale;
         if (t > v) v = t;
     }
     if (ub.held) {
-        t = max0(&x, &ub, 1, n) / scale;
+        t = maximum(&x, &ub, A_MINUS_B, n, 0.0) / scale;
         if (t > v) v = t;
     }
     result = PyFloat_FromDouble(v);

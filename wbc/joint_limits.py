@@ -39,7 +39,6 @@ from .problem import Limits
 from .robot import RobotModel
 
 _empty = np.empty
-_F64 = np.dtype(np.float64)
 
 
 @dataclass
@@ -125,26 +124,19 @@ class JointLimits:
         On the compiled kernel (``wbc._limits``, :mod:`wbc.kernels`) the same element-wise operations in C,
         the same numbers bit for bit (``tests/test_limits_kernel.py``); :meth:`limits_numpy` otherwise."""
         kernel = LIMITS
-        if (kernel is None or self.dt is None or q.__class__ is not np.ndarray or qd.__class__ is not np.ndarray
-                or q.dtype is not _F64 or qd.dtype is not _F64):
+        if kernel is None or self.dt is None or q.__class__ is not np.ndarray:
             return self.limits_numpy(robot, q, qd)
         n, vlo, vhi, loc, hic, c, finite, tau, acc = self._constants(robot)
-        q_state = q
-        if q.shape[0] == n + 1:  # a free-flyer base: its 7 coordinates (position, quaternion) are unlimited
-            q = np.concatenate([np.zeros(6), q[7:]])
         lb, ub = _empty(n), _empty(n)
         velocity = self.velocity
         try:
-            kernel.bounds(q, qd, self.dt, vlo if velocity else None, vhi if velocity else None, loc, hic,
+            kernel.bounds(_joints(q, n), qd, self.dt, vlo if velocity else None, vhi if velocity else None, loc, hic,
                           0.0 if c is None else c, acc, lb, ub)
-        except (TypeError, ValueError):  # a state of other shapes: numpy's way, as before the kernel
-            return self.limits_numpy(robot, q_state, qd)
+        except (TypeError, ValueError):  # not float64 arrays of the robot's shapes: numpy's way, as before
+            return self.limits_numpy(robot, q, qd)
         G = hvec = None
         if self.torque and tau.shape[0]:
-            M = robot.mass_matrix(q_state)
-            nle = robot.nonlinear_effects(q_state, qd)
-            if finite is not None:
-                M, nle = M[finite], nle[finite]
+            M, nle = _torque_terms(robot, q, qd, finite)
             m = tau.shape[0]
             G, hvec = _empty((2 * m, n)), _empty(2 * m)
             try:
@@ -161,9 +153,7 @@ class JointLimits:
                               "controller its period (WholeBodyController(..., dt=...); wbc.loop.run sets it "
                               "from the plant)")
         n, vlo, vhi, loc, hic, c, finite, tau, acc = self._constants(robot)
-        q_state = q  # the configuration the dynamics (torque rows) is evaluated at: nq entries
-        if q.shape[0] == n + 1:  # a free-flyer base: its 7 coordinates (position, quaternion) are unlimited
-            q = np.concatenate([np.zeros(6), q[7:]])
+        q_state, q = q, _joints(q, n)  # the dynamics (torque rows) at the configuration, the damper on the joints
         qdt = qd / dt
         if self.velocity:
             lb, ub = vlo - qdt, vhi - qdt
@@ -183,10 +173,20 @@ class JointLimits:
             lb, ub = plb, np.maximum(pub, plb)
         G = hvec = None
         if self.torque and tau.shape[0]:
-            M = robot.mass_matrix(q_state)
-            nle = robot.nonlinear_effects(q_state, qd)
-            if finite is not None:
-                M, nle = M[finite], nle[finite]
+            M, nle = _torque_terms(robot, q_state, qd, finite)
             G = np.concatenate([M, -M])
             hvec = np.concatenate([tau - nle, tau + nle])
         return Limits.from_validated(n, lb, ub, G, hvec)
+
+
+def _joints(q: np.ndarray, n: int) -> np.ndarray:
+    """``q`` as ``n`` joint coordinates for the position damper: a free-flyer base's 7 coordinates (position,
+    quaternion) become 6 unlimited zeros."""
+    return np.concatenate([np.zeros(6), q[7:]]) if q.shape[0] == n + 1 else q
+
+
+def _torque_terms(robot: RobotModel, q: np.ndarray, qd: np.ndarray, finite: np.ndarray | None
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """``M(q)`` and ``h(q, q̇)`` on the rows of the joints with a finite torque limit (``finite`` None: all)."""
+    M, nle = robot.mass_matrix(q), robot.nonlinear_effects(q, qd)
+    return (M, nle) if finite is None else (M[finite], nle[finite])

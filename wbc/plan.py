@@ -240,14 +240,15 @@ class Plan:
             frames = self._pass(q, qd) if self._pass is not None else self._protocol_states(q, qd)
         kernel = self._kernel
         law = self.prior_law
+        prior: Gaussian | None = None  # set here when the kernel computes the posture prior's mean
+        for buf, i0, i1, fn in self._timed:  # the PD tasks' targets that are functions of time
+            buf[i0:i1] = fn(t)
         if kernel is not None:  # wbc._plan: the gather and the laws in one call, the same numbers
             if entries:
                 XD, Js = self._XD, self._Js
                 for j, (_, f, r, i0, i1, _, _) in enumerate(entries):
                     J = Js[j] = frames[f][1][r]
                     XD[i0:i1] = J @ qd  # numpy's product, as the task computes it
-                for buf, i0, i1, fn in self._timed:
-                    buf[i0:i1] = fn(t)
             pd = law.__class__ is JointPDLaw
             try:
                 laws = kernel.laws(frames, self._spec, self._X, self._DR, self._XD, self._Acc, self._Kp, self._T,
@@ -264,7 +265,6 @@ class Plan:
                 prior = _new(Gaussian)
                 prior.mean, prior.cov = mean, law.cov
         else:
-            pd = False
             if entries:
                 X, DR, XD = self._X, self._DR, self._XD
                 Js = self._Js
@@ -277,15 +277,13 @@ class Plan:
                         XD[i0:i1] = J @ qd
                 else:
                     self._gather_protocol(frames, qd)
-                for buf, i0, i1, fn in self._timed:
-                    buf[i0:i1] = fn(t)
                 # ẍ_des − J̇ q̇ with ẍ_des = ẍ* + K_p (x* − x) + K_d (ẋ* − ẋ): tasks.PDTask's order of operations
                 B = self._Acc + self._Kp * (self._T - X) + self._Kd * (self._V - XD) - DR
                 s = B @ B
                 if not s < _INF:
                     return None
-        if pd:
-            pass  # the prior came with the laws
+        if prior is not None:
+            pass  # the posture prior came with the laws
         elif law is not None:
             if law.__class__ is JointPolicyLaw:
                 mean, cov = law.law(t, np.concatenate([q, qd]))

@@ -222,7 +222,7 @@ def active_count(limits: Limits, x: np.ndarray, rtol: float = 1e-7) -> int:
     """Number of limits active (within a relative ``rtol``) at ``x`` (the comparisons in C on the compiled
     kernel, ``wbc._limits``: the same count as :func:`active_count_numpy`)."""
     kernel = LIMITS
-    if kernel is not None and x.__class__ is np.ndarray and x.dtype == np.float64 and x.ndim == 1:
+    if kernel is not None and x.__class__ is np.ndarray and x.ndim == 1:
         G = limits.G
         try:
             return kernel.active_count(x, limits.lb, limits.ub, None if G is None else G @ x,
