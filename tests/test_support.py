@@ -128,3 +128,60 @@ def test_support_limits_refuse_what_is_not_a_contact_and_a_horizon_below_the_per
     feet = [SurfaceContact(f, mu=1.0, length=0.16, width=0.072) for f in ("l_sole", "r_sole")]
     with pytest.raises(InputError, match="horizon"):
         SupportPolygonLimits(feet, horizon=5e-3).with_period(1e-2).limits(robot, q, np.zeros(robot.nv))
+
+
+def _reference_limits(lim: SupportPolygonLimits, robot, q: np.ndarray, qd: np.ndarray):
+    """The support polygon's rows as first written, vectorised (np.roll, norm, einsum): the reference the
+    scalar form of ``SupportPolygonLimits.limits`` must match to the bit."""
+    hull = convex_hull(support_points(lim.contacts, robot, q))
+    if hull.shape[0] < 3:
+        return None, None
+    e = np.roll(hull, -1, axis=0) - hull
+    L = np.linalg.norm(e, axis=1)
+    normals = np.stack([-e[:, 1], e[:, 0]], axis=1) / L[:, None]
+    com = robot.com_position(q)
+    J = robot.com_jacobian(q)[:2]
+    horizon = lim.horizon
+    if horizon is None:
+        z = com[2] - min(robot.frame_position(q, k.frame)[2] for k in lim.contacts if k.active)
+        horizon = max(float(np.sqrt(max(z, 1e-3) / float(np.linalg.norm(robot.gravity)))), lim.dt)
+    d = np.einsum("ij,ij->i", com[:2] - hull, normals)
+    G = -lim.dt * normals @ J
+    h = (d - lim.margin) / horizon + normals @ (J @ qd) + lim.dt * normals @ robot.com_jdot_qd(q, qd)[:2]
+    return G, h
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_support_rows_are_the_vectorised_forms_to_the_bit(seed):
+    """Random postures and velocities of the floating iCub (its base turned), soles and a palm point, each
+    contact on or off, the pendulum's horizon or a fixed one: ``G`` and ``h`` byte for byte the reference's.
+    The reference reads its own model: a robot's caches hold the CoM of pinocchio's ``centerOfMass`` once the
+    drift's pass has run, which can differ in the last bit from ``jacobianCenterOfMass``'s, read first by both."""
+    from wbc import so3
+
+    robot = robots.load("icub", floating_base=True)
+    twin = robots.load("icub", floating_base=True)
+    rng = np.random.default_rng(seed)
+    q0 = icub_standing_configuration(robot)
+    lo, hi = robot.position_limits
+    contacts = [SurfaceContact(f, mu=1.0, length=0.16, width=0.072) for f in ("l_sole", "r_sole")]
+    contacts.append(PointContact("l_hand", mu=0.5))
+    checked = 0
+    for k in range(60):
+        q = q0.copy()
+        q[7:] = np.clip(q0[7:] + 0.2 * rng.standard_normal(robot.nv - 6), lo[6:], hi[6:])
+        q[:3] += 0.1 * rng.standard_normal(3)
+        q[3:7] = so3.rotation_to_quaternion(so3.exp(0.2 * rng.standard_normal(3)))
+        qd = rng.standard_normal(robot.nv)
+        for c in contacts:
+            c.active = bool(rng.random() < 0.8)
+        lim = SupportPolygonLimits(contacts, margin=float(rng.uniform(0.0, 0.03)), dt=1e-3,
+                                   horizon=None if k % 3 else 0.05)
+        out = lim.limits(robot, q, qd)
+        G, h = _reference_limits(lim, twin, q, qd)
+        if G is None:
+            assert out.G is None and out.h is None
+            continue
+        assert out.G.tobytes() == G.tobytes() and out.h.tobytes() == h.tobytes()
+        checked += 1
+    assert checked > 30

@@ -34,7 +34,7 @@ Units: m, s.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -52,29 +52,44 @@ def support_points(contacts: Sequence[Contact], robot: RobotModel, q: np.ndarray
 
     A rectangle's corner ``p + R [±L/2, ±W/2, 0]ᵀ`` keeps its x, y: ``p_x + R₀₀ x + R₀₁ y``, ``p_y + R₁₀ x + R₁₁ y``
     (scalar arithmetic: four corners cost less than one small numpy product)."""
-    pts: list[list[float]] = []
+    return np.array(_ground(contacts, robot, q)[0], dtype=float).reshape(-1, 2)
+
+
+def _ground(contacts: Sequence[Contact], robot: RobotModel, q: np.ndarray) -> tuple[list[tuple[float, float]], float]:
+    """The active contacts' ground points (:func:`support_points`, as a list) and the lowest of their
+    frames' world heights (m; inf when none is active), from one position query per contact."""
+    pts: list[tuple[float, float]] = []
+    zmin = math.inf
     for c in contacts:
         if not c.active:
             continue
-        px, py = robot.frame_position(q, c.frame)[:2].tolist()
+        px, py, pz = robot.frame_position(q, c.frame).tolist()
+        if pz < zmin:
+            zmin = pz
         if isinstance(c, SurfaceContact):
             (r00, r01, _), (r10, r11, _) = robot.frame_rotation(q, c.frame)[:2].tolist()
             X, Y = c.length / 2.0, c.width / 2.0
             for sx, sy in ((X, Y), (-X, Y), (-X, -Y), (X, -Y)):
-                pts.append([px + r00 * sx + r01 * sy, py + r10 * sx + r11 * sy])
+                pts.append((px + r00 * sx + r01 * sy, py + r10 * sx + r11 * sy))
         elif isinstance(c, PointContact):
-            pts.append([px, py])
+            pts.append((px, py))
         else:
             raise InputError(f"support polygon: contact {c.name!r} is neither a point nor a surface contact")
-    return np.array(pts, dtype=float).reshape(-1, 2)
+    return pts, zmin
 
 
 def convex_hull(points: np.ndarray) -> np.ndarray:
     """Vertices of the convex hull of 2-D ``points`` (k, 2), counter-clockwise (Andrew's monotone chain);
     collinear points dropped.  Fewer than three distinct points give the points themselves (a segment or a point)."""
-    pts = sorted(set(map(tuple, np.asarray(points, dtype=float).reshape(-1, 2).tolist())))
+    pts = _hull(map(tuple, np.asarray(points, dtype=float).reshape(-1, 2).tolist()))
+    return np.array(pts, dtype=float).reshape(-1, 2)
+
+
+def _hull(points: Iterable[tuple[float, float]]) -> list[tuple[float, float]]:
+    """:func:`convex_hull` of ``(x, y)`` tuples, as a list of tuples."""
+    pts = sorted(set(points))
     if len(pts) < 3:
-        return np.array(pts, dtype=float).reshape(-1, 2)
+        return pts
 
     def cross(o, a, b) -> float:
         return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
@@ -89,16 +104,26 @@ def convex_hull(points: np.ndarray) -> np.ndarray:
         while len(upper) >= 2 and cross(upper[-2], upper[-1], p) <= 0:
             upper.pop()
         upper.append(p)
-    return np.array(lower[:-1] + upper[:-1], dtype=float)
+    return lower[:-1] + upper[:-1]
 
 
-def _edges(hull: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(inward unit normals (k, 2), edge start points (k, 2)) of a ccw convex polygon."""
-    a = hull
-    e = np.roll(hull, -1, axis=0) - a
-    L = np.linalg.norm(e, axis=1)
-    n = np.stack([-e[:, 1], e[:, 0]], axis=1) / L[:, None]
-    return n, a
+def _edges_of(hull: list[tuple[float, float]], c: tuple[float, float]) -> tuple[np.ndarray, np.ndarray]:
+    """The inward unit normals of a ccw convex polygon's edges and the distances of the point ``c`` to them,
+    ``(normals (k, 2), d (k,))``: edge ``i`` runs from vertex ``a_i`` to ``a_{i+1}`` (cyclically),
+    ``e = a_{i+1} − a_i``, ``n_i = [−e_y, e_x] / |e|``, ``d_i = n_iᵀ(c − a_i)``.  Scalar arithmetic, in the
+    order of the vectorised form (``tests/test_support.py`` holds the two together, bit for bit)."""
+    k = len(hull)
+    cx, cy = c
+    normals, d = [], []
+    for i in range(k):
+        ax, ay = hull[i]
+        bx, by = hull[i + 1 if i + 1 < k else 0]
+        ex, ey = bx - ax, by - ay
+        L = math.sqrt(ex * ex + ey * ey)
+        nx, ny = -ey / L, ex / L
+        normals.append((nx, ny))
+        d.append((cx - ax) * nx + (cy - ay) * ny)
+    return np.array(normals), np.array(d)
 
 
 def polygon_margin(hull: np.ndarray, p: np.ndarray) -> float:
@@ -106,7 +131,7 @@ def polygon_margin(hull: np.ndarray, p: np.ndarray) -> float:
 
     Inside, the smallest ``n_iᵀ(p − a_i)`` over the edges (inward unit normals ``n_i``, start points ``a_i``);
     outside, minus the distance to the nearest edge segment.  Scalar arithmetic in the order of the
-    vectorised form (:func:`_edges`), a few µs for a support polygon's handful of edges."""
+    vectorised form (:func:`_edges_of`), a few µs for a support polygon's handful of edges."""
     px, py = np.asarray(p, dtype=float)[:2].tolist()
     if not (math.isfinite(px) and math.isfinite(py)):
         raise InputError(f"support polygon: the point ({px}, {py}) is not finite")
@@ -187,23 +212,27 @@ class SupportPolygonLimits:
             raise ConfigError("SupportPolygonLimits without a control period: give dt=..., or let the controller "
                               "bind its own (wbc.loop.run sets it from the plant)")
         self._check_horizon(dt)
-        hull = self.hull(robot, q)
+        pts, zmin = _ground(self.contacts, robot, q)
+        hull = _hull(pts)
         n = robot.nv
-        if hull.shape[0] < 3:  # no area to stay in (one foot's edge, a point, nothing): no rows
+        if len(hull) < 3:  # no area to stay in (one foot's edge, a point, nothing): no rows
             return Limits.from_validated(n, None, None, None, None)
-        normals, a = _edges(hull)
         com = robot.com_position(q)
-        c = com[:2]
+        cx, cy, cz = com.tolist()
+        normals, d = _edges_of(hull, (cx, cy))
         J = robot.com_jacobian(q)[:2]
         horizon = self.horizon
         if horizon is None:  # the pendulum's time constant: the capture point
             # the pendulum's length above the ground: the lowest active contact (a palm on a table is higher)
-            z = com[2] - min(robot.frame_position(q, k.frame)[2] for k in self.contacts if k.active)
-            g = float(np.linalg.norm(robot.gravity)) if hasattr(robot, "gravity") else 9.81
-            horizon = max(float(np.sqrt(max(z, 1e-3) / g)), dt)  # never below the period (a CoM near the contacts)
+            z = cz - zmin
+            if hasattr(robot, "gravity"):
+                gv = np.asarray(robot.gravity, dtype=float).ravel()
+                g = math.sqrt(float(gv.dot(gv)))  # np.linalg.norm's arithmetic on a vector
+            else:
+                g = 9.81
+            horizon = max(math.sqrt(max(z, 1e-3) / g), dt)  # never below the period (a CoM near the contacts)
         cd = J @ qd
         drift = robot.com_jdot_qd(q, qd)[:2]
-        d = np.einsum("ij,ij->i", c - a, normals)
         G = -dt * normals @ J
         h = (d - self.margin) / horizon + normals @ cd + dt * normals @ drift
         return Limits.from_validated(n, None, None, G, h)
