@@ -52,6 +52,8 @@ from wbc.validation import as_vector
 FrameSpec = Union[str, tuple]
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+#: float64; a fast path tests ``dtype is _F64 or dtype == _F64``: an unpickled array's dtype equals it
+#: without being it (pickle rebuilds the dtype object), and must not lose the fast path
 _F64 = np.dtype(np.float64)
 #: Limits that a URDF leaves out come back from pinocchio as ~1.8e308 or 0; read them as unlimited.
 _HUGE = 1e30
@@ -216,12 +218,12 @@ class PinocchioRobot:
     def _q(self, q: np.ndarray) -> np.ndarray:
         # fast path for the control loop: a float64 (nq,) array is taken as is and
         # checked for NaN/inf only when it misses the cache (see _miss)
-        if q.__class__ is np.ndarray and q.dtype is _F64 and q.shape == self._qshape:
+        if q.__class__ is np.ndarray and (q.dtype is _F64 or q.dtype == _F64) and q.shape == self._qshape:
             return q
         return as_vector(q, "q", self.nq)
 
     def _qd(self, qd: np.ndarray, name: str = "qd") -> np.ndarray:
-        if qd.__class__ is np.ndarray and qd.dtype is _F64 and qd.shape == self._vshape:
+        if qd.__class__ is np.ndarray and (qd.dtype is _F64 or qd.dtype == _F64) and qd.shape == self._vshape:
             return qd
         return as_vector(qd, name, self.nv)
 

@@ -88,6 +88,8 @@ from .geometry import BulletWorld, ContactPoint, Floor, LinkContact
 __all__ = ["BulletPlant", "ContactPoint", "Floor", "KinematicPlant", "LinkContact", "Plant"]
 from .model import PinocchioRobot
 
+#: float64; a fast path tests ``dtype is _F64 or dtype == _F64``: an unpickled array's dtype equals it
+#: without being it (pickle rebuilds the dtype object), and must not lose the fast path
 _F64 = np.dtype(np.float64)
 
 
@@ -146,7 +148,8 @@ class Plant:
 
     def _torque(self, u: Sequence[float]) -> np.ndarray:
         """``u`` as a finite (nv,) float64 array owned by the plant (a copy of the caller's)."""
-        if u.__class__ is np.ndarray and u.dtype is _F64 and u.shape == self._ushape and math.isfinite(u.dot(u)):
+        if (u.__class__ is np.ndarray and (u.dtype is _F64 or u.dtype == _F64) and u.shape == self._ushape
+                and math.isfinite(u.dot(u))):
             u = u.copy()  # fast path of the control loop
         else:
             u = as_vector(u, "u", self.robot.nv).copy()

@@ -201,3 +201,35 @@ def test_a_replaced_step_recomputes_its_lazy_mass_matrix(iiwa):
     other = dataclasses.replace(step, q=q0 + 0.4)
     np.testing.assert_array_equal(other.M, iiwa.mass_matrix(q0 + 0.4))
     np.testing.assert_array_equal(step.M, iiwa.mass_matrix(q0))
+
+
+def test_unpickled_arrays_keep_the_fast_paths(iiwa):
+    """pickle rebuilds an array's dtype object: ``dtype == float64`` without ``dtype is float64``.  Such arrays
+    (a ProMP library loaded from a pickle, a trial's data sent to a worker process or a Ray task) take the
+    fast paths, not the full validation: the constraint keeps the arrays it is given (the constructor would
+    copy the covariance), the Gaussian too, the robot reads the state as given, and the controller's
+    planned step commands what it commands on the same numbers built here."""
+    import pickle
+
+    def thaw(x):
+        y = pickle.loads(pickle.dumps(x))
+        assert y.dtype == np.float64 and y.dtype is not np.dtype(np.float64)
+        return y
+
+    A, b, cov = thaw(np.ones((2, 3))), thaw(np.ones(2)), thaw(np.eye(2))
+    c = SoftConstraint.from_validated(A, b, cov, "t")
+    assert c.A is A and c.b is b and c.cov is cov
+    g = Gaussian.from_validated(b, cov)
+    assert g.mean is b and g.cov is cov
+    q0 = np.clip(np.full(iiwa.nv, 0.3), *iiwa.position_limits)
+    q, qd = thaw(q0), thaw(np.full(iiwa.nv, 0.1))
+    assert iiwa._q(q) is q and iiwa._qd(qd) is qd
+    ctl = WholeBodyController(iiwa, PosturePrior(q0, kp=10.0, cov=1.0),
+                              [ExpertPDTask(iiwa, "ee", target=iiwa.frame_position(q0, "ee") + 0.05, kp=100.0,
+                                            cov=1e-3)], make_solver("bayes"), dt=1e-3)
+    calls = []
+    general = ctl._general_step
+    ctl._general_step = lambda *a: calls.append(a) or general(*a)
+    u = ctl.step(q, qd, 0.0).u
+    assert not calls  # the plan took the step
+    assert u.tobytes() == ctl.step(q0.copy(), np.full(iiwa.nv, 0.1), 0.0).u.tobytes()

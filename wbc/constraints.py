@@ -15,6 +15,8 @@ from numpy.typing import ArrayLike
 from .errors import ShapeError
 from .validation import as_covariance, as_matrix, as_vector
 
+#: float64; a fast path tests ``dtype is _F64 or dtype == _F64``: an unpickled array's dtype equals it
+#: without being it (pickle rebuilds the dtype object), and must not lose the fast path
 _F64 = np.dtype(np.float64)
 
 
@@ -75,7 +77,8 @@ class SoftConstraint:
         overflow warning).
         """
         if (A.__class__ is np.ndarray and b.__class__ is np.ndarray and cov.__class__ is np.ndarray
-                and A.dtype is _F64 and b.dtype is _F64 and cov.dtype is _F64 and A.ndim == 2):
+                and (A.dtype is _F64 or A.dtype == _F64) and (b.dtype is _F64 or b.dtype == _F64)
+                and (cov.dtype is _F64 or cov.dtype == _F64) and A.ndim == 2):
             m = A.shape[0]
             if b.shape == (m,) and cov.shape == (m, m) and math.isfinite(b.dot(b)):
                 c = cls.__new__(cls)

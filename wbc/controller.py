@@ -55,6 +55,8 @@ from .solvers.infeasibility import widen_bounds
 from .solvers.limited import DAQP, SAMPLE_FLOOR, limited_mode, mode_under_limits
 from .validation import as_vector
 
+#: float64; a fast path tests ``dtype is _F64 or dtype == _F64``: an unpickled array's dtype equals it
+#: without being it (pickle rebuilds the dtype object), and must not lose the fast path
 _F64 = np.dtype(np.float64)
 _INF = float("inf")
 _ND, _FLOAT, _NPFLOAT = np.ndarray, float, np.float64
@@ -518,10 +520,10 @@ class WholeBodyController:
     def _check_state(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         # fast path for float64 arrays of the right shape whose x·x is finite (then every entry is:
         # NaN and inf propagate); x·x also overflows for entries beyond ~1e154, which the full check accepts
-        if not (q.__class__ is np.ndarray and q.dtype is _F64 and q.shape == self._qshape
+        if not (q.__class__ is np.ndarray and (q.dtype is _F64 or q.dtype == _F64) and q.shape == self._qshape
                 and math.isfinite(q.dot(q))):
             q = as_vector(q, "q", self._robot.nq)
-        if not (qd.__class__ is np.ndarray and qd.dtype is _F64 and qd.shape == self._vshape
+        if not (qd.__class__ is np.ndarray and (qd.dtype is _F64 or qd.dtype == _F64) and qd.shape == self._vshape
                 and math.isfinite(qd.dot(qd))):
             qd = as_vector(qd, "qd", self._robot.nv)
         return q, qd
@@ -534,7 +536,8 @@ class WholeBodyController:
         directly; anything else — and any non-finite value on the way — takes the general path, which
         checks everything and names what is wrong.  Both give the same numbers, bit for bit
         (``tests/test_plan.py``)."""
-        if (q.__class__ is _ND and qd.__class__ is _ND and q.dtype is _F64 and qd.dtype is _F64
+        if (q.__class__ is _ND and qd.__class__ is _ND and (q.dtype is _F64 or q.dtype == _F64)
+                and (qd.dtype is _F64 or qd.dtype == _F64)
                 and q.shape == self._qshape and qd.shape == self._vshape
                 and (t.__class__ is _FLOAT or t.__class__ is _NPFLOAT)):
             s = q @ q + qd @ qd + t * t

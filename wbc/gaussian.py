@@ -31,6 +31,8 @@ from .validation import as_covariance, as_vector
 _dpotrf, _dpotrs, _dposv, _dtrtrs, _dpocon, _dlange = (lapack.dpotrf, lapack.dpotrs, lapack.dposv, lapack.dtrtrs,
                                                        lapack.dpocon, lapack.dlange)
 
+#: float64; a fast path tests ``dtype is _F64 or dtype == _F64``: an unpickled array's dtype equals it
+#: without being it (pickle rebuilds the dtype object), and must not lose the fast path
 _F64 = np.dtype(np.float64)
 _dot = np.dot
 
@@ -76,8 +78,8 @@ class Gaussian:
         which names what is wrong (entries beyond ~1e154, whose square
         overflows, take that path too and pass it).
         """
-        if (mean.__class__ is np.ndarray and cov.__class__ is np.ndarray and mean.dtype is _F64
-                and cov.dtype is _F64 and mean.ndim == 1):
+        if (mean.__class__ is np.ndarray and cov.__class__ is np.ndarray and (mean.dtype is _F64 or mean.dtype == _F64)
+                and (cov.dtype is _F64 or cov.dtype == _F64) and mean.ndim == 1):
             n = mean.shape[0]
             if cov.shape == (n, n) and math.isfinite(mean.dot(mean)):
                 g = cls.__new__(cls)

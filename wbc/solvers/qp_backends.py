@@ -32,6 +32,8 @@ from ..problem import Limits
 from .base import option_positive
 
 _C_INT = np.dtype(c_int)  # daqp's constraint-sense type
+#: float64; a fast path tests ``dtype is _F64 or dtype == _F64``: an unpickled array's dtype equals it
+#: without being it (pickle rebuilds the dtype object), and must not lose the fast path
 _F64 = np.dtype(np.float64)
 
 #: The backends the project documents, with the Python module each needs.
@@ -113,7 +115,7 @@ class QPData:
         On the compiled kernel (``wbc._limits``) the element-wise part in C after numpy's products ``C x``,
         ``E x``: the same number (:meth:`violation_numpy`, ``tests/test_limits_kernel.py``)."""
         kernel = LIMITS
-        if kernel is None or x.__class__ is not np.ndarray or x.dtype is not _F64 or x.ndim != 1:
+        if kernel is None or x.__class__ is not np.ndarray or (x.dtype is not _F64 and x.dtype != _F64) or x.ndim != 1:
             return self.violation_numpy(x)
         C, E = self.C, self.E
         try:
