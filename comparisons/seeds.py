@@ -110,12 +110,18 @@ def pooled(per_seed: Sequence[Any]) -> dict[str, Any]:
     from .experiments.common import hierarchical_bootstrap
 
     groups = [[v for v in x[_SAMPLES] if v is not None] if x is not None else [] for x in per_seed]
-    out = hierarchical_bootstrap(groups)
+    present = [x for x in per_seed if x is not None]
+    paired = all("verdict" in x for x in present)
+    out = hierarchical_bootstrap(groups, rate=False if paired else None)
     out["per_seed"] = [None if x is None else x.get("mean") for x in per_seed]
-    if all("verdict" in x for x in per_seed if x is not None):  # paired differences: the verdict, pooled
-        from .experiments.common import verdict
+    if paired:  # paired differences: the degenerate case as one seed's, the verdict, pooled
+        from .experiments.common import degenerate_difference, verdict
 
         flat = [v for g in groups for v in g]
+        rate = bool(present) and all(x.get("rate") for x in present)
+        if rate:
+            out["rate"] = True
+        out["ci95"] = degenerate_difference(flat, rate) or out["ci95"]
         out["median"] = float(np.median(flat)) if flat else None
         out["verdict"] = verdict(out["ci95"])
     return out

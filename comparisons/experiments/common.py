@@ -211,7 +211,8 @@ BOOTSTRAP_SEED = 20261217
 
 
 def hierarchical_bootstrap(groups: Sequence[Sequence[float]], *, resamples: int = BOOTSTRAP_RESAMPLES,
-                           seed: int = BOOTSTRAP_SEED, level: float = 0.95) -> dict[str, Any]:
+                           seed: int = BOOTSTRAP_SEED, level: float = 0.95, rate: bool | None = None
+                           ) -> dict[str, Any]:
     """Rule P3's interval of a mean over reproductions nested in demonstration seeds: ``{"mean", "ci95", "n",
     "groups"}``.
 
@@ -221,7 +222,9 @@ def hierarchical_bootstrap(groups: Sequence[Sequence[float]], *, resamples: int 
     percentile interval at ``level``.  With one seed it is the ordinary bootstrap over reproductions.
     ``mean`` is the pooled mean of all reproductions, ``n`` their number.  A rate whose reproductions are
     all equal (all 0 or all 1, a degenerate bootstrap) gets the Wilson interval of the pooled count
-    instead, as P3 says; other constant data gets ``[x, x]``.
+    instead, as P3 says; other constant data gets ``[x, x]``.  ``rate``: whether the values are a 0/1
+    success figure (None: taken to be one when the constant is 0 or 1; False: never — a difference, a
+    distance that happens to be 0 everywhere, gets ``[x, x]``).
     """
     gs = [np.asarray([v for v in g if v is not None and math.isfinite(float(v))], dtype=float) for g in groups]
     gs = [g for g in gs if g.size]
@@ -233,7 +236,7 @@ def hierarchical_bootstrap(groups: Sequence[Sequence[float]], *, resamples: int 
     n, mean = int(pooled.size), float(pooled.mean())
     if np.all(pooled == pooled[0]):
         x = float(pooled[0])
-        ci = wilson(int(round(x)) * n, n) if x in (0.0, 1.0) else [x, x]
+        ci = wilson(int(round(x)) * n, n) if x in (0.0, 1.0) and rate is not False else [x, x]
         return {"mean": mean, "ci95": ci, "n": n, "groups": len(gs)}
     rng = np.random.default_rng(seed)
     G = len(gs)
@@ -258,16 +261,39 @@ def paired_difference(a: Sequence[Sequence[float]], b: Sequence[Sequence[float]]
     (the same seeds, the same goals, in the same order), plus ``"median"`` of the differences and ``"verdict"``: ``"larger"`` / ``"smaller"``
     where the interval excludes zero, ``"not distinguishable"`` otherwise (:func:`verdict`); ``"samples"``: the
     differences, in order (non-finite ones as None), so that :func:`comparisons.seeds.aggregate` pools a paired
-    difference across seeds as it pools a :func:`headline` figure, and gives its verdict again."""
+    difference across seeds as it pools a :func:`headline` figure, and gives its verdict again.
+
+    When every difference is the same ``x`` the bootstrap is degenerate (:func:`degenerate_difference`): a
+    difference of 0/1 figures (``"rate": True`` in the result) gets ``x`` ± the Wilson bound on the share
+    of discordant pairs, any other the point ``[x, x]`` (two controllers that did the same thing everywhere)."""
     if len(a) != len(b) or any(len(x) != len(y) for x, y in zip(a, b)):
         raise ValueError("paired_difference: a and b must hold the same seeds and reproductions")
     diff = [[float(x) - float(y) for x, y in zip(ga, gb)] for ga, gb in zip(a, b)]
-    out = hierarchical_bootstrap(diff, **kw)
+    values = [float(v) for g in (*a, *b) for v in g if v is not None and math.isfinite(float(v))]
+    rate = bool(values) and all(v in (0.0, 1.0) for v in values)
+    out = hierarchical_bootstrap(diff, rate=False, **kw)
     flat = [d for g in diff for d in g if math.isfinite(d)]
+    if rate:
+        out["rate"] = True
+    out["ci95"] = degenerate_difference(flat, rate) or out["ci95"]
     out["median"] = float(np.median(flat)) if flat else None
     out["verdict"] = verdict(out["ci95"])
     out["samples"] = [d if math.isfinite(d) else None for g in diff for d in g]  # pooled across --seeds
     return out
+
+
+def degenerate_difference(diffs: Sequence[float], rate: bool) -> list[float] | None:
+    """The interval of a paired difference whose ``n`` finite values are all the same ``x`` (None otherwise,
+    or for none): for a difference of two 0/1 figures, ``x ± w`` within [−1, 1] with ``w`` the Wilson upper
+    bound for no discordant pair among ``n`` (the share of pairs where the two differ bounds the difference
+    of the rates: ``|p₁ − p₂| ≤ P(pair discordant)``); for any other figure the point ``[x, x]``."""
+    if not diffs or any(d != diffs[0] for d in diffs):
+        return None
+    x = float(diffs[0])
+    if not rate:
+        return [x, x]
+    w = wilson(0, len(diffs))[1]
+    return [max(-1.0, x - w), min(1.0, x + w)]
 
 
 def verdict(ci: Sequence[float] | None) -> str:

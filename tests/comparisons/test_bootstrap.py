@@ -68,3 +68,33 @@ def test_paired_difference_says_larger_only_when_the_interval_excludes_zero():
     assert paired_difference(noise, base)["verdict"] == "not distinguishable"
     with pytest.raises(ValueError, match="same seeds"):
         paired_difference(base, base[:2])
+
+
+def test_a_difference_that_is_the_same_everywhere_is_not_taken_for_a_rate():
+    """Two controllers that did the same thing in every reproduction (a P2 choice that made ours the plain
+    controller): the distance differences are all 0, which the rate rule read as "0 successes of 30" and gave
+    the Wilson interval [0, 0.114] cm.  A difference of distances is the point [0, 0]; a difference of two
+    0/1 success figures with no discordant pair is 0 ± the Wilson bound on the discordant share (symmetric,
+    in rate units); both "not distinguishable".  Across seeds the same."""
+    from comparisons import seeds
+
+    d = [[3.2, 1.5, 0.7]] * 10
+    same = paired_difference(d, d)
+    assert same["ci95"] == [0.0, 0.0] and same["verdict"] == "not distinguishable" and "rate" not in same
+    ok = [[1.0] * 20 + [0.0] * 10]
+    r = paired_difference(ok, ok)
+    w = wilson(0, 30)[1]
+    assert r["rate"] is True and r["ci95"] == [-w, w] and r["verdict"] == "not distinguishable"
+    assert paired_difference([[1.0] * 30], [[0.0] * 30])["ci95"] == [1.0 - w, 1.0]
+    # a headline figure that is a rate keeps the Wilson interval of its pooled count
+    assert hierarchical_bootstrap([[0.0] * 30])["ci95"] == wilson(0, 30)
+    assert hierarchical_bootstrap([[0.0] * 30], rate=False)["ci95"] == [0.0, 0.0]
+    pooled = seeds.aggregate([{"d": paired_difference(d, d)} for _ in range(5)])["d"]
+    assert pooled["ci95"] == [0.0, 0.0] and pooled["verdict"] == "not distinguishable"
+    pooled_rate = seeds.aggregate([{"d": paired_difference(ok, ok)} for _ in range(5)])["d"]
+    w150 = wilson(0, 150)[1]
+    assert pooled_rate["ci95"] == [-w150, w150] and pooled_rate["rate"] is True
+    # a difference that varies is the bootstrap's, as before
+    shifted = [[x + 0.1 * k for k, x in enumerate(g)] for g in d]
+    assert paired_difference(shifted, d)["ci95"] == hierarchical_bootstrap(
+        [[b - a for a, b in zip(g0, g1)] for g0, g1 in zip(d, shifted)])["ci95"]
