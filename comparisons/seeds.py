@@ -118,9 +118,8 @@ def pooled(per_seed: Sequence[Any]) -> dict[str, Any]:
         from .experiments.common import degenerate_difference, verdict
 
         flat = [v for g in groups for v in g]
-        rate = bool(present) and all(x.get("rate") for x in present)
-        if rate:
-            out["rate"] = True
+        rate = any(x.get("rate") for x in present if x.get("n"))  # declared by the experiment, as in each seed
+        out["rate"] = rate
         out["ci95"] = degenerate_difference(flat, rate) or out["ci95"]
         out["median"] = float(np.median(flat)) if flat else None
         out["verdict"] = verdict(out["ci95"])

@@ -185,3 +185,22 @@ def test_support_rows_are_the_vectorised_forms_to_the_bit(seed):
         assert out.G.tobytes() == G.tobytes() and out.h.tobytes() == h.tobytes()
         checked += 1
     assert checked > 30
+
+
+def test_a_subclass_polygon_is_the_one_the_rows_keep():
+    """``hull`` overridden (a user's own polygon): the rows are that polygon's edges, not the contacts'."""
+    robot = robots.load("icub", floating_base=True)
+    q = icub_standing_configuration(robot)
+    feet = [SurfaceContact(f, mu=1.0, length=0.16, width=0.072) for f in ("l_sole", "r_sole")]
+    c = robot.com_position(q)[:2]
+
+    class Square(SupportPolygonLimits):
+        def hull(self, robot, q):
+            return np.array([[c[0] - 0.01, c[1] - 0.01], [c[0] + 0.01, c[1] - 0.01],
+                             [c[0] + 0.01, c[1] + 0.01], [c[0] - 0.01, c[1] + 0.01]])
+
+    own = Square(feet, margin=0.0, dt=1e-3, horizon=0.05).limits(robot, q, np.zeros(robot.nv))
+    assert own.h.shape == (4,)
+    np.testing.assert_allclose(own.h, 0.01 / 0.05, rtol=1e-9)  # the CoM 1 cm inside each edge, q̇ = 0
+    feet_rows = SupportPolygonLimits(feet, margin=0.0, dt=1e-3, horizon=0.05).limits(robot, q, np.zeros(robot.nv))
+    assert not np.allclose(feet_rows.h[:4], own.h)  # the feet's polygon is another one

@@ -59,13 +59,12 @@ def _ground(contacts: Sequence[Contact], robot: RobotModel, q: np.ndarray) -> tu
     """The active contacts' ground points (:func:`support_points`, as a list) and the lowest of their
     frames' world heights (m; inf when none is active), from one position query per contact."""
     pts: list[tuple[float, float]] = []
-    zmin = math.inf
+    zs: list[float] = []
     for c in contacts:
         if not c.active:
             continue
         px, py, pz = robot.frame_position(q, c.frame).tolist()
-        if pz < zmin:
-            zmin = pz
+        zs.append(pz)
         if isinstance(c, SurfaceContact):
             (r00, r01, _), (r10, r11, _) = robot.frame_rotation(q, c.frame)[:2].tolist()
             X, Y = c.length / 2.0, c.width / 2.0
@@ -75,7 +74,7 @@ def _ground(contacts: Sequence[Contact], robot: RobotModel, q: np.ndarray) -> tu
             pts.append((px, py))
         else:
             raise InputError(f"support polygon: contact {c.name!r} is neither a point nor a surface contact")
-    return pts, zmin
+    return pts, (min(zs) if zs else math.inf)  # Python's min, as the vectorised form took it (NaN included)
 
 
 def convex_hull(points: np.ndarray) -> np.ndarray:
@@ -111,7 +110,8 @@ def _edges_of(hull: list[tuple[float, float]], c: tuple[float, float]) -> tuple[
     """The inward unit normals of a ccw convex polygon's edges and the distances of the point ``c`` to them,
     ``(normals (k, 2), d (k,))``: edge ``i`` runs from vertex ``a_i`` to ``a_{i+1}`` (cyclically),
     ``e = a_{i+1} − a_i``, ``n_i = [−e_y, e_x] / |e|``, ``d_i = n_iᵀ(c − a_i)``.  Scalar arithmetic, in the
-    order of the vectorised form (``tests/test_support.py`` holds the two together, bit for bit)."""
+    order of the vectorised form (``tests/test_support.py`` holds the two together, bit for bit, with numpy's
+    SIMD ``einsum``: a numpy built without it sums ``accum += a·b``, which a compiler may fuse, 1 ulp apart)."""
     k = len(hull)
     cx, cy = c
     normals, d = [], []
@@ -213,7 +213,10 @@ class SupportPolygonLimits:
                               "bind its own (wbc.loop.run sets it from the plant)")
         self._check_horizon(dt)
         pts, zmin = _ground(self.contacts, robot, q)
-        hull = _hull(pts)
+        if type(self).hull is SupportPolygonLimits.hull:
+            hull = _hull(pts)
+        else:  # a subclass's own polygon
+            hull = [(x, y) for x, y in np.asarray(self.hull(robot, q), dtype=float).reshape(-1, 2).tolist()]
         n = robot.nv
         if len(hull) < 3:  # no area to stay in (one foot's edge, a point, nothing): no rows
             return Limits.from_validated(n, None, None, None, None)

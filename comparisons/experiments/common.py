@@ -256,25 +256,24 @@ def hierarchical_bootstrap(groups: Sequence[Sequence[float]], *, resamples: int 
     return {"mean": mean, "ci95": [float(lo), float(hi)], "n": n, "groups": G}
 
 
-def paired_difference(a: Sequence[Sequence[float]], b: Sequence[Sequence[float]], **kw: Any) -> dict[str, Any]:
+def paired_difference(a: Sequence[Sequence[float]], b: Sequence[Sequence[float]], *, rate: bool = False,
+                      **kw: Any) -> dict[str, Any]:
     """Rule P3's paired comparison: :func:`hierarchical_bootstrap` of ``a − b`` reproduction by reproduction
     (the same seeds, the same goals, in the same order), plus ``"median"`` of the differences and ``"verdict"``: ``"larger"`` / ``"smaller"``
     where the interval excludes zero, ``"not distinguishable"`` otherwise (:func:`verdict`); ``"samples"``: the
     differences, in order (non-finite ones as None), so that :func:`comparisons.seeds.aggregate` pools a paired
     difference across seeds as it pools a :func:`headline` figure, and gives its verdict again.
 
+    ``rate``: the figures lie in [0, 1] (a success rate, a fraction of time in a band), as the result records.
     When every difference is the same ``x`` the bootstrap is degenerate (:func:`degenerate_difference`): a
-    difference of 0/1 figures (``"rate": True`` in the result) gets ``x`` ± the Wilson bound on the share
-    of discordant pairs, any other the point ``[x, x]`` (two controllers that did the same thing everywhere)."""
+    difference of figures in [0, 1] gets the bound of the Wilson interval on the pairs that differ from the one
+    pattern seen, any other the point ``[x, x]`` (two controllers that did the same thing everywhere)."""
     if len(a) != len(b) or any(len(x) != len(y) for x, y in zip(a, b)):
         raise ValueError("paired_difference: a and b must hold the same seeds and reproductions")
     diff = [[float(x) - float(y) for x, y in zip(ga, gb)] for ga, gb in zip(a, b)]
-    values = [float(v) for g in (*a, *b) for v in g if v is not None and math.isfinite(float(v))]
-    rate = bool(values) and all(v in (0.0, 1.0) for v in values)
     out = hierarchical_bootstrap(diff, rate=False, **kw)
     flat = [d for g in diff for d in g if math.isfinite(d)]
-    if rate:
-        out["rate"] = True
+    out["rate"] = bool(rate)
     out["ci95"] = degenerate_difference(flat, rate) or out["ci95"]
     out["median"] = float(np.median(flat)) if flat else None
     out["verdict"] = verdict(out["ci95"])
@@ -284,15 +283,18 @@ def paired_difference(a: Sequence[Sequence[float]], b: Sequence[Sequence[float]]
 
 def degenerate_difference(diffs: Sequence[float], rate: bool) -> list[float] | None:
     """The interval of a paired difference whose ``n`` finite values are all the same ``x`` (None otherwise,
-    or for none): for a difference of two 0/1 figures, ``x ± w`` within [−1, 1] with ``w`` the Wilson upper
-    bound for no discordant pair among ``n`` (the share of pairs where the two differ bounds the difference
-    of the rates: ``|p₁ − p₂| ≤ P(pair discordant)``); for any other figure the point ``[x, x]``."""
+    or for none).  Not a rate: the point ``[x, x]``.  A difference of figures in [0, 1] (``rate``), with
+    ``u`` the Wilson upper bound for 0 of ``n``: ``x = 0`` (every pair alike) gives ``[−u, u]``, since
+    ``|E[A − B]| ≤ P(A ≠ B) ≤ u``; ``x = 1`` (every pair (1, 0)) gives ``[1 − 2u, 1]``, since
+    ``P((A, B) ≠ (1, 0)) ≤ u`` and ``E[A − B] ≥ (1 − u) − u``; ``x = −1`` the mirror; in general
+    ``x ± u (1 + |x|)`` within [−1, 1] (``|E[D] − x| ≤ P(D ≠ x) · max |D − x|``).  The ``n`` pairs are taken
+    as independent, as the Wilson interval of a pooled headline rate takes its reproductions."""
     if not diffs or any(d != diffs[0] for d in diffs):
         return None
     x = float(diffs[0])
     if not rate:
         return [x, x]
-    w = wilson(0, len(diffs))[1]
+    w = wilson(0, len(diffs))[1] * (1.0 + abs(x))
     return [max(-1.0, x - w), min(1.0, x + w)]
 
 

@@ -747,7 +747,7 @@ class LibraryAdaptation(Experiment):
             out[f"{case}_minus_after_ee_error_cm"] = {**paired_difference(a, b), "dropped": len(runs) - len(both)}
             a = [[float(c["avoided"]) for c, _ in runs]]
             b = [[float(x["avoided"]) for _, x in runs]]
-            out[f"{case}_minus_after_avoidance"] = {**paired_difference(a, b), "dropped": 0}
+            out[f"{case}_minus_after_avoidance"] = {**paired_difference(a, b, rate=True), "dropped": 0}
         return out
 
     def report(self, figures: Mapping[str, Any], settings: LibrarySettings, solver: SolverConfig) -> str:

@@ -522,7 +522,8 @@ def paired_cell(runs: Sequence[dict[str, Any]], reference: Sequence[dict[str, An
     both are finite (``dropped``: the others)."""
     if len(runs) != len(reference):
         raise ValueError("paired_cell: the two backends must have run the same seeds")
-    succ = paired_difference([[float(r["success"]) for r in runs]], [[float(r["success"]) for r in reference]])
+    succ = paired_difference([[float(r["success"]) for r in runs]], [[float(r["success"]) for r in reference]],
+                             rate=True)
     both = [(a, b) for a, b in zip(runs, reference)
             if a["final_error_cm"] is not None and b["final_error_cm"] is not None]
     err = paired_difference([[a["final_error_cm"] for a, _ in both]], [[b["final_error_cm"] for _, b in both]])

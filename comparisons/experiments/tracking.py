@@ -659,7 +659,8 @@ class Tracking(Experiment):
                 figs["paired"][name] = {"mean": None, "ci95": None, "n": 0, "samples": [], "dropped": len(rows[a]),
                                         "verdict": "not distinguishable"}
                 continue
-            d = paired_difference([[p[0] for p in pairs]], [[p[1] for p in pairs]])
+            d = paired_difference([[p[0] for p in pairs]], [[p[1] for p in pairs]],
+                                  rate=key in ("in_band", "via_within_1cm"))
             figs["paired"][name] = {**d, "samples": [p[0] - p[1] for p in pairs], "dropped": len(rows[a]) - len(pairs)}
         # the protocol: what P1 chose on the training demonstrations, what P2 chose on validation
         proto = next((t["protocol"] for t in trials if t.get("kind") == "mean"), None)

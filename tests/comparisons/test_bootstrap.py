@@ -73,27 +73,36 @@ def test_paired_difference_says_larger_only_when_the_interval_excludes_zero():
 def test_a_difference_that_is_the_same_everywhere_is_not_taken_for_a_rate():
     """Two controllers that did the same thing in every reproduction (a P2 choice that made ours the plain
     controller): the distance differences are all 0, which the rate rule read as "0 successes of 30" and gave
-    the Wilson interval [0, 0.114] cm.  A difference of distances is the point [0, 0]; a difference of two
-    0/1 success figures with no discordant pair is 0 ± the Wilson bound on the discordant share (symmetric,
-    in rate units); both "not distinguishable".  Across seeds the same."""
+    the Wilson interval [0, 0.114] cm.  A difference of distances is the point [0, 0], even where both arms
+    are 0 everywhere; a difference of figures in [0, 1] (``rate=True``) with every pair alike is ±u, u the
+    Wilson bound for 0 of n, and with every pair (1, 0) it is [1 − 2u, 1] (the pairs that are not (1, 0) can
+    be up to u, and each of them can be (0, 1)).  Across seeds the same."""
     from comparisons import seeds
 
     d = [[3.2, 1.5, 0.7]] * 10
     same = paired_difference(d, d)
-    assert same["ci95"] == [0.0, 0.0] and same["verdict"] == "not distinguishable" and "rate" not in same
+    assert same["ci95"] == [0.0, 0.0] and same["verdict"] == "not distinguishable" and same["rate"] is False
+    zeros = [[0.0] * 30]
+    assert paired_difference(zeros, zeros)["ci95"] == [0.0, 0.0]  # a distance that is 0 in both arms
     ok = [[1.0] * 20 + [0.0] * 10]
-    r = paired_difference(ok, ok)
-    w = wilson(0, 30)[1]
-    assert r["rate"] is True and r["ci95"] == [-w, w] and r["verdict"] == "not distinguishable"
-    assert paired_difference([[1.0] * 30], [[0.0] * 30])["ci95"] == [1.0 - w, 1.0]
+    r = paired_difference(ok, ok, rate=True)
+    u = wilson(0, 30)[1]
+    assert r["rate"] is True and r["ci95"] == [-u, u] and r["verdict"] == "not distinguishable"
+    won = paired_difference([[1.0] * 30], [[0.0] * 30], rate=True)
+    assert won["ci95"] == [1.0 - 2 * u, 1.0] and won["verdict"] == "larger"
+    assert paired_difference([[0.0] * 30], [[1.0] * 30], rate=True)["ci95"] == [-1.0, -1.0 + 2 * u]
     # a headline figure that is a rate keeps the Wilson interval of its pooled count
     assert hierarchical_bootstrap([[0.0] * 30])["ci95"] == wilson(0, 30)
     assert hierarchical_bootstrap([[0.0] * 30], rate=False)["ci95"] == [0.0, 0.0]
     pooled = seeds.aggregate([{"d": paired_difference(d, d)} for _ in range(5)])["d"]
-    assert pooled["ci95"] == [0.0, 0.0] and pooled["verdict"] == "not distinguishable"
-    pooled_rate = seeds.aggregate([{"d": paired_difference(ok, ok)} for _ in range(5)])["d"]
-    w150 = wilson(0, 150)[1]
-    assert pooled_rate["ci95"] == [-w150, w150] and pooled_rate["rate"] is True
+    assert pooled["ci95"] == [0.0, 0.0] and pooled["verdict"] == "not distinguishable" and pooled["rate"] is False
+    pooled_rate = seeds.aggregate([{"d": paired_difference(ok, ok, rate=True)} for _ in range(5)])["d"]
+    u150 = wilson(0, 150)[1]
+    assert pooled_rate["ci95"] == [-u150, u150] and pooled_rate["rate"] is True
+    # a seed without reproductions does not change what the others declare
+    empty = paired_difference([[]], [[]], rate=True)
+    mixed = seeds.aggregate([{"d": paired_difference(ok, ok, rate=True)} for _ in range(4)] + [{"d": empty}])["d"]
+    assert mixed["rate"] is True and mixed["ci95"] == [-wilson(0, 120)[1], wilson(0, 120)[1]]
     # a difference that varies is the bootstrap's, as before
     shifted = [[x + 0.1 * k for k, x in enumerate(g)] for g in d]
     assert paired_difference(shifted, d)["ci95"] == hierarchical_bootstrap(

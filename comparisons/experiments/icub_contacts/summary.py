@@ -55,7 +55,8 @@ def paired(trials: Sequence[dict[str, Any]], keys: Sequence[str]) -> dict[str, A
     bootstrap's group; its combinations the reproductions): :func:`~comparisons.experiments.common.
     paired_difference`, with its verdict."""
     return {m: paired_difference([[_value(t["no_support"][k], m) for k in keys] for t in trials],
-                                 [[_value(t["cases"][k], m) for k in keys] for t in trials]) for m in PAIRED}
+                                 [[_value(t["cases"][k], m) for k in keys] for t in trials],
+                                 rate=m in ("fell", "failed")) for m in PAIRED}
 
 
 def summarize(trials: Sequence[dict[str, Any]], settings: ICubContactsSettings) -> dict[str, Any]:
