@@ -386,8 +386,33 @@ class _Workers:
                 yield fn(item)
             return
         if self._pool is None:
-            self._pool = multiprocessing.get_context().Pool(self.workers, initializer=_worker_init)
+            self._start_pool()
         yield from self._pool.imap_unordered(fn, items)
+
+    def _start_pool(self) -> None:
+        """The pool of ``workers`` processes, started with SIGINT and SIGTERM held until it is this object's and
+        then acted on as they would have been.  A Ctrl-C while the workers were being forked raised inside
+        ``Pool()``, before the assignment, and :meth:`close` (which knows only an assigned pool) left the
+        workers already started running: seen in the test suite on a loaded machine, the run's workers still
+        alive after it stopped.  (Held in the main thread only, where Python runs its signal handlers.)"""
+        ctx = multiprocessing.get_context()
+        if threading.current_thread() is not threading.main_thread():
+            self._pool = ctx.Pool(self.workers, initializer=_worker_init)
+            return
+        held: list[int] = []
+        previous = {sig: signal.signal(sig, lambda signum, frame: held.append(signum))
+                    for sig in (signal.SIGINT, signal.SIGTERM)}
+        try:
+            self._pool = ctx.Pool(self.workers, initializer=_worker_init)
+        finally:
+            for sig, handler in previous.items():
+                signal.signal(sig, handler)
+        if held:  # now the pool is ours: what the signal would have done, with close() able to stop it
+            sig, handler = held[0], previous[held[0]]
+            if callable(handler):
+                handler(sig, None)
+            elif handler == signal.SIG_DFL:
+                os.kill(os.getpid(), sig)
 
     def close(self) -> None:
         """Stop at once: the running iterator closed (Ray's pending tasks cancelled), the pool's workers killed,

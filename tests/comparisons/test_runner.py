@@ -227,3 +227,31 @@ def test_a_pool_whose_terminate_hangs_is_stopped_by_killing_its_workers():
 
     runner._terminate(Fine())
     assert Fine.calls == ["terminate", "join"]
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_while_the_pool_starts_stops_the_workers_already_forked(monkeypatch, sig):
+    """A Ctrl-C (or SIGTERM) that lands while ``Pool()`` forks its workers raised before the pool was the
+    runner's, and the forked workers outlived the run (seen on a loaded machine in
+    ``test_ctrl_c_in_the_stage_stops_its_workers_within_2_s``).  Here the signal is sent right after the
+    workers are forked, inside ``Pool()``: it still stops the run, and no worker is left."""
+    import multiprocessing
+    import multiprocessing.pool
+
+    from comparisons import runner
+
+    original = multiprocessing.pool.Pool._repopulate_pool
+
+    def forked_then_signalled(self):
+        out = original(self)
+        os.kill(os.getpid(), sig)
+        time.sleep(0.2)  # the handler runs here, inside Pool(), as a signal during the forks would
+        return out
+
+    monkeypatch.setattr(multiprocessing.pool.Pool, "_repopulate_pool", forked_then_signalled)
+    expected = KeyboardInterrupt if sig == signal.SIGINT else runner.Interrupted
+    with runner.stop_on_sigterm():
+        with pytest.raises(expected):
+            with runner._Workers(2) as pool:
+                list(pool.map(abs, [-1, -2, -3]))
+    assert not multiprocessing.active_children()
