@@ -46,15 +46,12 @@ import numpy as np
 import pinocchio as pin
 
 from wbc.errors import FileFormatError, InputError, NonFiniteError, ShapeError, UnknownNameError
-from wbc.validation import as_vector
+from wbc.validation import FLOAT64 as _F64, as_vector
 
 #: Extra frame spec: an alias of an existing frame, or (parent frame, xyz[, 3x3 rotation]).
 FrameSpec = Union[str, tuple]
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-#: float64; a fast path tests ``dtype is _F64 or dtype == _F64``: an unpickled array's dtype equals it
-#: without being it (pickle rebuilds the dtype object), and must not lose the fast path
-_F64 = np.dtype(np.float64)
 #: Limits that a URDF leaves out come back from pinocchio as ~1.8e308 or 0; read them as unlimited.
 _HUGE = 1e30
 

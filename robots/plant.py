@@ -81,16 +81,13 @@ import numpy as np
 import pybullet as pb
 
 from wbc.errors import InputError
-from wbc.validation import as_vector
+from wbc.validation import FLOAT64 as _F64, as_vector
 
 from .geometry import BulletWorld, ContactPoint, Floor, LinkContact
 
 __all__ = ["BulletPlant", "ContactPoint", "Floor", "KinematicPlant", "LinkContact", "Plant"]
 from .model import PinocchioRobot
 
-#: float64; a fast path tests ``dtype is _F64 or dtype == _F64``: an unpickled array's dtype equals it
-#: without being it (pickle rebuilds the dtype object), and must not lose the fast path
-_F64 = np.dtype(np.float64)
 
 
 class Plant:

@@ -13,11 +13,8 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from .errors import ShapeError
-from .validation import as_covariance, as_matrix, as_vector
+from .validation import FLOAT64 as _F64, as_covariance, as_matrix, as_vector
 
-#: float64; a fast path tests ``dtype is _F64 or dtype == _F64``: an unpickled array's dtype equals it
-#: without being it (pickle rebuilds the dtype object), and must not lose the fast path
-_F64 = np.dtype(np.float64)
 
 
 def _own(a: np.ndarray, src: object) -> np.ndarray:

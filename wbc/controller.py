@@ -53,11 +53,8 @@ from .solvers.bayes import BayesSolver
 from .solvers.cascade import cascade, compiled_result
 from .solvers.infeasibility import widen_bounds
 from .solvers.limited import DAQP, SAMPLE_FLOOR, limited_mode, mode_under_limits
-from .validation import as_vector
+from .validation import FLOAT64 as _F64, as_vector
 
-#: float64; a fast path tests ``dtype is _F64 or dtype == _F64``: an unpickled array's dtype equals it
-#: without being it (pickle rebuilds the dtype object), and must not lose the fast path
-_F64 = np.dtype(np.float64)
 _INF = float("inf")
 _ND, _FLOAT, _NPFLOAT = np.ndarray, float, np.float64
 _empty = np.empty

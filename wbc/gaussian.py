@@ -26,14 +26,11 @@ from numpy.typing import ArrayLike
 from scipy.linalg import lapack
 
 from .linalg import psd_sqrt
-from .validation import as_covariance, as_vector
+from .validation import FLOAT64 as _F64, as_covariance, as_vector
 
 _dpotrf, _dpotrs, _dposv, _dtrtrs, _dpocon, _dlange = (lapack.dpotrf, lapack.dpotrs, lapack.dposv, lapack.dtrtrs,
                                                        lapack.dpocon, lapack.dlange)
 
-#: float64; a fast path tests ``dtype is _F64 or dtype == _F64``: an unpickled array's dtype equals it
-#: without being it (pickle rebuilds the dtype object), and must not lose the fast path
-_F64 = np.dtype(np.float64)
 _dot = np.dot
 
 CovarianceMode = Literal["marginal", "posterior"]

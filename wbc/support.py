@@ -106,24 +106,30 @@ def _hull(points: Iterable[tuple[float, float]]) -> list[tuple[float, float]]:
     return lower[:-1] + upper[:-1]
 
 
-def _edges_of(hull: list[tuple[float, float]], c: tuple[float, float]) -> tuple[np.ndarray, np.ndarray]:
-    """The inward unit normals of a ccw convex polygon's edges and the distances of the point ``c`` to them,
-    ``(normals (k, 2), d (k,))``: edge ``i`` runs from vertex ``a_i`` to ``a_{i+1}`` (cyclically),
-    ``e = a_{i+1} − a_i``, ``n_i = [−e_y, e_x] / |e|``, ``d_i = n_iᵀ(c − a_i)``.  Scalar arithmetic, in the
-    order of the vectorised form (``tests/test_support.py`` holds the two together, bit for bit, with numpy's
-    SIMD ``einsum``: a numpy built without it sums ``accum += a·b``, which a compiler may fuse, 1 ulp apart)."""
+def _edges_of(hull: Sequence[Sequence[float]], c: tuple[float, float]
+              ) -> tuple[list[tuple[float, float]], list[float], list[tuple[float, float, float, float]]]:
+    """The edges of a ccw convex polygon (vertices ``a_i``) seen from the point ``c``: per edge ``i``, from
+    ``a_i`` to ``a_{i+1}`` (cyclically), ``e = a_{i+1} − a_i``, its inward unit normal ``n_i = [−e_y, e_x] / |e|``,
+    the distance ``d_i = n_iᵀ(c − a_i)`` and the segment ``(a_x, a_y, e_x, e_y)``: ``(normals, d, segments)``,
+    lists.  :class:`InputError` for two coincident (or non-finite) vertices.  Scalar arithmetic, in the order
+    of the vectorised form (``tests/test_support.py`` holds the two together, bit for bit, with numpy's SIMD
+    ``einsum``: a numpy built without it sums ``accum += a·b``, which a compiler may fuse, 1 ulp apart)."""
     k = len(hull)
     cx, cy = c
-    normals, d = [], []
+    normals, d, segments = [], [], []
     for i in range(k):
         ax, ay = hull[i]
         bx, by = hull[i + 1 if i + 1 < k else 0]
         ex, ey = bx - ax, by - ay
         L = math.sqrt(ex * ex + ey * ey)
+        if not L > 0:
+            raise InputError(f"support polygon: vertices {i} and {(i + 1) % k} coincide (or are not finite); give "
+                             "the hull of convex_hull")
         nx, ny = -ey / L, ex / L
         normals.append((nx, ny))
         d.append((cx - ax) * nx + (cy - ay) * ny)
-    return np.array(normals), np.array(d)
+        segments.append((ax, ay, ex, ey))
+    return normals, d, segments
 
 
 def polygon_margin(hull: np.ndarray, p: np.ndarray) -> float:
@@ -139,17 +145,7 @@ def polygon_margin(hull: np.ndarray, p: np.ndarray) -> float:
     k = len(pts)
     if k < 3:
         raise InputError(f"support polygon: {k} distinct ground points span no area")
-    sides, edges = [], []
-    for i in range(k):
-        ax, ay = pts[i]
-        bx, by = pts[(i + 1) % k]
-        ex, ey = bx - ax, by - ay
-        L = math.sqrt(ex * ex + ey * ey)
-        if not L > 0:
-            raise InputError(f"support polygon: vertices {i} and {(i + 1) % k} coincide (or are not finite); give "
-                             "the hull of convex_hull")
-        sides.append((px - ax) * (-ey / L) + (py - ay) * (ex / L))
-        edges.append((ax, ay, ex, ey))
+    _, sides, edges = _edges_of(pts, (px, py))
     if min(sides) >= 0:
         return float(min(sides))
     best = math.inf
@@ -222,7 +218,8 @@ class SupportPolygonLimits:
             return Limits.from_validated(n, None, None, None, None)
         com = robot.com_position(q)
         cx, cy, cz = com.tolist()
-        normals, d = _edges_of(hull, (cx, cy))
+        nl, dl, _ = _edges_of(hull, (cx, cy))
+        normals, d = np.array(nl), np.array(dl)
         J = robot.com_jacobian(q)[:2]
         horizon = self.horizon
         if horizon is None:  # the pendulum's time constant: the capture point

@@ -211,8 +211,7 @@ BOOTSTRAP_SEED = 20261217
 
 
 def hierarchical_bootstrap(groups: Sequence[Sequence[float]], *, resamples: int = BOOTSTRAP_RESAMPLES,
-                           seed: int = BOOTSTRAP_SEED, level: float = 0.95, rate: bool | None = None
-                           ) -> dict[str, Any]:
+                           seed: int = BOOTSTRAP_SEED, level: float = 0.95, rate: bool = True) -> dict[str, Any]:
     """Rule P3's interval of a mean over reproductions nested in demonstration seeds: ``{"mean", "ci95", "n",
     "groups"}``.
 
@@ -222,9 +221,8 @@ def hierarchical_bootstrap(groups: Sequence[Sequence[float]], *, resamples: int 
     percentile interval at ``level``.  With one seed it is the ordinary bootstrap over reproductions.
     ``mean`` is the pooled mean of all reproductions, ``n`` their number.  A rate whose reproductions are
     all equal (all 0 or all 1, a degenerate bootstrap) gets the Wilson interval of the pooled count
-    instead, as P3 says; other constant data gets ``[x, x]``.  ``rate``: whether the values are a 0/1
-    success figure (None: taken to be one when the constant is 0 or 1; False: never — a difference, a
-    distance that happens to be 0 everywhere, gets ``[x, x]``).
+    instead, as P3 says; other constant data gets ``[x, x]``.  ``rate=False``: the values are not a rate
+    whatever they are (a paired difference, a distance that is 0 everywhere): constant data is ``[x, x]``.
     """
     gs = [np.asarray([v for v in g if v is not None and math.isfinite(float(v))], dtype=float) for g in groups]
     gs = [g for g in gs if g.size]
@@ -236,7 +234,7 @@ def hierarchical_bootstrap(groups: Sequence[Sequence[float]], *, resamples: int 
     n, mean = int(pooled.size), float(pooled.mean())
     if np.all(pooled == pooled[0]):
         x = float(pooled[0])
-        ci = wilson(int(round(x)) * n, n) if x in (0.0, 1.0) and rate is not False else [x, x]
+        ci = wilson(int(round(x)) * n, n) if rate and x in (0.0, 1.0) else [x, x]
         return {"mean": mean, "ci95": ci, "n": n, "groups": len(gs)}
     rng = np.random.default_rng(seed)
     G = len(gs)
@@ -265,35 +263,33 @@ def paired_difference(a: Sequence[Sequence[float]], b: Sequence[Sequence[float]]
     difference across seeds as it pools a :func:`headline` figure, and gives its verdict again.
 
     ``rate``: the figures lie in [0, 1] (a success rate, a fraction of time in a band), as the result records.
-    When every difference is the same ``x`` the bootstrap is degenerate (:func:`degenerate_difference`): a
-    difference of figures in [0, 1] gets the bound of the Wilson interval on the pairs that differ from the one
-    pattern seen, any other the point ``[x, x]`` (two controllers that did the same thing everywhere)."""
+    When every difference is the same ``x`` the bootstrap is degenerate: a difference of figures in [0, 1]
+    gets :func:`degenerate_difference`, any other the point ``[x, x]`` (two controllers that did the same thing
+    everywhere)."""
     if len(a) != len(b) or any(len(x) != len(y) for x, y in zip(a, b)):
         raise ValueError("paired_difference: a and b must hold the same seeds and reproductions")
     diff = [[float(x) - float(y) for x, y in zip(ga, gb)] for ga, gb in zip(a, b)]
     out = hierarchical_bootstrap(diff, rate=False, **kw)
     flat = [d for g in diff for d in g if math.isfinite(d)]
     out["rate"] = bool(rate)
-    out["ci95"] = degenerate_difference(flat, rate) or out["ci95"]
+    if rate:
+        out["ci95"] = degenerate_difference(flat) or out["ci95"]
     out["median"] = float(np.median(flat)) if flat else None
     out["verdict"] = verdict(out["ci95"])
     out["samples"] = [d if math.isfinite(d) else None for g in diff for d in g]  # pooled across --seeds
     return out
 
 
-def degenerate_difference(diffs: Sequence[float], rate: bool) -> list[float] | None:
-    """The interval of a paired difference whose ``n`` finite values are all the same ``x`` (None otherwise,
-    or for none).  Not a rate: the point ``[x, x]``.  A difference of figures in [0, 1] (``rate``), with
-    ``u`` the Wilson upper bound for 0 of ``n``: ``x = 0`` (every pair alike) gives ``[−u, u]``, since
-    ``|E[A − B]| ≤ P(A ≠ B) ≤ u``; ``x = 1`` (every pair (1, 0)) gives ``[1 − 2u, 1]``, since
+def degenerate_difference(diffs: Sequence[float]) -> list[float] | None:
+    """The interval of a paired difference of figures in [0, 1] whose ``n`` finite values are all the same
+    ``x`` (None otherwise, or for none), with ``u`` the Wilson upper bound for 0 of ``n``: ``x = 0`` (every
+    pair alike) gives ``[−u, u]``, since ``|E[A − B]| ≤ P(A ≠ B) ≤ u``; ``x = 1`` (every pair (1, 0)) gives ``[1 − 2u, 1]``, since
     ``P((A, B) ≠ (1, 0)) ≤ u`` and ``E[A − B] ≥ (1 − u) − u``; ``x = −1`` the mirror; in general
     ``x ± u (1 + |x|)`` within [−1, 1] (``|E[D] − x| ≤ P(D ≠ x) · max |D − x|``).  The ``n`` pairs are taken
     as independent, as the Wilson interval of a pooled headline rate takes its reproductions."""
     if not diffs or any(d != diffs[0] for d in diffs):
         return None
     x = float(diffs[0])
-    if not rate:
-        return [x, x]
     w = wilson(0, len(diffs))[1] * (1.0 + abs(x))
     return [max(-1.0, x - w), min(1.0, x + w)]
 

@@ -32,9 +32,6 @@ from ..problem import Limits
 from .base import option_positive
 
 _C_INT = np.dtype(c_int)  # daqp's constraint-sense type
-#: float64; a fast path tests ``dtype is _F64 or dtype == _F64``: an unpickled array's dtype equals it
-#: without being it (pickle rebuilds the dtype object), and must not lose the fast path
-_F64 = np.dtype(np.float64)
 
 #: The backends the project documents, with the Python module each needs.
 KNOWN_BACKENDS: dict[str, str] = {"daqp": "daqp", "proxqp": "proxsuite", "quadprog": "quadprog", "osqp": "osqp"}
@@ -115,13 +112,13 @@ class QPData:
         On the compiled kernel (``wbc._limits``) the element-wise part in C after numpy's products ``C x``,
         ``E x``: the same number (:meth:`violation_numpy`, ``tests/test_limits_kernel.py``)."""
         kernel = LIMITS
-        if kernel is None or x.__class__ is not np.ndarray or (x.dtype is not _F64 and x.dtype != _F64) or x.ndim != 1:
+        if kernel is None or x.__class__ is not np.ndarray or x.ndim != 1:
             return self.violation_numpy(x)
         C, E = self.C, self.E
         try:
             return kernel.qp_violation(x, None if C is None else C @ x, self.lo, self.hi, self.lb, self.ub,
                                        None if E is None else E @ x, self.e)
-        except (TypeError, ValueError):  # not 1-D float64 arrays (a scalar bound): numpy's way
+        except (TypeError, ValueError):  # not 1-D float64 arrays (a scalar bound, another dtype): numpy's way
             return self.violation_numpy(x)
 
     def violation_numpy(self, x: np.ndarray) -> float:
