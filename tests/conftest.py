@@ -40,3 +40,20 @@ def _one_blas_thread():
 
     with blas_threads(1):
         yield
+
+
+@pytest.fixture
+def ctrl_c():
+    """Ctrl-C raises ``KeyboardInterrupt`` in this process, and in the programs it starts, as in a terminal —
+    whatever the suite was started with.  A command run in the background of a non-interactive shell
+    (``cmd &`` in a script, ``nohup``) starts with SIGINT ignored, every child inherits that, and Python then
+    installs no ``KeyboardInterrupt`` handler: the signal tests failed so in one CI run started that way (the
+    run was ignoring Ctrl-C, as a background job should).  The handler is set for the test and put back after;
+    ``exec`` resets a handled signal to its default, so a subprocess started in the test handles it too."""
+    import signal
+
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)

@@ -75,7 +75,7 @@ def test_a_failing_call_stops_the_run_in_the_stage_and_the_incomplete_file_says_
     assert not (tmp_path / "prepy.json").exists()
 
 
-def test_ctrl_c_in_the_stage_stops_its_workers_within_2_s(prepy, tmp_path):
+def test_ctrl_c_in_the_stage_stops_its_workers_within_2_s(prepy, tmp_path, ctrl_c):
     timer = threading.Timer(1.0, os.kill, (os.getpid(), signal.SIGINT))
     timer.start()
     t0 = time.monotonic()

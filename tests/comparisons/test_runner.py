@@ -151,7 +151,8 @@ def _alive(pid):
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc for the worker processes")
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
-def test_a_signal_stops_a_parallel_smoke_run_within_2_s_with_its_workers_and_keeps_the_finished_trials(tmp_path, sig):
+def test_a_signal_stops_a_parallel_smoke_run_within_2_s_with_its_workers_and_keeps_the_finished_trials(tmp_path, sig,
+                                                                                                       ctrl_c):
     out = tmp_path / "out"
     wbc = Path(sys.executable).with_name("wbc")
     proc = subprocess.Popen([str(wbc), "compare", "tracking", "--smoke", "--workers", "2", "--out", str(out)],
@@ -230,7 +231,7 @@ def test_a_pool_whose_terminate_hangs_is_stopped_by_killing_its_workers():
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
-def test_a_signal_while_the_pool_starts_stops_the_workers_already_forked(monkeypatch, sig):
+def test_a_signal_while_the_pool_starts_stops_the_workers_already_forked(monkeypatch, sig, ctrl_c):
     """A Ctrl-C (or SIGTERM) that lands while ``Pool()`` forks its workers raised before the pool was the
     runner's, and the forked workers outlived the run (seen on a loaded machine in
     ``test_ctrl_c_in_the_stage_stops_its_workers_within_2_s``).  Here the signal is sent right after the
