@@ -252,6 +252,11 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--open", action="store_true", help="open the page in the default browser")
     v.add_argument("--no-wait", action="store_true", help="return at once instead of serving until Ctrl-C")
     v.add_argument("--zmq-url", help="a running meshcat-server (tcp://127.0.0.1:6000) instead of a new one")
+    d = sub.add_parser("diff", help="two runs' figures compared key by key, timing aside (files or directories "
+                       "of result JSON); exit status 1 if they differ")
+    d.add_argument("first", metavar="A")
+    d.add_argument("second", metavar="B")
+    d.add_argument("--ignore", nargs="*", metavar="KEY", help="top-level keys left out (default: timing)")
     sub.add_parser("demo", help="the solver backends side by side on a small problem")
     b = sub.add_parser("bench", help="benchmarks (median µs, ratios to a peer measured in the same run)")
     b.add_argument("what", nargs="?", default="solvers", choices=["solvers", "promp", "robots", "control"])
@@ -323,6 +328,12 @@ def _main(args: argparse.Namespace) -> int:
             return demo()
         if args.command == "bench":
             return _bench(args)
+        if args.command == "diff":
+            from .resultdiff import IGNORED, compare
+
+            same, text = compare(args.first, args.second, IGNORED if args.ignore is None else tuple(args.ignore))
+            print(text)
+            return 0 if same else 1
         if args.command == "compare":
             return _compare(args)
         if args.command in ("fit", "show"):
