@@ -112,14 +112,14 @@ def pooled(per_seed: Sequence[Any]) -> dict[str, Any]:
     groups = [[v for v in x[_SAMPLES] if v is not None] if x is not None else [] for x in per_seed]
     present = [x for x in per_seed if x is not None]
     paired = all("verdict" in x for x in present)
-    out = hierarchical_bootstrap(groups, rate=not paired)
+    rate = any(x.get("rate") for x in present if x.get("n"))  # declared by the experiment, as in each seed
+    out = hierarchical_bootstrap(groups, rate=rate and not paired)
     out["per_seed"] = [None if x is None else x.get("mean") for x in per_seed]
+    out["rate"] = rate
     if paired:  # paired differences: the degenerate case as one seed's, the verdict, pooled
         from .experiments.common import degenerate_difference, verdict
 
         flat = [v for g in groups for v in g]
-        rate = any(x.get("rate") for x in present if x.get("n"))  # declared by the experiment, as in each seed
-        out["rate"] = rate
         if rate:
             out["ci95"] = degenerate_difference(flat) or out["ci95"]
         out["median"] = float(np.median(flat)) if flat else None

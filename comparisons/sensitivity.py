@@ -251,17 +251,26 @@ def _claim_of(path: str, heads: Sequence[Headline]) -> Headline | None:
     return best
 
 
+#: The report's name for a swept value None, unless the experiment says otherwise
+#: (:attr:`comparisons.experiment.Experiment.sensitivity_none`): the setting is left to its rule.
+NONE_LABEL = "rule's choice"
+
+
 def judge(values: Sequence[Any], figures: Sequence[Mapping[str, Any]], default: int, *, op: str | None = None,
-          threshold: float | None = None, paired: bool = False) -> dict[str, Any]:
+          threshold: float | None = None, paired: bool = False, none_label: str = NONE_LABEL) -> dict[str, Any]:
     """What a sweep shows about one figure (see the module docstring): ``{"kind", "claim", "holds_at",
     "fails_at", "verdict", "sentence"}``.  ``values[k]`` / ``figures[k]``: the value and its figure;
-    ``default``: the index of the chosen value."""
+    ``default``: the index of the chosen value; ``none_label``: how the sentences name a value None."""
+
+    def show(v: Any) -> str:
+        return _show(v, none_label)
+
     cis = [f.get("ci95") for f in figures]
     if op is None and paired:  # a paired difference: the claim is the default's side of zero, if any
         ci = cis[default]
         op, threshold = (">" if ci[0] > 0 else "<" if ci[1] < 0 else None, 0.0) if ci is not None else (None, 0.0)
         if op is None:
-            sides = {_show(values[k]): ("> 0" if c[0] > 0 else "< 0") for k, c in enumerate(cis)
+            sides = {show(values[k]): ("> 0" if c[0] > 0 else "< 0") for k, c in enumerate(cis)
                      if c is not None and (c[0] > 0 or c[1] < 0)}
             where = "; ".join(f"{s} at {v}" for v, s in sides.items())
             return {"kind": "paired", "claim": None, "holds_at": [], "fails_at": [], "verdict": "no claim",
@@ -277,17 +286,17 @@ def judge(values: Sequence[Any], figures: Sequence[Mapping[str, Any]], default: 
         if not ok[default]:
             verdict = "not at the chosen value"
             sentence = (f"the claim ({claim}) does not hold at the chosen value"
-                        + (f"; it holds at {', '.join(map(_show, holds))}" if holds else ", nor anywhere in the range"))
+                        + (f"; it holds at {', '.join(map(show, holds))}" if holds else ", nor anywhere in the range"))
         elif not fails:
             verdict = "holds across the range"
             sentence = f"the claim ({claim}) holds across the range (at all {len(values)} values swept)"
         elif len(holds) == 1:
             verdict = "holds only at the chosen value"
-            sentence = f"the claim ({claim}) holds only at the chosen value; not at {', '.join(map(_show, fails))}"
+            sentence = f"the claim ({claim}) holds only at the chosen value; not at {', '.join(map(show, fails))}"
         else:
             verdict = "holds at part of the range"
-            sentence = (f"the claim ({claim}) holds at {', '.join(map(_show, holds))}; not at "
-                        f"{', '.join(map(_show, fails))}")
+            sentence = (f"the claim ({claim}) holds at {', '.join(map(show, holds))}; not at "
+                        f"{', '.join(map(show, fails))}")
         return {"kind": "paired" if paired else "threshold", "claim": claim, "holds_at": holds, "fails_at": fails,
                 "verdict": verdict, "sentence": sentence}
     ref = cis[default]
@@ -297,23 +306,29 @@ def judge(values: Sequence[Any], figures: Sequence[Mapping[str, Any]], default: 
     above = [values[k] for k, c in enumerate(cis) if c is not None and c[0] > ref[1]]
     below = [values[k] for k, c in enumerate(cis) if c is not None and c[1] < ref[0]]
     none = [values[k] for k, c in enumerate(cis) if c is None]
-    tail = f" (no interval at {', '.join(map(_show, none))})" if none else ""
+    tail = f" (no interval at {', '.join(map(show, none))})" if none else ""
     if not above and not below:
         return {"kind": "stability", "claim": None, "holds_at": [], "fails_at": [], "verdict": "stable",
                 "sentence": "stable across the range: every value's interval overlaps the chosen value's" + tail}
-    parts = ([f"above the chosen value's interval at {', '.join(map(_show, above))}"] if above else []) + \
-            ([f"below it at {', '.join(map(_show, below))}"] if below else [])
+    parts = ([f"above the chosen value's interval at {', '.join(map(show, above))}"] if above else []) + \
+            ([f"below it at {', '.join(map(show, below))}"] if below else [])
     return {"kind": "stability", "claim": None, "holds_at": [], "fails_at": above + below, "verdict": "moves",
             "sentence": "moves with the setting: " + "; ".join(parts) + tail}
 
 
-def _show(v: Any) -> str:
+def none_label(exp: Any, field: str) -> str:
+    """How a sweep's report names the value None of ``field`` (:attr:`~comparisons.experiment.Experiment.
+    sensitivity_none`, or :data:`NONE_LABEL`)."""
+    return getattr(exp, "sensitivity_none", {}).get(field, NONE_LABEL)
+
+
+def _show(v: Any, none: str = NONE_LABEL) -> str:
     if v is None:
-        return "off (None)"
+        return none
     if isinstance(v, float):
         return f"{v:g}"
     if isinstance(v, (tuple, list)):
-        return "(" + ", ".join(_show(x) for x in v) + ("," if len(v) == 1 else "") + ")"
+        return "(" + ", ".join(_show(x, none) for x in v) + ("," if len(v) == 1 else "") + ")"
     return str(v)
 
 
@@ -369,7 +384,8 @@ def execute_sensitivity(plan: SensitivityPlan, *, out: Path | None = None, json_
             figs = [e["figures"].get(path, {"mean": None, "ci95": None, "n": 0}) for e in entries]
             claims[sw.field][path] = judge(sw.values, figs, sw.default, op=h.op if h else None,
                                            threshold=h.threshold if h else None,
-                                           paired="verdict" in entries[sw.default]["figures"][path])
+                                           paired="verdict" in entries[sw.default]["figures"][path],
+                                           none_label=none_label(exp, sw.field))
     result = {
         "experiment": plan.name,
         "section": exp.section,
@@ -414,8 +430,9 @@ def sensitivity_report(plan: SensitivityPlan, result: Mapping[str, Any]) -> str:
         L += ["Smoke size (`--smoke`): this checks the code and carries no claim.", ""]
     for sw in plan.sweeps:
         entries = result["sensitivity"][sw.field]
-        L += [f"## `{sw.field}` (chosen: {_show(sw.values[sw.default])})", "",
-              "| figure | " + " | ".join(("**" + _show(e["value"]) + "**") if e["default"] else _show(e["value"])
+        lab = none_label(exp, sw.field)
+        L += [f"## `{sw.field}` (chosen: {_show(sw.values[sw.default], lab)})", "",
+              "| figure | " + " | ".join(("**" + _show(e["value"], lab) + "**") if e["default"] else _show(e["value"], lab)
                                        for e in entries) + " |",
               "|---|" + "---|" * len(entries)]
         for path in entries[sw.default]["figures"]:
@@ -443,7 +460,7 @@ def plot_sensitivity(plan: SensitivityPlan, result: Mapping[str, Any], out: Path
         rows = -(-len(paths) // cols)
         fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.0 * rows), squeeze=False)
         x = list(range(len(entries)))
-        labels = [_show(e["value"]) for e in entries]
+        labels = [_show(e["value"], none_label(plan.experiment, sw.field)) for e in entries]
         for ax, path in zip(axes.flat, paths):
             for k, e in enumerate(entries):
                 f = e["figures"].get(path, {})

@@ -211,7 +211,7 @@ BOOTSTRAP_SEED = 20261217
 
 
 def hierarchical_bootstrap(groups: Sequence[Sequence[float]], *, resamples: int = BOOTSTRAP_RESAMPLES,
-                           seed: int = BOOTSTRAP_SEED, level: float = 0.95, rate: bool = True) -> dict[str, Any]:
+                           seed: int = BOOTSTRAP_SEED, level: float = 0.95, rate: bool = False) -> dict[str, Any]:
     """Rule P3's interval of a mean over reproductions nested in demonstration seeds: ``{"mean", "ci95", "n",
     "groups"}``.
 
@@ -219,10 +219,12 @@ def hierarchical_bootstrap(groups: Sequence[Sequence[float]], *, resamples: int 
     Each of ``resamples`` bootstrap draws picks ``G`` seeds with replacement and, within each picked seed,
     its reproductions with replacement; the statistic is the mean of the pooled draw; ``ci95`` is the
     percentile interval at ``level``.  With one seed it is the ordinary bootstrap over reproductions.
-    ``mean`` is the pooled mean of all reproductions, ``n`` their number.  A rate whose reproductions are
-    all equal (all 0 or all 1, a degenerate bootstrap) gets the Wilson interval of the pooled count
-    instead, as P3 says; other constant data gets ``[x, x]``.  ``rate=False``: the values are not a rate
-    whatever they are (a paired difference, a distance that is 0 everywhere): constant data is ``[x, x]``.
+    ``mean`` is the pooled mean of all reproductions, ``n`` their number.  ``rate=True`` (declared by the
+    caller: a success figure, 0 or 1 per reproduction): when every reproduction is equal (all 0 or all 1, a
+    degenerate bootstrap) the Wilson interval of the pooled count instead, as P3 says.  Otherwise the values
+    are not a rate whatever they are (a paired difference, a distance that is 0 everywhere): constant data
+    is ``[x, x]``, and a single value has no interval (``ci95`` None: "not distinguishable" as a
+    difference), where ``[x, x]`` took one reproduction for a certainty.
     """
     gs = [np.asarray([v for v in g if v is not None and math.isfinite(float(v))], dtype=float) for g in groups]
     gs = [g for g in gs if g.size]
@@ -234,7 +236,10 @@ def hierarchical_bootstrap(groups: Sequence[Sequence[float]], *, resamples: int 
     n, mean = int(pooled.size), float(pooled.mean())
     if np.all(pooled == pooled[0]):
         x = float(pooled[0])
-        ci = wilson(int(round(x)) * n, n) if rate and x in (0.0, 1.0) else [x, x]
+        if rate and x in (0.0, 1.0):
+            ci = wilson(int(round(x)) * n, n)
+        else:  # one value says nothing of its spread: no interval, as t_interval gives none
+            ci = [x, x] if n > 1 else None
         return {"mean": mean, "ci95": ci, "n": n, "groups": len(gs)}
     rng = np.random.default_rng(seed)
     G = len(gs)
@@ -265,7 +270,7 @@ def paired_difference(a: Sequence[Sequence[float]], b: Sequence[Sequence[float]]
     ``rate``: the figures lie in [0, 1] (a success rate, a fraction of time in a band), as the result records.
     When every difference is the same ``x`` the bootstrap is degenerate: a difference of figures in [0, 1]
     gets :func:`degenerate_difference`, any other the point ``[x, x]`` (two controllers that did the same thing
-    everywhere)."""
+    everywhere), or no interval for a single reproduction."""
     if len(a) != len(b) or any(len(x) != len(y) for x, y in zip(a, b)):
         raise ValueError("paired_difference: a and b must hold the same seeds and reproductions")
     diff = [[float(x) - float(y) for x, y in zip(ga, gb)] for ga, gb in zip(a, b)]
@@ -308,15 +313,19 @@ def headline(values: Sequence[float], *, rate: bool = False) -> dict[str, Any]:
     left out of the statistics), so that :func:`comparisons.seeds.aggregate` can pool the seeds by
     :func:`hierarchical_bootstrap` and a paired difference can be formed later; ``ci95`` is the bootstrap
     over this seed's reproductions alone (one group; the Wilson interval for a rate that is all 0 or all 1).
-    ``rate=True`` checks that every value is 0 or 1 (a success figure) and refuses anything else.
+    ``rate=True`` checks that every value is 0 or 1 (a success figure) and refuses anything else; ``"rate"``
+    records it, so that the seeds are pooled as the same kind of figure.  Only a declared rate gets the
+    Wilson interval when it is constant: a distance that is 0 cm in every reproduction is ``[0, 0]``, not
+    "0 of n" in cm.
     """
     vals = [None if v is None or not math.isfinite(float(v)) else float(v) for v in values]
     finite = [v for v in vals if v is not None]
     if rate and any(v not in (0.0, 1.0) for v in finite):
         raise ValueError(f"headline(rate=True): a success rate takes 0/1 values, got {sorted(set(finite))}")
-    boot = hierarchical_bootstrap([finite])
+    boot = hierarchical_bootstrap([finite], rate=rate)
     std = float(np.std(finite)) if finite else None
-    return {"mean": boot["mean"], "std": std, "ci95": boot["ci95"], "n": boot["n"], "samples": vals}
+    return {"mean": boot["mean"], "std": std, "ci95": boot["ci95"], "n": boot["n"], "rate": bool(rate),
+            "samples": vals}
 
 
 def is_headline(x: Any) -> bool:

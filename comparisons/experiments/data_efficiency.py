@@ -132,7 +132,7 @@ def _headline(groups: Sequence[Sequence[float]]) -> dict[str, Any]:
     since the combinations of one trial share its demonstrations."""
     h = headline([v for g in groups for v in g])
     if len(groups) > 1:
-        b = hierarchical_bootstrap(groups)
+        b = hierarchical_bootstrap(groups, rate=False)
         h["ci95"], h["groups"] = b["ci95"], b["groups"]
     return h
 

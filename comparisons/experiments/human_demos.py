@@ -359,6 +359,8 @@ class HumanDemos(Experiment):
                    "n_basis_grid": ((5,), (10,), (20,), (40,)),
                    "shrinkage_grid": ((0.0,), (0.25,), (0.5,), (0.75,), (0.95,)),
                    "target_grid": (("diagonal",), ("blocks",))}
+    #: ``ksc_fraction = None`` is the plain ProMP controller (no robust tracking), not a rule's choice.
+    sensitivity_none = {"ksc_fraction": "off"}
 
     #: ``--seeds N`` is N shapes: each shape's 7 drawings are one recorded demonstration set (nothing is drawn at
     #: random, so there is no demonstration seed to vary; the intervals are over shapes).

@@ -33,6 +33,7 @@ class Sweepy(Experiment):
     seeds_by = "demo_seed"
     headline = ("err", "pair", "success > 0.5")
     sensitivity = {"gain": (0.5, 2.0, 8.0), "shift": (0.0, 0.05, None)}
+    sensitivity_none = {"shift": "same method"}
 
     def settings(self, smoke: bool) -> SweepySettings:
         return SweepySettings(trials=3 if smoke else 6)

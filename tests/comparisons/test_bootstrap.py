@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from comparisons.experiments.common import hierarchical_bootstrap, paired_difference, wilson
+from comparisons import seeds
+from comparisons.experiments.common import headline, hierarchical_bootstrap, paired_difference, wilson
 
 
 def test_one_seed_is_the_ordinary_bootstrap_close_to_the_t_interval():
@@ -46,10 +47,30 @@ def test_coverage_is_near_95_percent():
 
 
 def test_degenerate_rates_take_the_wilson_interval_and_constants_a_point():
-    assert hierarchical_bootstrap([[1.0] * 10, [1.0] * 20])["ci95"] == wilson(30, 30)
-    assert hierarchical_bootstrap([[0.0] * 10])["ci95"] == wilson(0, 10)
+    assert hierarchical_bootstrap([[1.0] * 10, [1.0] * 20], rate=True)["ci95"] == wilson(30, 30)
+    assert hierarchical_bootstrap([[0.0] * 10], rate=True)["ci95"] == wilson(0, 10)
+    assert hierarchical_bootstrap([[1.0]], rate=True)["ci95"] == wilson(1, 1)  # a rate of one reproduction
     assert hierarchical_bootstrap([[2.5, 2.5]])["ci95"] == [2.5, 2.5]
     assert hierarchical_bootstrap([[], [float("nan")]])["n"] == 0
+
+
+def test_a_rate_is_declared_and_one_value_of_anything_else_has_no_interval():
+    """A distance of 0 cm in every reproduction is [0, 0], not Wilson's "0 of n" in cm (the default was a
+    rate); one reproduction of a distance, or one paired difference, gives no interval and so no verdict —
+    a smoke run's single reproduction read "larger" from the point [x, x]."""
+    assert hierarchical_bootstrap([[0.0] * 10])["ci95"] == [0.0, 0.0]
+    assert hierarchical_bootstrap([[8.27]])["ci95"] is None and hierarchical_bootstrap([[8.27]])["n"] == 1
+    one = paired_difference([[9.0]], [[0.73]])
+    assert one["ci95"] is None and one["verdict"] == "not distinguishable" and one["mean"] == pytest.approx(8.27)
+    assert paired_difference([[1.0]], [[0.0]], rate=True)["ci95"] == [1.0 - 2 * wilson(0, 1)[1], 1.0]
+    h = headline([0.0] * 5)
+    assert h["ci95"] == [0.0, 0.0] and h["rate"] is False
+    assert headline([0.0] * 5, rate=True)["ci95"] == wilson(0, 5) and headline([1.0], rate=True)["rate"] is True
+    assert headline([3.2])["ci95"] is None
+    # pooled over seeds as declared: a constant distance stays a point, a constant rate keeps Wilson's
+    assert seeds.aggregate([{"d": headline([0.0] * 3)} for _ in range(4)])["d"]["ci95"] == [0.0, 0.0]
+    pooled = seeds.aggregate([{"s": headline([1.0] * 3, rate=True)} for _ in range(4)])["s"]
+    assert pooled["ci95"] == wilson(12, 12) and pooled["rate"] is True
 
 
 def test_the_same_seed_gives_the_same_interval():
@@ -92,8 +113,8 @@ def test_a_difference_that_is_the_same_everywhere_is_not_taken_for_a_rate():
     assert won["ci95"] == [1.0 - 2 * u, 1.0] and won["verdict"] == "larger"
     assert paired_difference([[0.0] * 30], [[1.0] * 30], rate=True)["ci95"] == [-1.0, -1.0 + 2 * u]
     # a headline figure that is a rate keeps the Wilson interval of its pooled count
-    assert hierarchical_bootstrap([[0.0] * 30])["ci95"] == wilson(0, 30)
-    assert hierarchical_bootstrap([[0.0] * 30], rate=False)["ci95"] == [0.0, 0.0]
+    assert hierarchical_bootstrap([[0.0] * 30], rate=True)["ci95"] == wilson(0, 30)
+    assert hierarchical_bootstrap([[0.0] * 30])["ci95"] == [0.0, 0.0]
     pooled = seeds.aggregate([{"d": paired_difference(d, d)} for _ in range(5)])["d"]
     assert pooled["ci95"] == [0.0, 0.0] and pooled["verdict"] == "not distinguishable" and pooled["rate"] is False
     pooled_rate = seeds.aggregate([{"d": paired_difference(ok, ok, rate=True)} for _ in range(5)])["d"]

@@ -58,6 +58,8 @@ def test_a_value_of_none_and_the_paired_claim_only_at_the_chosen_value(sweepy, t
     assert saved["sensitivity"] == json.loads(json.dumps(r["sensitivity"]))
     md = (tmp_path / "sweepy.sensitivity.md").read_text()
     assert "holds only at the chosen value" in md and "| **0.05** |" in md
+    # None is named as the experiment says (Sweepy: the same method), in the table and the sentence
+    assert "| same method |" in md and j["sentence"].endswith("not at 0, same method")
     assert (tmp_path / "sweepy-sensitivity-shift.png").stat().st_size > 1000
     assert not (tmp_path / "sweepy.sensitivity.incomplete.json").exists()
 
@@ -125,3 +127,17 @@ def test_every_sweep_the_suite_declares_plans_at_both_sizes():
                 assert len(set(map(repr, sw.values))) == len(sw.values)
         planned.append(name)
     assert "human-demos" in planned
+
+
+def test_a_value_none_is_named_by_what_it_means():
+    """A setting left None is chosen by its rule in every experiment's sweep but where the experiment says
+    otherwise: human-demos' ksc_fraction None is the plain controller (the reports said "off (None)" for all)."""
+    from comparisons.sensitivity import NONE_LABEL, none_label
+
+    assert none_label(registry.get("icub-contacts"), "n_basis") == NONE_LABEL == "rule's choice"
+    assert none_label(registry.get("library-adaptation"), "ksc_fraction") == "rule's choice"
+    assert none_label(registry.get("human-demos"), "ksc_fraction") == "off"
+    v = (0.5, None)
+    figs = [{"ci95": [0.1, 0.2]}, {"ci95": [-0.1, 0.2]}]
+    assert judge(v, figs, 0, paired=True)["sentence"].endswith("not at rule's choice")
+    assert judge(v, figs, 0, paired=True, none_label="off")["sentence"].endswith("not at off")

@@ -63,6 +63,17 @@ class ICubContacts(Experiment):
     section = "Sec. V-D, Table II"
     summary = "floating iCub in pybullet: left-hand supporting contact + right-hand reach beyond the feet, nine combinations"
     seeds_by = "trials"
+    #: Rule P3/P4's headline figures: over every combination, each hand's final error and the fall and failure
+    #: rates of ours, and the paired no-support − ours differences (their claim: the side of 0 at the default).
+    headline = ("overall/right_error_cm", "overall/left_error_cm", "overall/fall_rate", "overall/failure_rate",
+                "paired")
+    #: Rule P4's sweeps (docs/protocol.md, "icub-contacts under the protocol"), each a settings field that holds
+    #: its choice for all three primitives, the others by the rules: K^SC's fraction 0.05–1 and off (P2's grid
+    #: and beyond it), the basis count 11–56 (P1's grid is 5–25; 45 is the choice of before the protocol), the
+    #: shrinkage 0–0.9 and both targets.  The posture width is not a choice here (the joint prior's widths are
+    #: learned), nor is the 1 cm support margin (the design's, as in the paper).
+    sensitivity = {"ksc_fraction": (0.05, 0.1, 0.2, 0.4, 1.0, "off"), "n_basis": (11, 15, 20, 25, 34, 45, 56),
+                   "shrinkage": (0.0, 0.25, 0.5, 0.75, 0.9), "shrinkage_target": ("diagonal", "blocks")}
 
     def settings(self, smoke: bool) -> ICubContactsSettings:
         return SMOKE if smoke else FULL
