@@ -220,8 +220,9 @@ def hierarchical_bootstrap(groups: Sequence[Sequence[float]], *, resamples: int 
     its reproductions with replacement; the statistic is the mean of the pooled draw; ``ci95`` is the
     percentile interval at ``level``.  With one seed it is the ordinary bootstrap over reproductions.
     ``mean`` is the pooled mean of all reproductions, ``n`` their number.  ``rate=True`` (declared by the
-    caller: a success figure, 0 or 1 per reproduction): when every reproduction is equal (all 0 or all 1, a
-    degenerate bootstrap) the Wilson interval of the pooled count instead, as P3 says.  Otherwise the values
+    caller: figures in [0, 1], a success or a fraction of time): when every reproduction is equal (a
+    degenerate bootstrap) :func:`constant_in_unit_interval` instead — for all 0 or all 1 the Wilson interval
+    of the pooled count, as P3 says.  Otherwise the values
     are not a rate whatever they are (a paired difference, a distance that is 0 everywhere): constant data
     is ``[x, x]``, and a single value has no interval (``ci95`` None: "not distinguishable" as a
     difference), where ``[x, x]`` took one reproduction for a certainty.
@@ -236,8 +237,8 @@ def hierarchical_bootstrap(groups: Sequence[Sequence[float]], *, resamples: int 
     n, mean = int(pooled.size), float(pooled.mean())
     if np.all(pooled == pooled[0]):
         x = float(pooled[0])
-        if rate and x in (0.0, 1.0):
-            ci = wilson(int(round(x)) * n, n)
+        if rate:
+            ci = constant_in_unit_interval(x, n)
         else:  # one value says nothing of its spread: no interval, as t_interval gives none
             ci = [x, x] if n > 1 else None
         return {"mean": mean, "ci95": ci, "n": n, "groups": len(gs)}
@@ -257,6 +258,17 @@ def hierarchical_bootstrap(groups: Sequence[Sequence[float]], *, resamples: int 
     alpha = (1.0 - level) / 2.0
     lo, hi = np.quantile(stats, [alpha, 1.0 - alpha])
     return {"mean": mean, "ci95": [float(lo), float(hi)], "n": n, "groups": G}
+
+
+def constant_in_unit_interval(x: float, n: int) -> list[float]:
+    """The interval of the mean of a figure in [0, 1] whose ``n`` reproductions all gave ``x``: for ``x`` 0 or 1
+    the Wilson interval of "0 of n" or "n of n"; otherwise ``[x − u x, x + u (1 − x)]``, ``u`` the Wilson upper
+    bound for 0 of ``n`` — a reproduction unlike the ``n`` seen has probability at most ``u`` and can lie
+    anywhere in [0, 1] (the same bound for 0 and 1, whose Wilson limits are ``u`` and ``1 − u``)."""
+    if x in (0.0, 1.0):
+        return wilson(int(x) * n, n)
+    u = wilson(0, n)[1]
+    return [x - u * x, x + u * (1.0 - x)]
 
 
 def paired_difference(a: Sequence[Sequence[float]], b: Sequence[Sequence[float]], *, rate: bool = False,
@@ -313,15 +325,16 @@ def headline(values: Sequence[float], *, rate: bool = False) -> dict[str, Any]:
     left out of the statistics), so that :func:`comparisons.seeds.aggregate` can pool the seeds by
     :func:`hierarchical_bootstrap` and a paired difference can be formed later; ``ci95`` is the bootstrap
     over this seed's reproductions alone (one group; the Wilson interval for a rate that is all 0 or all 1).
-    ``rate=True`` checks that every value is 0 or 1 (a success figure) and refuses anything else; ``"rate"``
-    records it, so that the seeds are pooled as the same kind of figure.  Only a declared rate gets the
-    Wilson interval when it is constant: a distance that is 0 cm in every reproduction is ``[0, 0]``, not
-    "0 of n" in cm.
+    ``rate=True``: the figure lies in [0, 1] (a success, 0 or 1; a fraction of time), checked, anything else
+    refused; ``"rate"`` records it, so that the seeds are pooled as the same kind of figure.  Only such a
+    figure gets the bound of :func:`constant_in_unit_interval` when it is constant: a distance that is 0 cm
+    in every reproduction is ``[0, 0]``, not "0 of n" in cm.
     """
     vals = [None if v is None or not math.isfinite(float(v)) else float(v) for v in values]
     finite = [v for v in vals if v is not None]
-    if rate and any(v not in (0.0, 1.0) for v in finite):
-        raise ValueError(f"headline(rate=True): a success rate takes 0/1 values, got {sorted(set(finite))}")
+    if rate and any(not 0.0 <= v <= 1.0 for v in finite):
+        raise ValueError(f"headline(rate=True): a rate or a fraction lies in [0, 1], got "
+                         f"{sorted(v for v in set(finite) if not 0.0 <= v <= 1.0)}")
     boot = hierarchical_bootstrap([finite], rate=rate)
     std = float(np.std(finite)) if finite else None
     return {"mean": boot["mean"], "std": std, "ci95": boot["ci95"], "n": boot["n"], "rate": bool(rate),

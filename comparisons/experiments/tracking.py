@@ -648,7 +648,8 @@ class Tracking(Experiment):
                     f = {k: (0.0 if k == "via_within_1cm" else None) if k != "in_band" else v for k, v in f.items()}
                 rows[case].append(f)
             if rows[case]:
-                figs["per_rollout"][case] = {k: headline([f[k] for f in rows[case]], rate=k == "via_within_1cm")
+                figs["per_rollout"][case] = {k: headline([f[k] for f in rows[case]],
+                                                              rate=k in ("in_band", "via_within_1cm"))
                                              for k in rows[case][0]}
         for name, (a, b, key) in PAIRS.items():
             if not rows.get(a) or not rows.get(b):

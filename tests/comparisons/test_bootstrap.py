@@ -67,6 +67,11 @@ def test_a_rate_is_declared_and_one_value_of_anything_else_has_no_interval():
     assert h["ci95"] == [0.0, 0.0] and h["rate"] is False
     assert headline([0.0] * 5, rate=True)["ci95"] == wilson(0, 5) and headline([1.0], rate=True)["rate"] is True
     assert headline([3.2])["ci95"] is None
+    # a fraction in [0, 1] that is the same everywhere: the bound of an unseen reproduction anywhere in [0, 1]
+    u = wilson(0, 30)[1]
+    assert headline([0.25] * 30, rate=True)["ci95"] == [0.25 - 0.25 * u, 0.25 + 0.75 * u]
+    assert headline([1.0] * 30, rate=True)["ci95"] == wilson(30, 30)
+    assert wilson(30, 30)[0] == pytest.approx(1.0 - u, abs=1e-15)  # the same bound at the ends
     # pooled over seeds as declared: a constant distance stays a point, a constant rate keeps Wilson's
     assert seeds.aggregate([{"d": headline([0.0] * 3)} for _ in range(4)])["d"]["ci95"] == [0.0, 0.0]
     pooled = seeds.aggregate([{"s": headline([1.0] * 3, rate=True)} for _ in range(4)])["s"]

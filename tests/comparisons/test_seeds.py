@@ -200,8 +200,8 @@ def test_a_headline_keeps_non_finite_reproductions_as_gaps_and_a_rate_refuses_ot
     assert h["samples"] == [1.0, None, 3.0] and h["n"] == 2 and h["mean"] == 2.0
     r = headline([1, 1, 1], rate=True)
     assert r["mean"] == 1.0 and r["ci95"][1] == 1.0 and r["ci95"][0] < 1.0  # Wilson, not [1, 1]
-    with pytest.raises(ValueError, match="0/1"):
-        headline([0.5, 1.0], rate=True)
+    with pytest.raises(ValueError, match=r"lies in \[0, 1\], got \[1.5\]"):
+        headline([0.5, 1.5], rate=True)
     json.dumps(h)  # the JSON holds it as it is
 
 
