@@ -42,7 +42,19 @@ def import_ray() -> Any:
 
 
 def _init(ray: Any, workers: int, address: str | None) -> None:
-    """Start a local Ray of ``workers`` CPUs (``address`` None) or join the cluster at ``address``."""
+    """Start a local Ray of ``workers`` CPUs (``address`` None) or join the cluster at ``address``.
+
+    ``ray.init`` installs its own SIGTERM handler (a local head kills its processes and exits with
+    ``SystemExit(1)``), which took the place of the runner's (:func:`comparisons.runner.stop_on_sigterm`):
+    a SIGTERM during a Ray run left ``failed: SystemExit: 1`` in its marker and exit status 1, where the
+    process pool's run says "interrupted by SIGTERM", keeps its trials and exits 143.  A Python handler that
+    was there before is put back (the runner then shuts Ray down as it stops); without one, Ray's stays, so
+    that its processes are still cleaned up."""
+    import signal
+    import threading
+
+    main = threading.current_thread() is threading.main_thread()
+    previous = signal.getsignal(signal.SIGTERM) if main else None
     try:
         if address is None:
             ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
@@ -50,6 +62,8 @@ def _init(ray: Any, workers: int, address: str | None) -> None:
             ray.init(address=address, log_to_driver=False)
     except ConnectionError as e:
         raise ConfigError(f"--address {address}: no Ray cluster reached ({e})") from None
+    if callable(previous):
+        signal.signal(signal.SIGTERM, previous)
 
 
 @contextmanager

@@ -87,18 +87,33 @@ class Interrupted(KeyboardInterrupt):
         self.signame = signame
 
 
+#: The signals :func:`stop_on_sigterm`'s handler turned into :class:`Interrupted` in the current block.
+_SIGNALLED: list[str] = []
+
+
 @contextmanager
 def stop_on_sigterm() -> Iterator[None]:
     """Within the block, SIGTERM raises :class:`Interrupted` in the main thread (as Ctrl-C raises
     ``KeyboardInterrupt``), so that a run stops its workers and keeps its finished trials."""
     def handler(signum: int, frame: Any) -> None:
-        raise Interrupted(signal.Signals(signum).name)
+        _SIGNALLED.append(signal.Signals(signum).name)
+        raise Interrupted(_SIGNALLED[-1])
 
+    _SIGNALLED.clear()
     previous = signal.signal(signal.SIGTERM, handler)
     try:
         yield
     finally:
         signal.signal(signal.SIGTERM, previous)
+
+
+def as_signalled(e: BaseException) -> BaseException:
+    """``e``, or :class:`Interrupted` for a plain ``KeyboardInterrupt`` raised in place of the one the SIGTERM
+    handler raised: a wait inside Ray (``ray.wait``, ``ray.get``) that a signal handler interrupts raises a new
+    ``KeyboardInterrupt()`` and drops the handler's exception, so a SIGTERM read as a Ctrl-C."""
+    if type(e) is KeyboardInterrupt and _SIGNALLED:
+        return Interrupted(_SIGNALLED[-1])
+    return e
 
 
 def trial_seeds(seed: int, n: int) -> list[int]:
@@ -547,8 +562,11 @@ def _run_jobs(name: str, groups: Sequence[tuple[Plan | None, Sequence[Job]]], *,
         except BaseException as e:
             pool.close()  # the workers first: a stop takes effect at once
             where = (" during the preparation stage, before any trial" if stage["stage"] == "preparation" else "")
-            save_progress(_stopped(e) + where)
-            raise
+            stop = as_signalled(e)
+            save_progress(_stopped(stop) + where)
+            if stop is e:
+                raise
+            raise stop from None
     return done, seconds, timing
 
 

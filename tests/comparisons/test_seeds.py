@@ -4,6 +4,9 @@
 from __future__ import annotations
 
 import json
+import os
+import signal
+import threading
 import math
 import sys
 
@@ -13,7 +16,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy import stats
 
-from comparisons import registry, seeds
+from comparisons import registry, runner, seeds
 from comparisons.cli import main
 from comparisons.runner import plan_seeds, run_experiment
 from wbc.errors import ConfigError
@@ -146,10 +149,25 @@ def test_a_local_ray_gives_the_json_of_the_process_pool_to_the_bit(monkeypatch, 
                 for f in files}
 
     by_pool = run_all("process")
-    with session(2):
-        on_ray = run_all("ray")
-        de_ray = run_experiment("data-efficiency", executor="ray", **kw)
-        assert ray.is_initialized()  # the runs used the session's Ray and left it running
+    with runner.stop_on_sigterm():
+        ours = signal.getsignal(signal.SIGTERM)
+        with session(2):
+            assert signal.getsignal(signal.SIGTERM) is ours  # ray.init's own handler did not replace it
+            on_ray = run_all("ray")
+            de_ray = run_experiment("data-efficiency", executor="ray", **kw)
+            # a SIGTERM during a Ray run stops it as it stops a pool's: the marker says so, the trials done kept
+            monkeypatch.setitem(registry.EXPERIMENTS, "sleepy", ("tests.comparisons.sleepy", "Sleepy"))
+            timer = threading.Timer(3.0, os.kill, (os.getpid(), signal.SIGTERM))
+            timer.start()
+            try:
+                with pytest.raises(runner.Interrupted):
+                    run_experiment("sleepy", overrides={"delay": 1.0, "trials": 8}, executor="ray", workers=2,
+                                   out=tmp_path / "stopped", progress=False)
+            finally:
+                timer.cancel()
+            marker = json.loads((tmp_path / "stopped" / "sleepy.incomplete.json").read_text())
+            assert marker["status"].startswith("interrupted by SIGTERM") and 1 <= marker["trials_done"] < 8
+            assert ray.is_initialized()  # the runs used the session's Ray and left it running
     assert not ray.is_initialized()  # the session's Ray is shut down
     assert de_ray["timing"]["executor"] == "ray"
     assert without_timing(de_ray) == without_timing(pool)
