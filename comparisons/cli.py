@@ -256,7 +256,8 @@ def build_parser() -> argparse.ArgumentParser:
                        "of result JSON); exit status 1 if they differ")
     d.add_argument("first", metavar="A")
     d.add_argument("second", metavar="B")
-    d.add_argument("--ignore", nargs="*", metavar="KEY", help="top-level keys left out (default: timing)")
+    d.add_argument("--ignore", action="append", metavar="KEY", help="a top-level key left out, in place of the "
+                   "default (timing); repeat it for several")
     sub.add_parser("demo", help="the solver backends side by side on a small problem")
     b = sub.add_parser("bench", help="benchmarks (median µs, ratios to a peer measured in the same run)")
     b.add_argument("what", nargs="?", default="solvers", choices=["solvers", "promp", "robots", "control"])

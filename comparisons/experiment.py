@@ -81,7 +81,7 @@ class Experiment(ABC):
     #: Rule P4: each free choice, a settings field, with the values its sensitivity sweep runs (the others held
     #: at the protocol's values); reported, never used to choose.
     sensitivity: ClassVar[Mapping[str, tuple[Any, ...]]] = {}
-    #: What a swept field's value None means, as the sweep's report names it (default :data:`NONE_LABEL`: a
+    #: What a swept field's value None means, as the sweep's report names it (default :data:`comparisons.sensitivity.NONE_LABEL`: a
     #: setting left None is chosen by its rule of the protocol; a field where None turns something off says so).
     sensitivity_none: ClassVar[Mapping[str, str]] = {}
 

@@ -6,7 +6,7 @@ another machine.  ``A`` and ``B`` are two result JSON files, or two directories 
 all --out DIR``: every ``*.json`` but the ``*.incomplete.json`` markers, paired by file name).
 
 Two values are the same when they are equal and of the same JSON type (``1`` and ``1.0`` differ: the
-written files would), NaN equal to NaN (``json`` writes it as ``NaN``).  The top-level keys in ``ignore``
+written files would), NaN equal to NaN (``json`` writes it as ``NaN``), ``-0.0`` not equal to ``0.0``.  The top-level keys in ``ignore``
 (default :data:`IGNORED`: ``timing``, the wall and trial seconds, the workers and the executor) are left
 out.  Each side also gets a digest, the SHA-256 of its canonical form (sorted keys, the ignored keys
 removed), so that a run can be checked against a digest written down from an earlier one without its file.
@@ -47,6 +47,8 @@ def load(path: str | Path) -> dict[str, Any]:
             out[f.name] = json.loads(f.read_text())
         except (UnicodeDecodeError, json.JSONDecodeError) as e:
             raise InputError(f"{f}: not a JSON file ({e})") from None
+        except OSError as e:
+            raise InputError(f"{f}: cannot be read ({e.strerror or e})") from None
     return out
 
 
@@ -79,8 +81,15 @@ def differences(a: Any, b: Any, path: str = "", ignore: Sequence[str] = IGNORED)
         else:
             for i, (x, y) in enumerate(zip(a, b)):
                 yield from differences(x, y, f"{path}[{i}]", ignore)
-    elif a != b and not (ka == "float" and math.isnan(a) and math.isnan(b)):
+    elif ka == "float" and not _same_float(a, b) or ka != "float" and a != b:
         yield f"{path or '/'}: {_short(a)} against {_short(b)}"
+
+
+def _same_float(a: float, b: float) -> bool:
+    """The same written number: equal with the same sign (``-0.0`` is not ``0.0``), or both NaN."""
+    if math.isnan(a) or math.isnan(b):
+        return math.isnan(a) and math.isnan(b)
+    return a == b and math.copysign(1.0, a) == math.copysign(1.0, b)
 
 
 def _short(v: Any) -> str:
@@ -119,10 +128,11 @@ def compare(a: str | Path, b: str | Path, ignore: Sequence[str] = IGNORED, show:
         if diffs:
             same = False
             lines.append(f"{name}: {len(diffs)} difference{'s' * (len(diffs) != 1)} ({aside} aside); digests "
-                         f"{digest(x, ignore)[:16]} {digest(y, ignore)[:16]}")
+                         f"{digest(x, ignore)} {digest(y, ignore)}")
             lines += [f"  {d}" for d in diffs[:show]]
             if len(diffs) > show:
                 lines.append(f"  ... and {len(diffs) - show} more")
         else:
-            lines.append(f"{name}: identical ({aside} aside); digest {digest(x, ignore)}")
+            ga, gb = digest(x, ignore), digest(y, ignore)  # equal but where a key order differs: both shown
+            lines.append(f"{name}: identical ({aside} aside); digest {ga}" + ("" if ga == gb else f" {gb}"))
     return same, "\n".join(lines)

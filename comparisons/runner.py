@@ -87,7 +87,8 @@ class Interrupted(KeyboardInterrupt):
         self.signame = signame
 
 
-#: The signals :func:`stop_on_sigterm`'s handler turned into :class:`Interrupted` in the current block.
+#: The signals :func:`stop_on_sigterm`'s handler turned into :class:`Interrupted` in the innermost block that
+#: is running (empty outside every block: a SIGTERM of an earlier block is not a later Ctrl-C's cause).
 _SIGNALLED: list[str] = []
 
 
@@ -99,12 +100,14 @@ def stop_on_sigterm() -> Iterator[None]:
         _SIGNALLED.append(signal.Signals(signum).name)
         raise Interrupted(_SIGNALLED[-1])
 
+    outer = _SIGNALLED[:]
     _SIGNALLED.clear()
     previous = signal.signal(signal.SIGTERM, handler)
     try:
         yield
     finally:
         signal.signal(signal.SIGTERM, previous)
+        _SIGNALLED[:] = outer
 
 
 def as_signalled(e: BaseException) -> BaseException:

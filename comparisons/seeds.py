@@ -103,8 +103,9 @@ def interval(values: Sequence[Any]) -> dict[str, Any]:
 def pooled(per_seed: Sequence[Any]) -> dict[str, Any]:
     """Rule P3 across seeds: the :func:`~comparisons.experiments.common.hierarchical_bootstrap` of the seeds'
     :func:`~comparisons.experiments.common.headline` figures (seeds resampled, then reproductions within each),
-    ``{"mean", "ci95", "n", "groups", "per_seed"}``: ``mean`` the pooled mean over every reproduction, ``n``
-    their number, ``groups`` the seeds that have one, ``per_seed`` each seed's own mean (None where missing);
+    ``{"mean", "ci95", "n", "groups", "per_seed", "rate"}``: ``mean`` the pooled mean over every reproduction,
+    ``n`` their number, ``groups`` the seeds that have one, ``per_seed`` each seed's own mean (None where
+    missing), ``rate`` whether the seeds declared the figure a rate (then pooled as one);
     paired differences (:func:`~comparisons.experiments.common.paired_difference`) also get the pooled
     ``median`` and the ``verdict`` of the pooled interval."""
     from .experiments.common import hierarchical_bootstrap

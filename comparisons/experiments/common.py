@@ -187,7 +187,9 @@ def wilson(k: int, n: int, z: float = Z95) -> list[float] | None:
     den = 1 + z * z / n
     centre = (p + z * z / (2 * n)) / den
     half = z / den * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n))
-    return [max(0.0, centre - half), min(1.0, centre + half)]
+    # 0 of n and n of n have their end exactly at 0 and 1 (the rounding gave 3e-17 for 0 of 7 and
+    # 0.9999999999999999 for 30 of 30, and a claim "> 0" held for 0 of 7)
+    return [0.0 if k == 0 else max(0.0, centre - half), 1.0 if k == n else min(1.0, centre + half)]
 
 
 def t_interval(values: Sequence[float]) -> dict[str, Any]:
@@ -264,7 +266,11 @@ def constant_in_unit_interval(x: float, n: int) -> list[float]:
     """The interval of the mean of a figure in [0, 1] whose ``n`` reproductions all gave ``x``: for ``x`` 0 or 1
     the Wilson interval of "0 of n" or "n of n"; otherwise ``[x − u x, x + u (1 − x)]``, ``u`` the Wilson upper
     bound for 0 of ``n`` — a reproduction unlike the ``n`` seen has probability at most ``u`` and can lie
-    anywhere in [0, 1] (the same bound for 0 and 1, whose Wilson limits are ``u`` and ``1 − u``)."""
+    anywhere in [0, 1] (the same bound for 0 and 1, whose Wilson limits are ``u`` and ``1 − u``).  The ``n``
+    reproductions are taken as independent, whatever seeds they come from, as the Wilson interval of a pooled
+    rate takes them; and the bound holds only while every reproduction is the same: one that differs, however
+    little, hands the figure back to the bootstrap, whose interval is then much narrower (30 × 1.0 gives
+    [0.886, 1], 29 × 1.0 and one 0.99 [0.999, 1]): with so few distinct values neither is exact."""
     if x in (0.0, 1.0):
         return wilson(int(x) * n, n)
     u = wilson(0, n)[1]
@@ -319,7 +325,7 @@ def verdict(ci: Sequence[float] | None) -> str:
 
 
 def headline(values: Sequence[float], *, rate: bool = False) -> dict[str, Any]:
-    """Rule P3's form of one seed's headline figure: ``{"mean", "std", "ci95", "n", "samples"}``.
+    """Rule P3's form of one seed's headline figure: ``{"mean", "std", "ci95", "n", "rate", "samples"}``.
 
     ``samples`` are the reproductions' own values, in trial order (non-finite values kept there as None,
     left out of the statistics), so that :func:`comparisons.seeds.aggregate` can pool the seeds by

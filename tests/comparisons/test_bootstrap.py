@@ -133,3 +133,12 @@ def test_a_difference_that_is_the_same_everywhere_is_not_taken_for_a_rate():
     shifted = [[x + 0.1 * k for k, x in enumerate(g)] for g in d]
     assert paired_difference(shifted, d)["ci95"] == hierarchical_bootstrap(
         [[b - a for a, b in zip(g0, g1)] for g0, g1 in zip(d, shifted)])["ci95"]
+
+
+def test_the_wilson_interval_ends_exactly_at_0_and_1():
+    """0 of n has its lower end at 0 and n of n its upper end at 1, exactly: rounding gave 3e-17 for 0 of 7 (so a
+    claim "> 0" held for a rate that never succeeded) and 0.9999999999999999 for 30 of 30."""
+    for n in range(1, 60):
+        assert wilson(0, n)[0] == 0.0 and wilson(n, n)[1] == 1.0
+        assert 0.0 < wilson(0, n)[1] < 1.0 and 0.0 < wilson(n, n)[0] < 1.0
+    assert headline([0.0] * 7, rate=True)["ci95"][0] == 0.0

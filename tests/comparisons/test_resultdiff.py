@@ -34,6 +34,8 @@ def test_the_same_figures_with_another_timing_are_identical_and_share_a_digest(t
     (lambda d: d["figures"]["a"].__setitem__("n", 3.0), "/figures/a/n: int 3 against float 3.0"),
     (lambda d: d["figures"]["flags"].__setitem__(0, 1), "/figures/flags[0]: bool true against int 1"),
     (lambda d: d["figures"].__setitem__("nan", 0.0), "/figures/nan: NaN against 0.0"),
+    (lambda d: d["figures"]["a"].__setitem__("std", 0.0), "/figures/a/std: only in the second"),
+    (lambda d: d["figures"]["a"]["ci95"].__setitem__(0, -1.0), "/figures/a/ci95[0]: 1.0 against -1.0"),
     (lambda d: d["figures"].pop("none"), "/figures/none: only in the first"),
     (lambda d: d["figures"]["flags"].append(False), "/figures/flags: 2 items against 3"),
 ])
@@ -64,7 +66,13 @@ def test_ignore_names_the_keys_left_out(tmp_path):
     a, b = _write(tmp_path / "a.json", RUN), _write(tmp_path / "b.json", other)
     assert not compare(a, b)[0]
     assert compare(a, b, ignore=("timing", "figures"))[0]
-    assert main(["diff", str(a), str(b), "--ignore", "timing", "figures"]) == 0
+    assert main(["diff", "--ignore", "timing", "--ignore", "figures", str(a), str(b)]) == 0
+
+
+def test_minus_zero_is_not_zero(tmp_path):
+    """``-0.0`` and ``0.0`` are equal in Python but written differently: a difference, as the digests say."""
+    zero, minus = {"x": {"v": 0.0}}, {"x": {"v": -0.0}}
+    assert list(differences(zero, minus)) == ["/x/v: 0.0 against -0.0"] and digest(zero) != digest(minus)
 
 
 def test_what_cannot_be_compared_is_a_clear_error(tmp_path, capsys):
@@ -77,5 +85,8 @@ def test_what_cannot_be_compared_is_a_clear_error(tmp_path, capsys):
         compare(tmp_path / "bad.json", good)
     with pytest.raises(InputError, match="a file with a file"):
         compare(good, tmp_path / "empty")
+    (tmp_path / "empty" / "odd.json").mkdir()  # a directory named like a result: refused by name
+    with pytest.raises(InputError, match="odd.json: cannot be read"):
+        compare(tmp_path / "empty", tmp_path / "empty")
     assert main(["diff", str(tmp_path / "missing.json"), str(good)]) == 1
     assert "missing.json: no such file or directory" in capsys.readouterr().err

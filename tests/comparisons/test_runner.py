@@ -256,3 +256,22 @@ def test_a_signal_while_the_pool_starts_stops_the_workers_already_forked(monkeyp
             with runner._Workers(2) as pool:
                 list(pool.map(abs, [-1, -2, -3]))
     assert not multiprocessing.active_children()
+
+
+def test_a_sigterm_of_an_earlier_block_is_not_a_later_ctrl_c():
+    """The SIGTERM a ``stop_on_sigterm`` block saw tells a plain KeyboardInterrupt (what a wait inside Ray raises
+    in place of the handler's :class:`~comparisons.runner.Interrupted`) from a Ctrl-C — in that block only: after
+    it, and in a block inside it, a KeyboardInterrupt is a Ctrl-C again, and the outer block keeps its record."""
+    from comparisons import runner
+
+    with runner.stop_on_sigterm():
+        with pytest.raises(runner.Interrupted):
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(1.0)
+        assert runner.as_signalled(KeyboardInterrupt()).signame == "SIGTERM"
+        with runner.stop_on_sigterm():
+            plain = KeyboardInterrupt()
+            assert runner.as_signalled(plain) is plain
+        assert isinstance(runner.as_signalled(KeyboardInterrupt()), runner.Interrupted)
+    plain = KeyboardInterrupt()
+    assert runner.as_signalled(plain) is plain
