@@ -238,8 +238,9 @@ class DataEfficiency(Experiment):
     section = "Sec. V-C, Fig. 6–7"
     summary = "two-arm planar robot: per-end-effector primitives (prioritized) vs one primitive per task combination"
     seeds_by = "trials"
-    #: Rule P3/P4: the negative squared deviation of every method at every size (``headline`` figures).
-    headline = ("by_size",)
+    #: Rule P3/P4: the negative squared deviation of every method at every size (``headline`` figures) and the
+    #: paired differences the claims rest on.
+    headline = ("by_size", "paired")
     #: Rule P4: K^SC (fraction 0.02–1, and off through ``robust``) and the P1 choices over wide ranges.
     sensitivity = {"ksc_fraction": (0.02, 0.05, 0.1, 0.2, 0.4, 0.7, 1.0), "robust": (False,),
                    "n_basis": (5, 10, 15, 20, 25, 30, 40), "shrinkage": (0.0, 0.25, 0.5, 0.75, 0.9, 0.95),

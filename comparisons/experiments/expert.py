@@ -214,8 +214,9 @@ class Expert(Experiment):
     section = "Sec. V-B, Fig. 4–5"
     summary = "two-arm planar robot and iCub: learned hip movement + expert PD attractors on the end-effectors"
     seeds_by = "trials"
-    #: Rule P3/P4: the planar and iCub cases' figures (``headline`` figures).
-    headline = ("planar", "icub")
+    #: Rule P3/P4: the planar and iCub cases' figures (``headline`` figures) and the paired differences the
+    #: claims rest on (ours − strict, ours − no hip, ...).
+    headline = ("planar", "icub", "paired")
     #: Rule P4: the posture widths (× 1/100 … × 100 around P2's grid) and the hip ProMP's P1 choices.
     sensitivity = {"posture_cov": (1e-3, 1e-2, 0.1, 1.0, 10.0, 100.0, 1e3, 1e4),
                    "icub_posture_cov": (1e-3, 1e-2, 0.1, 1.0, 10.0, 100.0, 1e3, 1e4),

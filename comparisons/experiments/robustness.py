@@ -567,8 +567,9 @@ class Robustness(Experiment):
     summary = "iiwa (or --robot ur5|panda): success rate of every backend under pushes, noise, delay, model error and weak actuators"
     seeds_by = "demo_seed"
     arms = tuple(ARMS)
-    #: Rule P3/P4: every cell's success rate and final error (``headline`` figures) under ``cells``.
-    headline = ("cells",)
+    #: Rule P3/P4: every cell's success rate and final error (``headline`` figures) under ``cells``, and the
+    #: paired differences between backends the claims rest on.
+    headline = ("cells", "paired")
     #: Rule P4: the primitive's P1 choices over wide ranges (the faults and the success rule are not free).
     sensitivity = {"n_basis": (5, 10, 15, 20, 25, 30, 40), "shrinkage": (0.0, 0.25, 0.5, 0.75, 0.9, 0.95),
                    "shrinkage_target": ("diagonal", "blocks")}
