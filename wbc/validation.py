@@ -14,11 +14,11 @@ from scipy.linalg.lapack import dpotrf as _dpotrf
 
 from .errors import CovarianceError, InputError, NonFiniteError, ShapeError
 
-#: Relative tolerance of the symmetry test ``|C - C^T| <= SYM_RTOL * max|C|``.
 #: float64, for the fast paths' dtype tests, written ``dtype is FLOAT64 or dtype == FLOAT64``: ``is`` is the
 #: cheap test, ``==`` keeps an unpickled array on the fast path (pickle rebuilds the dtype object, equal to
 #: this one without being it: a ProMP loaded from a pickle, data sent to a worker process or a Ray task).
 FLOAT64 = np.dtype(np.float64)
+#: Relative tolerance of the symmetry test ``|C - C^T| <= SYM_RTOL * max|C|``.
 SYM_RTOL = 1e-9
 #: Relative tolerance of the PSD test ``lambda_min >= -PSD_RTOL * lambda_max``.
 PSD_RTOL = 1e-9

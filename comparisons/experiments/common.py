@@ -224,10 +224,10 @@ def hierarchical_bootstrap(groups: Sequence[Sequence[float]], *, resamples: int 
     ``mean`` is the pooled mean of all reproductions, ``n`` their number.  ``rate=True`` (declared by the
     caller: figures in [0, 1], a success or a fraction of time): when every reproduction is equal (a
     degenerate bootstrap) :func:`constant_in_unit_interval` instead — for all 0 or all 1 the Wilson interval
-    of the pooled count, as P3 says.  Otherwise the values
-    are not a rate whatever they are (a paired difference, a distance that is 0 everywhere): constant data
-    is ``[x, x]``, and a single value has no interval (``ci95`` None: "not distinguishable" as a
-    difference), where ``[x, x]`` took one reproduction for a certainty.
+    of the pooled count, as P3 says.  Otherwise the values are not a rate whatever they are (a paired
+    difference, a distance that is 0 everywhere): constant data is ``[x, x]``, and a single value has no
+    interval (``ci95`` None: "not distinguishable" as a difference), where ``[x, x]`` took one reproduction
+    for a certainty.
     """
     gs = [np.asarray([v for v in g if v is not None and math.isfinite(float(v))], dtype=float) for g in groups]
     gs = [g for g in gs if g.size]
